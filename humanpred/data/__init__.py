@@ -1,0 +1,56 @@
+"""Data: the paper's synthetic data, mocap loaders, reach segmentation, windowing, datasets.
+
+Names are imported lazily (on first use), so ``import humanpred.data`` stays fast and a loader's
+optional dependency (bvhio, h5py, ezc3d) is only needed when that loader is called.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# public name -> submodule of humanpred.data that defines it
+_EXPORTS: dict[str, str] = {
+    # containers and persistence
+    "Dataset": "dataset",
+    "REPRESENTATIONS": "dataset",
+    # the paper's synthetic 1-D data and windowing
+    "synthetic_splines": "synthetic",
+    "synthetic_dataset": "synthetic",
+    "make_windows": "windows",
+    "Windows": "windows",
+    "split_indices": "windows",
+    # mocap clips and loaders
+    "Clip": "clip",
+    "load_asf_amc": "asf_amc",
+    "parse_asf": "asf_amc",
+    "parse_amc": "asf_amc",
+    "load_bvh": "bvh",
+    "load_humoro_hdf5": "humoro",
+    "load_joint_text": "text",
+    "load_c3d": "c3d",
+    "fill_nan_gaps": "gaps",
+    "load_clips": "mocap",
+    "segment_reaches": "segmentation",
+    "Reach": "segmentation",
+    # datasets in the paper's representations
+    "build_dataset": "mocap",
+    "load_dataset": "mocap",
+    "synthetic_reaches": "synthetic_reaches",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'humanpred.data' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f"humanpred.data.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -1,0 +1,32 @@
+"""Shared fixtures: where the real data lives, and the finite-difference Jacobian check."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def data_root() -> Path:
+    """HUMANPRED_DATA, defaulting to ../shared/data beside the project root."""
+    return Path(os.environ.get("HUMANPRED_DATA", ROOT.parent / "shared" / "data"))
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """The shared data folder. Missing data skips locally but fails under CI=true."""
+    root = data_root()
+    if not (root / "hdm05_reach").is_dir():
+        msg = f"shared data not found at {root} (set HUMANPRED_DATA)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return root
+
+
+@pytest.fixture(scope="session")
+def hdm05_dir(shared_data: Path) -> Path:
+    return shared_data / "hdm05_reach"

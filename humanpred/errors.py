@@ -46,3 +46,8 @@ class UnknownNameError(HumanPredError, KeyError):
 
     def __str__(self) -> str:  # KeyError quotes its message otherwise
         return str(self.args[0])
+
+
+class MissingDependencyError(HumanPredError, ImportError):
+    """An optional dependency (an extra such as ``humanpred[lstm]``) is not installed; the message says
+    which ``pip install`` provides it."""

@@ -1,0 +1,496 @@
+"""The paper's LSTM baseline: a one-layer LSTM that predicts the next state from the last T states.
+
+It is trained on the same windows as the GP (T past states -> the next state) and rolled out like
+``gp_multistep``: every prediction is appended to the window, the oldest state dropped (DESIGN.md eq. (4)).
+
+PyTorch is an optional extra (``pip install "humanpred[lstm]"``); it is imported only inside the methods
+that need it, so ``import humanpred.lstm`` works without it and :class:`MissingDependencyError` says
+what to install when a method does need it.
+
+Representations:
+
+- ``"relative"`` (default): the inputs are the window minus its last state, the target is the change
+  ``s_{t+1} - s_t``; the prediction is added back to the last state.
+- ``"absolute"``: the inputs are the states as they are, the target is ``s_{t+1}``.
+
+Inputs and targets are normalised per state dimension (mean and standard deviation of the training
+windows, the standard deviation floored at ``STD_FLOOR``). The network works in float32; the arrays it
+takes and returns are float64.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from humanpred.data.dataset import atomic_savez, read_npz_header
+from humanpred.errors import (
+    InputError,
+    MissingDependencyError,
+    ModelFileError,
+    NotFittedError,
+    NumericalError,
+    UnknownNameError,
+)
+
+LSTM_FORMAT = "humanpred.lstm_dynamics"
+LSTM_FORMAT_VERSION = 1
+LSTM_REPRESENTATIONS = ("relative", "absolute")
+STD_FLOOR = 1e-8  # floor of the normalisation std, in the units of the state (metres, radians)
+_PREDICT_BATCH = 4096  # windows per forward pass in predict/validation (memory bound, not a result)
+_CONFIG_KEYS = (
+    "history",
+    "hidden_size",
+    "epochs",
+    "batch_size",
+    "lr",
+    "val_fraction",
+    "patience",
+    "max_windows",
+    "seed",
+    "representation",
+    "verbose",
+)
+
+
+def _import_torch() -> Any:
+    """``import torch``, or a MissingDependencyError that says how to install it."""
+    try:
+        import torch
+    except ImportError as exc:
+        raise MissingDependencyError(
+            'the LSTM baseline needs PyTorch, which is not installed: pip install "humanpred[lstm]"'
+        ) from exc
+    return torch
+
+
+def _build_net(torch: Any, d: int, hidden_size: int) -> Any:
+    """One-layer LSTM over the window + a Linear head on its last hidden state: (N, T, d) -> (N, d)."""
+    return torch.nn.ModuleDict(
+        {
+            "lstm": torch.nn.LSTM(input_size=d, hidden_size=hidden_size, num_layers=1, batch_first=True),
+            "head": torch.nn.Linear(hidden_size, d),
+        }
+    )
+
+
+def _forward(net: Any, x: Any) -> Any:
+    """x (N, T, d) float32 tensor -> (N, d): the head applied to the LSTM output at the last step."""
+    out, _ = net["lstm"](x)
+    return net["head"](out[:, -1, :])
+
+
+def _check_int(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+class LSTMDynamics:
+    """One-layer LSTM dynamics ``s_{t+1} = f(s_{t-T+1..t})``, the paper's ``lstm`` baseline.
+
+    Args:
+        history: T, the number of past states in a window.
+        hidden_size: size of the LSTM's hidden state.
+        epochs: maximum number of passes over the training windows.
+        batch_size: windows per Adam step.
+        lr: Adam learning rate.
+        val_fraction: share held out for validation and early stopping, in [0, 1). With >= 3 trajectories
+            whole trajectories are held out, otherwise windows are. 0 disables validation (early stopping
+            then watches the training loss).
+        patience: stop after this many epochs without a new best validation loss.
+        max_windows: at most this many windows (a seeded random subset of all start indices).
+        seed: seeds the window subset, the split, the weight initialisation and the batch order; two fits
+            with one seed on the same data give identical weights.
+        representation: ``"relative"`` (inputs relative to the last observed state, target = the change
+            of state) or ``"absolute"``.
+        verbose: show a tqdm progress bar over the epochs.
+
+    Learned attributes (after :meth:`fit`): ``dim_`` (d), ``in_mean_``, ``in_std_``, ``out_mean_``,
+    ``out_std_`` (d,) normalisation arrays, ``net_`` (the torch module), ``history_`` (dict:
+    ``train_loss`` and ``val_loss`` per epoch in normalised units, ``best_epoch``, ``n_epochs``,
+    ``n_train_windows``, ``n_val_windows``, ``split`` ("trajectory", "window" or "none"), ``time_s``).
+    """
+
+    def __init__(
+        self,
+        history: int = 10,
+        hidden_size: int = 64,
+        epochs: int = 200,
+        batch_size: int = 256,
+        lr: float = 1e-3,
+        val_fraction: float = 0.2,
+        patience: int = 20,
+        max_windows: int = 5000,
+        seed: int = 0,
+        representation: str = "relative",
+        verbose: bool = False,
+    ) -> None:
+        self.history = _check_int("history", history, 1)
+        self.hidden_size = _check_int("hidden_size", hidden_size, 1)
+        self.epochs = _check_int("epochs", epochs, 1)
+        self.batch_size = _check_int("batch_size", batch_size, 1)
+        if not (isinstance(lr, int | float) and np.isfinite(lr) and lr > 0):
+            raise InputError(f"lr must be a positive number, got {lr!r}")
+        self.lr = float(lr)
+        if not (isinstance(val_fraction, int | float) and 0.0 <= val_fraction < 1.0):
+            raise InputError(f"val_fraction must be in [0, 1), got {val_fraction!r}")
+        self.val_fraction = float(val_fraction)
+        self.patience = _check_int("patience", patience, 1)
+        self.max_windows = _check_int("max_windows", max_windows, 1)
+        self.seed = _check_int("seed", seed, 0)
+        if representation not in LSTM_REPRESENTATIONS:
+            raise UnknownNameError("representation", str(representation), LSTM_REPRESENTATIONS)
+        self.representation = representation
+        self.verbose = bool(verbose)
+        self.net_: Any = None
+
+    # ---- configuration ------------------------------------------------------------------------
+    def get_config(self) -> dict[str, Any]:
+        """The ``__init__`` settings as a JSON-serialisable dict."""
+        return {k: getattr(self, k) for k in _CONFIG_KEYS}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_config().items())
+        return f"LSTMDynamics({args})"
+
+    @property
+    def is_fitted(self) -> bool:
+        return self.net_ is not None
+
+    def _check_fitted(self) -> None:
+        if self.net_ is None:
+            raise NotFittedError("this LSTMDynamics is not fitted yet; call fit(trajectories) or load(path)")
+
+    # ---- windows and representation -----------------------------------------------------------
+    def _encode(self, windows: np.ndarray) -> np.ndarray:
+        """Windows (N, T, d) -> normalised network inputs (N, T, d), float64."""
+        x = windows - windows[:, -1:, :] if self.representation == "relative" else windows
+        return (x - self.in_mean_) / self.in_std_
+
+    def _targets(self, windows: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+        """Raw targets (N, d): the change of state (relative) or the next state (absolute)."""
+        return nxt - windows[:, -1, :] if self.representation == "relative" else nxt.copy()
+
+    def _decode(self, windows: np.ndarray, y_norm: np.ndarray) -> np.ndarray:
+        """Normalised network outputs (N, d) -> next states (N, d), float64."""
+        y = y_norm * self.out_std_ + self.out_mean_
+        return windows[:, -1, :] + y if self.representation == "relative" else y
+
+    def _check_trajectories(self, trajectories: Sequence[np.ndarray]) -> list[np.ndarray]:
+        if isinstance(trajectories, np.ndarray):
+            if trajectories.ndim == 2:
+                raise InputError("fit takes a list of (n_frames, d) arrays; wrap a single trajectory in [ ]")
+            trajectories = list(trajectories)
+        if not isinstance(trajectories, Sequence) or len(trajectories) == 0:
+            raise InputError("fit needs a non-empty list of (n_frames, d) trajectories")
+        out: list[np.ndarray] = []
+        d = None
+        need = self.history + 1
+        for i, t in enumerate(trajectories):
+            try:
+                a = np.asarray(t, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"trajectory {i} is not a numeric array ({exc})") from None
+            if a.ndim != 2 or a.shape[1] == 0:
+                raise InputError(f"trajectory {i} has shape {a.shape}; expected (n_frames, d)")
+            if d is None:
+                d = a.shape[1]
+            elif a.shape[1] != d:
+                raise InputError(f"trajectory {i} has d={a.shape[1]}; trajectory 0 has d={d}")
+            if not np.all(np.isfinite(a)):
+                raise InputError(f"trajectory {i} contains NaN or inf; fill or drop the gaps first")
+            if a.shape[0] < need:
+                raise InputError(
+                    f"trajectory {i} has {a.shape[0]} frames; a window needs history + 1 = {need} "
+                    "(drop short trajectories or lower history)"
+                )
+            out.append(a)
+        return out
+
+    def _check_windows(self, windows: Any, name: str = "windows") -> np.ndarray:
+        self._check_fitted()
+        try:
+            w = np.asarray(windows, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{name} is not a numeric array ({exc})") from None
+        if w.ndim != 3 or w.shape[1] != self.history or w.shape[2] != self.dim_:
+            raise InputError(f"{name} has shape {w.shape}; expected (N, {self.history}, {self.dim_})")
+        if not np.all(np.isfinite(w)):
+            raise InputError(f"{name} contains NaN or inf")
+        return w
+
+    # ---- training ------------------------------------------------------------------------------
+    def fit(self, trajectories: Sequence[np.ndarray]) -> LSTMDynamics:
+        """Train on all windows of ``trajectories`` (list of (n_frames_i, d) arrays). Returns self.
+
+        A window is T = ``history`` consecutive states and its target the state after them; windows
+        start at every index (a seeded subset of ``max_windows`` when there are more). Adam minimises
+        the MSE of the normalised target; the weights of the epoch with the lowest validation loss
+        are kept.
+        """
+        torch = _import_torch()
+        trajs = self._check_trajectories(trajectories)
+        T, d = self.history, trajs[0].shape[1]
+        rng = np.random.default_rng(self.seed)
+        t0 = time.perf_counter()
+
+        # all windows: (N, T, d) inputs, (N, d) next states, (N,) trajectory index
+        wins, nxts, owner = [], [], []
+        for i, a in enumerate(trajs):
+            n = a.shape[0] - T
+            idx = np.arange(n)[:, None] + np.arange(T)[None, :]
+            wins.append(a[idx])
+            nxts.append(a[T:])
+            owner.append(np.full(n, i))
+        W, S, O = np.concatenate(wins), np.concatenate(nxts), np.concatenate(owner)
+        if len(W) > self.max_windows:
+            keep = np.sort(rng.choice(len(W), size=self.max_windows, replace=False))
+            W, S, O = W[keep], S[keep], O[keep]
+
+        # validation split: by trajectory with >= 3 of them, else by window
+        val_mask = np.zeros(len(W), dtype=bool)
+        split = "none"
+        if self.val_fraction > 0:
+            present = np.unique(O)
+            if len(present) >= 3:
+                n_val = int(np.clip(round(self.val_fraction * len(present)), 1, len(present) - 1))
+                val_traj = rng.permutation(present)[:n_val]
+                val_mask = np.isin(O, val_traj)
+                split = "trajectory"
+            elif len(W) >= 2:
+                n_val = int(np.clip(round(self.val_fraction * len(W)), 1, len(W) - 1))
+                val_mask[rng.permutation(len(W))[:n_val]] = True
+                split = "window"
+        Wtr, Str, Wva, Sva = W[~val_mask], S[~val_mask], W[val_mask], S[val_mask]
+
+        # normalisation from the training windows, per state dimension
+        self.dim_ = d
+        xin = Wtr - Wtr[:, -1:, :] if self.representation == "relative" else Wtr
+        self.in_mean_ = xin.reshape(-1, d).mean(axis=0)
+        self.in_std_ = np.maximum(xin.reshape(-1, d).std(axis=0), STD_FLOOR)
+        ytr = self._targets(Wtr, Str)
+        self.out_mean_ = ytr.mean(axis=0)
+        self.out_std_ = np.maximum(ytr.std(axis=0), STD_FLOOR)
+
+        def tensors(Wx: np.ndarray, Sx: np.ndarray) -> tuple[Any, Any]:
+            x = torch.from_numpy(self._encode(Wx).astype(np.float32))
+            y = torch.from_numpy(
+                ((self._targets(Wx, Sx) - self.out_mean_) / self.out_std_).astype(np.float32)
+            )
+            return x, y
+
+        xtr, ytr_t = tensors(Wtr, Str)
+        xva, yva_t = tensors(Wva, Sva) if len(Wva) else (None, None)
+
+        was_deterministic = torch.are_deterministic_algorithms_enabled()
+        torch.use_deterministic_algorithms(True)
+        try:
+            with torch.random.fork_rng(devices=[]):  # seed the init without touching the caller's RNG
+                torch.manual_seed(self.seed)
+                net = _build_net(torch, d, self.hidden_size).float()
+            history = self._train(torch, net, xtr, ytr_t, xva, yva_t, rng)
+        finally:
+            torch.use_deterministic_algorithms(was_deterministic)
+        net.eval()
+        self.net_ = net
+        history.update(
+            n_train_windows=int(len(Wtr)),
+            n_val_windows=int(len(Wva)),
+            split=split,
+            time_s=time.perf_counter() - t0,
+        )
+        self.history_ = history
+        return self
+
+    def _train(
+        self, torch: Any, net: Any, xtr: Any, ytr: Any, xva: Any, yva: Any, rng: np.random.Generator
+    ) -> dict[str, Any]:
+        """Adam on the MSE with early stopping; loads the best weights into ``net``. Returns the history."""
+        from tqdm.auto import tqdm
+
+        opt = torch.optim.Adam(net.parameters(), lr=self.lr)
+        loss_fn = torch.nn.MSELoss()
+        n = xtr.shape[0]
+        train_loss: list[float] = []
+        val_loss: list[float] = []
+        best, best_epoch, wait = np.inf, -1, 0
+        best_state = None
+        bar = tqdm(range(self.epochs), desc="lstm fit", unit="epoch", disable=not self.verbose)
+        for epoch in bar:
+            net.train()
+            order = torch.from_numpy(rng.permutation(n))
+            total = 0.0
+            for start in range(0, n, self.batch_size):
+                b = order[start : start + self.batch_size]
+                opt.zero_grad()
+                loss = loss_fn(_forward(net, xtr[b]), ytr[b])
+                loss.backward()
+                opt.step()
+                total += float(loss.detach()) * len(b)
+            train_loss.append(total / n)
+            if not np.isfinite(train_loss[-1]):
+                raise NumericalError(
+                    f"LSTM training diverged at epoch {epoch} (loss {train_loss[-1]}); lower lr"
+                )
+            if xva is not None:
+                val_loss.append(self._eval_loss(torch, net, xva, yva))
+                watched = val_loss[-1]
+            else:
+                watched = train_loss[-1]
+            if watched < best:
+                best, best_epoch, wait = watched, epoch, 0
+                best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+            else:
+                wait += 1
+            if self.verbose:
+                post = {"train": f"{train_loss[-1]:.4g}"}
+                if val_loss:
+                    post["val"] = f"{val_loss[-1]:.4g}"
+                bar.set_postfix(post)
+            if wait >= self.patience:
+                break
+        bar.close()
+        if best_state is not None:
+            net.load_state_dict(best_state)
+        return {
+            "train_loss": train_loss,
+            "val_loss": val_loss,
+            "best_epoch": int(best_epoch),
+            "best_loss": float(best),
+            "n_epochs": len(train_loss),
+            "stopped_early": len(train_loss) < self.epochs,
+        }
+
+    @staticmethod
+    def _eval_loss(torch: Any, net: Any, x: Any, y: Any) -> float:
+        net.eval()
+        total = 0.0
+        with torch.no_grad():
+            for start in range(0, x.shape[0], _PREDICT_BATCH):
+                p = _forward(net, x[start : start + _PREDICT_BATCH])
+                total += float(((p - y[start : start + _PREDICT_BATCH]) ** 2).sum())
+        return total / y.numel()
+
+    # ---- prediction ----------------------------------------------------------------------------
+    def _predict_checked(self, w: np.ndarray) -> np.ndarray:
+        torch = _import_torch()
+        out = np.empty((w.shape[0], self.dim_))
+        self.net_.eval()
+        with torch.no_grad():
+            for start in range(0, w.shape[0], _PREDICT_BATCH):
+                chunk = w[start : start + _PREDICT_BATCH]
+                x = torch.from_numpy(self._encode(chunk).astype(np.float32))
+                y = _forward(self.net_, x).numpy().astype(np.float64)
+                out[start : start + _PREDICT_BATCH] = self._decode(chunk, y)
+        return out
+
+    def predict_next(self, windows: np.ndarray) -> np.ndarray:
+        """The next state of each window: windows (N, T, d) -> (N, d)."""
+        w = self._check_windows(windows)
+        if w.shape[0] == 0:
+            return np.empty((0, self.dim_))
+        return self._predict_checked(w)
+
+    def rollout_batch(self, past: np.ndarray, steps: int) -> np.ndarray:
+        """Roll out ``steps`` states from each past: past (B, n_past, d) with n_past >= T -> (B, steps, d).
+
+        The last T states of each past form the first window; each prediction is appended to the
+        window and the oldest state dropped (eq. (4)), as in ``gp_multistep`` with the mean.
+        """
+        self._check_fitted()
+        steps = _check_int("steps", steps, 0)
+        try:
+            p = np.asarray(past, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"past is not a numeric array ({exc})") from None
+        if p.ndim != 3 or p.shape[1] < self.history or p.shape[2] != self.dim_:
+            raise InputError(f"past has shape {p.shape}; expected (B, n_past >= {self.history}, {self.dim_})")
+        if not np.all(np.isfinite(p)):
+            raise InputError("past contains NaN or inf")
+        B = p.shape[0]
+        out = np.empty((B, steps, self.dim_))
+        if B == 0 or steps == 0:
+            return out
+        window = p[:, -self.history :, :].copy()
+        for k in range(steps):
+            nxt = self._predict_checked(window)
+            out[:, k] = nxt
+            window = np.concatenate([window[:, 1:], nxt[:, None, :]], axis=1)  # eq. (4)
+        return out
+
+    def rollout(self, past: np.ndarray, steps: int) -> np.ndarray:
+        """Roll out ``steps`` states from one past: past (n_past, d) with n_past >= T -> (steps, d)."""
+        self._check_fitted()
+        p = np.asarray(past)  # dtype checked by rollout_batch
+        if p.ndim != 2:
+            raise InputError(f"past has shape {p.shape}; expected (n_past >= {self.history}, {self.dim_})")
+        return self.rollout_batch(p[None], steps)[0]
+
+    # ---- persistence ---------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write ``path`` (.npz) atomically: the weights (state_dict as float32 arrays), the
+        normalisation arrays and a JSON header (format, version, settings, training history). No pickle.
+        Returns the path."""
+        self._check_fitted()
+        path = Path(path)
+        state = {k: v.detach().cpu().numpy().copy() for k, v in self.net_.state_dict().items()}
+        header = {
+            "format": LSTM_FORMAT,
+            "format_version": LSTM_FORMAT_VERSION,
+            "config": self.get_config(),
+            "dim": int(self.dim_),
+            "state_keys": sorted(state),
+            "history": getattr(self, "history_", None),
+        }
+        arrays: dict[str, np.ndarray] = {"header": np.array(json.dumps(header))}
+        for k, v in state.items():
+            arrays[f"param__{k}"] = v
+        for k in ("in_mean_", "in_std_", "out_mean_", "out_std_"):
+            arrays[f"norm__{k}"] = getattr(self, k)
+        atomic_savez(path, arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> LSTMDynamics:
+        """Read a file written by :meth:`save`; predictions are reproduced exactly.
+
+        Raises ModelFileError when the file is missing, corrupt, of another kind or a newer version.
+        """
+        path = Path(path)
+        header, z = read_npz_header(path, LSTM_FORMAT, LSTM_FORMAT_VERSION)
+        with z:
+            try:
+                model = cls(**header["config"])
+                d = int(header["dim"])
+                state_np = {k: z[f"param__{k}"] for k in header["state_keys"]}
+                norms = {
+                    k: np.asarray(z[f"norm__{k}"], dtype=np.float64)
+                    for k in ("in_mean_", "in_std_", "out_mean_", "out_std_")
+                }
+            except KeyError as exc:
+                raise ModelFileError(f"{path}: missing entry {exc}; the file is incomplete") from None
+            except (TypeError, InputError, UnknownNameError) as exc:
+                raise ModelFileError(f"{path}: invalid settings in the header ({exc})") from None
+        torch = _import_torch()
+        net = _build_net(torch, d, model.hidden_size).float()
+        try:
+            net.load_state_dict({k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in state_np.items()})
+        except (RuntimeError, TypeError) as exc:
+            raise ModelFileError(f"{path}: the weights do not fit the settings ({exc})") from None
+        for k, v in norms.items():
+            if v.shape != (d,):
+                raise ModelFileError(f"{path}: {k} has shape {v.shape}; expected ({d},)")
+            setattr(model, k, v)
+        net.eval()
+        model.dim_ = d
+        model.net_ = net
+        if header.get("history") is not None:
+            model.history_ = header["history"]
+        return model

@@ -1,0 +1,416 @@
+"""TrajectoryGP: the Gaussian process over state windows of Kratzer, Toussaint & Mainprice (Humanoids 2018).
+
+A training input is a window x (T, d) of the last T states, the output y (k,) is (usually) the next state.
+
+- eq. (1) kernel: c(x, x') = a1 * exp(-0.5 * a2 * sum_{t,j} Theta[t, j] * (x[t, j] - x'[t, j])^2)
+- C = K + (1/beta) I over the N training windows; one Cholesky L of C serves all k output columns.
+- eq. (2) mean m(x*) = k*^T C^-1 Y  (M, k);  eq. (3) variance v(x*) = c(x*, x*) - k*^T C^-1 k*  (M,)
+  (latent: no noise term).
+- eq. (6) ln p(Y) = sum over columns of -0.5 ln|C| - 0.5 y^T C^-1 y - N/2 ln(2 pi), maximised over the
+  log-hyperparameters [log a1, log a2, log Theta (T*d, row-major over (t, j)), log beta].
+
+The numerical core (trace-form LML gradient, input gradients) is in :mod:`humanpred.gp_kernel`.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize
+
+from humanpred import gp_kernel as gk
+from humanpred.data.dataset import atomic_savez, read_npz_header
+from humanpred.errors import InputError, ModelFileError, NotFittedError, NumericalError
+
+GP_FORMAT = "humanpred.trajectory_gp"
+GP_FORMAT_VERSION = 1
+_DEFAULTS = {"alpha1": 1.0, "alpha2": 1.0, "beta": 1e4}
+_OPTIMIZERS = {"cg": "CG", "lbfgsb": "L-BFGS-B"}
+_BOUND_KEYS = ("alpha1", "alpha2", "theta", "beta")
+
+
+def _as_float(name: str, a: Any, ndim: int | tuple[int, ...], hint: str) -> np.ndarray:
+    """a as a finite float64 array of the given ndim, else InputError naming the problem and the fix."""
+    if isinstance(a, np.ndarray) and np.iscomplexobj(a):
+        raise InputError(f"{name} is complex; pass real float64 values")
+    try:
+        arr = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        msg = f"{name} cannot be converted to float64 ({exc}); pass a numeric array {hint}"
+        raise InputError(msg) from None
+    ndims = (ndim,) if isinstance(ndim, int) else ndim
+    if arr.ndim not in ndims:
+        raise InputError(f"{name} has shape {arr.shape}; expected {hint}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} contains NaN or inf; remove or interpolate those samples first")
+    return arr
+
+
+def _check_hyper(a1: float, a2: float, theta: np.ndarray | None, beta: float) -> None:
+    for name, v in (("alpha1", a1), ("alpha2", a2), ("beta", beta)):
+        if not (np.isfinite(v) and v > 0):
+            raise InputError(f"{name} = {v!r} must be a finite number > 0")
+    if theta is not None and (np.any(~np.isfinite(theta)) or np.any(theta < 0)):
+        raise InputError("theta must be finite and non-negative (one weight per time step and dimension)")
+
+
+class TrajectoryGP:
+    """Exact GP regression from windows (N, T, d) to outputs (N, k) with the kernel of eq. (1).
+
+    Parameters (settings; ``fit`` changes only ``alpha1``, ``alpha2``, ``theta``, ``beta``):
+        alpha1, alpha2, theta (T, d) or None (= ones), beta: hyperparameters of eq. (1) and the noise
+            precision. ``fit(optimize=True)`` starts from the current values; with ``init="auto"`` every one
+            still at its default (alpha1 = 1, alpha2 = 1, theta None, beta = 1e4) is replaced by a
+            data-driven start: alpha1 = mean column variance v of Y, alpha2 = 1,
+            theta[t, j] = 1 / (T d var(x[:, t, j])) (so that the expected exponent sum of eq. (1) between two
+            random training windows is -1), beta = 100 / v (noise variance 1 % of the signal).
+        optimizer: "cg" (scipy CG, as in the paper) or "lbfgsb" (L-BFGS-B with bounds).
+        max_iter: optimizer iterations.
+        bounds: dict with any of "alpha1", "alpha2", "theta", "beta" -> (low, high); missing keys (or None)
+            use data-relative defaults: alpha1 in [1e-4 v, 1e4 v], alpha2 in [1e-4, 1e4],
+            theta in [1e-8, 1e8], beta in [1e-2 / v, 1e8 / v]. CG has no bounds, so its objective
+            evaluates the LML at the point clipped into the bounds (gradient zero in clipped coordinates)
+            and the result is clipped: the hyperparameters never leave the box, while the search inside
+            it is plain CG (a sigmoid reparametrisation would distort the geometry CG sees).
+        jitter, max_jitter: if the Cholesky of C fails, jitter * mean(diag C) is added to the diagonal,
+            growing x10 up to max_jitter (with a warning); beyond that NumericalError.
+        init: "auto" (see above) or "given" (start exactly from the given values).
+        verbose: a tqdm progress bar over optimizer iterations.
+    """
+
+    def __init__(
+        self,
+        alpha1: float = 1.0,
+        alpha2: float = 1.0,
+        theta: np.ndarray | None = None,
+        beta: float = 1e4,
+        optimizer: str = "cg",
+        max_iter: int = 200,
+        bounds: dict[str, tuple[float, float]] | None = None,
+        jitter: float = 1e-10,
+        max_jitter: float = 1e-5,
+        init: str = "auto",
+        verbose: bool = False,
+    ) -> None:
+        if optimizer not in _OPTIMIZERS:
+            raise InputError(f"unknown optimizer {optimizer!r}; valid: {', '.join(_OPTIMIZERS)}")
+        if init not in ("auto", "given"):
+            raise InputError(f"init must be 'auto' or 'given', not {init!r}")
+        if bounds is not None and (not isinstance(bounds, dict) or set(bounds) - set(_BOUND_KEYS)):
+            raise InputError(f"bounds must be a dict with keys among {', '.join(_BOUND_KEYS)}")
+        if theta is not None:
+            theta = _as_float("theta", theta, 2, "(T, d)").copy()
+        _check_hyper(alpha1, alpha2, theta, beta)
+        self.alpha1, self.alpha2, self.theta, self.beta = float(alpha1), float(alpha2), theta, float(beta)
+        self.optimizer, self.max_iter, self.bounds = optimizer, int(max_iter), bounds
+        self.jitter, self.max_jitter = float(jitter), float(max_jitter)
+        self.init, self.verbose = init, verbose
+        self.is_fitted = False
+        self.fit_info_: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ hyperparameters
+    @property
+    def log_hyperparameters(self) -> np.ndarray:
+        """[log a1, log a2, log Theta.ravel() (T*d, row-major over (t, j)), log beta]  (T*d + 3,)."""
+        theta = self._theta_or_ones()
+        with np.errstate(divide="ignore"):
+            return np.concatenate([[np.log(self.alpha1), np.log(self.alpha2)], np.log(theta.ravel()),
+                                   [np.log(self.beta)]])
+
+    def set_log_hyperparameters(self, vec: np.ndarray) -> None:
+        """Set alpha1, alpha2, theta, beta from a log vector (layout of ``log_hyperparameters``); if fitted,
+        the Cholesky is recomputed."""
+        T, d = self._shape()
+        vec = _as_float("log-hyperparameter vector", vec, 1, f"({T * d + 3},)")
+        if vec.size != T * d + 3:
+            raise InputError(f"log-hyperparameter vector has {vec.size} entries; expected T*d + 3 = "
+                             f"{T * d + 3}")
+        e = np.exp(vec)
+        self.alpha1, self.alpha2, self.beta = float(e[0]), float(e[1]), float(e[-1])
+        self.theta = e[2:-1].reshape(T, d)
+        if self.is_fitted:
+            self._factorize(warn=True)
+
+    def _theta_or_ones(self) -> np.ndarray:
+        return self.theta if self.theta is not None else np.ones(self._shape())
+
+    def _shape(self) -> tuple[int, int]:
+        if self.is_fitted:
+            return self.history, self.dim
+        if self.theta is not None:
+            return self.theta.shape
+        raise NotFittedError("the window shape (T, d) is unknown: call fit first or pass theta")
+
+    def _weights(self, vec: np.ndarray) -> tuple[float, np.ndarray, float]:
+        """(a1, w = a2 * theta.ravel(), beta) from a log vector."""
+        e = np.exp(vec)
+        return e[0], e[1] * e[2:-1], e[-1]
+
+    def _key(self) -> tuple:
+        return (self.alpha1, self.alpha2, self._theta_or_ones().tobytes(), self.beta)
+
+    # ------------------------------------------------------------------ fitting
+    def _check_windows(self, X: Any, name: str = "X") -> np.ndarray:
+        X = _as_float(name, X, 3, "(N, T, d): N windows of T states of dimension d (one window: X[None])")
+        if self.is_fitted and X.shape[1:] != (self.history, self.dim):
+            raise InputError(f"{name} windows are {X.shape[1:]}, the GP was trained on "
+                             f"{(self.history, self.dim)}; pass windows of that shape")
+        return X
+
+    def fit(self, X: np.ndarray, Y: np.ndarray, optimize: bool = True) -> TrajectoryGP:
+        """Fit on windows X (N, T, d) and outputs Y (N, k) (or (N,), treated as (N, 1)); returns self.
+
+        optimize=False uses alpha1, alpha2, theta (None -> ones), beta as they are; optimize=True maximises
+        the summed eq. (6) (see the class docstring). No normalisation is done here.
+        """
+        X = _as_float("X", X, 3, "(N, T, d): N windows of T states of dimension d")
+        Y = _as_float("Y", Y, (1, 2), "(N, k): one row of outputs per window")
+        Y = Y[:, None] if Y.ndim == 1 else Y
+        N, T, d = X.shape
+        if Y.shape[0] != N:
+            raise InputError(f"Y has {Y.shape[0]} rows but X has {N} windows; pass one output row per window")
+        if N < 2 or Y.shape[1] < 1:
+            raise InputError(f"need at least 2 windows and 1 output column, got X {X.shape}, Y {Y.shape}")
+        if self.theta is not None and self.theta.shape != (T, d):
+            raise InputError(f"theta has shape {self.theta.shape} but the windows are {(T, d)}; "
+                             "pass theta of shape (T, d) or theta=None")
+        _check_hyper(self.alpha1, self.alpha2, self.theta, self.beta)
+        self.X_train_, self.Y_train_ = X.copy(), Y.copy()
+        self.history, self.dim, self.n_outputs = T, d, Y.shape[1]
+        Xf = X.reshape(N, T * d)
+        self._mu = Xf.mean(axis=0)
+        self._Xc = Xf - self._mu
+        self.is_fitted, self._alphaX, self.fit_info_ = True, None, {}
+        try:
+            if optimize:
+                self._optimize()
+            self._factorize(warn=True)
+        except BaseException:
+            self.is_fitted = False
+            raise
+        return self
+
+    def _auto_start(self) -> tuple[np.ndarray, dict[str, tuple[float, float]]]:
+        """Start log vector and resolved bounds (see the class docstring for the rules)."""
+        N, F = self._Xc.shape
+        v = max(float(self.Y_train_.var(axis=0).mean()), 1e-12)
+        var_f = self._Xc.var(axis=0)
+        var_f = np.maximum(var_f, max(1e-8 * var_f.mean(), 1e-300))
+        auto = self.init == "auto"
+        a1 = v if auto and self.alpha1 == _DEFAULTS["alpha1"] else self.alpha1
+        a2 = self.alpha2
+        theta = 1.0 / (F * var_f) if auto and self.theta is None else self._theta_or_ones().ravel()
+        beta = 100.0 / v if auto and self.beta == _DEFAULTS["beta"] else self.beta
+        bounds = {"alpha1": (1e-4 * v, 1e4 * v), "alpha2": (1e-4, 1e4), "theta": (1e-8, 1e8),
+                  "beta": (1e-2 / v, 1e8 / v)}
+        bounds.update(self.bounds or {})
+        with np.errstate(divide="ignore"):
+            start = np.log(np.concatenate([[a1, a2], theta, [beta]]))
+        return start, bounds
+
+    def _optimize(self) -> None:
+        t0 = time.perf_counter()
+        start, bounds = self._auto_start()
+        F = self._Xc.shape[1]
+        lo, hi = (np.log([b["alpha1"][i], b["alpha2"][i]] + [b["theta"][i]] * F + [b["beta"][i]])
+                  for b in (bounds,) for i in (0, 1))
+        if np.any(lo > hi):
+            raise InputError(f"bounds {bounds} have a low value above the high value")
+        start = np.clip(start, lo, hi)
+        scale = 1.0 / self._Xc.shape[0] / self.n_outputs  # per-value LML: gtol independent of N and k
+        state = {"n_eval": 0, "best": (np.inf, start), "jittered": 0}
+
+        def objective(p: np.ndarray) -> tuple[float, np.ndarray]:
+            state["n_eval"] += 1
+            q = np.clip(p, lo, hi)
+            try:
+                lml, grad, eps = self._lml_and_grad(q, warn=False)
+            except NumericalError:
+                return np.inf, np.zeros_like(p)
+            state["jittered"] += eps > 0
+            f = -lml * scale
+            if f < state["best"][0]:
+                state["best"] = (f, q.copy())
+            return f, -grad * scale * ((p >= lo) & (p <= hi))
+
+        f0, _ = objective(start)
+        if not np.isfinite(f0):
+            raise NumericalError("the LML is not finite at the starting hyperparameters; pass a smaller beta "
+                                 "(more noise) or other start values")
+        bar = None
+        if self.verbose:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=self.max_iter, desc=f"TrajectoryGP {self.optimizer}", unit="it")
+
+        def callback(*_args: Any) -> None:
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(lml=-state["best"][0] / scale)
+
+        method = _OPTIMIZERS[self.optimizer]
+        kw: dict[str, Any] = {"bounds": list(zip(lo, hi, strict=True))} if method == "L-BFGS-B" else {}
+        try:
+            res = minimize(objective, start, jac=True, method=method, callback=callback,
+                           options={"maxiter": self.max_iter}, **kw)
+        finally:
+            if bar is not None:
+                bar.close()
+        best_f, best_p = state["best"]
+        self.bounds_ = bounds
+        self.set_log_hyperparameters(best_p)
+        self.fit_info_ = {
+            "success": bool(res.success), "message": str(res.message), "optimizer": method,
+            "n_iter": int(res.nit), "n_eval": int(state["n_eval"]),
+            "lml_initial": float(-f0 / scale), "lml_final": float(-best_f / scale),
+            "n_jittered_evals": int(state["jittered"]), "time_s": time.perf_counter() - t0,
+        }
+
+    def _factorize(self, warn: bool) -> None:
+        """Cholesky of C at the current hyperparameters, shared by all output columns: L_, alpha_ = C^-1 Y."""
+        _check_hyper(self.alpha1, self.alpha2, self.theta, self.beta)
+        a1, w, beta = self.alpha1, self.alpha2 * self._theta_or_ones().ravel(), self.beta
+        K = gk.train_kernel(self._Xc, a1, w)
+        K[np.diag_indices_from(K)] += 1.0 / beta  # C = K + (1/beta) I
+        self.L_, self.jitter_ = gk.cholesky_jitter(K, self.jitter, self.max_jitter, warn=warn)
+        self.alpha_ = gk.cho_solve((self.L_, True), self.Y_train_, check_finite=False)
+        self._alphaX = None
+        self._factor_key = self._key()
+
+    def _require_fit(self) -> None:
+        if not self.is_fitted:
+            raise NotFittedError("this TrajectoryGP is not fitted yet: call fit first")
+        if self._factor_key != self._key():  # hyperparameters were changed by hand
+            self._factorize(warn=True)
+
+    # ------------------------------------------------------------------ likelihood
+    def _lml_and_grad(self, vec: np.ndarray, warn: bool = True) -> tuple[float, np.ndarray, float]:
+        """Summed eq. (6) and its gradient w.r.t. the log vector ``vec``; the model state is not changed."""
+        if not self.is_fitted:
+            raise NotFittedError("no training data: call fit first")
+        a1, w, beta = self._weights(np.asarray(vec, dtype=np.float64))
+        return gk.lml_and_grad(self._Xc, self.Y_train_, a1, w, beta, self.jitter, self.max_jitter, warn=warn)
+
+    def log_marginal_likelihood(self, eval_gradient: bool = False) -> float | tuple[float, np.ndarray]:
+        """eq. (6) summed over the k output columns at the current hyperparameters; with eval_gradient also
+        its gradient w.r.t. ``log_hyperparameters`` (T*d + 3,)."""
+        self._require_fit()
+        lml = gk.lml_from_factor(self.L_, self.alpha_, self.Y_train_)
+        if not eval_gradient:
+            return lml
+        a1, w = self.alpha1, self.alpha2 * self._theta_or_ones().ravel()
+        K = gk.train_kernel(self._Xc, a1, w)
+        return lml, gk.lml_gradient(self._Xc, K, self.L_, self.alpha_, a1, w, self.beta)
+
+    # ------------------------------------------------------------------ prediction
+    def kernel(self, XA: np.ndarray, XB: np.ndarray) -> np.ndarray:
+        """eq. (1) between windows XA (NA, T, d) and XB (NB, T, d) -> (NA, NB) (no noise term)."""
+        XA, XB = _as_float("XA", XA, 3, "(NA, T, d)"), _as_float("XB", XB, 3, "(NB, T, d)")
+        if XA.shape[1:] != XB.shape[1:]:
+            raise InputError(f"XA windows {XA.shape[1:]} and XB windows {XB.shape[1:]} differ")
+        theta = self.theta if self.theta is not None else np.ones(XA.shape[1:])
+        if theta.shape != XA.shape[1:]:
+            raise InputError(f"windows are {XA.shape[1:]} but theta is {theta.shape}")
+        F = theta.size
+        mu = XA.reshape(len(XA), F).mean(axis=0)
+        return gk.kernel_matrix(XA.reshape(-1, F) - mu, XB.reshape(-1, F) - mu, self.alpha1,
+                                self.alpha2 * theta.ravel())
+
+    def _flat(self, X: np.ndarray) -> np.ndarray:
+        X = self._check_windows(X)
+        return X.reshape(len(X), -1) - self._mu
+
+    def predict(self, X: np.ndarray, return_var: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Mean (M, k), eq. (2), of windows X (M, T, d); with return_var also the latent variance (M,),
+        eq. (3) (add 1/beta for the noisy-observation variance)."""
+        self._require_fit()
+        Xs = self._flat(X)
+        a1, w = self.alpha1, self.alpha2 * self._theta_or_ones().ravel()
+        Ks = gk.kernel_matrix(Xs, self._Xc, a1, w)  # k* rows (M, N)
+        mean = Ks @ self.alpha_  # eq. (2)
+        if not return_var:
+            return mean
+        V = gk.solve_triangular(self.L_, Ks.T, lower=True, check_finite=False)
+        var = np.maximum(a1 - np.einsum("nm,nm->m", V, V), 0.0)  # eq. (3), tiny negatives clipped
+        return mean, var
+
+    def predict_with_gradients(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Mean (M, k), var (M,), dmean (M, k, T, d) = d mean[m, c] / d X[m] and dvar (M, T, d) =
+        d var[m] / d X[m] for windows X (M, T, d): analytic derivatives of eq. (2) and (3), batched over
+        the windows (where the variance is clipped at 0, dvar is that of the unclipped expression)."""
+        self._require_fit()
+        Xs = self._flat(X)
+        M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs
+        a1, w = self.alpha1, self.alpha2 * self._theta_or_ones().ravel()
+        if self._alphaX is None and self._Xc.size * k <= 2e7:  # cache alpha (x) X for the mean gradient
+            self._alphaX = (self.alpha_[:, :, None] * self._Xc[:, None, :]).reshape(len(self._Xc), -1)
+        mean, var, dmean, dvar = gk.predictive_gradients(Xs, self._Xc, self.L_, self.alpha_, a1, w,
+                                                         self._alphaX)
+        return mean, var, dmean.reshape(M, k, T, d), dvar.reshape(M, T, d)
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """(JSON-serialisable dict, dict of arrays) holding settings, hyperparameters and training data."""
+        header: dict[str, Any] = {
+            "format": GP_FORMAT, "format_version": GP_FORMAT_VERSION,
+            "alpha1": self.alpha1, "alpha2": self.alpha2, "beta": self.beta,
+            "has_theta": self.theta is not None,
+            "settings": {"optimizer": self.optimizer, "max_iter": self.max_iter, "bounds": self.bounds,
+                         "jitter": self.jitter, "max_jitter": self.max_jitter, "init": self.init,
+                         "verbose": bool(self.verbose)},
+            "is_fitted": self.is_fitted, "fit_info": self.fit_info_,
+        }
+        arrays: dict[str, np.ndarray] = {}
+        if self.theta is not None:
+            arrays["theta"] = self.theta
+        if self.is_fitted:
+            arrays["X_train"], arrays["Y_train"] = self.X_train_, self.Y_train_
+        return header, arrays
+
+    @classmethod
+    def from_state_dict(cls, header: dict[str, Any], arrays: dict[str, np.ndarray]) -> TrajectoryGP:
+        """Rebuild a model from ``state_dict()``; a fitted one gets its Cholesky recomputed, so its
+        predictions equal the original's exactly."""
+        try:
+            s = dict(header["settings"])
+            bounds = {k: tuple(v) for k, v in s["bounds"].items()} if s["bounds"] else None
+            theta = np.asarray(arrays["theta"], dtype=np.float64) if header["has_theta"] else None
+            gp = cls(header["alpha1"], header["alpha2"], theta, header["beta"], optimizer=s["optimizer"],
+                     max_iter=s["max_iter"], bounds=bounds, jitter=s["jitter"], max_jitter=s["max_jitter"],
+                     init=s["init"], verbose=s["verbose"])
+            if header["is_fitted"]:
+                gp.fit(np.asarray(arrays["X_train"]), np.asarray(arrays["Y_train"]), optimize=False)
+            gp.fit_info_ = dict(header.get("fit_info") or {})
+        except (KeyError, TypeError, ValueError, InputError) as exc:
+            raise ModelFileError(f"TrajectoryGP state is incomplete or inconsistent ({type(exc).__name__}: "
+                                 f"{exc}); re-save the model") from None
+        return gp
+
+    def save(self, path: str | Path) -> Path:
+        """Write the model to ``path`` (npz + JSON header, no pickle), atomically; returns the path."""
+        import json
+
+        header, arrays = self.state_dict()
+        path = Path(path)
+        atomic_savez(path, {"header": np.array(json.dumps(header)), **arrays})
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> TrajectoryGP:
+        """Read a model written by ``save``.
+
+        Raises ModelFileError for a missing, corrupted, foreign or newer file."""
+        path = Path(path)
+        header, z = read_npz_header(path, GP_FORMAT, GP_FORMAT_VERSION)
+        with z:
+            try:
+                arrays = {name: z[name] for name in z.files if name != "header"}
+            except Exception as exc:  # noqa: BLE001 - a damaged member means a bad file
+                raise ModelFileError(f"{path}: unreadable array ({type(exc).__name__}: {exc})") from None
+        try:
+            return cls.from_state_dict(header, arrays)
+        except ModelFileError as exc:
+            raise ModelFileError(f"{path}: {exc}") from None

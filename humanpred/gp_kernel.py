@@ -1,0 +1,156 @@
+"""Numerical core of :class:`humanpred.gp.TrajectoryGP`: the trajectory kernel (eq. 1), the Cholesky of
+C = K + (1/beta) I with jitter, the log marginal likelihood (eq. 6) and its gradient, and the gradients of
+the predictive mean (eq. 2) and variance (eq. 3) w.r.t. the input window.
+
+All functions work on *flattened, centred* windows: a window x (T, d) becomes a feature vector of length
+F = T * d (row-major over (t, j), so feature f = t * d + j), and the training mean of every feature is
+subtracted (the kernel depends on differences only, so centring changes nothing mathematically but keeps
+the expanded squared distance |a|^2 + |b|^2 - 2 a.b accurate). The per-feature weight of eq. (1) is
+w = a2 * Theta.ravel() (F,).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+from scipy.linalg import LinAlgError, cho_solve, cholesky, solve_triangular
+
+from humanpred.errors import NumericalError
+
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+def sq_dist(ZA: np.ndarray, ZB: np.ndarray) -> np.ndarray:
+    """Squared Euclidean distances between rows of ZA (NA, F) and ZB (NB, F) -> (NA, NB), clipped >= 0."""
+    D = np.einsum("af,af->a", ZA, ZA)[:, None] + np.einsum("bf,bf->b", ZB, ZB)[None, :] - 2.0 * (ZA @ ZB.T)
+    return np.maximum(D, 0.0, out=D)
+
+
+def kernel_matrix(XA: np.ndarray, XB: np.ndarray, a1: float, w: np.ndarray) -> np.ndarray:
+    """eq. (1): a1 * exp(-0.5 * sum_f w_f (xa_f - xb_f)^2) for flattened windows XA (NA, F), XB (NB, F)."""
+    s = np.sqrt(w)
+    K = sq_dist(XA * s, XB * s)
+    K *= -0.5
+    np.exp(K, out=K)
+    K *= a1
+    return K
+
+
+def train_kernel(X: np.ndarray, a1: float, w: np.ndarray) -> np.ndarray:
+    """K (N, N) over the training windows X (N, F): eq. (1), exactly symmetric with diagonal a1."""
+    K = kernel_matrix(X, X, a1, w)
+    K = 0.5 * (K + K.T)
+    np.fill_diagonal(K, a1)
+    return K
+
+
+def cholesky_jitter(
+    C: np.ndarray, jitter: float, max_jitter: float, warn: bool = True
+) -> tuple[np.ndarray, float]:
+    """Lower Cholesky factor of C (N, N), adding jitter * mean(diag C) * I (x10 per try) if C is not
+    numerically positive definite. Returns (L, relative jitter used, 0.0 if none).
+
+    Raises NumericalError when even max_jitter does not help.
+    """
+    try:
+        return cholesky(C, lower=True, check_finite=False), 0.0
+    except LinAlgError:
+        pass
+    scale = float(np.mean(np.diag(C)))
+    eps = jitter
+    while eps <= max_jitter * (1 + 1e-9):
+        try:
+            L = cholesky(C + (eps * scale) * np.eye(C.shape[0]), lower=True, check_finite=False)
+        except LinAlgError:
+            eps *= 10.0
+            continue
+        if warn:
+            warnings.warn(
+                f"C = K + I/beta is not numerically positive definite; added jitter {eps:.1e} * mean(diag C) "
+                "to its diagonal (raise the noise floor: a smaller beta or a lower upper bound on beta)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return L, eps
+    raise NumericalError(
+        f"Cholesky of C = K + I/beta failed even with jitter {max_jitter:.1e} * mean(diag C): the training "
+        "windows are (near) duplicates for these hyperparameters. Increase beta's floor of the noise, i.e. "
+        "use a smaller beta or lower the upper bound on beta in `bounds`, raise max_jitter, or remove "
+        "duplicate windows"
+    )
+
+
+def lml_from_factor(L: np.ndarray, alpha: np.ndarray, Y: np.ndarray) -> float:
+    """eq. (6) summed over the k columns of Y (N, k), given L = chol(C) and alpha = C^-1 Y (N, k)."""
+    N, k = Y.shape
+    return float(-0.5 * np.einsum("nk,nk->", Y, alpha) - k * np.log(np.diag(L)).sum() - 0.5 * N * k * LOG_2PI)
+
+
+def lml_gradient(
+    X: np.ndarray, K: np.ndarray, L: np.ndarray, alpha: np.ndarray, a1: float, w: np.ndarray, beta: float
+) -> np.ndarray:
+    """Gradient of the summed eq. (6) w.r.t. [log a1, log a2, log Theta (F), log beta] -> (F + 3,).
+
+    Trace form dL/dp = 0.5 tr(W dC/dp) with W = alpha alpha^T - k C^-1; never an N x N x F tensor:
+    with M = W * K (elementwise), sum_ab M_ab (x_af - x_bf)^2 = 2 (M.sum(1) @ X^2)_f - 2 sum_a X_af (M X)_af.
+    """
+    N, k = alpha.shape
+    Cinv = cho_solve((L, True), np.eye(N), check_finite=False)
+    W = alpha @ alpha.T
+    W -= k * Cinv
+    M = W * K
+    g_a1 = 0.5 * M.sum()  # dK/dlog a1 = K
+    S = 2.0 * (M.sum(axis=1) @ (X * X)) - 2.0 * np.einsum("af,af->f", X, M @ X)  # sum_ab M_ab D_f,ab
+    g_theta = -0.25 * w * S  # dK/dlog theta_f = K * (-0.5 a2 theta_f D_f)
+    g_a2 = g_theta.sum()  # dK/dlog a2 = sum_f dK/dlog theta_f
+    g_beta = -0.5 * np.trace(W) / beta  # dC/dlog beta = -(1/beta) I
+    return np.concatenate([[g_a1, g_a2], g_theta, [g_beta]])
+
+
+def lml_and_grad(
+    X: np.ndarray, Y: np.ndarray, a1: float, w: np.ndarray, beta: float, jitter: float, max_jitter: float,
+    eval_gradient: bool = True, warn: bool = True,
+) -> tuple[float, np.ndarray | None, float]:
+    """Summed eq. (6) at (a1, w, beta) on centred flattened X (N, F), Y (N, k).
+
+    Returns (lml, gradient w.r.t. the log-hyperparameters or None, jitter used).
+    """
+    K = train_kernel(X, a1, w)
+    C = K.copy()
+    C[np.diag_indices_from(C)] += 1.0 / beta
+    L, eps = cholesky_jitter(C, jitter, max_jitter, warn=warn)
+    alpha = cho_solve((L, True), Y, check_finite=False)
+    lml = lml_from_factor(L, alpha, Y)
+    grad = lml_gradient(X, K, L, alpha, a1, w, beta) if eval_gradient else None
+    return lml, grad, eps
+
+
+def predictive_gradients(
+    Xs: np.ndarray, X: np.ndarray, L: np.ndarray, alpha: np.ndarray, a1: float, w: np.ndarray,
+    alphaX: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Mean, variance and their gradients w.r.t. the centred flattened test windows Xs (M, F).
+
+    With k_i = c(x*, x_i): dk_i/dx*_f = -k_i w_f (x*_f - x_if), so
+    dm_c/dx*_f = -w_f (x*_f m_c - sum_i k_i alpha_ic x_if)                    (from eq. 2)
+    dv/dx*_f  = -2 sum_i u_i dk_i/dx*_f = 2 w_f (x*_f sum_i P_i - (P X)_f)     (from eq. 3)
+    with u = C^-1 k*, P = u * k*. alphaX (N, k*F), if given, is alpha[:, :, None] * X[:, None, :] reshaped.
+    Returns mean (M, k), var (M,), dmean (M, k, F), dvar (M, F).
+    """
+    N, k = alpha.shape
+    Ms, F = Xs.shape
+    Ks = kernel_matrix(Xs, X, a1, w)  # (M, N)
+    mean = Ks @ alpha  # eq. (2)
+    V = solve_triangular(L, Ks.T, lower=True, check_finite=False)  # (N, M)
+    var = np.maximum(a1 - np.einsum("nm,nm->m", V, V), 0.0)  # eq. (3)
+    U = solve_triangular(L, V, lower=True, trans="T", check_finite=False).T  # (M, N) = (C^-1 k*)^T
+    P = U * Ks
+    dvar = 2.0 * w * (Xs * P.sum(axis=1)[:, None] - P @ X)
+    if alphaX is not None:
+        KaX = (Ks @ alphaX).reshape(Ms, k, F)
+    else:
+        KaX = np.stack([(Ks * alpha[:, c]) @ X for c in range(k)], axis=1)
+    dmean = -w * (Xs[:, None, :] * mean[:, :, None] - KaX)
+    return mean, var, dmean, dvar

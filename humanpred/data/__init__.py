@@ -37,6 +37,7 @@ _EXPORTS: dict[str, str] = {
     "build_dataset": "mocap",
     "load_dataset": "mocap",
     "synthetic_reaches": "synthetic_reaches",
+    "open_dataset": "sources",
 }
 
 __all__ = sorted(_EXPORTS)

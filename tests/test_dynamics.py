@@ -1,0 +1,113 @@
+import numpy as np
+import pytest
+
+from fdcheck import assert_jacobian
+from humanpred.data import synthetic_splines
+from humanpred.dynamics import GPDynamics
+from humanpred.errors import InputError, ModelFileError, NotFittedError
+
+
+def _smooth_trajs(n=6, length=80, d=3, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 2 * np.pi, length)[:, None]
+    return [np.sin(t * rng.uniform(0.5, 1.5, d) + rng.uniform(0, 6, d)) for _ in range(n)]
+
+
+def _fixed(rep, T=4, d=3):
+    gp = {"alpha1": 1.3, "alpha2": 0.7, "theta": np.full((T, d), 0.2), "beta": 1e3}
+    return GPDynamics(history=T, representation=rep, max_windows=60, optimize=False, gp_options=gp)
+
+
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+def test_window_gradients_match_finite_differences(rep):
+    dyn = _fixed(rep).fit(_smooth_trajs())
+    w = _smooth_trajs(1, 30, seed=5)[0][10:14] + 0.05
+    mean, var, dmean, dvar = dyn.predict_next_with_gradients(w[None])
+    m2, v2 = dyn.predict_next(w[None])
+    np.testing.assert_allclose(mean, m2, rtol=1e-12)
+    np.testing.assert_allclose(var, v2, rtol=1e-10, atol=1e-14)
+    assert_jacobian(lambda x: dyn.predict_next(x[None])[0][0], w, dmean[0], rtol=1e-5, atol=1e-8)
+    assert_jacobian(lambda x: dyn.predict_next(x[None])[1][0], w, dvar[0], rtol=1e-5, atol=1e-9)
+
+
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+def test_rollout_is_equation_4(rep):
+    dyn = _fixed(rep).fit(_smooth_trajs())
+    past = _smooth_trajs(1, 20, seed=9)[0][:4]
+    mean, var = dyn.rollout(past, 6)
+    assert mean.shape == (6, 3) and var.shape == (6,)
+    w = past.copy()
+    for k in range(6):  # the window slides over its own predictions
+        m, v = dyn.predict_next(w[None])
+        np.testing.assert_allclose(mean[k], m[0], rtol=1e-12)
+        np.testing.assert_allclose(var[k], v[0], rtol=1e-12)
+        w = np.vstack([w[1:], m])
+    batch, vb = dyn.rollout_batch(np.stack([past, past + 0.1]), 6)
+    np.testing.assert_allclose(batch[0], mean, rtol=1e-12)
+
+
+def test_relative_is_translation_invariant_and_absolute_is_not():
+    trajs = _smooth_trajs()
+    past = trajs[0][:4]
+    rel = _fixed("relative").fit(trajs)
+    a, _ = rel.rollout(past, 5)
+    b, _ = rel.rollout(past + 3.0, 5)
+    np.testing.assert_allclose(b - 3.0, a, atol=1e-10)
+    ab = _fixed("absolute").fit(trajs)
+    c, _ = ab.rollout(past, 5)
+    d, _ = ab.rollout(past + 3.0, 5)
+    assert np.abs(d - 3.0 - c).max() > 1e-3
+
+
+def test_fit_learns_the_synthetic_data():
+    trajs = synthetic_splines(30, seed=1)
+    dyn = GPDynamics(history=10, max_windows=200, seed=0).fit(trajs[:25])
+    assert dyn.gp_.fit_info_["lml_final"] > dyn.gp_.fit_info_["lml_initial"]
+    test = synthetic_splines(5, seed=2)
+    errs_gp, errs_vel = [], []
+    for t in test:
+        for s in range(0, 400, 37):
+            past, fut = t[s : s + 10], t[s + 10 : s + 40]
+            errs_gp.append(np.abs(dyn.rollout(past, 30)[0] - fut).mean())
+            vel = past[-1] + np.arange(1, 31)[:, None] * (past[-1] - past[-2])
+            errs_vel.append(np.abs(vel - fut).mean())
+    assert np.mean(errs_gp) < 0.5 * np.mean(errs_vel)
+
+
+def test_sample_is_seeded_and_spreads_with_the_variance():
+    dyn = _fixed("relative").fit(_smooth_trajs())
+    past = _smooth_trajs(1, 20, seed=9)[0][:4]
+    s1 = dyn.sample(past, 8, n=50, seed=3)
+    assert s1.shape == (50, 8, 3)
+    np.testing.assert_array_equal(s1, dyn.sample(past, 8, n=50, seed=3))
+    spread = s1.std(axis=0).mean(axis=1)
+    assert spread[-1] > spread[0] > 0  # uncertainty accumulates along the rollout
+
+
+def test_save_load_round_trip(tmp_path):
+    dyn = GPDynamics(history=4, max_windows=80, gp_options={"max_iter": 20}).fit(_smooth_trajs())
+    path = dyn.save(tmp_path / "m.npz", extra={"fps": 120.0})
+    back = GPDynamics.load(path)
+    past = _smooth_trajs(1, 20, seed=9)[0][:4]
+    np.testing.assert_array_equal(back.rollout(past, 7)[0], dyn.rollout(past, 7)[0])
+    assert back.extra_["fps"] == 120.0 and back.get_config() == dyn.get_config()
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(ModelFileError):
+        GPDynamics.load(tmp_path / "bad.npz")
+
+
+def test_bad_input():
+    dyn = _fixed("relative")
+    with pytest.raises(NotFittedError):
+        dyn.rollout(np.zeros((4, 3)), 3)
+    dyn.fit(_smooth_trajs())
+    with pytest.raises(InputError):
+        dyn.rollout(np.zeros((4, 2)), 3)
+    with pytest.raises(InputError):
+        dyn.rollout(np.zeros((2, 3)), 3)
+    with pytest.raises(InputError):
+        dyn.rollout(np.full((4, 3), np.nan), 3)
+    with pytest.raises(InputError):
+        dyn.rollout(np.zeros((4, 3)), 0)
+    with pytest.raises(InputError):
+        GPDynamics(history=4).fit([np.zeros((3, 2))])

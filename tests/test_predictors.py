@@ -1,0 +1,58 @@
+import numpy as np
+import pytest
+
+from humanpred import predictors
+from humanpred.data import synthetic_splines
+from humanpred.errors import InputError, NotFittedError, UnknownNameError
+
+
+def test_registry_lists_the_methods():
+    for name in ("zero_vel", "vel_pred", "lin_pred", "gp_multistep", "ja_multistep", "lstm"):
+        assert name in predictors.available()
+    with pytest.raises(UnknownNameError, match="valid names: .*gp_multistep"):
+        predictors.get("gp_multistpe")
+
+
+def test_analytic_baselines():
+    past = np.array([[0.0, 1.0], [0.1, 1.0], [0.3, 0.9]])
+    zv = predictors.get("zero_vel", history=2).fit([np.zeros((5, 2))]).predict(past, 3)
+    np.testing.assert_array_equal(zv, np.repeat(past[-1:], 3, axis=0))
+    vp = predictors.get("vel_pred", history=2).predict(past, 3)
+    np.testing.assert_allclose(vp, [[0.5, 0.8], [0.7, 0.7], [0.9, 0.6]])
+    lp = predictors.get("lin_pred", history=2).predict(past, 4, goal=np.array([1.1, 0.5]))
+    np.testing.assert_allclose(lp[-1], [1.1, 0.5])
+    np.testing.assert_allclose(np.diff(lp, axis=0), np.full((3, 2), [0.2, -0.1]))
+
+
+def test_lin_pred_on_arm_moves_only_the_wrist():
+    past = np.tile(np.arange(9.0), (3, 1))
+    goal = np.array([10.0, 11.0, 12.0])
+    out = predictors.get("lin_pred", representation="arm", history=2).predict(past, 5, goal)
+    np.testing.assert_allclose(out[-1, 6:], goal)
+    np.testing.assert_array_equal(out[:, :6], np.repeat(past[-1:, :6], 5, axis=0))
+    with pytest.raises(InputError, match="needs 3"):
+        predictors.get("lin_pred", representation="arm", history=2).predict(past, 5, np.ones(9))
+
+
+def test_goal_is_required_and_checked():
+    p = predictors.get("lin_pred", history=2)
+    with pytest.raises(InputError, match="needs a goal"):
+        p.predict(np.zeros((3, 1)), 4)
+    with pytest.raises(InputError, match="NaN"):
+        p.predict(np.zeros((3, 1)), 4, goal=np.array([np.nan]))
+
+
+def test_gp_multistep_fit_predict_and_batch():
+    trajs = synthetic_splines(12, seed=0)
+    gp = predictors.get("gp_multistep", history=10, max_windows=150)
+    with pytest.raises(NotFittedError):
+        gp.predict(trajs[0][:10], 5)
+    gp.fit(trajs)
+    one = gp.predict(trajs[0][:10], 5)
+    batch = gp.predict_batch(np.stack([trajs[0][:10], trajs[1][:10]]), 5)
+    assert one.shape == (5, 1) and batch.shape == (2, 5, 1)
+    np.testing.assert_allclose(batch[0], one, rtol=1e-7)  # BLAS order differs in a batch
+    with pytest.raises(InputError, match="expected"):
+        gp.predict(np.zeros((10, 2)), 5)
+    with pytest.raises(InputError):
+        predictors.get("ja_multistep", representation="wrist")

@@ -1,0 +1,418 @@
+"""Inverse kinematics: joint angles of :class:`~humanpred.kinematics.HumanModel` from joint-centre positions.
+
+:func:`fit_ik` fits a trajectory of joint-centre positions (pelvis, thorax, shoulder, elbow, wrist; any
+model frame works) frame by frame:
+
+1. Segment lengths, once per subject: the two prismatic length joints are set from the median
+   shoulder-elbow and elbow-wrist distances of the targets (in this model those distances are exactly
+   default length + offset), then held fixed.
+2. Per frame, ``scipy.optimize.least_squares`` (trust-region reflective, joint limits as bounds, analytic
+   Jacobian from Pinocchio frame Jacobians), warm-started from the previous frame's solution. Residual rows:
+
+       w_f * (p_f(q) - target_f)                   3 per target frame f (metres)
+       posture_weight * (q_r - q_ref_r)            per free revolute joint r (q_ref = q0 or neutral)
+       smooth_weight * (q_j - q_prev_j)            per free joint j (optional, 0 by default)
+
+   ``posture_weight`` is in metres per radian: a 1 rad deviation from the reference posture costs as
+   much as a ``posture_weight``-metre position error. It only decides redundant directions (e.g.
+   pelvis yaw against torso axial rotation); on exact data it moves the fit by micrometres.
+
+Which joints are fitted (the others are held at ``q0``, default the neutral posture):
+
+- with a ``"pelvis"`` target: everything but the segment lengths (pelvis translation starts at the
+  pelvis target);
+- without one (arm-only data), the pelvis translation carries the model to the data, and if there is no
+  ``"thorax"`` target either, pelvis yaw, torso and clavicle stay at ``q0`` (a rigid trunk) and only the
+  translation, shoulder and elbow are fitted;
+- joints that move none of the target frames (forearm pronation and wrist flexion for joint-centre data,
+  which carry no hand orientation) stay at ``q0``.
+
+Frames whose targets are all NaN keep the previous solution and count as failed; NaN targets of single
+frames are simply left out of that frame's fit.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from humanpred.errors import InputError, UnknownNameError
+from humanpred.kinematics import LENGTH_JOINTS, HumanModel
+
+__all__ = ["IKResult", "fit_ik", "fit_segment_lengths", "track_frame", "TRUNK_JOINTS", "PELVIS_TRANSLATION"]
+
+PELVIS_TRANSLATION = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
+#: Joints held at q0 for arm-only data without a thorax target.
+TRUNK_JOINTS = ("pelvis_yaw", "torso_flexion", "torso_lateral_bending", "torso_axial_rotation",
+                "clavicle_elevation_r", "clavicle_protraction_r")
+
+
+@dataclass
+class IKResult:
+    """The outcome of :func:`fit_ik`.
+
+    Attributes:
+        q: (n, nq) joint trajectory (columns in ``model.joint_names`` order).
+        residual_mm: frame name -> (n,) Euclidean fit residual per frame in millimetres (NaN where the
+            target was NaN).
+        success: True when every frame converged.
+        n_failed: frames where the solver did not converge or no target was finite.
+        failed_frames: (n_failed,) their indices.
+        segment_lengths: {"upper_arm": m, "forearm": m} used for the whole trajectory.
+        time_s: wall time of the fit.
+        free_joints: names of the joints fitted per frame.
+        nfev: total residual evaluations.
+        message: notes (e.g. a segment length clipped to its joint limit).
+    """
+
+    q: np.ndarray
+    residual_mm: dict[str, np.ndarray]
+    success: bool
+    n_failed: int
+    segment_lengths: dict[str, float]
+    time_s: float
+    failed_frames: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    free_joints: list[str] = field(default_factory=list)
+    nfev: int = 0
+    message: str = ""
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.q.shape[0])
+
+    @property
+    def ms_per_frame(self) -> float:
+        return 1e3 * self.time_s / max(self.n_frames, 1)
+
+    def median_residual_mm(self) -> dict[str, float]:
+        """Frame name -> median residual (mm) over the frames with a finite residual."""
+        out = {}
+        for k, r in self.residual_mm.items():
+            r = r[np.isfinite(r)]
+            out[k] = float(np.median(r)) if r.size else float("nan")
+        return out
+
+    def summary(self) -> str:
+        """A few lines for logs: frames, failures, time, lengths, median/95th-percentile residuals."""
+        lines = [
+            f"IK fit: {self.n_frames} frames, {self.n_failed} failed, {self.time_s:.2f} s "
+            f"({self.ms_per_frame:.2f} ms/frame), success={self.success}",
+            "segment lengths: " + ", ".join(f"{k} {v:.4f} m" for k, v in self.segment_lengths.items()),
+        ]
+        for k, r in self.residual_mm.items():
+            rf = r[np.isfinite(r)]
+            if rf.size:
+                lines.append(f"  {k:>10}: median {np.median(rf):7.3f} mm, "
+                             f"p95 {np.percentile(rf, 95):7.3f} mm, max {rf.max():7.3f} mm")
+            else:
+                lines.append(f"  {k:>10}: no finite residual")
+        if self.message:
+            lines.append(self.message)
+        return "\n".join(lines)
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-serialisable digest (no per-frame arrays)."""
+        return {
+            "n_frames": self.n_frames, "n_failed": self.n_failed, "success": self.success,
+            "time_s": self.time_s, "ms_per_frame": self.ms_per_frame,
+            "segment_lengths": dict(self.segment_lengths),
+            "median_residual_mm": self.median_residual_mm(), "free_joints": list(self.free_joints),
+            "message": self.message,
+        }
+
+
+# ---- input checks ----------------------------------------------------------------------------------
+def _check_targets(model: HumanModel, targets: Mapping[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
+    if not isinstance(targets, Mapping) or not targets:
+        raise InputError("targets must be a non-empty dict {frame name: (n_frames, 3) positions}")
+    names = list(targets)
+    for name in names:
+        if name not in model.frame_names:
+            raise UnknownNameError("frame", name, model.frame_names)
+    arrays = []
+    n = None
+    for name in names:
+        a = np.asarray(targets[name], dtype=np.float64)
+        if a.ndim == 1 and a.shape == (3,):
+            a = a[None]
+        if a.ndim != 2 or a.shape[1] != 3:
+            raise InputError(f"target {name!r} has shape {a.shape}; expected (n_frames, 3)")
+        if n is None:
+            n = a.shape[0]
+        elif a.shape[0] != n:
+            raise InputError(f"target {name!r} has {a.shape[0]} frames; {names[0]!r} has {n}")
+        if np.isinf(a).any():
+            raise InputError(f"target {name!r} contains inf")
+        arrays.append(a)
+    if n == 0:
+        raise InputError("targets have 0 frames")
+    return names, np.stack(arrays, axis=1)  # (n, k, 3)
+
+
+def fit_segment_lengths(
+    model: HumanModel,
+    targets: Mapping[str, np.ndarray],
+    frames_for_lengths: Sequence[int] | np.ndarray | None = None,
+    q0: np.ndarray | None = None,
+) -> tuple[np.ndarray, str]:
+    """Length-joint values (2,) from the median shoulder-elbow and elbow-wrist target distances.
+
+    A length whose two targets are missing keeps its value in ``q0`` (default 0). Values are clipped into
+    the joint limits; the returned note says so. ``frames_for_lengths`` selects frames (indices or mask).
+    """
+    idx = model.length_indices
+    base = np.zeros(2) if q0 is None else np.asarray(q0, dtype=np.float64)[idx].copy()
+    default = model.default_segment_lengths()
+    notes = []
+    for k, (a, b, key) in enumerate((("shoulder", "elbow", "upper_arm"), ("elbow", "wrist", "forearm"))):
+        if a not in targets or b not in targets:
+            notes.append(f"{key} length not fitted (needs {a!r} and {b!r} targets)")
+            continue
+        d = np.linalg.norm(np.asarray(targets[b], float) - np.asarray(targets[a], float), axis=-1).reshape(-1)
+        if frames_for_lengths is not None:
+            d = d[np.asarray(frames_for_lengths)]
+        d = d[np.isfinite(d)]
+        if d.size == 0:
+            notes.append(f"{key} length not fitted (no frame with finite {a!r} and {b!r})")
+            continue
+        off = float(np.median(d)) - default[key]
+        j = idx[k]
+        lo, hi = model.lower[j], model.upper[j]
+        if not lo <= off <= hi:
+            notes.append(f"{key} length {np.median(d):.4f} m is outside the model's range "
+                         f"[{default[key] + lo:.4f}, {default[key] + hi:.4f}] m; clipped")
+            off = float(np.clip(off, lo, hi))
+        base[k] = off
+    return base, "; ".join(notes)
+
+
+def _choose_free(model: HumanModel, names: list[str]) -> list[int]:
+    """Indices of the joints fitted per frame (see the module docstring)."""
+    fixed = set(LENGTH_JOINTS)
+    if "pelvis" not in names and "thorax" not in names:
+        fixed |= set(TRUNK_JOINTS)
+    # joints that move none of the targets: structurally (not an ancestor of the target's joint) or
+    # geometrically (pronation turns about the forearm axis, on which the wrist lies); checked on the
+    # Jacobian at three fixed configurations
+    ids = [model.frame_id(f) for f in names]
+    rng = np.random.default_rng(0)
+    moving = np.zeros(model.nq, dtype=bool)
+    for q in (model.neutral(), *rng.uniform(model.lower, model.upper, (2, model.nq))):
+        _, J = model._pos_jac_ids(ids, np.clip(q, model.lower, model.upper))
+        moving |= np.abs(J).max(axis=(0, 1)) > 1e-9
+    free = [i for i, jn in enumerate(model.joint_names) if jn not in fixed and moving[i]]
+    return sorted(free)
+
+
+class _FrameProblem:
+    """Residual and Jacobian of one frame's least-squares problem, sharing one kinematics pass."""
+
+    def __init__(self, model: HumanModel, ids: list[int], weights: np.ndarray, free: np.ndarray,
+                 posture_rows: np.ndarray, posture_weight: float, smooth_weight: float) -> None:
+        self.model, self.ids, self.w, self.free = model, ids, weights, free
+        self.posture_rows = posture_rows  # positions within `free` of the regularised joints
+        self.pw, self.sw = posture_weight, smooth_weight
+        self.q = np.zeros(model.nq)
+        self._x: np.ndarray | None = None
+
+    def set_frame(self, q_base: np.ndarray, target: np.ndarray, mask: np.ndarray,
+                  q_ref: np.ndarray, q_prev: np.ndarray) -> None:
+        self.q = q_base.copy()
+        self.target, self.mask = target, mask
+        self.ref = q_ref[self.free][self.posture_rows]
+        self.prev = q_prev[self.free]
+        self._x = None
+
+    def _eval(self, x: np.ndarray) -> None:
+        if self._x is not None and np.array_equal(x, self._x):
+            return
+        self.q[self.free] = x
+        P, J = self.model._pos_jac_ids(self.ids, self.q)
+        m = self.mask
+        w = self.w[m][:, None]
+        r = [((P[m] - self.target[m]) * w).reshape(-1)]
+        jac = [(J[m][:, :, self.free] * w[:, :, None]).reshape(-1, self.free.size)]
+        nf = self.free.size
+        if self.pw > 0 and self.posture_rows.size:
+            r.append(self.pw * (x[self.posture_rows] - self.ref))
+            jac.append(self.pw * np.eye(nf)[self.posture_rows])
+        if self.sw > 0:
+            r.append(self.sw * (x - self.prev))
+            jac.append(self.sw * np.eye(nf))
+        self._r, self._J = np.concatenate(r), np.vstack(jac)
+        self._x = x.copy()
+
+    def fun(self, x: np.ndarray) -> np.ndarray:
+        self._eval(x)
+        return self._r
+
+    def jac(self, x: np.ndarray) -> np.ndarray:
+        self._eval(x)
+        return self._J
+
+
+def fit_ik(
+    model: HumanModel,
+    targets: Mapping[str, np.ndarray],
+    *,
+    fit_lengths: bool = True,
+    posture_weight: float = 1e-3,
+    q0: np.ndarray | None = None,
+    frames_for_lengths: Sequence[int] | np.ndarray | None = None,
+    weights: Mapping[str, float] | None = None,
+    smooth_weight: float = 0.0,
+    max_nfev: int = 100,
+    progress: bool = False,
+) -> IKResult:
+    """Fit joint angles to joint-centre positions, frame by frame (see the module docstring).
+
+    Args:
+        model: the HumanModel.
+        targets: frame name (e.g. "pelvis", "thorax", "shoulder", "elbow", "wrist") -> (n, 3) positions in
+            metres in the model world (the reach frame). NaN entries are left out.
+        fit_lengths: fit the two segment lengths once from the median distances (else keep q0's).
+        posture_weight: metres per radian of the pull of revolute joints towards ``q0``/neutral.
+        q0: (nq,) reference posture, start of the first frame and value of the joints not fitted.
+        frames_for_lengths: indices (or a boolean mask) of the frames used to fit the lengths.
+        weights: optional per-frame-name weights of the position rows (default 1).
+        smooth_weight: metres per radian (or per metre) of the pull towards the previous frame.
+        max_nfev: evaluation limit per frame.
+        progress: show a tqdm progress bar.
+
+    Returns:
+        IKResult with q (n, nq) and residuals in mm per target frame.
+    """
+    t_start = time.perf_counter()
+    names, T = _check_targets(model, targets)
+    n = T.shape[0]
+    if posture_weight < 0 or smooth_weight < 0:
+        raise InputError("posture_weight and smooth_weight must be >= 0")
+    q_ref = model.neutral() if q0 is None else model.clip_to_limits(model._check_q(q0))
+    w = np.ones(len(names))
+    if weights:
+        for k, v in weights.items():
+            if k not in names:
+                raise UnknownNameError("target frame", k, names)
+            w[names.index(k)] = float(v)
+    notes = []
+    lidx = model.length_indices
+    if fit_lengths:
+        lengths, note = fit_segment_lengths(model, targets, frames_for_lengths, q_ref)
+        q_ref = q_ref.copy()
+        q_ref[lidx] = lengths
+        if note:
+            notes.append(note)
+
+    free = np.array(_choose_free(model, names), dtype=int)
+    is_rev = np.array([model.joint_types[i] == "revolute" for i in free], dtype=bool)
+    posture_rows = np.flatnonzero(is_rev)
+    ids = [model.frame_id(f) for f in names]
+    prob = _FrameProblem(model, ids, w, free, posture_rows, posture_weight, smooth_weight)
+    lb, ub = model.lower[free], model.upper[free]
+
+    # first-frame start: put the pelvis translation where the data is
+    q_prev = q_ref.copy()
+    first = int(np.argmax(np.isfinite(T).all(axis=2).any(axis=1)))
+    tr = [model.joint_index(j) for j in PELVIS_TRANSLATION]
+    anchor = "pelvis" if "pelvis" in names else ("thorax" if "thorax" in names else names[0])
+    a = names.index(anchor)
+    if np.isfinite(T[first, a]).all():
+        p_model = model.frame_position(anchor, q_ref)
+        q_prev[tr] = np.clip(q_ref[tr] + T[first, a] - p_model, model.lower[tr], model.upper[tr])
+
+    Q = np.empty((n, model.nq))
+    failed = np.zeros(n, dtype=bool)
+    nfev = 0
+    iterator: Any = range(n)
+    if progress:
+        from tqdm.auto import tqdm
+
+        iterator = tqdm(iterator, desc="IK", unit="frame")
+    for i in iterator:
+        mask = np.isfinite(T[i]).all(axis=1)
+        if not mask.any():
+            Q[i] = q_prev
+            failed[i] = True
+            continue
+        prob.set_frame(q_prev, T[i], mask, q_ref, q_prev)
+        x0 = np.clip(q_prev[free], lb, ub)
+        sol = least_squares(prob.fun, x0, jac=prob.jac, bounds=(lb, ub), method="trf",
+                            x_scale=1.0, max_nfev=max_nfev, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+        nfev += int(sol.nfev)
+        q = q_prev.copy()
+        q[free] = sol.x
+        if not np.all(np.isfinite(q)):
+            failed[i] = True
+            q = q_prev.copy()
+        elif sol.status < 1:
+            failed[i] = True
+        Q[i] = q
+        q_prev = q
+
+    residual = {f: np.full(n, np.nan) for f in names}
+    P = model.frame_positions(Q, names)  # (n, k, 3)
+    err = 1e3 * np.linalg.norm(P - T, axis=2)
+    for k, f in enumerate(names):
+        residual[f] = err[:, k]
+    lengths = model.segment_lengths(Q[0]) if n else model.default_segment_lengths()
+    n_failed = int(failed.sum())
+    if n_failed:
+        notes.append(f"{n_failed} of {n} frames failed (no finite target or no convergence in {max_nfev} "
+                     "evaluations)")
+    return IKResult(
+        q=Q, residual_mm=residual, success=n_failed == 0, n_failed=n_failed, segment_lengths=lengths,
+        time_s=time.perf_counter() - t_start, failed_frames=np.flatnonzero(failed),
+        free_joints=[model.joint_names[i] for i in free], nfev=nfev, message="; ".join(notes),
+    )
+
+
+def track_frame(
+    model: HumanModel,
+    frame: str,
+    path: np.ndarray,
+    q_start: np.ndarray,
+    *,
+    free_joints: Sequence[str],
+    joint_weights: Mapping[str, float] | None = None,
+    posture_weight: float = 1e-2,
+    q_posture: np.ndarray | None = None,
+    iterations: int = 2,
+) -> np.ndarray:
+    """Fast differential IK: follow a smooth path (n, 3) of one frame, one damped Gauss-Newton step or two
+    per sample, warm-started from the previous sample.
+
+    Each step solves ``min |J dq - e|^2 + sum_j w_j dq_j^2 + posture_weight^2 |q + dq - q_posture|^2``
+    over ``free_joints`` (e = path[i] - p(q); w_j from ``joint_weights``, default 1e-4; m^2 per rad^2),
+    then clips to the joint limits. Joint trajectories come out smooth because the path is smooth and
+    every step is small. About 20 us per step: meant for generating data (see
+    :mod:`humanpred.data.synthetic_reaches`), where a path is followed exactly only as far as it is
+    reachable. Returns (n, nq).
+    """
+    path = np.asarray(path, dtype=np.float64)
+    if path.ndim != 2 or path.shape[1] != 3 or not np.all(np.isfinite(path)):
+        raise InputError(f"path must be a finite (n, 3) array, got shape {path.shape}")
+    fid = model.frame_id(frame)
+    free = np.array([model.joint_index(j) for j in free_joints], dtype=int)
+    damp = np.full(free.size, 1e-4)
+    for k, v in (joint_weights or {}).items():
+        damp[list(free_joints).index(k)] = float(v)
+    q = model.clip_to_limits(model._check_q(q_start))
+    qp = q.copy() if q_posture is None else model._check_q(q_posture)
+    lo, hi = model.lower[free], model.upper[free]
+    A0 = np.diag(damp + posture_weight**2)
+    out = np.empty((path.shape[0], model.nq))
+    for i, target in enumerate(path):
+        for _ in range(iterations):
+            P, J = model._pos_jac_ids([fid], q)
+            Jf = J[0][:, free]
+            e = target - P[0]
+            g = Jf.T @ e - posture_weight**2 * (q[free] - qp[free])
+            dq = np.linalg.solve(Jf.T @ Jf + A0, g)
+            q[free] = np.clip(q[free] + dq, lo, hi)
+        out[i] = q
+    return out

@@ -1,0 +1,272 @@
+"""The human upper-body model in Pinocchio: named frames, forward kinematics, frame Jacobians.
+
+:class:`HumanModel` wraps the bundled URDF ``humanpred/models/upper_body.urdf`` (17 DOF = 12 revolute +
+5 prismatic joints, the paper's "12 joint angles and 5 translations"; joint table in
+``humanpred/models/README.md``). Its world is the *reach frame*: z up, x forward, y left; at
+q = :meth:`HumanModel.neutral` (all zeros) the person stands with both arms hanging, pelvis at the origin
+facing +x.
+
+This module is a leaf: it imports nothing of humanpred but :mod:`humanpred.errors`.
+
+Example:
+    >>> m = HumanModel.load()
+    >>> q = m.neutral()
+    >>> m.frame_position("wrist", q)          # (3,) metres, reach frame
+    >>> m.frame_jacobian("wrist", q)          # (3, 17), d position / dq, LOCAL_WORLD_ALIGNED
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from humanpred.errors import InputError, ModelFileError, ModelStructureError, ParseError, UnknownNameError
+
+__all__ = ["HumanModel", "REQUIRED_FRAMES", "ARM_FRAMES", "EXPECTED_NQ", "default_urdf_path"]
+
+#: Frames other code relies on (DESIGN.md) plus the thorax IK target.
+REQUIRED_FRAMES = ("pelvis", "thorax", "shoulder", "elbow", "wrist")
+#: The joint centres of the paper's "arm" representation, in its order.
+ARM_FRAMES = ("shoulder", "elbow", "wrist")
+#: 12 revolute + 5 prismatic joints.
+EXPECTED_NQ = 17
+EXPECTED_REVOLUTE = 12
+EXPECTED_PRISMATIC = 5
+#: The two prismatic segment-length joints (offsets in metres from the default lengths).
+LENGTH_JOINTS = ("upper_arm_length_r", "forearm_length_r")
+
+
+def default_urdf_path() -> Path:
+    """Path of the bundled ``upper_body.urdf`` (inside the installed package)."""
+    return Path(__file__).resolve().parent / "models" / "upper_body.urdf"
+
+
+def _joint_kind(joint: pin.JointModel) -> str:
+    name = joint.shortname()
+    if "Prismatic" in name or name.startswith("JointModelP"):
+        return "prismatic"
+    if "Revolute" in name or name.startswith("JointModelR"):
+        return "revolute"
+    return name
+
+
+class HumanModel:
+    """The upper-body URDF in Pinocchio (model and data kept apart).
+
+    Attributes:
+        urdf_path: the URDF file.
+        model, data: ``pinocchio.Model`` and its ``pinocchio.Data`` (workspace of this object).
+        nq: number of generalised coordinates (17).
+        joint_names: URDF joint names in the order of q.
+        joint_types: "revolute" or "prismatic" per coordinate.
+        lower, upper: (nq,) joint limits (rad for revolute, m for prismatic).
+        frame_names: all Pinocchio frame names (links and joints of the URDF).
+    """
+
+    def __init__(self, model: pin.Model, urdf_path: Path, *, check: bool = True) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.urdf_path = Path(urdf_path)
+        self.frame_names: list[str] = [f.name for f in model.frames]
+        self._frame_ids: dict[str, int] = {}
+        for i, f in enumerate(model.frames):
+            # a link (BODY) frame wins over a joint frame of the same name
+            if f.name not in self._frame_ids or f.type == pin.FrameType.BODY:
+                self._frame_ids[f.name] = i
+        joints = list(model.joints)[1:]
+        self.joint_names: list[str] = list(model.names)[1:]
+        self.joint_types: list[str] = [_joint_kind(j) for j in joints]
+        if check:
+            self._check_structure(joints)
+        self.nq = int(model.nq)
+        self._idx_q: dict[str, int] = {n: int(j.idx_q) for n, j in zip(self.joint_names, joints, strict=True)}
+        self.lower = np.array(model.lowerPositionLimit, dtype=np.float64)
+        self.upper = np.array(model.upperPositionLimit, dtype=np.float64)
+        self._pelvis_id = self._frame_ids.get("pelvis")
+
+    # ---- construction -----------------------------------------------------------------------
+    @classmethod
+    def load(cls, urdf_path: str | os.PathLike[str] | None = None) -> HumanModel:
+        """Load a URDF (default: the bundled upper-body model) and check it is the expected model.
+
+        Raises:
+            ModelFileError: the file does not exist.
+            ParseError: the file is not a URDF Pinocchio can read.
+            ModelStructureError: frames pelvis/thorax/shoulder/elbow/wrist missing, or not 17 DOF
+                (12 revolute + 5 prismatic, one coordinate each).
+        """
+        path = default_urdf_path() if urdf_path is None else Path(urdf_path)
+        if not path.is_file():
+            raise ModelFileError(f"{path}: no such URDF file (omit urdf_path to use the bundled model)")
+        try:
+            text = path.read_text(encoding="utf-8")
+            model = pin.buildModelFromXML(text)
+        except (RuntimeError, ValueError, UnicodeDecodeError) as exc:
+            raise ParseError(path, f"not a readable URDF ({type(exc).__name__}: {exc})") from None
+        return cls(model, path)
+
+    def _check_structure(self, joints: list[pin.JointModel]) -> None:
+        problems: list[str] = []
+        missing = [f for f in REQUIRED_FRAMES if f not in self._frame_ids]
+        if missing:
+            problems.append(f"missing frames {missing} (links named {list(REQUIRED_FRAMES)} are required)")
+        n_rev = sum(t == "revolute" for t in self.joint_types)
+        n_pri = sum(t == "prismatic" for t in self.joint_types)
+        multi = [n for n, j in zip(self.joint_names, joints, strict=True) if j.nq != 1]
+        if self.model.nq != EXPECTED_NQ or n_rev != EXPECTED_REVOLUTE or n_pri != EXPECTED_PRISMATIC or multi:
+            problems.append(
+                f"has {self.model.nq} DOF ({n_rev} revolute, {n_pri} prismatic"
+                + (f", multi-DOF joints {multi}" if multi else "")
+                + f"); expected {EXPECTED_NQ} = {EXPECTED_REVOLUTE} revolute + {EXPECTED_PRISMATIC} prismatic"
+            )
+        missing_len = [j for j in LENGTH_JOINTS if j not in self.joint_names]
+        if missing_len and not problems:
+            problems.append(f"missing segment-length joints {missing_len}")
+        if problems:
+            raise ModelStructureError(
+                f"{self.urdf_path}: not the humanpred upper-body model: " + "; ".join(problems)
+                + " (use the bundled humanpred/models/upper_body.urdf as a template)"
+            )
+
+    # ---- names and coordinates ----------------------------------------------------------------
+    def neutral(self) -> np.ndarray:
+        """(nq,) rest posture: standing, arms hanging, pelvis at the origin, default segment lengths."""
+        return np.zeros(self.nq)
+
+    def joint_index(self, name: str) -> int:
+        """Index in q of the joint ``name``; UnknownNameError lists the joint names."""
+        try:
+            return self._idx_q[name]
+        except KeyError:
+            raise UnknownNameError("joint", name, self.joint_names) from None
+
+    def frame_id(self, frame: str) -> int:
+        """Pinocchio frame id of ``frame``; UnknownNameError lists the frame names."""
+        try:
+            return self._frame_ids[frame]
+        except (KeyError, TypeError):
+            raise UnknownNameError("frame", str(frame), self.frame_names) from None
+
+    @property
+    def length_indices(self) -> list[int]:
+        """Indices in q of the two segment-length joints (upper arm, forearm)."""
+        return [self.joint_index(n) for n in LENGTH_JOINTS]
+
+    def default_segment_lengths(self) -> dict[str, float]:
+        """Segment lengths (m) at zero length offset: shoulder-elbow and elbow-wrist distances."""
+        q = self.neutral()
+        s, e, w = (self.frame_position(f, q) for f in ARM_FRAMES)
+        return {"upper_arm": float(np.linalg.norm(e - s)), "forearm": float(np.linalg.norm(w - e))}
+
+    def segment_lengths(self, q: np.ndarray) -> dict[str, float]:
+        """Segment lengths (m) at configuration q (default length + offset)."""
+        q = self._check_q(q)
+        d = self.default_segment_lengths()
+        iu, if_ = self.length_indices
+        return {"upper_arm": d["upper_arm"] + float(q[iu]), "forearm": d["forearm"] + float(q[if_])}
+
+    def clip_to_limits(self, q: np.ndarray) -> np.ndarray:
+        """q clipped into [lower, upper]."""
+        return np.clip(np.asarray(q, dtype=np.float64), self.lower, self.upper)
+
+    def _check_q(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=np.float64)
+        if q.shape != (self.nq,):
+            raise InputError(f"q has shape {q.shape}; expected ({self.nq},) in the order of joint_names")
+        if not np.all(np.isfinite(q)):
+            raise InputError("q contains NaN or inf")
+        return q
+
+    def _check_traj(self, Q: np.ndarray) -> np.ndarray:
+        Q = np.asarray(Q, dtype=np.float64)
+        if Q.ndim == 1 and Q.shape == (self.nq,):
+            Q = Q[None]
+        if Q.ndim != 2 or Q.shape[1] != self.nq:
+            raise InputError(f"Q has shape {Q.shape}; expected (n_frames, {self.nq})")
+        if not np.all(np.isfinite(Q)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(Q), axis=1))[0])
+            raise InputError(f"Q contains NaN or inf (first at frame {bad})")
+        return Q
+
+    # ---- kinematics ---------------------------------------------------------------------------
+    def frame_position(self, frame: str, q: np.ndarray) -> np.ndarray:
+        """(3,) position of ``frame`` in the world (reach frame) at configuration q (nq,)."""
+        fid = self.frame_id(frame)
+        q = self._check_q(q)
+        pin.forwardKinematics(self.model, self.data, q)
+        return np.array(pin.updateFramePlacement(self.model, self.data, fid).translation)
+
+    def frame_placement(self, frame: str, q: np.ndarray) -> np.ndarray:
+        """(4, 4) homogeneous transform of ``frame`` in the world at configuration q."""
+        fid = self.frame_id(frame)
+        q = self._check_q(q)
+        pin.forwardKinematics(self.model, self.data, q)
+        return np.array(pin.updateFramePlacement(self.model, self.data, fid).homogeneous)
+
+    def frame_jacobian(self, frame: str, q: np.ndarray) -> np.ndarray:
+        """(3, nq) d(frame position in world)/dq at q: the linear rows of the LOCAL_WORLD_ALIGNED Jacobian."""
+        fid = self.frame_id(frame)
+        q = self._check_q(q)
+        J = pin.computeFrameJacobian(self.model, self.data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return np.array(J[:3])
+
+    def positions_and_jacobians(
+        self, frames: Sequence[str], q: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (k, 3) and position Jacobians (k, 3, nq) of k frames at q, in one kinematics pass."""
+        ids = [self.frame_id(f) for f in frames]
+        q = self._check_q(q)
+        return self._pos_jac_ids(ids, q)
+
+    def _pos_jac_ids(self, ids: Sequence[int], q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # no input checks: used in IK inner loops
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
+        P = np.empty((len(ids), 3))
+        J = np.empty((len(ids), 3, self.nq))
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for k, fid in enumerate(ids):
+            P[k] = pin.updateFramePlacement(model, data, fid).translation
+            J[k] = pin.getFrameJacobian(model, data, fid, lwa)[:3]
+        return P, J
+
+    def _pos_ids(self, ids: Sequence[int], q: np.ndarray) -> np.ndarray:
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q)
+        return np.array([pin.updateFramePlacement(model, data, fid).translation for fid in ids])
+
+    def frame_positions(self, Q: np.ndarray, frames: Sequence[str] = ARM_FRAMES) -> np.ndarray:
+        """Batch FK over a trajectory: Q (n, nq) -> (n, len(frames), 3) positions in the world."""
+        if isinstance(frames, str):
+            frames = (frames,)
+        ids = [self.frame_id(f) for f in frames]
+        Q = self._check_traj(Q)
+        out = np.empty((Q.shape[0], len(ids), 3))
+        for i, q in enumerate(Q):
+            out[i] = self._pos_ids(ids, q)
+        return out
+
+    def frame_positions_in_pelvis(self, Q: np.ndarray, frames: Sequence[str] = ARM_FRAMES) -> np.ndarray:
+        """Batch FK in pelvis coordinates: Q (n, nq) -> (n, len(frames), 3), p_pelvis = R^T (p - o)."""
+        if isinstance(frames, str):
+            frames = (frames,)
+        ids = [self.frame_id(f) for f in frames]
+        Q = self._check_traj(Q)
+        pid = self.frame_id("pelvis")
+        out = np.empty((Q.shape[0], len(ids), 3))
+        model, data = self.model, self.data
+        for i, q in enumerate(Q):
+            pin.forwardKinematics(model, data, q)
+            M = pin.updateFramePlacement(model, data, pid)
+            R, o = np.array(M.rotation), np.array(M.translation)
+            P = np.array([pin.updateFramePlacement(model, data, fid).translation for fid in ids])
+            out[i] = (P - o) @ R
+        return out
+
+    def __repr__(self) -> str:
+        return f"HumanModel({self.urdf_path.name!r}, nq={self.nq})"
+

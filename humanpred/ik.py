@@ -379,19 +379,20 @@ def track_frame(
     *,
     free_joints: Sequence[str],
     joint_weights: Mapping[str, float] | None = None,
-    posture_weight: float = 1e-2,
+    posture_weight: float | Mapping[str, float] = 1e-2,
     q_posture: np.ndarray | None = None,
     iterations: int = 2,
 ) -> np.ndarray:
     """Fast differential IK: follow a smooth path (n, 3) of one frame, one damped Gauss-Newton step or two
     per sample, warm-started from the previous sample.
 
-    Each step solves ``min |J dq - e|^2 + sum_j w_j dq_j^2 + posture_weight^2 |q + dq - q_posture|^2``
-    over ``free_joints`` (e = path[i] - p(q); w_j from ``joint_weights``, default 1e-4; m^2 per rad^2),
-    then clips to the joint limits. Joint trajectories come out smooth because the path is smooth and
-    every step is small. About 20 us per step: meant for generating data (see
-    :mod:`humanpred.data.synthetic_reaches`), where a path is followed exactly only as far as it is
-    reachable. Returns (n, nq).
+    Each step solves ``min |J dq - e|^2 + sum_j w_j dq_j^2 + sum_j c_j^2 (q_j + dq_j - q_posture_j)^2``
+    over ``free_joints`` (e = path[i] - p(q); step damping w_j from ``joint_weights``, default 1e-4,
+    m^2 per rad^2; posture weights c_j in m per rad: ``posture_weight``, one number or per joint name,
+    default 1e-2 for joints not named), then clips to the joint limits. Joint trajectories come out
+    smooth because the path is smooth and every step is small. About 20 us per step: meant for
+    generating data (see :mod:`humanpred.data.synthetic_reaches`), where a path is followed exactly
+    only as far as it is reachable. Returns (n, nq).
     """
     path = np.asarray(path, dtype=np.float64)
     if path.ndim != 2 or path.shape[1] != 3 or not np.all(np.isfinite(path)):
@@ -401,17 +402,24 @@ def track_frame(
     damp = np.full(free.size, 1e-4)
     for k, v in (joint_weights or {}).items():
         damp[list(free_joints).index(k)] = float(v)
+    if isinstance(posture_weight, Mapping):
+        c = np.full(free.size, 1e-2)
+        for k, v in posture_weight.items():
+            c[list(free_joints).index(k)] = float(v)
+    else:
+        c = np.full(free.size, float(posture_weight))
+    c2 = c**2
     q = model.clip_to_limits(model._check_q(q_start))
     qp = q.copy() if q_posture is None else model._check_q(q_posture)
     lo, hi = model.lower[free], model.upper[free]
-    A0 = np.diag(damp + posture_weight**2)
+    A0 = np.diag(damp + c2)
     out = np.empty((path.shape[0], model.nq))
     for i, target in enumerate(path):
         for _ in range(iterations):
             P, J = model._pos_jac_ids([fid], q)
             Jf = J[0][:, free]
             e = target - P[0]
-            g = Jf.T @ e - posture_weight**2 * (q[free] - qp[free])
+            g = Jf.T @ e - c2 * (q[free] - qp[free])
             dq = np.linalg.solve(Jf.T @ Jf + A0, g)
             q[free] = np.clip(q[free] + dq, lo, hi)
         out[i] = q

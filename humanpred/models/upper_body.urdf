@@ -158,7 +158,7 @@
     <child link="shoulder_abduction_r_link"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="-1 0 0"/>
-    <limit lower="-0.52" upper="3" effort="100" velocity="10"/>
+    <limit lower="-0.87" upper="3" effort="100" velocity="10"/>
   </joint>
   <link name="shoulder_abduction_r_link"/>
   <joint name="shoulder_rotation_r" type="revolute">

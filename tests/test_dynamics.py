@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
-
 from fdcheck import assert_jacobian
+
 from humanpred.data import synthetic_splines
 from humanpred.dynamics import GPDynamics
 from humanpred.errors import InputError, ModelFileError, NotFittedError

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from humanpred.data import Dataset, synthetic_dataset
+from humanpred.errors import InputError
 from humanpred.evaluation import (
     ExperimentConfig,
     per_step_distance,
@@ -14,7 +15,6 @@ from humanpred.evaluation import (
     summarize,
     training_size_sweep,
 )
-from humanpred.errors import InputError
 
 
 def test_metric_and_sem():

@@ -1,0 +1,272 @@
+"""The ``humanpred`` command: demo, fit, predict, evaluate, reproduce, view, data.
+
+Every subcommand has ``--help`` with an example. Errors of humanpred (bad files, bad flags) print one
+line and exit with status 2; anything else is a bug and shows its traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from humanpred import __version__
+from humanpred.errors import HumanPredError, InputError
+
+DEFAULT_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep"
+
+
+def _formatter(prog: str) -> argparse.HelpFormatter:
+    return argparse.RawDescriptionHelpFormatter(prog, max_help_position=32)
+
+
+def _add(sub: argparse._SubParsersAction, name: str, help_: str, example: str) -> argparse.ArgumentParser:
+    return sub.add_parser(
+        name, help=help_, description=help_, epilog=f"example:\n  {example}", formatter_class=_formatter
+    )
+
+
+def _methods(text: str) -> list[str]:
+    from humanpred import predictors
+
+    names = [m.strip() for m in text.split(",") if m.strip()]
+    for m in names:
+        if m not in predictors.available():
+            from humanpred.errors import UnknownNameError
+
+            raise UnknownNameError("method", m, predictors.available())
+    return names
+
+
+def _parse_vector(text: str, what: str) -> np.ndarray:
+    try:
+        v = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        raise InputError(f"{what} must be comma-separated numbers, e.g. 0.4,-0.2,0.3; got {text!r}") from None
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"{what} contains NaN or inf: {text!r}")
+    return v
+
+
+# ---- demo ---------------------------------------------------------------------------------------
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Fit on built-in data, evaluate the predictors, print the table, write results + figure."""
+    from humanpred.data.sources import open_dataset
+    from humanpred.evaluation import ExperimentConfig, results_markdown, run_experiment, save_json
+    from humanpred.plots import plot_per_step_error
+
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    data = open_dataset(args.data, args.representation, seed=args.seed)
+    methods = _methods(args.methods)
+    cfg = ExperimentConfig(
+        horizon=args.horizon, history=args.history, n_test_windows=args.test_windows,
+        max_train_windows=args.train_windows, seed=args.seed,
+    )
+    name = f"{args.data}" + ("" if data.representation == "state" else f" ({data.representation})")
+    results = run_experiment(data, methods, cfg, dataset_name=name, progress=not args.quiet)
+    results["config"]["wall_time_s"] = time.perf_counter() - t0
+    save_json(results, out / "results.json")
+    (out / "results.md").parent.mkdir(parents=True, exist_ok=True)
+    table = results_markdown(results)
+    from humanpred.data.dataset import atomic_write_text
+
+    atomic_write_text(out / "results.md", table + "\n")
+    png = plot_per_step_error(results[name], out / "per_step_error.png", fps=data.fps, title=name)
+    print(table)
+    print(f"wrote {out / 'results.json'}, {out / 'results.md'}, {png}  ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+# ---- evaluate -----------------------------------------------------------------------------------
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from humanpred.data.sources import open_dataset
+    from humanpred.evaluation import ExperimentConfig, results_markdown, run_experiment, save_json
+
+    data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
+    test = open_dataset(args.test_data, args.representation, fps=args.fps, seed=args.seed) if args.test_data else None
+    cfg = ExperimentConfig(
+        horizon=args.horizon, history=args.history, n_test_windows=args.test_windows,
+        max_train_windows=args.train_windows, seed=args.seed, goal=args.goal,
+    )
+    results = run_experiment(data, _methods(args.methods), cfg, test_data=test, dataset_name=str(args.data),
+                             progress=not args.quiet)
+    print(results_markdown(results))
+    if args.json:
+        save_json(results, args.json)
+        print(f"wrote {args.json}")
+    return 0
+
+
+# ---- fit ----------------------------------------------------------------------------------------
+def cmd_fit(args: argparse.Namespace) -> int:
+    from humanpred.data.sources import open_dataset
+    from humanpred.dynamics import GPDynamics
+
+    data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
+    gp_options = {"optimizer": args.optimizer, "max_iter": args.max_iter, "verbose": not args.quiet}
+    dyn = GPDynamics(history=args.history, representation=args.gp_representation,
+                     max_windows=args.max_windows, seed=args.seed, gp_options=gp_options)
+    t0 = time.perf_counter()
+    dyn.fit(data.trajectories)
+    fit_s = time.perf_counter() - t0
+    extra = {
+        "representation": data.representation,
+        "fps": data.fps,
+        "state_names": data.state_names,
+        "data": str(args.data),
+        "n_trajectories": len(data),
+        "fit_time_s": fit_s,
+    }
+    dyn.save(args.out, extra=extra)
+    gp = dyn.gp_
+    info = getattr(gp, "fit_info_", {}) or {}
+    theta = np.asarray(gp.theta)
+    top = np.argsort(theta.sum(axis=0))[::-1][:5]
+    print(f"fitted GP dynamics on {dyn.n_windows_} windows (T={dyn.history}, d={dyn.dim_}, "
+          f"{data.representation}, {dyn.representation}) in {fit_s:.1f} s")
+    if info:
+        print(f"log marginal likelihood {info.get('lml_initial', float('nan')):.1f} -> "
+              f"{info.get('lml_final', float('nan')):.1f} ({info.get('n_iter', '?')} iterations, "
+              f"success={info.get('success')})")
+    print(f"alpha1={gp.alpha1:.4g} alpha2={gp.alpha2:.4g} beta={gp.beta:.4g}")
+    print("Theta: largest total weight on " + ", ".join(f"{data.state_names[j]} ({theta[:, j].sum():.3g})" for j in top)
+          + f"; weight on the latest step {theta[-1].sum() / theta.sum():.0%} of the total")
+    print(f"wrote {args.out}")
+    return 0
+
+
+# ---- predict ------------------------------------------------------------------------------------
+def _read_states(path: Path) -> np.ndarray:
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    try:
+        if path.suffix == ".npy":
+            arr = np.load(path, allow_pickle=False)
+        else:
+            arr = np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None, ndmin=2)
+    except ValueError as exc:
+        raise InputError(f"{path}: cannot read states ({exc})") from None
+    return np.asarray(arr, dtype=np.float64)
+
+
+def cmd_predict(args: argparse.Namespace) -> int:
+    from humanpred.data.dataset import atomic_savez
+    from humanpred.dynamics import GPDynamics
+    from humanpred.evaluation import save_json
+    from humanpred.predictors import from_dynamics
+
+    dyn = GPDynamics.load(args.model)
+    extra = dyn.extra_
+    rep = extra.get("representation", "state")
+    past = _read_states(Path(args.past))
+    if past.ndim != 2 or past.shape[1] != dyn.dim_:
+        raise InputError(f"{args.past}: past states have shape {past.shape}; the model needs (T, {dyn.dim_})")
+    goal = _parse_vector(args.goal, "--goal") if args.goal else None
+    predictor = from_dynamics(args.method, dyn, representation=rep)
+    t0 = time.perf_counter()
+    states = predictor.predict(past, args.horizon, goal)
+    dt = time.perf_counter() - t0
+    _, var = dyn.rollout(past, args.horizon)
+    fps = float(extra.get("fps", 0.0)) or None
+    out = Path(args.out)
+    atomic_savez(out, {"states": states, "gp_var": var, "past": past,
+                       "header": np.array(json.dumps({"format": "humanpred.prediction", "format_version": 1,
+                                                      "method": args.method, "representation": rep,
+                                                      "fps": fps, "horizon": args.horizon,
+                                                      "state_names": extra.get("state_names")}))})
+    print(f"{args.method}: predicted {args.horizon} states ({args.horizon / fps if fps else args.horizon:.3g}"
+          f"{' s' if fps else ' steps'}) in {dt * 1000:.1f} ms; wrote {out}")
+    if args.json:
+        save_json({"method": args.method, "states": states.tolist(), "gp_var": var.tolist()}, args.json)
+    return 0
+
+
+# ---- parser -------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="humanpred",
+        description="Predict human arm motion: GP dynamics + trajectory optimisation (Kratzer et al. 2018).",
+        formatter_class=_formatter,
+        epilog="example:\n  humanpred demo --out demo_out",
+    )
+    parser.add_argument("--version", action="version", version=f"humanpred {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def common(p: argparse.ArgumentParser, data_default: str | None = None) -> None:
+        p.add_argument("--data", default=data_default, required=data_default is None,
+                       help="synthetic | synthetic-reaches | PATH (dataset .npz, ASF/AMC folder, BVH, HDF5, CSV)")
+        p.add_argument("--representation", default=None, choices=["wrist", "arm", "joint_angles"],
+                       help="state representation of mocap data (default joint_angles; ignored for synthetic)")
+        p.add_argument("--fps", type=float, default=None, help="frame rate (Hz) for sources without one (text)")
+        p.add_argument("--history", type=int, default=10, help="T, past states per window (default 10)")
+        p.add_argument("--seed", type=int, default=0, help="seed of data generation, window draws, splits")
+        p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    p = _add(sub, "demo", "Fit on built-in data, evaluate the predictors, write results.json + a figure.",
+             "humanpred demo --out demo_out")
+    common(p, "synthetic")
+    p.add_argument("--out", default="humanpred_demo", help="output folder (default humanpred_demo)")
+    p.add_argument("--methods", default=DEFAULT_METHODS, help=f"comma-separated (default {DEFAULT_METHODS})")
+    p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
+    p.add_argument("--train-windows", type=int, default=500, help="GP training windows (default 500)")
+    p.add_argument("--test-windows", type=int, default=200, help="test windows (default 200)")
+    p.set_defaults(func=cmd_demo)
+
+    p = _add(sub, "evaluate", "Evaluate methods: per-step error, mean and SEM over test windows.",
+             "humanpred evaluate --data synthetic --methods vel_pred,gp_multistep --horizon 30 --json res.json")
+    common(p)
+    p.add_argument("--test-data", default=None, help="train on all of --data and test on this")
+    p.add_argument("--methods", default=DEFAULT_METHODS, help=f"comma-separated (default {DEFAULT_METHODS})")
+    p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
+    p.add_argument("--train-windows", type=int, default=500, help="GP training windows (default 500)")
+    p.add_argument("--test-windows", type=int, default=200, help="test windows; 0 = all (default 200)")
+    p.add_argument("--goal", default="last_step", choices=["last_step", "reach_end"],
+                   help="goal of goal-informed methods (default: the true state at the last step)")
+    p.add_argument("--json", default=None, help="write results JSON here")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = _add(sub, "fit", "Fit GP dynamics on data and save the model (npz + JSON, no pickle).",
+             "humanpred fit --data synthetic-reaches --representation joint_angles --out model.npz")
+    common(p)
+    p.add_argument("--out", required=True, help="model file to write (.npz)")
+    p.add_argument("--max-windows", type=int, default=1000, help="training windows (default 1000)")
+    p.add_argument("--gp-representation", default="relative", choices=["relative", "absolute"],
+                   help="GP inputs relative to the last state (default) or absolute (the paper)")
+    p.add_argument("--optimizer", default="cg", choices=["cg", "lbfgsb"], help="hyperparameter optimiser")
+    p.add_argument("--max-iter", type=int, default=200, help="optimiser iterations (default 200)")
+    p.set_defaults(func=cmd_fit)
+
+    p = _add(sub, "predict", "Load a model, read past states, predict the future, write it (npz).",
+             "humanpred predict --model model.npz --past past.npy --horizon 30 --out prediction.npz")
+    p.add_argument("--model", required=True, help="model written by `humanpred fit`")
+    p.add_argument("--past", required=True, help="past states, (T, d) as .npy, .csv or whitespace text")
+    p.add_argument("--method", default="gp_multistep", help="gp_multistep (default), gp_trajopt, ja_trajopt, ...")
+    p.add_argument("--goal", default=None, help="goal of goal-informed methods, comma-separated (x,y,z)")
+    p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
+    p.add_argument("--out", required=True, help="prediction file to write (.npz)")
+    p.add_argument("--json", default=None, help="also write the prediction as JSON here")
+    p.set_defaults(func=cmd_predict)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except HumanPredError as exc:
+        print(f"humanpred {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,65 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from humanpred.cli import build_parser, main
+
+
+def test_every_command_has_help_with_an_example(capsys):
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert {"demo", "fit", "predict", "evaluate"} <= set(sub.choices)
+    for name, p in sub.choices.items():
+        assert "example:" in (p.epilog or ""), name
+        assert "humanpred " + name.split()[0] in p.epilog
+
+
+def test_console_script_runs():
+    out = subprocess.run([sys.executable, "-m", "humanpred.cli", "--version"], capture_output=True, text=True)
+    assert out.returncode == 0 and "humanpred" in out.stdout
+
+
+def test_demo_writes_results_and_figure(tmp_path, capsys):
+    rc = main(["demo", "--out", str(tmp_path), "--quiet", "--train-windows", "150", "--test-windows", "60"])
+    assert rc == 0
+    res = json.loads((tmp_path / "results.json").read_text())
+    name = next(k for k in res if k != "config")
+    assert {"zero_vel", "vel_pred", "lin_pred", "gp_multistep"} <= set(res[name])
+    assert (tmp_path / "per_step_error.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "| gp_multistep |" in capsys.readouterr().out
+
+
+def test_evaluate_fit_predict(tmp_path, capsys):
+    js = tmp_path / "e.json"
+    assert main(["evaluate", "--data", "synthetic", "--methods", "vel_pred,gp_multistep", "--horizon", "10",
+                 "--train-windows", "100", "--test-windows", "30", "--json", str(js), "--quiet"]) == 0
+    assert json.loads(js.read_text())["config"]["horizon"] == 10
+    model = tmp_path / "m.npz"
+    assert main(["fit", "--data", "synthetic", "--out", str(model), "--max-windows", "100", "--quiet",
+                 "--max-iter", "30"]) == 0
+    assert "Theta" in capsys.readouterr().out
+    past = tmp_path / "past.csv"
+    np.savetxt(past, np.linspace(0, 0.5, 10)[:, None], delimiter=",")
+    pred = tmp_path / "p.npz"
+    assert main(["predict", "--model", str(model), "--past", str(past), "--horizon", "12", "--out", str(pred),
+                 "--json", str(tmp_path / "p.json")]) == 0
+    with np.load(pred) as z:
+        assert z["states"].shape == (12, 1) and np.all(np.isfinite(z["states"]))
+    assert len(json.loads((tmp_path / "p.json").read_text())["states"]) == 12
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["evaluate", "--data", "synthetic", "--methods", "nope"], "unknown method 'nope'"),
+        (["evaluate", "--data", "/no/such/file", "--methods", "vel_pred"], "no such file"),
+        (["predict", "--model", "/no/model.npz", "--past", "x.npy", "--out", "o.npz"], "no such file"),
+    ],
+)
+def test_bad_input_gives_one_line_and_status_2(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err

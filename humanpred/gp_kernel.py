@@ -15,7 +15,7 @@ import math
 import warnings
 
 import numpy as np
-from scipy.linalg import LinAlgError, cho_solve, cholesky, solve_triangular
+from scipy.linalg import LinAlgError, cho_solve, cholesky, lapack, solve_triangular
 
 from humanpred.errors import NumericalError
 
@@ -88,6 +88,18 @@ def lml_from_factor(L: np.ndarray, alpha: np.ndarray, Y: np.ndarray) -> float:
     return float(-0.5 * np.einsum("nk,nk->", Y, alpha) - k * np.log(np.diag(L)).sum() - 0.5 * N * k * LOG_2PI)
 
 
+def _cho_inverse(L: np.ndarray) -> np.ndarray:
+    """C^-1 (N, N) from its lower Cholesky factor L (LAPACK potri: about half the work of solving C X = I)."""
+    Cinv, info = lapack.dpotri(L, lower=1)
+    if info != 0:
+        raise NumericalError(f"inverting C from its Cholesky factor failed (LAPACK potri info {info})")
+    diag = np.diag(Cinv).copy()
+    Cinv = np.tril(Cinv, -1)
+    Cinv += Cinv.T
+    Cinv[np.diag_indices_from(Cinv)] = diag
+    return Cinv
+
+
 def lml_gradient(
     X: np.ndarray, K: np.ndarray, L: np.ndarray, alpha: np.ndarray, a1: float, w: np.ndarray, beta: float
 ) -> np.ndarray:
@@ -97,9 +109,9 @@ def lml_gradient(
     with M = W * K (elementwise), sum_ab M_ab (x_af - x_bf)^2 = 2 (M.sum(1) @ X^2)_f - 2 sum_a X_af (M X)_af.
     """
     N, k = alpha.shape
-    Cinv = cho_solve((L, True), np.eye(N), check_finite=False)
-    W = alpha @ alpha.T
-    W -= k * Cinv
+    W = _cho_inverse(L)
+    W *= -k
+    W += alpha @ alpha.T  # W = alpha alpha^T - k C^-1
     M = W * K
     g_a1 = 0.5 * M.sum()  # dK/dlog a1 = K
     S = 2.0 * (M.sum(axis=1) @ (X * X)) - 2.0 * np.einsum("af,af->f", X, M @ X)  # sum_ab M_ab D_f,ab

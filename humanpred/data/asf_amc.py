@@ -152,7 +152,9 @@ def parse_asf(path: str | os.PathLike[str]) -> Skeleton:
             continue
         if line.startswith(":"):
             if bone is not None:
-                raise ParseError(path, f"section {line.split()[0]!r} starts inside a bone block (missing 'end')", lineno)
+                raise ParseError(
+                    path, f"section {line.split()[0]!r} starts inside a bone block (missing 'end')", lineno
+                )
             tokens = line.split()
             section = tokens[0][1:].lower()
             if section == "name" and len(tokens) > 1:
@@ -178,7 +180,9 @@ def parse_asf(path: str | os.PathLike[str]) -> Skeleton:
                 root_order = [t.lower() for t in tokens[1:]]
                 bad = [t for t in root_order if t not in _ROT_DOFS + _TRANS_DOFS]
                 if bad or len(set(root_order)) != len(root_order):
-                    raise ParseError(path, f"root order {' '.join(tokens[1:])!r} is not a set of TX TY TZ RX RY RZ", lineno)
+                    raise ParseError(
+                        path, f"root order {' '.join(tokens[1:])!r} is not a set of TX TY TZ RX RY RZ", lineno
+                    )
             elif key == "axis":
                 if len(tokens) != 2:
                     raise ParseError(path, f"root axis: expected one token like XYZ, got {line!r}", lineno)
@@ -227,7 +231,9 @@ def parse_asf(path: str | os.PathLike[str]) -> Skeleton:
                     bad = [t for t in dofs if t not in _ROT_DOFS]
                     if bad or len(set(dofs)) != len(dofs) or not dofs:
                         raise ParseError(
-                            path, f"dof {' '.join(tokens[1:])!r}: only distinct rx ry rz are supported for bones", lineno
+                            path,
+                            f"dof {' '.join(tokens[1:])!r}: only distinct rx ry rz are supported for bones",
+                            lineno,
                         )
                     bone["dofs"] = dofs
                 # id, bodymass, cofmass, ...: ignored
@@ -328,7 +334,9 @@ def parse_amc(path: str | os.PathLike[str], skeleton: Skeleton) -> Motion:
         missing = [s for s in layout if s not in current]
         if missing:
             raise ParseError(
-                path, f"frame {len(frames)} (from line {frame_lines[-1]}) lacks {', '.join(missing)} (truncated?)", lineno
+                path,
+                f"frame {len(frames)} (from line {frame_lines[-1]}) lacks {', '.join(missing)} (truncated?)",
+                lineno,
             )
         frames.append(current)
 
@@ -364,8 +372,10 @@ def parse_amc(path: str | os.PathLike[str], skeleton: Skeleton) -> Motion:
     close_frame(len(lines))
     if not frames:
         raise ParseError(path, "no frames (empty or truncated AMC file)", len(lines))
-    values = {seg: np.array([f[seg] for f in frames], dtype=np.float64).reshape(len(frames), len(dofs))
-              for seg, dofs in layout.items()}
+    values = {
+        seg: np.array([f[seg] for f in frames], dtype=np.float64).reshape(len(frames), len(dofs))
+        for seg, dofs in layout.items()
+    }
     return Motion(values=values, n_frames=len(frames), angle_unit=angle_unit, path=str(path))
 
 

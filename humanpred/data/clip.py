@@ -64,9 +64,7 @@ class Clip:
         self.positions = pos
         self.joint_names = [str(n) for n in self.joint_names]
         if len(self.joint_names) != pos.shape[1]:
-            raise InputError(
-                f"clip {self.name!r}: {len(self.joint_names)} joint names for {pos.shape[1]} joints"
-            )
+            raise InputError(f"clip {self.name!r}: {len(self.joint_names)} joint names for {pos.shape[1]} joints")
         if not (np.isfinite(self.fps) and self.fps > 0):
             raise InputError(f"clip {self.name!r}: fps must be a positive number, got {self.fps!r}")
         self.fps = float(self.fps)

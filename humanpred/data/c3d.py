@@ -1,0 +1,98 @@
+"""C3D marker files through ezc3d (the optional extra ``humanpred[c3d]``).
+
+A C3D file holds marker positions, not joint centres: the Clip's joints are the markers (named by
+``POINT:LABELS``). Give ``landmarks`` (canonical name -> marker label) to use markers as landmarks,
+or pass a mapping of markers to average (e.g. the two wrist markers) with ``virtual``.
+
+Units: from ``POINT:UNITS`` ("mm" -> 0.001, "cm" -> 0.01, "m" -> 1), C3D's default millimetres
+when empty; override with ``scale``. Axes: most labs record Z up; ``axes="z_up"`` (default) keeps
+the file's axes as the world (z up; x, y as the lab defined them), ``"y_up"`` maps Y-up files by
+``world = (z, x, y)``, or pass a (3, 3) matrix. Missing markers (ezc3d gives NaN) stay NaN: use
+:func:`humanpred.data.fill_nan_gaps`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from humanpred.data.clip import Clip
+from humanpred.data.text import guess_landmarks
+from humanpred.errors import MissingDependencyError, ParseError
+
+_UNITS = {"mm": 0.001, "cm": 0.01, "m": 1.0, "dm": 0.1, "in": 0.0254}
+_Y_UP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+def load_c3d(
+    path: str | os.PathLike[str],
+    *,
+    scale: float | None = None,
+    axes: str | np.ndarray = "z_up",
+    landmarks: dict[str, str] | None = None,
+    virtual: dict[str, list[str]] | None = None,
+    name: str | None = None,
+    actor: str = "",
+) -> Clip:
+    """Load the markers of a C3D file as a Clip (see module docstring for units and axes).
+
+    Args:
+        virtual: new joints as the mean of markers, e.g. ``{"RWrist": ["RWRA", "RWRB"]}``.
+        landmarks: canonical landmark -> joint/marker name; default guessed from the names.
+    """
+    try:
+        import ezc3d
+    except ImportError:
+        raise MissingDependencyError("load_c3d needs ezc3d: pip install 'humanpred[c3d]'") from None
+    path = Path(path)
+    if not path.is_file():
+        raise ParseError(path, "no such file")
+    try:
+        c = ezc3d.c3d(str(path))
+    except Exception as exc:  # noqa: BLE001 - ezc3d raises plain RuntimeError/IOError
+        raise ParseError(path, f"not a readable C3D file ({type(exc).__name__}: {exc})") from None
+    pt = c["parameters"]["POINT"]
+    labels = [str(s).strip() for s in pt["LABELS"]["value"]]
+    pts = np.asarray(c["data"]["points"], dtype=np.float64)  # (4, n_markers, n_frames)
+    if pts.ndim != 3 or pts.shape[1] != len(labels):
+        raise ParseError(path, f"points of shape {pts.shape} for {len(labels)} labels")
+    if pts.shape[2] == 0 or not labels:
+        raise ParseError(path, "no markers or no frames")
+    rate = float(np.atleast_1d(pt["RATE"]["value"])[0])
+    if not rate > 0:
+        raise ParseError(path, f"POINT:RATE must be positive, got {rate}")
+    if scale is None:
+        units = pt.get("UNITS", {}).get("value", [])
+        unit = str(units[0]).strip().lower() if len(units) else "mm"
+        if unit not in _UNITS:
+            raise ParseError(path, f"unknown POINT:UNITS {unit!r}; pass scale= (metres per unit)")
+        scale = _UNITS[unit]
+    pos = np.transpose(pts[:3], (2, 1, 0)) * scale  # (n_frames, n_markers, 3)
+    names = list(labels)
+    if virtual:
+        extra = []
+        for vname, members in virtual.items():
+            missing = [m for m in members if m not in labels]
+            if missing:
+                raise ParseError(path, f"virtual joint {vname!r}: no markers {missing}; markers are {labels}")
+            extra.append(pos[:, [labels.index(m) for m in members], :].mean(axis=1))
+            names.append(vname)
+        pos = np.concatenate([pos, np.stack(extra, axis=1)], axis=1)
+    if isinstance(axes, str):
+        rot = {"z_up": np.eye(3), "y_up": _Y_UP}.get(axes)
+        if rot is None:
+            raise ParseError(path, f"axes must be 'z_up', 'y_up' or a (3, 3) matrix, got {axes!r}")
+    else:
+        rot = np.asarray(axes, dtype=np.float64)
+    pos = pos @ rot.T
+    return Clip(
+        positions=pos,
+        joint_names=names,
+        fps=rate,
+        name=name or path.stem,
+        actor=actor,
+        source=str(path),
+        landmarks=guess_landmarks(names) if landmarks is None else dict(landmarks),
+    )

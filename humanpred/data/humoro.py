@@ -1,0 +1,209 @@
+"""The paper authors' HDF5 layout (``mocap.hdf5`` + ``segment.hdf5``), as read by their tool humoro.
+
+Layout, established from the public humoro code (github.com/PhilippJKratzer/humoro:
+``humoro/trajectory.py`` ``Trajectory.storeTrajHDF5/loadTrajHDF5``, ``humoro/segment_manager.py``
+``SegmentManager``, and ``examples/play_reaching.py``, which loads
+``datasets/upper-body/mocap.hdf5`` and ``segment.hdf5`` for the Humanoids 2018 paper):
+
+* ``mocap.hdf5``: dataset ``"data"``, float, (n_frames, n_dims): per frame the *joint values* of
+  humoro's human URDF (``human_upper_body.urdf``: joints such as ``baseTransX``, ``baseRotZ``,
+  ``rShoulderRotX``, ``rElbowRotY``; radians / metres). Attributes on the dataset:
+  ``"description"`` (n_dims joint names, the column order), ``"startframe"`` (int), and
+  optionally ``"keys_fixed"`` / ``"values_fixed"`` (joints held constant, e.g. segment lengths).
+* ``segment.hdf5``: dataset ``"segments"``, a 1-D compound array with fields ``start`` (int64),
+  ``end`` (int64), ``label`` (bytes, ``S32``), optionally an attribute ``"labels"``. A segment is
+  ``data[start:end]`` (end exclusive, as ``Trajectory.subTraj``); the reaching labels used in
+  ``play_reaching.py`` are ``"reaching"``, ``"reachingL"``, ``"reachingR"``.
+* Frame rate: not stored; humoro's player and the paper use 120 Hz (default ``fps=120``).
+
+How sure: high for the field names, shapes, dtypes and the segment semantics (read directly in
+the code that writes and reads them); medium that the released upper-body files have nothing
+else in them (the files themselves, on Dropbox, were not available here). The data are joint
+values, not positions, so a Clip from this layout has ``channels`` but no joint positions unless
+``urdf_path`` (humoro's URDF) is given, in which case joint origins are computed by Pinocchio FK.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from humanpred.data.clip import Clip
+from humanpred.errors import MissingDependencyError, ParseError
+
+REACHING_LABELS = ("reaching", "reachingR", "reachingL")
+SEGMENT_DTYPE = np.dtype([("start", np.int64), ("end", np.int64), ("label", "S32")])
+# humoro URDF joint (origin) -> canonical landmark; a best guess from the joint names
+HUMORO_LANDMARKS = {
+    "pelvis": "baseRotX",
+    "thorax": "neckRotX",
+    "shoulder": "rShoulderRotX",
+    "elbow": "rElbowRotX",
+    "wrist": "rWristRotX",
+    "lshoulder": "lShoulderRotX",
+}
+
+
+def _text(v) -> str:
+    return v.decode("utf-8") if isinstance(v, bytes | np.bytes_) else str(v)
+
+
+def _h5py():
+    try:
+        import h5py
+    except ImportError:  # pragma: no cover - h5py is a core dependency
+        raise MissingDependencyError("the humoro HDF5 loader needs h5py: pip install h5py") from None
+    return h5py
+
+
+def read_segments(path: str | os.PathLike[str]) -> list[tuple[str, int, int]]:
+    """(label, start, stop) of a humoro ``segment.hdf5`` (stop exclusive)."""
+    h5py = _h5py()
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if "segments" not in f:
+                raise ParseError(path, f"no 'segments' dataset (has: {', '.join(f.keys()) or 'nothing'})")
+            seg = f["segments"][()]
+    except OSError as exc:
+        raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
+    names = seg.dtype.names or ()
+    if not {"start", "end", "label"} <= set(names):
+        raise ParseError(path, f"'segments' needs fields start, end, label; has {names}")
+    out = []
+    for k, row in enumerate(seg):
+        a, b = int(row["start"]), int(row["end"])
+        if b < a:
+            raise ParseError(path, f"segment {k} ends ({b}) before it starts ({a})")
+        out.append((_text(row["label"]), a, b))
+    return out
+
+
+def write_humoro_hdf5(
+    path: str | os.PathLike[str],
+    data: np.ndarray,
+    description: list[str],
+    *,
+    startframe: int = 0,
+    fixed: dict[str, float] | None = None,
+    segments: list[tuple[str, int, int]] | None = None,
+    segment_path: str | os.PathLike[str] | None = None,
+) -> None:
+    """Write the humoro layout (for tests and conversions): ``path`` and optionally ``segment_path``."""
+    h5py = _h5py()
+    with h5py.File(path, "w") as f:
+        d = f.create_dataset("data", data=np.asarray(data, dtype=np.float64))
+        d.attrs["description"] = [s.encode() for s in description]
+        d.attrs["startframe"] = int(startframe)
+        if fixed:
+            d.attrs["keys_fixed"] = [k.encode() for k in fixed]
+            d.attrs["values_fixed"] = np.array(list(fixed.values()), dtype=np.float64)
+    if segments is not None:
+        if segment_path is None:
+            raise ValueError("segments given without segment_path")
+        arr = np.array([(a, b, lbl.encode()) for lbl, a, b in segments], dtype=SEGMENT_DTYPE)
+        with h5py.File(segment_path, "w") as f:
+            s = f.create_dataset("segments", data=arr, maxshape=(None,), chunks=True)
+            s.attrs["labels"] = sorted({lbl for lbl, _, _ in segments})
+
+
+def load_humoro_hdf5(
+    path: str | os.PathLike[str],
+    segment_path: str | os.PathLike[str] | None = None,
+    *,
+    fps: float = 120.0,
+    urdf_path: str | os.PathLike[str] | None = None,
+    actor: str = "",
+) -> Clip:
+    """Load a humoro ``mocap.hdf5`` (and its ``segment.hdf5``) as one Clip.
+
+    Args:
+        path: the mocap file.
+        segment_path: the segment file; default ``segment.hdf5`` beside ``path`` if it exists.
+        fps: frame rate in Hz (not stored in the files; humoro uses 120).
+        urdf_path: humoro's human URDF; with it, ``positions`` are the joint origins (Pinocchio
+            FK, named by joint) and ``landmarks`` are guessed (HUMORO_LANDMARKS). Without it the
+            clip has no positions (n_joints = 0), only ``channels`` (the joint values).
+
+    The clip's ``segments`` are the labelled ranges; use the ``"reaching*"`` ones as reaches.
+    """
+    h5py = _h5py()
+    path = Path(path)
+    if not path.is_file():
+        raise ParseError(path, "no such file")
+    try:
+        with h5py.File(path, "r") as f:
+            if "data" not in f:
+                raise ParseError(
+                    path, f"no 'data' dataset (has: {', '.join(f.keys()) or 'nothing'}); not humoro's layout"
+                )
+            dset = f["data"]
+            data = np.asarray(dset[()], dtype=np.float64)
+            if "description" not in dset.attrs:
+                raise ParseError(path, "'data' has no 'description' attribute (the joint names)")
+            desc = [_text(x) for x in np.atleast_1d(dset.attrs["description"])]
+            startframe = int(dset.attrs.get("startframe", 0))
+            fixed = {}
+            if "keys_fixed" in dset.attrs:
+                keys = [_text(x) for x in np.atleast_1d(dset.attrs["keys_fixed"])]
+                vals = np.atleast_1d(dset.attrs["values_fixed"]).astype(np.float64)
+                fixed = dict(zip(keys, vals.tolist(), strict=True))
+    except OSError as exc:
+        raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
+    if data.ndim != 2 or data.shape[1] != len(desc):
+        raise ParseError(path, f"'data' has shape {data.shape} but 'description' names {len(desc)} columns")
+    if segment_path is None:
+        cand = path.with_name("segment.hdf5")
+        segment_path = cand if cand.is_file() else None
+    segments = read_segments(segment_path) if segment_path is not None else []
+    n = data.shape[0]
+    positions = np.zeros((n, 0, 3))
+    names: list[str] = []
+    landmarks: dict[str, str] = {}
+    if urdf_path is not None:
+        positions, names = _urdf_joint_origins(urdf_path, data, desc, fixed)
+        landmarks = {k: v for k, v in HUMORO_LANDMARKS.items() if v in names}
+    return Clip(
+        positions=positions,
+        joint_names=names,
+        fps=fps,
+        name=path.stem,
+        actor=actor,
+        source=str(path),
+        channels=data,
+        channel_names=desc,
+        landmarks=landmarks,
+        segments=[(lbl, a, min(b, n)) for lbl, a, b in segments if a < n],
+        start_frame=startframe,
+    )
+
+
+def _urdf_joint_origins(urdf_path, data: np.ndarray, desc: list[str], fixed: dict[str, float]):
+    """World positions (n, n_joints, 3) of every 1-dof joint origin of the URDF, by Pinocchio FK."""
+    try:
+        import pinocchio as pin
+    except ImportError:
+        raise MissingDependencyError("FK of a humoro URDF needs pinocchio: pip install pin") from None
+    model = pin.buildModelFromUrdf(str(urdf_path))
+    pdata = model.createData()
+    names = [model.names[i] for i in range(1, model.njoints)]
+    col_of = {}
+    for i in range(1, model.njoints):
+        if model.nqs[i] == 1:
+            col_of[i] = model.idx_qs[i]
+    q0 = pin.neutral(model)
+    for k, v in fixed.items():
+        if model.existJointName(k):
+            q0[model.idx_qs[model.getJointId(k)]] = v
+    cols = [(model.idx_qs[model.getJointId(d)], c) for c, d in enumerate(desc) if model.existJointName(d)]
+    out = np.empty((data.shape[0], len(names), 3))
+    for t in range(data.shape[0]):
+        q = q0.copy()
+        for qi, c in cols:
+            q[qi] = data[t, c]
+        pin.forwardKinematics(model, pdata, q)
+        for j in range(1, model.njoints):
+            out[t, j - 1] = pdata.oMi[j].translation
+    return out, names

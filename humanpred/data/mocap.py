@@ -1,0 +1,422 @@
+"""Clips from any supported source, and datasets in the paper's representations built from them.
+
+``load_clips(path)`` dispatches on what ``path`` is (see its docstring). ``build_dataset`` turns
+clips into a :class:`~humanpred.data.dataset.Dataset`:
+
+* one trajectory per reach (onset to reach end, ``margin_frames`` either side; the first reach of
+  each clip by default) or, with ``reaches=False``, per clip; clips from humoro's layout use their
+  labelled ``"reaching*"`` segments instead of the speed-based segmentation;
+* NaN gaps of the landmarks needed are interpolated up to ``max_gap_frames`` and the clip split at
+  longer ones (:func:`~humanpred.data.gaps.fill_nan_gaps`), so every trajectory is finite;
+* each trajectory is expressed in its **reach frame**: origin at the pelvis at the trajectory's
+  first frame, z up, x forward as the pelvis faces, y left. The heading is horizontal:
+  ``left = lhip - rhip`` projected on the ground, ``forward = left x z_up``. Clips without a pelvis
+  (camera data such as ICL: shoulders, elbows, wrists only) use the midpoint of the two shoulders
+  as the origin and ``lshoulder - shoulder`` as the left direction; with neither pair, the clip's
+  world axes are kept and the right shoulder (or the wrist) is the origin.
+
+Representations: ``"wrist"`` (3: wrist_x/y/z), ``"arm"`` (9: shoulder, elbow, wrist xyz),
+``"joint_angles"`` (17: the IK fit of :class:`humanpred.kinematics.HumanModel` to pelvis, thorax,
+shoulder, elbow and wrist, one fit per trajectory; the residual per joint is in ``meta``).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from humanpred.data.clip import Clip
+from humanpred.data.dataset import Dataset
+from humanpred.data.gaps import DEFAULT_MAX_GAP_FRAMES, fill_nan_gaps
+from humanpred.data.segmentation import Reach, segment_reaches
+from humanpred.errors import InputError, ParseError, UnknownNameError
+
+MOCAP_REPRESENTATIONS = ("wrist", "arm", "joint_angles")
+HDM05_TEST_ACTORS = ["mm", "tr"]
+HDM05_LICENCE = (
+    "HDM05, CC BY-SA 3.0. The data used in this project was obtained from HDM05 (M. Mueller et al., "
+    "Documentation Mocap Database HDM05, Tech. Rep. CG-2007-2, Universitaet Bonn, 2007)."
+)
+ICL_LICENCE = "MIT, Copyright (c) 2020 Intelligent Control Lab (Human_Assembly_Data)"
+_NEEDED = {
+    "wrist": ("wrist",),
+    "arm": ("shoulder", "elbow", "wrist"),
+    "joint_angles": ("pelvis", "thorax", "shoulder", "elbow", "wrist"),
+}
+_FILE_SUFFIXES = (".amc", ".bvh", ".c3d", ".hdf5", ".h5", ".txt", ".csv")
+_KIND_PRIORITY = ((".amc",), (".bvh",), (".c3d",), (".hdf5", ".h5"), (".txt", ".csv"))
+_NOT_MOTION = ("README", "MANIFEST", "LICENSE", "LICENCE", "CLIPS_SUMMARY")
+
+
+# ---- load_clips ---------------------------------------------------------------------------------
+def _asf_for(amc: Path, asf_files: list[Path]) -> Path:
+    from humanpred.data.asf_amc import actor_from_name
+
+    if len(asf_files) == 1:
+        return asf_files[0]
+    actor = actor_from_name(amc.stem)
+    for a in asf_files:
+        if actor and (a.stem.lower() == f"hdm_{actor}" or a.stem.lower() == actor):
+            return a
+    for a in asf_files:  # CMU: 01.asf beside 01_01.amc
+        if amc.stem.split("_")[0] == a.stem:
+            return a
+    raise ParseError(amc, f"no ASF skeleton found for this AMC among {[a.name for a in asf_files]}")
+
+
+def load_clips(path: str | os.PathLike[str], fps: float | None = None) -> list[Clip]:
+    """All clips at ``path``.
+
+    ``path`` may be: an HDM05-style folder (``asf/*.asf`` plus AMC files in subfolders, or ASF and
+    AMC files side by side); a single ``.amc`` (its ASF is looked up beside it or in ``../asf``),
+    ``.bvh``, ``.c3d``, ``.hdf5`` (humoro layout), ``.txt`` / ``.csv`` (joint positions; ``fps``
+    required) file; or a folder of such files (searched recursively, sorted by path). A folder
+    gives one kind of file, the first present in the order amc, bvh, c3d, hdf5, txt/csv, and
+    README/MANIFEST/LICENSE files are ignored.
+    ``fps`` overrides the frame rate of sources that store one.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file or folder")
+    if path.is_file():
+        return _load_file(path, fps, asf_files=None)
+    asf_files = sorted(path.rglob("*.asf"))
+    files = sorted(p for p in path.rglob("*") if p.is_file() and p.suffix.lower() in _FILE_SUFFIXES)
+    # humoro's segment files are read with their mocap file
+    files = [p for p in files if not (p.suffix.lower() in (".hdf5", ".h5") and p.stem.startswith("segment"))]
+    files = [p for p in files if not p.stem.upper().startswith(_NOT_MOTION)]
+    # one kind per folder: the first of _FILE_SUFFIXES present (an HDM05 folder's .csv/.txt are notes)
+    for kind in _KIND_PRIORITY:
+        chosen = [p for p in files if p.suffix.lower() in kind]
+        if chosen:
+            files = chosen
+            break
+    if not files:
+        raise InputError(f"{path}: no motion files ({', '.join(_FILE_SUFFIXES)}) found")
+    clips: list[Clip] = []
+    for f in files:
+        clips.extend(_load_file(f, fps, asf_files=asf_files))
+    return clips
+
+
+def _load_file(path: Path, fps: float | None, asf_files: list[Path] | None) -> list[Clip]:
+    suffix = path.suffix.lower()
+    if suffix == ".amc":
+        from humanpred.data.asf_amc import load_asf_amc
+
+        if asf_files is None:
+            asf_files = sorted(path.parent.glob("*.asf")) or sorted((path.parent.parent / "asf").glob("*.asf"))
+        if not asf_files:
+            raise ParseError(path, "no ASF skeleton beside this AMC file (or in ../asf)")
+        return [load_asf_amc(_asf_for(path, asf_files), path, fps=fps)]
+    if suffix == ".bvh":
+        from humanpred.data.bvh import load_bvh
+
+        return [load_bvh(path, fps=fps)]
+    if suffix == ".c3d":
+        from humanpred.data.c3d import load_c3d
+
+        clip = load_c3d(path)
+        if fps is not None:
+            clip.fps = float(fps)
+        return [clip]
+    if suffix in (".hdf5", ".h5"):
+        from humanpred.data.humoro import load_humoro_hdf5
+
+        return [load_humoro_hdf5(path, fps=fps or 120.0)]
+    if suffix in (".txt", ".csv"):
+        from humanpred.data.text import load_joint_text
+
+        return [load_joint_text(path, fps=fps)]
+    raise InputError(f"{path}: unsupported file type {suffix!r}; supported: {', '.join(_FILE_SUFFIXES)}")
+
+
+# ---- reach frame --------------------------------------------------------------------------------
+def reach_frame(clip: Clip, frame: int) -> tuple[np.ndarray, np.ndarray, str]:
+    """(origin (3,), R (3, 3) whose columns are forward, left, up in world coordinates, how)."""
+    up = np.array([0.0, 0.0, 1.0])
+    lm = clip.landmarks
+    if "pelvis" in lm:
+        origin = clip.landmark("pelvis")[frame]
+        pair = ("lhip", "rhip") if {"lhip", "rhip"} <= set(lm) else None
+        if pair is None and {"lshoulder", "shoulder"} <= set(lm):
+            pair = ("lshoulder", "shoulder")
+        how = "pelvis origin"
+    elif {"lshoulder", "shoulder"} <= set(lm):
+        origin = 0.5 * (clip.landmark("lshoulder")[frame] + clip.landmark("shoulder")[frame])
+        pair = ("lshoulder", "shoulder")
+        how = "shoulder-midpoint origin"
+    else:
+        origin = clip.landmark("shoulder" if "shoulder" in lm else "wrist")[frame]
+        pair = None
+        how = "right shoulder origin" if "shoulder" in lm else "wrist origin"
+    if pair is not None:
+        left = clip.landmark(pair[0])[frame] - clip.landmark(pair[1])[frame]
+        left = left - up * left[2]
+        norm = np.linalg.norm(left)
+        if not np.isfinite(norm) or norm < 1e-6:
+            raise InputError(f"clip {clip.name!r}: {pair[0]} and {pair[1]} coincide at frame {frame}; no heading")
+        left = left / norm
+        forward = np.cross(left, up)
+        how += f", heading from {pair[0]}-{pair[1]}"
+    else:
+        forward, left = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+        how += ", world axes (no left/right pair)"
+    return origin, np.column_stack([forward, left, up]), how
+
+
+def to_reach_frame(points: np.ndarray, origin: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """World points (..., 3) into the frame (origin, R)."""
+    return (np.asarray(points) - origin) @ R
+
+
+# ---- build_dataset ------------------------------------------------------------------------------
+def _source_meta(clips: Sequence[Clip]) -> dict[str, Any]:
+    meta: dict[str, Any] = {}
+    srcs = [c.source for c in clips]
+    try:
+        meta["source"] = os.path.commonpath(srcs) if srcs else ""
+    except ValueError:
+        meta["source"] = srcs[0] if srcs else ""
+    hdm = [c for c in clips if c.name.upper().startswith("HDM_") or "hdm05" in c.source.lower()]
+    if hdm:
+        meta["licence"] = HDM05_LICENCE
+        actors = {c.actor for c in clips}
+        if set(HDM05_TEST_ACTORS) <= actors and actors - set(HDM05_TEST_ACTORS):
+            meta["test_actors"] = list(HDM05_TEST_ACTORS)
+    elif any("icl_human_assembly" in c.source.lower() or "human_assembly" in c.source.lower() for c in clips):
+        meta["licence"] = ICL_LICENCE
+    return meta
+
+
+def _windows(clip: Clip, reaches: bool, max_reaches: int | None, margin: int, seg_kw: dict):
+    """(start, stop, Reach | None) ranges of ``clip`` to turn into trajectories."""
+    if not reaches:
+        return [(0, clip.n_frames, None)]
+    labelled = [(a, b) for lbl, a, b in clip.segments if lbl.lower().startswith("reaching")]
+    if labelled:
+        out = [(a, b, None) for a, b in labelled]
+        return out[:max_reaches] if max_reaches else out
+    found = segment_reaches(clip, max_reaches=max_reaches, **seg_kw)
+    return [(max(0, r.start - margin), min(clip.n_frames, r.end + 1 + margin), r) for r in found]
+
+
+def build_dataset(
+    clips: Sequence[Clip],
+    representation: str,
+    *,
+    reaches: bool = True,
+    max_reaches: int | None = 1,
+    margin_frames: int = 0,
+    max_gap_frames: int = DEFAULT_MAX_GAP_FRAMES,
+    min_frames: int = 12,
+    segmentation: dict[str, float] | None = None,
+    model=None,
+    progress: bool = False,
+) -> Dataset:
+    """A Dataset of ``representation`` ("wrist", "arm", "joint_angles") from ``clips``.
+
+    Args:
+        clips: the clips (one frame rate for all).
+        representation: the state space (see module docstring).
+        reaches: one trajectory per reach (True) or per clip (False).
+        max_reaches: reaches used per clip (default 1: HDM05 grabHighR clips hold one reach and a
+            retraction); None for all (camera data with many reaches a trial).
+        margin_frames: frames added before the onset and after the reach end.
+        max_gap_frames: longest NaN gap that is interpolated (longer ones split the clip).
+        min_frames: shorter trajectories are dropped.
+        segmentation: keyword arguments of :func:`~humanpred.data.segmentation.segment_reaches`.
+        model: the HumanModel for "joint_angles" (default ``HumanModel.load()``).
+        progress: show IK progress.
+
+    Goals are the wrist position at the trajectory's last frame (the reach end) in its reach frame.
+    ``meta`` has source, licence, test_actors (HDM05), per-trajectory clip frames and reach data,
+    skipped clips with the reason, and for joint angles the IK residuals (median mm per joint).
+    """
+    if representation not in MOCAP_REPRESENTATIONS:
+        raise UnknownNameError("representation", representation, MOCAP_REPRESENTATIONS)
+    clips = list(clips)
+    if not clips:
+        raise InputError("build_dataset needs at least one clip")
+    fps_set = {c.fps for c in clips}
+    if len(fps_set) > 1:
+        raise InputError(f"clips have different frame rates {sorted(fps_set)}; resample or load them separately")
+    fps = clips[0].fps
+    needed = _NEEDED[representation]
+    seg_kw = dict(segmentation or {})
+    trajs: list[np.ndarray] = []
+    goals: list[np.ndarray] = []
+    actors: list[str] = []
+    names: list[str] = []
+    info: list[dict[str, Any]] = []
+    skipped: list[dict[str, str]] = []
+    frames_how = set()
+    ik_model = None
+    ik_res: dict[str, list[np.ndarray]] = {}
+    ik_info: list[dict[str, Any]] = []
+    if representation == "joint_angles":
+        from humanpred.ik import fit_ik
+        from humanpred.kinematics import HumanModel
+
+        ik_model = model if model is not None else HumanModel.load()
+
+    for clip in clips:
+        missing = [k for k in needed if k not in clip.landmarks]
+        if missing:
+            skipped.append({"clip": clip.name, "reason": f"no landmark(s) {', '.join(missing)}"})
+            continue
+        pieces = fill_nan_gaps(clip, max_gap_frames, joints=[clip.landmarks[k] for k in needed])
+        if not pieces:
+            skipped.append({"clip": clip.name, "reason": f"no finite {'/'.join(needed)} frames after gap filling"})
+            continue
+        found_any = False
+        for piece in pieces:
+            windows = _windows(piece, reaches, max_reaches, margin_frames, seg_kw)
+            for k, (a, b, reach) in enumerate(windows):
+                if b - a < min_frames:
+                    continue
+                sub = piece.slice(a, b)
+                origin, R, how = reach_frame(sub, 0)
+                frames_how.add(how)
+                pts = {key: to_reach_frame(sub.landmark(key), origin, R) for key in needed}
+                if representation == "wrist":
+                    X = pts["wrist"]
+                elif representation == "arm":
+                    X = np.concatenate([pts["shoulder"], pts["elbow"], pts["wrist"]], axis=1)
+                else:
+                    res = fit_ik(ik_model, pts, fit_lengths=True, progress=progress)
+                    X = res.q
+                    for jn, r in res.residual_mm.items():
+                        ik_res.setdefault(jn, []).append(np.asarray(r))
+                    ik_info.append({"name": sub.name, **res.to_json()})
+                if not np.all(np.isfinite(X)):
+                    skipped.append({"clip": sub.name, "reason": "non-finite values after conversion"})
+                    continue
+                trajs.append(np.asarray(X, dtype=np.float64))
+                goals.append(pts["wrist"][-1].copy())
+                actors.append(clip.actor)
+                nm = sub.name if len(windows) == 1 else f"{sub.name}_reach{k}"
+                names.append(nm)
+                entry: dict[str, Any] = {
+                    "name": nm,
+                    "clip": clip.name,
+                    "start": int(sub.start_frame),
+                    "stop": int(sub.start_frame + sub.n_frames),
+                }
+                if reach is not None:
+                    entry.update(
+                        peak=int(piece.start_frame + reach.peak),
+                        plateau=bool(reach.plateau),
+                        peak_speed_mps=float(reach.peak_speed),
+                    )
+                info.append(entry)
+                found_any = True
+        if not found_any:
+            skipped.append({"clip": clip.name, "reason": "no reach found" if reaches else "too short"})
+    if not trajs:
+        raise InputError(
+            f"no trajectories from {len(clips)} clip(s); skipped: "
+            + "; ".join(f"{s['clip']}: {s['reason']}" for s in skipped[:5])
+        )
+    if skipped:
+        warnings.warn(f"build_dataset skipped {len(skipped)} clip(s)/piece(s): {skipped[:3]}", stacklevel=2)
+    if representation == "wrist":
+        state_names = ["wrist_x", "wrist_y", "wrist_z"]
+    elif representation == "arm":
+        state_names = [f"{j}_{a}" for j in ("shoulder", "elbow", "wrist") for a in "xyz"]
+    else:
+        state_names = list(ik_model.joint_names)
+    meta = _source_meta(clips)
+    meta.update(
+        {
+            "frame": "reach frame: " + "; ".join(sorted(frames_how)),
+            "reaches": bool(reaches),
+            "trajectories": info,
+            "skipped": skipped,
+        }
+    )
+    if representation == "joint_angles":
+        meta["ik_median_residual_mm"] = {
+            k: float(np.nanmedian(np.concatenate(v))) for k, v in ik_res.items() if np.isfinite(np.concatenate(v)).any()
+        }
+        meta["ik"] = ik_info
+    return Dataset(
+        representation=representation,
+        trajectories=trajs,
+        fps=fps,
+        state_names=state_names,
+        goals=goals,
+        actors=actors,
+        names=names,
+        meta=meta,
+    )
+
+
+def load_dataset(
+    path: str | os.PathLike[str],
+    representation: str = "wrist",
+    fps: float | None = None,
+    *,
+    cache: bool = True,
+    **build_kwargs,
+) -> Dataset:
+    """A Dataset from a saved ``.npz`` (returned as is) or any clip source (``load_clips`` + ``build_dataset``).
+
+    Joint-angle datasets built from a source folder are cached beside nothing in the data folder
+    (which may be read-only) but under ``$HUMANPRED_CACHE`` (default ``~/.cache/humanpred``), keyed by
+    the source path, its files' sizes and mtimes, and the options; ``cache=False`` rebuilds.
+    """
+    path = Path(path)
+    if path.is_file() and path.suffix.lower() == ".npz":
+        ds = Dataset.load(path)
+        if representation and ds.representation != representation and ds.representation != "state":
+            warnings.warn(
+                f"{path} holds a {ds.representation!r} dataset; representation={representation!r} ignored",
+                stacklevel=2,
+            )
+        return ds
+    if representation not in MOCAP_REPRESENTATIONS:
+        raise UnknownNameError("representation", representation, MOCAP_REPRESENTATIONS)
+    cache_file = (
+        _cache_path(path, representation, fps, build_kwargs) if cache and representation == "joint_angles" else None
+    )
+    if cache_file is not None and cache_file.is_file():
+        try:
+            return Dataset.load(cache_file)
+        except Exception:  # noqa: BLE001 - a stale or broken cache is rebuilt
+            pass
+    ds = build_dataset(load_clips(path, fps=fps), representation, **build_kwargs)
+    if cache_file is not None:
+        try:
+            ds.save(cache_file)
+        except OSError:
+            pass
+    return ds
+
+
+def _cache_path(path: Path, representation: str, fps, build_kwargs) -> Path | None:
+    import hashlib
+    import json
+
+    if build_kwargs.get("model") is not None:
+        return None
+    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
+    h = hashlib.sha256()
+    h.update(
+        json.dumps(
+            [str(path.resolve()), representation, fps, sorted((k, repr(v)) for k, v in build_kwargs.items())]
+        ).encode()
+    )
+    for f in files:
+        st = f.stat()
+        h.update(f"{f.name}:{st.st_size}:{st.st_mtime_ns}".encode())
+    root = Path(os.environ.get("HUMANPRED_CACHE", Path.home() / ".cache" / "humanpred"))
+    return root / f"dataset_{representation}_{h.hexdigest()[:16]}.npz"
+
+
+__all__ = ["Reach", "build_dataset", "load_clips", "load_dataset", "reach_frame", "to_reach_frame"]

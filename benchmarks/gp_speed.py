@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -53,12 +54,14 @@ def draw_windows(trajs: list[np.ndarray], n: int, T: int, seed: int) -> tuple[np
 
 
 def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
-    """(median seconds over repeats, peak traced MiB of one extra call)."""
+    """(median seconds over repeats, peak traced MiB of one extra call). On a shared machine the median
+    also carries other processes' load; ``timed_min`` keeps the best repeat too."""
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
+    timed.last_min = min(times)
     tracemalloc.start()
     fn()
     peak = tracemalloc.get_traced_memory()[1]
@@ -85,8 +88,8 @@ def bench_lml(sizes: list[int], repeats: int, max_gb: float, trajs: list[np.ndar
         gp = TrajectoryGP(alpha1=float(Y.var(0).mean()), theta=(1.0 / (F * var_f)).reshape(T_HISTORY, DIM),
                           beta=100.0 / float(Y.var(0).mean())).fit(X, Y, optimize=False)
         vec = gp.log_hyperparameters
-        ours_t, ours_mb = timed(lambda vec=vec, gp=gp: gp._lml_and_grad(vec), repeats)
-        row: dict[str, Any] = {"N": N, "ours_s": ours_t, "ours_peak_mib": ours_mb,
+        ours_t, ours_mb = timed(lambda vec=vec, gp=gp: gp._lml_and_grad(vec), 3 * repeats)  # it is cheap
+        row: dict[str, Any] = {"N": N, "ours_s": ours_t, "ours_min_s": timed.last_min, "ours_peak_mib": ours_mb,
                                "ours_lml": gp.log_marginal_likelihood()}
         est_gb = 3 * N * N * (F + 2) * 8 / 1e9
         if est_gb <= max_gb:
@@ -95,7 +98,7 @@ def bench_lml(sizes: list[int], repeats: int, max_gb: float, trajs: list[np.ndar
             sk_t, sk_mb = timed(lambda gpr=gpr, theta=theta: gpr.log_marginal_likelihood(theta, True),
                                 repeats)
             sk_lml = float(gpr.log_marginal_likelihood_value_)
-            row.update(sklearn_s=sk_t, sklearn_peak_mib=sk_mb, speedup=sk_t / ours_t,
+            row.update(sklearn_s=sk_t, sklearn_min_s=timed.last_min, sklearn_peak_mib=sk_mb, speedup=sk_t / ours_t,
                        memory_ratio=sk_mb / ours_mb, sklearn_lml=sk_lml,
                        lml_rel_diff=abs(sk_lml - row["ours_lml"]) / abs(sk_lml))
         else:
@@ -143,17 +146,20 @@ def bench_rollout(sizes: list[int], repeats: int, trajs: list[np.ndarray]) -> li
 
 
 def markdown(lml: list[dict], roll: list[dict]) -> str:
-    out = [f"LML + gradient, T={T_HISTORY}, d={DIM} (median wall time; peak traced memory)", "",
+    out = [f"LML + gradient, T={T_HISTORY}, d={DIM} (median wall time, best repeat in brackets; "
+           "peak traced memory)", "",
            "| N | ours (ms) | sklearn (ms) | speed-up | ours peak (MiB) | sklearn peak (MiB) "
            "| memory ratio | LML rel. diff |",
            "|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in lml:
         if "sklearn_s" in r:
-            out.append(f"| {r['N']} | {1e3 * r['ours_s']:.1f} | {1e3 * r['sklearn_s']:.1f} "
+            out.append(f"| {r['N']} | {1e3 * r['ours_s']:.1f} ({1e3 * r['ours_min_s']:.1f}) "
+                       f"| {1e3 * r['sklearn_s']:.1f} ({1e3 * r['sklearn_min_s']:.1f}) "
                        f"| {r['speedup']:.0f}x | {r['ours_peak_mib']:.1f} | {r['sklearn_peak_mib']:.0f} "
                        f"| {r['memory_ratio']:.0f}x | {r['lml_rel_diff']:.1e} |")
         else:
-            out.append(f"| {r['N']} | {1e3 * r['ours_s']:.1f} | skipped ({r['sklearn_skipped']}) | | "
+            out.append(f"| {r['N']} | {1e3 * r['ours_s']:.1f} ({1e3 * r['ours_min_s']:.1f}) "
+                       f"| skipped ({r['sklearn_skipped']}) | | "
                        f"{r['ours_peak_mib']:.1f} | | | |")
     out += ["", f"Rollout, D={HORIZON} steps, d={DIM}", "",
             "| N windows | GPDynamics.rollout (ms) | direct eq. (4) loop over TrajectoryGP.predict (ms) |",
@@ -169,6 +175,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke test, seconds)")
     ap.add_argument("--out", default="benchmarks/results/gp_speed.json", help="JSON results path")
     ap.add_argument("--repeats", type=int, default=None, help="timing repeats (default 3, quick 2)")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="BLAS threads (threadpoolctl; 0 = the library's own setting). Default 1: on a shared, "
+                    "oversubscribed machine multi-threaded BLAS mostly measures contention")
     ap.add_argument("--sklearn-max-gb", type=float, default=4.0,
                     help="skip scikit-learn where its N x N x (T*d+2) tensors would pass this (GB)")
     args = ap.parse_args(argv)
@@ -177,15 +186,21 @@ def main(argv: list[str] | None = None) -> int:
     roll_sizes = [200, 400] if args.quick else [500, 1000, 2000]
     trajs = smooth_trajectories(40, 400, DIM, seed=0)
     t0 = time.perf_counter()
-    lml = bench_lml(lml_sizes, repeats, args.sklearn_max_gb, trajs)
-    roll = bench_rollout(roll_sizes, repeats, trajs)
+    with contextlib.ExitStack() as stack:
+        if args.threads > 0:
+            from threadpoolctl import threadpool_limits
+
+            stack.enter_context(threadpool_limits(args.threads))
+        lml = bench_lml(lml_sizes, repeats, args.sklearn_max_gb, trajs)
+        roll = bench_rollout(roll_sizes, repeats, trajs)
     table = markdown(lml, roll)
     print(table)
     import sklearn
 
     result = {
         "config": {"T": T_HISTORY, "d": DIM, "horizon": HORIZON, "repeats": repeats, "quick": args.quick,
-                   "sklearn_max_gb": args.sklearn_max_gb, "python": platform.python_version(),
+                   "sklearn_max_gb": args.sklearn_max_gb, "blas_threads": args.threads,
+                   "load_average": os.getloadavg(), "python": platform.python_version(),
                    "numpy": np.__version__, "sklearn": sklearn.__version__, "cpu_count": os.cpu_count(),
                    "total_s": time.perf_counter() - t0},
         "lml_gradient": lml, "rollout": roll, "markdown": table,

@@ -266,8 +266,21 @@ class TrajectoryGP:
             "success": bool(res.success), "message": str(res.message), "optimizer": method,
             "n_iter": int(res.nit), "n_eval": int(state["n_eval"]),
             "lml_initial": float(-f0 / scale), "lml_final": float(-best_f / scale),
-            "n_jittered_evals": int(state["jittered"]), "time_s": time.perf_counter() - t0,
+            "n_jittered_evals": int(state["jittered"]), "at_bounds": self._at_bounds(best_p, lo, hi),
+            "time_s": time.perf_counter() - t0,
         }
+
+    @staticmethod
+    def _at_bounds(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[str]:
+        """Names of the hyperparameters that ended on a bound, e.g. ["beta:upper", "theta:lower x3"]."""
+        out = []
+        for name, sl in (("alpha1", slice(0, 1)), ("alpha2", slice(1, 2)), ("theta", slice(2, -1)),
+                         ("beta", slice(-1, None))):
+            for side, edge in (("lower", lo), ("upper", hi)):
+                n = int(np.sum(np.abs(p[sl] - edge[sl]) < 1e-9))
+                if n:
+                    out.append(f"{name}:{side}" + (f" x{n}" if name == "theta" else ""))
+        return out
 
     def _factorize(self, warn: bool) -> None:
         """Cholesky of C at the current hyperparameters, shared by all output columns: L_, alpha_ = C^-1 Y."""

@@ -136,7 +136,7 @@ def test_fit_increases_lml(optimizer, data):
     X, Y = spline_windows() if data == "spline_1d" else joint_angle_windows()
     gp = TrajectoryGP(optimizer=optimizer, max_iter=30).fit(X, Y)
     info = gp.fit_info_
-    assert set(info) >= {"success", "message", "n_iter", "n_eval", "lml_initial", "lml_final", "time_s"}
+    assert set(info) >= {"success", "message", "n_iter", "n_eval", "lml_initial", "lml_final", "time_s", "at_bounds"}
     assert info["lml_final"] > info["lml_initial"] + 1.0
     np.testing.assert_allclose(gp.log_marginal_likelihood(), info["lml_final"], rtol=1e-8)
     lo, hi = gp.bounds_["beta"]

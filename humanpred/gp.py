@@ -67,7 +67,10 @@ class TrajectoryGP:
             data-driven start: alpha1 = mean column variance v of Y, alpha2 = 1,
             theta[t, j] = 1 / (T d var(x[:, t, j])) (so that the expected exponent sum of eq. (1) between two
             random training windows is -1), beta = 100 / v (noise variance 1 % of the signal).
-        optimizer: "cg" (scipy CG, as in the paper) or "lbfgsb" (L-BFGS-B with bounds).
+        optimizer: "cg" (scipy CG, as in the paper) or "lbfgsb" (L-BFGS-B with bounds). Both minimise
+            -eq. (6) / (N k) (so scipy's gtol does not depend on the data size) and the best point evaluated
+            is kept; ``fit_info_`` reports the run. Only a2 * Theta enters eq. (1): a2 is redundant with
+            Theta's scale and is optimised anyway (the contract's vector layout); it costs nothing.
         max_iter: optimizer iterations.
         bounds: dict with any of "alpha1", "alpha2", "theta", "beta" -> (low, high); missing keys (or None)
             use data-relative defaults: alpha1 in [1e-4 v, 1e4 v], alpha2 in [1e-4, 1e4],

@@ -32,7 +32,7 @@ PAST_PATH_COLOR = 0x111111
 #: one per prediction, in order; distinct, saturated hues (none grey, none close to the robot's)
 PREDICTION_COLORS = (0x1F6FE0, 0xE0302A, 0x1FA34A, 0xB030C0, 0xF08C10, 0x10A8C0)
 TARGET_COLOR = 0xFFC400
-ROBOT_COLOR = 0x7A8CA8
+ROBOT_COLOR = 0xE6DFCC  # warm white (a Panda), low saturation: never mistaken for a prediction
 TABLE_COLOR = 0xB58B5A
 GRID_COLOR = 0xC6D2E4
 PREDICTION_OPACITY = 0.55

@@ -1,0 +1,175 @@
+"""``humanpred view``: the meshcat viewer from the command line (a self-contained page, or a live server).
+
+``humanpred/cli.py`` registers it with :func:`add_parser`; ``python -m humanpred.cli_view`` runs it alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from humanpred.errors import HumanPredError, InputError
+
+DEFAULT_METHODS = "vel_pred,lin_pred,gp_multistep"
+EXAMPLE = """examples:
+  humanpred view --html out/view.html --data synthetic-reaches --representation joint_angles \\
+      --methods vel_pred,lin_pred,gp_multistep --horizon 30
+  humanpred view --serve --representation arm --methods gp_multistep    # prints the URL; Ctrl-C stops it
+  humanpred predict ... --out pred.npz && humanpred view --html pred.html --prediction pred.npz \\
+      --data synthetic-reaches
+"""
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``view`` subcommand; its ``func`` takes the Namespace and returns the exit code."""
+    help_ = "Show ground truth and predictions of one test window in meshcat (page or live server)."
+    p = subparsers.add_parser("view", help=help_, description=help_ + " Predictors are fitted quickly on the "
+                              "data's training split; the window comes from its test split.",
+                              epilog=EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
+    out = p.add_mutually_exclusive_group(required=True)
+    out.add_argument("--html", metavar="FILE", help="write a self-contained page (no server, no network)")
+    out.add_argument("--serve", action="store_true", help="start meshcat's live server on 127.0.0.1, print "
+                     "the URL, stop it on Ctrl-C")
+    p.add_argument("--data", default="synthetic-reaches", help="synthetic-reaches or a data path "
+                   "(default: %(default)s)")
+    p.add_argument("--representation", choices=("wrist", "arm", "joint_angles"), default=None,
+                   help="state space (default: joint_angles, or the --prediction file's)")
+    p.add_argument("--methods", default=DEFAULT_METHODS, help="comma-separated methods (default: %(default)s)")
+    p.add_argument("--horizon", type=int, default=30, help="predicted frames D (default: %(default)s)")
+    p.add_argument("--history", type=int, default=10, help="observed frames T (default: %(default)s)")
+    p.add_argument("--window", type=int, default=0, metavar="K",
+                   help="index of the test trajectory to show (default: %(default)s)")
+    p.add_argument("--start", type=int, default=None, help="frame where the prediction starts (default: "
+                   "where the wrist moves most over the horizon)")
+    p.add_argument("--train-windows", type=int, default=100, help="GP training windows (default: %(default)s; "
+                   "small, so that fitting takes seconds)")
+    p.add_argument("--gp-iterations", type=int, default=20, help="marginal-likelihood iterations of the GP "
+                   "fit; 0 keeps the initial hyperparameters (default: %(default)s)")
+    p.add_argument("--samples", type=int, default=8, help="sampled GP rollouts drawn as uncertainty "
+                   "(default: %(default)s)")
+    p.add_argument("--robot", choices=("panda", "stick", "none"), default="panda",
+                   help="robot co-worker at the table (default: %(default)s)")
+    p.add_argument("--prediction", metavar="NPZ", help="show a prediction saved by `humanpred predict` "
+                   "(its past is looked up in --data for the ground truth) instead of fitting methods")
+    p.add_argument("--seed", type=int, default=0, help="seed of the data and the samples")
+    p.set_defaults(func=run)
+    return p
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _fit_predictors(train: Any, methods: Sequence[str], args: argparse.Namespace) -> dict[str, Any]:
+    from humanpred import predictors
+
+    gp_opts: dict[str, Any] = {"max_windows": args.train_windows, "seed": args.seed}
+    if args.gp_iterations <= 0:
+        gp_opts["optimize"] = False
+    else:
+        gp_opts["gp_options"] = {"max_iter": args.gp_iterations}
+    fitted = {}
+    for m in methods:
+        base = {"representation": train.representation, "history": args.history}
+        try:
+            pred = predictors.get(m, **base, **gp_opts)
+        except TypeError:  # an analytic baseline: no training options
+            pred = predictors.get(m, **base)
+        t0 = time.perf_counter()
+        fitted[m] = pred.fit(train.trajectories)
+        _log(f"fitted {m} on {len(train)} trajectories in {time.perf_counter() - t0:.1f} s")
+    return fitted
+
+
+def _scene_from_prediction(args: argparse.Namespace) -> Any:
+    from humanpred.data.dataset import read_npz_header
+    from humanpred.data.sources import open_dataset
+    from humanpred.viewer import PredictionTrack, ViewerScene
+
+    path = Path(args.prediction)
+    header, z = read_npz_header(path, "humanpred.prediction", 1)
+    states, past = np.asarray(z["states"], np.float64), np.asarray(z["past"], np.float64)
+    gp_var = np.asarray(z["gp_var"], np.float64) if "gp_var" in z.files else None
+    rep = header.get("representation") or args.representation or "joint_angles"
+    if args.representation and args.representation != rep:
+        raise InputError(f"{path} holds a {rep} prediction; drop --representation or pass {rep}")
+    data = open_dataset(args.data, rep, seed=args.seed)
+    truth, target, where = None, None, "not found in --data: no ground truth shown"
+    for i, traj in enumerate(data.trajectories):
+        if traj.shape[1] != past.shape[1] or len(traj) < len(past):
+            continue
+        ends = [e for e in range(len(past), len(traj) + 1) if np.allclose(traj[e - len(past):e], past, atol=1e-9)]
+        if ends:
+            e = ends[0]
+            truth = traj[e:e + len(states)] if e < len(traj) else None
+            target = data.goals[i][-3:] if data.goals is not None else None
+            where = f"{data.names[i]} frames {e - len(past)}-{e + len(states)}"
+            break
+    fps = float(header.get("fps") or data.fps)
+    std = np.sqrt(np.maximum(gp_var, 0.0)) if gp_var is not None and gp_var.size == len(states) else None
+    track = PredictionTrack(str(header.get("method", path.stem)), states, wrist_std=std, std_is_relative=True)
+    _log(f"{path}: {track.name}, {len(states)} predicted {rep} states; past {where}")
+    return ViewerScene(rep, fps, past, truth, [track], target=target, robot=args.robot,
+                       title=f"humanpred: {track.name} ({where})")
+
+
+def build_scene(args: argparse.Namespace) -> Any:
+    """The scene the flags describe (fits the methods, or reads --prediction)."""
+    if args.prediction:
+        return _scene_from_prediction(args)
+    from humanpred import predictors
+    from humanpred.data.sources import open_dataset
+    from humanpred.errors import UnknownNameError
+    from humanpred.evaluation import standard_split
+    from humanpred.viewer import scene_from_predictors
+
+    if args.horizon < 1 or args.history < 2:
+        raise InputError(f"need --horizon >= 1 and --history >= 2, got {args.horizon}, {args.history}")
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    if not methods:
+        raise InputError("--methods is empty; give e.g. vel_pred,gp_multistep")
+    for m in methods:
+        if m not in predictors.available():
+            raise UnknownNameError("method", m, predictors.available())
+    rep = args.representation or "joint_angles"
+    data = open_dataset(args.data, rep, seed=args.seed)
+    if data.representation not in ("wrist", "arm", "joint_angles"):
+        raise InputError(f"the viewer shows wrist, arm or joint_angles data; {args.data} is {data.representation}")
+    train, test, _ = standard_split(data, seed=args.seed)
+    fitted = _fit_predictors(train, methods, args)
+    return scene_from_predictors(test, fitted, trajectory=args.window, start=args.start, horizon=args.horizon,
+                                 history=args.history, n_samples=args.samples, seed=args.seed, robot=args.robot)
+
+
+def run(args: argparse.Namespace) -> int:
+    """``humanpred view``: write the page or serve the scene. Returns the exit code."""
+    from humanpred import viewer
+
+    scene = build_scene(args)
+    if args.serve:
+        return viewer.serve(scene, announce=lambda m: print(m, flush=True))
+    out = viewer.write_html(scene, args.html)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, self-contained: open it in a browser)")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``view`` on its own (``python -m humanpred.cli_view ...``)."""
+    parser = argparse.ArgumentParser(prog="humanpred")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["view", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return args.func(args)
+    except HumanPredError as exc:
+        print(f"humanpred view: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -11,7 +11,8 @@ and optionally a robot co-worker at a table. :func:`draw_scene` puts it into a m
 - wrist, elbow and shoulder paths as lines with dots at every frame (the paper's Fig. 1): the observed past
   in black, the true future in dark grey, each prediction in its colour;
 - the target as a small gold cube; GP uncertainty as translucent spheres along the predicted wrist path
-  (radius = the wrist's standard deviation over sampled rollouts) and the sampled rollouts as faint lines;
+  (radius = the wrist's standard deviation over sampled rollouts, clipped at 8 cm) and the sampled
+  rollouts as faint lines;
 - a floor grid, and a Franka Panda (example-robot-data, collision meshes) or a stick robot at a table;
 - an animation at the data's frame rate: the past (predictions coincide with the truth), then the
   predicted futures beside the true one; meshcat's "Animations" controls play, pause and scrub it.
@@ -75,6 +76,7 @@ JOINT_RADIUS_M = 0.035
 BONE_RADIUS_M = 0.018
 TRUNK_OPACITY = 0.12  # of a prediction's body apart from its right arm
 MIN_STD_RADIUS_M = 0.004
+MAX_STD_RADIUS_M = 0.08  # spheres are clipped here so a wide GP does not hide the scene
 # the shared workspace (reach frame, m): a table in front of the person, the robot across it
 TABLE_CENTER = np.array([0.85, -0.1])
 TABLE_SIZE = np.array([0.7, 1.1, 0.04])
@@ -345,7 +347,7 @@ def _draw_uncertainty(node: meshcat.Visualizer, rep: str, p: PredictionTrack, la
     wrist = _wrist_path(rep, p.states)
     if p.samples is not None:
         for k, s in enumerate(np.asarray(p.samples, dtype=np.float64)):
-            draw_path(node[f"sample{k}"], _wrist_path(rep, np.vstack([last, s])), p.color, opacity=0.35,
+            draw_path(node[f"sample{k}"], _wrist_path(rep, np.vstack([last, s])), p.color, opacity=0.25,
                       point_size=0.003)
     if p.wrist_std is None:
         return
@@ -354,8 +356,8 @@ def _draw_uncertainty(node: meshcat.Visualizer, rep: str, p: PredictionTrack, la
         std = 0.03 * std / max(float(std.max()), 1e-12)
     steps = np.unique(np.linspace(0, len(std) - 1, min(n_spheres, len(std))).round().astype(int))
     for k in steps:
-        r = max(float(std[k]), MIN_STD_RADIUS_M)
-        node[f"std{k:03d}"].set_object(mg.Sphere(r), material(p.color, 0.18))
+        r = float(np.clip(std[k], MIN_STD_RADIUS_M, MAX_STD_RADIUS_M))
+        node[f"std{k:03d}"].set_object(mg.Sphere(r), material(p.color, 0.12))
         node[f"std{k:03d}"].set_transform(translation(wrist[k]))
 
 

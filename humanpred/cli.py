@@ -252,6 +252,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="prediction file to write (.npz)")
     p.add_argument("--json", default=None, help="also write the prediction as JSON here")
     p.set_defaults(func=cmd_predict)
+
+    from humanpred import cli_data, cli_view
+
+    cli_view.add_parser(sub)
+    cli_data.add_parser(sub)
     return parser
 
 

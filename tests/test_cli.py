@@ -1,4 +1,5 @@
 import json
+import re
 import subprocess
 import sys
 
@@ -13,7 +14,7 @@ def test_every_command_has_help_with_an_example(capsys):
     sub = next(a for a in parser._actions if a.dest == "command")
     assert {"demo", "fit", "predict", "evaluate"} <= set(sub.choices)
     for name, p in sub.choices.items():
-        assert "example:" in (p.epilog or ""), name
+        assert re.search(r"examples?:", p.epilog or ""), name
         assert "humanpred " + name.split()[0] in p.epilog
 
 

@@ -201,7 +201,10 @@ class TrajectoryGP:
         N, F = self._Xc.shape
         v = max(float(self.Y_train_.var(axis=0).mean()), 1e-12)
         var_f = self._Xc.var(axis=0)
-        var_f = np.maximum(var_f, max(1e-8 * var_f.mean(), 1e-300))
+        informative = var_f > 1e-12 * max(float(var_f.max()), 1e-300)
+        # constant features (e.g. the last step of a "relative" window, always 0) carry no information and
+        # get no gradient: start them at the typical variance instead of 1/0, so Theta stays readable
+        var_f = np.where(informative, var_f, np.median(var_f[informative]) if informative.any() else 1.0)
         auto = self.init == "auto"
         a1 = v if auto and self.alpha1 == _DEFAULTS["alpha1"] else self.alpha1
         a2 = self.alpha2

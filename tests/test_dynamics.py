@@ -111,3 +111,10 @@ def test_bad_input():
         dyn.rollout(np.zeros((4, 3)), 0)
     with pytest.raises(InputError):
         GPDynamics(history=4).fit([np.zeros((3, 2))])
+
+
+def test_relative_last_step_weight_is_not_blown_up():
+    """The last row of a relative window is always 0: its Theta must not start at 1/0 (the upper bound)."""
+    dyn = GPDynamics(history=4, max_windows=60, gp_options={"max_iter": 5}).fit(_smooth_trajs())
+    theta = dyn.gp_.theta
+    assert np.all(theta[-1] < 1e3 * np.median(theta[:-1]))

@@ -16,6 +16,7 @@ def open_dataset(
     fps: float | None = None,
     seed: int = 0,
     n_trajectories: int | None = None,
+    **build_kwargs: object,
 ) -> Dataset:
     """The dataset named by ``spec``.
 
@@ -27,6 +28,8 @@ def open_dataset(
         fps: frame rate, for sources that do not carry one (text files).
         seed: seed of the built-in generators.
         n_trajectories: trajectories of the built-in generators (their defaults when None).
+        build_kwargs: options of :func:`humanpred.data.mocap.build_dataset` for clip sources (e.g.
+            ``reaches=False`` for whole clips).
     """
     spec_str = str(spec)
     if spec_str == "synthetic":
@@ -44,4 +47,4 @@ def open_dataset(
         raise InputError(f"{path}: no such file or folder (or use one of the built-in data: {', '.join(BUILTIN)})")
     from humanpred.data.mocap import load_dataset
 
-    return load_dataset(path, representation=rep, fps=fps)
+    return load_dataset(path, representation=rep, fps=fps, **build_kwargs)

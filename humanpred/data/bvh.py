@@ -50,6 +50,29 @@ def _motion_start_line(lines: list[str]) -> int:
     return len(lines)
 
 
+_SENTINEL = "__humanpred_end_of_header__"
+
+
+def _read_header(bvhio, path: Path, header: list[str]):
+    """bvhio's parse of the header lines. bvhio loops forever at an unexpected end of file, so it
+    reads a copy of the header followed by sentinel lines, which make it raise instead."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        copy = Path(tmp) / "header.bvh"
+        copy.write_text("\n".join(header + [_SENTINEL] * 64) + "\n", encoding="utf-8")
+        try:
+            return bvhio.readAsBvh(str(copy), loadKeyFrames=False)
+        except SyntaxError as exc:
+            info = exc.args[1] if len(exc.args) > 1 and isinstance(exc.args[1], tuple) else None
+            line = info[1] if info and len(info) > 1 else None
+            if line is not None and line > len(header):
+                raise ParseError(path, f"bad BVH header, ends early: {exc.args[0]}", len(header)) from None
+            raise ParseError(path, f"bad BVH hierarchy: {exc.args[0]}", line) from None
+        except (IndexError, ValueError, UnboundLocalError, AttributeError, TypeError) as exc:
+            raise ParseError(path, f"bad BVH header ({type(exc).__name__}: {exc})") from None
+
+
 def load_bvh(
     path: str | os.PathLike[str],
     *,
@@ -81,15 +104,13 @@ def load_bvh(
     text = path.read_text(encoding="utf-8", errors="replace")
     if not text.strip():
         raise ParseError(path, "the file is empty", 1)
-    try:
-        container = bvhio.readAsBvh(str(path), loadKeyFrames=False)
-    except SyntaxError as exc:
-        info = exc.args[1] if len(exc.args) > 1 and isinstance(exc.args[1], tuple) else None
-        line = info[1] if info and len(info) > 1 else None
-        raise ParseError(path, f"bad BVH hierarchy: {exc.args[0]}", line) from None
-    except (IndexError, ValueError, UnboundLocalError, AttributeError) as exc:
-        raise ParseError(path, f"bad or truncated BVH header ({type(exc).__name__}: {exc})") from None
-
+    lines = text.splitlines()
+    start = _motion_start_line(lines)
+    if not any(ln.strip().startswith("Frame Time") for ln in lines):
+        raise ParseError(
+            path, "no 'Frame Time' line: the HIERARCHY/MOTION header is incomplete (truncated?)", len(lines)
+        )
+    container = _read_header(bvhio, path, lines[:start])
     # layout of the skeleton
     joints: list[tuple[str, int, np.ndarray, list[str]]] = []  # name, parent index, offset, channels
     ends: list[tuple[str, int, np.ndarray]] = []
@@ -107,8 +128,6 @@ def load_bvh(
 
     walk(container.Root, -1)
     n_ch = sum(len(c) for _, _, _, c in joints)
-    lines = text.splitlines()
-    start = _motion_start_line(lines)
     rows = []
     for i in range(start, len(lines)):
         toks = lines[i].split()

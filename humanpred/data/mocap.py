@@ -140,21 +140,27 @@ def _load_file(path: Path, fps: float | None, asf_files: list[Path] | None) -> l
 def reach_frame(clip: Clip, frame: int) -> tuple[np.ndarray, np.ndarray, str]:
     """(origin (3,), R (3, 3) whose columns are forward, left, up in world coordinates, how)."""
     up = np.array([0.0, 0.0, 1.0])
-    lm = clip.landmarks
-    if "pelvis" in lm:
+
+    def ok(*keys: str) -> bool:  # landmarks present and finite at this frame
+        return all(k in clip.landmarks and np.all(np.isfinite(clip.landmark(k)[frame])) for k in keys)
+
+    pair = (
+        ("lhip", "rhip") if ok("lhip", "rhip") else ("lshoulder", "shoulder") if ok("lshoulder", "shoulder") else None
+    )
+    if ok("pelvis"):
         origin = clip.landmark("pelvis")[frame]
-        pair = ("lhip", "rhip") if {"lhip", "rhip"} <= set(lm) else None
-        if pair is None and {"lshoulder", "shoulder"} <= set(lm):
-            pair = ("lshoulder", "shoulder")
         how = "pelvis origin"
-    elif {"lshoulder", "shoulder"} <= set(lm):
+    elif ok("lshoulder", "shoulder"):
         origin = 0.5 * (clip.landmark("lshoulder")[frame] + clip.landmark("shoulder")[frame])
-        pair = ("lshoulder", "shoulder")
         how = "shoulder-midpoint origin"
     else:
-        origin = clip.landmark("shoulder" if "shoulder" in lm else "wrist")[frame]
-        pair = None
-        how = "right shoulder origin" if "shoulder" in lm else "wrist origin"
+        key = next((k for k in ("shoulder", "lshoulder", "wrist") if ok(k)), None)
+        if key is None:
+            raise InputError(
+                f"clip {clip.name!r}: no finite pelvis, shoulder or wrist at frame {frame} for the reach frame"
+            )
+        origin = clip.landmark(key)[frame]
+        how = f"{key} origin"
     if pair is not None:
         left = clip.landmark(pair[0])[frame] - clip.landmark(pair[1])[frame]
         left = left - up * left[2]
@@ -359,7 +365,7 @@ def build_dataset(
 
 def load_dataset(
     path: str | os.PathLike[str],
-    representation: str = "wrist",
+    representation: str | None = None,
     fps: float | None = None,
     *,
     cache: bool = True,
@@ -367,9 +373,10 @@ def load_dataset(
 ) -> Dataset:
     """A Dataset from a saved ``.npz`` (returned as is) or any clip source (``load_clips`` + ``build_dataset``).
 
-    Joint-angle datasets built from a source folder are cached beside nothing in the data folder
-    (which may be read-only) but under ``$HUMANPRED_CACHE`` (default ``~/.cache/humanpred``), keyed by
-    the source path, its files' sizes and mtimes, and the options; ``cache=False`` rebuilds.
+    ``representation`` defaults to "wrist" for clip sources (a saved file keeps its own).
+    Joint-angle datasets (the IK is the slow part) are cached under ``$HUMANPRED_CACHE`` (default
+    ``~/.cache/humanpred``; never in the data folder, which may be read-only), keyed by the source
+    path, its files' sizes and mtimes, and the options; ``cache=False`` rebuilds.
     """
     path = Path(path)
     if path.is_file() and path.suffix.lower() == ".npz":
@@ -380,6 +387,7 @@ def load_dataset(
                 stacklevel=2,
             )
         return ds
+    representation = representation or "wrist"
     if representation not in MOCAP_REPRESENTATIONS:
         raise UnknownNameError("representation", representation, MOCAP_REPRESENTATIONS)
     cache_file = (

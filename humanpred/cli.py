@@ -330,8 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
     common(p)
     p.add_argument("--out", required=True, help="model file to write (.npz)")
     p.add_argument("--max-windows", type=int, default=1000, help="training windows (default 1000)")
-    p.add_argument("--gp-representation", default="relative", choices=["relative", "absolute"],
-                   help="GP inputs relative to the last state (default) or absolute (the paper)")
+    p.add_argument("--gp-representation", default="absolute", choices=["absolute", "relative"],
+                   help="GP inputs absolute (default, the paper) or relative to the last state")
     p.add_argument("--optimizer", default="cg", choices=["cg", "lbfgsb"], help="hyperparameter optimiser")
     p.add_argument("--max-iter", type=int, default=200, help="optimiser iterations (default 200)")
     p.set_defaults(func=cmd_fit)

@@ -2,7 +2,7 @@
 
 A window of the last T states is mapped to the next state. Two state representations:
 
-- ``"absolute"`` (the paper): GP input = the window, output = the next state s_{t+1}.
+- ``"absolute"`` (the paper; the default): GP input = the window, output = the next state s_{t+1}.
 - ``"relative"``: input = the window minus its last state s_t, output = the delta s_{t+1} - s_t.
   Invariant to where the motion happens, which is what lets a few reaches generalise.
 
@@ -26,7 +26,7 @@ from humanpred.data.windows import check_trajectories, make_windows
 from humanpred.errors import InputError, NotFittedError, UnknownNameError
 from humanpred.gp import TrajectoryGP
 
-STATE_REPRESENTATIONS = ("relative", "absolute")
+STATE_REPRESENTATIONS = ("absolute", "relative")
 DYNAMICS_FORMAT = "humanpred.gp_dynamics"
 DYNAMICS_FORMAT_VERSION = 1
 _SD_FLOOR = 1e-8  # normalisation floor for constant dimensions (e.g. segment lengths), in state units
@@ -37,7 +37,9 @@ class GPDynamics:
 
     Args:
         history: T, the number of past states in a window.
-        representation: ``"relative"`` (default; see the module docstring) or ``"absolute"``.
+        representation: ``"absolute"`` (default, as in the paper) or ``"relative"`` (see the module
+            docstring). On the paper's synthetic data absolute wins at every training size
+            (benchmarks/representation_choice.py): relative rollouts drift, they cannot know the level.
         normalize: per-dimension standardisation of GP inputs and outputs.
         max_windows: training windows drawn (seeded, at random start indices) from the trajectories;
             exact GP cost grows as max_windows^3.
@@ -49,7 +51,7 @@ class GPDynamics:
     def __init__(
         self,
         history: int = 10,
-        representation: str = "relative",
+        representation: str = "absolute",
         normalize: bool = True,
         max_windows: int = 1000,
         seed: int = 0,

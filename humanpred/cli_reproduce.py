@@ -1,0 +1,78 @@
+"""``humanpred reproduce``: the paper's experiments (Figures 4-7, the 1 s study) from the command line.
+
+``humanpred/cli.py`` registers it with :func:`add_parser`; ``python -m humanpred.cli_reproduce ...`` runs it
+alone. The work is done by :func:`humanpred.reproduce.reproduce`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+
+from humanpred.errors import HumanPredError, InputError
+
+EPILOG = """example:
+  humanpred reproduce --quick --data synthetic-reaches --out repro_quick
+  humanpred reproduce --data hdm05 --out repro_hdm05 --jobs 2      # the full run (~20 min on 2 cores)
+
+--data hdm05 is the HDM05 grabHighR folder under $HUMANPRED_DATA (default ../shared/data); the standard
+split trains on actors bd, bk, dg and tests on mm, tr. Fig. 5 also runs on the paper's 1-D synthetic data.
+DIR receives fig4_theta.png, fig5_*.png, fig6_arm_per_joint.png, reach_1s_per_step.png, fig7_*.png,
+results.json and results.md (tables, the paper's numbers, and whether each of its claims holds).
+"""
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``reproduce`` subcommand; its ``func`` takes the Namespace and returns the exit code."""
+    help_ = "Run the paper's experiments (Fig. 4-7, 1 s reaches); write figures, results.json, results.md."
+    p = subparsers.add_parser("reproduce", help=help_, description=help_, epilog=EPILOG,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true",
+                   help="tiny sizes and few windows (under a minute; for tests and CI), not the paper's numbers")
+    p.add_argument("--data", default="synthetic-reaches",
+                   help="synthetic-reaches | hdm05 | PATH of reaching data (default: %(default)s)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes for trajectory optimisation "
+                   "(default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of data, split, windows and training "
+                   "(default: %(default)s)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """``humanpred reproduce``: run the experiments, print the claims, return the exit code."""
+    from humanpred.reproduce import ReproduceConfig, reproduce
+
+    if args.jobs < 1:
+        raise InputError(f"--jobs must be >= 1, got {args.jobs}")
+    cfg = ReproduceConfig.preset(quick=args.quick, seed=args.seed, jobs=args.jobs, progress=not args.quiet)
+    t0 = time.perf_counter()
+    results = reproduce(args.data, args.out, cfg)
+    for c in results["claims"]:
+        holds = {True: "holds", False: "does not hold", None: "not tested"}[c["holds"]]
+        ev = c["evidence"][0] if c["evidence"] else None
+        nums = f" ({c['a']} {ev['a_mean']:.4f} vs {c['b']} {ev['b_mean']:.4f})" if ev else ""
+        print(f"claim '{c['claim']}': {holds}{nums}")
+    print(f"wrote {len(results['figures'])} figures, results.json and results.md to {args.out} "
+          f"({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``reproduce`` on its own (``python -m humanpred.cli_reproduce ...``)."""
+    parser = argparse.ArgumentParser(prog="humanpred")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["reproduce", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return args.func(args)
+    except HumanPredError as exc:
+        print(f"humanpred reproduce: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,384 @@
+"""``humanpred reproduce``: the paper's experiments (Figures 4-7, the 1 s study) on one reaching dataset.
+
+:func:`reproduce` runs, on a reaching dataset (the built-in synthetic reaches or a mocap folder such as
+HDM05 grabHighR, standard split) and on the paper's 1-D synthetic splines:
+
+- ``fig4_theta``: the learned Theta (T, d) of the joint-angle GP.
+- ``fig5_training_size``: mean error vs GP training size on the 1-D data and the wrist data, and per-step
+  error at the smallest and largest size (vel_pred, lin_pred, lstm, gp_multistep, gp_trajopt).
+- ``fig6_arm``: per-joint error (shoulder, elbow, wrist) vs prediction step of all seven methods; arm-space
+  methods on the arm data, joint-angle methods on joint-angle data of the same reaches (mapped to positions
+  by FK), scored on the same test windows against the same measured positions.
+- ``reach_1s``: D = 120 (1 s at 120 Hz), goal = the reach's end: wrist error of ja_trajopt vs lin_pred
+  (and ja_multistep, vel_pred), with Fig. 7-style example plots.
+
+Predictors are fitted once per (representation, training size) and shared: gp_trajopt / ja_trajopt use
+the GP of gp_multistep / ja_multistep (:func:`humanpred.predictors.from_dynamics`). Test windows of the
+trajectory-optimisation methods are split into chunks solved in joblib worker processes (``jobs``).
+Figures, tables and claims are written by :mod:`humanpred.reproduce_figures`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from humanpred import predictors
+from humanpred.data.dataset import Dataset
+from humanpred.data.windows import Windows, make_windows
+from humanpred.errors import InputError
+from humanpred.evaluation import per_step_distance, standard_split, summarize, window_goals
+from humanpred.representation import joint_positions
+
+REACH_REPRESENTATIONS = ("wrist", "arm", "joint_angles")
+#: the paper's 1 s study (Humanoids 2018, Sec. V): wrist error mean and SD in metres
+PAPER_1S = {"ja_trajopt": {"mean": 0.078, "sd": 0.061}, "lin_pred": {"mean": 0.087, "sd": 0.045}}
+
+
+@dataclass
+class ReproduceConfig:
+    """Sizes of the experiments. :meth:`preset` gives the full run or ``quick`` (tests, CI, ~1 minute).
+
+    Attributes:
+        history, horizon, long_horizon: T, D of Fig. 5-6 and D of the 1 s study (frames).
+        sizes: GP training sizes (windows) of the Fig. 5 sweep.
+        train_windows: GP training windows of Fig. 4, 6 and the 1 s study.
+        n_test_windows, n_long_windows: test windows (seeded draw) of Fig. 5-6 and of the 1 s study.
+        n_examples: Fig. 7-style example plots.
+        gp_max_iter: marginal-likelihood optimiser iterations of each GP fit.
+        trajopt_max_iter, long_trajopt_max_iter: SLSQP iterations per window (D = horizon, long_horizon).
+        lstm: options of :class:`humanpred.lstm.LSTMDynamics`.
+        seed: seed of the data generator, the split, the window draws, the GP and LSTM training windows.
+        jobs: worker processes for the trajectory optimisation (1: in this process).
+        progress: tqdm progress bars.
+    """
+
+    quick: bool = False
+    history: int = 10
+    horizon: int = 30
+    long_horizon: int = 120
+    sizes: tuple[int, ...] = (25, 50, 100, 200, 400)
+    train_windows: int = 300
+    n_test_windows: int = 60
+    n_long_windows: int = 12
+    n_examples: int = 3
+    gp_max_iter: int = 200
+    trajopt_max_iter: int = 100
+    long_trajopt_max_iter: int = 60
+    lstm: dict[str, Any] = field(
+        default_factory=lambda: {"hidden_size": 64, "epochs": 150, "patience": 15, "max_windows": 4000}
+    )
+    seed: int = 0
+    jobs: int = 1
+    progress: bool = True
+
+    @classmethod
+    def preset(cls, quick: bool = False, **overrides: Any) -> ReproduceConfig:
+        """The full run, or with ``quick`` a smoke run of well under a minute (tiny sizes, few windows, short
+        solves, and a 1/3 s instead of a 1 s horizon for the long-reach study: SLSQP on 120 states is slow)."""
+        if quick:
+            base = cls(
+                quick=True, sizes=(10, 30), train_windows=40, n_test_windows=4, n_long_windows=2, n_examples=1,
+                long_horizon=40, gp_max_iter=30, trajopt_max_iter=10, long_trajopt_max_iter=5,
+                lstm={"hidden_size": 16, "epochs": 3, "patience": 2, "max_windows": 300},
+            )
+        else:
+            base = cls()
+        return replace(base, **overrides)
+
+    def __post_init__(self) -> None:
+        if self.jobs < 1:
+            raise InputError(f"jobs must be >= 1, got {self.jobs}")
+        if not self.sizes or min(self.sizes) < 2:
+            raise InputError(f"sizes must be training window counts >= 2, got {self.sizes}")
+        self.sizes = tuple(int(s) for s in self.sizes)
+
+
+# ---- data --------------------------------------------------------------------------------------------
+def resolve_data(spec: str | os.PathLike[str]) -> str:
+    """``hdm05`` -> the shared HDM05 grabHighR folder ($HUMANPRED_DATA/hdm05_reach, default ../shared/data);
+    built-in names and paths pass through."""
+    if str(spec) != "hdm05":
+        return str(spec)
+    root = Path(os.environ.get("HUMANPRED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+    path = root / "hdm05_reach"
+    if not path.is_dir():
+        raise InputError(f"HDM05 data not found at {path}; set HUMANPRED_DATA to the folder holding hdm05_reach")
+    return str(path)
+
+
+def dataset_label(spec: str) -> str:
+    """A short name for results: the built-in name, ``hdm05_grabHighR`` or the folder/file name."""
+    if spec in ("synthetic", "synthetic-reaches"):
+        return spec
+    name = Path(spec).name
+    return "hdm05_grabHighR" if "hdm05" in name.lower() else name
+
+
+def load_reaches(spec: str, seed: int = 0) -> dict[str, Dataset]:
+    """The reaches of ``spec`` in the three representations ({rep: Dataset}), checked to be the same
+    reaches (names, actors, frame counts), so that one window draw gives the same windows in each."""
+    from humanpred.data.sources import open_dataset
+
+    data = {rep: open_dataset(spec, rep, seed=seed) for rep in REACH_REPRESENTATIONS}
+    ref = data["arm"]
+    for rep, d in data.items():
+        lengths = [len(t) for t in d.trajectories]
+        if d.names != ref.names or d.actors != ref.actors or lengths != [len(t) for t in ref.trajectories]:
+            raise InputError(f"{spec}: the {rep} and arm datasets hold different reaches; rebuild the cache")
+    return data
+
+
+def matched_windows(tests: Mapping[str, Dataset], history: int, horizon: int, n: int | None, seed: int
+                    ) -> dict[str, Windows]:
+    """One seeded window draw per representation; raises unless all give the same (trajectory, start)."""
+    wins = {rep: make_windows(d.trajectories, history, horizon, n, seed) for rep, d in tests.items()}
+    first = next(iter(wins.values()))
+    for rep, w in wins.items():
+        if not (np.array_equal(w.trajectory, first.trajectory) and np.array_equal(w.start, first.start)):
+            raise InputError(f"test windows of {rep} differ from the others; the datasets are not the same reaches")
+    return wins
+
+
+# ---- fitting -----------------------------------------------------------------------------------------
+def fit_gp_methods(train: Dataset, size: int, cfg: ReproduceConfig, long: bool = False) -> dict[str, Any]:
+    """gp_multistep and gp_trajopt (ja_* for joint angles) sharing one GP fitted on ``size`` windows."""
+    rep = train.representation
+    ms, to = ("ja_multistep", "ja_trajopt") if rep == "joint_angles" else ("gp_multistep", "gp_trajopt")
+    multi = predictors.get(ms, representation=rep, history=cfg.history, max_windows=size, seed=cfg.seed,
+                           gp_options={"max_iter": cfg.gp_max_iter})
+    t0 = time.perf_counter()
+    multi.fit(train.trajectories)
+    multi.fit_time_s_ = time.perf_counter() - t0
+    max_iter = cfg.long_trajopt_max_iter if long else cfg.trajopt_max_iter
+    opt = predictors.from_dynamics(to, multi.dynamics, representation=rep, max_iter=max_iter)
+    opt.fit_time_s_ = multi.fit_time_s_
+    return {ms: multi, to: opt}
+
+
+def fit_simple(train: Dataset, names: list[str], cfg: ReproduceConfig) -> dict[str, Any]:
+    """Baselines and the LSTM, fitted on ``train``."""
+    out = {}
+    for name in names:
+        opts = dict(cfg.lstm, seed=cfg.seed) if name == "lstm" else {}
+        p = predictors.get(name, representation=train.representation, history=cfg.history, **opts)
+        t0 = time.perf_counter()
+        p.fit(train.trajectories)
+        p.fit_time_s_ = time.perf_counter() - t0
+        out[name] = p
+    return out
+
+
+# ---- prediction and scoring ----------------------------------------------------------------------------
+def _predict_chunk(pred: Any, pasts: np.ndarray, goals: np.ndarray | None, steps: int
+                   ) -> tuple[np.ndarray, list[bool], list[float]]:
+    """Predictions (b, steps, d) of one chunk, with trajopt success and constraint violation per window."""
+    if pred.name == "lstm":  # LSTMPredictor.predict_batch loops over windows; its model rolls out a batch
+        return pred.model.rollout_batch(pasts, steps), [], []
+    if not pred.name.endswith("_trajopt"):
+        return pred.predict_batch(pasts, steps, goals), [], []
+    out, ok, viol = [], [], []
+    for b, past in enumerate(pasts):
+        out.append(pred.predict(past, steps, None if goals is None else goals[b]))
+        res = pred.last_result_
+        ok.append(bool(res.success))
+        viol.append(float(res.constraint_violation["max"]))
+    return np.stack(out), ok, viol
+
+
+def predict_windows(pred: Any, pasts: np.ndarray, goals: np.ndarray | None, steps: int, jobs: int = 1,
+                    progress: bool = False) -> tuple[np.ndarray, dict[str, Any]]:
+    """All windows' predictions (B, steps, d) and solver statistics; trajectory optimisation is split into
+    chunks of windows solved in ``jobs`` joblib worker processes (the fitted predictor is sent to each)."""
+    g = goals if pred.uses_goal else None
+    slow = pred.name.endswith("_trajopt")
+    n_chunks = min(len(pasts), (4 * jobs) if jobs > 1 else len(pasts)) if slow else 1
+    chunks = [c for c in np.array_split(np.arange(len(pasts)), n_chunks) if len(c)]
+    args = [(pred, pasts[c], None if g is None else g[c], steps) for c in chunks]
+    bar = tqdm(total=len(chunks), desc=f"  {pred.name}", leave=False, disable=not (progress and slow))
+    if jobs > 1 and slow and len(chunks) > 1:
+        from joblib import Parallel, delayed
+
+        parts = []
+        for part in Parallel(n_jobs=jobs, return_as="generator")(delayed(_predict_chunk)(*a) for a in args):
+            parts.append(part)
+            bar.update()
+    else:
+        parts = []
+        for a in args:
+            parts.append(_predict_chunk(*a))
+            bar.update()
+    bar.close()
+    stats: dict[str, Any] = {}
+    ok = [x for p in parts for x in p[1]]
+    if ok:
+        viol = [x for p in parts for x in p[2]]
+        stats = {"trajopt_success_rate": float(np.mean(ok)), "trajopt_max_violation_mean": float(np.mean(viol))}
+    return np.concatenate([p[0] for p in parts]), stats
+
+
+def score_methods(methods: Mapping[str, Any], tests: Mapping[str, Dataset], truth_rep: str, horizon: int,
+                  n_windows: int | None, goal: str, cfg: ReproduceConfig, desc: str = "methods"
+                  ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Score fitted methods on matched test windows: each method sees the windows of its own representation's
+    test set; all are scored against the positions and goals of ``truth_rep``'s windows.
+
+    Returns:
+        ({method: {joint: summary + "per_window_mean", "fit_time_s", "predict_time_s_per_window", ...}},
+         {"windows": Windows of truth_rep, "predictions": {method: positions {joint: (B, D, 3)}}}).
+    """
+    reps = {truth_rep, *(m.representation for m in methods.values())}
+    wins = matched_windows({r: tests[r] for r in reps}, cfg.history, horizon, n_windows, cfg.seed)
+    tw = wins[truth_rep]
+    goals = window_goals(tests[truth_rep], tw, goal)
+    truth = joint_positions(truth_rep, tw.future)
+    results: dict[str, Any] = {}
+    positions: dict[str, Any] = {}
+    for name, pred in tqdm(list(methods.items()), desc=desc, disable=not cfg.progress):
+        t0 = time.perf_counter()
+        states, stats = predict_windows(pred, wins[pred.representation].past, goals, horizon, cfg.jobs,
+                                        cfg.progress)
+        dt = time.perf_counter() - t0
+        pos = joint_positions(pred.representation, states)
+        entry: dict[str, Any] = {}
+        for j in truth:
+            dist = per_step_distance(pos[j], truth[j])
+            entry[j] = {**summarize(dist), "per_window_mean": dist.mean(axis=1).tolist()}
+        entry.update(fit_time_s=float(getattr(pred, "fit_time_s_", 0.0)), predict_time_s_per_window=dt / len(tw),
+                     representation=pred.representation, **stats)
+        results[name] = entry
+        positions[name] = pos
+    return results, {"windows": tw, "truth": truth, "predictions": positions}
+
+
+# ---- the experiments ------------------------------------------------------------------------------------
+def _config_entry(cfg: ReproduceConfig, data: Dataset, split: Any, **extra: Any) -> dict[str, Any]:
+    c = {k: v for k, v in asdict(cfg).items() if k not in ("progress",)}
+    c.update(fps=data.fps, split=split, seeds={"data": cfg.seed, "split": cfg.seed, "windows": cfg.seed,
+                                               "gp_windows": cfg.seed, "lstm": cfg.seed}, **extra)
+    return c
+
+
+def training_size_experiment(data: Dataset, label: str, cfg: ReproduceConfig) -> dict[str, Any]:
+    """Fig. 5 on one dataset: {"sizes", "results": {size: {method: entry}}, "split", "n_train", "n_test"}.
+    vel_pred, lin_pred and lstm do not depend on the GP training size: fitted and scored once."""
+    train, test, split = standard_split(data, cfg.seed)
+    tests = {data.representation: test}
+    fixed = fit_simple(train, ["vel_pred", "lin_pred", "lstm"], cfg)
+    fixed_res, _ = score_methods(fixed, tests, data.representation, cfg.horizon, cfg.n_test_windows,
+                                 "last_step", cfg, desc=f"{label}: baselines")
+    out = {}
+    for size in tqdm(cfg.sizes, desc=f"{label}: training sizes", disable=not cfg.progress):
+        gp = fit_gp_methods(train, size, cfg)
+        res, _ = score_methods(gp, tests, data.representation, cfg.horizon, cfg.n_test_windows, "last_step", cfg,
+                               desc=f"{label}: n={size}")
+        out[str(size)] = {**fixed_res, **res}
+    return {"sizes": list(cfg.sizes), "results": out, "split": split, "n_train_trajectories": len(train),
+            "n_test_trajectories": len(test)}
+
+
+def arm_experiment(reaches: Mapping[str, Dataset], cfg: ReproduceConfig) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Fig. 6 (all seven methods, per joint) and the fitted joint-angle methods (for Fig. 4 and the 1 s study).
+
+    Returns: (results {method: entry} plus "_split", {"ja": {ja_multistep, ja_trajopt}, "train": ..., "test": ...}).
+    """
+    splits = {rep: standard_split(d, cfg.seed) for rep, d in reaches.items()}
+    tests = {rep: s[1] for rep, s in splits.items()}
+    methods = fit_simple(splits["arm"][0], ["vel_pred", "lin_pred", "lstm"], cfg)
+    methods.update(fit_gp_methods(splits["arm"][0], cfg.train_windows, cfg))
+    ja = fit_gp_methods(splits["joint_angles"][0], cfg.train_windows, cfg)
+    methods.update(ja)
+    res, detail = score_methods(methods, tests, "arm", cfg.horizon, cfg.n_test_windows, "last_step", cfg,
+                                desc="fig6: methods")
+    return res, {"ja": ja, "tests": tests, "split": splits["arm"][2], "train": {r: s[0] for r, s in splits.items()},
+                 "detail": detail}
+
+
+def long_reach_experiment(ja: Mapping[str, Any], tests: Mapping[str, Dataset], cfg: ReproduceConfig
+                          ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The 1 s study: D = long_horizon, goal = the reach's end, joint-angle methods vs lin_pred (joint angles,
+    the wrist tracks the straight line by IK) and vel_pred, scored on the wrist (and elbow, shoulder)."""
+    D = cfg.long_horizon
+    need = cfg.history + D
+    q_test = tests["joint_angles"]
+    lengths = [len(t) for t in q_test.trajectories]
+    info = {"horizon": D, "horizon_s": D / q_test.fps, "frames_needed": need,
+            "n_reaches_long_enough": int(sum(n >= need for n in lengths)), "n_test_reaches": len(lengths),
+            "n_windows_available": int(sum(max(0, n - need + 1) for n in lengths)), "goal": "reach_end"}
+    if info["n_reaches_long_enough"] == 0:
+        info["skipped"] = f"no test reach has {need} frames (T + D); the longest has {max(lengths)}"
+        return {}, {"info": info}
+    opt = predictors.from_dynamics("ja_trajopt", ja["ja_multistep"].dynamics, representation="joint_angles",
+                                   max_iter=cfg.long_trajopt_max_iter)
+    opt.fit_time_s_ = ja["ja_multistep"].fit_time_s_
+    simple = fit_simple(q_test, ["vel_pred", "lin_pred"], cfg)  # analytic: nothing is learned from the test set
+    methods = {"lin_pred": simple["lin_pred"], "vel_pred": simple["vel_pred"], "ja_multistep": ja["ja_multistep"],
+               "ja_trajopt": opt}
+    res, detail = score_methods(methods, tests, "arm", D, cfg.n_long_windows, "reach_end", cfg, desc="1 s reaches")
+    info["n_windows"] = len(detail["windows"])
+    return res, {"info": info, **detail}
+
+
+def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "reproduce_out",
+              config: ReproduceConfig | None = None) -> dict[str, Any]:
+    """Run every experiment on ``data`` (and Fig. 5 also on the 1-D synthetic data); write the figures,
+    results.json and results.md into ``out``. Returns the results dict (the content of results.json)."""
+    from humanpred.data.sources import open_dataset
+    from humanpred.reproduce_figures import write_outputs
+
+    cfg = config or ReproduceConfig.preset()
+    t_start = time.perf_counter()
+    spec = resolve_data(data)
+    label = dataset_label(spec)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    reaches = load_reaches(spec, cfg.seed)
+    splines = open_dataset("synthetic", seed=cfg.seed)
+    timings["load_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    fig5 = {"synthetic (state)": training_size_experiment(splines, "synthetic", cfg),
+            f"{label} (wrist)": training_size_experiment(reaches["wrist"], "wrist", cfg)}
+    timings["fig5_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    fig6, arm = arm_experiment(reaches, cfg)
+    timings["fig6_s"] = time.perf_counter() - t0
+    fk = joint_positions("joint_angles", arm["tests"]["joint_angles"].trajectories[0])
+    meas = joint_positions("arm", arm["tests"]["arm"].trajectories[0])
+    fk_residual = {j: float(np.linalg.norm(fk[j] - meas[j], axis=-1).mean()) for j in fk}
+
+    t0 = time.perf_counter()
+    long_res, long_detail = long_reach_experiment(arm["ja"], arm["tests"], cfg)
+    timings["reach_1s_s"] = time.perf_counter() - t0
+
+    theta = np.asarray(arm["ja"]["ja_multistep"].dynamics.gp_.theta)
+    q_data = reaches["joint_angles"]
+    results: dict[str, Any] = {
+        "fig4_theta": {f"{label} (joint_angles)": {
+            "theta": theta.tolist(), "state_names": list(q_data.state_names), "shape": list(theta.shape),
+            "training_windows": int(arm["ja"]["ja_multistep"].dynamics.n_windows_)},
+            "config": _config_entry(cfg, q_data, arm["split"], representation="joint_angles")},
+        "fig5_training_size": {**fig5, "config": _config_entry(cfg, reaches["wrist"], fig5[f"{label} (wrist)"]["split"],
+                                                              horizon_s=cfg.horizon / q_data.fps)},
+        "fig6_arm": {f"{label} (arm)": fig6, "config": _config_entry(
+            cfg, reaches["arm"], arm["split"], horizon_s=cfg.horizon / q_data.fps, truth="arm positions",
+            joint_angle_fk_residual_m=fk_residual, training_size=cfg.train_windows,
+            gp_dynamics=arm["ja"]["ja_multistep"].dynamics.get_config(),
+            n_train_trajectories=len(arm["train"]["arm"]), n_test_trajectories=len(arm["tests"]["arm"]))},
+        "reach_1s": {label: long_res, "paper": PAPER_1S,
+                     "config": _config_entry(cfg, q_data, arm["split"], **long_detail["info"],
+                                             training_size=cfg.train_windows)},
+    }
+    results["config"] = {"data": label, "data_spec": str(data), "quick": cfg.quick, "seed": cfg.seed,
+                         "jobs": cfg.jobs, "timings": timings}
+    results["config"]["timings"]["total_s"] = time.perf_counter() - t_start
+    write_outputs(results, Path(out), q_data.fps, long_detail, cfg.n_examples)
+    return results

@@ -1,0 +1,166 @@
+"""`humanpred reproduce --quick`: what it writes (keys, shapes, finite numbers, figures that open), matched
+windows across representations, parallel = serial trajectory optimisation, the CLI."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+
+from humanpred import cli_reproduce
+from humanpred.errors import InputError
+from humanpred.evaluation import standard_split
+from humanpred.reproduce import (
+    ReproduceConfig,
+    fit_gp_methods,
+    load_reaches,
+    matched_windows,
+    predict_windows,
+    resolve_data,
+)
+
+SEVEN = {"vel_pred", "lin_pred", "lstm", "gp_multistep", "gp_trajopt", "ja_multistep", "ja_trajopt"}
+
+
+def _main(argv: list[str]) -> int:
+    """Through humanpred.cli once it registers the subcommand, else through cli_reproduce alone."""
+    from humanpred import cli
+
+    sub = next(a for a in cli.build_parser()._actions if a.dest == "command")
+    if "reproduce" in sub.choices:
+        return cli.main(argv)
+    return cli_reproduce.main(argv[1:])
+
+
+def _finite(obj) -> bool:
+    if isinstance(obj, dict):
+        return all(_finite(v) for v in obj.values())
+    if isinstance(obj, list):
+        return all(_finite(v) for v in obj)
+    return not isinstance(obj, float) or math.isfinite(obj)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro")
+    rc = _main(["reproduce", "--quick", "--data", "synthetic-reaches", "--out", str(out), "--quiet", "--jobs", "2",
+                "--seed", "3"])
+    assert rc == 0
+    return out, json.loads((out / "results.json").read_text())
+
+
+def test_results_json_layout(quick_run):
+    _, res = quick_run
+    assert {"fig4_theta", "fig5_training_size", "fig6_arm", "reach_1s", "claims", "config", "figures"} <= set(res)
+    assert _finite(res)
+    cfg = ReproduceConfig.preset(quick=True)
+    assert res["config"]["seed"] == 3 and res["config"]["quick"] is True and res["config"]["jobs"] == 2
+    for exp in ("fig4_theta", "fig5_training_size", "fig6_arm", "reach_1s"):
+        assert res[exp]["config"]["seed"] == 3 and res[exp]["config"]["seeds"]["windows"] == 3
+
+    theta = np.array(res["fig4_theta"]["synthetic-reaches (joint_angles)"]["theta"])
+    assert theta.shape == (cfg.history, 17) and np.all(theta >= 0)
+
+    fig6 = res["fig6_arm"]["synthetic-reaches (arm)"]
+    assert set(fig6) == SEVEN
+    for method, entry in fig6.items():
+        for joint in ("shoulder", "elbow", "wrist"):
+            s = entry[joint]
+            assert len(s["per_step_mean"]) == len(s["per_step_sem"]) == cfg.horizon, (method, joint)
+            assert s["n_windows"] == cfg.n_test_windows and len(s["per_window_mean"]) == cfg.n_test_windows
+            assert s["mean"] >= 0 and np.isclose(s["mean"], np.mean(s["per_step_mean"]))
+    assert 0.0 <= fig6["ja_trajopt"]["trajopt_success_rate"] <= 1.0
+    # goal-informed methods end at the goal (the true wrist at the last step) up to the solver tolerance
+    assert fig6["lin_pred"]["wrist"]["per_step_mean"][-1] < 1e-9
+    assert res["fig6_arm"]["config"]["split"] == {"kind": "actor", "test": ["s4", "s5"]}
+
+    for name in ("synthetic (state)", "synthetic-reaches (wrist)"):
+        sweep = res["fig5_training_size"][name]
+        assert sweep["sizes"] == list(cfg.sizes)
+        joint = "state" if "state" in name else "wrist"
+        for size in cfg.sizes:
+            row = sweep["results"][str(size)]
+            assert {"vel_pred", "lin_pred", "lstm", "gp_multistep", "gp_trajopt"} == set(row)
+            assert all(len(row[m][joint]["per_step_mean"]) == cfg.horizon for m in row)
+
+    long = res["reach_1s"]
+    assert long["config"]["horizon"] == cfg.long_horizon and long["config"]["goal"] == "reach_end"
+    assert long["config"]["n_windows"] == cfg.n_long_windows <= long["config"]["n_windows_available"]
+    assert {"ja_trajopt", "lin_pred"} <= set(long["synthetic-reaches"])
+    assert long["paper"]["ja_trajopt"] == {"mean": 0.078, "sd": 0.061}
+    assert len(long["synthetic-reaches"]["ja_trajopt"]["wrist"]["per_step_mean"]) == cfg.long_horizon
+
+    assert [c["claim"] for c in res["claims"]][:2] == ["gp_multistep beats vel_pred", "gp_trajopt beats lin_pred"]
+    for c in res["claims"]:
+        assert isinstance(c["holds"], bool) and c["evidence"]
+        assert c["holds"] == (c["evidence"][0]["a_mean"] < c["evidence"][0]["b_mean"])
+
+
+def test_figures_and_markdown(quick_run):
+    out, res = quick_run
+    expected = {"fig4_theta.png", "fig6_arm_per_joint.png", "reach_1s_per_step.png", "fig7_reach_1s_example0.png",
+                "fig5_training_size_state.png", "fig5_training_size_wrist.png"}
+    assert expected <= set(res["figures"])
+    for name in res["figures"]:
+        img = mpimg.imread(out / name)
+        assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100, name
+    md = (out / "results.md").read_text()
+    for text in ("## Claims", "| gp_multistep beats vel_pred |", "| ja_trajopt |", "0.078", "0.087", "n=10"):
+        assert text in md
+    assert not list(out.glob(".*")), "temporary files left behind"
+
+
+def test_same_reaches_give_same_windows():
+    reaches = load_reaches("synthetic-reaches", seed=0)
+    tests = {rep: standard_split(d, 0)[1] for rep, d in reaches.items()}
+    wins = matched_windows(tests, 10, 30, 25, seed=5)
+    assert len({len(w) for w in wins.values()}) == 1 and len(wins["arm"]) == 25
+    # the arm windows are the FK of the joint-angle windows (same frames), up to the data's IK residual
+    from humanpred.representation import joint_positions
+
+    fk = joint_positions("joint_angles", wins["joint_angles"].future)["wrist"]
+    assert np.abs(fk - wins["arm"].future[..., 6:9]).max() < 0.02
+    shuffled = {"arm": tests["arm"], "wrist": tests["wrist"].subset(list(range(len(tests["wrist"])))[::-1])}
+    with pytest.raises(InputError, match="differ"):
+        matched_windows(shuffled, 10, 30, 25, seed=5)
+
+
+def test_parallel_trajopt_matches_serial():
+    data = load_reaches("synthetic-reaches", seed=0)["wrist"]
+    train, test, _ = standard_split(data, 0)
+    cfg = ReproduceConfig.preset(quick=True)
+    opt = fit_gp_methods(train, 30, cfg)["gp_trajopt"]
+    wins = matched_windows({"wrist": test}, 10, 20, 6, seed=1)["wrist"]
+    goals = wins.future[:, -1, :]
+    serial, s1 = predict_windows(opt, wins.past, goals, 20, jobs=1)
+    parallel, s2 = predict_windows(opt, wins.past, goals, 20, jobs=2)
+    assert serial.shape == (6, 20, 3)
+    np.testing.assert_allclose(parallel, serial, atol=1e-10)
+    assert s1 == s2 and "trajopt_success_rate" in s1
+
+
+def test_hdm05_reaches_and_split(hdm05_dir, monkeypatch):
+    monkeypatch.setenv("HUMANPRED_DATA", str(hdm05_dir.parent))
+    assert resolve_data("hdm05") == str(hdm05_dir)
+    reaches = load_reaches(resolve_data("hdm05"))
+    assert len(reaches["arm"]) == 29
+    tests = {rep: standard_split(d, 0)[1] for rep, d in reaches.items()}
+    assert sorted(set(tests["arm"].actors)) == ["mm", "tr"]
+    wins = matched_windows(tests, 10, 120, None, seed=0)
+    assert len(wins["arm"]) == sum(max(0, len(t) - 130 + 1) for t in tests["arm"].trajectories) > 0
+
+
+def test_cli_help_and_errors(capsys, tmp_path):
+    parser = argparse.ArgumentParser(prog="humanpred")
+    p = cli_reproduce.add_parser(parser.add_subparsers(dest="command"))
+    assert p.epilog.startswith("example:") and "humanpred reproduce --quick" in p.epilog
+    args = parser.parse_args(["reproduce", "--out", str(tmp_path)])
+    assert (args.data, args.jobs, args.seed, args.quick) == ("synthetic-reaches", 1, 0, False)
+    assert callable(args.func)
+    assert cli_reproduce.main(["--out", str(tmp_path), "--jobs", "0"]) == 2
+    assert cli_reproduce.main(["--out", str(tmp_path), "--data", str(tmp_path / "missing")]) == 2
+    assert "error" in capsys.readouterr().err

@@ -55,7 +55,8 @@ def _parse_vector(text: str, what: str) -> np.ndarray:
 
 # ---- demo ---------------------------------------------------------------------------------------
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Fit on built-in data, evaluate the predictors, print the table, write results + figure."""
+    """Fit on built-in data, evaluate the predictors, print the table, write results, a figure and a page."""
+    from humanpred.data.dataset import atomic_write_text
     from humanpred.data.sources import open_dataset
     from humanpred.evaluation import ExperimentConfig, results_markdown, run_experiment, save_json
     from humanpred.plots import plot_per_step_error
@@ -69,17 +70,23 @@ def cmd_demo(args: argparse.Namespace) -> int:
         max_train_windows=args.train_windows, seed=args.seed,
     )
     name = f"{args.data}" + ("" if data.representation == "state" else f" ({data.representation})")
-    results = run_experiment(data, methods, cfg, dataset_name=name, progress=not args.quiet)
+    fitted: dict = {}
+    results = run_experiment(data, methods, cfg, dataset_name=name, progress=not args.quiet, fitted=fitted)
     results["config"]["wall_time_s"] = time.perf_counter() - t0
-    save_json(results, out / "results.json")
-    (out / "results.md").parent.mkdir(parents=True, exist_ok=True)
+    written = [save_json(results, out / "results.json")]
     table = results_markdown(results)
-    from humanpred.data.dataset import atomic_write_text
+    written.append(atomic_write_text(out / "results.md", table + "\n"))
+    written.append(plot_per_step_error(results[name], out / "per_step_error.png", fps=data.fps, title=name))
+    if not args.no_page:
+        from humanpred.viewer import write_demo_page
 
-    atomic_write_text(out / "results.md", table + "\n")
-    png = plot_per_step_error(results[name], out / "per_step_error.png", fps=data.fps, title=name)
+        test = fitted.pop("_test")
+        page = write_demo_page(test, fitted, out / "prediction.html", horizon=args.horizon, history=args.history,
+                               seed=args.seed)
+        if page is not None:
+            written.append(page)
     print(table)
-    print(f"wrote {out / 'results.json'}, {out / 'results.md'}, {png}  ({time.perf_counter() - t0:.1f} s)")
+    print(f"wrote {', '.join(map(str, written))}  ({time.perf_counter() - t0:.1f} s)")
     return 0
 
 
@@ -310,6 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
     p.add_argument("--train-windows", type=int, default=500, help="GP training windows (default 500)")
     p.add_argument("--test-windows", type=int, default=200, help="test windows (default 200)")
+    p.add_argument("--no-page", action="store_true", help="do not write the browser page (prediction.html)")
     p.set_defaults(func=cmd_demo)
 
     p = _add(sub, "evaluate", "Evaluate methods: per-step error, mean and SEM over test windows.",

@@ -115,8 +115,11 @@ def evaluate(
     methods: Sequence[str],
     config: ExperimentConfig | None = None,
     progress: bool = True,
+    fitted: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Fit each method on ``train`` and score it on windows of ``test``.
+
+    ``fitted``, if given, receives the fitted predictors by method name (e.g. to draw them afterwards).
 
     Returns:
         {method: {joint: summary, "fit_time_s": x, "predict_time_s": y}} with summaries from
@@ -145,6 +148,8 @@ def evaluate(
         method = predictors.get(name, **options)
         t0 = time.perf_counter()
         method.fit(train.trajectories)
+        if fitted is not None:
+            fitted[name] = method
         t1 = time.perf_counter()
         pred = method.predict_batch(windows.past, cfg.horizon, goals if method.uses_goal else None)
         t2 = time.perf_counter()
@@ -163,10 +168,12 @@ def run_experiment(
     test_data: Dataset | None = None,
     dataset_name: str | None = None,
     progress: bool = True,
+    fitted: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train/test evaluation with the DESIGN.md results layout.
 
     With ``test_data``: train on all of ``data``, test on ``test_data``; otherwise the standard split.
+    ``fitted`` receives the fitted predictors and, under ``"_test"``, the test Dataset.
     """
     cfg = config or ExperimentConfig()
     if test_data is None:
@@ -174,7 +181,9 @@ def run_experiment(
     else:
         train, test, split = data, test_data, {"kind": "given"}
     name = dataset_name or str(data.meta.get("source", data.representation))
-    res = evaluate(train, test, methods, cfg, progress)
+    res = evaluate(train, test, methods, cfg, progress, fitted)
+    if fitted is not None:
+        fitted["_test"] = test
     config_entry = asdict(cfg)
     config_entry.update(
         fps=data.fps,

@@ -51,7 +51,9 @@ def test_gp_multistep_fit_predict_and_batch():
     one = gp.predict(trajs[0][:10], 5)
     batch = gp.predict_batch(np.stack([trajs[0][:10], trajs[1][:10]]), 5)
     assert one.shape == (5, 1) and batch.shape == (2, 5, 1)
-    np.testing.assert_allclose(batch[0], one, rtol=1e-7)  # BLAS order differs in a batch
+    # the batch goes through BLAS in another order; the near-noise-free GP (large alpha1 / beta) amplifies
+    # the last-bit differences of the kernel to ~1e-6, while a wrong window would differ by > 1e-2
+    np.testing.assert_allclose(batch[0], one, rtol=1e-5)
     with pytest.raises(InputError, match="expected"):
         gp.predict(np.zeros((10, 2)), 5)
     with pytest.raises(InputError):

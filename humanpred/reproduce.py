@@ -33,11 +33,13 @@ from tqdm.auto import tqdm
 from humanpred import predictors
 from humanpred.data.dataset import Dataset
 from humanpred.data.windows import Windows, make_windows
-from humanpred.errors import InputError
+from humanpred.errors import HumanPredError, InputError
 from humanpred.evaluation import per_step_distance, standard_split, summarize, window_goals
 from humanpred.representation import joint_positions
 
 REACH_REPRESENTATIONS = ("wrist", "arm", "joint_angles")
+#: predictions beyond this (state units: metres, radians) count as diverged
+DIVERGED = 1e6
 #: the paper's 1 s study (Humanoids 2018, Sec. V): wrist error mean and SD in metres
 PAPER_1S = {"ja_trajopt": {"mean": 0.078, "sd": 0.061}, "lin_pred": {"mean": 0.087, "sd": 0.045}}
 
@@ -177,19 +179,35 @@ def fit_simple(train: Dataset, names: list[str], cfg: ReproduceConfig) -> dict[s
 
 
 # ---- prediction and scoring ----------------------------------------------------------------------------
+def _diverged(x: np.ndarray) -> np.ndarray:
+    """Rows (...,) of predictions that are non-finite or beyond DIVERGED state units."""
+    with np.errstate(invalid="ignore"):
+        return ~np.all(np.isfinite(x) & (np.abs(x) < DIVERGED), axis=-1)
+
+
 def _predict_chunk(pred: Any, pasts: np.ndarray, goals: np.ndarray | None, steps: int
                    ) -> tuple[np.ndarray, list[bool], list[float]]:
-    """Predictions (b, steps, d) of one chunk, with trajopt success and constraint violation per window."""
+    """Predictions (b, steps, d) of one chunk, with trajopt success and constraint violation per window.
+    A trajopt window whose solver raises or returns non-finite states is counted as a failure (violation
+    inf) and scored as the GP rollout, the solver's starting point."""
     if pred.name == "lstm":  # LSTMPredictor.predict_batch loops over windows; its model rolls out a batch
         return pred.model.rollout_batch(pasts, steps), [], []
     if not pred.name.endswith("_trajopt"):
         return pred.predict_batch(pasts, steps, goals), [], []
     out, ok, viol = [], [], []
     for b, past in enumerate(pasts):
-        out.append(pred.predict(past, steps, None if goals is None else goals[b]))
-        res = pred.last_result_
-        ok.append(bool(res.success))
-        viol.append(float(res.constraint_violation["max"]))
+        try:
+            x = pred.predict(past, steps, None if goals is None else goals[b])
+            res = pred.last_result_
+            ok.append(bool(res.success))
+            viol.append(float(res.constraint_violation["max"]))
+        except HumanPredError:
+            x = np.full((steps, pasts.shape[2]), np.nan)
+        if _diverged(x).any():  # a solver error: counted (violation inf), scored as the GP rollout
+            x = pred.dynamics.rollout(past, steps)[0]
+            ok.append(False)
+            viol.append(float("inf"))
+        out.append(x)
     return np.stack(out), ok, viol
 
 
@@ -219,9 +237,16 @@ def predict_windows(pred: Any, pasts: np.ndarray, goals: np.ndarray | None, step
     stats: dict[str, Any] = {}
     ok = [x for p in parts for x in p[1]]
     if ok:
-        viol = [x for p in parts for x in p[2]]
-        stats = {"trajopt_success_rate": float(np.mean(ok)), "trajopt_max_violation_mean": float(np.mean(viol))}
-    return np.concatenate([p[0] for p in parts]), stats
+        viol = np.array([x for p in parts for x in p[2]])
+        finite = viol[np.isfinite(viol)]
+        stats = {"trajopt_success_rate": float(np.mean(ok)), "trajopt_solver_errors": int(np.sum(~np.isfinite(viol))),
+                 "trajopt_max_violation_mean": float(finite.mean()) if finite.size else 0.0}
+    pred_all = np.concatenate([p[0] for p in parts])
+    bad = _diverged(pred_all.reshape(len(pred_all), -1))
+    if bad.any():  # a diverged prediction: scored as standing still (the last observed state), and counted
+        pred_all[bad] = pasts[bad][:, -1:, :]
+        stats["non_finite_windows"] = int(bad.sum())
+    return pred_all, stats
 
 
 def score_methods(methods: Mapping[str, Any], tests: Mapping[str, Dataset], truth_rep: str, horizon: int,

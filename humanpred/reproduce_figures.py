@@ -160,14 +160,15 @@ def claims_markdown(rows: list[dict[str, Any]]) -> str:
 
 
 def trajopt_markdown(results: Mapping[str, Any]) -> str:
-    lines = ["| experiment | method | SLSQP success | mean constraint violation | fit (s) | predict (s/window) |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| experiment | method | SLSQP success | solver errors | mean constraint violation | fit (s) | "
+             "predict (s/window) |", "|---|---|---|---|---|---|---|"]
     for exp in ("fig6_arm", "reach_1s"):
         for _, res in _datasets(results[exp]).items():
             for m, e in res.items():
                 ok = e.get("trajopt_success_rate")
                 v = e.get("trajopt_max_violation_mean")
-                lines.append(f"| {exp} | {m} | {'' if ok is None else f'{ok:.0%}'} | "
+                err = e.get("trajopt_solver_errors", "")
+                lines.append(f"| {exp} | {m} | {'' if ok is None else f'{ok:.0%}'} | {err} | "
                              f"{'' if v is None else f'{v:.3g}'} | {e['fit_time_s']:.1f} | "
                              f"{e['predict_time_s_per_window']:.3f} |")
     return "\n".join(lines + [""])

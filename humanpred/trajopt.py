@@ -55,6 +55,8 @@ __all__ = [
 #: Default variance weight: see benchmarks/trajopt_gamma.md and the report of issue 4 (chosen on synthetic data).
 DEFAULT_GAMMA = 0.1
 METRICS = ("normalized", "state")
+#: Weight of the weak pull of the scaled increments towards the rollout's (see TrajOptProblem).
+DEFAULT_REGULARIZATION = 1e-3
 #: A coordinate whose GP training outputs vary less than this (state units) is held fixed.
 CONSTANT_SD = 1e-6
 
@@ -75,6 +77,12 @@ class TrajOptProblem:
         fixed: extra coordinates (indices) held at the last observed value.
         metric: ``"normalized"`` (default) or ``"state"``, see the module docstring.
         reach_margin: metres the shoulder may add to the arm length in the up-front reach check.
+        regularization: rho of an extra cost rho * ||z - z_rollout||^2 on the scaled increments z (each
+            step's change in units of the GP's output SD) towards the gp_multistep rollout's. Eq. (5) is
+            nearly flat along directions the GP dynamics continue (e.g. any constant velocity for the
+            absolute representation), which makes SLSQP's quadratic subproblems singular and its steps
+            explode; a small rho (default 1e-3: a one-SD change per step costs 1e-3) keeps them well posed.
+            Its minimum is the rollout, so with gamma = 0 and no constraint the optimum is still the rollout.
     """
 
     dynamics: Any
@@ -87,6 +95,7 @@ class TrajOptProblem:
     fixed: Sequence[int] = ()
     metric: str = "normalized"
     reach_margin: float = REACH_MARGIN_M
+    regularization: float = DEFAULT_REGULARIZATION
     counters: dict[str, float] = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -135,6 +144,9 @@ class TrajOptProblem:
         self.ref = self.past[-1].copy()
         self.counters = {"gp_time_s": 0.0, "constraint_time_s": 0.0, "n_fev": 0, "n_jev": 0, "n_cev": 0}
         self._cache: tuple[bytes, Any] | None = None
+        if not (np.isfinite(self.regularization) and self.regularization >= 0):
+            raise InputError(f"regularization must be finite and >= 0, got {self.regularization}")
+        self._z_ref: np.ndarray | None = None
 
     # ---- variables: scaled increments ------------------------------------------------------------
     @property
@@ -179,7 +191,20 @@ class TrajOptProblem:
         for t in self.terms:
             if t.kind == "cost":
                 out[t.name] = out.get(t.name, 0.0) + t.value_and_grad(S, self.T, self.scale)[0]
+        if self.regularization > 0:
+            out["regularization"] = self._regularization(X)[0]
         return out
+
+    def _regularization(self, X: np.ndarray) -> tuple[float, np.ndarray]:
+        """rho * ||z - z_rollout||^2 and its gradient w.r.t. X (D, d)."""
+        if self._z_ref is None:
+            self._z_ref = self.variables(self.initial_states())
+        dz = (self.variables(X) - self._z_ref).reshape(self.horizon, -1)
+        a = 2.0 * self.regularization * dz
+        gY = a - np.vstack([a[1:], np.zeros((1, a.shape[1]))])  # z_k = Y_k - Y_{k-1}
+        G = np.zeros_like(X)
+        G[:, self.free] = gY / self.scale[self.free]
+        return float(self.regularization * np.sum(dz * dz)), G
 
     def cost(self, X: np.ndarray) -> float:
         return float(sum(self.cost_terms(X).values()))
@@ -204,7 +229,12 @@ class TrajOptProblem:
                 v, g = term.value_and_grad(S, self.T, self.scale)
                 val += v
                 gS += g
-        return val, gS[self.T :]
+        G = gS[self.T :]
+        if self.regularization > 0:
+            v, g = self._regularization(X)
+            val += v
+            G = G + g
+        return val, G
 
     # ---- what SLSQP calls (decision vector z) --------------------------------------------------------
     def grad(self, z: np.ndarray) -> np.ndarray:
@@ -214,7 +244,7 @@ class TrajOptProblem:
             self.counters["n_jev"] += 1
             val, G = self.cost_and_grad(self.states(z))
             self._cache = (key, (val, self._to_z(G)))
-        return self._cache[1][1]
+        return self._cache[1][1].copy()  # SLSQP may write into the arrays it is given
 
     def fun(self, z: np.ndarray) -> float:
         """V(z): the cached value where the gradient was computed at z, else one cost-only GP call (what
@@ -223,7 +253,10 @@ class TrajOptProblem:
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1][0]
         self.counters["n_fev"] += 1
-        return self.cost(self.states(z))
+        X = self.states(z)
+        if not np.all(np.isfinite(X)):
+            return float("inf")
+        return self.cost(X)
 
     def fun_and_grad(self, z: np.ndarray) -> tuple[float, np.ndarray]:
         g = self.grad(z)
@@ -265,7 +298,7 @@ class TrajOptProblem:
 
             c = {"type": "ineq", "fun": lim}
             if analytic:
-                c["jac"] = lambda z: A2
+                c["jac"] = lambda z: A2.copy()
             out.append(c)
         return out
 

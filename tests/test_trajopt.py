@@ -103,7 +103,7 @@ def test_reach_meets_goal_and_beats_a_feasible_initialisation(reaches):
     lengths = default_model().length_indices
     np.testing.assert_array_equal(res.states[:, lengths], np.repeat(past[-1:, lengths], 12, axis=0))
     assert np.all(res.states >= default_model().lower - 1e-9) and np.all(res.states <= default_model().upper + 1e-9)
-    assert set(res.cost_terms) == {"mean", "variance"}
+    assert set(res.cost_terms) == {"mean", "variance", "regularization"}
     assert res.gp_time_s <= res.time_s and res.n_iter > 0
 
 

@@ -75,7 +75,7 @@ class ReproduceConfig:
     trajopt_max_iter: int = 100
     long_trajopt_max_iter: int = 60
     lstm: dict[str, Any] = field(
-        default_factory=lambda: {"hidden_size": 64, "epochs": 150, "patience": 15, "max_windows": 4000}
+        default_factory=lambda: {"hidden_size": 64, "epochs": 60, "patience": 8, "max_windows": 2000}
     )
     seed: int = 0
     jobs: int = 1

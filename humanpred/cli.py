@@ -362,8 +362,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, help="also write the prediction as JSON here")
     p.set_defaults(func=cmd_predict)
 
-    from humanpred import cli_data, cli_view
+    from humanpred import cli_data, cli_reproduce, cli_view
 
+    cli_reproduce.add_parser(sub)
     cli_view.add_parser(sub)
     cli_data.add_parser(sub)
     return parser

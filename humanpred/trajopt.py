@@ -52,7 +52,11 @@ __all__ = [
     "SphereObstacles", "frame_coords", "state_goal", "DEFAULT_GAMMA", "METRICS",
 ]
 
-#: Default variance weight: see benchmarks/trajopt_gamma.md and the report of issue 4 (chosen on synthetic data).
+#: Default variance weight gamma of eq. (5). Measured (issue 4, horizon 30, GP on 300 windows): the mean error
+#: hardly depends on it - 1-D synthetic data 0.00945 / 0.00944 / 0.00943 / 0.00935 and synthetic wrist reaches
+#: 0.00613 / 0.00613 / 0.00615 / 0.00641 m for gamma = 0 / 0.1 / 1 / 10 - because the latent variance (normalised
+#: units, small near the training data) is small beside the mean term, while gamma = 10 needs up to 4x more
+#: SLSQP iterations on the reaches. 0.1 keeps a weak preference for well-supported windows at no cost in accuracy.
 DEFAULT_GAMMA = 0.1
 METRICS = ("normalized", "state")
 #: Weight of the weak pull of the scaled increments towards the rollout's (see TrajOptProblem).

@@ -1,7 +1,9 @@
-"""Which GP state representation predicts the paper's synthetic data better: absolute or relative?
+"""Which GP state representation predicts better: absolute or relative?
 
-Runs gp_multistep with both representations over several seeds and training sizes on
-``synthetic_dataset`` (D = 30, T = 10), prints a Markdown table and writes JSON.
+Runs gp_multistep with both representations over several seeds and training sizes on the paper's
+``synthetic_dataset`` (D = 30, T = 10), then on reaching data (the built-in synthetic reaches and, when
+the shared data is there, HDM05 grabHighR; 300 training windows, 60 test windows, seed 0) in the wrist,
+arm and joint-angle representations. Prints Markdown tables and writes JSON.
 
     python benchmarks/representation_choice.py [--quick] [--out benchmarks/results/representation_choice.json]
 """
@@ -43,8 +45,41 @@ def main() -> None:
     print("|---|---|---|---|")
     for r in rows:
         print(f"| {r['training_size']} | {r['representation']} | {r['mean_error']:.4f} | {r['sd_over_seeds']:.4f} |")
-    atomic_write_text(args.out, json.dumps({"seeds": seeds, "rows": rows}, indent=1) + "\n")
+    mocap = mocap_rows(quick=args.quick)
+    print("\n| data | representation | GP representation | shoulder | elbow | wrist |")
+    print("|---|---|---|---|---|---|")
+    for r in mocap:
+        e = r["mean_error_m"]
+        print(f"| {r['data']} | {r['representation']} | {r['gp_representation']} | "
+              + " | ".join(f"{e[j]:.4f}" if j in e else "" for j in ("shoulder", "elbow", "wrist")) + " |")
+    atomic_write_text(args.out, json.dumps({"seeds": seeds, "rows": rows, "mocap": mocap}, indent=1) + "\n")
     print(f"wrote {args.out}")
+
+
+def mocap_rows(quick: bool) -> list[dict]:
+    """gp_multistep / ja_multistep with both GP representations on reaching data."""
+    import os
+    from pathlib import Path
+
+    from humanpred.data.sources import open_dataset
+
+    hdm05 = Path(os.environ.get("HUMANPRED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+    sources = [("synthetic-reaches", "synthetic-reaches")]
+    if (hdm05 / "hdm05_reach").is_dir():
+        sources.append(("hdm05", str(hdm05 / "hdm05_reach")))
+    reps = ["joint_angles"] if quick else ["wrist", "arm", "joint_angles"]
+    out = []
+    for label, src in sources:
+        for rep in reps:
+            data = open_dataset(src, rep)
+            method = "ja_multistep" if rep == "joint_angles" else "gp_multistep"
+            for gp_rep in ("absolute", "relative"):
+                cfg = ExperimentConfig(horizon=30, n_test_windows=60, max_train_windows=300,
+                                       method_options={method: {"gp_representation": gp_rep}})
+                res = run_experiment(data, [method], cfg, dataset_name=label, progress=False)[label][method]
+                out.append({"data": label, "representation": rep, "gp_representation": gp_rep,
+                            "mean_error_m": {j: v["mean"] for j, v in res.items() if isinstance(v, dict)}})
+    return out
 
 
 if __name__ == "__main__":

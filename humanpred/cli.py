@@ -117,7 +117,10 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
     data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
     gp_options = {"optimizer": args.optimizer, "max_iter": args.max_iter, "verbose": not args.quiet}
-    dyn = GPDynamics(history=args.history, representation=args.gp_representation,
+    gp_rep = args.gp_representation
+    if gp_rep == "auto":
+        gp_rep = "absolute" if data.representation == "state" else "relative"
+    dyn = GPDynamics(history=args.history, representation=gp_rep,
                      max_windows=args.max_windows, seed=args.seed, gp_options=gp_options)
     t0 = time.perf_counter()
     dyn.fit(data.trajectories)
@@ -338,8 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
     common(p)
     p.add_argument("--out", required=True, help="model file to write (.npz)")
     p.add_argument("--max-windows", type=int, default=1000, help="training windows (default 1000)")
-    p.add_argument("--gp-representation", default="absolute", choices=["absolute", "relative"],
-                   help="GP inputs absolute (default, the paper) or relative to the last state")
+    p.add_argument("--gp-representation", default="auto", choices=["auto", "absolute", "relative"],
+                   help="GP inputs absolute (the paper) or relative to the last state; auto (default): absolute "
+                   "for the 1-D synthetic data, relative for mocap (each wins there)")
     p.add_argument("--optimizer", default="cg", choices=["cg", "lbfgsb"], help="hyperparameter optimiser")
     p.add_argument("--max-iter", type=int, default=200, help="optimiser iterations (default 200)")
     p.set_defaults(func=cmd_fit)

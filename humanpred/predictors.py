@@ -195,7 +195,11 @@ class GPMultistep(Predictor):
     """The GP dynamics rolled out with its mean (eq. 4).
 
     Args:
-        gp_representation: ``"absolute"`` (default, the paper) or ``"relative"``, see GPDynamics.
+        gp_representation: ``"absolute"`` (the paper), ``"relative"`` (see GPDynamics) or ``"auto"``
+            (default): absolute for the 1-D ``state`` data, relative for mocap representations. Each wins
+            where it is used (benchmarks/representation_choice.py): on the paper's synthetic data relative
+            rollouts drift (they cannot know the level the splines live at), on reaches relative windows
+            generalise across where the arm is and the joint-angle GP's shoulder error drops about 3x.
         max_windows: training windows drawn from the trajectories.
         seed: window draw seed. Other keyword arguments go to :class:`GPDynamics`.
     """
@@ -206,13 +210,16 @@ class GPMultistep(Predictor):
         self,
         representation: str = "state",
         history: int = 10,
-        gp_representation: str = "absolute",
+        gp_representation: str = "auto",
         max_windows: int = 1000,
         seed: int = 0,
         **dynamics_options: Any,
     ) -> None:
         super().__init__(representation, history)
         from humanpred.dynamics import GPDynamics
+
+        if gp_representation == "auto":
+            gp_representation = "absolute" if representation == "state" else "relative"
 
         self.dynamics = GPDynamics(
             history=history,

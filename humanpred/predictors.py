@@ -138,13 +138,14 @@ class LinearToGoal(Predictor):
     """A straight line from the current state to the goal, reached at the last step.
 
     s_{t+k} = s_t + (k / D) (goal - s_t) on the goal coordinates; other coordinates stay (arm:
-    shoulder and elbow). In joint-angle space the wrist follows the straight line and the arm joints
-    track it by damped least squares through the model's wrist Jacobian.
+    shoulder and elbow). In joint-angle space the wrist follows the straight line, tracked by weighted
+    damped least squares through the model's wrist Jacobian (arm joints first, trunk and pelvis where needed).
     """
 
     uses_goal = True
     damping = 1e-4  # m^2, damped least squares regulariser
     iterations = 20  # per step, each warm-started from the previous step
+    trunk_cost = 25.0  # weight of trunk/pelvis motion relative to arm joint motion (rad^2 or m^2 alike)
 
     def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
         assert goal is not None
@@ -162,7 +163,12 @@ class LinearToGoal(Predictor):
         if goal.size != 3:
             raise InputError(f"a joint-angle goal is a wrist position (3,), got {goal.size} values")
         model = default_model()
-        arm = arm_joint_mask(model)
+        # weighted damped least squares over every joint but the segment lengths: the arm moves first,
+        # the trunk and pelvis (TRUNK_COST times dearer) only where the arm alone cannot follow the line,
+        # e.g. when the person steps towards the shelf
+        free = np.ones(model.nq, dtype=bool)
+        free[list(model.length_indices)] = False
+        w_inv = np.where(arm_joint_mask(model), 1.0, 1.0 / self.trunk_cost)[free]
         start = model.frame_position("wrist", q0)
         q = q0.copy()
         out = np.empty((len(frac), q0.size))
@@ -172,9 +178,10 @@ class LinearToGoal(Predictor):
                 err = target - model.frame_position("wrist", q)
                 if np.linalg.norm(err) < 1e-7:
                     break
-                J = model.frame_jacobian("wrist", q)[:, arm]
-                dq = J.T @ np.linalg.solve(J @ J.T + self.damping * np.eye(3), err)
-                q[arm] = np.clip(q[arm] + dq, model.lower[arm], model.upper[arm])
+                J = model.frame_jacobian("wrist", q)[:, free]
+                JW = J * w_inv
+                dq = JW.T @ np.linalg.solve(JW @ J.T + self.damping * np.eye(3), err)
+                q[free] = np.clip(q[free] + dq, model.lower[free], model.upper[free])
             out[k] = q
         return out
 

@@ -58,3 +58,20 @@ def test_gp_multistep_fit_predict_and_batch():
         gp.predict(np.zeros((10, 2)), 5)
     with pytest.raises(InputError):
         predictors.get("ja_multistep", representation="wrist")
+
+
+def test_lin_pred_in_joint_angles_follows_the_straight_wrist_line():
+    from humanpred.representation import default_model
+
+    model = default_model()
+    q0 = model.neutral()
+    past = np.repeat(q0[None], 10, axis=0)
+    start = model.frame_position("wrist", q0)
+    for goal in (start + [0.35, 0.05, 0.45],  # within the arm's reach
+                 start + [1.2, 0.2, 0.6]):  # only reachable with trunk and pelvis (a step forward)
+        out = predictors.get("lin_pred", representation="joint_angles").predict(past, 12, goal)
+        wrist = model.frame_positions(out, ("wrist",))[:, 0]
+        line = start + (np.arange(1, 13) / 12)[:, None] * (goal - start)
+        np.testing.assert_allclose(wrist, line, atol=1e-5)
+        lengths = [model.joint_index(n) for n in ("upper_arm_length_r", "forearm_length_r")]
+        np.testing.assert_array_equal(out[:, lengths], np.repeat(past[-1:, lengths], 12, axis=0))  # lengths fixed

@@ -203,10 +203,11 @@ class GPMultistep(Predictor):
 
     Args:
         gp_representation: ``"absolute"`` (the paper), ``"relative"`` (see GPDynamics) or ``"auto"``
-            (default): absolute for the 1-D ``state`` data, relative for mocap representations. Each wins
-            where it is used (benchmarks/representation_choice.py): on the paper's synthetic data relative
-            rollouts drift (they cannot know the level the splines live at), on reaches relative windows
-            generalise across where the arm is and the joint-angle GP's shoulder error drops about 3x.
+            (default): absolute for the 1-D ``state`` data, relative for mocap representations
+            (benchmarks/representation_choice.py): on the paper's synthetic data relative rollouts drift
+            (they cannot know the level the splines live at); on reaches relative wins in 5 of 6 cases
+            (HDM05 joint angles: wrist 0.079 vs 0.186 m; the exception, synthetic-reaches wrist, 0.027 vs
+            0.023 m), since relative windows generalise across where the arm is.
         max_windows: training windows drawn from the trajectories.
         seed: window draw seed. Other keyword arguments go to :class:`GPDynamics`.
     """

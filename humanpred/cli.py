@@ -116,6 +116,11 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from humanpred.dynamics import GPDynamics
 
     data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
+    if args.train_only:
+        from humanpred.evaluation import standard_split
+
+        data, _, split = standard_split(data, args.seed)
+        print(f"fitting on the training side of the standard split (held out: {', '.join(map(str, split['test']))})")
     gp_options = {"optimizer": args.optimizer, "max_iter": args.max_iter, "verbose": not args.quiet}
     gp_rep = args.gp_representation
     if gp_rep == "auto":
@@ -137,7 +142,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     gp = dyn.gp_
     info = getattr(gp, "fit_info_", {}) or {}
     theta = np.asarray(gp.theta)
-    top = np.argsort(theta.sum(axis=0))[::-1][:5]
+    top = np.argsort((theta[:-1] if dyn.representation == "relative" else theta).sum(axis=0))[::-1][:5]
     print(f"fitted GP dynamics on {dyn.n_windows_} windows (T={dyn.history}, d={dyn.dim_}, "
           f"{data.representation}, {dyn.representation}) in {fit_s:.1f} s")
     if info:
@@ -145,8 +150,10 @@ def cmd_fit(args: argparse.Namespace) -> int:
               f"{info.get('lml_final', float('nan')):.1f} ({info.get('n_iter', '?')} iterations, "
               f"success={info.get('success')})")
     print(f"alpha1={gp.alpha1:.4g} alpha2={gp.alpha2:.4g} beta={gp.beta:.4g}")
-    print("Theta: largest total weight on " + ", ".join(f"{data.state_names[j]} ({theta[:, j].sum():.3g})" for j in top)
-          + f"; weight on the latest step {theta[-1].sum() / theta.sum():.0%} of the total")
+    rows = theta[:-1] if dyn.representation == "relative" else theta  # relative: the newest row is always 0
+    print("Theta: largest total weight on " + ", ".join(f"{data.state_names[j]} ({rows[:, j].sum():.3g})" for j in top)
+          + f"; the newest {'informative ' if dyn.representation == 'relative' else ''}frame holds "
+          f"{rows[-1].sum() / rows.sum():.0%} of the total")
     print(f"wrote {args.out}")
     return 0
 
@@ -341,6 +348,9 @@ def build_parser() -> argparse.ArgumentParser:
     common(p)
     p.add_argument("--out", required=True, help="model file to write (.npz)")
     p.add_argument("--max-windows", type=int, default=1000, help="training windows (default 1000)")
+    p.add_argument("--train-only", action="store_true",
+                   help="fit on the training side of the data's standard split (HDM05: actors bd, bk, dg), so "
+                   "that its test side stays unseen")
     p.add_argument("--gp-representation", default="auto", choices=["auto", "absolute", "relative"],
                    help="GP inputs absolute (the paper) or relative to the last state; auto (default): absolute "
                    "for the 1-D synthetic data, relative for mocap (each wins there)")

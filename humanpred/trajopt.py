@@ -332,7 +332,7 @@ class TrajOptProblem:
     def unreachable(self) -> str | None:
         if self.goal is None:
             return None
-        return self.goal.unreachable(self.ref, self.reach_margin)
+        return self.goal.unreachable(self.ref, self.reach_margin, self.free)
 
 
 @dataclass

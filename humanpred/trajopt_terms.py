@@ -128,7 +128,7 @@ class StateGoal:
         J[np.arange(self._i.size), -1, self._i] = 1.0
         return J
 
-    def unreachable(self, last: np.ndarray, margin: float) -> str | None:
+    def unreachable(self, last: np.ndarray, margin: float, free: np.ndarray | None = None) -> str | None:
         if self.arm_coords is None:
             return None
         sh, el = last[self.arm_coords[0]], last[self.arm_coords[1]]
@@ -185,10 +185,30 @@ class WristGoal:
         J[:, -1, :] = self.model.frame_jacobian(self.frame, X[-1])
         return J
 
-    def unreachable(self, last: np.ndarray, margin: float) -> str | None:
-        sh = self.model.frame_position("shoulder", last)
+    def unreachable(self, last: np.ndarray, margin: float, free: np.ndarray | None = None) -> str | None:
+        """Why the target cannot be reached from state ``last``, or None.
+
+        With a pelvis translation free (``free`` marks the decision coordinates) the person may lean and
+        step, so the test is only against the pelvis bounds: the target must lie within pelvis-to-shoulder
+        distance + arm length + margin of the box the pelvis may move in (held translations keep their
+        value). Otherwise (pelvis held) the target must lie within arm length + margin of the shoulder.
+        """
         lengths = self.model.segment_lengths(last)
         reach = lengths["upper_arm"] + lengths["forearm"]
+        pelvis_t = [self.model.joint_index(n) for n in ("pelvis_tx", "pelvis_ty", "pelvis_tz")]
+        if free is not None and np.any(free[pelvis_t]):
+            movable = free[pelvis_t]  # held translations keep their value
+            lo = np.where(movable, self.model.lower[pelvis_t], last[pelvis_t])
+            hi = np.where(movable, self.model.upper[pelvis_t], last[pelvis_t])
+            p_last = self.model.frame_position("pelvis", last)
+            box_lo, box_hi = p_last + (lo - last[pelvis_t]), p_last + (hi - last[pelvis_t])
+            outside = float(np.linalg.norm(self.target - np.clip(self.target, box_lo, box_hi)))
+            trunk = float(np.linalg.norm(self.model.frame_position("shoulder", last) - p_last))
+            if outside > trunk + reach + margin:
+                return (f"goal unreachable: {outside:.3f} m beyond where the pelvis may go (joint limits), "
+                        f"the trunk and arm reach {trunk + reach:.3f} m (+ {margin:.3f} m margin)")
+            return None
+        sh = self.model.frame_position("shoulder", last)
         dist = float(np.linalg.norm(self.target - sh))
         if dist > reach + margin:
             return (f"goal unreachable: {dist:.3f} m from the shoulder, the arm reaches {reach:.3f} m "

@@ -124,9 +124,22 @@ def test_bad_input_and_unreachable_goal(reaches):
     dyn = _dyn("relative", reaches.trajectories[:5])
     past = reaches.trajectories[5][:4]
     model = default_model()
+    # pelvis and trunk held: the arm alone cannot reach 1.5 m past the shoulder
+    trunk = [model.joint_index(n) for n in model.joint_names if n.startswith(("pelvis", "torso"))]
     far = model.frame_position("shoulder", past[-1]) + [1.5, 0.0, 0.0]
-    res = solve(TrajOptProblem(dyn, past, 5, goal=WristGoal(far, model)))
-    assert not res.success and "unreachable" in res.message
+    res = solve(TrajOptProblem(dyn, past, 5, goal=WristGoal(far, model), fixed=trunk))
+    assert not res.success and "unreachable" in res.message and "shoulder" in res.message
+    # the pelvis is constant in these training reaches, so it is held and the shoulder test applies ...
+    assert "shoulder" in TrajOptProblem(dyn, past, 5, goal=WristGoal(far, model)).unreachable()
+    # ... with a pelvis that moves in the data (the person steps) only a goal beyond its limits is unreachable
+    stepping = [t.copy() for t in reaches.trajectories[:5]]
+    for t in stepping:
+        t[:, model.joint_index("pelvis_tx")] += np.linspace(0.0, 0.3, len(t))
+    sdyn = _dyn("relative", stepping)
+    assert TrajOptProblem(sdyn, past, 5, goal=WristGoal(far, model)).unreachable() is None
+    beyond = model.frame_position("pelvis", past[-1]) + [10.0, 0.0, 0.0]
+    res = solve(TrajOptProblem(sdyn, past, 5, goal=WristGoal(beyond, model)))
+    assert not res.success and "beyond where the pelvis may go" in res.message
     with pytest.raises(InputError, match="NaN"):
         WristGoal([np.nan, 0, 0], model)
     with pytest.raises(InputError, match="horizon"):

@@ -19,6 +19,8 @@ from humanpred import __version__
 from humanpred.errors import HumanPredError, InputError
 
 DEFAULT_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep"
+DEMO_METHODS = "zero_vel,vel_pred,lin_pred,ja_multistep,ja_trajopt"
+STATE_SPACE_DEMO_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep,gp_trajopt"
 
 
 def _formatter(prog: str) -> argparse.HelpFormatter:
@@ -64,6 +66,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     t0 = time.perf_counter()
     data = open_dataset(args.data, args.representation, seed=args.seed)
+    if args.methods == DEMO_METHODS and data.representation != "joint_angles":
+        args.methods = STATE_SPACE_DEMO_METHODS  # the joint-angle methods need joint-angle data
     methods = _methods(args.methods)
     cfg = ExperimentConfig(
         horizon=args.horizon, history=args.history, n_test_windows=args.test_windows,
@@ -319,14 +323,16 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--seed", type=int, default=0, help="seed of data generation, window draws, splits")
         p.add_argument("--quiet", action="store_true", help="no progress bars")
 
-    p = _add(sub, "demo", "Fit on built-in data, evaluate the predictors, write results.json + a figure.",
-             "humanpred demo --out demo_out")
-    common(p, "synthetic")
+    p = _add(sub, "demo", "Fit on built-in data, evaluate the predictors, write results, a figure and a page.",
+             "humanpred demo --out demo_out\n  humanpred demo --data synthetic --methods vel_pred,lin_pred,"
+             "gp_multistep,gp_trajopt   # the paper's 1-D data")
+    common(p, "synthetic-reaches")
+    p.set_defaults(representation="joint_angles")
     p.add_argument("--out", default="humanpred_demo", help="output folder (default humanpred_demo)")
-    p.add_argument("--methods", default=DEFAULT_METHODS, help=f"comma-separated (default {DEFAULT_METHODS})")
+    p.add_argument("--methods", default=DEMO_METHODS, help=f"comma-separated (default {DEMO_METHODS})")
     p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
-    p.add_argument("--train-windows", type=int, default=500, help="GP training windows (default 500)")
-    p.add_argument("--test-windows", type=int, default=200, help="test windows (default 200)")
+    p.add_argument("--train-windows", type=int, default=300, help="GP training windows (default 300)")
+    p.add_argument("--test-windows", type=int, default=40, help="test windows (default 40)")
     p.add_argument("--no-page", action="store_true", help="do not write the browser page (prediction.html)")
     p.set_defaults(func=cmd_demo)
 

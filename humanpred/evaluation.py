@@ -140,6 +140,7 @@ def evaluate(
     goals = window_goals(test, windows, cfg.goal)
     truth = joint_positions(test.representation, windows.future)
     results: dict[str, Any] = {}
+    shared_dynamics: dict[str, Any] = {}
     for name in tqdm(list(methods), desc="methods", disable=not progress):
         options = {"representation": train.representation, "history": cfg.history}
         if name in ("gp_multistep", "ja_multistep", "gp_trajopt", "ja_trajopt"):
@@ -147,7 +148,15 @@ def evaluate(
         options.update(cfg.method_options.get(name, {}))
         method = predictors.get(name, **options)
         t0 = time.perf_counter()
-        method.fit(train.trajectories)
+        dynamics = getattr(method, "dynamics", None)
+        key = json.dumps(dynamics.get_config(), sort_keys=True, default=str) if dynamics is not None else None
+        if key is not None and key in shared_dynamics:
+            # same GP settings as a method fitted before (e.g. ja_multistep and ja_trajopt): one fit serves both
+            method.dynamics, method.dim_ = shared_dynamics[key], train.dim
+        else:
+            method.fit(train.trajectories)
+            if key is not None:
+                shared_dynamics[key] = method.dynamics
         if fitted is not None:
             fitted[name] = method
         t1 = time.perf_counter()

@@ -24,13 +24,29 @@ def test_console_script_runs():
 
 
 def test_demo_writes_results_and_figure(tmp_path, capsys):
-    rc = main(["demo", "--out", str(tmp_path), "--quiet", "--train-windows", "150", "--test-windows", "60"])
+    rc = main(["demo", "--out", str(tmp_path), "--quiet", "--train-windows", "150", "--test-windows", "6"])
     assert rc == 0
     res = json.loads((tmp_path / "results.json").read_text())
     name = next(k for k in res if k != "config")
-    assert {"zero_vel", "vel_pred", "lin_pred", "gp_multistep"} <= set(res[name])
+    assert name == "synthetic-reaches (joint_angles)"
+    assert set(res[name]) == {"zero_vel", "vel_pred", "lin_pred", "ja_multistep", "ja_trajopt"}
+    for joint in ("shoulder", "elbow", "wrist"):
+        assert len(res[name]["ja_trajopt"][joint]["per_step_mean"]) == 30
+    # lin_pred and ja_trajopt get the true wrist at the last step as their goal and meet it
+    assert res[name]["ja_trajopt"]["wrist"]["per_step_mean"][-1] < 1e-4
     assert (tmp_path / "per_step_error.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "| gp_multistep |" in capsys.readouterr().out
+    page = (tmp_path / "prediction.html").read_text()
+    assert "<html" in page.lower() and len(page) > 10_000
+    assert "| ja_trajopt |" in capsys.readouterr().out
+
+
+def test_demo_on_the_papers_1d_data(tmp_path, capsys):
+    rc = main(["demo", "--data", "synthetic", "--out", str(tmp_path), "--quiet", "--train-windows", "120",
+               "--test-windows", "20"])
+    assert rc == 0
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert set(res["synthetic"]) == {"zero_vel", "vel_pred", "lin_pred", "gp_multistep", "gp_trajopt"}
+    assert not (tmp_path / "prediction.html").exists()  # no skeleton to show for 1-D data
 
 
 def test_evaluate_fit_predict(tmp_path, capsys):

@@ -6,7 +6,8 @@ with the analytic cost gradient and constraint Jacobians, and with no Jacobians 
 differences). Reported: wall time, iterations, final cost, constraint violation, and the ratio, for
 D = 30 (0.25 s) and D = 120 (1 s). Finite differences at D = 120 are slow (one cost evaluation per
 variable per gradient), so ``--fd-max-iter-120`` caps them and the table then also gives the time per
-iteration. Finally the median time of one ja_trajopt prediction at D = 30 and its split into GP
+iteration (``--fd-max-iter-30`` does the same at D = 30 on a busy machine).
+Finally the median time of one ja_trajopt prediction at D = 30 and its split into GP
 evaluations, constraint evaluations (kinematics) and SLSQP's own work.
 
     python benchmarks/trajopt_speed.py [--quick] [--out benchmarks/results/trajopt_speed.json]
@@ -21,7 +22,6 @@ import platform
 import statistics
 import time
 from typing import Any
-
 
 from humanpred import predictors
 from humanpred.data.dataset import atomic_write_text
@@ -47,6 +47,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="N = 300 windows, capped finite differences")
     ap.add_argument("--n-windows", type=int, default=1000, help="GP training windows (default 1000)")
     ap.add_argument("--gp-iter", type=int, default=30, help="hyperparameter optimiser iterations")
+    ap.add_argument("--fd-max-iter-30", type=int, default=200, help="SLSQP iterations for FD at D = 30")
     ap.add_argument("--fd-max-iter-120", type=int, default=10, help="SLSQP iterations for FD at D = 120")
     ap.add_argument("--max-iter", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=5, help="ja_trajopt predictions for the median time")
@@ -72,7 +73,7 @@ def main() -> None:
         res = {}
         for label, analytic in (("analytic", True), ("finite differences", False)):
             problem = TrajOptProblem(dyn, past, D, gamma=DEFAULT_GAMMA, goal=goal)
-            cap = args.max_iter if (analytic or D <= 30) else fd_cap_120
+            cap = args.max_iter if analytic else (args.fd_max_iter_30 if D <= 30 else fd_cap_120)
             r = solve(problem, max_iter=cap, analytic=analytic)
             res[label] = _row(label, r)
             res[label].update(horizon=D, n_var=problem.n_var, max_iter=cap)

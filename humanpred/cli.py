@@ -332,7 +332,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--methods", default=DEMO_METHODS, help=f"comma-separated (default {DEMO_METHODS})")
     p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
     p.add_argument("--train-windows", type=int, default=300, help="GP training windows (default 300)")
-    p.add_argument("--test-windows", type=int, default=24, help="test windows (default 24; ja_trajopt takes ~1-2 s each)")
+    p.add_argument("--test-windows", type=int, default=24,
+                   help="test windows (default 24; ja_trajopt takes ~1-2 s each)")
     p.add_argument("--no-page", action="store_true", help="do not write the browser page (prediction.html)")
     p.set_defaults(func=cmd_demo)
 

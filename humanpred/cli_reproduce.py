@@ -11,7 +11,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-from humanpred.errors import HumanPredError, InputError
+from humanpred.errors import InputError
 
 EPILOG = """example:
   humanpred reproduce --quick --data synthetic-reaches --out repro_quick
@@ -63,15 +63,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``reproduce`` on its own (``python -m humanpred.cli_reproduce ...``)."""
-    parser = argparse.ArgumentParser(prog="humanpred")
-    add_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["reproduce", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return args.func(args)
-    except HumanPredError as exc:
-        print(f"humanpred reproduce: error: {exc}", file=sys.stderr)
-        return 2
+    """``python -m humanpred.cli_reproduce ...``: the same as ``humanpred reproduce ...``."""
+    from humanpred.cli import main as cli_main
+
+    return cli_main(["reproduce", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

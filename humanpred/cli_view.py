@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from humanpred.errors import HumanPredError, InputError
+from humanpred.errors import InputError
 
 DEFAULT_METHODS = "vel_pred,lin_pred,gp_multistep"
 EXAMPLE = """examples:
@@ -160,15 +160,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``view`` on its own (``python -m humanpred.cli_view ...``)."""
-    parser = argparse.ArgumentParser(prog="humanpred")
-    add_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["view", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return args.func(args)
-    except HumanPredError as exc:
-        print(f"humanpred view: error: {exc}", file=sys.stderr)
-        return 2
+    """Run ``view`` on its own (``python -m humanpred.cli_view ...``): the same as ``humanpred view ...``."""
+    from humanpred.cli import main as cli_main
+
+    return cli_main(["view", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

@@ -126,3 +126,38 @@ def plot_predictions(
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
     return _save(fig, path)
+
+
+def plot_pose_fit(
+    model_positions: Mapping[str, np.ndarray],
+    measured: Mapping[str, np.ndarray],
+    path: str | Path,
+    title: str = "",
+) -> Path:
+    """A fitted pose beside the measured joint centres, in three views (front, side, top).
+
+    Args:
+        model_positions: {frame: (3,)} the model's frame positions (e.g. FK of the IK solution), metres.
+        measured: {frame: (3,)} the mocap joint centres the IK was fitted to, same frame names.
+    """
+    chain = [f for f in ("pelvis", "thorax", "shoulder", "elbow", "wrist") if f in model_positions]
+    views = (("front (y-z)", 1, 2), ("side (x-z)", 0, 2), ("top (x-y)", 0, 1))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4.2))
+    for ax, (name, i, j) in zip(axes, views, strict=True):
+        m = np.array([model_positions[f] for f in chain])
+        ax.plot(m[:, i], m[:, j], "-o", color="tab:blue", lw=2.5, ms=6, label="model (IK fit)")
+        for f in chain:
+            if f in measured:
+                p = np.asarray(measured[f])
+                ax.plot(p[i], p[j], "x", color="tab:red", ms=10, mew=2)
+                ax.plot([p[i], model_positions[f][i]], [p[j], model_positions[f][j]], ":", color="tab:red")
+                err = 1000 * np.linalg.norm(p - model_positions[f])
+                ax.annotate(f"{f} {err:.0f} mm", (p[i], p[j]), fontsize=7, xytext=(4, 4), textcoords="offset points")
+        ax.plot([], [], "x", color="tab:red", label="mocap joint centre")
+        ax.set_title(name)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, loc="lower left")
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)

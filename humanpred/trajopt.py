@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 
 from humanpred.errors import InputError, NotFittedError, UnknownNameError
 from humanpred.trajopt_terms import (
@@ -384,7 +385,23 @@ def solve(
             (for the speed benchmark).
         limit_margin: coordinates of the initialisation closer than this (state units: rad, m) to a bound
             get their limits as constraints from the start; others join if the solution passes a bound.
+
+    BLAS runs single-threaded inside the solve: SLSQP makes thousands of small matrix calls, and a second
+    BLAS thread spinning on each made ``humanpred demo`` 6x slower here (247 s vs 40 s on 2 cores).
     """
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _solve(problem, x0, max_iter, tol, constraint_tol, analytic, limit_margin)
+
+
+def _solve(
+    problem: TrajOptProblem,
+    x0: np.ndarray | None,
+    max_iter: int,
+    tol: float,
+    constraint_tol: float,
+    analytic: bool,
+    limit_margin: float,
+) -> TrajOptResult:
     t_start = time.perf_counter()
     for k in problem.counters:
         problem.counters[k] = 0 if k.startswith("n_") else 0.0

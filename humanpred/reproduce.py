@@ -73,7 +73,7 @@ class ReproduceConfig:
     n_examples: int = 3
     gp_max_iter: int = 200
     trajopt_max_iter: int = 100
-    long_trajopt_max_iter: int = 60
+    long_trajopt_max_iter: int = 200  # D = 120 needs ~120 SLSQP iterations (benchmarks/trajopt_speed.py)
     lstm: dict[str, Any] = field(
         default_factory=lambda: {"hidden_size": 64, "epochs": 60, "patience": 8, "max_windows": 2000}
     )

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from humanpred.data.clip import Clip
+from humanpred.data.clip import Y_UP_TO_WORLD, Clip
 from humanpred.errors import ParseError
 
 INCH_M = 0.0254
@@ -34,7 +34,7 @@ DEFAULT_FPS = 120.0
 _ROT_DOFS = ("rx", "ry", "rz")
 _TRANS_DOFS = ("tx", "ty", "tz")
 # ASF (x, y, z) -> world (x forward, y left, z up) = (asf_z, asf_x, asf_y)
-ASF_TO_WORLD = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+ASF_TO_WORLD = Y_UP_TO_WORLD
 
 # HDM05 / CMU skeleton: canonical landmark -> joint name (bone tips, see module docstring)
 HDM05_LANDMARKS = {

@@ -23,11 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from humanpred.data.clip import Clip
+from humanpred.data.clip import Clip, axes_rotation
 from humanpred.data.text import guess_landmarks
 from humanpred.errors import MissingDependencyError, ParseError
 
-Y_UP_TO_WORLD = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
 
@@ -180,16 +179,7 @@ def load_bvh(
         names.append(end_name)
         pos.append(g_pos[parent] + g_rot[parent] @ offset)
     positions = np.stack(pos, axis=1) * scale
-    if isinstance(axes, str):
-        if axes == "y_up":
-            rot = Y_UP_TO_WORLD
-        elif axes == "z_up":
-            rot = np.eye(3)
-        else:
-            raise ParseError(path, f"axes must be 'y_up', 'z_up' or a (3, 3) matrix, got {axes!r}")
-    else:
-        rot = np.asarray(axes, dtype=np.float64)
-    positions = positions @ rot.T
+    positions = positions @ axes_rotation(axes, path).T
     return Clip(
         positions=positions,
         joint_names=names,

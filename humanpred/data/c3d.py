@@ -18,12 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from humanpred.data.clip import Clip
+from humanpred.data.clip import Clip, axes_rotation
 from humanpred.data.text import guess_landmarks
 from humanpred.errors import MissingDependencyError, ParseError
 
 _UNITS = {"mm": 0.001, "cm": 0.01, "m": 1.0, "dm": 0.1, "in": 0.0254}
-_Y_UP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
 def load_c3d(
@@ -80,13 +79,7 @@ def load_c3d(
             extra.append(pos[:, [labels.index(m) for m in members], :].mean(axis=1))
             names.append(vname)
         pos = np.concatenate([pos, np.stack(extra, axis=1)], axis=1)
-    if isinstance(axes, str):
-        rot = {"z_up": np.eye(3), "y_up": _Y_UP}.get(axes)
-        if rot is None:
-            raise ParseError(path, f"axes must be 'z_up', 'y_up' or a (3, 3) matrix, got {axes!r}")
-    else:
-        rot = np.asarray(axes, dtype=np.float64)
-    pos = pos @ rot.T
+    pos = pos @ axes_rotation(axes, path).T
     return Clip(
         positions=pos,
         joint_names=names,

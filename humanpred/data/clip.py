@@ -15,11 +15,12 @@ optionally ``"lhip"``, ``"rhip"``, ``"lshoulder"`` (used for the body heading).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from humanpred.errors import InputError, UnknownNameError
+from humanpred.errors import InputError, ParseError, UnknownNameError
 
 CANONICAL_LANDMARKS = ("pelvis", "thorax", "shoulder", "elbow", "wrist", "lhip", "rhip", "lshoulder")
 
@@ -140,3 +141,18 @@ class Clip:
             f"Clip(name={self.name!r}, actor={self.actor!r}, n_frames={self.n_frames}, "
             f"n_joints={self.n_joints}, fps={self.fps:g})"
         )
+
+
+#: Y-up source axes (ASF, BVH, most game/animation formats) to the world (z up, x forward, y left):
+#: world = (source z, source x, source y).
+Y_UP_TO_WORLD = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+def axes_rotation(axes: str | np.ndarray, path: str | os.PathLike[str]) -> np.ndarray:
+    """(3, 3) rotation from a source's axes to the world: ``"y_up"``, ``"z_up"`` (identity) or a matrix."""
+    if isinstance(axes, str):
+        rot = {"y_up": Y_UP_TO_WORLD, "z_up": np.eye(3)}.get(axes)
+        if rot is None:
+            raise ParseError(path, f"axes must be 'y_up', 'z_up' or a (3, 3) matrix, got {axes!r}")
+        return rot
+    return np.asarray(axes, dtype=np.float64)

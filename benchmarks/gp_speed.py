@@ -29,7 +29,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from humanpred.data.dataset import atomic_write_text
-from humanpred.gp import TrajectoryGP
+from humanpred.gp.exact import TrajectoryGP
 
 T_HISTORY, DIM, HORIZON = 10, 17, 30
 
@@ -110,7 +110,7 @@ def bench_lml(sizes: list[int], repeats: int, max_gb: float, trajs: list[np.ndar
 
 def bench_rollout(sizes: list[int], repeats: int, trajs: list[np.ndarray]) -> list[dict]:
     try:
-        from humanpred.dynamics import GPDynamics
+        from humanpred.dynamics.gp import GPDynamics
     except ImportError as exc:  # another developer's module; fall back to the direct loop only
         GPDynamics, why = None, f"{type(exc).__name__}: {exc}"
     rows = []

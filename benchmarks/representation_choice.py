@@ -18,7 +18,7 @@ import numpy as np
 
 from humanpred.data import synthetic_dataset
 from humanpred.data.dataset import atomic_write_text
-from humanpred.evaluation import ExperimentConfig, run_experiment
+from humanpred.evaluation.runner import ExperimentConfig, run_experiment
 
 
 def main() -> None:

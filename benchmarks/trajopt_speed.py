@@ -25,10 +25,10 @@ from typing import Any
 
 from humanpred import predictors
 from humanpred.data.dataset import atomic_write_text
-from humanpred.data.synthetic_reaches import synthetic_reaches
-from humanpred.dynamics import GPDynamics
+from humanpred.data.synthetic.reaches import synthetic_reaches
+from humanpred.dynamics.gp import GPDynamics
 from humanpred.representation import goal_of
-from humanpred.trajopt import DEFAULT_GAMMA, TrajOptProblem, WristGoal, solve
+from humanpred.trajopt.core import DEFAULT_GAMMA, TrajOptProblem, WristGoal, solve
 
 HISTORY = 10
 

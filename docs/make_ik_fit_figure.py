@@ -7,9 +7,9 @@ from pathlib import Path
 
 from humanpred.data import load_clips
 from humanpred.data.mocap import reach_frame, to_reach_frame
-from humanpred.ik import fit_ik
-from humanpred.kinematics import HumanModel
-from humanpred.plots import plot_pose_fit
+from humanpred.kinematics.ik import fit_ik
+from humanpred.kinematics.model import HumanModel
+from humanpred.plots.figures import plot_pose_fit
 
 DATA = Path(os.environ.get("HUMANPRED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
 clips = load_clips(DATA / "hdm05_reach" / "grabHighR" / "HDM_mm_grabHighR_017_120.amc")

@@ -16,7 +16,7 @@ import numpy as np
 from humanpred.errors import InputError, UnknownNameError
 
 if TYPE_CHECKING:
-    from humanpred.kinematics import HumanModel
+    from humanpred.kinematics.model import HumanModel
 
 REPRESENTATION_DIMS = {"state": None, "wrist": 3, "arm": 9, "joint_angles": 17}
 ARM_JOINTS = ("shoulder", "elbow", "wrist")
@@ -56,7 +56,7 @@ _MODEL_CACHE: dict[str, HumanModel] = {}
 def default_model() -> HumanModel:
     """The bundled human model, loaded once per process."""
     if "default" not in _MODEL_CACHE:
-        from humanpred.kinematics import HumanModel
+        from humanpred.kinematics.model import HumanModel
 
         _MODEL_CACHE["default"] = HumanModel.load()
     return _MODEL_CACHE["default"]

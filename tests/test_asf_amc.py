@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from humanpred.data import load_asf_amc, parse_amc, parse_asf
-from humanpred.data.asf_amc import ASF_TO_WORLD
+from humanpred.data.loaders.asf_amc import ASF_TO_WORLD
 from humanpred.errors import ParseError
 
 CLIP = "HDM_bd_grabHighR_001_120"

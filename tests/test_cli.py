@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from humanpred.cli import build_parser, main
+from humanpred.cli.app import build_parser, main
 
 
 def test_every_command_has_help_with_an_example(capsys):

@@ -3,7 +3,7 @@ import pytest
 from fdcheck import assert_jacobian
 
 from humanpred.data import synthetic_splines
-from humanpred.dynamics import GPDynamics
+from humanpred.dynamics.gp import GPDynamics
 from humanpred.errors import InputError, ModelFileError, NotFittedError
 
 

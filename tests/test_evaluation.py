@@ -5,7 +5,7 @@ import pytest
 
 from humanpred.data import Dataset, synthetic_dataset
 from humanpred.errors import InputError
-from humanpred.evaluation import (
+from humanpred.evaluation.runner import (
     ExperimentConfig,
     per_step_distance,
     results_markdown,

@@ -16,7 +16,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from humanpred.data.dataset import atomic_savez
 from humanpred.errors import HumanPredError, InputError, ModelFileError, NotFittedError, NumericalError
-from humanpred.gp import TrajectoryGP
+from humanpred.gp.exact import TrajectoryGP
 
 
 def random_problem(seed=0, N=30, T=3, d=2, k=2):
@@ -121,7 +121,7 @@ def test_predict_gradients_finite_differences():
     assert_jacobian(lambda x: gp.predict(x, True)[1], Xs, np.einsum("mtj,mn->mntj", dvar, eye),
                     rtol=1e-5, atol=1e-8)
     gp._alphaX = None  # the uncached path (loop over output columns) gives the same
-    from humanpred import gp_kernel
+    from humanpred.gp import kernel as gp_kernel
 
     w = gp.alpha2 * gp.theta.ravel()
     _, _, dm2, _ = gp_kernel.predictive_gradients(Xs.reshape(3, -1) - gp._mu, gp._Xc, gp.L_, gp.alpha_,

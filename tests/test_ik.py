@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from humanpred.errors import InputError, UnknownNameError
-from humanpred.ik import IKResult, fit_ik, fit_segment_lengths, track_frame
-from humanpred.kinematics import HumanModel
+from humanpred.kinematics.ik import IKResult, fit_ik, fit_segment_lengths, track_frame
+from humanpred.kinematics.model import HumanModel
 
 FRAMES = ("pelvis", "thorax", "shoulder", "elbow", "wrist")
 

@@ -3,6 +3,7 @@ and the URDF shipping inside a built wheel."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -14,7 +15,7 @@ import pytest
 from fdcheck import assert_jacobian
 
 from humanpred.errors import HumanPredError, InputError, ModelFileError, ModelStructureError, UnknownNameError
-from humanpred.kinematics import REQUIRED_FRAMES, HumanModel, default_urdf_path
+from humanpred.kinematics.model import REQUIRED_FRAMES, HumanModel, default_urdf_path
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -154,6 +155,7 @@ def test_urdf_ships_in_wheel(tmp_path: Path) -> None:
     # build from a copy, so that the build does not write build/ or *.egg-info into the checkout
     src = tmp_path / "src"
     shutil.copytree(ROOT / "humanpred", src / "humanpred", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / "models", src / "models", ignore=shutil.ignore_patterns("__pycache__"))
     for name in ("pyproject.toml", "README.md"):
         if (ROOT / name).exists():
             shutil.copy(ROOT / name, src / name)
@@ -168,3 +170,17 @@ def test_urdf_ships_in_wheel(tmp_path: Path) -> None:
     names = zipfile.ZipFile(wheels[0]).namelist()
     assert "humanpred/models/upper_body.urdf" in names
     assert "humanpred/models/README.md" in names
+    assert not any(n.startswith("models/") for n in names), "models/ must install as humanpred.models only"
+    # the installed package loads the one copy's bytes (models/upper_body.urdf at the repository root)
+    target = tmp_path / "site"
+    zipfile.ZipFile(wheels[0]).extractall(target)
+    probe = ("import humanpred.kinematics as k; m = k.HumanModel.load(); "
+             "print(k.default_urdf_path()); print(m.nq)")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120,
+                         cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(target)})
+    assert run.returncode == 0, run.stderr[-2000:]
+    installed, nq = run.stdout.split()
+    assert Path(installed).resolve().is_relative_to(target.resolve()), installed
+    assert Path(installed).read_bytes() == (ROOT / "models" / "upper_body.urdf").read_bytes()
+    assert int(nq) == 17
+    assert not list((ROOT / "humanpred").rglob("*.urdf")), "a second copy of the model under humanpred/"

@@ -142,7 +142,7 @@ def test_bvh_malformed(tmp_path: Path):
 
 # ---- humoro HDF5 ---------------------------------------------------------------------------------
 def test_humoro_hdf5_round_trip(tmp_path: Path):
-    from humanpred.data.humoro import write_humoro_hdf5
+    from humanpred.data.loaders.humoro import write_humoro_hdf5
 
     rng = np.random.default_rng(2)
     desc = ["baseTransX", "baseTransY", "baseTransZ", "baseRotZ", "rShoulderRotX", "rElbowRotY"]

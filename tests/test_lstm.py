@@ -20,7 +20,7 @@ from humanpred.errors import (
 torch = pytest.importorskip("torch")
 torch.set_num_threads(1)
 
-from humanpred.lstm import LSTMDynamics  # noqa: E402
+from humanpred.dynamics.lstm import LSTMDynamics  # noqa: E402
 
 T = 10
 
@@ -226,8 +226,8 @@ def test_corrupt_or_newer_file_raises_model_file_error(fitted: LSTMDynamics, tmp
 
 def test_import_without_torch_and_clear_error_on_fit(monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "torch", None)  # `import torch` now raises ImportError
-    monkeypatch.delitem(sys.modules, "humanpred.lstm", raising=False)
-    lstm = importlib.import_module("humanpred.lstm")
+    monkeypatch.delitem(sys.modules, "humanpred.dynamics.lstm", raising=False)
+    lstm = importlib.import_module("humanpred.dynamics.lstm")
     m = lstm.LSTMDynamics(history=T)
     with pytest.raises(MissingDependencyError, match=r'pip install "humanpred\[lstm\]"') as info:
         m.fit(sinusoids(1, seed=9, length=30))

@@ -72,7 +72,7 @@ def test_icl_wrist_dataset_is_finite_and_arm_is_skipped(shared_data: Path):
 def test_joint_angle_dataset(few_clips):
     pytest.importorskip("pinocchio")
     ds = build_dataset(few_clips[:1], "joint_angles")
-    from humanpred.kinematics import HumanModel
+    from humanpred.kinematics.model import HumanModel
 
     model = HumanModel.load()
     assert ds.dim == model.nq == 17 and ds.state_names == list(model.joint_names)
@@ -85,7 +85,7 @@ def test_joint_angle_dataset(few_clips):
 
 
 def test_data_info_lists_29_clips_and_5_actors(hdm05_dir: Path, tmp_path: Path):
-    from humanpred.cli_data import add_parser, data_info, format_info
+    from humanpred.cli.data import add_parser, data_info, format_info
 
     info = data_info(hdm05_dir)
     assert info["n_clips"] == 29 and info["n_actors"] == 5 and info["fps"] == [120.0]
@@ -101,7 +101,7 @@ def test_data_info_lists_29_clips_and_5_actors(hdm05_dir: Path, tmp_path: Path):
 
 
 def test_data_convert_command(hdm05_dir: Path, tmp_path: Path, capsys):
-    from humanpred.cli_data import add_parser
+    from humanpred.cli.data import add_parser
 
     parser = argparse.ArgumentParser(prog="humanpred")
     add_parser(parser.add_subparsers(dest="command"))

@@ -1,7 +1,7 @@
 import matplotlib.image as mpimg
 import numpy as np
 
-from humanpred.plots import plot_per_step_error, plot_pose_fit, plot_predictions, plot_theta, plot_training_size
+from humanpred.plots.figures import plot_per_step_error, plot_pose_fit, plot_predictions, plot_theta, plot_training_size
 
 
 def _summary(scale):

@@ -41,3 +41,41 @@ def test_ruff_is_clean():
     out = subprocess.run([ruff, "check", "humanpred", "tests", "benchmarks"], cwd=ROOT, capture_output=True,
                          text=True)
     assert out.returncode == 0, out.stdout[-3000:]
+
+
+def test_pyproject_lists_every_package():
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    tree = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "humanpred").rglob("__init__.py")}
+    assert listed == tree | {"humanpred.models"}, (tree - listed, listed - tree)
+
+
+def test_import_layers_and_no_circles():
+    tool = ROOT.parent / "shared" / "tools" / "layers.py"
+    if not tool.exists():
+        pytest.skip("../shared/tools/layers.py not here")
+    out = subprocess.run([sys.executable, str(tool), "humanpred"], cwd=ROOT, capture_output=True, text=True)
+    assert out.returncode == 0 and " 0 layer problem(s)" in out.stdout, out.stdout
+
+
+def test_old_module_paths_still_import_with_a_deprecation_warning():
+    import importlib
+
+    from humanpred.errors import HumanPredDeprecationWarning
+
+    for old, name, new in [("humanpred.ik", "fit_ik", "humanpred.kinematics.ik"),
+                           ("humanpred.reproduce", "reproduce", "humanpred.evaluation.reproduce"),
+                           ("humanpred.cli_view", "add_parser", "humanpred.cli.view"),
+                           ("humanpred.data.sources", "open_dataset", "humanpred.data.sources"),
+                           ("humanpred.data.asf_amc", "load_asf_amc", "humanpred.data.loaders.asf_amc"),
+                           ("humanpred.gp_kernel", "kernel_matrix", "humanpred.gp.kernel")]:
+        module = importlib.import_module(old)
+        if old == new:
+            assert getattr(module, name) is getattr(importlib.import_module(new), name)
+            continue
+        with pytest.warns(HumanPredDeprecationWarning, match=new.replace(".", r"\.")):
+            value = getattr(module, name)
+        assert value is getattr(importlib.import_module(new), name)
+    with pytest.raises(AttributeError):
+        _ = importlib.import_module("humanpred.ik").no_such_name

@@ -11,10 +11,10 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from humanpred import cli_reproduce
+from humanpred import cli
+from humanpred.cli import reproduce as cli_reproduce
 from humanpred.errors import InputError
-from humanpred.evaluation import standard_split
-from humanpred.reproduce import (
+from humanpred.evaluation.reproduce import (
     ReproduceConfig,
     fit_gp_methods,
     load_reaches,
@@ -22,18 +22,13 @@ from humanpred.reproduce import (
     predict_windows,
     resolve_data,
 )
+from humanpred.evaluation.runner import standard_split
 
 SEVEN = {"vel_pred", "lin_pred", "lstm", "gp_multistep", "gp_trajopt", "ja_multistep", "ja_trajopt"}
 
 
 def _main(argv: list[str]) -> int:
-    """Through humanpred.cli once it registers the subcommand, else through cli_reproduce alone."""
-    from humanpred import cli
-
-    sub = next(a for a in cli.build_parser()._actions if a.dest == "command")
-    if "reproduce" in sub.choices:
-        return cli.main(argv)
-    return cli_reproduce.main(argv[1:])
+    return cli.main(argv)
 
 
 def _finite(obj) -> bool:
@@ -161,6 +156,6 @@ def test_cli_help_and_errors(capsys, tmp_path):
     args = parser.parse_args(["reproduce", "--out", str(tmp_path)])
     assert (args.data, args.jobs, args.seed, args.quick) == ("synthetic-reaches", 1, 0, False)
     assert callable(args.func)
-    assert cli_reproduce.main(["--out", str(tmp_path), "--jobs", "0"]) == 2
-    assert cli_reproduce.main(["--out", str(tmp_path), "--data", str(tmp_path / "missing")]) == 2
+    assert cli.main(["reproduce", "--out", str(tmp_path), "--jobs", "0"]) == 2
+    assert cli.main(["reproduce", "--out", str(tmp_path), "--data", str(tmp_path / "missing")]) == 2
     assert "error" in capsys.readouterr().err

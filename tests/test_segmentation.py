@@ -64,7 +64,7 @@ def test_bad_input():
 
 
 def test_plot_reach(hdm05_clips, tmp_path: Path):
-    from humanpred.plots_data import plot_reach
+    from humanpred.plots.data import plot_reach
 
     clip = hdm05_clips[0]
     out = plot_reach(clip, segment_reaches(clip)[0], tmp_path / "reach.png")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from humanpred.data.synthetic_reaches import minimum_jerk, rest_posture, synthetic_reaches
+from humanpred.data.synthetic.reaches import minimum_jerk, rest_posture, synthetic_reaches
 from humanpred.errors import InputError, UnknownNameError
-from humanpred.kinematics import HumanModel
+from humanpred.kinematics.model import HumanModel
 
 N = 12
 

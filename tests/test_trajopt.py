@@ -3,11 +3,11 @@ import pytest
 from fdcheck import assert_jacobian
 
 from humanpred import predictors
-from humanpred.data.synthetic_reaches import synthetic_reaches
-from humanpred.dynamics import GPDynamics
+from humanpred.data.synthetic.reaches import synthetic_reaches
+from humanpred.dynamics.gp import GPDynamics
 from humanpred.errors import InputError, NotFittedError
 from humanpred.representation import default_model, goal_of
-from humanpred.trajopt import (
+from humanpred.trajopt.core import (
     Jerk,
     SphereObstacles,
     TrajOptProblem,

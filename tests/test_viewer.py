@@ -18,8 +18,8 @@ import pytest
 
 from humanpred import predictors, viewer
 from humanpred.data.sources import open_dataset
-from humanpred.evaluation import standard_split
-from humanpred.viewer_scene import PREDICTION_COLORS, TRUTH_COLOR, OfflineWindow
+from humanpred.evaluation.runner import standard_split
+from humanpred.viewer.scene import PREDICTION_COLORS, TRUTH_COLOR, OfflineWindow
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic",
@@ -202,7 +202,7 @@ def _listening(pid: int) -> list[tuple[str, int]]:
 def test_live_server_listens_on_localhost_only_and_stops_on_ctrl_c(tmp_path):
     if not Path("/proc/net/tcp").exists():
         pytest.skip("needs Linux /proc")
-    cmd = [sys.executable, "-m", "humanpred.cli_view", "--serve", "--representation", "wrist", "--methods",
+    cmd = [sys.executable, "-m", "humanpred.cli", "view", "--serve", "--representation", "wrist", "--methods",
            "vel_pred", "--samples", "0", "--robot", "stick"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     server_pid = None
@@ -237,21 +237,21 @@ def test_live_server_listens_on_localhost_only_and_stops_on_ctrl_c(tmp_path):
 
 # ---- CLI ----------------------------------------------------------------------------------------
 def test_cli_view_html_and_help(tmp_path, capsys):
-    from humanpred import cli_view
+    from humanpred.cli import main as cli_main
 
     out = tmp_path / "view.html"
-    rc = cli_view.main(["--html", str(out), "--representation", "arm", "--methods", "vel_pred,lin_pred",
+    rc = cli_main(["view", "--html", str(out), "--representation", "arm", "--methods", "vel_pred,lin_pred",
                         "--samples", "0", "--robot", "none", "--horizon", "20"])
     assert rc == 0 and out.is_file() and "vel_pred" in out.read_text(encoding="utf-8")
-    assert cli_view.main(["--html", str(out), "--methods", "nope"]) == 2
+    assert cli_main(["view", "--html", str(out), "--methods", "nope"]) == 2
     assert "nope" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        cli_view.main(["--help"])
+        cli_main(["view", "--help"])
     assert "example" in capsys.readouterr().out
 
 
 def test_cli_view_saved_prediction_finds_its_ground_truth(tmp_path, capsys):
-    from humanpred import cli_view
+    from humanpred.cli import main as cli_main
     from humanpred.data.dataset import atomic_savez
 
     data = open_dataset("synthetic-reaches", "wrist")
@@ -263,7 +263,7 @@ def test_cli_view_saved_prediction_finds_its_ground_truth(tmp_path, capsys):
     atomic_savez(npz, {"states": future + 0.01, "past": past, "gp_var": np.linspace(0.01, 0.2, 30),
                        "header": np.array(json.dumps(header))})
     out = tmp_path / "pred.html"
-    assert cli_view.main(["--html", str(out), "--prediction", str(npz), "--robot", "none"]) == 0
+    assert cli_main(["view", "--html", str(out), "--prediction", str(npz), "--robot", "none"]) == 0
     err = capsys.readouterr().err
     assert f"{data.names[3]} frames 40-80" in err
     assert "gp_multistep" in out.read_text(encoding="utf-8")

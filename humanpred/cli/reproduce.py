@@ -1,15 +1,13 @@
 """``humanpred reproduce``: the paper's experiments (Figures 4-7, the 1 s study) from the command line.
 
-``humanpred/cli.py`` registers it with :func:`add_parser`; ``python -m humanpred.cli_reproduce ...`` runs it
-alone. The work is done by :func:`humanpred.reproduce.reproduce`.
+:mod:`humanpred.cli.app` registers it with :func:`add_parser` (``humanpred reproduce ...``). The work is done by
+:func:`humanpred.evaluation.reproduce.reproduce`.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from collections.abc import Sequence
 
 from humanpred.errors import InputError
 
@@ -45,7 +43,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """``humanpred reproduce``: run the experiments, print the claims, return the exit code."""
-    from humanpred.reproduce import ReproduceConfig, reproduce
+    from humanpred.evaluation.reproduce import ReproduceConfig, reproduce
 
     if args.jobs < 1:
         raise InputError(f"--jobs must be >= 1, got {args.jobs}")
@@ -60,14 +58,3 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {len(results['figures'])} figures, results.json and results.md to {args.out} "
           f"({time.perf_counter() - t0:.0f} s)")
     return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m humanpred.cli_reproduce ...``: the same as ``humanpred reproduce ...``."""
-    from humanpred.cli import main as cli_main
-
-    return cli_main(["reproduce", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,6 +1,6 @@
 """``humanpred view``: the meshcat viewer from the command line (a self-contained page, or a live server).
 
-``humanpred/cli.py`` registers it with :func:`add_parser`; ``python -m humanpred.cli_view`` runs it alone.
+:mod:`humanpred.cli.app` registers it with :func:`add_parser` (``humanpred view ...``).
 """
 
 from __future__ import annotations
@@ -90,7 +90,7 @@ def _fit_predictors(train: Any, methods: Sequence[str], args: argparse.Namespace
 def _scene_from_prediction(args: argparse.Namespace) -> Any:
     from humanpred.data.dataset import read_npz_header
     from humanpred.data.sources import open_dataset
-    from humanpred.viewer import PredictionTrack, ViewerScene
+    from humanpred.viewer.core import PredictionTrack, ViewerScene
 
     path = Path(args.prediction)
     header, z = read_npz_header(path, "humanpred.prediction", 1)
@@ -126,8 +126,8 @@ def build_scene(args: argparse.Namespace) -> Any:
     from humanpred import predictors
     from humanpred.data.sources import open_dataset
     from humanpred.errors import UnknownNameError
-    from humanpred.evaluation import standard_split
-    from humanpred.viewer import scene_from_predictors
+    from humanpred.evaluation.runner import standard_split
+    from humanpred.viewer.core import scene_from_predictors
 
     if args.horizon < 1 or args.history < 2:
         raise InputError(f"need --horizon >= 1 and --history >= 2, got {args.horizon}, {args.history}")
@@ -157,14 +157,3 @@ def run(args: argparse.Namespace) -> int:
     out = viewer.write_html(scene, args.html)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, self-contained: open it in a browser)")
     return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``view`` on its own (``python -m humanpred.cli_view ...``): the same as ``humanpred view ...``."""
-    from humanpred.cli import main as cli_main
-
-    return cli_main(["view", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -15,20 +15,20 @@ _EXPORTS: dict[str, str] = {
     "Dataset": "dataset",
     "REPRESENTATIONS": "dataset",
     # the paper's synthetic 1-D data and windowing
-    "synthetic_splines": "synthetic",
-    "synthetic_dataset": "synthetic",
+    "synthetic_splines": "synthetic.splines",
+    "synthetic_dataset": "synthetic.splines",
     "make_windows": "windows",
     "Windows": "windows",
     "split_indices": "windows",
     # mocap clips and loaders
     "Clip": "clip",
-    "load_asf_amc": "asf_amc",
-    "parse_asf": "asf_amc",
-    "parse_amc": "asf_amc",
-    "load_bvh": "bvh",
-    "load_humoro_hdf5": "humoro",
-    "load_joint_text": "text",
-    "load_c3d": "c3d",
+    "load_asf_amc": "loaders.asf_amc",
+    "parse_asf": "loaders.asf_amc",
+    "parse_amc": "loaders.asf_amc",
+    "load_bvh": "loaders.bvh",
+    "load_humoro_hdf5": "loaders.humoro",
+    "load_joint_text": "loaders.text",
+    "load_c3d": "loaders.c3d",
     "fill_nan_gaps": "gaps",
     "load_clips": "mocap",
     "segment_reaches": "segmentation",
@@ -36,7 +36,7 @@ _EXPORTS: dict[str, str] = {
     # datasets in the paper's representations
     "build_dataset": "mocap",
     "load_dataset": "mocap",
-    "synthetic_reaches": "synthetic_reaches",
+    "synthetic_reaches": "synthetic.reaches",
     "open_dataset": "sources",
 }
 

@@ -55,7 +55,7 @@ _NOT_MOTION = ("README", "MANIFEST", "LICENSE", "LICENCE", "CLIPS_SUMMARY")
 
 # ---- load_clips ---------------------------------------------------------------------------------
 def _asf_for(amc: Path, asf_files: list[Path]) -> Path:
-    from humanpred.data.asf_amc import actor_from_name
+    from humanpred.data.loaders.asf_amc import actor_from_name
 
     if len(asf_files) == 1:
         return asf_files[0]
@@ -107,7 +107,7 @@ def load_clips(path: str | os.PathLike[str], fps: float | None = None) -> list[C
 def _load_file(path: Path, fps: float | None, asf_files: list[Path] | None) -> list[Clip]:
     suffix = path.suffix.lower()
     if suffix == ".amc":
-        from humanpred.data.asf_amc import load_asf_amc
+        from humanpred.data.loaders.asf_amc import load_asf_amc
 
         if asf_files is None:
             asf_files = sorted(path.parent.glob("*.asf")) or sorted((path.parent.parent / "asf").glob("*.asf"))
@@ -115,22 +115,22 @@ def _load_file(path: Path, fps: float | None, asf_files: list[Path] | None) -> l
             raise ParseError(path, "no ASF skeleton beside this AMC file (or in ../asf)")
         return [load_asf_amc(_asf_for(path, asf_files), path, fps=fps)]
     if suffix == ".bvh":
-        from humanpred.data.bvh import load_bvh
+        from humanpred.data.loaders.bvh import load_bvh
 
         return [load_bvh(path, fps=fps)]
     if suffix == ".c3d":
-        from humanpred.data.c3d import load_c3d
+        from humanpred.data.loaders.c3d import load_c3d
 
         clip = load_c3d(path)
         if fps is not None:
             clip.fps = float(fps)
         return [clip]
     if suffix in (".hdf5", ".h5"):
-        from humanpred.data.humoro import load_humoro_hdf5
+        from humanpred.data.loaders.humoro import load_humoro_hdf5
 
         return [load_humoro_hdf5(path, fps=fps or 120.0)]
     if suffix in (".txt", ".csv"):
-        from humanpred.data.text import load_joint_text
+        from humanpred.data.loaders.text import load_joint_text
 
         return [load_joint_text(path, fps=fps)]
     raise InputError(f"{path}: unsupported file type {suffix!r}; supported: {', '.join(_FILE_SUFFIXES)}")
@@ -266,8 +266,8 @@ def build_dataset(
     ik_res: dict[str, list[np.ndarray]] = {}
     ik_info: list[dict[str, Any]] = []
     if representation == "joint_angles":
-        from humanpred.ik import fit_ik
-        from humanpred.kinematics import HumanModel
+        from humanpred.kinematics.ik import fit_ik
+        from humanpred.kinematics.model import HumanModel
 
         ik_model = model if model is not None else HumanModel.load()
 

@@ -33,12 +33,12 @@ def open_dataset(
     """
     spec_str = str(spec)
     if spec_str == "synthetic":
-        from humanpred.data.synthetic import synthetic_dataset
+        from humanpred.data.synthetic.splines import synthetic_dataset
 
         return synthetic_dataset(**({"n_trajectories": n_trajectories} if n_trajectories else {}), seed=seed)
     rep = representation or "joint_angles"
     if spec_str == "synthetic-reaches":
-        from humanpred.data.synthetic_reaches import synthetic_reaches
+        from humanpred.data.synthetic.reaches import synthetic_reaches
 
         kwargs = {"n_reaches": n_trajectories} if n_trajectories else {}
         return synthetic_reaches(seed=seed, representation=rep, **kwargs)

@@ -24,7 +24,7 @@ import numpy as np
 from humanpred.data.dataset import atomic_savez, read_npz_header
 from humanpred.data.windows import check_trajectories, make_windows
 from humanpred.errors import InputError, NotFittedError, UnknownNameError
-from humanpred.gp import TrajectoryGP
+from humanpred.gp.exact import TrajectoryGP
 
 STATE_REPRESENTATIONS = ("absolute", "relative")
 DYNAMICS_FORMAT = "humanpred.gp_dynamics"

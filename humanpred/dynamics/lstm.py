@@ -4,7 +4,7 @@ It is trained on the same windows as the GP (T past states -> the next state) an
 ``gp_multistep``: every prediction is appended to the window, the oldest state dropped (DESIGN.md eq. (4)).
 
 PyTorch is an optional extra (``pip install "humanpred[lstm]"``); it is imported only inside the methods
-that need it, so ``import humanpred.lstm`` works without it and :class:`MissingDependencyError` says
+that need it, so ``import humanpred.dynamics.lstm`` works without it and :class:`MissingDependencyError` says
 what to install when a method does need it.
 
 Representations:

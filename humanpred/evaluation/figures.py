@@ -1,4 +1,4 @@
-"""Figures, Markdown tables and the paper's claims for :func:`humanpred.reproduce.reproduce`.
+"""Figures, Markdown tables and the paper's claims for :func:`humanpred.evaluation.reproduce.reproduce`.
 
 Everything is written atomically: PNGs by :mod:`humanpred.plots`, results.md by ``atomic_write_text``,
 results.json by :func:`humanpred.evaluation.save_json`.
@@ -15,7 +15,7 @@ import numpy as np
 
 from humanpred import plots
 from humanpred.data.dataset import atomic_write_text
-from humanpred.evaluation import results_markdown, save_json
+from humanpred.evaluation.runner import results_markdown, save_json
 from humanpred.representation import joint_positions
 
 #: (claim, experiment, joint, method that should be better, method it should beat)

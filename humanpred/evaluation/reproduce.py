@@ -15,7 +15,7 @@ HDM05 grabHighR, standard split) and on the paper's 1-D synthetic splines:
 Predictors are fitted once per (representation, training size) and shared: gp_trajopt / ja_trajopt use
 the GP of gp_multistep / ja_multistep (:func:`humanpred.predictors.from_dynamics`). Test windows of the
 trajectory-optimisation methods are split into chunks solved in joblib worker processes (``jobs``).
-Figures, tables and claims are written by :mod:`humanpred.reproduce_figures`.
+Figures, tables and claims are written by :mod:`humanpred.evaluation.figures`.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from humanpred import predictors
 from humanpred.data.dataset import Dataset
 from humanpred.data.windows import Windows, make_windows
 from humanpred.errors import HumanPredError, InputError
-from humanpred.evaluation import per_step_distance, standard_split, summarize, window_goals
+from humanpred.evaluation.runner import per_step_distance, standard_split, summarize, window_goals
 from humanpred.representation import joint_positions
 
 REACH_REPRESENTATIONS = ("wrist", "arm", "joint_angles")
@@ -56,7 +56,7 @@ class ReproduceConfig:
         n_examples: Fig. 7-style example plots.
         gp_max_iter: marginal-likelihood optimiser iterations of each GP fit.
         trajopt_max_iter, long_trajopt_max_iter: SLSQP iterations per window (D = horizon, long_horizon).
-        lstm: options of :class:`humanpred.lstm.LSTMDynamics`.
+        lstm: options of :class:`humanpred.dynamics.LSTMDynamics`.
         seed: seed of the data generator, the split, the window draws, the GP and LSTM training windows.
         jobs: worker processes for the trajectory optimisation (1: in this process).
         progress: tqdm progress bars.
@@ -356,7 +356,7 @@ def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "re
     """Run every experiment on ``data`` (and Fig. 5 also on the 1-D synthetic data); write the figures,
     results.json and results.md into ``out``. Returns the results dict (the content of results.json)."""
     from humanpred.data.sources import open_dataset
-    from humanpred.reproduce_figures import write_outputs
+    from humanpred.evaluation.figures import write_outputs
 
     cfg = config or ReproduceConfig.preset()
     t_start = time.perf_counter()

@@ -9,7 +9,7 @@ A training input is a window x (T, d) of the last T states, the output y (k,) is
 - eq. (6) ln p(Y) = sum over columns of -0.5 ln|C| - 0.5 y^T C^-1 y - N/2 ln(2 pi), maximised over the
   log-hyperparameters [log a1, log a2, log Theta (T*d, row-major over (t, j)), log beta].
 
-The numerical core (trace-form LML gradient, input gradients) is in :mod:`humanpred.gp_kernel`.
+The numerical core (trace-form LML gradient, input gradients) is in :mod:`humanpred.gp.kernel`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from humanpred import gp_kernel as gk
+import humanpred.gp.kernel as gk
 from humanpred.data.dataset import atomic_savez, read_npz_header
 from humanpred.errors import InputError, ModelFileError, NotFittedError, NumericalError
 

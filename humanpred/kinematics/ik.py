@@ -1,4 +1,4 @@
-"""Inverse kinematics: joint angles of :class:`~humanpred.kinematics.HumanModel` from joint-centre positions.
+"""Inverse kinematics: joint angles of :class:`~humanpred.kinematics.model.HumanModel` from joint-centre positions.
 
 :func:`fit_ik` fits a trajectory of joint-centre positions (pelvis, thorax, shoulder, elbow, wrist; any
 model frame works) frame by frame:
@@ -44,7 +44,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from humanpred.errors import InputError, UnknownNameError
-from humanpred.kinematics import LENGTH_JOINTS, HumanModel
+from humanpred.kinematics.model import LENGTH_JOINTS, HumanModel
 
 __all__ = ["IKResult", "fit_ik", "fit_segment_lengths", "track_frame", "TRUNK_JOINTS", "PELVIS_TRANSLATION"]
 

@@ -1,8 +1,8 @@
 """The human upper-body model in Pinocchio: named frames, forward kinematics, frame Jacobians.
 
-:class:`HumanModel` wraps the bundled URDF ``humanpred/models/upper_body.urdf`` (17 DOF = 12 revolute +
+:class:`HumanModel` wraps the bundled URDF ``models/upper_body.urdf`` (17 DOF = 12 revolute +
 5 prismatic joints, the paper's "12 joint angles and 5 translations"; joint table in
-``humanpred/models/README.md``). Its world is the *reach frame*: z up, x forward, y left; at
+``models/README.md``). Its world is the *reach frame*: z up, x forward, y left; at
 q = :meth:`HumanModel.neutral` (all zeros) the person stands with both arms hanging, pelvis at the origin
 facing +x.
 
@@ -17,6 +17,7 @@ Example:
 
 from __future__ import annotations
 
+import importlib.resources
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -40,9 +41,24 @@ EXPECTED_PRISMATIC = 5
 LENGTH_JOINTS = ("upper_arm_length_r", "forearm_length_r")
 
 
+URDF_NAME = "upper_body.urdf"
+
+
 def default_urdf_path() -> Path:
-    """Path of the bundled ``upper_body.urdf`` (inside the installed package)."""
-    return Path(__file__).resolve().parent / "models" / "upper_body.urdf"
+    """Path of the bundled ``upper_body.urdf``.
+
+    The one copy lives in the repository's top-level ``models/`` and is installed as the package data
+    ``humanpred.models`` (pyproject.toml maps it); in a source checkout that is not installed, the
+    repository's ``models/`` is used directly.
+    """
+    try:
+        resource = importlib.resources.files("humanpred.models").joinpath(URDF_NAME)
+        path = Path(str(resource))
+        if path.is_file():
+            return path
+    except ModuleNotFoundError:
+        pass
+    return Path(__file__).resolve().parents[2] / "models" / URDF_NAME
 
 
 def _joint_kind(joint: pin.JointModel) -> str:
@@ -129,7 +145,7 @@ class HumanModel:
         if problems:
             raise ModelStructureError(
                 f"{self.urdf_path}: not the humanpred upper-body model: " + "; ".join(problems)
-                + " (use the bundled humanpred/models/upper_body.urdf as a template)"
+                + " (use the bundled models/upper_body.urdf as a template)"
             )
 
     # ---- names and coordinates ----------------------------------------------------------------

@@ -224,7 +224,7 @@ class GPMultistep(Predictor):
         **dynamics_options: Any,
     ) -> None:
         super().__init__(representation, history)
-        from humanpred.dynamics import GPDynamics
+        from humanpred.dynamics.gp import GPDynamics
 
         if gp_representation == "auto":
             gp_representation = "absolute" if representation == "state" else "relative"
@@ -266,14 +266,14 @@ class JointAngleMultistep(GPMultistep):
 class LSTMPredictor(Predictor):
     """The paper's LSTM baseline: a one-layer LSTM next-state model rolled out like gp_multistep.
 
-    Needs the ``lstm`` extra (torch). Keyword arguments go to :class:`humanpred.lstm.LSTMDynamics`.
+    Needs the ``lstm`` extra (torch). Keyword arguments go to :class:`humanpred.dynamics.LSTMDynamics`.
     """
 
     needs_fit = True
 
     def __init__(self, representation: str = "state", history: int = 10, **lstm_options: Any) -> None:
         super().__init__(representation, history)
-        from humanpred.lstm import LSTMDynamics
+        from humanpred.dynamics.lstm import LSTMDynamics
 
         self.model = LSTMDynamics(history=history, **lstm_options)
 
@@ -312,7 +312,7 @@ class _TrajOptMixin:
         jerk_weight: float,
         obstacles: dict[str, Any] | None,
     ) -> None:
-        from humanpred.trajopt import DEFAULT_GAMMA, METRICS
+        from humanpred.trajopt.core import DEFAULT_GAMMA, METRICS
 
         if metric not in METRICS:
             raise UnknownNameError("metric", metric, METRICS)
@@ -325,7 +325,7 @@ class _TrajOptMixin:
         self.last_result_ = None
 
     def _terms(self, model: Any) -> list[Any]:
-        from humanpred.trajopt import Jerk, SphereObstacles, frame_coords
+        from humanpred.trajopt.core import Jerk, SphereObstacles, frame_coords
 
         terms: list[Any] = []
         if self.jerk_weight > 0:
@@ -342,7 +342,7 @@ class _TrajOptMixin:
         return terms
 
     def _solve(self, past: np.ndarray, steps: int, goal_term: Any, model: Any) -> np.ndarray:
-        from humanpred.trajopt import TrajOptProblem, solve
+        from humanpred.trajopt.core import TrajOptProblem, solve
 
         problem = TrajOptProblem(
             self.dynamics, past, steps, gamma=self.gamma, goal=goal_term, terms=self._terms(model),
@@ -395,7 +395,7 @@ class GPTrajOpt(_TrajOptMixin, GPMultistep):
         self._trajopt_init(gamma, max_iter, tol, constraint_tol, metric, jerk_weight, obstacles)
 
     def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
-        from humanpred.trajopt import state_goal
+        from humanpred.trajopt.core import state_goal
 
         sl = goal_slice(self.representation, past.shape[1])
         assert goal is not None and sl is not None
@@ -434,7 +434,7 @@ class JointAngleTrajOpt(_TrajOptMixin, GPMultistep):
         self.model = model
 
     def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
-        from humanpred.trajopt import WristGoal
+        from humanpred.trajopt.core import WristGoal
 
         assert goal is not None
         if goal.size != 3:

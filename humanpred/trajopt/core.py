@@ -38,7 +38,7 @@ from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
 from humanpred.errors import InputError, NotFittedError, UnknownNameError
-from humanpred.trajopt_terms import (
+from humanpred.trajopt.terms import (
     REACH_MARGIN_M,
     Jerk,
     SphereObstacles,

@@ -25,7 +25,7 @@ from humanpred.errors import InputError, UnknownNameError
 from humanpred.representation import check_representation, goal_slice
 
 if TYPE_CHECKING:
-    from humanpred.kinematics import HumanModel
+    from humanpred.kinematics.model import HumanModel
 
 __all__ = ["StateGoal", "WristGoal", "Jerk", "SphereObstacles", "frame_coords", "state_goal"]
 

@@ -4,7 +4,7 @@ A :class:`ViewerScene` holds one test window: the observed past (T, d), the true
 number of predictions (:class:`PredictionTrack`, (D, d) each) in the same representation, the target
 and optionally a robot co-worker at a table. :func:`draw_scene` puts it into a meshcat Visualizer:
 
-- joint-angle data: the URDF human (humanpred/models/upper_body.urdf), the ground truth in neutral grey,
+- joint-angle data: the URDF human (models/upper_body.urdf), the ground truth in neutral grey,
   each prediction its own coloured, semi-transparent model instance (``/humanpred/pred/<method>``);
 - position-only data (``wrist``, ``arm``): a stick skeleton (spheres + cylinders) beside a faint
   neutral body for context;
@@ -46,7 +46,7 @@ from meshcat.animation import Animation
 from humanpred.data.dataset import Dataset, atomic_write_text
 from humanpred.errors import InputError
 from humanpred.representation import ARM_JOINTS, goal_of, joint_positions
-from humanpred.viewer_scene import (
+from humanpred.viewer.scene import (
     PAST_PATH_COLOR,
     PREDICTION_COLORS,
     PREDICTION_OPACITY,
@@ -184,7 +184,7 @@ class _Body:
 
 
 def _human_models() -> tuple[GeometryModel, GeometryModel]:
-    from humanpred.kinematics import default_urdf_path
+    from humanpred.kinematics.model import default_urdf_path
 
     urdf = default_urdf_path()
     return GeometryModel.from_urdf(urdf), GeometryModel.from_urdf(urdf, skip_links=RIGHT_ARM_LINKS)

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from humanpred.data.clip import Clip, axes_rotation
-from humanpred.data.text import guess_landmarks
+from humanpred.data.loaders.text import guess_landmarks
 from humanpred.errors import MissingDependencyError, ParseError
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from humanpred.data.clip import Clip, axes_rotation
-from humanpred.data.text import guess_landmarks
+from humanpred.data.loaders.text import guess_landmarks
 from humanpred.errors import MissingDependencyError, ParseError
 
 _UNITS = {"mm": 0.001, "cm": 0.01, "m": 1.0, "dm": 0.1, "in": 0.0254}

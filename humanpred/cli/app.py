@@ -60,8 +60,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """Fit on built-in data, evaluate the predictors, print the table, write results, a figure and a page."""
     from humanpred.data.dataset import atomic_write_text
     from humanpred.data.sources import open_dataset
-    from humanpred.evaluation import ExperimentConfig, results_markdown, run_experiment, save_json
-    from humanpred.plots import plot_per_step_error
+    from humanpred.evaluation.runner import ExperimentConfig, results_markdown, run_experiment, save_json
+    from humanpred.plots.figures import plot_per_step_error
 
     out = Path(args.out)
     t0 = time.perf_counter()
@@ -82,7 +82,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     written.append(atomic_write_text(out / "results.md", table + "\n"))
     written.append(plot_per_step_error(results[name], out / "per_step_error.png", fps=data.fps, title=name))
     if not args.no_page:
-        from humanpred.viewer import write_demo_page
+        from humanpred.viewer.core import write_demo_page
 
         test = fitted.pop("_test")
         page = write_demo_page(test, fitted, out / "prediction.html", horizon=args.horizon, history=args.history,
@@ -97,7 +97,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 # ---- evaluate -----------------------------------------------------------------------------------
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from humanpred.data.sources import open_dataset
-    from humanpred.evaluation import ExperimentConfig, results_markdown, run_experiment, save_json
+    from humanpred.evaluation.runner import ExperimentConfig, results_markdown, run_experiment, save_json
 
     data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
     test = open_dataset(args.test_data, args.representation, fps=args.fps, seed=args.seed) if args.test_data else None
@@ -117,11 +117,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 # ---- fit ----------------------------------------------------------------------------------------
 def cmd_fit(args: argparse.Namespace) -> int:
     from humanpred.data.sources import open_dataset
-    from humanpred.dynamics import GPDynamics
+    from humanpred.dynamics.gp import GPDynamics
 
     data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
     if args.train_only:
-        from humanpred.evaluation import standard_split
+        from humanpred.evaluation.runner import standard_split
 
         data, _, split = standard_split(data, args.seed)
         print(f"fitting on the training side of the standard split (held out: {', '.join(map(str, split['test']))})")
@@ -226,9 +226,9 @@ def _past_from_clip(args: argparse.Namespace, rep: str, history: int, fps_model:
 
 def cmd_predict(args: argparse.Namespace) -> int:
     from humanpred.data.dataset import atomic_savez
-    from humanpred.dynamics import GPDynamics
-    from humanpred.evaluation import save_json
-    from humanpred.predictors import from_dynamics
+    from humanpred.dynamics.gp import GPDynamics
+    from humanpred.evaluation.runner import save_json
+    from humanpred.predictors.core import from_dynamics
     from humanpred.representation import goal_of, joint_positions
 
     dyn = GPDynamics.load(args.model)
@@ -383,11 +383,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, help="also write the prediction as JSON here")
     p.set_defaults(func=cmd_predict)
 
-    from humanpred import cli_data, cli_reproduce, cli_view
+    from humanpred.cli.data import add_parser as add_data
+    from humanpred.cli.reproduce import add_parser as add_reproduce
+    from humanpred.cli.view import add_parser as add_view
 
-    cli_reproduce.add_parser(sub)
-    cli_view.add_parser(sub)
-    cli_data.add_parser(sub)
+    add_reproduce(sub)
+    add_view(sub)
+    add_data(sub)
     return parser
 
 

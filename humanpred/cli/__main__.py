@@ -1,0 +1,7 @@
+"""``python -m humanpred.cli ...`` runs the ``humanpred`` command."""
+
+import sys
+
+from humanpred.cli.app import main
+
+sys.exit(main())

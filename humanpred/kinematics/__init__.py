@@ -1,0 +1,39 @@
+"""The human model in Pinocchio (FK, Jacobians), the IK fit to joint centres, differential-IK tracking."""
+
+from __future__ import annotations
+
+from humanpred.kinematics.ik import (  # noqa: F401
+    PELVIS_TRANSLATION,
+    TRUNK_JOINTS,
+    IKResult,
+    fit_ik,
+    fit_segment_lengths,
+    track_frame,
+)
+from humanpred.kinematics.model import (  # noqa: F401
+    ARM_FRAMES,
+    EXPECTED_NQ,
+    EXPECTED_PRISMATIC,
+    EXPECTED_REVOLUTE,
+    LENGTH_JOINTS,
+    REQUIRED_FRAMES,
+    HumanModel,
+    default_urdf_path,
+)
+
+__all__ = [
+    "ARM_FRAMES",
+    "EXPECTED_NQ",
+    "EXPECTED_PRISMATIC",
+    "EXPECTED_REVOLUTE",
+    "HumanModel",
+    "IKResult",
+    "LENGTH_JOINTS",
+    "PELVIS_TRANSLATION",
+    "REQUIRED_FRAMES",
+    "TRUNK_JOINTS",
+    "default_urdf_path",
+    "fit_ik",
+    "fit_segment_lengths",
+    "track_frame",
+]

@@ -1,0 +1,1 @@
+"""Package data: the bundled upper-body URDF and its joint table (installed as ``humanpred.models``)."""

@@ -228,7 +228,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
     from humanpred.data.dataset import atomic_savez
     from humanpred.dynamics.gp import GPDynamics
     from humanpred.evaluation.runner import save_json
-    from humanpred.predictors.core import from_dynamics
+    from humanpred.predictors import from_dynamics
     from humanpred.representation import goal_of, joint_positions
 
     dyn = GPDynamics.load(args.model)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from humanpred.dynamics.base import DifferentiableDynamics, Dynamics  # noqa: F401
 from humanpred.dynamics.gp import (  # noqa: F401
     DYNAMICS_FORMAT,
     DYNAMICS_FORMAT_VERSION,
@@ -17,6 +18,8 @@ from humanpred.dynamics.lstm import (  # noqa: F401
 )
 
 __all__ = [
+    "DifferentiableDynamics",
+    "Dynamics",
     "DYNAMICS_FORMAT",
     "DYNAMICS_FORMAT_VERSION",
     "GPDynamics",

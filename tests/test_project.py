@@ -79,3 +79,13 @@ def test_old_module_paths_still_import_with_a_deprecation_warning():
         assert value is getattr(importlib.import_module(new), name)
     with pytest.raises(AttributeError):
         _ = importlib.import_module("humanpred.ik").no_such_name
+
+
+def test_main_api_is_lazy_and_complete():
+    code = ("import sys, humanpred; assert 'pinocchio' not in sys.modules and 'scipy' not in sys.modules; "
+            "from humanpred import TrajectoryGP, GPDynamics, HumanModel, open_dataset, predictors; "
+            "import humanpred.gp, humanpred.dynamics, humanpred.kinematics, humanpred.data; "
+            "assert TrajectoryGP is humanpred.gp.TrajectoryGP and GPDynamics is humanpred.dynamics.GPDynamics; "
+            "assert HumanModel is humanpred.kinematics.HumanModel and callable(predictors.get); print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]

@@ -60,7 +60,9 @@ def _check_hyper(a1: float, a2: float, theta: np.ndarray | None, beta: float) ->
 class TrajectoryGP:
     """Exact GP regression from windows (N, T, d) to outputs (N, k) with the kernel of eq. (1).
 
-    Parameters (settings; ``fit`` changes only ``alpha1``, ``alpha2``, ``theta``, ``beta``):
+    Settings; ``fit`` changes only ``alpha1``, ``alpha2``, ``theta``, ``beta``.
+
+    Args:
         alpha1, alpha2, theta (T, d) or None (= ones), beta: hyperparameters of eq. (1) and the noise
             precision. ``fit(optimize=True)`` starts from the current values; with ``init="auto"`` every one
             still at its default (alpha1 = 1, alpha2 = 1, theta None, beta = 1e4) is replaced by a

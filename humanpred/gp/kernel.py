@@ -5,7 +5,7 @@ the predictive mean (eq. 2) and variance (eq. 3) w.r.t. the input window.
 All functions work on *flattened, centred* windows: a window x (T, d) becomes a feature vector of length
 F = T * d (row-major over (t, j), so feature f = t * d + j), and the training mean of every feature is
 subtracted (the kernel depends on differences only, so centring changes nothing mathematically but keeps
-the expanded squared distance |a|^2 + |b|^2 - 2 a.b accurate). The per-feature weight of eq. (1) is
+the expanded squared distance ``|a|^2 + |b|^2 - 2 a.b`` accurate). The per-feature weight of eq. (1) is
 w = a2 * Theta.ravel() (F,).
 """
 

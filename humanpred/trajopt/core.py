@@ -315,7 +315,7 @@ class TrajOptProblem:
         return [int(j) for j in np.flatnonzero(near.any(axis=0) & self.free)]
 
     def violation(self, X: np.ndarray) -> tuple[float, float]:
-        """(max |equality residual|, max inequality violation incl. bounds), in the terms' units."""
+        """(``max |equality residual|``, max inequality violation incl. bounds), in the terms' units."""
         eq = [np.abs(t.fun(X)).max() for t in self._constraints() if t.kind == "eq"]
         ineq = [np.maximum(-t.fun(X), 0.0).max() for t in self._constraints() if t.kind == "ineq"]
         if self.bounds is not None:

@@ -1,0 +1,226 @@
+"""Sphinx extension: the API reference and the notebooks, generated at build time from the package itself.
+
+At ``builder-inited`` it walks :mod:`humanpred` with :func:`pkgutil.walk_packages`, so a module added to the
+package appears in the reference without editing a page, and writes one page per public module under
+``docs/api/generated/`` (git-ignored):
+
+- a package face with ``__all__`` (``humanpred.gp``) documents the names of its ``__all__`` there, at the path
+  users import them from; autodoc adds the defining module as ``:canonical:``, so both names resolve;
+- any other module documents the public names defined in its own source (top-level ``def``, ``class`` and
+  assignments, no leading underscore), except those already documented at an enclosing package face,
+  which its page lists with links instead of a second entry;
+- modules or packages whose name starts with ``_`` (``__main__`` included) are skipped, and the deprecated
+  aliases made by :func:`humanpred.errors.moved_module` get one generated table (old path -> new path).
+
+It also copies ``notebooks/*.ipynb`` into ``docs/notebooks/`` (git-ignored) for myst-nb to execute.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+import pkgutil
+import shutil
+import types
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+PACKAGE = "humanpred"
+DOCS = Path(__file__).resolve().parents[1]
+GENERATED = DOCS / "api" / "generated"
+NOTEBOOKS_SRC = DOCS.parent / "notebooks"
+NOTEBOOKS_DST = DOCS / "notebooks"
+ORIGINS: dict[str, str] = {}  # documented full name of a constant -> the module that defines it (set by walk)
+
+
+@dataclass
+class ModuleEntry:
+    """One public module: what its page documents and what it only links to."""
+
+    name: str
+    is_package: bool
+    summary: str
+    members: list[tuple[str, str]] = field(default_factory=list)  # (name, autodoc kind)
+    elsewhere: list[tuple[str, str]] = field(default_factory=list)  # (name, documented at this full name)
+
+
+def moved_target(module: types.ModuleType) -> str | None:
+    """The new path of a deprecated alias made by ``moved_module``, else None."""
+    getattr_ = module.__dict__.get("__getattr__")
+    if not callable(getattr_) or not getattr(getattr_, "__qualname__", "").startswith("moved_module."):
+        return None
+    return inspect.getclosurevars(getattr_).nonlocals.get("new")
+
+
+def _defined_names(module: types.ModuleType) -> list[str]:
+    """Public top-level names defined (not imported) in the module's own source, in source order."""
+    try:
+        source = inspect.getsource(module)
+    except (OSError, TypeError):
+        return []
+    names: list[str] = []
+    for node in ast.parse(source).body:
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+            targets = [node.name]
+        elif isinstance(node, ast.Assign):
+            targets = [t.id for t in node.targets if isinstance(t, ast.Name)]
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and node.value is not None:
+            targets = [node.target.id]
+        else:
+            targets = []
+        names += [n for n in targets if not n.startswith("_") and n not in names and hasattr(module, n)]
+    return names
+
+
+def _kind(obj: Any) -> str:
+    if inspect.isclass(obj):
+        return "exception" if issubclass(obj, BaseException) else "class"
+    if inspect.isfunction(obj) or inspect.isbuiltin(obj):
+        return "function"
+    return "data"
+
+
+def _key(obj: Any, name: str) -> tuple[int, str]:
+    return (id(obj), name if _kind(obj) == "data" else "")
+
+
+def _summary(module: types.ModuleType) -> str:
+    doc = inspect.getdoc(module) or ""
+    return doc.split("\n\n")[0].replace("\n", " ").strip()
+
+
+def walk(package: str = PACKAGE) -> tuple[list[ModuleEntry], list[tuple[str, str]]]:
+    """The public modules of ``package`` (sorted) and the deprecated aliases (old, new)."""
+    root = importlib.import_module(package)
+    names = [package] + [m.name for m in pkgutil.walk_packages(root.__path__, package + ".")]
+    modules: dict[str, types.ModuleType] = {}
+    moved: list[tuple[str, str]] = []
+    for name in sorted(names):
+        if any(part.startswith("_") for part in name.split(".")):
+            continue
+        module = importlib.import_module(name)
+        target = moved_target(module)
+        if target is not None:
+            moved.append((name, target))
+        else:
+            modules[name] = module
+    # where each object is documented: at the outermost package face whose __all__ exports it. Constants are
+    # matched by name too: small ints and strings are shared objects (GP_FORMAT_VERSION is DYNAMICS_FORMAT_VERSION).
+    documented_at: dict[tuple[int, str], str] = {}
+    for name in sorted(modules, key=lambda n: n.count(".")):
+        exported = getattr(modules[name], "__all__", None)
+        if exported is None or not hasattr(modules[name], "__path__"):
+            continue
+        for member in exported:
+            if not member.startswith("__"):
+                documented_at.setdefault(_key(getattr(modules[name], member), member), f"{name}.{member}")
+    entries = []
+    for name, module in modules.items():
+        exported = getattr(module, "__all__", None)
+        candidates = [n for n in exported if not n.startswith("__")] if exported is not None else []
+        defined = _defined_names(module)
+        candidates += [n for n in defined if n not in candidates]
+        entry = ModuleEntry(name, hasattr(module, "__path__"), _summary(module))
+        for member in candidates:
+            obj = getattr(module, member)
+            full = documented_at.get(_key(obj, member), f"{name}.{member}")
+            if _kind(obj) == "data" and member in defined:
+                ORIGINS[full] = name
+            if full != f"{name}.{member}":
+                entry.elsewhere.append((member, full))
+            else:
+                entry.members.append((member, _kind(obj)))
+        entries.append(entry)
+    return entries, moved
+
+
+def _title(text: str, char: str = "=") -> str:
+    return f"{text}\n{char * len(text)}\n"
+
+
+def module_page(entry: ModuleEntry) -> str:
+    """The reST of one module page."""
+    lines = [_title(f"``{entry.name}``"), f".. automodule:: {entry.name}", "   :no-members:", ""]
+    if entry.members:
+        lines += [".. autosummary::", "   :nosignatures:", ""]
+        lines += [f"   {m}" for m, _ in entry.members] + [""]  # relative to the automodule above
+    if entry.elsewhere:
+        refs = ", ".join(f":py:obj:`{m} <{full}>`" for m, full in entry.elsewhere)
+        lines += [f"Documented at the package that exports them: {refs}.", ""]
+    for member, kind in entry.members:
+        lines.append(f".. auto{kind}:: {entry.name}.{member}")
+        if kind in ("class", "exception"):
+            lines += ["   :members:", "   :show-inheritance:"]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def index_page(entries: list[ModuleEntry], moved: list[tuple[str, str]]) -> str:
+    """The reST of the generated module list (a toctree with one line per module) and the alias table."""
+    lines = [".. toctree::", "   :hidden:", ""] + [f"   /api/generated/{e.name}" for e in entries] + [""]
+    lines += [".. list-table::", "   :header-rows: 1", "   :widths: 35 65", "", "   * - module", "     - holds"]
+    for e in entries:
+        lines += [f"   * - :doc:`{e.name} </api/generated/{e.name}>`", f"     - {e.summary or ' '}"]
+    lines.append("")
+    if moved:
+        lines += [_title("Deprecated module paths", "-"),
+                  "These old paths still import, warn once per name (``HumanPredDeprecationWarning``) and go in the "
+                  "next release:", "", ".. list-table::", "   :header-rows: 1", "", "   * - old path",
+                  "     - moved to"]
+        lines += [f"   * - ``{old}``\n     - :py:mod:`{new}`" for old, new in moved]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _write_if_changed(path: Path, text: str) -> None:
+    """Rewrite only changed pages, so an incremental build does not re-read every page."""
+    if not path.is_file() or path.read_text(encoding="utf-8") != text:
+        path.write_text(text, encoding="utf-8")
+
+
+def generate(app: Any = None) -> list[ModuleEntry]:
+    """Write the API pages and copy the notebooks; returns the module entries."""
+    entries, moved = walk()
+    GENERATED.mkdir(parents=True, exist_ok=True)
+    pages = {f"{e.name}.rst": module_page(e) for e in entries} | {"modules.rst": index_page(entries, moved)}
+    for stale in GENERATED.glob("*.rst"):
+        if stale.name not in pages:
+            stale.unlink()
+    for name, text in pages.items():
+        _write_if_changed(GENERATED / name, text)
+    NOTEBOOKS_DST.mkdir(exist_ok=True)
+    for nb in sorted(NOTEBOOKS_SRC.glob("*.ipynb")):
+        dst = NOTEBOOKS_DST / nb.name
+        if not dst.is_file() or dst.read_bytes() != nb.read_bytes():
+            shutil.copyfile(nb, dst)
+    return entries
+
+
+def constant_docstrings(app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]) -> None:
+    """A constant's documentation is its ``#:`` comment, also where a package face re-exports it.
+
+    autodoc looks for the comment only in the module named in the directive (the face) and otherwise shows the
+    docstring of the value's type (an ndarray's): take the comment from the defining module, or show nothing.
+    """
+    if what != "data":
+        return
+    from sphinx.pycode import ModuleAnalyzer
+
+    module, _, attr = name.rpartition(".")
+    for where in dict.fromkeys([module, ORIGINS.get(name, module)]):
+        try:
+            comment = ModuleAnalyzer.for_module(where).find_attr_docs().get(("", attr))
+        except Exception:  # noqa: BLE001 - no source to analyse
+            comment = None
+        if comment:
+            lines[:] = [line.rstrip("\n") for line in comment]
+            return
+    lines.clear()
+
+
+def setup(app: Any) -> dict[str, Any]:
+    app.connect("builder-inited", generate)
+    app.connect("autodoc-process-docstring", constant_docstrings, priority=100)  # before napoleon
+    return {"parallel_read_safe": True, "parallel_write_safe": True}

@@ -42,7 +42,7 @@ extensions = [
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-nb"}
-exclude_patterns = ["_build", "notes", "Thumbs.db", ".DS_Store", "**.ipynb_checkpoints", "*.py"]
+exclude_patterns = ["_build", "notes", "api/generated/_*", "Thumbs.db", ".DS_Store", "**.ipynb_checkpoints", "*.py"]
 root_doc = "index"
 
 html_theme = "furo"

@@ -174,6 +174,37 @@ def index_page(entries: list[ModuleEntry], moved: list[tuple[str, str]]) -> str:
     return "\n".join(lines)
 
 
+def benchmarks_page(root: Path = DOCS.parent) -> str:
+    """reST list of ``benchmarks/*.py``: each script's summary, its command line and its result files."""
+    lines = []
+    for script in sorted((root / "benchmarks").glob("*.py")):
+        doc = ast.get_docstring(ast.parse(script.read_text(encoding="utf-8"))) or ""
+        summary = doc.split("\n\n")[0].replace("\n", " ").strip()
+        commands = [ln.strip() for ln in doc.splitlines() if ln.strip().startswith("python benchmarks/")]
+        results = sorted((root / "benchmarks" / "results").glob(f"{script.stem}*.json"))
+        lines += [f"``benchmarks/{script.name}``", f"   {summary or '(no module docstring)'}", ""]
+        if commands:
+            lines += ["   .. code-block:: bash", ""] + [f"      {c}" for c in commands] + [""]
+        if results:
+            lines += ["   Results: " + ", ".join(f"``benchmarks/results/{r.name}``" for r in results), ""]
+    return "\n".join(lines) + "\n"
+
+
+def errors_page() -> str:
+    """reST table of the exception (and warning) classes of :mod:`humanpred.errors`, with their summaries."""
+    errors = importlib.import_module(f"{PACKAGE}.errors")
+    names = [n for n, obj in vars(errors).items()
+             if inspect.isclass(obj) and obj.__module__ == errors.__name__ and issubclass(obj, Warning | Exception)]
+    return "\n".join([".. autosummary::", "   :nosignatures:", ""] + [f"   {errors.__name__}.{n}" for n in names]) + "\n"
+
+
+def badinput_page() -> str:
+    """MyST text that includes ``docs/notes/badinput.md`` (the bad-input table) when that file exists."""
+    if not (DOCS / "notes" / "badinput.md").is_file():
+        return ""
+    return "```{include} ../../notes/badinput.md\n:relative-images:\n```\n"
+
+
 def _write_if_changed(path: Path, text: str) -> None:
     """Rewrite only changed pages, so an incremental build does not re-read every page."""
     if not path.is_file() or path.read_text(encoding="utf-8") != text:
@@ -185,7 +216,9 @@ def generate(app: Any = None) -> list[ModuleEntry]:
     entries, moved = walk()
     GENERATED.mkdir(parents=True, exist_ok=True)
     pages = {f"{e.name}.rst": module_page(e) for e in entries} | {"modules.rst": index_page(entries, moved)}
-    for stale in GENERATED.glob("*.rst"):
+    # snippets other pages include (they are no documents of their own: see exclude_patterns in conf.py)
+    pages |= {"_benchmarks.rst": benchmarks_page(), "_errors.rst": errors_page(), "_badinput.md": badinput_page()}
+    for stale in [*GENERATED.glob("*.rst"), *GENERATED.glob("*.md")]:
         if stale.name not in pages:
             stale.unlink()
     for name, text in pages.items():
@@ -224,3 +257,26 @@ def setup(app: Any) -> dict[str, Any]:
     app.connect("builder-inited", generate)
     app.connect("autodoc-process-docstring", constant_docstrings, priority=100)  # before napoleon
     return {"parallel_read_safe": True, "parallel_write_safe": True}
+
+
+def cli_parser() -> Any:
+    """:func:`humanpred.cli.app.build_parser` with every epilog as a literal block, for sphinx-argparse.
+
+    The epilogs are terminal text (``RawDescriptionHelpFormatter``: examples with continuation lines) that
+    sphinx-argparse would otherwise parse as reST; as literal blocks they read as ``--help`` prints them.
+    """
+    import argparse
+    import textwrap
+
+    from humanpred.cli.app import build_parser
+
+    parser = build_parser()
+    stack = [parser]
+    while stack:
+        p = stack.pop()
+        if p.epilog:
+            p.epilog = "::\n\n" + textwrap.indent(p.epilog.rstrip(), "   ")
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                stack += list(action.choices.values())
+    return parser

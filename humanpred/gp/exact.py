@@ -63,7 +63,7 @@ class TrajectoryGP:
     Settings; ``fit`` changes only ``alpha1``, ``alpha2``, ``theta``, ``beta``.
 
     Args:
-        alpha1, alpha2, theta (T, d) or None (= ones), beta: hyperparameters of eq. (1) and the noise
+        alpha1, alpha2, theta, beta: hyperparameters of eq. (1) (theta (T, d), or None = ones) and the noise
             precision. ``fit(optimize=True)`` starts from the current values; with ``init="auto"`` every one
             still at its default (alpha1 = 1, alpha2 = 1, theta None, beta = 1e4) is replaced by a
             data-driven start: alpha1 = mean column variance v of Y, alpha2 = 1,

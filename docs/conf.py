@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
@@ -24,6 +25,13 @@ os.environ.setdefault("HUMANPRED_JOBS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import humanpred  # noqa: E402
+
+try:  # sphinx-autodoc-typehints calls an API Sphinx 9 deprecates, once per docstring: not ours to fix
+    from sphinx.deprecation import RemovedInSphinx10Warning
+
+    warnings.filterwarnings("ignore", category=RemovedInSphinx10Warning, module="sphinx_autodoc_typehints")
+except ImportError:  # another Sphinx: nothing to silence
+    pass
 
 project = "humanpred"
 author = "humanpred developers"
@@ -72,3 +80,4 @@ nb_execution_timeout = 600
 nb_execution_raise_on_error = True  # a failing notebook fails the build
 nb_execution_in_temp = True  # what the notebooks write (HUMANPRED_OUT defaults) stays out of docs/
 nb_merge_streams = True
+nb_output_stderr = "remove"  # progress bars and tqdm's "IProgress not found" notice, not results

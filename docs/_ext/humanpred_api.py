@@ -195,7 +195,8 @@ def errors_page() -> str:
     errors = importlib.import_module(f"{PACKAGE}.errors")
     names = [n for n, obj in vars(errors).items()
              if inspect.isclass(obj) and obj.__module__ == errors.__name__ and issubclass(obj, Warning | Exception)]
-    return "\n".join([".. autosummary::", "   :nosignatures:", ""] + [f"   {errors.__name__}.{n}" for n in names]) + "\n"
+    lines = [".. autosummary::", "   :nosignatures:", ""] + [f"   {errors.__name__}.{n}" for n in names]
+    return "\n".join(lines) + "\n"
 
 
 def badinput_page() -> str:

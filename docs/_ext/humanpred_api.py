@@ -21,6 +21,7 @@ import ast
 import importlib
 import inspect
 import pkgutil
+import re
 import shutil
 import types
 from dataclasses import dataclass, field
@@ -140,12 +141,46 @@ def _title(text: str, char: str = "=") -> str:
     return f"{text}\n{char * len(text)}\n"
 
 
+_SECTION = re.compile(r"^(Args|Arguments|Parameters|Returns|Raises|Yields|Attributes|Examples?|Notes?):\s*$")
+
+
+def summary(full: str) -> str:
+    """The first paragraph of an object's docstring (a constant's: of its ``#:`` comment), on one line.
+
+    autosummary's own tables cut at the first ". " ("Eq. (5) as data." became "Eq."), hence this.
+    """
+    module, _, name = full.rpartition(".")
+    obj = getattr(importlib.import_module(module), name)
+    if _kind(obj) == "data":
+        from sphinx.pycode import ModuleAnalyzer
+
+        try:
+            doc = "\n".join(ModuleAnalyzer.for_module(ORIGINS.get(full, module)).find_attr_docs().get(("", name), []))
+        except Exception:  # noqa: BLE001 - no source to analyse
+            doc = ""
+    else:
+        doc = inspect.getdoc(obj) or ""
+    first = []
+    for line in doc.strip().splitlines():
+        if not line.strip() or _SECTION.match(line.strip()):
+            break
+        first.append(line.strip())
+    return " ".join(first)
+
+
+def summary_table(names: list[str]) -> list[str]:
+    """reST list-table: a link to each object and its summary."""
+    lines = [".. list-table::", "   :widths: 30 70", ""]
+    for full in names:
+        lines += [f"   * - :py:obj:`~{full}`", f"     - {summary(full) or ' '}"]
+    return lines + [""]
+
+
 def module_page(entry: ModuleEntry) -> str:
     """The reST of one module page."""
     lines = [_title(f"``{entry.name}``"), f".. automodule:: {entry.name}", "   :no-members:", ""]
     if entry.members:
-        lines += [".. autosummary::", "   :nosignatures:", ""]
-        lines += [f"   {m}" for m, _ in entry.members] + [""]  # relative to the automodule above
+        lines += summary_table([f"{entry.name}.{m}" for m, _ in entry.members])
     if entry.elsewhere:
         refs = ", ".join(f":py:obj:`{m} <{full}>`" for m, full in entry.elsewhere)
         lines += [f"Documented at the package that exports them: {refs}.", ""]
@@ -195,8 +230,7 @@ def errors_page() -> str:
     errors = importlib.import_module(f"{PACKAGE}.errors")
     names = [n for n, obj in vars(errors).items()
              if inspect.isclass(obj) and obj.__module__ == errors.__name__ and issubclass(obj, Warning | Exception)]
-    lines = [".. autosummary::", "   :nosignatures:", ""] + [f"   {errors.__name__}.{n}" for n in names]
-    return "\n".join(lines) + "\n"
+    return "\n".join(summary_table([f"{errors.__name__}.{n}" for n in names])) + "\n"
 
 
 def badinput_page() -> str:
@@ -256,7 +290,7 @@ def constant_docstrings(app: Any, what: str, name: str, obj: Any, options: Any, 
 
 def setup(app: Any) -> dict[str, Any]:
     app.connect("builder-inited", generate)
-    app.connect("autodoc-process-docstring", constant_docstrings, priority=100)  # before napoleon
+    app.connect("autodoc-process-docstring", constant_docstrings, priority=600)  # after napoleon: raw reST
     return {"parallel_read_safe": True, "parallel_write_safe": True}
 
 

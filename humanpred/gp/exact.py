@@ -60,8 +60,10 @@ def _check_hyper(a1: float, a2: float, theta: np.ndarray | None, beta: float) ->
 class TrajectoryGP:
     """Exact GP regression from windows (N, T, d) to outputs (N, k) with the kernel of eq. (1).
 
-    Parameters (settings; ``fit`` changes only ``alpha1``, ``alpha2``, ``theta``, ``beta``):
-        alpha1, alpha2, theta (T, d) or None (= ones), beta: hyperparameters of eq. (1) and the noise
+    Settings; ``fit`` changes only ``alpha1``, ``alpha2``, ``theta``, ``beta``.
+
+    Args:
+        alpha1, alpha2, theta, beta: hyperparameters of eq. (1) (theta (T, d), or None = ones) and the noise
             precision. ``fit(optimize=True)`` starts from the current values; with ``init="auto"`` every one
             still at its default (alpha1 = 1, alpha2 = 1, theta None, beta = 1e4) is replaced by a
             data-driven start: alpha1 = mean column variance v of Y, alpha2 = 1,

@@ -30,3 +30,15 @@ def shared_data() -> Path:
 @pytest.fixture(scope="session")
 def hdm05_dir(shared_data: Path) -> Path:
     return shared_data / "hdm05_reach"
+
+
+@pytest.fixture(scope="session")
+def hdm05_more_dir(shared_data: Path) -> Path:
+    """../shared/data/hdm05_more: eight more HDM05 classes (whole motions), skeletons in asf/."""
+    root = shared_data / "hdm05_more"
+    if not (root / "asf").is_dir():
+        msg = f"hdm05_more not found at {root} (set HUMANPRED_DATA)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return root

@@ -73,7 +73,7 @@ def load_clips(path: str | os.PathLike[str], fps: float | None = None) -> list[C
     """All clips at ``path``.
 
     ``path`` may be: an HDM05-style folder (``asf/*.asf`` plus AMC files in subfolders, or ASF and
-    AMC files side by side); a single ``.amc`` (its ASF is looked up beside it or in ``../asf``),
+    AMC files side by side, or one class folder whose skeletons sit in ``../asf``); a single ``.amc`` (its ASF is looked up beside it or in ``../asf``),
     ``.bvh``, ``.c3d``, ``.hdf5`` (humoro layout), ``.txt`` / ``.csv`` (joint positions; ``fps``
     required) file; or a folder of such files (searched recursively, sorted by path). A folder
     gives one kind of file, the first present in the order amc, bvh, c3d, hdf5, txt/csv, and
@@ -85,7 +85,9 @@ def load_clips(path: str | os.PathLike[str], fps: float | None = None) -> list[C
         raise InputError(f"{path}: no such file or folder")
     if path.is_file():
         return _load_file(path, fps, asf_files=None)
-    asf_files = sorted(path.rglob("*.asf"))
+    # ASF skeletons inside the folder; with none there, each AMC looks beside itself and in ../asf
+    # (the HDM05 layout <root>/asf/*.asf + <root>/<class>/*.amc, loaded by class folder)
+    asf_files: list[Path] | None = sorted(path.rglob("*.asf")) or None
     files = sorted(p for p in path.rglob("*") if p.is_file() and p.suffix.lower() in _FILE_SUFFIXES)
     # humoro's segment files are read with their mocap file
     files = [p for p in files if not (p.suffix.lower() in (".hdf5", ".h5") and p.stem.startswith("segment"))]
@@ -109,7 +111,7 @@ def _load_file(path: Path, fps: float | None, asf_files: list[Path] | None) -> l
     if suffix == ".amc":
         from humanpred.data.loaders.asf_amc import load_asf_amc
 
-        if asf_files is None:
+        if not asf_files:
             asf_files = sorted(path.parent.glob("*.asf")) or sorted((path.parent.parent / "asf").glob("*.asf"))
         if not asf_files:
             raise ParseError(path, "no ASF skeleton beside this AMC file (or in ../asf)")

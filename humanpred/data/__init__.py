@@ -38,6 +38,9 @@ _EXPORTS: dict[str, str] = {
     "load_dataset": "mocap",
     "synthetic_reaches": "synthetic.reaches",
     "open_dataset": "sources",
+    "Source": "sources",
+    "sources_from_args": "sources",
+    "concatenate_datasets": "dataset",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -16,6 +16,7 @@ optionally ``"lhip"``, ``"rhip"``, ``"lshoulder"`` (used for the body heading).
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -156,3 +157,19 @@ def axes_rotation(axes: str | np.ndarray, path: str | os.PathLike[str]) -> np.nd
             raise ParseError(path, f"axes must be 'y_up', 'z_up' or a (3, 3) matrix, got {axes!r}")
         return rot
     return np.asarray(axes, dtype=np.float64)
+
+
+# HDM05 file stems: HDM_<actor>_<class>_<nnn>_<fps>, e.g. HDM_bd_grabHighR_001_120
+_HDM05_CLASS_RE = re.compile(r"^HDM_[A-Za-z]+_([A-Za-z0-9]+)_\d+", re.IGNORECASE)
+
+
+def motion_class_from_name(name: str) -> str:
+    """The HDM05 motion class in a clip or trajectory name ('HDM_bd_grabHighR_001_120' -> 'grabHighR'), else ''."""
+    m = _HDM05_CLASS_RE.match(str(name))
+    return m.group(1) if m else ""
+
+
+def source_class(path: str | os.PathLike[str]) -> str:
+    """The motion class of a non-HDM05 source: its folder's name (a file's parent folder, a folder's own)."""
+    p = os.path.abspath(os.fspath(path))
+    return os.path.basename(p if os.path.isdir(p) else os.path.dirname(p))

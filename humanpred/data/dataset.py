@@ -21,9 +21,12 @@ from typing import Any
 
 import numpy as np
 
+from humanpred.data.clip import motion_class_from_name
 from humanpred.errors import InputError, ModelFileError, UnknownNameError
+from humanpred.representation import REPRESENTATION_NAMES
 
-REPRESENTATIONS = ("state", "wrist", "arm", "joint_angles")
+#: The representation names (from the one registry, :mod:`humanpred.representation`).
+REPRESENTATIONS = REPRESENTATION_NAMES
 DATASET_FORMAT = "humanpred.dataset"
 DATASET_FORMAT_VERSION = 1
 
@@ -41,6 +44,9 @@ class Dataset:
             at the reach end for mocap representations, the final state (d,) for ``"state"``; or None.
         actors: per trajectory, the subject label (e.g. ``"bd"``); ``""`` where unknown.
         names: per trajectory, a name (e.g. the clip file stem).
+        classes: per trajectory, its motion class (HDM05: ``grabHighR``, ``squat1Reps``, ... from the name
+            ``HDM_<actor>_<class>_...``; other sources: the source's folder name); ``""`` where unknown.
+            Default: the HDM05 class of each name.
         meta: free JSON-serialisable metadata (source, licence, IK residuals, ...).
     """
 
@@ -51,6 +57,7 @@ class Dataset:
     goals: list[np.ndarray] | None = None
     actors: list[str] = field(default_factory=list)
     names: list[str] = field(default_factory=list)
+    classes: list[str] = field(default_factory=list)
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -72,8 +79,12 @@ class Dataset:
         self.fps = float(self.fps)
         self.actors = list(self.actors) or [""] * n
         self.names = list(self.names) or [f"trajectory_{i:03d}" for i in range(n)]
-        if len(self.actors) != n or len(self.names) != n:
-            raise InputError(f"actors ({len(self.actors)}) and names ({len(self.names)}) need {n} entries")
+        self.classes = [str(c) for c in self.classes] or [motion_class_from_name(nm) for nm in self.names]
+        if len(self.actors) != n or len(self.names) != n or len(self.classes) != n:
+            raise InputError(
+                f"actors ({len(self.actors)}), names ({len(self.names)}) and classes ({len(self.classes)}) "
+                f"need {n} entries, one per trajectory"
+            )
         if self.goals is not None:
             self.goals = [np.asarray(g, dtype=np.float64).reshape(-1) for g in self.goals]
             if len(self.goals) != n:
@@ -101,8 +112,24 @@ class Dataset:
             goals=None if self.goals is None else [self.goals[i] for i in idx],
             actors=[self.actors[i] for i in idx],
             names=[self.names[i] for i in idx],
+            classes=[self.classes[i] for i in idx],
             meta=dict(self.meta),
         )
+
+    def select_classes(self, include: Sequence[str] | None = None, exclude: Sequence[str] = ()) -> Dataset:
+        """The trajectories whose motion class is in ``include`` (all when None) and not in ``exclude``.
+
+        E.g. ``ds.select_classes(exclude=["squat1Reps"])`` for a leave-one-class-out experiment.
+        """
+        known = sorted(set(self.classes))
+        for c in list(include or []) + list(exclude):
+            if c not in known:
+                raise UnknownNameError("motion class", c, known)
+        inc, exc = (set(include) if include is not None else None), set(exclude)
+        idx = [i for i, c in enumerate(self.classes) if (inc is None or c in inc) and c not in exc]
+        if not idx:
+            raise InputError(f"no trajectory left after selecting classes include={include}, exclude={list(exclude)}")
+        return self.subset(idx)
 
     def split_by_actor(self, test_actors: Sequence[str]) -> tuple[Dataset, Dataset]:
         """(train, test): trajectories of ``test_actors`` go to test, all others to train."""
@@ -128,6 +155,7 @@ class Dataset:
             "state_names": self.state_names,
             "actors": self.actors,
             "names": self.names,
+            "classes": self.classes,
             "has_goals": self.goals is not None,
             "n_trajectories": len(self),
             "meta": self.meta,
@@ -158,10 +186,104 @@ class Dataset:
                     goals=goals,
                     actors=list(header["actors"]),
                     names=list(header["names"]),
+                    classes=list(header.get("classes") or []),  # files before classes: from the names
                     meta=dict(header.get("meta", {})),
                 )
             except KeyError as exc:
                 raise ModelFileError(f"{path}: missing entry {exc}; the file is incomplete") from None
+
+
+def _test_names(ds: Dataset, seed: int) -> set[str]:
+    """The names on the test side of ``ds``'s standard split (by actor, by name, else seeded 70/30)."""
+    if ds.meta.get("test_actors"):
+        test_actors = set(ds.meta["test_actors"])
+        return {n for n, a in zip(ds.names, ds.actors, strict=True) if a in test_actors}
+    if ds.meta.get("test_names"):
+        return set(ds.meta["test_names"]) & set(ds.names)
+    if len(ds) < 2:
+        return set()
+    from humanpred.data.windows import split_indices
+
+    return {ds.names[i] for i in split_indices(len(ds), 0.3, seed)[1]}
+
+
+def concatenate_datasets(datasets: Sequence[Dataset], labels: Sequence[str] | None = None, seed: int = 0) -> Dataset:
+    """One Dataset holding the trajectories of ``datasets`` (several sources), in order.
+
+    All must share representation, fps and state names (InputError names the first that differs).
+    The standard split of each source is kept: when every source splits by the same test actors, the result
+    does too (``meta["test_actors"]``); otherwise ``meta["test_names"]`` lists each source's test side
+    (names clashing between sources are prefixed with the source's label). Goals missing in a source are
+    its trajectories' final goal coordinates. ``meta["sources"]`` keeps each source's own metadata.
+
+    Args:
+        datasets: the per-source datasets (one: returned unchanged).
+        labels: per dataset, a label for messages and ``meta`` (default ``source i``).
+        seed: seed of the 70/30 split of a source without a standard split.
+    """
+    from humanpred.representation import goal_of
+
+    datasets = list(datasets)
+    labels = list(labels) if labels is not None else [f"source {i}" for i in range(len(datasets))]
+    if not datasets:
+        raise InputError("no data sources given")
+    if len(labels) != len(datasets):
+        raise InputError(f"{len(labels)} labels for {len(datasets)} datasets")
+    if len(datasets) == 1:
+        return datasets[0]
+    ref, ref_label = datasets[0], labels[0]
+    for ds, label in zip(datasets[1:], labels[1:], strict=True):
+        for what, a, b in (("representation", ds.representation, ref.representation),
+                           ("frame rate (Hz)", ds.fps, ref.fps), ("state names", ds.state_names, ref.state_names)):
+            if a != b:
+                raise InputError(
+                    f"{label} has {what} {a!r} but {ref_label} has {b!r}; all data sources must share the "
+                    "frame rate and the representation (resample, or pass --representation / --fps)"
+                )
+    test_actor_sets = [tuple(sorted(ds.meta.get("test_actors") or ())) for ds in datasets]
+    by_actor = all(test_actor_sets) and len(set(test_actor_sets)) == 1
+    seen: set[str] = set()
+    names: list[str] = []
+    test_names: list[str] = []
+    for ds, label in zip(datasets, labels, strict=True):
+        test = _test_names(ds, seed)
+        for nm in ds.names:
+            new = nm if nm not in seen else f"{label}/{nm}"
+            seen.add(new)
+            names.append(new)
+            if nm in test:
+                test_names.append(new)
+    goals = [
+        g
+        for ds in datasets
+        for g in (ds.goals if ds.goals is not None else [goal_of(ds.representation, t[-1]) for t in ds.trajectories])
+    ]
+    meta: dict[str, Any] = {
+        "source": " + ".join(str(ds.meta.get("source", label)) for ds, label in zip(datasets, labels, strict=True)),
+        "sources": [
+            {"label": label, "n_trajectories": len(ds),
+             **{k: v for k, v in ds.meta.items() if k not in ("trajectories", "ik", "test_names")}}
+            for ds, label in zip(datasets, labels, strict=True)
+        ],
+    }
+    licences = list(dict.fromkeys(str(ds.meta["licence"]) for ds in datasets if ds.meta.get("licence")))
+    if licences:
+        meta["licence"] = "; ".join(licences)
+    if by_actor:
+        meta["test_actors"] = list(test_actor_sets[0])
+    else:
+        meta["test_names"] = test_names
+    return Dataset(
+        representation=ref.representation,
+        trajectories=[t for ds in datasets for t in ds.trajectories],
+        fps=ref.fps,
+        state_names=list(ref.state_names),
+        goals=goals,
+        actors=[a for ds in datasets for a in ds.actors],
+        names=names,
+        classes=[c for ds in datasets for c in ds.classes],
+        meta=meta,
+    )
 
 
 def atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:

@@ -30,24 +30,19 @@ from typing import Any
 
 import numpy as np
 
-from humanpred.data.clip import Clip
+from humanpred.data.clip import Clip, motion_class_from_name, source_class
 from humanpred.data.dataset import Dataset
 from humanpred.data.gaps import DEFAULT_MAX_GAP_FRAMES, fill_nan_gaps
 from humanpred.data.segmentation import Reach, segment_reaches
 from humanpred.errors import InputError, ParseError, UnknownNameError
+from humanpred.representation import MOCAP_REPRESENTATIONS, get_representation
 
-MOCAP_REPRESENTATIONS = ("wrist", "arm", "joint_angles")
 HDM05_TEST_ACTORS = ["mm", "tr"]
 HDM05_LICENCE = (
     "HDM05, CC BY-SA 3.0. The data used in this project was obtained from HDM05 (M. Mueller et al., "
     "Documentation Mocap Database HDM05, Tech. Rep. CG-2007-2, Universitaet Bonn, 2007)."
 )
 ICL_LICENCE = "MIT, Copyright (c) 2020 Intelligent Control Lab (Human_Assembly_Data)"
-_NEEDED = {
-    "wrist": ("wrist",),
-    "arm": ("shoulder", "elbow", "wrist"),
-    "joint_angles": ("pelvis", "thorax", "shoulder", "elbow", "wrist"),
-}
 _FILE_SUFFIXES = (".amc", ".bvh", ".c3d", ".hdf5", ".h5", ".txt", ".csv")
 _KIND_PRIORITY = ((".amc",), (".bvh",), (".c3d",), (".hdf5", ".h5"), (".txt", ".csv"))
 _NOT_MOTION = ("README", "MANIFEST", "LICENSE", "LICENCE", "CLIPS_SUMMARY")
@@ -73,11 +68,11 @@ def load_clips(path: str | os.PathLike[str], fps: float | None = None) -> list[C
     """All clips at ``path``.
 
     ``path`` may be: an HDM05-style folder (``asf/*.asf`` plus AMC files in subfolders, or ASF and
-    AMC files side by side, or one class folder whose skeletons sit in ``../asf``); a single ``.amc`` (its ASF is looked up beside it or in ``../asf``),
-    ``.bvh``, ``.c3d``, ``.hdf5`` (humoro layout), ``.txt`` / ``.csv`` (joint positions; ``fps``
-    required) file; or a folder of such files (searched recursively, sorted by path). A folder
-    gives one kind of file, the first present in the order amc, bvh, c3d, hdf5, txt/csv, and
-    README/MANIFEST/LICENSE files are ignored.
+    AMC files side by side, or one class folder whose skeletons sit in ``../asf``); a single ``.amc``
+    (its ASF is looked up beside it or in ``../asf``), ``.bvh``, ``.c3d``, ``.hdf5`` (humoro layout),
+    ``.txt`` / ``.csv`` (joint positions; ``fps`` required) file; or a folder of such files (searched
+    recursively, sorted by path). A folder gives one kind of file, the first present in the order amc,
+    bvh, c3d, hdf5, txt/csv, and README/MANIFEST/LICENSE files are ignored.
     ``fps`` overrides the frame rate of sources that store one.
     """
     path = Path(path)
@@ -242,6 +237,8 @@ def build_dataset(
         model: the HumanModel for "joint_angles" (default ``HumanModel.load()``).
         progress: show IK progress.
 
+    Each trajectory's motion class is the HDM05 class of its clip name (``HDM_<actor>_<class>_...``), else
+    ``""`` (:func:`load_dataset` puts the source's folder name there).
     Goals are the wrist position at the trajectory's last frame (the reach end) in its reach frame.
     ``meta`` has source, licence, test_actors (HDM05), per-trajectory clip frames and reach data,
     skipped clips with the reason, and for joint angles the IK residuals (median mm per joint).
@@ -255,12 +252,14 @@ def build_dataset(
     if len(fps_set) > 1:
         raise InputError(f"clips have different frame rates {sorted(fps_set)}; resample or load them separately")
     fps = clips[0].fps
-    needed = _NEEDED[representation]
+    rep = get_representation(representation)
+    needed = rep.landmarks
     seg_kw = dict(segmentation or {})
     trajs: list[np.ndarray] = []
     goals: list[np.ndarray] = []
     actors: list[str] = []
     names: list[str] = []
+    classes: list[str] = []
     info: list[dict[str, Any]] = []
     skipped: list[dict[str, str]] = []
     frames_how = set()
@@ -292,10 +291,8 @@ def build_dataset(
                 origin, R, how = reach_frame(sub, 0)
                 frames_how.add(how)
                 pts = {key: to_reach_frame(sub.landmark(key), origin, R) for key in needed}
-                if representation == "wrist":
-                    X = pts["wrist"]
-                elif representation == "arm":
-                    X = np.concatenate([pts["shoulder"], pts["elbow"], pts["wrist"]], axis=1)
+                if not rep.needs_fk:  # the joints' xyz side by side, in the registry's order
+                    X = np.concatenate([pts[j] for j in rep.joints], axis=1)
                 else:
                     res = fit_ik(ik_model, pts, fit_lengths=True, progress=progress)
                     X = res.q
@@ -308,6 +305,7 @@ def build_dataset(
                 trajs.append(np.asarray(X, dtype=np.float64))
                 goals.append(pts["wrist"][-1].copy())
                 actors.append(clip.actor)
+                classes.append(motion_class_from_name(clip.name))
                 nm = sub.name if len(windows) == 1 else f"{sub.name}_reach{k}"
                 names.append(nm)
                 entry: dict[str, Any] = {
@@ -333,12 +331,7 @@ def build_dataset(
         )
     if skipped:
         warnings.warn(f"build_dataset skipped {len(skipped)} clip(s)/piece(s): {skipped[:3]}", stacklevel=2)
-    if representation == "wrist":
-        state_names = ["wrist_x", "wrist_y", "wrist_z"]
-    elif representation == "arm":
-        state_names = [f"{j}_{a}" for j in ("shoulder", "elbow", "wrist") for a in "xyz"]
-    else:
-        state_names = list(ik_model.joint_names)
+    state_names = list(rep.state_names) if rep.state_names is not None else list(ik_model.joint_names)
     meta = _source_meta(clips)
     meta.update(
         {
@@ -361,6 +354,7 @@ def build_dataset(
         goals=goals,
         actors=actors,
         names=names,
+        classes=classes,
         meta=meta,
     )
 
@@ -395,17 +389,21 @@ def load_dataset(
     cache_file = (
         _cache_path(path, representation, fps, build_kwargs) if cache and representation == "joint_angles" else None
     )
+    ds = None
     if cache_file is not None and cache_file.is_file():
         try:
-            return Dataset.load(cache_file)
+            ds = Dataset.load(cache_file)
         except Exception:  # noqa: BLE001 - a stale or broken cache is rebuilt
-            pass
-    ds = build_dataset(load_clips(path, fps=fps), representation, **build_kwargs)
-    if cache_file is not None:
-        try:
-            ds.save(cache_file)
-        except OSError:
-            pass
+            ds = None
+    if ds is None:
+        ds = build_dataset(load_clips(path, fps=fps), representation, **build_kwargs)
+        if cache_file is not None:
+            try:
+                ds.save(cache_file)
+            except OSError:
+                pass
+    # motion classes: HDM05's from the clip names (build_dataset), otherwise the source's folder name
+    ds.classes = [c or source_class(path) for c in ds.classes]
     return ds
 
 

@@ -1,50 +1,149 @@
-"""Resolve a data argument (``synthetic``, ``synthetic-reaches`` or a path) to a :class:`Dataset`."""
+"""Data sources: resolve one or several data arguments (built-in names or paths) to one :class:`Dataset`.
+
+A source is either *reaching* data (clips segmented into reaches, one trajectory per reach: ``--data``)
+or *whole clips* (one trajectory per clip, windows over all of it: ``--clips``), chosen per source, not
+by the segmenter: jogs, hops and arm circles have speed peaks that the reach segmenter would take for
+reaches. Several sources make one dataset (:func:`~humanpred.data.dataset.concatenate_datasets`): they
+must share the frame rate and the representation, each keeps its standard split (HDM05: test actors
+mm, tr), and every trajectory carries its motion class (``Dataset.classes``).
+
+Example:
+    >>> ds = open_dataset([Source("hdm05_reach/grabHighR"), Source("hdm05_more", whole_clips=True)], "wrist")
+    >>> train = ds.select_classes(exclude=["squat1Reps"])
+"""
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
-from humanpred.data.dataset import Dataset
+from humanpred.data.dataset import Dataset, concatenate_datasets
 from humanpred.errors import InputError
 
 BUILTIN = ("synthetic", "synthetic-reaches")
 
+SourceSpec = str | os.PathLike[str]
+
+
+@dataclass(frozen=True)
+class Source:
+    """One data source.
+
+    Attributes:
+        spec: a built-in name (``synthetic``, ``synthetic-reaches``) or a path (a saved Dataset .npz, an
+            HDM05/ASF-AMC folder or class folder, a BVH/HDF5/CSV/C3D file or folder).
+        whole_clips: True for whole clips (one trajectory per clip), False for reaches (segmented).
+    """
+
+    spec: str
+    whole_clips: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "spec", os.fspath(self.spec) if isinstance(self.spec, os.PathLike) else self.spec)
+        if not isinstance(self.spec, str) or not self.spec.strip():
+            raise InputError(f"a data source must be a built-in name ({', '.join(BUILTIN)}) or a path, got "
+                             f"{self.spec!r}")
+
+    @property
+    def label(self) -> str:
+        """How messages name this source: ``--data PATH`` or ``--clips PATH``."""
+        return f"{'--clips' if self.whole_clips else '--data'} {self.spec}"
+
+
+def sources_from_args(data: Sequence[SourceSpec] | SourceSpec | None = None,
+                      clips: Sequence[SourceSpec] | SourceSpec | None = None) -> list[Source]:
+    """The sources of repeatable ``--data`` (reaches) and ``--clips`` (whole clips) options, data first."""
+
+    def as_list(v: Sequence[SourceSpec] | SourceSpec | None) -> list[SourceSpec]:
+        if v is None:
+            return []
+        return [v] if isinstance(v, (str, os.PathLike)) else list(v)
+
+    return [Source(s) for s in as_list(data)] + [Source(s, whole_clips=True) for s in as_list(clips)]
+
+
+def describe_sources(spec: SourceSpec | Source | Sequence[SourceSpec | Source]) -> str:
+    """A short text naming the source(s), for results and messages ("a + --clips b")."""
+    items = _as_sources(spec)
+    if len(items) == 1 and not items[0].whole_clips:
+        return items[0].spec
+    return " + ".join(s.spec if not s.whole_clips else s.label for s in items)
+
+
+def _as_sources(spec: SourceSpec | Source | Sequence[SourceSpec | Source]) -> list[Source]:
+    if isinstance(spec, (str, os.PathLike, Source)):
+        spec = [spec]
+    out = [s if isinstance(s, Source) else Source(os.fspath(s)) for s in spec]
+    if not out:
+        raise InputError(f"no data sources given; pass --data PATH or --clips PATH (or {', '.join(BUILTIN)})")
+    return out
+
 
 def open_dataset(
-    spec: str | Path,
+    spec: SourceSpec | Source | Sequence[SourceSpec | Source],
     representation: str | None = None,
     fps: float | None = None,
     seed: int = 0,
     n_trajectories: int | None = None,
     **build_kwargs: object,
 ) -> Dataset:
-    """The dataset named by ``spec``.
+    """The dataset named by ``spec``: one source, or a list of sources concatenated.
 
     Args:
-        spec: ``"synthetic"`` (the paper's 1-D splines), ``"synthetic-reaches"`` (built-in reaching data)
-            or a path (a saved Dataset .npz, an HDM05/ASF-AMC folder, a BVH/HDF5/CSV/C3D file or folder).
+        spec: a :class:`Source`, a string / path (a reaching source, as before), or a list of them.
+            Strings and paths are ``"synthetic"`` (the paper's 1-D splines), ``"synthetic-reaches"``
+            (built-in reaching data) or a path (a saved Dataset .npz, an HDM05/ASF-AMC folder, a
+            BVH/HDF5/CSV/C3D file or folder).
         representation: ``wrist``, ``arm`` or ``joint_angles`` for mocap and synthetic reaches
-            (default ``joint_angles``); ignored for ``synthetic`` (always ``state``).
+            (default ``joint_angles``); ignored for ``synthetic`` (always ``state``). Every source gets it.
         fps: frame rate, for sources that do not carry one (text files).
-        seed: seed of the built-in generators.
+        seed: seed of the built-in generators (and of the 70/30 split of a source without a standard one).
         n_trajectories: trajectories of the built-in generators (their defaults when None).
         build_kwargs: options of :func:`humanpred.data.mocap.build_dataset` for clip sources (e.g.
-            ``reaches=False`` for whole clips).
+            ``reaches=False`` for whole clips; a whole-clips :class:`Source` sets it itself).
+
+    Raises:
+        InputError: a path does not exist, or the sources differ in frame rate or representation.
     """
-    spec_str = str(spec)
+    sources = _as_sources(spec)
+    datasets = [_open_one(s, representation, fps, seed, n_trajectories, dict(build_kwargs)) for s in sources]
+    if len(datasets) == 1:
+        return datasets[0]
+    return concatenate_datasets(datasets, [s.label for s in sources], seed=seed)
+
+
+def _open_one(source: Source, representation: str | None, fps: float | None, seed: int,
+              n_trajectories: int | None, build_kwargs: dict) -> Dataset:
+    spec_str = source.spec
     if spec_str == "synthetic":
         from humanpred.data.synthetic.splines import synthetic_dataset
 
-        return synthetic_dataset(**({"n_trajectories": n_trajectories} if n_trajectories else {}), seed=seed)
+        ds = synthetic_dataset(**({"n_trajectories": n_trajectories} if n_trajectories else {}), seed=seed)
+        return _with_class(ds, spec_str)
     rep = representation or "joint_angles"
     if spec_str == "synthetic-reaches":
         from humanpred.data.synthetic.reaches import synthetic_reaches
 
         kwargs = {"n_reaches": n_trajectories} if n_trajectories else {}
-        return synthetic_reaches(seed=seed, representation=rep, **kwargs)
+        return _with_class(synthetic_reaches(seed=seed, representation=rep, **kwargs), spec_str)
     path = Path(spec_str)
     if not path.exists():
-        raise InputError(f"{path}: no such file or folder (or use one of the built-in data: {', '.join(BUILTIN)})")
+        raise InputError(
+            f"{source.label}: no such file or folder (or use one of the built-in data: {', '.join(BUILTIN)})"
+        )
     from humanpred.data.mocap import load_dataset
 
+    if source.whole_clips:
+        build_kwargs["reaches"] = False
     return load_dataset(path, representation=rep, fps=fps, **build_kwargs)
+
+
+def _with_class(ds: Dataset, name: str) -> Dataset:
+    """``ds`` with the built-in source's name as the class of trajectories that have none."""
+    ds.classes = [c or name for c in ds.classes]
+    return ds
+
+
+__all__ = ["BUILTIN", "Source", "describe_sources", "open_dataset", "sources_from_args"]

@@ -7,7 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from humanpred._validation import check_trajectories
 from humanpred.errors import InputError
+
+__all__ = ["Windows", "check_trajectories", "make_windows", "split_indices"]
 
 
 @dataclass(frozen=True)
@@ -30,38 +33,6 @@ class Windows:
         return self.past.shape[0]
 
 
-def check_trajectories(trajectories: Sequence[np.ndarray], min_length: int = 1) -> list[np.ndarray]:
-    """Validate a list of (n_frames, d) trajectories: float64, finite, one d, long enough."""
-    if isinstance(trajectories, np.ndarray) and trajectories.ndim == 2:
-        trajectories = [trajectories]
-    if len(trajectories) == 0:
-        raise InputError("no trajectories given")
-    out = []
-    d = None
-    for i, t in enumerate(trajectories):
-        try:
-            a = np.asarray(t, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise InputError(f"trajectory {i} is not numeric") from None
-        if a.ndim == 1:
-            a = a[:, None]
-        if a.ndim != 2:
-            raise InputError(f"trajectory {i} has shape {a.shape}; expected (n_frames, d)")
-        if d is None:
-            d = a.shape[1]
-        if a.shape[1] != d:
-            raise InputError(f"trajectory {i} has {a.shape[1]} dimensions; the first has {d}")
-        if not np.all(np.isfinite(a)):
-            raise InputError(f"trajectory {i} contains NaN or inf; fill or drop those frames first")
-        out.append(a)
-    if max(len(a) for a in out) < min_length:
-        raise InputError(
-            f"every trajectory is shorter than {min_length} frames (history + horizon); "
-            "use longer trajectories or a shorter history/horizon"
-        )
-    return out
-
-
 def make_windows(
     trajectories: Sequence[np.ndarray],
     history: int,
@@ -74,6 +45,8 @@ def make_windows(
 
     Args:
         trajectories: list of (n_frames_i, d) arrays; those shorter than history + horizon are skipped.
+            Checked by :func:`humanpred._validation.check_trajectories` (a single 2-D array is refused:
+            wrap it in a list).
         history: T, observed states per window (>= 1).
         horizon: D, future states per window (>= 0).
         n_windows: if given, draw this many windows at random start indices (seeded, without

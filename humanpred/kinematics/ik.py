@@ -205,7 +205,7 @@ def _choose_free(model: HumanModel, names: list[str]) -> list[int]:
     rng = np.random.default_rng(0)
     moving = np.zeros(model.nq, dtype=bool)
     for q in (model.neutral(), *rng.uniform(model.lower, model.upper, (2, model.nq))):
-        _, J = model._pos_jac_ids(ids, np.clip(q, model.lower, model.upper))
+        _, J = model.positions_and_jacobians_at_ids(ids, np.clip(q, model.lower, model.upper))
         moving |= np.abs(J).max(axis=(0, 1)) > 1e-9
     free = [i for i, jn in enumerate(model.joint_names) if jn not in fixed and moving[i]]
     return sorted(free)
@@ -234,7 +234,7 @@ class _FrameProblem:
         if self._x is not None and np.array_equal(x, self._x):
             return
         self.q[self.free] = x
-        P, J = self.model._pos_jac_ids(self.ids, self.q)
+        P, J = self.model.positions_and_jacobians_at_ids(self.ids, self.q)
         m = self.mask
         w = self.w[m][:, None]
         r = [((P[m] - self.target[m]) * w).reshape(-1)]
@@ -292,7 +292,7 @@ class _FrameProblem:
             return c
 
         q[free] = x
-        P, J = model._pos_jac_ids(idm, q)
+        P, J = model.positions_and_jacobians_at_ids(idm, q)
         cost = cost_of(x, P)
         mu, nfev = 1e-6, 1
         while nfev < max_nfev:
@@ -311,7 +311,7 @@ class _FrameProblem:
             step[f] = -np.linalg.solve(Hf, g[f])
             x_new = np.clip(x + step, lb, ub)
             q[free] = x_new
-            P_new = model._pos_ids(idm, q)
+            P_new = model.positions_at_ids(idm, q)
             nfev += 1
             cost_new = cost_of(x_new, P_new)
             if cost_new <= cost:
@@ -321,7 +321,7 @@ class _FrameProblem:
                 mu = max(mu / 4.0, 1e-9)
                 if done:
                     return x, True, nfev
-                P, J = model._pos_jac_ids(idm, q)
+                P, J = model.positions_and_jacobians_at_ids(idm, q)
             else:
                 q[free] = x
                 mu *= 8.0
@@ -372,7 +372,7 @@ def fit_ik(
         raise UnknownNameError("IK solver", solver, ["lm", "scipy"])
     if posture_weight < 0 or smooth_weight < 0:
         raise InputError("posture_weight and smooth_weight must be >= 0")
-    q_ref = model.neutral() if q0 is None else model.clip_to_limits(model._check_q(q0))
+    q_ref = model.neutral() if q0 is None else model.clip_to_limits(model.check_q(q0))
     w = np.ones(len(names))
     if weights:
         for k, v in weights.items():
@@ -493,14 +493,14 @@ def track_frame(
     else:
         c = np.full(free.size, float(posture_weight))
     c2 = c**2
-    q = model.clip_to_limits(model._check_q(q_start))
-    qp = q.copy() if q_posture is None else model._check_q(q_posture)
+    q = model.clip_to_limits(model.check_q(q_start))
+    qp = q.copy() if q_posture is None else model.check_q(q_posture)
     lo, hi = model.lower[free], model.upper[free]
     A0 = np.diag(damp + c2)
     out = np.empty((path.shape[0], model.nq))
     for i, target in enumerate(path):
         for _ in range(iterations):
-            P, J = model._pos_jac_ids([fid], q)
+            P, J = model.positions_and_jacobians_at_ids([fid], q)
             Jf = J[0][:, free]
             e = target - P[0]
             g = Jf.T @ e - c2 * (q[free] - qp[free])

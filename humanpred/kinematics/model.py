@@ -234,12 +234,22 @@ class HumanModel:
         self, frames: Sequence[str], q: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Positions (k, 3) and position Jacobians (k, 3, nq) of k frames at q, in one kinematics pass."""
-        ids = [self.frame_id(f) for f in frames]
-        q = self._check_q(q)
-        return self._pos_jac_ids(ids, q)
+        return self.positions_and_jacobians_at_ids(self.frame_ids(frames), self._check_q(q))
 
-    def _pos_jac_ids(self, ids: Sequence[int], q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # no input checks: used in IK inner loops
+    def frame_ids(self, frames: Sequence[str]) -> list[int]:
+        """Pinocchio frame ids of ``frames`` (checked once, for the unchecked ``*_at_ids`` inner-loop calls)."""
+        return [self.frame_id(f) for f in frames]
+
+    def check_q(self, q: np.ndarray) -> np.ndarray:
+        """q as a finite float64 (nq,) vector, else InputError."""
+        return self._check_q(q)
+
+    def positions_and_jacobians_at_ids(self, ids: Sequence[int], q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (k, 3) and position Jacobians (k, 3, nq) (LOCAL_WORLD_ALIGNED) of frame ids at q.
+
+        No input checks: for IK and tracking inner loops; ``ids`` from :meth:`frame_ids`, q a finite (nq,)
+        float64 vector (e.g. from :meth:`check_q`). Use :meth:`positions_and_jacobians` otherwise.
+        """
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
         P = np.empty((len(ids), 3))
@@ -250,10 +260,15 @@ class HumanModel:
             J[k] = pin.getFrameJacobian(model, data, fid, lwa)[:3]
         return P, J
 
-    def _pos_ids(self, ids: Sequence[int], q: np.ndarray) -> np.ndarray:
+    def positions_at_ids(self, ids: Sequence[int], q: np.ndarray) -> np.ndarray:
+        """Positions (k, 3) of frame ids at q; no input checks (see :meth:`positions_and_jacobians_at_ids`)."""
         model, data = self.model, self.data
         pin.forwardKinematics(model, data, q)
         return np.array([pin.updateFramePlacement(model, data, fid).translation for fid in ids])
+
+    # the former private names, for code written against them
+    _pos_jac_ids = positions_and_jacobians_at_ids
+    _pos_ids = positions_at_ids
 
     def frame_positions(self, Q: np.ndarray, frames: Sequence[str] = ARM_FRAMES) -> np.ndarray:
         """Batch FK over a trajectory: Q (n, nq) -> (n, len(frames), 3) positions in the world."""
@@ -263,7 +278,7 @@ class HumanModel:
         Q = self._check_traj(Q)
         out = np.empty((Q.shape[0], len(ids), 3))
         for i, q in enumerate(Q):
-            out[i] = self._pos_ids(ids, q)
+            out[i] = self.positions_at_ids(ids, q)
         return out
 
     def frame_positions_in_pelvis(self, Q: np.ndarray, frames: Sequence[str] = ARM_FRAMES) -> np.ndarray:

@@ -16,6 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from humanpred import __version__
+from humanpred.cli.sources import add_source_arguments
+from humanpred.cli.sources import sources as cli_sources
+from humanpred.data.sources import describe_sources
 from humanpred.errors import HumanPredError, InputError
 
 DEFAULT_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep"
@@ -65,7 +68,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     t0 = time.perf_counter()
-    data = open_dataset(args.data, args.representation, seed=args.seed)
+    spec = cli_sources(args)
+    data = open_dataset(spec, args.representation, seed=args.seed)
     if args.methods == DEMO_METHODS and data.representation != "joint_angles":
         args.methods = STATE_SPACE_DEMO_METHODS  # the joint-angle methods need joint-angle data
     methods = _methods(args.methods)
@@ -73,7 +77,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         horizon=args.horizon, history=args.history, n_test_windows=args.test_windows,
         max_train_windows=args.train_windows, seed=args.seed,
     )
-    name = f"{args.data}" + ("" if data.representation == "state" else f" ({data.representation})")
+    name = describe_sources(spec) + ("" if data.representation == "state" else f" ({data.representation})")
     fitted: dict = {}
     results = run_experiment(data, methods, cfg, dataset_name=name, progress=not args.quiet, fitted=fitted)
     results["config"]["wall_time_s"] = time.perf_counter() - t0
@@ -99,13 +103,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from humanpred.data.sources import open_dataset
     from humanpred.evaluation.runner import ExperimentConfig, results_markdown, run_experiment, save_json
 
-    data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
-    test = open_dataset(args.test_data, args.representation, fps=args.fps, seed=args.seed) if args.test_data else None
+    spec, test_spec = cli_sources(args), cli_sources(args, test=True)
+    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed)
+    test = open_dataset(test_spec, args.representation, fps=args.fps, seed=args.seed) if test_spec else None
     cfg = ExperimentConfig(
         horizon=args.horizon, history=args.history, n_test_windows=args.test_windows,
         max_train_windows=args.train_windows, seed=args.seed, goal=args.goal,
     )
-    results = run_experiment(data, _methods(args.methods), cfg, test_data=test, dataset_name=str(args.data),
+    results = run_experiment(data, _methods(args.methods), cfg, test_data=test, dataset_name=describe_sources(spec),
                              progress=not args.quiet)
     print(results_markdown(results))
     if args.json:
@@ -119,7 +124,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from humanpred.data.sources import open_dataset
     from humanpred.dynamics.gp import GPDynamics
 
-    data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
+    spec = cli_sources(args)
+    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed)
     if args.train_only:
         from humanpred.evaluation.runner import standard_split
 
@@ -138,7 +144,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
         "representation": data.representation,
         "fps": data.fps,
         "state_names": data.state_names,
-        "data": str(args.data),
+        "data": describe_sources(spec),
         "n_trajectories": len(data),
         "fit_time_s": fit_s,
     }
@@ -313,9 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"humanpred {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    def common(p: argparse.ArgumentParser, data_default: str | None = None) -> None:
-        p.add_argument("--data", default=data_default, required=data_default is None,
-                       help="synthetic | synthetic-reaches | PATH (dataset .npz, ASF/AMC folder, BVH, HDF5, CSV)")
+    def common(p: argparse.ArgumentParser, data_default: str | None = None, test: bool = False) -> None:
+        add_source_arguments(p, data_default, test=test)
         p.add_argument("--representation", default=None, choices=["wrist", "arm", "joint_angles"],
                        help="state representation of mocap data (default joint_angles; ignored for synthetic)")
         p.add_argument("--fps", type=float, default=None, help="frame rate (Hz) for sources without one (text)")
@@ -339,8 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _add(sub, "evaluate", "Evaluate methods: per-step error, mean and SEM over test windows.",
              "humanpred evaluate --data synthetic --methods vel_pred,gp_multistep --horizon 30 --json res.json")
-    common(p)
-    p.add_argument("--test-data", default=None, help="train on all of --data and test on this")
+    common(p, test=True)
     p.add_argument("--methods", default=DEFAULT_METHODS, help=f"comma-separated (default {DEFAULT_METHODS})")
     p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
     p.add_argument("--train-windows", type=int, default=500, help="GP training windows (default 500)")

@@ -29,8 +29,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true",
                    help="tiny sizes and few windows (under a minute; for tests and CI), not the paper's numbers")
-    p.add_argument("--data", default="synthetic-reaches",
-                   help="synthetic-reaches | hdm05 | PATH of reaching data (default: %(default)s)")
+    p.add_argument("--data", action="append", default=None, metavar="PATH",
+                   help="synthetic-reaches | hdm05 | PATH of reaching data (default: synthetic-reaches); repeatable")
+    p.add_argument("--clips", action="append", default=None, metavar="PATH",
+                   help="whole clips added to the training data (e.g. a class folder of hdm05_more); repeatable")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--jobs", type=int, default=1, help="worker processes for trajectory optimisation "
                    "(default: %(default)s)")
@@ -41,6 +43,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return p
 
 
+def _spec(args: argparse.Namespace):
+    """The data of ``--data`` / ``--clips``: one reaching source as its string (``hdm05`` included), else a list
+    of :class:`~humanpred.data.sources.Source` with ``hdm05`` resolved to its folder."""
+    from humanpred.data.sources import Source, sources_from_args
+    from humanpred.evaluation.reproduce import resolve_data
+
+    data = args.data or ([] if args.clips else ["synthetic-reaches"])
+    if len(data) == 1 and not args.clips:
+        return data[0]
+    return [Source(resolve_data(s.spec), s.whole_clips) for s in sources_from_args(data, args.clips)]
+
+
 def run(args: argparse.Namespace) -> int:
     """``humanpred reproduce``: run the experiments, print the claims, return the exit code."""
     from humanpred.evaluation.reproduce import ReproduceConfig, reproduce
@@ -49,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--jobs must be >= 1, got {args.jobs}")
     cfg = ReproduceConfig.preset(quick=args.quick, seed=args.seed, jobs=args.jobs, progress=not args.quiet)
     t0 = time.perf_counter()
-    results = reproduce(args.data, args.out, cfg)
+    results = reproduce(_spec(args), args.out, cfg)
     for c in results["claims"]:
         holds = {True: "holds", False: "does not hold", None: "not tested"}[c["holds"]]
         ev = c["evidence"][0] if c["evidence"] else None

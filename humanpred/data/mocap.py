@@ -370,9 +370,11 @@ def load_dataset(
     """A Dataset from a saved ``.npz`` (returned as is) or any clip source (``load_clips`` + ``build_dataset``).
 
     ``representation`` defaults to "wrist" for clip sources (a saved file keeps its own).
-    Joint-angle datasets (the IK is the slow part) are cached under ``$HUMANPRED_CACHE`` (default
-    ``~/.cache/humanpred``; never in the data folder, which may be read-only), keyed by the source
-    path, its files' sizes and mtimes, and the options; ``cache=False`` rebuilds.
+    Datasets built from clips are cached under ``$HUMANPRED_CACHE`` (default ``~/.cache/humanpred``; never
+    in the data folder, which may be read-only): the IK of joint angles and the parsing of many clips
+    (all of hdm05_more: minutes) are the slow parts. The key is the source path, its files' names, sizes
+    and mtimes, the options, and the text of the code that builds datasets (humanpred/data, kinematics),
+    so an edited file or a changed loader rebuilds; ``cache=False`` rebuilds always.
     """
     path = Path(path)
     if path.is_file() and path.suffix.lower() == ".npz":
@@ -386,9 +388,8 @@ def load_dataset(
     representation = representation or "wrist"
     if representation not in MOCAP_REPRESENTATIONS:
         raise UnknownNameError("representation", representation, MOCAP_REPRESENTATIONS)
-    cache_file = (
-        _cache_path(path, representation, fps, build_kwargs) if cache and representation == "joint_angles" else None
-    )
+    slow = representation == "joint_angles" or path.is_dir()  # a single clip in wrist/arm loads in a blink
+    cache_file = _cache_path(path, representation, fps, build_kwargs) if cache and slow else None
     ds = None
     if cache_file is not None and cache_file.is_file():
         try:
@@ -422,7 +423,10 @@ def _cache_path(path: Path, representation: str, fps, build_kwargs) -> Path | No
     )
     for f in files:
         st = f.stat()
-        h.update(f"{f.name}:{st.st_size}:{st.st_mtime_ns}".encode())
+        h.update(f"{f.relative_to(path) if f != path else f.name}:{st.st_size}:{st.st_mtime_ns}".encode())
+    code = Path(__file__).resolve().parents[1]  # the humanpred package: what builds a dataset
+    for f in sorted((*code.glob("data/**/*.py"), *code.glob("kinematics/*.py"), code / "representation.py")):
+        h.update(f.read_bytes())
     root = Path(os.environ.get("HUMANPRED_CACHE", Path.home() / ".cache" / "humanpred"))
     return root / f"dataset_{representation}_{h.hexdigest()[:16]}.npz"
 

@@ -106,7 +106,9 @@ class ReproduceConfig:
 # ---- data --------------------------------------------------------------------------------------------
 def resolve_data(spec: str | os.PathLike[str]) -> str:
     """``hdm05`` -> the shared HDM05 grabHighR folder ($HUMANPRED_DATA/hdm05_reach, default ../shared/data);
-    built-in names and paths pass through."""
+    built-in names and paths pass through, and so does a list of sources (the CLI resolves each)."""
+    if not isinstance(spec, (str, os.PathLike)):
+        return spec
     if str(spec) != "hdm05":
         return str(spec)
     root = Path(os.environ.get("HUMANPRED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
@@ -118,6 +120,8 @@ def resolve_data(spec: str | os.PathLike[str]) -> str:
 
 def dataset_label(spec: str) -> str:
     """A short name for results: the built-in name, ``hdm05_grabHighR`` or the folder/file name."""
+    if not isinstance(spec, str):  # several sources (humanpred.data.sources.Source)
+        return " + ".join(Path(s.spec).name + (" (clips)" if s.whole_clips else "") for s in spec)
     if spec in ("synthetic", "synthetic-reaches"):
         return spec
     name = Path(spec).name

@@ -1,0 +1,54 @@
+"""The data-source options shared by ``fit``, ``evaluate``, ``demo`` and ``reproduce``.
+
+``--data PATH`` (reaching clips, segmented into reaches) and ``--clips PATH`` (whole clips, windows over
+each clip) repeat and mix; ``--test-data`` / ``--test-clips`` likewise give a separate test set. All the
+sources of one set must share the frame rate and the representation; each keeps its standard split by actor.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from humanpred.data.sources import Source, sources_from_args
+from humanpred.errors import InputError
+
+DATA_HELP = ("reaching data, segmented into reaches: synthetic | synthetic-reaches | PATH (dataset .npz, ASF/AMC "
+             "folder or class folder, BVH, HDF5, CSV); repeat for several sources")
+CLIPS_HELP = ("whole clips, one trajectory per clip (motions that are not reaches, e.g. the classes of "
+              "hdm05_more): PATH; repeatable, mixes with --data")
+
+
+def add_source_arguments(p: argparse.ArgumentParser, default: str | None = None, test: bool = False) -> None:
+    """Add ``--data`` / ``--clips`` (default: ``default`` when neither is given) and, with ``test``,
+    ``--test-data`` / ``--test-clips``."""
+    dflt = f" (default {default})" if default else ""
+    p.add_argument("--data", action="append", default=None, metavar="PATH", help=DATA_HELP + dflt)
+    p.add_argument("--clips", action="append", default=None, metavar="PATH", help=CLIPS_HELP)
+    p.set_defaults(data_default=default)
+    if test:
+        p.add_argument("--test-data", action="append", default=None, metavar="PATH",
+                       help="test on these reaches (repeatable) and train on all of --data/--clips")
+        p.add_argument("--test-clips", action="append", default=None, metavar="PATH",
+                       help="test on these whole clips (repeatable), as --test-data")
+
+
+def sources(args: argparse.Namespace, test: bool = False) -> list[Source] | str | None:
+    """The training (or, with ``test``, the test) sources of parsed options.
+
+    A single ``--data`` source is returned as its string (what ``open_dataset`` always took); several, or
+    any ``--clips``, as a list of :class:`~humanpred.data.sources.Source`. ``None`` when ``test`` and no
+    test source is given; InputError when no training source is given and the command has no default.
+    """
+    data = getattr(args, "test_data" if test else "data", None)
+    clips = getattr(args, "test_clips" if test else "clips", None)
+    if not data and not clips:
+        if test:
+            return None
+        default = getattr(args, "data_default", None)
+        if default is None:
+            raise InputError("no training data: pass --data PATH (reaching clips) and/or --clips PATH (whole clips), "
+                             "or --data synthetic-reaches for the built-in data")
+        return default
+    if data and len(data) == 1 and not clips:
+        return data[0]
+    return sources_from_args(data, clips)

@@ -19,12 +19,16 @@ def data_root() -> Path:
 def shared_data() -> Path:
     """The shared data folder. Missing data skips locally but fails under CI=true."""
     root = data_root()
-    if not (root / "hdm05_reach").is_dir():
-        msg = f"shared data not found at {root} (set HUMANPRED_DATA)"
+    _require((root / "hdm05_reach").is_dir(), f"shared data not found at {root} (set HUMANPRED_DATA)")
+    return root
+
+
+def _require(present: bool, msg: str) -> None:
+    """Skip locally, fail under CI=true, when data is missing."""
+    if not present:
         if os.environ.get("CI", "").lower() == "true":
             pytest.fail(msg)
         pytest.skip(msg)
-    return root
 
 
 @pytest.fixture(scope="session")
@@ -36,9 +40,5 @@ def hdm05_dir(shared_data: Path) -> Path:
 def hdm05_more_dir(shared_data: Path) -> Path:
     """../shared/data/hdm05_more: eight more HDM05 classes (whole motions), skeletons in asf/."""
     root = shared_data / "hdm05_more"
-    if not (root / "asf").is_dir():
-        msg = f"hdm05_more not found at {root} (set HUMANPRED_DATA)"
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(msg)
-        pytest.skip(msg)
+    _require((root / "asf").is_dir(), f"hdm05_more not found at {root} (set HUMANPRED_DATA)")
     return root

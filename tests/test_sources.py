@@ -108,7 +108,8 @@ def test_cli_evaluate_and_fit_with_several_sources(hdm05_dir: Path, hdm05_more_d
 
     out = tmp_path / "res.json"
     rc = main(["evaluate", "--data", str(hdm05_dir), "--clips", str(hdm05_more_dir / ROTATE), "--representation",
-               "wrist", "--methods", "vel_pred", "--horizon", "5", "--test-windows", "20", "--quiet", "--json", str(out)])
+               "wrist", "--methods", "vel_pred", "--horizon", "5", "--test-windows", "20", "--quiet",
+               "--json", str(out)])
     assert rc == 0
     res = json.loads(out.read_text())
     assert res["config"]["split"] == {"kind": "actor", "test": ["mm", "tr"]}

@@ -6,7 +6,7 @@
 q = :meth:`HumanModel.neutral` (all zeros) the person stands with both arms hanging, pelvis at the origin
 facing +x.
 
-This module is a leaf: it imports nothing of humanpred but :mod:`humanpred.errors`.
+This module is a leaf: it imports nothing of humanpred but :mod:`humanpred.errors` and :mod:`humanpred._validation`.
 
 Example:
     >>> m = HumanModel.load()
@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from humanpred._validation import as_float_array
 from humanpred.errors import InputError, ModelFileError, ModelStructureError, ParseError, UnknownNameError
 
 __all__ = ["HumanModel", "REQUIRED_FRAMES", "ARM_FRAMES", "EXPECTED_NQ", "default_urdf_path"]
@@ -190,22 +191,17 @@ class HumanModel:
         return np.clip(np.asarray(q, dtype=np.float64), self.lower, self.upper)
 
     def _check_q(self, q: np.ndarray) -> np.ndarray:
-        q = np.asarray(q, dtype=np.float64)
+        q = as_float_array("q", q, 1, f"({self.nq},) in the order of joint_names")
         if q.shape != (self.nq,):
             raise InputError(f"q has shape {q.shape}; expected ({self.nq},) in the order of joint_names")
-        if not np.all(np.isfinite(q)):
-            raise InputError("q contains NaN or inf")
         return q
 
     def _check_traj(self, Q: np.ndarray) -> np.ndarray:
-        Q = np.asarray(Q, dtype=np.float64)
+        Q = as_float_array("Q", Q, (1, 2), f"(n_frames, {self.nq})")  # NaN message: "first at index (frame, j)"
         if Q.ndim == 1 and Q.shape == (self.nq,):
             Q = Q[None]
         if Q.ndim != 2 or Q.shape[1] != self.nq:
             raise InputError(f"Q has shape {Q.shape}; expected (n_frames, {self.nq})")
-        if not np.all(np.isfinite(Q)):
-            bad = int(np.flatnonzero(~np.all(np.isfinite(Q), axis=1))[0])
-            raise InputError(f"Q contains NaN or inf (first at frame {bad})")
         return Q
 
     # ---- kinematics ---------------------------------------------------------------------------

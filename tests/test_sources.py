@@ -137,3 +137,36 @@ def test_all_of_hdm05_more_as_whole_clips(hdm05_more_dir: Path):
     assert sum(len(t) for t in ds.trajectories) == sum(int(r["frames"]) for r in summary) == 46157
     assert Counter(ds.classes) == Counter(r["class"] for r in summary)
     assert ds.meta["test_actors"] == ["mm", "tr"] and "CC BY-SA" in ds.meta["licence"]
+
+
+def test_reproduce_takes_several_sources(hdm05_more_dir: Path, monkeypatch):
+    import argparse
+
+    from humanpred.cli.reproduce import _spec, add_parser
+    from humanpred.evaluation.reproduce import dataset_label
+
+    monkeypatch.setenv("HUMANPRED_DATA", str(hdm05_more_dir.parent))
+    parser = argparse.ArgumentParser()
+    add_parser(parser.add_subparsers())
+    assert _spec(parser.parse_args(["reproduce", "--out", "x"])) == "synthetic-reaches"
+    assert _spec(parser.parse_args(["reproduce", "--data", "hdm05", "--out", "x"])) == "hdm05"
+    spec = _spec(parser.parse_args(["reproduce", "--data", "hdm05", "--clips", str(hdm05_more_dir / ROTATE),
+                                    "--out", "x"]))
+    assert spec == [Source(str(hdm05_more_dir.parent / "hdm05_reach")), Source(str(hdm05_more_dir / ROTATE), True)]
+    assert dataset_label(spec) == f"hdm05_reach + {ROTATE} (clips)"
+
+
+@pytest.mark.slow
+def test_whole_clips_in_joint_angles_go_through_ik_and_are_cached(hdm05_more_dir: Path, tmp_path: Path, monkeypatch):
+    pytest.importorskip("pinocchio")
+    monkeypatch.setenv("HUMANPRED_CACHE", str(tmp_path))
+    src = Source(hdm05_more_dir / ROTATE, whole_clips=True)
+    ds = open_dataset(src, "joint_angles")
+    assert len(ds) == 16 and ds.dim == 17 and set(ds.classes) == {ROTATE}
+    assert sum(len(t) for t in ds.trajectories) == 1742
+    assert ds.meta["ik_median_residual_mm"]["wrist"] < 20.0 and len(ds.meta["ik"]) == 16
+    (cached,) = tmp_path.glob("dataset_joint_angles_*.npz")
+    again = open_dataset(src, "joint_angles")  # read from the cache: the same trajectories
+    assert again.classes == ds.classes
+    np.testing.assert_array_equal(again.trajectories[5], ds.trajectories[5])
+    assert cached.stat().st_mtime_ns == next(tmp_path.glob("dataset_joint_angles_*.npz")).stat().st_mtime_ns

@@ -101,6 +101,14 @@ def test_mixed_split_keeps_each_sources_side(mixed: Dataset):
     syn_test = test - hdm_test
     assert 0 < len(syn_test) < 12  # the synthetic source split 70/30 within itself
     assert len(set(both.names)) == len(both)
+    # the data layer's standard split is the evaluation's
+    from humanpred.data.dataset import standard_test_indices
+    from humanpred.evaluation.runner import standard_split
+
+    for ds in (mixed, synth, both):
+        idx, desc = standard_test_indices(ds)
+        _, test_side, split = standard_split(ds)
+        assert [ds.names[i] for i in idx] == test_side.names and desc["kind"] == split["kind"]
 
 
 def test_cli_evaluate_and_fit_with_several_sources(hdm05_dir: Path, hdm05_more_dir: Path, tmp_path: Path, capsys):

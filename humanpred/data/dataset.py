@@ -193,18 +193,25 @@ class Dataset:
                 raise ModelFileError(f"{path}: missing entry {exc}; the file is incomplete") from None
 
 
-def _test_names(ds: Dataset, seed: int) -> set[str]:
-    """The names on the test side of ``ds``'s standard split (by actor, by name, else seeded 70/30)."""
+def standard_test_indices(ds: Dataset, seed: int = 0) -> tuple[list[int], dict[str, Any]]:
+    """The test side of ``ds``'s standard split: (sorted trajectory indices, description).
+
+    By actor when ``meta["test_actors"]`` is set (HDM05: mm, tr), by name when ``meta["test_names"]`` is,
+    else a seeded 70/30 split by trajectory (:func:`humanpred.data.windows.split_indices`; none for a
+    single trajectory). The description is {"kind": "actor" | "names" | "random", "test": [...]}.
+    """
     if ds.meta.get("test_actors"):
-        test_actors = set(ds.meta["test_actors"])
-        return {n for n, a in zip(ds.names, ds.actors, strict=True) if a in test_actors}
+        actors = list(ds.meta["test_actors"])
+        return [i for i, a in enumerate(ds.actors) if a in set(actors)], {"kind": "actor", "test": actors}
     if ds.meta.get("test_names"):
-        return set(ds.meta["test_names"]) & set(ds.names)
+        names = set(ds.meta["test_names"])
+        return [i for i, n in enumerate(ds.names) if n in names], {"kind": "names", "test": sorted(names)}
     if len(ds) < 2:
-        return set()
+        return [], {"kind": "random", "seed": seed, "test": []}
     from humanpred.data.windows import split_indices
 
-    return {ds.names[i] for i in split_indices(len(ds), 0.3, seed)[1]}
+    test = [int(i) for i in split_indices(len(ds), 0.3, seed)[1]]
+    return test, {"kind": "random", "seed": seed, "test": [ds.names[i] for i in test]}
 
 
 def concatenate_datasets(datasets: Sequence[Dataset], labels: Sequence[str] | None = None, seed: int = 0) -> Dataset:
@@ -246,7 +253,7 @@ def concatenate_datasets(datasets: Sequence[Dataset], labels: Sequence[str] | No
     names: list[str] = []
     test_names: list[str] = []
     for ds, label in zip(datasets, labels, strict=True):
-        test = _test_names(ds, seed)
+        test = {ds.names[i] for i in standard_test_indices(ds, seed)[0]}
         for nm in ds.names:
             new = nm if nm not in seen else f"{label}/{nm}"
             seen.add(new)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from humanpred.cli.sources import AppendSource
 from humanpred.errors import InputError
 
 EPILOG = """example:
@@ -29,8 +30,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true",
                    help="tiny sizes and few windows (under a minute; for tests and CI), not the paper's numbers")
-    p.add_argument("--data", action="append", default=None, metavar="PATH",
-                   help="synthetic-reaches | hdm05 | PATH of reaching data (default: synthetic-reaches); repeatable")
+    p.add_argument("--data", action=AppendSource, default="synthetic-reaches", metavar="PATH",
+                   help="synthetic-reaches | hdm05 | PATH of reaching data (default: %(default)s); repeatable")
     p.add_argument("--clips", action="append", default=None, metavar="PATH",
                    help="whole clips added to the training data (e.g. a class folder of hdm05_more); repeatable")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
@@ -49,7 +50,7 @@ def _spec(args: argparse.Namespace):
     from humanpred.data.sources import Source, sources_from_args
     from humanpred.evaluation.reproduce import resolve_data
 
-    data = args.data or ([] if args.clips else ["synthetic-reaches"])
+    data = args.data if isinstance(args.data, list) else ([] if args.clips else [args.data])  # str: the default
     if len(data) == 1 and not args.clips:
         return data[0]
     return [Source(resolve_data(s.spec), s.whole_clips) for s in sources_from_args(data, args.clips)]

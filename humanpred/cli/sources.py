@@ -18,13 +18,24 @@ CLIPS_HELP = ("whole clips, one trajectory per clip (motions that are not reache
               "hdm05_more): PATH; repeatable, mixes with --data")
 
 
+class AppendSource(argparse.Action):
+    """``append`` whose default stays a plain string: the first use replaces it with [value], later ones append.
+
+    So ``args.data`` is the default (e.g. ``"synthetic-reaches"``) when the option is not given, as it was
+    before the options repeated, and a list of what was given otherwise.
+    """
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        current = getattr(namespace, self.dest, None)
+        setattr(namespace, self.dest, [*current, values] if isinstance(current, list) else [values])
+
+
 def add_source_arguments(p: argparse.ArgumentParser, default: str | None = None, test: bool = False) -> None:
-    """Add ``--data`` / ``--clips`` (default: ``default`` when neither is given) and, with ``test``,
-    ``--test-data`` / ``--test-clips``."""
+    """Add ``--data`` / ``--clips`` (``--data`` defaults to ``default``, used when neither is given) and, with
+    ``test``, ``--test-data`` / ``--test-clips``."""
     dflt = f" (default {default})" if default else ""
-    p.add_argument("--data", action="append", default=None, metavar="PATH", help=DATA_HELP + dflt)
+    p.add_argument("--data", action=AppendSource, default=default, metavar="PATH", help=DATA_HELP + dflt)
     p.add_argument("--clips", action="append", default=None, metavar="PATH", help=CLIPS_HELP)
-    p.set_defaults(data_default=default)
     if test:
         p.add_argument("--test-data", action="append", default=None, metavar="PATH",
                        help="test on these reaches (repeatable) and train on all of --data/--clips")
@@ -41,14 +52,13 @@ def sources(args: argparse.Namespace, test: bool = False) -> list[Source] | str 
     """
     data = getattr(args, "test_data" if test else "data", None)
     clips = getattr(args, "test_clips" if test else "clips", None)
+    if isinstance(data, str):  # the command's default, not given on the command line
+        data = None if clips else [data]
     if not data and not clips:
         if test:
             return None
-        default = getattr(args, "data_default", None)
-        if default is None:
-            raise InputError("no training data: pass --data PATH (reaching clips) and/or --clips PATH (whole clips), "
-                             "or --data synthetic-reaches for the built-in data")
-        return default
+        raise InputError("no training data: pass --data PATH (reaching clips) and/or --clips PATH (whole clips), "
+                         "or --data synthetic-reaches for the built-in data")
     if data and len(data) == 1 and not clips:
         return data[0]
     return sources_from_args(data, clips)

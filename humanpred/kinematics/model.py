@@ -6,7 +6,7 @@
 q = :meth:`HumanModel.neutral` (all zeros) the person stands with both arms hanging, pelvis at the origin
 facing +x.
 
-This module is a leaf: it imports nothing of humanpred but :mod:`humanpred.errors`.
+This module is a leaf: it imports nothing of humanpred but :mod:`humanpred.errors` and :mod:`humanpred._validation`.
 
 Example:
     >>> m = HumanModel.load()
@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from humanpred._validation import as_float_array
 from humanpred.errors import InputError, ModelFileError, ModelStructureError, ParseError, UnknownNameError
 
 __all__ = ["HumanModel", "REQUIRED_FRAMES", "ARM_FRAMES", "EXPECTED_NQ", "default_urdf_path"]
@@ -190,22 +191,17 @@ class HumanModel:
         return np.clip(np.asarray(q, dtype=np.float64), self.lower, self.upper)
 
     def _check_q(self, q: np.ndarray) -> np.ndarray:
-        q = np.asarray(q, dtype=np.float64)
+        q = as_float_array("q", q, 1, f"({self.nq},) in the order of joint_names")
         if q.shape != (self.nq,):
             raise InputError(f"q has shape {q.shape}; expected ({self.nq},) in the order of joint_names")
-        if not np.all(np.isfinite(q)):
-            raise InputError("q contains NaN or inf")
         return q
 
     def _check_traj(self, Q: np.ndarray) -> np.ndarray:
-        Q = np.asarray(Q, dtype=np.float64)
+        Q = as_float_array("Q", Q, (1, 2), f"(n_frames, {self.nq})")  # NaN message: "first at index (frame, j)"
         if Q.ndim == 1 and Q.shape == (self.nq,):
             Q = Q[None]
         if Q.ndim != 2 or Q.shape[1] != self.nq:
             raise InputError(f"Q has shape {Q.shape}; expected (n_frames, {self.nq})")
-        if not np.all(np.isfinite(Q)):
-            bad = int(np.flatnonzero(~np.all(np.isfinite(Q), axis=1))[0])
-            raise InputError(f"Q contains NaN or inf (first at frame {bad})")
         return Q
 
     # ---- kinematics ---------------------------------------------------------------------------
@@ -234,12 +230,22 @@ class HumanModel:
         self, frames: Sequence[str], q: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Positions (k, 3) and position Jacobians (k, 3, nq) of k frames at q, in one kinematics pass."""
-        ids = [self.frame_id(f) for f in frames]
-        q = self._check_q(q)
-        return self._pos_jac_ids(ids, q)
+        return self.positions_and_jacobians_at_ids(self.frame_ids(frames), self._check_q(q))
 
-    def _pos_jac_ids(self, ids: Sequence[int], q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # no input checks: used in IK inner loops
+    def frame_ids(self, frames: Sequence[str]) -> list[int]:
+        """Pinocchio frame ids of ``frames`` (checked once, for the unchecked ``*_at_ids`` inner-loop calls)."""
+        return [self.frame_id(f) for f in frames]
+
+    def check_q(self, q: np.ndarray) -> np.ndarray:
+        """q as a finite float64 (nq,) vector, else InputError."""
+        return self._check_q(q)
+
+    def positions_and_jacobians_at_ids(self, ids: Sequence[int], q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (k, 3) and position Jacobians (k, 3, nq) (LOCAL_WORLD_ALIGNED) of frame ids at q.
+
+        No input checks: for IK and tracking inner loops; ``ids`` from :meth:`frame_ids`, q a finite (nq,)
+        float64 vector (e.g. from :meth:`check_q`). Use :meth:`positions_and_jacobians` otherwise.
+        """
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
         P = np.empty((len(ids), 3))
@@ -250,10 +256,15 @@ class HumanModel:
             J[k] = pin.getFrameJacobian(model, data, fid, lwa)[:3]
         return P, J
 
-    def _pos_ids(self, ids: Sequence[int], q: np.ndarray) -> np.ndarray:
+    def positions_at_ids(self, ids: Sequence[int], q: np.ndarray) -> np.ndarray:
+        """Positions (k, 3) of frame ids at q; no input checks (see :meth:`positions_and_jacobians_at_ids`)."""
         model, data = self.model, self.data
         pin.forwardKinematics(model, data, q)
         return np.array([pin.updateFramePlacement(model, data, fid).translation for fid in ids])
+
+    # the former private names, for code written against them
+    _pos_jac_ids = positions_and_jacobians_at_ids
+    _pos_ids = positions_at_ids
 
     def frame_positions(self, Q: np.ndarray, frames: Sequence[str] = ARM_FRAMES) -> np.ndarray:
         """Batch FK over a trajectory: Q (n, nq) -> (n, len(frames), 3) positions in the world."""
@@ -263,7 +274,7 @@ class HumanModel:
         Q = self._check_traj(Q)
         out = np.empty((Q.shape[0], len(ids), 3))
         for i, q in enumerate(Q):
-            out[i] = self._pos_ids(ids, q)
+            out[i] = self.positions_at_ids(ids, q)
         return out
 
     def frame_positions_in_pelvis(self, Q: np.ndarray, frames: Sequence[str] = ARM_FRAMES) -> np.ndarray:

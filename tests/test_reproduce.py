@@ -14,15 +14,10 @@ import pytest
 from humanpred import cli
 from humanpred.cli import reproduce as cli_reproduce
 from humanpred.errors import InputError
-from humanpred.evaluation.reproduce import (
-    ReproduceConfig,
-    fit_gp_methods,
-    load_reaches,
-    matched_windows,
-    predict_windows,
-    resolve_data,
-)
-from humanpred.evaluation.runner import standard_split
+from humanpred.evaluation.figures import claims, compare
+from humanpred.evaluation.parallel import Executor
+from humanpred.evaluation.reproduce import ReproduceConfig, fit_gp_methods, load_reaches, resolve_data
+from humanpred.evaluation.runner import matched_windows, predict_windows, standard_split
 
 SEVEN = {"vel_pred", "lin_pred", "lstm", "gp_multistep", "gp_trajopt", "ja_multistep", "ja_trajopt"}
 
@@ -68,7 +63,11 @@ def test_results_json_layout(quick_run):
             assert len(s["per_step_mean"]) == len(s["per_step_sem"]) == cfg.horizon, (method, joint)
             assert s["n_windows"] == cfg.n_test_windows and len(s["per_window_mean"]) == cfg.n_test_windows
             assert s["mean"] >= 0 and np.isclose(s["mean"], np.mean(s["per_step_mean"]))
-    assert 0.0 <= fig6["ja_trajopt"]["trajopt_success_rate"] <= 1.0
+    for method in ("gp_trajopt", "ja_trajopt"):  # a fraction of the windows, errors counted among the failures
+        rate, errors = fig6[method]["trajopt_success_rate"], fig6[method]["trajopt_solver_errors"]
+        assert np.isclose(rate * cfg.n_test_windows, round(rate * cfg.n_test_windows))
+        assert errors <= round((1 - rate) * cfg.n_test_windows)
+    assert "trajopt_success_rate" not in fig6["gp_multistep"]
     # goal-informed methods end at the goal (the true wrist at the last step) up to the solver tolerance
     assert fig6["lin_pred"]["wrist"]["per_step_mean"][-1] < 1e-9
     assert res["fig6_arm"]["config"]["split"] == {"kind": "actor", "test": ["s4", "s5"]}
@@ -86,13 +85,36 @@ def test_results_json_layout(quick_run):
     assert long["config"]["horizon"] == cfg.long_horizon and long["config"]["goal"] == "reach_end"
     assert long["config"]["n_windows"] == cfg.n_long_windows <= long["config"]["n_windows_available"]
     assert {"ja_trajopt", "lin_pred"} <= set(long["synthetic-reaches"])
-    assert long["paper"]["ja_trajopt"] == {"mean": 0.078, "sd": 0.061}
     assert len(long["synthetic-reaches"]["ja_trajopt"]["wrist"]["per_step_mean"]) == cfg.long_horizon
 
     assert [c["claim"] for c in res["claims"]][:2] == ["gp_multistep beats vel_pred", "gp_trajopt beats lin_pred"]
-    for c in res["claims"]:
-        assert isinstance(c["holds"], bool) and c["evidence"]
-        assert c["holds"] == (c["evidence"][0]["a_mean"] < c["evidence"][0]["b_mean"])
+    assert all(isinstance(c["holds"], bool) and c["evidence"] for c in res["claims"])
+    # the claims' evidence is the paired comparison of the per-window errors in the results
+    first = res["claims"][0]["evidence"][0]
+    a, b = fig6["gp_multistep"]["wrist"], fig6["vel_pred"]["wrist"]
+    assert first["dataset"] == "synthetic-reaches (arm)"
+    assert (first["a_mean"], first["b_mean"]) == (a["mean"], b["mean"])
+    assert np.isclose(first["paired_diff_mean"], np.mean(a["per_window_mean"]) - np.mean(b["per_window_mean"]))
+
+
+def test_compare_and_claims_on_known_numbers():
+    def entry(errors):  # per-window mean wrist errors
+        e = np.asarray(errors, dtype=float)
+        return {"wrist": {"mean": float(e.mean()), "sd": float(e.std(ddof=1)), "per_window_mean": e.tolist()}}
+
+    better, worse = entry([0.10, 0.20, 0.30, 0.40]), entry([0.21, 0.29, 0.42, 0.48])
+    c = compare(better, worse, "wrist")
+    # paired differences -0.11, -0.09, -0.12, -0.08: mean -0.1, SD 0.0182574..., SEM = SD / 2
+    assert c["holds"] is True and c["n_windows"] == 4 and c["significant"] is True
+    assert np.isclose(c["paired_diff_mean"], -0.1) and np.isclose(c["paired_diff_sem"], 0.018257418583505537 / 2)
+    assert compare(worse, better, "wrist")["holds"] is False
+    noisy = compare(entry([0.1, 0.5, 0.1, 0.5]), entry([0.5, 0.1, 0.5, 0.11]), "wrist")
+    assert noisy["holds"] is True and noisy["significant"] is False  # a lower mean, but within 2 SEM
+    rows = claims({"fig6_arm": {"d (arm)": {"gp_multistep": worse, "vel_pred": better}, "config": {}}})
+    first = rows[0]
+    assert first["claim"] == "gp_multistep beats vel_pred" and first["holds"] is False
+    assert [e["dataset"] for e in first["evidence"]] == ["d (arm)"]
+    assert all(r["holds"] is None and r["evidence"] == [] for r in rows[1:])  # methods not in these results
 
 
 def test_figures_and_markdown(quick_run):
@@ -131,11 +153,18 @@ def test_parallel_trajopt_matches_serial():
     opt = fit_gp_methods(train, 30, cfg)["gp_trajopt"]
     wins = matched_windows({"wrist": test}, 10, 20, 6, seed=1)["wrist"]
     goals = wins.future[:, -1, :]
-    serial, s1 = predict_windows(opt, wins.past, goals, 20, jobs=1)
-    parallel, s2 = predict_windows(opt, wins.past, goals, 20, jobs=2)
+    serial, s1 = predict_windows(opt, wins.past, goals, 20)
+    with Executor(jobs=2):
+        parallel, s2 = predict_windows(opt, wins.past, goals, 20)
     assert serial.shape == (6, 20, 3)
-    np.testing.assert_allclose(parallel, serial, atol=1e-10)
-    assert s1 == s2 and "trajopt_success_rate" in s1
+    np.testing.assert_array_equal(parallel, serial)  # the same bits: one task a window, single-threaded BLAS
+    assert s1 == s2
+    # the statistics are those of the solver results, window by window
+    results = [opt.predict_result(p, 20, g) for p, g in zip(wins.past, goals, strict=True)]
+    np.testing.assert_array_equal(serial, np.stack([r.states for r in results]))
+    assert s1["trajopt_success_rate"] == np.mean([r.solver.success for r in results])
+    assert np.isclose(s1["trajopt_max_violation_mean"], np.mean([r.solver.constraint_violation["max"]
+                                                                  for r in results]))
 
 
 def test_hdm05_reaches_and_split(hdm05_dir, monkeypatch):

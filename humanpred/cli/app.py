@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from humanpred import __version__
+from humanpred.cli.options import add_scheduler_options
 from humanpred.errors import HumanPredError, InputError
 
 DEFAULT_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep"
@@ -60,7 +61,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """Fit on built-in data, evaluate the predictors, print the table, write results, a figure and a page."""
     from humanpred.data.dataset import atomic_write_text
     from humanpred.data.sources import open_dataset
-    from humanpred.evaluation.runner import ExperimentConfig, results_markdown, run_experiment, save_json
+    from humanpred.evaluation.report import results_markdown, save_json
+    from humanpred.evaluation.runner import ExperimentConfig, run_experiment, standard_split
     from humanpred.plots.figures import plot_per_step_error
 
     out = Path(args.out)
@@ -76,6 +78,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     name = f"{args.data}" + ("" if data.representation == "state" else f" ({data.representation})")
     fitted: dict = {}
     results = run_experiment(data, methods, cfg, dataset_name=name, progress=not args.quiet, fitted=fitted)
+    test = standard_split(data, args.seed)[1]  # the test side run_experiment scored, for the page
     results["config"]["wall_time_s"] = time.perf_counter() - t0
     written = [save_json(results, out / "results.json")]
     table = results_markdown(results)
@@ -84,7 +87,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if not args.no_page:
         from humanpred.viewer.core import write_demo_page
 
-        test = fitted.pop("_test")
         page = write_demo_page(test, fitted, out / "prediction.html", horizon=args.horizon, history=args.history,
                                seed=args.seed)
         if page is not None:
@@ -97,13 +99,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
 # ---- evaluate -----------------------------------------------------------------------------------
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from humanpred.data.sources import open_dataset
-    from humanpred.evaluation.runner import ExperimentConfig, results_markdown, run_experiment, save_json
+    from humanpred.evaluation.report import results_markdown, save_json
+    from humanpred.evaluation.runner import ExperimentConfig, run_experiment
 
     data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
     test = open_dataset(args.test_data, args.representation, fps=args.fps, seed=args.seed) if args.test_data else None
     cfg = ExperimentConfig(
         horizon=args.horizon, history=args.history, n_test_windows=args.test_windows,
-        max_train_windows=args.train_windows, seed=args.seed, goal=args.goal,
+        max_train_windows=args.train_windows, seed=args.seed, goal=args.goal, jobs=args.jobs,
+        scheduler=args.scheduler,
     )
     results = run_experiment(data, _methods(args.methods), cfg, test_data=test, dataset_name=str(args.data),
                              progress=not args.quiet)
@@ -227,7 +231,7 @@ def _past_from_clip(args: argparse.Namespace, rep: str, history: int, fps_model:
 def cmd_predict(args: argparse.Namespace) -> int:
     from humanpred.data.dataset import atomic_savez
     from humanpred.dynamics.gp import GPDynamics
-    from humanpred.evaluation.runner import save_json
+    from humanpred.evaluation.report import save_json
     from humanpred.predictors import from_dynamics
     from humanpred.representation import goal_of, joint_positions
 
@@ -263,7 +267,8 @@ def cmd_predict(args: argparse.Namespace) -> int:
     if predictor.uses_goal and goal is None:
         raise InputError(f"method {args.method} needs a goal: --goal x,y,z or --goal-from-data")
     t0 = time.perf_counter()
-    states = predictor.predict(past, args.horizon, goal)
+    prediction = predictor.predict_result(past, args.horizon, goal)
+    states = prediction.states
     dt = time.perf_counter() - t0
     _, var = dyn.rollout(past, args.horizon)
     header = {"format": "humanpred.prediction", "format_version": 1, "method": args.method,
@@ -271,7 +276,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
               "state_names": extra.get("state_names"), "model": str(args.model),
               "data": None if args.data is None else str(args.data), "trajectory": clip.get("trajectory"),
               "frame": clip.get("frame"), "goal": None if goal is None else goal.tolist()}
-    result = getattr(predictor, "last_result_", None)
+    result = prediction.solver
     if result is not None:
         header["trajopt"] = {"success": bool(result.success), "message": result.message, "cost": result.cost,
                              "constraint_violation": result.constraint_violation, "n_iter": result.n_iter}
@@ -304,6 +309,9 @@ def cmd_predict(args: argparse.Namespace) -> int:
 
 # ---- parser -------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
+    from humanpred.data.mocap import MOCAP_REPRESENTATIONS
+    from humanpred.evaluation.runner import GOAL_MODES
+
     parser = argparse.ArgumentParser(
         prog="humanpred",
         description="Predict human arm motion: GP dynamics + trajectory optimisation (Kratzer et al. 2018).",
@@ -316,7 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
     def common(p: argparse.ArgumentParser, data_default: str | None = None) -> None:
         p.add_argument("--data", default=data_default, required=data_default is None,
                        help="synthetic | synthetic-reaches | PATH (dataset .npz, ASF/AMC folder, BVH, HDF5, CSV)")
-        p.add_argument("--representation", default=None, choices=["wrist", "arm", "joint_angles"],
+        p.add_argument("--representation", default=None, choices=MOCAP_REPRESENTATIONS,
                        help="state representation of mocap data (default joint_angles; ignored for synthetic)")
         p.add_argument("--fps", type=float, default=None, help="frame rate (Hz) for sources without one (text)")
         p.add_argument("--history", type=int, default=10, help="T, past states per window (default 10)")
@@ -338,16 +346,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demo)
 
     p = _add(sub, "evaluate", "Evaluate methods: per-step error, mean and SEM over test windows.",
-             "humanpred evaluate --data synthetic --methods vel_pred,gp_multistep --horizon 30 --json res.json")
+             "humanpred evaluate --data synthetic --methods vel_pred,gp_multistep --horizon 30 --json res.json\n"
+             "  humanpred evaluate --data synthetic-reaches --representation wrist --methods lin_pred,gp_trajopt "
+             "--scheduler local --jobs 2")
     common(p)
     p.add_argument("--test-data", default=None, help="train on all of --data and test on this")
     p.add_argument("--methods", default=DEFAULT_METHODS, help=f"comma-separated (default {DEFAULT_METHODS})")
     p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
     p.add_argument("--train-windows", type=int, default=500, help="GP training windows (default 500)")
     p.add_argument("--test-windows", type=int, default=200, help="test windows; 0 = all (default 200)")
-    p.add_argument("--goal", default="last_step", choices=["last_step", "reach_end"],
+    p.add_argument("--goal", default="last_step", choices=GOAL_MODES,
                    help="goal of goal-informed methods (default: the true state at the last step)")
     p.add_argument("--json", default=None, help="write results JSON here")
+    add_scheduler_options(p)
     p.set_defaults(func=cmd_evaluate)
 
     p = _add(sub, "fit", "Fit GP dynamics on data and save the model (npz + JSON, no pickle).",

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from humanpred.data.mocap import MOCAP_REPRESENTATIONS
 from humanpred.errors import HumanPredError
 
 INFO_EXAMPLE = "humanpred data info ../shared/data/hdm05_reach --json hdm05_info.json"
@@ -161,7 +162,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         formatter_class=fmt,
     )
     conv.add_argument("path", help="a data folder or a motion file")
-    conv.add_argument("--representation", required=True, choices=("wrist", "arm", "joint_angles"))
+    conv.add_argument("--representation", required=True, choices=MOCAP_REPRESENTATIONS)
     conv.add_argument("--out", required=True, metavar="FILE.npz", help="output dataset file")
     conv.add_argument("--fps", type=float, help="frame rate in Hz (required for text/CSV files)")
     conv.add_argument("--whole-clips", action="store_true", help="one trajectory per clip, not per reach")

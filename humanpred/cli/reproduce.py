@@ -9,11 +9,13 @@ from __future__ import annotations
 import argparse
 import time
 
+from humanpred.cli.options import add_scheduler_options
 from humanpred.errors import InputError
 
 EPILOG = """example:
   humanpred reproduce --quick --data synthetic-reaches --out repro_quick
   humanpred reproduce --data hdm05 --out repro_hdm05 --jobs 2      # the full run (~20 min on 2 cores)
+  humanpred reproduce --data hdm05 --out repro_hdm05 --scheduler tcp://10.0.0.5:8786   # on a Dask cluster
 
 --data hdm05 is the HDM05 grabHighR folder under $HUMANPRED_DATA (default ../shared/data); the standard
 split trains on actors bd, bk, dg and tests on mm, tr. Fig. 5 also runs on the paper's 1-D synthetic data.
@@ -32,8 +34,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--data", default="synthetic-reaches",
                    help="synthetic-reaches | hdm05 | PATH of reaching data (default: %(default)s)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes for trajectory optimisation "
-                   "(default: %(default)s)")
+    add_scheduler_options(p)
     p.add_argument("--seed", type=int, default=0, help="seed of data, split, windows and training "
                    "(default: %(default)s)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -47,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.jobs < 1:
         raise InputError(f"--jobs must be >= 1, got {args.jobs}")
-    cfg = ReproduceConfig.preset(quick=args.quick, seed=args.seed, jobs=args.jobs, progress=not args.quiet)
+    cfg = ReproduceConfig.preset(quick=args.quick, seed=args.seed, jobs=args.jobs, scheduler=args.scheduler,
+                                 progress=not args.quiet)
     t0 = time.perf_counter()
     results = reproduce(args.data, args.out, cfg)
     for c in results["claims"]:

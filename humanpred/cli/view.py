@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from humanpred.data.mocap import MOCAP_REPRESENTATIONS
 from humanpred.errors import InputError
 
 DEFAULT_METHODS = "vel_pred,lin_pred,gp_multistep"
@@ -38,7 +39,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                      "the URL, stop it on Ctrl-C")
     p.add_argument("--data", default="synthetic-reaches", help="synthetic-reaches or a data path "
                    "(default: %(default)s)")
-    p.add_argument("--representation", choices=("wrist", "arm", "joint_angles"), default=None,
+    p.add_argument("--representation", choices=MOCAP_REPRESENTATIONS, default=None,
                    help="state space (default: joint_angles, or the --prediction file's)")
     p.add_argument("--methods", default=DEFAULT_METHODS, help="comma-separated methods (default: %(default)s)")
     p.add_argument("--horizon", type=int, default=30, help="predicted frames D (default: %(default)s)")

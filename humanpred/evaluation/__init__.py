@@ -1,29 +1,35 @@
-"""Experiments: metrics, the experiment runner, the paper's experiments (reproduce) and their reports."""
+"""Experiments: metrics, the experiment runner (local or Dask), the paper's experiments (reproduce), reports."""
 
 from __future__ import annotations
 
-from humanpred.evaluation.runner import (  # noqa: F401
+from humanpred.evaluation.metrics import per_step_distance, summarize
+from humanpred.evaluation.parallel import Executor
+from humanpred.evaluation.report import results_markdown, save_json
+from humanpred.evaluation.runner import (
     GOAL_MODES,
     ExperimentConfig,
     evaluate,
-    per_step_distance,
-    results_markdown,
+    fit_methods,
+    matched_windows,
     run_experiment,
-    save_json,
+    score_predictors,
     standard_split,
-    summarize,
     training_size_sweep,
     window_goals,
 )
 
 __all__ = [
-    "ExperimentConfig",
     "GOAL_MODES",
+    "ExperimentConfig",
+    "Executor",
     "evaluate",
+    "fit_methods",
+    "matched_windows",
     "per_step_distance",
     "results_markdown",
     "run_experiment",
     "save_json",
+    "score_predictors",
     "standard_split",
     "summarize",
     "training_size_sweep",

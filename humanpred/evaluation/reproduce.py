@@ -12,9 +12,10 @@ HDM05 grabHighR, standard split) and on the paper's 1-D synthetic splines:
 - ``reach_1s``: D = 120 (1 s at 120 Hz), goal = the reach's end: wrist error of ja_trajopt vs lin_pred
   (and ja_multistep, vel_pred), with Fig. 7-style example plots.
 
-Predictors are fitted once per (representation, training size) and shared: gp_trajopt / ja_trajopt use
-the GP of gp_multistep / ja_multistep (:func:`humanpred.predictors.from_dynamics`). Test windows of the
-trajectory-optimisation methods are split into chunks solved in joblib worker processes (``jobs``).
+Fitting and scoring are the experiment runner's (:func:`humanpred.evaluation.runner.fit_methods`,
+:func:`~humanpred.evaluation.runner.score_predictors`): gp_trajopt / ja_trajopt share the GP of
+gp_multistep / ja_multistep; the trajectory optimisation runs one task per window in ``jobs`` worker
+processes or on a Dask ``scheduler`` (:mod:`humanpred.evaluation.parallel`).
 Figures, tables and claims are written by :mod:`humanpred.evaluation.figures`.
 """
 
@@ -32,14 +33,18 @@ from tqdm.auto import tqdm
 
 from humanpred import predictors
 from humanpred.data.dataset import Dataset
-from humanpred.data.windows import Windows, make_windows
-from humanpred.errors import HumanPredError, InputError
-from humanpred.evaluation.runner import per_step_distance, standard_split, summarize, window_goals
+from humanpred.data.mocap import MOCAP_REPRESENTATIONS as REACH_REPRESENTATIONS
+from humanpred.errors import InputError
+from humanpred.evaluation.metrics import DIVERGED  # noqa: F401  (its old home)
+from humanpred.evaluation.parallel import Executor, check_scheduler
+from humanpred.evaluation.runner import (  # noqa: F401  (matched_windows: its old home)
+    fit_methods,
+    matched_windows,
+    score_predictors,
+    standard_split,
+)
 from humanpred.representation import joint_positions
 
-REACH_REPRESENTATIONS = ("wrist", "arm", "joint_angles")
-#: predictions beyond this (state units: metres, radians) count as diverged
-DIVERGED = 1e6
 #: the paper's 1 s study (Humanoids 2018, Sec. V): wrist error mean and SD in metres
 PAPER_1S = {"ja_trajopt": {"mean": 0.078, "sd": 0.061}, "lin_pred": {"mean": 0.087, "sd": 0.045}}
 
@@ -58,7 +63,9 @@ class ReproduceConfig:
         trajopt_max_iter, long_trajopt_max_iter: SLSQP iterations per window (D = horizon, long_horizon).
         lstm: options of :class:`humanpred.dynamics.LSTMDynamics`.
         seed: seed of the data generator, the split, the window draws, the GP and LSTM training windows.
-        jobs: worker processes for the trajectory optimisation (1: in this process).
+        jobs: worker processes for the trajectory optimisation (1: in this process), or the LocalCluster's
+            workers with ``scheduler="local"``.
+        scheduler: None (local processes), ``"local"`` (a Dask LocalCluster) or a Dask scheduler address.
         progress: tqdm progress bars.
     """
 
@@ -79,6 +86,7 @@ class ReproduceConfig:
     )
     seed: int = 0
     jobs: int = 1
+    scheduler: str | None = None
     progress: bool = True
 
     @classmethod
@@ -101,6 +109,7 @@ class ReproduceConfig:
         if not self.sizes or min(self.sizes) < 2:
             raise InputError(f"sizes must be training window counts >= 2, got {self.sizes}")
         self.sizes = tuple(int(s) for s in self.sizes)
+        self.scheduler = check_scheduler(self.scheduler)
 
 
 # ---- data --------------------------------------------------------------------------------------------
@@ -138,149 +147,30 @@ def load_reaches(spec: str, seed: int = 0) -> dict[str, Dataset]:
     return data
 
 
-def matched_windows(tests: Mapping[str, Dataset], history: int, horizon: int, n: int | None, seed: int
-                    ) -> dict[str, Windows]:
-    """One seeded window draw per representation; raises unless all give the same (trajectory, start)."""
-    wins = {rep: make_windows(d.trajectories, history, horizon, n, seed) for rep, d in tests.items()}
-    first = next(iter(wins.values()))
-    for rep, w in wins.items():
-        if not (np.array_equal(w.trajectory, first.trajectory) and np.array_equal(w.start, first.start)):
-            raise InputError(f"test windows of {rep} differ from the others; the datasets are not the same reaches")
-    return wins
-
-
 # ---- fitting -----------------------------------------------------------------------------------------
 def fit_gp_methods(train: Dataset, size: int, cfg: ReproduceConfig, long: bool = False) -> dict[str, Any]:
     """gp_multistep and gp_trajopt (ja_* for joint angles) sharing one GP fitted on ``size`` windows."""
-    rep = train.representation
-    ms, to = ("ja_multistep", "ja_trajopt") if rep == "joint_angles" else ("gp_multistep", "gp_trajopt")
-    multi = predictors.get(ms, representation=rep, history=cfg.history, max_windows=size, seed=cfg.seed,
-                           gp_options={"max_iter": cfg.gp_max_iter})
-    t0 = time.perf_counter()
-    multi.fit(train.trajectories)
-    multi.fit_time_s_ = time.perf_counter() - t0
+    names = ["ja_multistep", "ja_trajopt"] if train.representation == "joint_angles" else ["gp_multistep",
+                                                                                           "gp_trajopt"]
+    gp = {"gp_options": {"max_iter": cfg.gp_max_iter}}
     max_iter = cfg.long_trajopt_max_iter if long else cfg.trajopt_max_iter
-    opt = predictors.from_dynamics(to, multi.dynamics, representation=rep, max_iter=max_iter)
-    opt.fit_time_s_ = multi.fit_time_s_
-    return {ms: multi, to: opt}
+    options = {names[0]: gp, names[1]: {**gp, "max_iter": max_iter}}
+    return fit_methods(train, names, cfg.history, size, cfg.seed, options)
 
 
 def fit_simple(train: Dataset, names: list[str], cfg: ReproduceConfig) -> dict[str, Any]:
     """Baselines and the LSTM, fitted on ``train``."""
-    out = {}
-    for name in names:
-        opts = dict(cfg.lstm, seed=cfg.seed) if name == "lstm" else {}
-        p = predictors.get(name, representation=train.representation, history=cfg.history, **opts)
-        t0 = time.perf_counter()
-        p.fit(train.trajectories)
-        p.fit_time_s_ = time.perf_counter() - t0
-        out[name] = p
-    return out
+    return fit_methods(train, names, cfg.history, cfg.train_windows, cfg.seed, {"lstm": dict(cfg.lstm, seed=cfg.seed)})
 
 
-# ---- prediction and scoring ----------------------------------------------------------------------------
-def _diverged(x: np.ndarray) -> np.ndarray:
-    """Rows (...,) of predictions that are non-finite or beyond DIVERGED state units."""
-    with np.errstate(invalid="ignore"):
-        return ~np.all(np.isfinite(x) & (np.abs(x) < DIVERGED), axis=-1)
-
-
-def _predict_chunk(pred: Any, pasts: np.ndarray, goals: np.ndarray | None, steps: int
-                   ) -> tuple[np.ndarray, list[bool], list[float]]:
-    """Predictions (b, steps, d) of one chunk, with trajopt success and constraint violation per window.
-    A trajopt window whose solver raises or returns non-finite states is counted as a failure (violation
-    inf) and scored as the GP rollout, the solver's starting point."""
-    if pred.name == "lstm":  # LSTMPredictor.predict_batch loops over windows; its model rolls out a batch
-        return pred.model.rollout_batch(pasts, steps), [], []
-    if not pred.name.endswith("_trajopt"):
-        return pred.predict_batch(pasts, steps, goals), [], []
-    out, ok, viol = [], [], []
-    for b, past in enumerate(pasts):
-        try:
-            x = pred.predict(past, steps, None if goals is None else goals[b])
-            res = pred.last_result_
-            ok.append(bool(res.success))
-            viol.append(float(res.constraint_violation["max"]))
-        except HumanPredError:
-            x = np.full((steps, pasts.shape[2]), np.nan)
-        if _diverged(x).any():  # a solver error: counted (violation inf), scored as the GP rollout
-            x = pred.dynamics.rollout(past, steps)[0]
-            ok.append(False)
-            viol.append(float("inf"))
-        out.append(x)
-    return np.stack(out), ok, viol
-
-
-def predict_windows(pred: Any, pasts: np.ndarray, goals: np.ndarray | None, steps: int, jobs: int = 1,
-                    progress: bool = False) -> tuple[np.ndarray, dict[str, Any]]:
-    """All windows' predictions (B, steps, d) and solver statistics; trajectory optimisation is split into
-    chunks of windows solved in ``jobs`` joblib worker processes (the fitted predictor is sent to each)."""
-    g = goals if pred.uses_goal else None
-    slow = pred.name.endswith("_trajopt")
-    n_chunks = min(len(pasts), (4 * jobs) if jobs > 1 else len(pasts)) if slow else 1
-    chunks = [c for c in np.array_split(np.arange(len(pasts)), n_chunks) if len(c)]
-    args = [(pred, pasts[c], None if g is None else g[c], steps) for c in chunks]
-    bar = tqdm(total=len(chunks), desc=f"  {pred.name}", leave=False, disable=not (progress and slow))
-    if jobs > 1 and slow and len(chunks) > 1:
-        from joblib import Parallel, delayed
-
-        parts = []
-        for part in Parallel(n_jobs=jobs, return_as="generator")(delayed(_predict_chunk)(*a) for a in args):
-            parts.append(part)
-            bar.update()
-    else:
-        parts = []
-        for a in args:
-            parts.append(_predict_chunk(*a))
-            bar.update()
-    bar.close()
-    stats: dict[str, Any] = {}
-    ok = [x for p in parts for x in p[1]]
-    if ok:
-        viol = np.array([x for p in parts for x in p[2]])
-        finite = viol[np.isfinite(viol)]
-        stats = {"trajopt_success_rate": float(np.mean(ok)), "trajopt_solver_errors": int(np.sum(~np.isfinite(viol))),
-                 "trajopt_max_violation_mean": float(finite.mean()) if finite.size else 0.0}
-    pred_all = np.concatenate([p[0] for p in parts])
-    bad = _diverged(pred_all.reshape(len(pred_all), -1))
-    if bad.any():  # a diverged prediction: scored as standing still (the last observed state), and counted
-        pred_all[bad] = pasts[bad][:, -1:, :]
-        stats["non_finite_windows"] = int(bad.sum())
-    return pred_all, stats
-
-
+# ---- prediction and scoring: the experiment runner's --------------------------------------------------
 def score_methods(methods: Mapping[str, Any], tests: Mapping[str, Dataset], truth_rep: str, horizon: int,
                   n_windows: int | None, goal: str, cfg: ReproduceConfig, desc: str = "methods"
                   ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Score fitted methods on matched test windows: each method sees the windows of its own representation's
-    test set; all are scored against the positions and goals of ``truth_rep``'s windows.
-
-    Returns:
-        ({method: {joint: summary + "per_window_mean", "fit_time_s", "predict_time_s_per_window", ...}},
-         {"windows": Windows of truth_rep, "predictions": {method: positions {joint: (B, D, 3)}}}).
-    """
-    reps = {truth_rep, *(m.representation for m in methods.values())}
-    wins = matched_windows({r: tests[r] for r in reps}, cfg.history, horizon, n_windows, cfg.seed)
-    tw = wins[truth_rep]
-    goals = window_goals(tests[truth_rep], tw, goal)
-    truth = joint_positions(truth_rep, tw.future)
-    results: dict[str, Any] = {}
-    positions: dict[str, Any] = {}
-    for name, pred in tqdm(list(methods.items()), desc=desc, disable=not cfg.progress):
-        t0 = time.perf_counter()
-        states, stats = predict_windows(pred, wins[pred.representation].past, goals, horizon, cfg.jobs,
-                                        cfg.progress)
-        dt = time.perf_counter() - t0
-        pos = joint_positions(pred.representation, states)
-        entry: dict[str, Any] = {}
-        for j in truth:
-            dist = per_step_distance(pos[j], truth[j])
-            entry[j] = {**summarize(dist), "per_window_mean": dist.mean(axis=1).tolist()}
-        entry.update(fit_time_s=float(getattr(pred, "fit_time_s_", 0.0)), predict_time_s_per_window=dt / len(tw),
-                     representation=pred.representation, **stats)
-        results[name] = entry
-        positions[name] = pos
-    return results, {"windows": tw, "truth": truth, "predictions": positions}
+    """:func:`humanpred.evaluation.runner.score_predictors` with this run's history, seed and progress, and
+    each window's error kept (``per_window_mean``, for the paired claims)."""
+    return score_predictors(methods, tests, truth_rep, horizon, cfg.history, n_windows, goal, cfg.seed,
+                            per_window=True, progress=cfg.progress, desc=desc)
 
 
 # ---- the experiments ------------------------------------------------------------------------------------
@@ -368,21 +258,23 @@ def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "re
     splines = open_dataset("synthetic", seed=cfg.seed)
     timings["load_s"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    fig5 = {"synthetic (state)": training_size_experiment(splines, "synthetic", cfg),
-            f"{label} (wrist)": training_size_experiment(reaches["wrist"], "wrist", cfg)}
-    timings["fig5_s"] = time.perf_counter() - t0
+    with Executor(cfg.jobs, cfg.scheduler) as executor:  # where the trajectory optimisation of every experiment runs
+        t0 = time.perf_counter()
+        fig5 = {"synthetic (state)": training_size_experiment(splines, "synthetic", cfg),
+                f"{label} (wrist)": training_size_experiment(reaches["wrist"], "wrist", cfg)}
+        timings["fig5_s"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    fig6, arm = arm_experiment(reaches, cfg)
-    timings["fig6_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        fig6, arm = arm_experiment(reaches, cfg)
+        timings["fig6_s"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        long_res, long_detail = long_reach_experiment(arm["ja"], arm["tests"], cfg)
+        timings["reach_1s_s"] = time.perf_counter() - t0
+        where = executor.describe()
     fk = joint_positions("joint_angles", arm["tests"]["joint_angles"].trajectories[0])
     meas = joint_positions("arm", arm["tests"]["arm"].trajectories[0])
     fk_residual = {j: float(np.linalg.norm(fk[j] - meas[j], axis=-1).mean()) for j in fk}
-
-    t0 = time.perf_counter()
-    long_res, long_detail = long_reach_experiment(arm["ja"], arm["tests"], cfg)
-    timings["reach_1s_s"] = time.perf_counter() - t0
 
     theta = np.asarray(arm["ja"]["ja_multistep"].dynamics.gp_.theta)
     q_data = reaches["joint_angles"]
@@ -403,7 +295,7 @@ def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "re
                                              training_size=cfg.train_windows)},
     }
     results["config"] = {"data": label, "data_spec": str(data), "quick": cfg.quick, "seed": cfg.seed,
-                         "jobs": cfg.jobs, "timings": timings}
+                         "jobs": cfg.jobs, "scheduler": where, "timings": timings}
     results["config"]["timings"]["total_s"] = time.perf_counter() - t_start
     write_outputs(results, Path(out), q_data.fps, long_detail, cfg.n_examples)
     return results

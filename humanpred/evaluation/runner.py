@@ -1,10 +1,18 @@
-"""Experiments: per-step Euclidean error of predictors on test windows, mean and SEM, sweeps, reports.
+"""The one experiment runner: fit predictors, predict test windows (locally or on Dask), score them.
 
-The metric follows the paper: for each test window and prediction step, the Euclidean distance
-between predicted and true position of each joint; the figure of merit is the mean over test windows
-per step, with error bars the standard error of the mean (SD / sqrt(n_windows)).
+:func:`fit_methods` fits methods by name (those with equal GP settings share one GP fit);
+:func:`score_predictors` predicts matched test windows with fitted predictors and scores them with the
+paper's metric (:mod:`humanpred.evaluation.metrics`); :func:`evaluate`, :func:`run_experiment` and
+:func:`training_size_sweep` are the train/test experiments of ``humanpred evaluate`` and ``demo``, and
+:mod:`humanpred.evaluation.reproduce` builds the paper's experiments from the same two functions.
 Results follow DESIGN.md: {dataset: {method: {joint: {"per_step_mean", "per_step_sem", "mean"}}},
 "config": {...}}.
+
+Methods that solve one optimisation per window (``solves_per_window``) are predicted one task per window
+through the active :class:`~humanpred.evaluation.parallel.Executor` (``jobs`` processes or a Dask
+``scheduler``); the others predict all windows in one batch in this process. Nothing depends on how the work
+was split: each window's prediction depends only on the window (and the fitted predictor), and every task
+runs with single-threaded BLAS, so the results are the same bits with any ``jobs`` or scheduler.
 """
 
 from __future__ import annotations
@@ -12,17 +20,21 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Mapping, Sequence
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from humanpred import predictors
-from humanpred.data.dataset import Dataset, atomic_write_text
+from humanpred.data.dataset import Dataset
 from humanpred.data.windows import Windows, make_windows, split_indices
-from humanpred.errors import InputError
+from humanpred.errors import HumanPredError, InputError
+from humanpred.evaluation.metrics import diverged, per_step_distance, summarize
+from humanpred.evaluation.parallel import Executor, active, check_scheduler, current
+from humanpred.evaluation.report import results_markdown, save_json  # noqa: F401  (their old home)
+from humanpred.predictors.base import Predictor
 from humanpred.representation import goal_of, joint_positions
 
 GOAL_MODES = ("last_step", "reach_end")
@@ -41,6 +53,8 @@ class ExperimentConfig:
         goal: ``"last_step"`` (the true state at the last predicted step, as in the paper's Fig. 5-6) or
             ``"reach_end"`` (the dataset's goal of the trajectory, as in the 1 s study).
         method_options: per-method keyword arguments for :func:`humanpred.predictors.get`.
+        jobs: worker processes for the per-window solves (or the LocalCluster's workers).
+        scheduler: None (local processes), ``"local"`` (a Dask LocalCluster) or a Dask scheduler address.
     """
 
     horizon: int = 30
@@ -50,34 +64,21 @@ class ExperimentConfig:
     seed: int = 0
     goal: str = "last_step"
     method_options: dict[str, dict[str, Any]] = field(default_factory=dict)
+    jobs: int = 1
+    scheduler: str | None = None
 
     def __post_init__(self) -> None:
         if self.horizon < 1 or self.history < 2:
             raise InputError(f"need horizon >= 1 and history >= 2, got {self.horizon}, {self.history}")
         if self.goal not in GOAL_MODES:
             raise InputError(f"goal must be one of {GOAL_MODES}, got {self.goal!r}")
+        if self.jobs < 1:
+            raise InputError(f"jobs must be >= 1, got {self.jobs}")
+        self.scheduler = check_scheduler(self.scheduler)
 
-
-def per_step_distance(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """Euclidean distance per window and step: (B, D, k), (B, D, k) -> (B, D)."""
-    pred, truth = np.asarray(pred, dtype=np.float64), np.asarray(truth, dtype=np.float64)
-    if pred.shape != truth.shape:
-        raise InputError(f"prediction shape {pred.shape} != ground truth shape {truth.shape}")
-    return np.linalg.norm(pred - truth, axis=-1)
-
-
-def summarize(distances: np.ndarray) -> dict[str, Any]:
-    """Per-step mean and SEM over windows, and the overall mean, of (B, D) distances."""
-    d = np.asarray(distances, dtype=np.float64)
-    n = d.shape[0]
-    sem = d.std(axis=0, ddof=1) / np.sqrt(n) if n > 1 else np.zeros(d.shape[1])
-    return {
-        "per_step_mean": d.mean(axis=0).tolist(),
-        "per_step_sem": sem.tolist(),
-        "mean": float(d.mean()),
-        "sd": float(d.mean(axis=1).std(ddof=1)) if n > 1 else 0.0,
-        "n_windows": int(n),
-    }
+    def entry(self) -> dict[str, Any]:
+        """The settings for a results ``config`` entry (where the work ran goes under ``"scheduler"``)."""
+        return {k: v for k, v in asdict(self).items() if k not in ("jobs", "scheduler")}
 
 
 def standard_split(data: Dataset, seed: int = 0) -> tuple[Dataset, Dataset, dict[str, Any]]:
@@ -109,6 +110,136 @@ def window_goals(test: Dataset, windows: Windows, goal: str) -> np.ndarray:
     return goal_of(test.representation, windows.future[:, -1, :])
 
 
+def matched_windows(tests: Mapping[str, Dataset], history: int, horizon: int, n: int | None, seed: int
+                    ) -> dict[str, Windows]:
+    """One seeded window draw per representation; raises unless all give the same (trajectory, start)."""
+    wins = {rep: make_windows(d.trajectories, history, horizon, n, seed) for rep, d in tests.items()}
+    first = next(iter(wins.values()))
+    if len(first) == 0:
+        raise InputError(f"no test trajectory has history + horizon = {history + horizon} frames; "
+                         "shorten the horizon")
+    for rep, w in wins.items():
+        if not (np.array_equal(w.trajectory, first.trajectory) and np.array_equal(w.start, first.start)):
+            raise InputError(f"test windows of {rep} differ from the others; the datasets are not the same reaches")
+    return wins
+
+
+# ---- fitting -----------------------------------------------------------------------------------------
+def fit_methods(train: Dataset, names: Sequence[str], history: int, max_train_windows: int, seed: int,
+                method_options: Mapping[str, Mapping[str, Any]] | None = None, progress: bool = False
+                ) -> dict[str, Predictor]:
+    """Fit methods by name on ``train``. GP methods (``uses_gp``) get ``max_windows`` and ``seed``; methods
+    whose GP settings are equal (e.g. ja_multistep and ja_trajopt) share one fit. Each predictor gets
+    ``fit_time_s_``: seconds of the fit it uses."""
+    out: dict[str, Predictor] = {}
+    shared: dict[str, Predictor] = {}
+    for name in tqdm(list(names), desc="fitting", disable=not progress):
+        options: dict[str, Any] = {"representation": train.representation, "history": history}
+        cls = predictors.get_class(name)
+        if cls.uses_gp:
+            options.update(max_windows=max_train_windows, seed=seed)
+        options.update((method_options or {}).get(name, {}))
+        method = predictors.get(name, **options)
+        key = json.dumps(method.dynamics.get_config(), sort_keys=True, default=str) if cls.uses_gp else None
+        if key is not None and key in shared:  # one GP fit serves every method with these settings
+            first = shared[key]
+            method.dynamics, method.dim_ = first.dynamics, first.dim_
+            method.fit_time_s_ = first.fit_time_s_
+        else:
+            t0 = time.perf_counter()
+            method.fit(train.trajectories)
+            method.fit_time_s_ = time.perf_counter() - t0
+            if key is not None:
+                shared[key] = method
+        out[name] = method
+    return out
+
+
+# ---- prediction and scoring ----------------------------------------------------------------------------
+def _solve_window(pred: Predictor, past: np.ndarray, goal: np.ndarray | None, steps: int
+                  ) -> tuple[np.ndarray, bool, float]:
+    """One window of a per-window solver: (states (steps, d), solver success, max constraint violation).
+    A solver that raises or returns non-finite states counts as a failure (violation inf) and is scored as
+    the GP rollout, the solver's starting point."""
+    try:
+        res = pred.predict_result(past, steps, goal)
+        x = res.states
+        ok = bool(res.solver.success) if res.solver is not None else True
+        viol = float(res.solver.constraint_violation["max"]) if res.solver is not None else 0.0
+    except HumanPredError:
+        x, ok, viol = np.full((steps, past.shape[1]), np.nan), False, float("inf")
+    if diverged(x).any():
+        if pred.uses_gp:
+            x = pred.dynamics.rollout(past, steps)[0]
+        ok, viol = False, float("inf")
+    return x, ok, viol
+
+
+def _predict_batch(pred: Predictor, pasts: np.ndarray, goals: np.ndarray | None, steps: int) -> np.ndarray:
+    return pred.predict_batch(pasts, steps, goals)
+
+
+def predict_windows(pred: Predictor, pasts: np.ndarray, goals: np.ndarray | None, steps: int,
+                    progress: bool = False) -> tuple[np.ndarray, dict[str, Any]]:
+    """All windows' predictions (B, steps, d) and solver statistics. Per-window solvers run one task per
+    window on the active executor (:func:`humanpred.evaluation.parallel.current`); diverged predictions are
+    scored as standing still (the last observed state) and counted."""
+    g = goals if pred.uses_goal else None
+    ex = current()
+    stats: dict[str, Any] = {}
+    if pred.solves_per_window:
+        items = [(pasts[b], None if g is None else g[b], steps) for b in range(len(pasts))]
+        parts = ex.map(_solve_window, pred, items, desc=f"  {pred.name}", progress=progress)
+        pred_all = np.stack([p[0] for p in parts])
+        viol = np.array([p[2] for p in parts])
+        finite = viol[np.isfinite(viol)]
+        stats = {"trajopt_success_rate": float(np.mean([p[1] for p in parts])),
+                 "trajopt_solver_errors": int(np.sum(~np.isfinite(viol))),
+                 "trajopt_max_violation_mean": float(finite.mean()) if finite.size else 0.0}
+    else:
+        pred_all = Executor().map(_predict_batch, pred, [(pasts, g, steps)])[0]  # in this process
+    bad = diverged(pred_all.reshape(len(pred_all), -1))
+    if bad.any():
+        pred_all[bad] = pasts[bad][:, -1:, :]
+        stats["non_finite_windows"] = int(bad.sum())
+    return pred_all, stats
+
+
+def score_predictors(methods: Mapping[str, Predictor], tests: Mapping[str, Dataset], truth_rep: str, horizon: int,
+                     history: int, n_windows: int | None, goal: str, seed: int, per_window: bool = False,
+                     progress: bool = False, desc: str = "methods") -> tuple[dict[str, Any], dict[str, Any]]:
+    """Score fitted methods on matched test windows: each method sees the windows of its own representation's
+    test set; all are scored against the positions and goals of ``truth_rep``'s windows.
+
+    Returns:
+        ({method: {joint: summary (+ "per_window_mean" with ``per_window``), "fit_time_s",
+        "predict_time_s_per_window", "representation", solver statistics}},
+        {"windows": Windows of truth_rep, "truth": {joint: (B, D, 3)}, "predictions": {method: positions}}).
+    """
+    reps = {truth_rep, *(m.representation for m in methods.values())}
+    wins = matched_windows({r: tests[r] for r in reps}, history, horizon, n_windows, seed)
+    tw = wins[truth_rep]
+    goals = window_goals(tests[truth_rep], tw, goal)
+    truth = joint_positions(truth_rep, tw.future)
+    results: dict[str, Any] = {}
+    positions: dict[str, Any] = {}
+    for name, pred in tqdm(list(methods.items()), desc=desc, disable=not progress):
+        t0 = time.perf_counter()
+        states, stats = predict_windows(pred, wins[pred.representation].past, goals, horizon, progress)
+        dt = time.perf_counter() - t0
+        pos = joint_positions(pred.representation, states)
+        entry: dict[str, Any] = {}
+        for j in truth:
+            dist = per_step_distance(pos[j], truth[j])
+            entry[j] = {**summarize(dist), **({"per_window_mean": dist.mean(axis=1).tolist()} if per_window else {})}
+        entry.update(fit_time_s=float(getattr(pred, "fit_time_s_", 0.0)), predict_time_s_per_window=dt / len(tw),
+                     representation=pred.representation, **stats)
+        results[name] = entry
+        positions[name] = pos
+    return results, {"windows": tw, "truth": truth, "predictions": positions}
+
+
+# ---- train/test experiments ----------------------------------------------------------------------------
 def evaluate(
     train: Dataset,
     test: Dataset,
@@ -122,7 +253,7 @@ def evaluate(
     ``fitted``, if given, receives the fitted predictors by method name (e.g. to draw them afterwards).
 
     Returns:
-        {method: {joint: summary, "fit_time_s": x, "predict_time_s": y}} with summaries from
+        {method: {joint: summary, "fit_time_s": x, "predict_time_s_per_window": y, ...}} with summaries from
         :func:`summarize`, positions in metres (joint angles mapped by forward kinematics).
     """
     cfg = config or ExperimentConfig()
@@ -131,42 +262,13 @@ def evaluate(
             f"train ({train.representation}, d={train.dim}) and test ({test.representation}, "
             f"d={test.dim}) data differ in representation"
         )
-    windows = make_windows(test.trajectories, cfg.history, cfg.horizon, cfg.n_test_windows, cfg.seed)
-    if len(windows) == 0:
-        raise InputError(
-            f"no test trajectory has history + horizon = {cfg.history + cfg.horizon} frames; "
-            "shorten the horizon"
-        )
-    goals = window_goals(test, windows, cfg.goal)
-    truth = joint_positions(test.representation, windows.future)
-    results: dict[str, Any] = {}
-    shared_dynamics: dict[str, Any] = {}
-    for name in tqdm(list(methods), desc="methods", disable=not progress):
-        options = {"representation": train.representation, "history": cfg.history}
-        if name in ("gp_multistep", "ja_multistep", "gp_trajopt", "ja_trajopt"):
-            options.update(max_windows=cfg.max_train_windows, seed=cfg.seed)
-        options.update(cfg.method_options.get(name, {}))
-        method = predictors.get(name, **options)
-        t0 = time.perf_counter()
-        dynamics = getattr(method, "dynamics", None)
-        key = json.dumps(dynamics.get_config(), sort_keys=True, default=str) if dynamics is not None else None
-        if key is not None and key in shared_dynamics:
-            # same GP settings as a method fitted before (e.g. ja_multistep and ja_trajopt): one fit serves both
-            method.dynamics, method.dim_ = shared_dynamics[key], train.dim
-        else:
-            method.fit(train.trajectories)
-            if key is not None:
-                shared_dynamics[key] = method.dynamics
-        if fitted is not None:
-            fitted[name] = method
-        t1 = time.perf_counter()
-        pred = method.predict_batch(windows.past, cfg.horizon, goals if method.uses_goal else None)
-        t2 = time.perf_counter()
-        positions = joint_positions(test.representation, pred)
-        entry: dict[str, Any] = {j: summarize(per_step_distance(positions[j], truth[j])) for j in truth}
-        entry["fit_time_s"] = t1 - t0
-        entry["predict_time_s_per_window"] = (t2 - t1) / len(windows)
-        results[name] = entry
+    rep = test.representation
+    methods = fit_methods(train, methods, cfg.history, cfg.max_train_windows, cfg.seed, cfg.method_options, progress)
+    if fitted is not None:
+        fitted.update(methods)
+    with nullcontext() if active() is not None else Executor(cfg.jobs, cfg.scheduler):
+        results, _ = score_predictors(methods, {rep: test}, rep, cfg.horizon, cfg.history, cfg.n_test_windows,
+                                      cfg.goal, cfg.seed, progress=progress)
     return results
 
 
@@ -178,11 +280,13 @@ def run_experiment(
     dataset_name: str | None = None,
     progress: bool = True,
     fitted: dict[str, Any] | None = None,
+    scheduler: str | None = None,
 ) -> dict[str, Any]:
     """Train/test evaluation with the DESIGN.md results layout.
 
-    With ``test_data``: train on all of ``data``, test on ``test_data``; otherwise the standard split.
-    ``fitted`` receives the fitted predictors and, under ``"_test"``, the test Dataset.
+    With ``test_data``: train on all of ``data``, test on ``test_data``; otherwise the standard split
+    (:func:`standard_split`). ``fitted`` receives the fitted predictors. ``scheduler`` (or
+    ``config.scheduler``) runs the per-window solves on Dask: ``"local"`` or a scheduler address.
     """
     cfg = config or ExperimentConfig()
     if test_data is None:
@@ -190,10 +294,10 @@ def run_experiment(
     else:
         train, test, split = data, test_data, {"kind": "given"}
     name = dataset_name or str(data.meta.get("source", data.representation))
-    res = evaluate(train, test, methods, cfg, progress, fitted)
-    if fitted is not None:
-        fitted["_test"] = test
-    config_entry = asdict(cfg)
+    with Executor(cfg.jobs, scheduler or cfg.scheduler) as ex:
+        res = evaluate(train, test, methods, cfg, progress, fitted)
+        where = ex.describe()
+    config_entry = cfg.entry()
     config_entry.update(
         fps=data.fps,
         horizon_s=cfg.horizon / data.fps,
@@ -203,6 +307,7 @@ def run_experiment(
         training_size=cfg.max_train_windows,
         split=split,
         methods=list(methods),
+        scheduler=where,
     )
     return {name: res, "config": config_entry}
 
@@ -222,43 +327,17 @@ def training_size_sweep(
     """
     cfg = config or ExperimentConfig()
     train, test, split = standard_split(data, cfg.seed)
-    learned = [m for m in methods if predictors.get(m, representation=data.representation).needs_fit]
+    learned = [m for m in methods if predictors.get_class(m).needs_fit]
     fixed = [m for m in methods if m not in learned]
-    fixed_res = evaluate(train, test, fixed, cfg, progress=False) if fixed else {}
     out: dict[str, Any] = {}
-    for size in tqdm(list(sizes), desc="training sizes", disable=not progress):
-        c = ExperimentConfig(**{**asdict(cfg), "max_train_windows": int(size)})
-        res = evaluate(train, test, learned, c, progress=False) if learned else {}
-        out[str(size)] = {**fixed_res, **res}
-    config_entry = asdict(cfg)
-    config_entry.update(fps=data.fps, split=split, representation=data.representation, sizes=list(sizes))
+    with Executor(cfg.jobs, cfg.scheduler) as ex:
+        fixed_res = evaluate(train, test, fixed, cfg, progress=False) if fixed else {}
+        for size in tqdm(list(sizes), desc="training sizes", disable=not progress):
+            c = ExperimentConfig(**{**asdict(cfg), "max_train_windows": int(size)})
+            res = evaluate(train, test, learned, c, progress=False) if learned else {}
+            out[str(size)] = {**fixed_res, **res}
+        where = ex.describe()
+    config_entry = cfg.entry()
+    config_entry.update(fps=data.fps, split=split, representation=data.representation, sizes=list(sizes),
+                        scheduler=where)
     return {"sizes": [int(s) for s in sizes], "results": out, "config": config_entry}
-
-
-def results_markdown(results: Mapping[str, Any], unit_scale: float = 1.0, unit: str = "") -> str:
-    """A Markdown table: one row per (dataset, method), one column per joint: mean error ± SEM of the
-    per-window mean, and the error at the last step."""
-    lines = []
-    for dataset, methods in results.items():
-        if dataset == "config" or not isinstance(methods, Mapping):
-            continue
-        joints = [j for j in next(iter(methods.values())) if isinstance(next(iter(methods.values()))[j], dict)]
-        head = " | ".join(f"{j} mean{unit} | {j} last step{unit}" for j in joints)
-        lines += [f"**{dataset}**", "", f"| method | {head} |", "|---" * (1 + 2 * len(joints)) + "|"]
-        for method, entry in methods.items():
-            cells = []
-            for j in joints:
-                s = entry[j]
-                sem_mean = s["sd"] / np.sqrt(s["n_windows"]) if s["n_windows"] > 1 else 0.0
-                cells.append(f"{s['mean'] * unit_scale:.4f} ± {sem_mean * unit_scale:.4f}")
-                cells.append(
-                    f"{s['per_step_mean'][-1] * unit_scale:.4f} ± {s['per_step_sem'][-1] * unit_scale:.4f}"
-                )
-            lines.append(f"| {method} | " + " | ".join(cells) + " |")
-        lines.append("")
-    return "\n".join(lines)
-
-
-def save_json(obj: Any, path: str | Path) -> Path:
-    """Write JSON atomically (indent 1, finite floats only)."""
-    return atomic_write_text(path, json.dumps(obj, indent=1, allow_nan=False) + "\n")

@@ -7,7 +7,7 @@ vel_pred, lin_pred), :mod:`~.gp` (gp_multistep, ja_multistep), :mod:`~.trajopt` 
 
 from __future__ import annotations
 
-from humanpred.predictors.base import Predictor, available, get, register
+from humanpred.predictors.base import PredictionResult, Predictor, available, get, get_class, register
 from humanpred.predictors.baselines import ConstantVelocity, LinearToGoal, ZeroVelocity, arm_joint_mask
 from humanpred.predictors.gp import GPMultistep, JointAngleMultistep, from_dynamics
 from humanpred.predictors.lstm import LSTMPredictor
@@ -21,11 +21,13 @@ __all__ = [
     "JointAngleTrajOpt",
     "LSTMPredictor",
     "LinearToGoal",
+    "PredictionResult",
     "Predictor",
     "ZeroVelocity",
     "arm_joint_mask",
     "available",
     "from_dynamics",
     "get",
+    "get_class",
     "register",
 ]

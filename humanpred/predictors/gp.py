@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from humanpred.errors import InputError, NotFittedError
-from humanpred.predictors.base import Predictor, get, register
+from humanpred.predictors.base import PredictionResult, Predictor, get, register
 
 
 @register("gp_multistep")
@@ -26,6 +26,8 @@ class GPMultistep(Predictor):
     """
 
     needs_fit = True
+    uses_gp = True
+    forwards_options_to = "humanpred.dynamics.gp:GPDynamics"
 
     def __init__(
         self,
@@ -53,8 +55,9 @@ class GPMultistep(Predictor):
     def _fit(self, trajectories: list[np.ndarray]) -> None:
         self.dynamics.fit(trajectories)
 
-    def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
-        return self.dynamics.rollout(past, steps)[0]
+    def _predict_result(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> PredictionResult:
+        mean, var = self.dynamics.rollout(past, steps)
+        return PredictionResult(states=mean, variance=var)
 
     def predict_batch(
         self, pasts: np.ndarray, steps: int, goals: np.ndarray | None = None

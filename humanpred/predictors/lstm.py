@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from humanpred.errors import NotFittedError
 from humanpred.predictors.base import Predictor, register
 
 
@@ -17,6 +18,7 @@ class LSTMPredictor(Predictor):
     """
 
     needs_fit = True
+    forwards_options_to = "humanpred.dynamics.lstm:LSTMDynamics"
 
     def __init__(self, representation: str = "state", history: int = 10, **lstm_options: Any) -> None:
         super().__init__(representation, history)
@@ -29,3 +31,11 @@ class LSTMPredictor(Predictor):
 
     def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
         return self.model.rollout(past, steps)
+
+    def predict_batch(
+        self, pasts: np.ndarray, steps: int, goals: np.ndarray | None = None
+    ) -> np.ndarray:
+        """All windows rolled out together by the network: pasts (B, T', d) -> (B, steps, d)."""
+        if self.dim_ is None:
+            raise NotFittedError(f"{self.name} is not fitted; call fit(trajectories) first")
+        return self.model.rollout_batch(np.asarray(pasts, dtype=np.float64), steps)

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
 
 from humanpred.errors import InputError, NotFittedError, UnknownNameError
-from humanpred.predictors.base import Predictor, register
+from humanpred.predictors.base import PredictionResult, Predictor, register
 from humanpred.predictors.gp import GPMultistep
 from humanpred.representation import default_model, goal_slice
 
@@ -16,7 +17,15 @@ class _TrajOptMixin:
     """Shared by gp_trajopt and ja_trajopt: eq. (5) solved by SLSQP from the gp_multistep rollout."""
 
     uses_goal = True
-    last_result_: Any = None
+    solves_per_window = True
+    _last_solver: Any = None
+
+    @property
+    def last_result_(self) -> Any:
+        """Deprecated: the TrajOptResult of the last call; use ``predict_result(...).solver``."""
+        warnings.warn("last_result_ is deprecated; use predict_result(past, steps, goal).solver",
+                      DeprecationWarning, stacklevel=2)
+        return self._last_solver
 
     def _trajopt_init(
         self,
@@ -38,7 +47,7 @@ class _TrajOptMixin:
         self.max_iter, self.tol, self.constraint_tol = int(max_iter), float(tol), float(constraint_tol)
         self.metric, self.jerk_weight = metric, float(jerk_weight)
         self.obstacles = dict(obstacles) if obstacles else None
-        self.last_result_ = None
+        self._last_solver = None
 
     def _terms(self, model: Any) -> list[Any]:
         from humanpred.trajopt.core import Jerk, SphereObstacles, frame_coords
@@ -57,20 +66,21 @@ class _TrajOptMixin:
             terms.append(SphereObstacles(**opts))
         return terms
 
-    def _solve(self, past: np.ndarray, steps: int, goal_term: Any, model: Any) -> np.ndarray:
+    def _solve(self, past: np.ndarray, steps: int, goal_term: Any, model: Any) -> PredictionResult:
         from humanpred.trajopt.core import TrajOptProblem, solve
 
         problem = TrajOptProblem(
             self.dynamics, past, steps, gamma=self.gamma, goal=goal_term, terms=self._terms(model),
             metric=self.metric,
         )
-        self.last_result_ = solve(problem, max_iter=self.max_iter, tol=self.tol, constraint_tol=self.constraint_tol)
-        return self.last_result_.states
+        res = solve(problem, max_iter=self.max_iter, tol=self.tol, constraint_tol=self.constraint_tol)
+        self._last_solver = res
+        return PredictionResult(states=res.states, solver=res, timings={"solve_s": res.time_s})
 
     def predict_batch(
         self, pasts: np.ndarray, steps: int, goals: np.ndarray | None = None
     ) -> np.ndarray:
-        """One SLSQP solve per window (:attr:`last_result_` holds the last window's result)."""
+        """One SLSQP solve per window (``predict_result`` gives each window's solver result)."""
         if self.dim_ is None:
             raise NotFittedError(f"{self.name} is not fitted; call fit(trajectories) first")
         return Predictor.predict_batch(self, pasts, steps, goals)  # type: ignore[arg-type]
@@ -88,7 +98,7 @@ class GPTrajOpt(_TrajOptMixin, GPMultistep):
         jerk_weight: weight of the optional squared-jerk term (0: off).
         obstacles: optional {"centers": (n, 3), "radii": (n,), "frames": (...)} spheres the wrist and elbow
             avoid (needs ``wrist`` or ``arm`` data).
-        Other keyword arguments as for gp_multistep. ``last_result_`` is the TrajOptResult of the last call;
+        Other keyword arguments as for gp_multistep. ``predict_result(...).solver`` is the TrajOptResult;
         when a solve fails, the prediction is SLSQP's last iterate (or the rollout for an unreachable goal).
     """
 
@@ -110,7 +120,7 @@ class GPTrajOpt(_TrajOptMixin, GPMultistep):
         super().__init__(representation, history, **options)
         self._trajopt_init(gamma, max_iter, tol, constraint_tol, metric, jerk_weight, obstacles)
 
-    def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
+    def _predict_result(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> PredictionResult:
         from humanpred.trajopt.core import state_goal
 
         sl = goal_slice(self.representation, past.shape[1])
@@ -149,7 +159,7 @@ class JointAngleTrajOpt(_TrajOptMixin, GPMultistep):
         self._trajopt_init(gamma, max_iter, tol, constraint_tol, metric, jerk_weight, obstacles)
         self.model = model
 
-    def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
+    def _predict_result(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> PredictionResult:
         from humanpred.trajopt.core import WristGoal
 
         assert goal is not None

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from netcheck import listening as _listening
 
 from humanpred import predictors, viewer
 from humanpred.data.sources import open_dataset
@@ -55,6 +56,23 @@ def _nodes(window: OfflineWindow) -> set[str]:
             if child.object is not None:
                 found.add(path)
             rec(child, path)
+
+    rec(window.tree, "")
+    return found
+
+
+def _colors(window: OfflineWindow, prefix: str) -> set[int]:
+    """Material colours (0xRRGGBB) of the scene tree's objects whose path starts with ``prefix``."""
+    import umsgpack
+
+    found: set[int] = set()
+
+    def rec(node, path: str) -> None:
+        for name, child in list(node.items()):
+            sub = f"{path}/{name}"
+            if child.object is not None and sub.startswith(prefix):
+                found.update(m["color"] for m in umsgpack.unpackb(child.object)["object"].get("materials", []))
+            rec(child, sub)
 
     rec(window.tree, "")
     return found
@@ -168,35 +186,15 @@ def test_static_page_renders_human_and_predictions_in_chromium(reaches, tmp_path
     assert scene.predictions[0].color == PREDICTION_COLORS[0]
     assert _hue_pixels(img, PREDICTION_COLORS[0]) > 100, "no pixels of the first prediction's colour"
     assert _hue_pixels(img, PREDICTION_COLORS[1]) > 50, "no pixels of the second prediction's colour"
-    assert TRUTH_COLOR == 0x9A9A9A
+    # the grey found is the ground truth's: every truth node is drawn in TRUTH_COLOR, a grey the check accepts
+    vis = viewer.offline_visualizer()
+    viewer.draw_scene(vis, scene)
+    assert _colors(vis.window, "/meshcat/humanpred/truth/") == {TRUTH_COLOR}
+    assert _grey_pixels(np.array([[[(TRUTH_COLOR >> 16 & 255) / 255] * 3]])) == 1
 
 
 # ---- live server --------------------------------------------------------------------------------
-def _listening(pid: int) -> list[tuple[str, int]]:
-    """(address, port) of the TCP sockets process ``pid`` listens on, from /proc."""
-    inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        try:
-            target = os.readlink(fd)
-        except OSError:
-            continue
-        if target.startswith("socket:["):
-            inodes.add(target[8:-1])
-    out = []
-    for table, v6 in (("/proc/net/tcp", False), ("/proc/net/tcp6", True)):
-        if not Path(table).exists():
-            continue
-        for line in Path(table).read_text().splitlines()[1:]:
-            f = line.split()
-            if f[3] != "0A" or f[9] not in inodes:  # 0A = LISTEN
-                continue
-            addr_hex, port_hex = f[1].split(":")
-            if v6:
-                addr = "::1" if addr_hex == "0" * 24 + "01000000" else f"v6:{addr_hex}"
-            else:
-                addr = ".".join(str(int(addr_hex[i:i + 2], 16)) for i in (6, 4, 2, 0))
-            out.append((addr, int(port_hex, 16)))
-    return out
+
 
 
 def test_live_server_listens_on_localhost_only_and_stops_on_ctrl_c(tmp_path):

@@ -78,10 +78,7 @@ def _fit_predictors(train: Any, methods: Sequence[str], args: argparse.Namespace
     fitted = {}
     for m in methods:
         base = {"representation": train.representation, "history": args.history}
-        try:
-            pred = predictors.get(m, **base, **gp_opts)
-        except TypeError:  # an analytic baseline: no training options
-            pred = predictors.get(m, **base)
+        pred = predictors.get(m, **base, **(gp_opts if predictors.get_class(m).uses_gp else {}))
         t0 = time.perf_counter()
         fitted[m] = pred.fit(train.trajectories)
         _log(f"fitted {m} on {len(train)} trajectories in {time.perf_counter() - t0:.1f} s")

@@ -52,12 +52,15 @@ class Executor:
         jobs: worker processes (local), or the LocalCluster's workers with ``scheduler="local"``.
         scheduler: None, ``"local"`` or a Dask scheduler address (see the module docstring).
         retries: Dask retries of a task that raised (a task whose worker died is rerun anyway).
+        connect_timeout_s: how long to try to reach a scheduler address (seconds).
     """
 
-    def __init__(self, jobs: int = 1, scheduler: str | None = None, retries: int = 2) -> None:
+    def __init__(self, jobs: int = 1, scheduler: str | None = None, retries: int = 2,
+                 connect_timeout_s: float = 30.0) -> None:
         if int(jobs) != jobs or jobs < 1:
             raise InputError(f"jobs must be a positive integer, got {jobs!r}")
         self.jobs, self.scheduler, self.retries = int(jobs), check_scheduler(scheduler), int(retries)
+        self.connect_timeout_s = float(connect_timeout_s)
         self.client: Any = None
         self.cluster: Any = None
         self._token: contextvars.Token[Executor | None] | None = None
@@ -103,8 +106,8 @@ class Executor:
             self.client = Client(self.cluster, set_as_default=False)
             return
         try:
-            self.client = Client(self.scheduler, set_as_default=False, timeout=30)
-        except OSError as exc:
+            self.client = Client(self.scheduler, set_as_default=False, timeout=self.connect_timeout_s)
+        except (OSError, TimeoutError) as exc:
             raise InputError(f"cannot reach the Dask scheduler at {self.scheduler} ({exc}); start one with "
                              "`dask scheduler` and workers with `dask worker ADDRESS`, or use --scheduler local") \
                 from None

@@ -5,16 +5,18 @@ import pytest
 
 from humanpred.data import Dataset, synthetic_dataset
 from humanpred.errors import InputError
+from humanpred.evaluation.metrics import DIVERGED, per_step_distance, summarize
+from humanpred.evaluation.parallel import Executor
+from humanpred.evaluation.report import results_markdown, save_json
 from humanpred.evaluation.runner import (
     ExperimentConfig,
-    per_step_distance,
-    results_markdown,
+    fit_methods,
+    predict_windows,
     run_experiment,
-    save_json,
     standard_split,
-    summarize,
     training_size_sweep,
 )
+from humanpred.predictors.base import Predictor
 
 
 def test_metric_and_sem():
@@ -70,3 +72,50 @@ def test_training_size_sweep_improves():
     large = sweep["results"]["300"]["gp_multistep"]["state"]["mean"]
     assert large < small
     assert sweep["results"]["20"]["vel_pred"] == sweep["results"]["300"]["vel_pred"]
+
+
+def test_equal_gp_settings_share_one_fit_and_options_reach_the_methods():
+    data = synthetic_dataset(20, seed=0)
+    names = ["vel_pred", "gp_multistep", "gp_trajopt"]
+    fitted = fit_methods(data, names, 10, 40, 3, {"gp_trajopt": {"max_iter": 7}})
+    assert fitted["gp_trajopt"].dynamics is fitted["gp_multistep"].dynamics  # one GP fit for both
+    assert fitted["gp_trajopt"].max_iter == 7 and fitted["gp_trajopt"].fit_time_s_ == fitted["gp_multistep"].fit_time_s_
+    dyn = fitted["gp_multistep"].dynamics
+    assert (dyn.max_windows, dyn.seed, dyn.n_windows_) == (40, 3, 40)
+    other = fit_methods(data, names, 10, 40, 3, {"gp_trajopt": {"gp_options": {"max_iter": 2}}})
+    assert other["gp_trajopt"].dynamics is not other["gp_multistep"].dynamics  # other GP settings: its own fit
+    with pytest.raises(InputError, match="no option 'max_windows'"):
+        fit_methods(data, ["vel_pred"], 10, 40, 3, {"vel_pred": {"max_windows": 5}})
+
+
+def test_run_experiment_with_worker_processes_gives_the_same_results():
+    data = synthetic_dataset(20, seed=2)
+    cfg = ExperimentConfig(horizon=12, n_test_windows=4, max_train_windows=40,
+                           method_options={"gp_trajopt": {"max_iter": 15}})
+    one = run_experiment(data, ["lin_pred", "gp_trajopt"], cfg, progress=False)
+    two = run_experiment(data, ["lin_pred", "gp_trajopt"], ExperimentConfig(**{**cfg.__dict__, "jobs": 2}),
+                         progress=False)
+    assert one["config"]["scheduler"] == {"backend": "local", "jobs": 1} and two["config"]["scheduler"]["jobs"] == 2
+    for m in ("lin_pred", "gp_trajopt"):
+        assert one["synthetic"][m]["state"] == two["synthetic"][m]["state"]
+    assert one["synthetic"]["gp_trajopt"]["trajopt_success_rate"] == two["synthetic"]["gp_trajopt"][
+        "trajopt_success_rate"] > 0
+
+
+class _Diverging(Predictor):
+    """A stand-in solver whose second window blows up (tests the runner's bookkeeping)."""
+
+    solves_per_window = True
+
+    def _predict(self, past, steps, goal):
+        return np.full((steps, past.shape[1]), 10 * DIVERGED if past[-1, 0] > 0.5 else past[-1, 0])
+
+
+def test_diverged_predictions_are_scored_as_standing_still_and_counted():
+    pasts = np.stack([np.zeros((3, 1)), np.ones((3, 1))])
+    with Executor(jobs=1):
+        states, stats = predict_windows(_Diverging(history=2), pasts, None, 4)
+    np.testing.assert_array_equal(states[1], np.ones((4, 1)))  # the last observed state
+    np.testing.assert_array_equal(states[0], np.zeros((4, 1)))
+    assert stats == {"trajopt_success_rate": 0.5, "trajopt_solver_errors": 1, "trajopt_max_violation_mean": 0.0,
+                     "non_finite_windows": 1}

@@ -154,10 +154,16 @@ def test_cg_respects_bounds():
     assert 1.0 <= gp.beta <= 50.0 * (1 + 1e-12) and 0.01 <= gp.alpha1 <= 0.2 * (1 + 1e-12)
 
 
-def test_verbose_progress_and_given_init():
+def test_verbose_progress_and_given_init(capsys):
     X, Y = spline_windows(n=30)
     gp = TrajectoryGP(alpha1=0.1, beta=100.0, init="given", max_iter=3, verbose=True).fit(X, Y)
-    assert gp.fit_info_["n_iter"] <= 3
+    info = gp.fit_info_
+    assert info["n_iter"] <= 3
+    # "given": the optimiser starts from the given values (LML there), and improves on them
+    start = TrajectoryGP(alpha1=0.1, beta=100.0).fit(X, Y, optimize=False).log_marginal_likelihood()
+    assert info["lml_initial"] == pytest.approx(start, rel=1e-10)
+    assert info["lml_final"] == pytest.approx(gp.log_marginal_likelihood(), rel=1e-10) and info["lml_final"] > start
+    assert "TrajectoryGP" in capsys.readouterr().err  # verbose: a progress bar
 
 
 # ---------------------------------------------------------------- jitter
@@ -267,7 +273,8 @@ def test_bad_predict_input_and_hand_set_hyperparameters():
     gp.alpha1 *= 2  # set by hand: the Cholesky is recomputed before the next prediction
     ref = TrajectoryGP(**{**h, "alpha1": 2 * h["alpha1"]}).fit(X, Y, optimize=False)
     np.testing.assert_allclose(gp.predict(X[:3]), ref.predict(X[:3]), rtol=1e-12)
-    assert issubclass(InputError, HumanPredError)
+    with pytest.raises(HumanPredError, match="theta"):  # what callers catch; the message names the setting
+        TrajectoryGP(theta=-np.ones(X.shape[1:])).fit(X, Y, optimize=False)
 
 
 # ---------------------------------------------------------------- properties

@@ -75,3 +75,56 @@ def test_lin_pred_in_joint_angles_follows_the_straight_wrist_line():
         np.testing.assert_allclose(wrist, line, atol=1e-5)
         lengths = [model.joint_index(n) for n in ("upper_arm_length_r", "forearm_length_r")]
         np.testing.assert_array_equal(out[:, lengths], np.repeat(past[-1:, lengths], 12, axis=0))  # lengths fixed
+
+
+def test_get_checks_options_against_the_class_and_what_it_forwards_to():
+    with pytest.raises(InputError, match=r"'vel_pred' takes no option 'max_windows'; valid options: history, "
+                                         r"representation$"):
+        predictors.get("vel_pred", max_windows=10)
+    # gp_trajopt: its own options, gp_multistep's, and GPDynamics' (its **options reach GPDynamics)
+    valid = predictors.get_class("gp_trajopt").option_names()
+    assert {"gamma", "obstacles", "gp_representation", "max_windows", "normalize", "gp_options"} <= valid
+    with pytest.raises(InputError, match="takes no option 'gama'.*gamma") as err:
+        predictors.get("gp_trajopt", gama=1.0)
+    assert "max_windows" in str(err.value) and "normalize" in str(err.value)
+    assert predictors.get("gp_trajopt", normalize=False).dynamics.normalize is False  # a forwarded option works
+    assert "hidden_size" in predictors.get_class("lstm").option_names()  # LSTMDynamics' options
+    with pytest.raises(InputError, match="no option 'hidden'.*hidden_size"):
+        predictors.get("lstm", hidden=3)
+    assert predictors.get_class("ja_multistep").option_names() >= {"max_windows", "seed", "history"}
+
+
+def test_behaviour_is_told_by_class_attributes():
+    table = {name: (c.uses_goal, c.needs_fit, c.uses_gp, c.solves_per_window)
+             for name in predictors.available() for c in [predictors.get_class(name)]}
+    assert table["zero_vel"] == table["vel_pred"] == (False, False, False, False)
+    assert table["lin_pred"] == (True, False, False, False)
+    assert table["gp_multistep"] == table["ja_multistep"] == (False, True, True, False)
+    assert table["gp_trajopt"] == table["ja_trajopt"] == (True, True, True, True)
+    assert table["lstm"] == (False, True, False, False)
+
+
+def test_predict_result_gives_states_variance_and_timings():
+    trajs = synthetic_splines(12, seed=0)
+    gp = predictors.get("gp_multistep", history=10, max_windows=120).fit(trajs)
+    res = gp.predict_result(trajs[0][:10], 6)
+    mean, var = gp.dynamics.rollout(trajs[0][:10], 6)
+    np.testing.assert_array_equal(res.states, mean)
+    np.testing.assert_array_equal(res.variance, var)
+    np.testing.assert_array_equal(gp.predict(trajs[0][:10], 6), res.states)
+    assert res.solver is None and res.timings["predict_s"] > 0 and res.variance.shape == (6,)
+    base = predictors.get("vel_pred", history=2).predict_result(np.array([[0.0], [1.0]]), 2)
+    np.testing.assert_array_equal(base.states, [[2.0], [3.0]])
+    assert base.variance is None and base.solver is None
+
+
+def test_trajopt_predict_result_holds_the_solver_result_and_last_result_is_deprecated():
+    trajs = synthetic_splines(10, seed=1)
+    opt = predictors.get("gp_trajopt", history=10, max_windows=60, max_iter=20).fit(trajs)
+    goal = trajs[0][24]
+    res = opt.predict_result(trajs[0][:10], 15, goal)
+    np.testing.assert_array_equal(res.states, res.solver.states)
+    assert res.solver.success and abs(res.states[-1, 0] - goal[0]) < 1e-5
+    assert res.timings["solve_s"] == res.solver.time_s and res.timings["predict_s"] >= res.timings["solve_s"]
+    with pytest.warns(DeprecationWarning, match="predict_result"):
+        assert opt.last_result_ is res.solver

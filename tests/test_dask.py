@@ -18,22 +18,13 @@ from humanpred import cli
 from humanpred.errors import InputError, MissingDependencyError
 from humanpred.evaluation import parallel, runner
 from humanpred.evaluation.parallel import Executor, check_scheduler
+from humanpred.evaluation.report import without_timings
 
 needs_dask = pytest.mark.skipif(importlib.util.find_spec("distributed") is None, reason='needs humanpred[dask]')
 ROOT = Path(__file__).resolve().parents[1]
 EVALUATE = ["evaluate", "--data", "synthetic-reaches", "--representation", "wrist", "--methods",
             "zero_vel,lin_pred,gp_multistep,gp_trajopt", "--train-windows", "40", "--test-windows", "4", "--horizon",
             "15", "--quiet"]
-
-
-def _without_timings(obj):
-    """The results with timings (keys ending in _s, *time*) and the scheduler entry left out."""
-    if isinstance(obj, dict):
-        return {k: _without_timings(v) for k, v in obj.items()
-                if not (k.endswith("_s") or "time" in k or k == "scheduler")}
-    if isinstance(obj, list):
-        return [_without_timings(v) for v in obj]
-    return obj
 
 
 @needs_dask
@@ -47,7 +38,7 @@ def test_evaluate_on_a_two_worker_local_cluster_gives_the_local_results(tmp_path
     assert b["config"]["scheduler"] == {"backend": "dask", "scheduler": "local", "workers": 2}
     assert b["synthetic-reaches"]["gp_trajopt"]["trajopt_success_rate"] >= 0.5  # real solves, not fallbacks
     # byte-identical JSON once timings and the scheduler entry are left out
-    assert json.dumps(_without_timings(a), indent=1) == json.dumps(_without_timings(b), indent=1)
+    assert json.dumps(without_timings(a), indent=1) == json.dumps(without_timings(b), indent=1)
     assert a["synthetic-reaches"]["gp_trajopt"]["fit_time_s"] > 0  # timings were there, and were dropped
 
 

@@ -39,3 +39,15 @@ def results_markdown(results: Mapping[str, Any], unit_scale: float = 1.0, unit: 
 def save_json(obj: Any, path: str | Path) -> Path:
     """Write JSON atomically (indent 1, finite floats only)."""
     return atomic_write_text(path, json.dumps(obj, indent=1, allow_nan=False) + "\n")
+
+
+def without_timings(results: Any) -> Any:
+    """``results`` less what differs between runs of the same experiment: timings (keys ending in ``_s`` or
+    holding ``time``) and where the work ran (``scheduler``). Two runs with the same seeds, locally or on Dask,
+    give equal dumps of this."""
+    if isinstance(results, Mapping):
+        return {k: without_timings(v) for k, v in results.items()
+                if not (k.endswith("_s") or "time" in k or k == "scheduler")}
+    if isinstance(results, list):
+        return [without_timings(v) for v in results]
+    return results

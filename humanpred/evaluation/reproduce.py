@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Mapping
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -36,13 +37,14 @@ from humanpred.data.dataset import Dataset
 from humanpred.data.mocap import MOCAP_REPRESENTATIONS as REACH_REPRESENTATIONS
 from humanpred.errors import InputError
 from humanpred.evaluation.metrics import DIVERGED  # noqa: F401  (its old home)
-from humanpred.evaluation.parallel import Executor, check_scheduler
+from humanpred.evaluation.parallel import Executor, active, check_scheduler
 from humanpred.evaluation.runner import (  # noqa: F401  (matched_windows: its old home)
     fit_methods,
     matched_windows,
     score_predictors,
     standard_split,
 )
+from humanpred.evaluation.runner import predict_windows as runner_predict_windows
 from humanpred.representation import joint_positions
 
 #: the paper's 1 s study (Humanoids 2018, Sec. V): wrist error mean and SD in metres
@@ -164,6 +166,14 @@ def fit_simple(train: Dataset, names: list[str], cfg: ReproduceConfig) -> dict[s
 
 
 # ---- prediction and scoring: the experiment runner's --------------------------------------------------
+def predict_windows(pred: Any, pasts: np.ndarray, goals: np.ndarray | None, steps: int, jobs: int = 1,
+                    progress: bool = False) -> tuple[np.ndarray, dict[str, Any]]:
+    """:func:`humanpred.evaluation.runner.predict_windows` in ``jobs`` worker processes (the signature this
+    module had); inside a run's executor, that one is used."""
+    with nullcontext() if active() is not None else Executor(jobs):
+        return runner_predict_windows(pred, pasts, goals, steps, progress)
+
+
 def score_methods(methods: Mapping[str, Any], tests: Mapping[str, Dataset], truth_rep: str, horizon: int,
                   n_windows: int | None, goal: str, cfg: ReproduceConfig, desc: str = "methods"
                   ) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -92,8 +92,7 @@ def main() -> None:
     splits = []
     for i, traj in enumerate(test[: args.repeats]):
         s = 15 + i
-        pred.predict(traj[s : s + HISTORY], 30, goal_of("joint_angles", traj[s + HISTORY + 29]))
-        r = pred.last_result_
+        r = pred.predict_result(traj[s : s + HISTORY], 30, goal_of("joint_angles", traj[s + HISTORY + 29])).solver
         splits.append({"time_s": r.time_s, "gp_time_s": r.gp_time_s, "constraint_time_s": r.constraint_time_s,
                        "solver_time_s": r.solver_time_s, "n_iter": r.n_iter, "success": bool(r.success)})
     med = {k: statistics.median(s[k] for s in splits) for k in ("time_s", "gp_time_s", "constraint_time_s",

@@ -23,6 +23,7 @@ def test_console_script_runs():
     assert out.returncode == 0 and "humanpred" in out.stdout
 
 
+@pytest.mark.slow
 def test_demo_writes_results_and_figure(tmp_path, capsys):
     rc = main(["demo", "--out", str(tmp_path), "--quiet", "--train-windows", "150", "--test-windows", "6"])
     assert rc == 0

@@ -50,6 +50,7 @@ def _die_once(marker: str, i: int) -> tuple[int, int]:
     return i, os.getpid()
 
 
+@pytest.mark.slow
 @needs_dask
 def test_local_cluster_binds_localhost_reruns_dead_workers_and_shuts_down(tmp_path):
     with Executor(jobs=2, scheduler="local") as ex:
@@ -98,6 +99,7 @@ def test_without_dask_the_flag_says_how_to_install(monkeypatch, capsys):
     assert 'pip install "humanpred[dask]"' in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_no_dask_import_without_the_flag(tmp_path):
     code = ("import sys; from humanpred import cli; "
             f"rc = cli.main({[*EVALUATE, '--methods', 'lin_pred,gp_trajopt', '--jobs', '2']!r}); "

@@ -50,6 +50,7 @@ def fitted() -> LSTMDynamics:
     return LSTMDynamics(epochs=40, patience=50, **SMALL).fit(sinusoids(12, seed=0))
 
 
+@pytest.mark.slow
 def test_learns_sinusoids_better_than_zero_change_and_constant_velocity(fitted: LSTMDynamics) -> None:
     W, S = windows_of(sinusoids(4, seed=1))  # held-out trajectories
     err = np.linalg.norm(fitted.predict_next(W) - S, axis=1).mean()
@@ -64,6 +65,7 @@ def test_learns_sinusoids_better_than_zero_change_and_constant_velocity(fitted: 
     assert h["time_s"] > 0
 
 
+@pytest.mark.slow
 def test_rollout_shapes_and_consistency(fitted: LSTMDynamics) -> None:
     trajs = sinusoids(3, seed=2)
     past = np.stack([a[:T] for a in trajs])  # (3, T, 2)
@@ -139,6 +141,7 @@ def test_window_split_with_few_trajectories_and_no_validation(capsys) -> None:
     assert m0.history_["n_train_windows"] == 25
 
 
+@pytest.mark.slow
 def test_bad_inputs_raise_clear_errors(fitted: LSTMDynamics, tmp_path) -> None:
     with pytest.raises(NotFittedError, match="call fit"):
         LSTMDynamics().predict_next(np.zeros((1, T, 2)))
@@ -189,6 +192,7 @@ def test_bad_inputs_raise_clear_errors(fitted: LSTMDynamics, tmp_path) -> None:
         LSTMDynamics(representation="delta")
 
 
+@pytest.mark.slow
 def test_corrupt_or_newer_file_raises_model_file_error(fitted: LSTMDynamics, tmp_path) -> None:
     import json
 

@@ -84,6 +84,7 @@ def test_joint_angle_dataset(few_clips):
     assert np.linalg.norm(model.frame_position("wrist", q_end) - ds.goals[0]) < 0.03
 
 
+@pytest.mark.slow
 def test_data_info_lists_29_clips_and_5_actors(hdm05_dir: Path, tmp_path: Path):
     from humanpred.cli.data import add_parser, data_info, format_info
 

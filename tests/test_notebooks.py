@@ -40,6 +40,7 @@ def test_committed_notebooks_have_no_outputs(name):
             assert cell.outputs == [] and cell.execution_count is None
 
 
+@pytest.mark.slow
 def test_walkthrough_runs(tmp_path, monkeypatch, shared_data):
     nb = _execute("walkthrough.ipynb", tmp_path, monkeypatch, HUMANPRED_DATA=str(shared_data))
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)
@@ -50,6 +51,7 @@ def test_walkthrough_runs(tmp_path, monkeypatch, shared_data):
     assert "<html" in page.lower() and len(page) > 10_000
 
 
+@pytest.mark.slow
 def test_reproduce_notebook_runs(tmp_path, monkeypatch):
     nb = _execute("reproduce.ipynb", tmp_path, monkeypatch, HUMANPRED_REPRODUCE_DATA="synthetic-reaches",
                   HUMANPRED_JOBS="1")

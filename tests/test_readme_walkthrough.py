@@ -51,6 +51,7 @@ def _env() -> dict[str, str]:
     return env
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("block", range(2), ids=["synthetic-reaches", "hdm05"])
 def test_cli_walkthrough_runs_as_written(block, tmp_path, shared_data):
     blocks = _blocks("walkthrough", "bash")
@@ -67,6 +68,7 @@ def test_cli_walkthrough_runs_as_written(block, tmp_path, shared_data):
             assert "predicted 30 states" in out.stdout and "trajopt: success=" in out.stdout
 
 
+@pytest.mark.slow
 def test_python_walkthrough_runs_as_written(tmp_path, monkeypatch):
     (code,) = _blocks("python-walkthrough", "python")
     monkeypatch.chdir(tmp_path)

@@ -43,6 +43,7 @@ def quick_run(tmp_path_factory):
     return out, json.loads((out / "results.json").read_text())
 
 
+@pytest.mark.slow
 def test_results_json_layout(quick_run):
     _, res = quick_run
     assert {"fig4_theta", "fig5_training_size", "fig6_arm", "reach_1s", "claims", "config", "figures"} <= set(res)
@@ -117,6 +118,7 @@ def test_compare_and_claims_on_known_numbers():
     assert all(r["holds"] is None and r["evidence"] == [] for r in rows[1:])  # methods not in these results
 
 
+@pytest.mark.slow
 def test_figures_and_markdown(quick_run):
     out, res = quick_run
     expected = {"fig4_theta.png", "fig6_arm_per_joint.png", "reach_1s_per_step.png", "fig7_reach_1s_example0.png",
@@ -167,6 +169,7 @@ def test_parallel_trajopt_matches_serial():
                                                                   for r in results]))
 
 
+@pytest.mark.slow
 def test_hdm05_reaches_and_split(hdm05_dir, monkeypatch):
     monkeypatch.setenv("HUMANPRED_DATA", str(hdm05_dir.parent))
     assert resolve_data("hdm05") == str(hdm05_dir)

@@ -16,6 +16,7 @@ def hdm05_clips(hdm05_dir: Path):
     return load_clips(hdm05_dir)
 
 
+@pytest.mark.slow
 def test_finds_a_reach_in_every_grabhighr_clip(hdm05_clips):
     assert len(hdm05_clips) == 29
     for clip in hdm05_clips:
@@ -63,6 +64,7 @@ def test_bad_input():
     assert segment_reaches(np.zeros((50, 3)), 100.0) == []
 
 
+@pytest.mark.slow
 def test_plot_reach(hdm05_clips, tmp_path: Path):
     from humanpred.plots.data import plot_reach
 

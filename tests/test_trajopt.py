@@ -184,8 +184,9 @@ def test_predictors_gp_trajopt_and_ja_trajopt(reaches):
     assert p.uses_goal and "gp_trajopt" in predictors.available() and "ja_trajopt" in predictors.available()
     p.fit(trajs)
     goal = trajs[0][20] + 0.01
-    out = p.predict(trajs[0][:8], 12, goal)
-    assert out.shape == (12, 3) and p.last_result_.success
+    res = p.predict_result(trajs[0][:8], 12, goal)
+    out = res.states
+    assert out.shape == (12, 3) and res.solver.success
     np.testing.assert_allclose(out[-1], goal, atol=1e-6)
     q = predictors.from_dynamics("gp_trajopt", p.dynamics, representation="wrist", gamma=0.0)
     assert q.dynamics is p.dynamics and q.gamma == 0.0
@@ -198,6 +199,7 @@ def test_predictors_gp_trajopt_and_ja_trajopt(reaches):
                                   representation="joint_angles")
     traj = reaches.trajectories[5]
     target = goal_of("joint_angles", traj[45])
-    out = ja.predict(traj[30:36], 10, target)
-    assert out.shape == (10, 17) and ja.last_result_.success, ja.last_result_.message
+    res = ja.predict_result(traj[30:36], 10, target)
+    out = res.states
+    assert out.shape == (10, 17) and res.solver.success, res.solver.message
     np.testing.assert_allclose(default_model().frame_position("wrist", out[-1]), target, atol=1e-6)

@@ -171,6 +171,7 @@ def _grey_pixels(img: np.ndarray) -> int:
     return int(((spread <= 6 / 255) & (v > 60 / 255) & (v < 200 / 255)).sum())
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 @pytest.mark.parametrize("rep", ["joint_angles", "arm"])
 def test_static_page_renders_human_and_predictions_in_chromium(reaches, tmp_path, rep):
@@ -197,6 +198,7 @@ def test_static_page_renders_human_and_predictions_in_chromium(reaches, tmp_path
 
 
 
+@pytest.mark.slow
 def test_live_server_listens_on_localhost_only_and_stops_on_ctrl_c(tmp_path):
     if not Path("/proc/net/tcp").exists():
         pytest.skip("needs Linux /proc")

@@ -2,9 +2,10 @@
 results are the same bits.
 
 The sweep: ja_trajopt and lin_pred (plus gp_multistep) on test windows of the built-in synthetic reaches in
-joint angles, one SLSQP solve per window (the work the scheduler distributes). Each run is the whole
-``run_experiment`` (GP fit in this process, then the windows), so the Dask rows include starting the cluster
-and scattering the fitted predictor. The results of every run are compared with the first, timings and the
+joint angles, one SLSQP solve per window (the work the scheduler distributes). The methods are fitted once
+(GP on 200 windows); each run then scores them with ``score_predictors`` inside its executor. "cluster
+start" is starting the LocalCluster and importing the solver's modules on its workers; "scoring" includes
+scattering the fitted predictor. The results of every run are compared with the first, timings and the
 scheduler entry left out.
 
     python benchmarks/scheduler_workers.py [--quick] [--out benchmarks/results/scheduler_workers.json]
@@ -13,6 +14,7 @@ scheduler entry left out.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import platform
@@ -20,10 +22,18 @@ import time
 
 from humanpred.data.dataset import atomic_write_text
 from humanpred.data.sources import open_dataset
+from humanpred.evaluation.parallel import Executor
 from humanpred.evaluation.report import without_timings
-from humanpred.evaluation.runner import ExperimentConfig, run_experiment
+from humanpred.evaluation.runner import fit_methods, score_predictors, standard_split
 
 METHODS = ["lin_pred", "gp_multistep", "ja_trajopt"]
+
+
+def _warm(ex: Executor) -> None:
+    """Import the solver's modules on every worker (seconds: Pinocchio, scipy), so that the timed part is the work."""
+    if ex.client is not None:
+        ex.client.run(importlib.import_module, "humanpred.predictors.trajopt")
+        ex.client.run(importlib.import_module, "humanpred.trajopt.core")
 
 
 def main() -> None:
@@ -34,31 +44,38 @@ def main() -> None:
     args = ap.parse_args()
     n_windows, max_iter = (4, 10) if args.quick else (args.windows, 50)
     data = open_dataset("synthetic-reaches", "joint_angles", seed=0)
+    train, test, _ = standard_split(data, 0)
+    t0 = time.perf_counter()
+    fitted = fit_methods(train, METHODS, 10, 200, 0, {"ja_trajopt": {"max_iter": max_iter}})
+    fit_s = time.perf_counter() - t0
     runs = [("local, 1 process", 1, None), ("Dask LocalCluster, 1 worker", 1, "local"),
             ("Dask LocalCluster, 2 workers", 2, "local")]
     rows, reference = [], None
     for label, jobs, scheduler in runs:
-        cfg = ExperimentConfig(horizon=30, n_test_windows=n_windows, max_train_windows=200, jobs=jobs,
-                               scheduler=scheduler, method_options={"ja_trajopt": {"max_iter": max_iter}})
         t0 = time.perf_counter()
-        res = run_experiment(data, METHODS, cfg, dataset_name="synthetic-reaches", progress=False)
-        wall = time.perf_counter() - t0
-        entry = res["synthetic-reaches"]["ja_trajopt"]
+        with Executor(jobs, scheduler) as ex:
+            _warm(ex)
+            start_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            res, _ = score_predictors(fitted, {"joint_angles": test}, "joint_angles", 30, 10, n_windows, "last_step", 0)
+            work_s = time.perf_counter() - t0
+        entry = res["ja_trajopt"]
         text = json.dumps(without_timings(res), sort_keys=True)
         reference = reference or text
-        rows.append({"run": label, "jobs": jobs, "scheduler": scheduler, "wall_s": wall,
-                     "ja_trajopt_predict_s": entry["predict_time_s_per_window"] * n_windows,
+        rows.append({"run": label, "jobs": jobs, "scheduler": scheduler, "start_s": start_s, "work_s": work_s,
+                     "ja_trajopt_s": entry["predict_time_s_per_window"] * n_windows,
                      "ja_trajopt_wrist_mean_m": entry["wrist"]["mean"], "same_results_as_first": text == reference})
-    base = rows[1]["ja_trajopt_predict_s"]
-    print(f"{n_windows} windows of ja_trajopt (D = 30, SLSQP max_iter {max_iter}), {os.cpu_count()} CPUs\n")
-    print("| run | wall (s) | ja_trajopt windows (s) | speed-up vs 1 worker | wrist mean (m) | same results |")
-    print("|---|---|---|---|---|---|")
+    base = rows[1]["ja_trajopt_s"]
+    print(f"{n_windows} windows of ja_trajopt (D = 30, SLSQP max_iter {max_iter}), GP fit {fit_s:.1f} s, "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}\n")
+    print("| run | cluster start (s) | scoring (s) | ja_trajopt windows (s) | speed-up vs 1 worker | wrist mean (m) "
+          "| same results |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['run']} | {r['wall_s']:.1f} | {r['ja_trajopt_predict_s']:.1f} | "
-              f"{base / r['ja_trajopt_predict_s']:.2f} | {r['ja_trajopt_wrist_mean_m']:.4f} | "
-              f"{r['same_results_as_first']} |")
-    out = {"n_windows": n_windows, "max_iter": max_iter, "cpus": os.cpu_count(), "machine": platform.platform(),
-           "load_average": os.getloadavg(), "rows": rows}
+        print(f"| {r['run']} | {r['start_s']:.1f} | {r['work_s']:.1f} | {r['ja_trajopt_s']:.1f} | "
+              f"{base / r['ja_trajopt_s']:.2f} | {r['ja_trajopt_wrist_mean_m']:.4f} | {r['same_results_as_first']} |")
+    out = {"n_windows": n_windows, "max_iter": max_iter, "fit_s": fit_s, "cpus": os.cpu_count(),
+           "machine": platform.platform(), "load_average": os.getloadavg(), "rows": rows}
     atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
     print(f"\nwrote {args.out}")
 

@@ -98,7 +98,8 @@ class PredictionResult:
 
 
 class Predictor:
-    """Base class. Subclasses set ``uses_goal`` and implement ``_predict``.
+    """Base class. Subclasses set the behaviour attributes below and implement ``_predict`` (states only) or
+    ``_predict_result`` (a :class:`PredictionResult` with variance, solver result, timings).
 
     Args:
         representation: the data representation (``state``, ``wrist``, ``arm``, ``joint_angles``).
@@ -112,7 +113,7 @@ class Predictor:
     needs_fit: ClassVar[bool] = False
     #: the method fits a GPDynamics (``.dynamics``) and takes ``max_windows``, ``seed``, ``gp_options``
     uses_gp: ClassVar[bool] = False
-    #: each window is one optimisation (seconds each): the runner sends chunks of windows to workers
+    #: each window is one optimisation (seconds each): the runner sends each window to the workers
     solves_per_window: ClassVar[bool] = False
     #: "module:Class" receiving the ``**options`` the constructor does not name (for :meth:`option_names`)
     forwards_options_to: ClassVar[str | None] = None

@@ -70,6 +70,7 @@ def test_local_cluster_binds_localhost_reruns_dead_workers_and_shuts_down(tmp_pa
 
 @needs_dask
 def test_ctrl_c_shuts_the_cluster_down_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    children = set(multiprocessing.active_children())  # e.g. joblib's reusable workers of earlier tests
     started = []
     real_connect = Executor._connect
 
@@ -87,7 +88,7 @@ def test_ctrl_c_shuts_the_cluster_down_and_writes_nothing(tmp_path, monkeypatch,
     assert "interrupted" in capsys.readouterr().err
     assert not out.exists() and not list(tmp_path.iterdir())  # no file, no temporary file
     assert started and started[0].status.name == "closed"
-    assert not multiprocessing.active_children()
+    assert set(multiprocessing.active_children()) <= children  # the cluster's workers are gone
 
 
 def test_without_dask_the_flag_says_how_to_install(monkeypatch, capsys):

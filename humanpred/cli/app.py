@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from humanpred import __version__
+from humanpred.cli.options import add_scheduler_options
 from humanpred.cli.sources import add_source_arguments
 from humanpred.cli.sources import sources as cli_sources
 from humanpred.data.sources import describe_sources
@@ -63,7 +64,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """Fit on built-in data, evaluate the predictors, print the table, write results, a figure and a page."""
     from humanpred.data.dataset import atomic_write_text
     from humanpred.data.sources import open_dataset
-    from humanpred.evaluation.runner import ExperimentConfig, results_markdown, run_experiment, save_json
+    from humanpred.evaluation.report import results_markdown, save_json
+    from humanpred.evaluation.runner import ExperimentConfig, run_experiment, standard_split
     from humanpred.plots.figures import plot_per_step_error
 
     out = Path(args.out)
@@ -80,6 +82,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     name = describe_sources(spec) + ("" if data.representation == "state" else f" ({data.representation})")
     fitted: dict = {}
     results = run_experiment(data, methods, cfg, dataset_name=name, progress=not args.quiet, fitted=fitted)
+    test = standard_split(data, args.seed)[1]  # the test side run_experiment scored, for the page
     results["config"]["wall_time_s"] = time.perf_counter() - t0
     written = [save_json(results, out / "results.json")]
     table = results_markdown(results)
@@ -88,7 +91,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if not args.no_page:
         from humanpred.viewer.core import write_demo_page
 
-        test = fitted.pop("_test")
         page = write_demo_page(test, fitted, out / "prediction.html", horizon=args.horizon, history=args.history,
                                seed=args.seed)
         if page is not None:
@@ -101,14 +103,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
 # ---- evaluate -----------------------------------------------------------------------------------
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from humanpred.data.sources import open_dataset
-    from humanpred.evaluation.runner import ExperimentConfig, results_markdown, run_experiment, save_json
+    from humanpred.evaluation.report import results_markdown, save_json
+    from humanpred.evaluation.runner import ExperimentConfig, run_experiment
 
     spec, test_spec = cli_sources(args), cli_sources(args, test=True)
     data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed)
     test = open_dataset(test_spec, args.representation, fps=args.fps, seed=args.seed) if test_spec else None
     cfg = ExperimentConfig(
         horizon=args.horizon, history=args.history, n_test_windows=args.test_windows,
-        max_train_windows=args.train_windows, seed=args.seed, goal=args.goal,
+        max_train_windows=args.train_windows, seed=args.seed, goal=args.goal, jobs=args.jobs,
+        scheduler=args.scheduler,
     )
     results = run_experiment(data, _methods(args.methods), cfg, test_data=test, dataset_name=describe_sources(spec),
                              progress=not args.quiet)
@@ -233,7 +237,7 @@ def _past_from_clip(args: argparse.Namespace, rep: str, history: int, fps_model:
 def cmd_predict(args: argparse.Namespace) -> int:
     from humanpred.data.dataset import atomic_savez
     from humanpred.dynamics.gp import GPDynamics
-    from humanpred.evaluation.runner import save_json
+    from humanpred.evaluation.report import save_json
     from humanpred.predictors import from_dynamics
     from humanpred.representation import goal_of, joint_positions
 
@@ -269,7 +273,8 @@ def cmd_predict(args: argparse.Namespace) -> int:
     if predictor.uses_goal and goal is None:
         raise InputError(f"method {args.method} needs a goal: --goal x,y,z or --goal-from-data")
     t0 = time.perf_counter()
-    states = predictor.predict(past, args.horizon, goal)
+    prediction = predictor.predict_result(past, args.horizon, goal)
+    states = prediction.states
     dt = time.perf_counter() - t0
     _, var = dyn.rollout(past, args.horizon)
     header = {"format": "humanpred.prediction", "format_version": 1, "method": args.method,
@@ -277,7 +282,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
               "state_names": extra.get("state_names"), "model": str(args.model),
               "data": None if args.data is None else str(args.data), "trajectory": clip.get("trajectory"),
               "frame": clip.get("frame"), "goal": None if goal is None else goal.tolist()}
-    result = getattr(predictor, "last_result_", None)
+    result = prediction.solver
     if result is not None:
         header["trajopt"] = {"success": bool(result.success), "message": result.message, "cost": result.cost,
                              "constraint_violation": result.constraint_violation, "n_iter": result.n_iter}
@@ -310,6 +315,9 @@ def cmd_predict(args: argparse.Namespace) -> int:
 
 # ---- parser -------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
+    from humanpred.evaluation.runner import GOAL_MODES
+    from humanpred.representation import MOCAP_REPRESENTATIONS
+
     parser = argparse.ArgumentParser(
         prog="humanpred",
         description="Predict human arm motion: GP dynamics + trajectory optimisation (Kratzer et al. 2018).",
@@ -321,7 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(p: argparse.ArgumentParser, data_default: str | None = None, test: bool = False) -> None:
         add_source_arguments(p, data_default, test=test)
-        p.add_argument("--representation", default=None, choices=["wrist", "arm", "joint_angles"],
+        p.add_argument("--representation", default=None, choices=MOCAP_REPRESENTATIONS,
                        help="state representation of mocap data (default joint_angles; ignored for synthetic)")
         p.add_argument("--fps", type=float, default=None, help="frame rate (Hz) for sources without one (text)")
         p.add_argument("--history", type=int, default=10, help="T, past states per window (default 10)")
@@ -343,15 +351,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demo)
 
     p = _add(sub, "evaluate", "Evaluate methods: per-step error, mean and SEM over test windows.",
-             "humanpred evaluate --data synthetic --methods vel_pred,gp_multistep --horizon 30 --json res.json")
+             "humanpred evaluate --data synthetic --methods vel_pred,gp_multistep --horizon 30 --json res.json\n"
+             "  humanpred evaluate --data synthetic-reaches --representation wrist --methods lin_pred,gp_trajopt "
+             "--scheduler local --jobs 2")
     common(p, test=True)
     p.add_argument("--methods", default=DEFAULT_METHODS, help=f"comma-separated (default {DEFAULT_METHODS})")
     p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
     p.add_argument("--train-windows", type=int, default=500, help="GP training windows (default 500)")
     p.add_argument("--test-windows", type=int, default=200, help="test windows; 0 = all (default 200)")
-    p.add_argument("--goal", default="last_step", choices=["last_step", "reach_end"],
+    p.add_argument("--goal", default="last_step", choices=GOAL_MODES,
                    help="goal of goal-informed methods (default: the true state at the last step)")
     p.add_argument("--json", default=None, help="write results JSON here")
+    add_scheduler_options(p)
     p.set_defaults(func=cmd_evaluate)
 
     p = _add(sub, "fit", "Fit GP dynamics on data and save the model (npz + JSON, no pickle).",

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from humanpred.errors import InputError
+from humanpred.representation import MOCAP_REPRESENTATIONS
 
 DEFAULT_METHODS = "vel_pred,lin_pred,gp_multistep"
 EXAMPLE = """examples:
@@ -38,7 +39,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                      "the URL, stop it on Ctrl-C")
     p.add_argument("--data", default="synthetic-reaches", help="synthetic-reaches or a data path "
                    "(default: %(default)s)")
-    p.add_argument("--representation", choices=("wrist", "arm", "joint_angles"), default=None,
+    p.add_argument("--representation", choices=MOCAP_REPRESENTATIONS, default=None,
                    help="state space (default: joint_angles, or the --prediction file's)")
     p.add_argument("--methods", default=DEFAULT_METHODS, help="comma-separated methods (default: %(default)s)")
     p.add_argument("--horizon", type=int, default=30, help="predicted frames D (default: %(default)s)")
@@ -77,10 +78,7 @@ def _fit_predictors(train: Any, methods: Sequence[str], args: argparse.Namespace
     fitted = {}
     for m in methods:
         base = {"representation": train.representation, "history": args.history}
-        try:
-            pred = predictors.get(m, **base, **gp_opts)
-        except TypeError:  # an analytic baseline: no training options
-            pred = predictors.get(m, **base)
+        pred = predictors.get(m, **base, **(gp_opts if predictors.get_class(m).uses_gp else {}))
         t0 = time.perf_counter()
         fitted[m] = pred.fit(train.trajectories)
         _log(f"fitted {m} on {len(train)} trajectories in {time.perf_counter() - t0:.1f} s")

@@ -21,12 +21,14 @@ per-feature weights w = a2 * Theta.ravel() (F,), noise variance s2 = 1 / beta):
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import cho_solve, cholesky, solve_triangular
 
+from humanpred.errors import NumericalError
 from humanpred.gp.kernel import LOG_2PI, cholesky_jitter, kernel_matrix, train_kernel
 
 
@@ -68,7 +70,17 @@ def factorize(
     N, k = Y.shape
     M = len(Z)
     Kmm = train_kernel(Z, a1, w)
-    Lm, eps = cholesky_jitter(Kmm, jitter, max_jitter, warn=warn)
+    try:
+        Lm, eps = cholesky_jitter(Kmm, jitter, max_jitter, warn=False)
+    except NumericalError:
+        raise NumericalError(
+            f"Cholesky of Kmm over the {M} inducing windows failed even with jitter {max_jitter:.1e} * a1: the "
+            "inducing windows are (near) duplicates for these hyperparameters. Use fewer inducing windows "
+            "(n_inducing), remove duplicate windows, or raise max_jitter") from None
+    if eps > 0 and warn:
+        warnings.warn(f"Kmm over the inducing windows is not numerically positive definite; added jitter "
+                      f"{eps:.1e} * a1 to its diagonal (use fewer or more distinct inducing windows)",
+                      RuntimeWarning, stacklevel=3)
     KK = np.zeros((M, M))
     KY = np.zeros((M, k))
     for sl in chunks(N, chunk):  # one pass over the data: Kmn Knm and Kmn Y

@@ -12,7 +12,7 @@ import pytest
 from fdcheck import assert_jacobian
 
 from humanpred.data.dataset import atomic_savez
-from humanpred.errors import HumanPredError, InputError, ModelFileError, NotFittedError
+from humanpred.errors import HumanPredError, InputError, ModelFileError, NotFittedError, NumericalError
 from humanpred.gp import SparseTrajectoryGP, TrajectoryGP
 from humanpred.gp.inducing import kmeans_pp
 
@@ -88,9 +88,11 @@ def gpytorch_sgpr_bound(X, Y, Z, a1, w, beta):
     model.train()
     mll = gpytorch.mlls.ExactMarginalLogLikelihood(lik, model)
     with torch.no_grad():
-        return float(mll(model(Xt), Yt).sum()) * len(X)
+        out = model(Xt)
+        return sum(float(mll(out, y)) for y in Yt) * len(X)
 
 
+@pytest.mark.slow  # importing torch + gpytorch takes 10-30 s on the shared machine
 @pytest.mark.parametrize("beta", [50.0, 1e4])
 def test_bound_matches_gpytorch_sgpr(beta):
     _gpytorch()
@@ -235,6 +237,16 @@ def test_bad_data():
     with pytest.raises(InputError, match="entries"):
         gp.set_log_hyperparameters(np.zeros(3))
     assert issubclass(InputError, HumanPredError)
+
+
+def test_duplicate_inducing_windows_jitter_then_error():
+    X, Y, h, _ = random_problem(15)
+    Z = np.concatenate([X[:5], X[:5]])  # Kmm exactly singular
+    with pytest.warns(RuntimeWarning, match="inducing windows"):
+        gp = SparseTrajectoryGP(**h).fit(X, Y, optimize=False, inducing=Z)
+    assert gp.jitter_ > 0 and np.isfinite(gp.log_marginal_likelihood())
+    with pytest.raises(NumericalError, match="n_inducing"):
+        SparseTrajectoryGP(max_jitter=1e-12, **h).fit(X, Y, optimize=False, inducing=Z)
 
 
 # ---------------------------------------------------------------- save / load

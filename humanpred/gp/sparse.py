@@ -23,11 +23,11 @@ from humanpred.data.dataset import atomic_savez, read_npz_header
 from humanpred.errors import InputError, ModelFileError, NotFittedError, NumericalError
 from humanpred.gp.exact import _OPTIMIZERS, TrajectoryGP, _as_float, _check_hyper
 from humanpred.gp.inducing import kmeans_pp
-from humanpred.gp.kernel import kernel_matrix
 
 SPARSE_GP_FORMAT = "humanpred.sparse_trajectory_gp"
 SPARSE_GP_FORMAT_VERSION = 1
 _UNSET = {"alpha1": 1.0, "alpha2": 1.0, "beta": 1e4}  # the values None stands for with optimize=False
+_CACHE_BYTES = 256 * 2**20  # keep the N x M kernel between the bound's two passes up to this size
 _BOUND_KEYS = ("alpha1", "alpha2", "theta", "beta")
 _SETTINGS = ("n_inducing", "optimizer", "max_iter", "bounds", "optimize_inducing", "n_subset", "kmeans_iter",
              "seed", "jitter", "max_jitter", "chunk_size", "verbose")
@@ -124,7 +124,7 @@ class SparseTrajectoryGP:
 
     def _key(self) -> tuple:
         a1, a2, theta, beta = self._values()
-        return a1, a2, theta.tobytes(), beta, self._Z.tobytes()
+        return a1, a2, theta.tobytes(), beta  # the inducing windows change only inside fit
 
     # ------------------------------------------------------------------ fitting
     def fit(self, X: np.ndarray, Y: np.ndarray, optimize: bool = True, inducing: np.ndarray | None = None
@@ -274,10 +274,11 @@ class SparseTrajectoryGP:
         """(bound, gradient w.r.t. the log vector, gradient w.r.t. Z or None, jitter used)."""
         e = np.exp(vec)
         a1, w, beta = e[0], e[1] * e[2:-1], e[-1]
-        fac = sb.factorize(X, Y, Z, a1, w, beta, self.jitter, self.max_jitter, self.chunk_size, warn=warn)
+        cache = [] if eval_gradient and len(X) * len(Z) * 8 <= _CACHE_BYTES else None  # Knm for both passes
+        fac = sb.factorize(X, Y, Z, a1, w, beta, self.jitter, self.max_jitter, self.chunk_size, warn, cache)
         if not eval_gradient:
             return fac.bound, None, None, fac.eps
-        g, gZ = sb.bound_gradient(X, Y, Z, a1, w, beta, fac, self.chunk_size, wrt_inducing)
+        g, gZ = sb.bound_gradient(X, Y, Z, a1, w, beta, fac, self.chunk_size, wrt_inducing, cache)
         return fac.bound, g, gZ, fac.eps
 
     def _factorize(self, warn: bool) -> None:
@@ -287,6 +288,9 @@ class SparseTrajectoryGP:
         fac = sb.factorize(self._Xc, self.Y_train_, self._Z, a1, a2 * theta.ravel(), beta, self.jitter,
                            self.max_jitter, self.chunk_size, warn=warn)
         self.gamma_, self.Cv_, self.bound_, self.jitter_ = fac.gamma, fac.Cv, fac.bound, fac.eps
+        self._a1, self._sqrt_w = a1, np.sqrt(a2 * theta.ravel())  # the prediction fast path: scaled windows
+        self._Zs = self._Z * self._sqrt_w
+        self._zz = np.einsum("mf,mf->m", self._Zs, self._Zs)
         self._gammaZ = None
         self._factor_key = self._key()
 
@@ -330,12 +334,11 @@ class SparseTrajectoryGP:
         eq. (3); add 1/beta for the noisy-observation variance)."""
         self._require_fit()
         Xs = self._flat(X)
-        a1, a2, theta, _ = self._values()
-        Ks = kernel_matrix(Xs, self._Z, a1, a2 * theta.ravel())
+        Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)  # k*m (M, M_ind)
         mean = Ks @ self.gamma_
         if not return_var:
             return mean
-        return mean, np.maximum(a1 - np.einsum("mb,mb->m", Ks @ self.Cv_, Ks), 0.0)
+        return mean, np.maximum(self._a1 - np.einsum("mb,mb->m", Ks @ self.Cv_, Ks), 0.0)
 
     def predict_with_gradients(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Mean (M, k), var (M,), dmean (M, k, T, d) = d mean[m, c] / d X[m] and dvar (M, T, d) = d var[m] / d X[m]
@@ -343,11 +346,11 @@ class SparseTrajectoryGP:
         self._require_fit()
         Xs = self._flat(X)
         M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs
-        a1, a2, theta, _ = self._values()
         if self._gammaZ is None:
             self._gammaZ = (self.gamma_[:, :, None] * self._Z[:, None, :]).reshape(len(self._Z), -1)
-        mean, var, dmean, dvar = sb.predictive_gradients(Xs, self._Z, self.gamma_, self.Cv_, a1, a2 * theta.ravel(),
-                                                         self._gammaZ)
+        Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)
+        mean, var, dmean, dvar = sb.predictive_gradients(Xs, Ks, self._Z, self.gamma_, self.Cv_, self._a1,
+                                                         self._sqrt_w**2, self._gammaZ)
         return mean, var, dmean.reshape(M, k, T, d), dvar.reshape(M, T, d)
 
     # ------------------------------------------------------------------ persistence

@@ -26,7 +26,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cho_solve, cholesky, solve_triangular
+from scipy.linalg import LinAlgError, cho_solve, cholesky, solve_triangular
 
 from humanpred.errors import NumericalError
 from humanpred.gp.kernel import LOG_2PI, cholesky_jitter, kernel_matrix, train_kernel
@@ -53,20 +53,21 @@ def chunks(n: int, size: int) -> Iterator[slice]:
         yield slice(s, min(n, s + size))
 
 
-def _sandwich(Lm: np.ndarray, E: np.ndarray, trans: str = "T") -> np.ndarray:
-    """Lm^-T E Lm^-1 (trans "T") or Lm^-1 E Lm^-T (trans "N") for a symmetric E (M, M), exactly symmetrised."""
-    X1 = solve_triangular(Lm, E, lower=True, trans=trans, check_finite=False)  # Lm^-T E
-    S = solve_triangular(Lm, X1.T, lower=True, trans=trans, check_finite=False)  # Lm^-T (Lm^-T E)^T
+def _sandwich(Lm: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """Lm^-T E Lm^-1 for a symmetric E (M, M), exactly symmetrised."""
+    X1 = solve_triangular(Lm, E, lower=True, trans="T", check_finite=False)  # Lm^-T E
+    S = solve_triangular(Lm, X1.T, lower=True, trans="T", check_finite=False)  # Lm^-T (Lm^-T E)^T
     return 0.5 * (S + S.T)
 
 
 def factorize(
     X: np.ndarray, Y: np.ndarray, Z: np.ndarray, a1: float, w: np.ndarray, beta: float, jitter: float,
-    max_jitter: float, chunk: int = 4096, warn: bool = True,
+    max_jitter: float, chunk: int = 4096, warn: bool = True, cache: list[np.ndarray] | None = None,
 ) -> SparseFactor:
     """Bound and posterior at (a1, w, beta) for centred flattened X (N, F), Y (N, k) and inducing Z (M, F).
+    If ``cache`` is a list, the Knm chunks are appended to it (for bound_gradient; N * M * 8 bytes).
 
-    Raises NumericalError (from cholesky_jitter) when Kmm stays singular with max_jitter."""
+    Raises NumericalError when Kmm stays singular with max_jitter."""
     N, k = Y.shape
     M = len(Z)
     Kmm = train_kernel(Z, a1, w)
@@ -81,17 +82,24 @@ def factorize(
         warnings.warn(f"Kmm over the inducing windows is not numerically positive definite; added jitter "
                       f"{eps:.1e} * a1 to its diagonal (use fewer or more distinct inducing windows)",
                       RuntimeWarning, stacklevel=3)
-    KK = np.zeros((M, M))
-    KY = np.zeros((M, k))
-    for sl in chunks(N, chunk):  # one pass over the data: Kmn Knm and Kmn Y
+    Li = solve_triangular(Lm, np.eye(M), lower=True, check_finite=False)  # Lm^-1
+    At = np.zeros((M, M))
+    v = np.zeros((M, k))
+    for sl in chunks(N, chunk):  # one pass over the data: At = A A^T with A = Lm^-1 Kmn (PSD by construction)
         Knm = kernel_matrix(X[sl], Z, a1, w)
-        KK += Knm.T @ Knm
-        KY += Knm.T @ Y[sl]
-    At = _sandwich(Lm, KK, trans="N")
+        if cache is not None:
+            cache.append(Knm)
+        A = Li @ Knm.T
+        At += A @ A.T
+        v += A @ Y[sl]
+    At = 0.5 * (At + At.T)
     B = beta * At
     B[np.diag_indices_from(B)] += 1.0
-    LB = cholesky(B, lower=True, check_finite=False)  # B >= I: always positive definite
-    v = solve_triangular(Lm, KY, lower=True, check_finite=False)
+    try:
+        LB = cholesky(B, lower=True, check_finite=False)  # B >= I
+    except LinAlgError:
+        raise NumericalError("B = I + beta Lm^-1 Kmn Knm Lm^-T is not numerically positive definite: Kmm is too "
+                             "ill-conditioned; use fewer inducing windows or raise jitter") from None
     c = solve_triangular(LB, v, lower=True, check_finite=False)
     gamma = beta * solve_triangular(Lm, solve_triangular(LB, c, lower=True, trans="T", check_finite=False),
                                     lower=True, trans="T", check_finite=False)
@@ -107,10 +115,11 @@ def factorize(
 
 def bound_gradient(
     X: np.ndarray, Y: np.ndarray, Z: np.ndarray, a1: float, w: np.ndarray, beta: float, fac: SparseFactor,
-    chunk: int = 4096, wrt_inducing: bool = False,
+    chunk: int = 4096, wrt_inducing: bool = False, cache: list[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Gradient of the bound w.r.t. [log a1, log a2, log Theta (F), log beta] (F + 3,) and, with wrt_inducing,
-    w.r.t. the (centred flattened) inducing windows Z (M, F); see the module docstring for the formulas."""
+    w.r.t. the (centred flattened) inducing windows Z (M, F); see the module docstring for the formulas.
+    ``cache``: the Knm chunks filled by factorize with the same chunk size (else they are recomputed)."""
     N, k = Y.shape
     M, F = Z.shape
     gamma, R = fac.gamma, k * beta * fac.Cv
@@ -118,9 +127,9 @@ def bound_gradient(
     hx2 = np.zeros(F)
     hcol = np.zeros(M)
     HtX = np.zeros((M, F))
-    for sl in chunks(N, chunk):  # second pass: G_nm contracted with dKnm, chunk by chunk
+    for i, sl in enumerate(chunks(N, chunk)):  # second pass: G_nm contracted with dKnm, chunk by chunk
         Xc = X[sl]
-        Knm = kernel_matrix(Xc, Z, a1, w)
+        Knm = cache[i] if cache else kernel_matrix(Xc, Z, a1, w)
         alpha = beta * (Y[sl] - Knm @ gamma)  # Sigma^-1 Y on this chunk
         H = alpha @ gamma.T
         H += Knm @ R  # G_nm
@@ -150,23 +159,35 @@ def bound_gradient(
     return grad, gZ
 
 
+def scaled_cross_kernel(Xs: np.ndarray, Zs: np.ndarray, zz: np.ndarray, a1: float) -> np.ndarray:
+    """eq. (1) between windows whose features are already scaled by sqrt(w): Xs (Ms, F), Zs (M, F) with
+    zz = |Zs|^2 (M,) precomputed (the prediction fast path: the M x F work is done once per fit) -> (Ms, M)."""
+    K = Xs @ Zs.T
+    K *= -2.0
+    K += np.einsum("mf,mf->m", Xs, Xs)[:, None]
+    K += zz[None, :]
+    np.maximum(K, 0.0, out=K)
+    K *= -0.5
+    np.exp(K, out=K)
+    K *= a1
+    return K
+
+
 def predictive_gradients(
-    Xs: np.ndarray, Z: np.ndarray, gamma: np.ndarray, Cv: np.ndarray, a1: float, w: np.ndarray,
-    gammaZ: np.ndarray | None = None,
+    Xs: np.ndarray, Ks: np.ndarray, Z: np.ndarray, gamma: np.ndarray, Cv: np.ndarray, a1: float, w: np.ndarray,
+    gammaZ: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Sparse predictive mean m = K*m gamma (Ms, k), latent variance v = a1 - k*^T Cv k* (Ms,) and their
-    gradients w.r.t. the centred flattened test windows Xs (Ms, F): with dk_b/dx*_f = -k_b w_f (x*_f - z_bf),
+    gradients w.r.t. the centred flattened test windows Xs (Ms, F), given Ks = c(Xs, Z) (Ms, M): with
+    dk_b/dx*_f = -k_b w_f (x*_f - z_bf),
     dm_c/dx*_f = -w_f (x*_f m_c - sum_b k_b gamma_bc z_bf),  dv/dx*_f = 2 w_f (x*_f sum_b P_b - (P Z)_f),
-    P = (K*m Cv) * K*m. gammaZ (M, k*F), if given, is gamma[:, :, None] * Z[:, None, :] reshaped.
+    P = (K*m Cv) * K*m; gammaZ (M, k*F) is gamma[:, :, None] * Z[:, None, :] reshaped.
     Returns mean (Ms, k), var (Ms,), dmean (Ms, k, F), dvar (Ms, F)."""
     Ms, F = Xs.shape
     k = gamma.shape[1]
-    Ks = kernel_matrix(Xs, Z, a1, w)
     mean = Ks @ gamma
     P = (Ks @ Cv) * Ks
     var = np.maximum(a1 - P.sum(axis=1), 0.0)
     dvar = 2.0 * w * (Xs * P.sum(axis=1)[:, None] - P @ Z)
-    if gammaZ is None:
-        gammaZ = (gamma[:, :, None] * Z[:, None, :]).reshape(len(Z), k * F)
     dmean = -w * (Xs[:, None, :] * mean[:, :, None] - (Ks @ gammaZ).reshape(Ms, k, F))
     return mean, var, dmean, dvar

@@ -10,20 +10,12 @@ import os
 import numpy as np
 import pytest
 from fdcheck import assert_jacobian
+from test_gp import random_problem  # random windows, outputs and hyperparameters (N=30, T=3, d=2)
 
 from humanpred.data.dataset import atomic_savez
 from humanpred.errors import HumanPredError, InputError, ModelFileError, NotFittedError, NumericalError
 from humanpred.gp import SparseTrajectoryGP, TrajectoryGP
 from humanpred.gp.inducing import kmeans_pp
-
-
-def random_problem(seed=0, N=40, T=3, d=2, k=2):
-    rng = np.random.default_rng(seed)
-    X = rng.normal(size=(N, T, d))
-    Y = np.sin(X.sum(axis=(1, 2)))[:, None] * np.arange(1, k + 1) + 0.1 * rng.normal(size=(N, k))
-    hyper = dict(alpha1=rng.uniform(0.5, 2), alpha2=rng.uniform(0.5, 1.5),
-                 theta=rng.uniform(0.1, 1.5, (T, d)), beta=rng.uniform(20, 200))
-    return X, Y, hyper, rng
 
 
 # ---------------------------------------------------------------- the bound against eq. (6) and GPyTorch

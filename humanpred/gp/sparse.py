@@ -10,18 +10,17 @@ inducing windows in :mod:`humanpred.gp.inducing`.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
 import humanpred.gp.sparse_bound as sb
-from humanpred.data.dataset import atomic_savez, read_npz_header
-from humanpred.errors import InputError, ModelFileError, NotFittedError, NumericalError
-from humanpred.gp.exact import _OPTIMIZERS, TrajectoryGP, _as_float, _check_hyper
+from humanpred.data.dataset import read_npz_header
+from humanpred.errors import InputError, ModelFileError, NotFittedError
+from humanpred.gp.boxmin import METHODS, minimize_in_box
+from humanpred.gp.exact import TrajectoryGP, _as_float, _check_hyper
 from humanpred.gp.inducing import kmeans_pp
 
 SPARSE_GP_FORMAT = "humanpred.sparse_trajectory_gp"
@@ -66,8 +65,8 @@ class SparseTrajectoryGP:
         optimize_inducing: bool = False, n_subset: int | None = None, kmeans_iter: int = 10, seed: int = 0,
         jitter: float = 1e-10, max_jitter: float = 1e-4, chunk_size: int = 4096, verbose: bool = False,
     ) -> None:
-        if optimizer not in _OPTIMIZERS:
-            raise InputError(f"unknown optimizer {optimizer!r}; valid: {', '.join(_OPTIMIZERS)}")
+        if optimizer not in METHODS:
+            raise InputError(f"unknown optimizer {optimizer!r}; valid: {', '.join(METHODS)}")
         if bounds is not None and (not isinstance(bounds, dict) or set(bounds) - set(_BOUND_KEYS)):
             raise InputError(f"bounds must be a dict with keys among {', '.join(_BOUND_KEYS)}")
         for name, val, low in (("n_inducing", n_inducing, 1), ("max_iter", max_iter, 0),
@@ -210,48 +209,19 @@ class SparseTrajectoryGP:
             raise InputError(f"bounds {bounds} have a low value above the high value")
         nz = self._Z.size if self.optimize_inducing else 0
         lo, hi = np.concatenate([lo, np.full(nz, -np.inf)]), np.concatenate([hi, np.full(nz, np.inf)])
-        start = np.clip(np.concatenate([start, self._Z.ravel()[:nz]]), lo, hi)
+        start = np.concatenate([start, self._Z.ravel()[:nz]])
         scale = 1.0 / (len(X) * self.n_outputs)  # per-value bound: gtol independent of N and k
-        state = {"n_eval": 0, "best": (np.inf, start), "jittered": 0}
+        jittered = [0]
 
-        def objective(p: np.ndarray) -> tuple[float, np.ndarray]:
-            state["n_eval"] += 1
-            q = np.clip(p, lo, hi)
+        def objective(q: np.ndarray) -> tuple[float, np.ndarray]:
             Z = q[F + 3:].reshape(self._Z.shape) if nz else self._Z
-            try:
-                val, g, gZ, eps = self._bound_and_grad(X, Y, Z, q[:F + 3], nz > 0, warn=False)
-            except NumericalError:
-                return np.inf, np.zeros_like(p)
-            state["jittered"] += eps > 0
-            if -val * scale < state["best"][0]:
-                state["best"] = (-val * scale, q.copy())
-            g = np.concatenate([g, gZ.ravel()]) if nz else g
-            return -val * scale, -g * scale * ((p >= lo) & (p <= hi))
+            val, g, gZ, eps = self._bound_and_grad(X, Y, Z, q[:F + 3], nz > 0, warn=False)
+            jittered[0] += eps > 0
+            return -val * scale, -scale * (np.concatenate([g, gZ.ravel()]) if nz else g)
 
-        f0, _ = objective(start)
-        if not np.isfinite(f0):
-            raise NumericalError("the bound is not finite at the starting hyperparameters; pass a smaller beta "
-                                 "(more noise), other start values or a larger max_jitter")
-        bar = None
-        if self.verbose:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=self.max_iter, desc=f"SparseTrajectoryGP {self.optimizer}", unit="it")
-
-        def callback(*_args: Any) -> None:
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(bound=-state["best"][0] / scale)
-
-        method = _OPTIMIZERS[self.optimizer]
-        kw: dict[str, Any] = {"bounds": list(zip(lo, hi, strict=True))} if method == "L-BFGS-B" else {}
-        try:
-            res = minimize(objective, start, jac=True, method=method, callback=callback,
-                           options={"maxiter": self.max_iter}, **kw)
-        finally:
-            if bar is not None:
-                bar.close()
-        best_f, best_p = state["best"]
+        res = minimize_in_box(objective, start, lo, hi, self.optimizer, self.max_iter, "SparseTrajectoryGP",
+                              self.verbose)
+        best_p = res.x
         self.bounds_ = bounds
         if nz:
             self._Z = best_p[F + 3:].reshape(self._Z.shape).copy()
@@ -259,11 +229,10 @@ class SparseTrajectoryGP:
         self.alpha1, self.alpha2, self.beta = float(e[0]), float(e[1]), float(e[-1])
         self.theta = e[2:-1].reshape(self.history, self.dim)
         self.fit_info_ = {
-            "success": bool(res.success), "message": str(res.message), "optimizer": method,
-            "n_iter": int(res.nit), "n_eval": int(state["n_eval"]), "n_optimized_on": len(X),
-            "optimize_inducing": self.optimize_inducing,
-            "bound_initial": float(-f0 / scale), "bound_final": float(-best_f / scale),
-            "n_jittered_evals": int(state["jittered"]),
+            "success": res.success, "message": res.message, "optimizer": res.method, "n_iter": res.n_iter,
+            "n_eval": res.n_eval, "n_optimized_on": len(X), "optimize_inducing": self.optimize_inducing,
+            "bound_initial": -res.fun_initial / scale, "bound_final": -res.fun / scale,
+            "n_jittered_evals": int(jittered[0]),
             "at_bounds": TrajectoryGP._at_bounds(best_p[:F + 3], lo[:F + 3], hi[:F + 3]),
             "time_optimize_s": time.perf_counter() - t0,
         }
@@ -392,12 +361,7 @@ class SparseTrajectoryGP:
                                  f"{exc}); re-save the model") from None
         return gp
 
-    def save(self, path: str | Path) -> Path:
-        """Write the model to ``path`` (npz + JSON header, no pickle), atomically; returns the path."""
-        header, arrays = self.state_dict()
-        path = Path(path)
-        atomic_savez(path, {"header": np.array(json.dumps(header)), **arrays})
-        return path
+    save = TrajectoryGP.save  # state_dict() as npz + JSON header, atomically (the format is in the header)
 
     @classmethod
     def load(cls, path: str | Path) -> SparseTrajectoryGP:

@@ -3,7 +3,8 @@ normalised (per-feature z-scored) flattened windows, then a few Lloyd iterations
 
 Distances use the BLAS expansion of :func:`humanpred.gp.kernel.sq_dist` in chunks, so N = 50,000 windows of
 F = 170 features and M = 500 centres take a few seconds; the k-means++ seeding (Arthur & Vassilvitskii 2007)
-runs on a seeded random subset of at most ``max_seed_points`` windows (the seeding is M sequential passes).
+runs on a seeded random subset of at most ``max_seed_points`` windows (the seeding is M sequential passes);
+the Lloyd iterations use all windows.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ def kmeans_pp_seed(X: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarra
 
 
 def kmeans_pp(
-    X: np.ndarray, m: int, seed: int = 0, n_iter: int = 10, max_seed_points: int = 20000
+    X: np.ndarray, m: int, seed: int = 0, n_iter: int = 5, max_seed_points: int = 5000
 ) -> np.ndarray:
     """m inducing windows (m, F) for flattened windows X (N, F), in the units of X: k-means++ on the
     normalised windows, n_iter Lloyd iterations (an empty cluster keeps its centre), mapped back.

@@ -62,7 +62,7 @@ class SparseTrajectoryGP:
         self, n_inducing: int = 500, alpha1: float | None = None, alpha2: float | None = None,
         theta: np.ndarray | None = None, beta: float | None = None, optimizer: str = "lbfgsb",
         max_iter: int = 200, bounds: dict[str, tuple[float, float]] | None = None,
-        optimize_inducing: bool = False, n_subset: int | None = None, kmeans_iter: int = 10, seed: int = 0,
+        optimize_inducing: bool = False, n_subset: int | None = None, kmeans_iter: int = 5, seed: int = 0,
         jitter: float = 1e-10, max_jitter: float = 1e-4, chunk_size: int = 4096, verbose: bool = False,
     ) -> None:
         if optimizer not in METHODS:

@@ -178,6 +178,13 @@ def test_subset_and_inducing_optimisation():
     assert not np.allclose(moved.inducing_, fixed.inducing_)
 
 
+@pytest.mark.parametrize("optimizer", ["lbfgsb", "cg"])
+def test_bounds_are_honoured_and_reported(optimizer):
+    X, Y, _, _ = random_problem(16, N=60)  # noise SD 0.1, and 8 inducing windows explain less: beta < 100
+    gp = SparseTrajectoryGP(n_inducing=8, max_iter=20, optimizer=optimizer, bounds={"beta": (1e3, 2e3)}).fit(X, Y)
+    assert 1e3 * (1 - 1e-12) <= gp.beta <= 2e3 and "beta:lower" in gp.fit_info_["at_bounds"]
+
+
 def test_unset_hyperparameters_without_optimisation():
     X, Y, _, _ = random_problem(10)
     gp = SparseTrajectoryGP(n_inducing=5).fit(X, Y, optimize=False)

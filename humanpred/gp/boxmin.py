@@ -33,6 +33,19 @@ class BoxResult:
     n_eval: int
 
 
+def at_bounds(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[str]:
+    """Names of the entries of a GP log vector [log a1, log a2, log Theta (F), log beta] that lie on a bound,
+    e.g. ["beta:upper", "theta:lower x3"]."""
+    out = []
+    for name, sl in (("alpha1", slice(0, 1)), ("alpha2", slice(1, 2)), ("theta", slice(2, -1)),
+                     ("beta", slice(-1, None))):
+        for side, edge in (("lower", lo), ("upper", hi)):
+            n = int(np.sum(np.abs(p[sl] - edge[sl]) < 1e-9))
+            if n:
+                out.append(f"{name}:{side}" + (f" x{n}" if name == "theta" else ""))
+    return out
+
+
 def minimize_in_box(
     fun: Callable[[np.ndarray], tuple[float, np.ndarray]], start: np.ndarray, lo: np.ndarray, hi: np.ndarray,
     optimizer: str = "lbfgsb", max_iter: int = 200, desc: str = "", verbose: bool = False,

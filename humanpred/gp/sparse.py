@@ -19,7 +19,7 @@ import numpy as np
 import humanpred.gp.sparse_bound as sb
 from humanpred.data.dataset import read_npz_header
 from humanpred.errors import InputError, ModelFileError, NotFittedError
-from humanpred.gp.boxmin import METHODS, minimize_in_box
+from humanpred.gp.boxmin import METHODS, at_bounds, minimize_in_box
 from humanpred.gp.exact import TrajectoryGP, _as_float, _check_hyper
 from humanpred.gp.inducing import kmeans_pp
 
@@ -48,8 +48,9 @@ class SparseTrajectoryGP:
         bounds: dict with any of "alpha1", "alpha2", "theta", "beta" -> (low, high); defaults relative to v:
             alpha1 [1e-4 v, 1e4 v], alpha2 [1e-4, 1e4], theta [1e-8, 1e8], beta [1e-2 / v, 1e8 / v].
         optimize_inducing: also optimise the inducing windows (M T d more parameters, unbounded).
-        n_subset: if set and N > n_subset, the hyperparameters (and inducing windows) are optimised on a seeded
-            random subset of n_subset windows; the posterior is then computed on all N windows.
+        n_subset: if N > n_subset, the hyperparameters (and inducing windows) are optimised on a seeded random
+            subset of n_subset windows (one bound evaluation costs O(n_subset M^2) instead of O(N M^2)); the
+            posterior is then computed on all N windows. None: optimise on all windows.
         kmeans_iter: Lloyd iterations after the k-means++ seeding.
         seed: seed of the k-means++ and subset draws.
         jitter, max_jitter: if the Cholesky of Kmm fails, jitter * a1 is added to its diagonal, growing x10
@@ -62,7 +63,7 @@ class SparseTrajectoryGP:
         self, n_inducing: int = 500, alpha1: float | None = None, alpha2: float | None = None,
         theta: np.ndarray | None = None, beta: float | None = None, optimizer: str = "lbfgsb",
         max_iter: int = 200, bounds: dict[str, tuple[float, float]] | None = None,
-        optimize_inducing: bool = False, n_subset: int | None = None, kmeans_iter: int = 5, seed: int = 0,
+        optimize_inducing: bool = False, n_subset: int | None = 5000, kmeans_iter: int = 5, seed: int = 0,
         jitter: float = 1e-10, max_jitter: float = 1e-4, chunk_size: int = 4096, verbose: bool = False,
     ) -> None:
         if optimizer not in METHODS:
@@ -76,7 +77,8 @@ class SparseTrajectoryGP:
                 raise InputError(f"{name} = {val!r} must be an integer >= {low}")
         if theta is not None:
             theta = _as_float("theta", theta, 2, "(T, d)").copy()
-        _check_hyper(*(1.0 if v is None else v for v in (alpha1, alpha2)), theta, 1.0 if beta is None else beta)
+        _check_hyper(a1=1.0 if alpha1 is None else alpha1, a2=1.0 if alpha2 is None else alpha2,
+                     beta=1.0 if beta is None else beta, theta=theta)
         self.alpha1 = None if alpha1 is None else float(alpha1)
         self.alpha2 = None if alpha2 is None else float(alpha2)
         self.theta, self.beta = theta, None if beta is None else float(beta)
@@ -233,7 +235,7 @@ class SparseTrajectoryGP:
             "n_eval": res.n_eval, "n_optimized_on": len(X), "optimize_inducing": self.optimize_inducing,
             "bound_initial": -res.fun_initial / scale, "bound_final": -res.fun / scale,
             "n_jittered_evals": int(jittered[0]),
-            "at_bounds": TrajectoryGP._at_bounds(best_p[:F + 3], lo[:F + 3], hi[:F + 3]),
+            "at_bounds": at_bounds(best_p[:F + 3], lo[:F + 3], hi[:F + 3]),
             "time_optimize_s": time.perf_counter() - t0,
         }
 
@@ -253,7 +255,7 @@ class SparseTrajectoryGP:
     def _factorize(self, warn: bool) -> None:
         """Posterior on all training windows at the current hyperparameters: gamma_ (M, k), Cv_ (M, M)."""
         a1, a2, theta, beta = self._values()
-        _check_hyper(a1, a2, theta, beta)
+        _check_hyper(a1=a1, a2=a2, beta=beta, theta=theta)
         fac = sb.factorize(self._Xc, self.Y_train_, self._Z, a1, a2 * theta.ravel(), beta, self.jitter,
                            self.max_jitter, self.chunk_size, warn=warn)
         self.gamma_, self.Cv_, self.bound_, self.jitter_ = fac.gamma, fac.Cv, fac.bound, fac.eps

@@ -1,0 +1,174 @@
+"""Per-frame state of a landmark stream: the reach frame, and joint angles by warm-started IK.
+
+- :class:`ReachFrame`: world -> reach frame (origin, R), fixed at the first frame after a reset from the
+  pelvis position and the hip (or shoulder) heading exactly as the datasets define it
+  (:func:`humanpred.data.mocap.reach_frame`), or given.
+- :class:`StreamIK`: joint angles of the human model from one frame of joint centres, the bounded
+  Levenberg-Marquardt of :mod:`humanpred.kinematics.ik` warm-started from the previous frame (the same
+  per-frame problem that :func:`~humanpred.kinematics.ik.fit_ik` solves offline). The two segment lengths
+  are calibrated from the first ``calibration_s`` seconds of the stream (median shoulder-elbow and
+  elbow-wrist distances, :func:`~humanpred.kinematics.ik.fit_segment_lengths`) or from a given calibration
+  clip, and then held. Until then the running median of the frames so far is used and ``calibrated`` is
+  False, so that a consumer can tell provisional joint angles from final ones.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+
+import numpy as np
+
+from humanpred.data.clip import Clip
+from humanpred.data.mocap import reach_frame, to_reach_frame
+from humanpred.errors import InputError
+from humanpred.kinematics.ik import PELVIS_TRANSLATION, _choose_free, _FrameProblem, fit_segment_lengths
+from humanpred.kinematics.model import HumanModel
+
+#: Landmarks the joint-angle IK fits (the dataset builder's set).
+IK_LANDMARKS = ("pelvis", "thorax", "shoulder", "elbow", "wrist")
+#: Landmarks used for the reach frame's heading when present.
+HEADING_LANDMARKS = ("lhip", "rhip", "lshoulder")
+
+
+class ReachFrame:
+    """The transform world -> reach frame: p_reach = (p - origin) @ R (R's columns: forward, left, up).
+
+    Args:
+        origin, R: a fixed transform; None (default) fixes it at the first frame :meth:`observe` sees.
+    """
+
+    def __init__(self, origin: np.ndarray | None = None, R: np.ndarray | None = None) -> None:
+        self.given = origin is not None
+        if (origin is None) != (R is None):
+            raise InputError("reach_frame needs both an origin (3,) and a rotation (3, 3), or neither")
+        self.origin = None if origin is None else np.asarray(origin, float).reshape(3)
+        self.R = None if R is None else np.asarray(R, float).reshape(3, 3)
+        if self.R is not None and not np.allclose(self.R.T @ self.R, np.eye(3), atol=1e-6):
+            raise InputError("reach_frame rotation is not orthonormal (R^T R != I)")
+        self.how = "given" if self.given else ""
+
+    @classmethod
+    def identity(cls) -> ReachFrame:
+        return cls(np.zeros(3), np.eye(3))
+
+    def reset(self) -> None:
+        if not self.given:
+            self.origin, self.R, self.how = None, None, ""
+
+    @property
+    def fixed(self) -> bool:
+        return self.origin is not None
+
+    def observe(self, frame: Mapping[str, np.ndarray]) -> bool:
+        """Fix the frame from this landmark frame if not fixed yet; False when it cannot be fixed here
+        (no finite pelvis, shoulder or wrist)."""
+        if self.fixed:
+            return True
+        names = [k for k in frame if np.all(np.isfinite(frame[k]))]
+        if not names:
+            return False
+        clip = Clip(np.stack([np.asarray(frame[k], float).reshape(3) for k in names])[None], names, fps=1.0,
+                    name="stream", landmarks={k: k for k in names})
+        try:
+            self.origin, self.R, self.how = reach_frame(clip, 0)
+        except InputError:
+            return False
+        return True
+
+    def apply(self, points: np.ndarray) -> np.ndarray:
+        """World points (..., 3) -> reach frame."""
+        assert self.origin is not None and self.R is not None
+        return to_reach_frame(points, self.origin, self.R)
+
+    def to_world(self, points: np.ndarray) -> np.ndarray:
+        assert self.origin is not None and self.R is not None
+        return np.asarray(points) @ self.R.T + self.origin
+
+
+class StreamIK:
+    """Warm-started per-frame IK with segment lengths calibrated once (see the module docstring).
+
+    Args:
+        model: the HumanModel (default: the bundled one).
+        fps: the stream's nominal rate, to count the calibration frames (Hz).
+        calibration_s: seconds of the stream whose median segment lengths are then held.
+        calibration: optional {landmark: (n, 3)} positions (reach frame) to calibrate from up front.
+        posture_weight: metres per radian, as in :func:`humanpred.kinematics.ik.fit_ik` (default 1e-3).
+        max_nfev: Levenberg-Marquardt evaluations per frame.
+    """
+
+    def __init__(self, model: HumanModel | None = None, fps: float = 120.0, calibration_s: float = 1.0,
+                 calibration: Mapping[str, np.ndarray] | None = None, posture_weight: float = 1e-3,
+                 max_nfev: int = 100) -> None:
+        self.model = model if model is not None else HumanModel.load()
+        self.n_calib = max(1, int(round(calibration_s * fps)))
+        self.posture_weight, self.max_nfev = float(posture_weight), int(max_nfev)
+        m = self.model
+        self.free = np.array(_choose_free(m, list(IK_LANDMARKS)), dtype=int)
+        is_rev = np.array([m.joint_types[i] == "revolute" for i in self.free], dtype=bool)
+        ids = [m.frame_id(f) for f in IK_LANDMARKS]
+        self.problem = _FrameProblem(m, ids, np.ones(len(IK_LANDMARKS)), self.free, np.flatnonzero(is_rev),
+                                     self.posture_weight, 0.0)
+        self.lb, self.ub = m.lower[self.free], m.upper[self.free]
+        self._given = None if calibration is None else {k: np.asarray(v, float) for k, v in calibration.items()}
+        self.reset()
+
+    def reset(self) -> None:
+        self.q_prev: np.ndarray | None = None
+        self.seen: list[np.ndarray] = []  # (5, 3) frames for the calibration
+        self.calibrated = False
+        self.q_ref = self.model.neutral()
+        self.note = ""
+        if self._given is not None:
+            self.q_ref[self.model.length_indices], self.note = fit_segment_lengths(self.model, self._given)
+            self.calibrated = True
+
+    @property
+    def segment_lengths(self) -> dict[str, float]:
+        return self.model.segment_lengths(self.q_ref)
+
+    def _calibrate(self, targets: np.ndarray) -> None:
+        self.seen.append(targets)
+        arr = np.stack(self.seen)
+        lengths, self.note = fit_segment_lengths(
+            self.model, {f: arr[:, i] for i, f in enumerate(IK_LANDMARKS)})
+        self.q_ref[self.model.length_indices] = lengths
+        if len(self.seen) >= self.n_calib:
+            self.calibrated, self.seen = True, []
+
+    def solve(self, frame: Mapping[str, np.ndarray]) -> tuple[np.ndarray | None, dict[str, float]]:
+        """Joint angles (nq,) for one frame of landmarks (reach frame, metres), or None when no IK
+        landmark is finite; info: residual (m, max over the landmarks), evaluations, time (s), converged."""
+        t0 = time.perf_counter()
+        T = np.full((len(IK_LANDMARKS), 3), np.nan)
+        for i, f in enumerate(IK_LANDMARKS):
+            if f in frame:
+                T[i] = np.asarray(frame[f], float).reshape(3)
+        mask = np.isfinite(T).all(axis=1)
+        if not mask.any():
+            return None, {"time_s": time.perf_counter() - t0, "converged": 0.0}
+        if not self.calibrated:
+            self._calibrate(T)
+        m = self.model
+        if self.q_prev is None:  # first frame: the pelvis translation starts at the pelvis target
+            q_prev = self.q_ref.copy()
+            tr = [m.joint_index(j) for j in PELVIS_TRANSLATION]
+            a = next(i for i in range(len(IK_LANDMARKS)) if mask[i])
+            p_model = m.frame_position(IK_LANDMARKS[a], q_prev)
+            q_prev[tr] = np.clip(q_prev[tr] + T[a] - p_model, m.lower[tr], m.upper[tr])
+        else:
+            q_prev = self.q_prev.copy()
+            q_prev[m.length_indices] = self.q_ref[m.length_indices]
+        self.problem.set_frame(q_prev, T, mask, self.q_ref, q_prev)
+        x, converged, nfev = self.problem.solve_lm(np.clip(q_prev[self.free], self.lb, self.ub), self.lb,
+                                                   self.ub, self.max_nfev)
+        q = q_prev.copy()
+        q[self.free] = x
+        if not np.all(np.isfinite(q)):
+            return None, {"time_s": time.perf_counter() - t0, "converged": 0.0}
+        self.q_prev = q
+        P = m.frame_positions(q[None], [f for f, k in zip(IK_LANDMARKS, mask, strict=True) if k])[0]
+        res = float(np.linalg.norm(P - T[mask], axis=1).max())
+        return q, {"time_s": time.perf_counter() - t0, "residual_m": res, "nfev": float(nfev),
+                   "converged": float(converged)}

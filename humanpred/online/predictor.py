@@ -1,0 +1,369 @@
+"""OnlinePredictor: a stream of frames in, a prediction every few frames out, the goal posterior beside it.
+
+::
+
+    online = OnlinePredictor("model.npz", goals=[[0.5, -0.2, 0.3], ...], every=4)
+    for frame, t in stream:                 # frame: {"pelvis": (3,), "wrist": (3,), ...} world, metres
+        p = online.push(frame, t)           # a Prediction every 4th frame, else None
+        if p is not None and p.ok:
+            use(p.states, p.joints["wrist"], p.goal_posterior, p.posterior_age_s)
+
+Per frame: the reach frame (fixed at the first frame after :meth:`reset`), the state (landmark positions in
+the reach frame for wrist/arm models; warm-started IK, :class:`~humanpred.online.calibration.StreamIK`, for
+joint-angle models, or a given joint-angle vector), and the resampling ring buffer
+(:class:`~humanpred.online.buffer.ResampledBuffer`). Every ``every`` frames: the GP rollout (eq. 4) of the
+newest window, D steps with variance, the joint positions by FK, and the newest goal posterior
+(:mod:`humanpred.online.goals`) with its age. Goal inference runs in a worker thread at its own rate
+(``threaded=True``, the default) so that a slow posterior never delays a motion prediction, or in line
+every ``goal_every`` frames (``threaded=False``: deterministic, for replays and benchmarks).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from humanpred.errors import InputError
+from humanpred.online.buffer import ResampledBuffer
+from humanpred.online.calibration import IK_LANDMARKS, ReachFrame, StreamIK
+from humanpred.online.goals import (
+    DEFAULT_GOAL_HORIZON,
+    DEFAULT_TAU,
+    GoalCosts,
+    check_goals,
+    check_prior,
+    posterior,
+)
+from humanpred.representation import ARM_JOINTS, joint_positions
+
+#: Wrist speed (m/s) below which the arm counts as at rest: the segmenter's onset rule
+#: (:func:`humanpred.data.segmentation.segment_reaches`, ``onset_speed``).
+ONSET_SPEED = 0.25
+_NEEDED = {"wrist": ("wrist",), "arm": ARM_JOINTS, "joint_angles": IK_LANDMARKS}
+
+
+@dataclass
+class Prediction:
+    """What :meth:`OnlinePredictor.push` returns every ``every`` frames.
+
+    Attributes:
+        frame: index of the pushed frame since the last reset; t: its time (s).
+        ok: False when there was not enough clean history (``message`` says why; the arrays are None).
+        states: (D, d) predicted states (the GP rollout's mean, eq. 4), reach frame; variance: (D,) eq. (3).
+        joints: {"shoulder", "elbow", "wrist"} -> (D, 3) predicted positions (reach frame, metres).
+        window: (T, d) the observed states the prediction started from.
+        goal_posterior: (K,) or None (no goals, or none computed yet); posterior_t: the stream time of the
+            window it was computed on; posterior_age_s: wall seconds since it was computed.
+        goal_trajectories: (K, H, d) the eq. (5) trajectory towards each goal (from the posterior's refresh);
+            map_goal: index of the most probable goal; mixture: (H, d) the posterior-weighted mean trajectory.
+        latency_ms: stage -> milliseconds ("ik", "buffer", "rollout", "fk", "total"; "goal_inference" of the
+            refresh the posterior came from).
+        calibrated: False while the IK segment lengths are still provisional (first second).
+    """
+
+    frame: int
+    t: float
+    ok: bool
+    message: str = ""
+    states: np.ndarray | None = None
+    variance: np.ndarray | None = None
+    joints: dict[str, np.ndarray] = field(default_factory=dict)
+    window: np.ndarray | None = None
+    goal_posterior: np.ndarray | None = None
+    posterior_t: float | None = None
+    posterior_age_s: float | None = None
+    goal_trajectories: np.ndarray | None = None
+    map_goal: int | None = None
+    mixture: np.ndarray | None = None
+    latency_ms: dict[str, float] = field(default_factory=dict)
+    calibrated: bool = True
+
+
+def _load_model(model: Any, fps: float | None) -> tuple[Any, str, float]:
+    """(dynamics, representation, fps) of a fitted predictor, a GPDynamics or a model file path."""
+    if isinstance(model, str | os.PathLike):
+        from humanpred.dynamics.gp import GPDynamics
+
+        dyn = GPDynamics.load(model)
+        rep = dyn.extra_.get("representation", "state")
+        fps = fps or float(dyn.extra_.get("fps") or 0) or None
+    elif hasattr(model, "dynamics") and hasattr(model, "representation"):
+        dyn, rep = model.dynamics, model.representation
+    elif hasattr(model, "rollout") and hasattr(model, "extra_"):
+        dyn = model
+        rep = model.extra_.get("representation", "state")
+        fps = fps or float(model.extra_.get("fps") or 0) or None
+    else:
+        raise InputError("model must be a model file written by `humanpred fit`, a fitted GPDynamics, or a fitted "
+                         "gp_multistep / ja_multistep predictor")
+    if not getattr(dyn, "is_fitted", False):
+        raise InputError("the model is not fitted; call fit(trajectories) first")
+    if rep not in _NEEDED:
+        raise InputError(f"online prediction needs a wrist, arm or joint_angles model, not {rep!r}")
+    if fps is None:
+        raise InputError("the model does not say its frame rate; give fps=... (Hz)")
+    return dyn, rep, float(fps)
+
+
+class OnlinePredictor:
+    """Online motion prediction and goal inference (see the module docstring).
+
+    Args:
+        model: a model file written by ``humanpred fit``, a fitted GPDynamics (with ``extra_``), or a fitted
+            gp_multistep / ja_multistep predictor (then give ``fps``).
+        goals: (K, 3) candidate goals (metres), in the reach frame (default) or the world (``goals_in="world"``).
+        goal_prior: (K,) prior weights (default uniform).
+        every: a Prediction every this many pushed frames.
+        reach_frame: (origin (3,), R (3, 3)) world -> reach frame, or None: fixed at the first frame.
+        horizon: D, predicted steps.
+        fps: the model's frame rate when the model does not carry it (Hz).
+        goals_in: ``"reach"`` or ``"world"``.
+        goal_horizon, tau, goal_method: V_g's horizon, the temperature, "linearized" or "trajopt".
+        onset_normalization: divide by exp(-V_g(S)/tau) as in Dragan & Srinivasa (True), or leave V_g(S) out
+            (False, default: measured better with fixed-horizon costs; docs/notes/online.md).
+        threaded: goal inference in a worker thread (True) or in line every ``goal_every`` frames.
+        goal_every: frames between in-line refreshes (threaded=False).
+        calibration: {landmark: (n, 3)} positions (reach frame) to calibrate the segment lengths from, else the
+            stream's first ``calibration_s`` seconds.
+        max_gap_s: longest sampling gap bridged by interpolation (default 4 model frames).
+        human_model: the HumanModel (default the bundled one).
+    """
+
+    def __init__(self, model: Any, goals: Any = None, goal_prior: Any = None, every: int = 4,
+                 reach_frame: tuple[np.ndarray, np.ndarray] | None = None, *, horizon: int = 30,
+                 fps: float | None = None, goals_in: str = "reach", goal_horizon: int = DEFAULT_GOAL_HORIZON,
+                 tau: float = DEFAULT_TAU, goal_method: str = "linearized", onset_normalization: bool = False,
+                 threaded: bool = True, goal_every: int = 12, calibration: Mapping[str, np.ndarray] | None = None,
+                 calibration_s: float = 1.0, max_gap_s: float | None = None, human_model: Any = None) -> None:
+        self.dynamics, self.representation, self.fps = _load_model(model, fps)
+        if int(every) < 1 or int(horizon) < 1 or int(goal_every) < 1:
+            raise InputError(f"every, horizon and goal_every must be >= 1, got {every}, {horizon}, {goal_every}")
+        if goals_in not in ("reach", "world"):
+            raise InputError(f"goals_in must be 'reach' or 'world', got {goals_in!r}")
+        if not tau > 0:
+            raise InputError(f"tau must be > 0, got {tau}")
+        self.every, self.horizon, self.goal_every = int(every), int(horizon), int(goal_every)
+        self.T, self.dim = int(self.dynamics.history), int(self.dynamics.dim_)
+        self._goals_raw = None if goals is None else check_goals(goals)
+        self.goals_in = goals_in
+        self.prior = None if goals is None else check_prior(goal_prior, len(self._goals_raw))
+        self.tau, self.onset_normalization, self.threaded = float(tau), bool(onset_normalization), bool(threaded)
+        self.frame_tf = ReachFrame() if reach_frame is None else ReachFrame(*reach_frame)
+        self.human_model = human_model
+        if self.representation == "joint_angles":
+            from humanpred.representation import default_model
+
+            self.human_model = human_model or default_model()
+            self.ik = StreamIK(self.human_model, fps=self.fps, calibration_s=calibration_s, calibration=calibration)
+        self.goal_costs = None
+        if self._goals_raw is not None:
+            self.goal_costs = GoalCosts(self.dynamics, self.representation, horizon=goal_horizon,
+                                        method=goal_method, model=self.human_model)
+        self.buffer = ResampledBuffer(self.fps, self.dim, capacity=max(4 * self.T, 64), max_gap_s=max_gap_s)
+        self.stage_ms: dict[str, list[float]] = {}
+        self._lock = threading.Lock()
+        self._latest: Prediction | None = None
+        self._worker: threading.Thread | None = None
+        self._job = threading.Condition(self._lock)
+        self._stop = False
+        self.reset()
+
+    # ---- state -------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Start over: a new reach frame (unless given), new calibration, empty buffer, prior posterior."""
+        self.stop()
+        self.frame_tf.reset()
+        if self.representation == "joint_angles":
+            self.ik.reset()
+        self.buffer.reset()
+        self.n_frames = 0
+        self.goals: np.ndarray | None = None
+        self._post: dict[str, Any] | None = None  # the newest posterior and what came with it
+        self._v_s: np.ndarray | None = None  # V_g(S), the onset window's goal costs
+        self._pending: tuple[np.ndarray, float, int] | None = None
+        self._last_goal_grid = -(10**9)
+        if self.goal_costs is not None:
+            self.goal_costs.reset()
+        with self._lock:
+            self._latest = None
+        self._stop = False
+
+    def stop(self) -> None:
+        """Stop the goal-inference worker (it restarts with the next push)."""
+        if self._worker is not None:
+            with self._lock:
+                self._stop = True
+                self._job.notify_all()
+            self._worker.join(timeout=5.0)
+            self._worker = None
+
+    def latest(self) -> Prediction | None:
+        """The newest Prediction (thread-safe)."""
+        with self._lock:
+            return self._latest
+
+    def _record(self, stage: str, ms: float) -> None:
+        self.stage_ms.setdefault(stage, []).append(ms)
+
+    def latency_summary(self) -> dict[str, dict[str, float]]:
+        """Stage -> {"p50", "p99", "n"} in milliseconds over everything pushed so far."""
+        return {k: {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)), "n": len(v)}
+                for k, v in self.stage_ms.items() if v}
+
+    # ---- one frame ----------------------------------------------------------------------------------
+    def _state(self, frame: Any, lat: dict[str, float]) -> np.ndarray:
+        """The state (d,) of one frame in the reach frame; NaN where the frame cannot give one."""
+        nan = np.full(self.dim, np.nan)
+        if not isinstance(frame, Mapping):
+            q = np.asarray(frame, dtype=np.float64).reshape(-1)
+            if self.representation != "joint_angles" or q.size != self.dim:
+                raise InputError(f"a frame is a dict {{landmark: (3,) position}}; a vector of {self.dim} joint "
+                                 f"angles is accepted by a joint_angles model only (got {q.size} values for a "
+                                 f"{self.representation} model)")
+            return q
+        missing = [k for k in _NEEDED[self.representation] if k not in frame]
+        if missing:
+            raise InputError(f"frame has no landmark(s) {', '.join(missing)}; a {self.representation} model "
+                             f"needs {', '.join(_NEEDED[self.representation])} (world positions, metres)")
+        pts = {}
+        for k, v in frame.items():
+            a = np.asarray(v, dtype=np.float64).reshape(-1)
+            if a.size != 3:
+                raise InputError(f"frame landmark {k!r} has {a.size} values; expected x, y, z in metres")
+            pts[k] = a
+        if not self.frame_tf.observe(pts):
+            return nan
+        if self.goals is None and self._goals_raw is not None:
+            self.goals = self.frame_tf.apply(self._goals_raw) if self.goals_in == "world" else self._goals_raw
+        local = {k: self.frame_tf.apply(v) for k, v in pts.items()}
+        if self.representation == "wrist":
+            return local["wrist"]
+        if self.representation == "arm":
+            return np.concatenate([local[j] for j in ARM_JOINTS])
+        t0 = time.perf_counter()
+        q, _ = self.ik.solve(local)
+        lat["ik"] = 1e3 * (time.perf_counter() - t0)
+        return nan if q is None else q
+
+    def push(self, frame: Any, t: float) -> Prediction | None:
+        """Add one frame at time ``t`` (s); a Prediction every ``every`` frames, else None."""
+        t_start = time.perf_counter()
+        lat: dict[str, float] = {}
+        state = self._state(frame, lat)
+        if self.goals is None and self._goals_raw is not None and (self.goals_in == "reach" or self.frame_tf.fixed):
+            self.goals = self._goals_raw if self.goals_in == "reach" else self.frame_tf.apply(self._goals_raw)
+        t0 = time.perf_counter()
+        self.buffer.push(t, state)
+        lat["buffer"] = 1e3 * (time.perf_counter() - t0)
+        i = self.n_frames
+        self.n_frames += 1
+        for k, v in lat.items():
+            self._record(k, v)
+        if (i + 1) % self.every:
+            return None
+        pred = self._predict(i, float(t), lat)
+        lat["total"] = 1e3 * (time.perf_counter() - t_start)
+        self._record("total", lat["total"])
+        pred.latency_ms = lat
+        with self._lock:
+            self._latest = pred
+        return pred
+
+    def _predict(self, i: int, t: float, lat: dict[str, float]) -> Prediction:
+        calibrated = self.ik.calibrated if self.representation == "joint_angles" else True
+        window, why = self.buffer.window(self.T)
+        if window is None:
+            return Prediction(frame=i, t=t, ok=False, message=why, calibrated=calibrated)
+        t0 = time.perf_counter()
+        states, var = self.dynamics.rollout(window, self.horizon)
+        lat["rollout"] = 1e3 * (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        joints = joint_positions(self.representation, states, self.human_model)
+        lat["fk"] = 1e3 * (time.perf_counter() - t0)
+        for k in ("rollout", "fk"):
+            self._record(k, lat[k])
+        pred = Prediction(frame=i, t=t, ok=True, states=states, variance=var, joints=joints, window=window,
+                          calibrated=calibrated)
+        if self.goals is not None:
+            self._goal_step(window, t)
+            self._attach_posterior(pred, lat)
+        return pred
+
+    # ---- goal inference ------------------------------------------------------------------------------
+    def _at_rest(self, window: np.ndarray) -> bool:
+        w = joint_positions(self.representation, window[-6:], self.human_model)["wrist"]
+        return float(np.linalg.norm(w[-1] - w[0])) * self.fps / (len(w) - 1) < ONSET_SPEED
+
+    def _refresh(self, window: np.ndarray, t: float, grid: int) -> dict[str, Any]:
+        """One posterior refresh for the window ending at grid frame ``grid`` (time t)."""
+        assert self.goal_costs is not None and self.goals is not None and self.prior is not None
+        shift = max(0, grid - self._last_goal_grid)
+        out = self.goal_costs(window, self.goals, shift=shift)
+        self._last_goal_grid = grid
+        v_q = out["cost"]
+        if self._v_s is None or self._at_rest(window):
+            self._v_s = v_q.copy()  # at rest the reach has not started: S = Q, posterior = prior
+        v_s = self._v_s if self.onset_normalization else np.zeros_like(v_q)
+        post = posterior(v_q, v_s, self.prior, self.tau)
+        trajs = out["trajectories"]
+        return {"posterior": post, "t": t, "wall": time.perf_counter(), "trajectories": trajs,
+                "map": int(np.argmax(post)), "mixture": np.einsum("k,khd->hd", post, trajs),
+                "ms": 1e3 * out["time_s"], "cost": v_q}
+
+    def _goal_step(self, window: np.ndarray, t: float) -> None:
+        grid = self.buffer.n_grid
+        if not self.threaded:
+            if self._post is None or grid - self._last_goal_grid >= self.goal_every:
+                self._post = self._refresh(window, t, grid)
+                self._record("goal_inference", self._post["ms"])
+            return
+        with self._lock:
+            self._pending = (window.copy(), t, grid)
+            self._job.notify()
+        if self._worker is None:
+            self._stop = False
+            self._worker = threading.Thread(target=self._work, name="humanpred-goal-inference", daemon=True)
+            self._worker.start()
+
+    def _work(self) -> None:
+        while True:
+            with self._lock:
+                while self._pending is None and not self._stop:
+                    self._job.wait()
+                if self._stop:
+                    return
+                job, self._pending = self._pending, None
+            assert job is not None
+            post = self._refresh(*job)
+            with self._lock:
+                self._post = post
+                self._record("goal_inference", post["ms"])
+
+    def wait_for_posterior(self, timeout_s: float = 10.0) -> bool:
+        """Block until the worker has no job pending and a posterior exists (tests, end of a replay)."""
+        t_end = time.perf_counter() + timeout_s
+        while time.perf_counter() < t_end:
+            with self._lock:
+                if self._pending is None and self._post is not None:
+                    return True
+            time.sleep(0.002)
+        return False
+
+    def _attach_posterior(self, pred: Prediction, lat: dict[str, float]) -> None:
+        with self._lock:
+            post = self._post
+        if post is None:
+            return
+        pred.goal_posterior = post["posterior"]
+        pred.posterior_t = post["t"]
+        pred.posterior_age_s = time.perf_counter() - post["wall"]
+        pred.goal_trajectories = post["trajectories"]
+        pred.map_goal = post["map"]
+        pred.mixture = post["mixture"]
+        lat["goal_inference"] = post["ms"]

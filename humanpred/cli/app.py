@@ -390,6 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_reproduce(sub)
     add_view(sub)
     add_data(sub)
+    __import__("humanpred.cli.stream", fromlist=["add_parser"]).add_parser(sub)  # humanpred stream
     return parser
 
 

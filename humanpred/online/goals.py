@@ -75,6 +75,15 @@ def check_prior(prior: Any, k: int) -> np.ndarray:
     return p / p.sum()
 
 
+def distractor_goals(goal: np.ndarray, n: int, rng: np.random.Generator, min_m: float = 0.2,
+                     max_m: float = 0.4) -> np.ndarray:
+    """The true goal (3,) plus n distractors min_m..max_m metres from it in uniformly random directions:
+    (n + 1, 3), the true goal first (the benchmark's protocol)."""
+    d = rng.normal(size=(int(n), 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return np.vstack([goal, np.asarray(goal)[None] + d * rng.uniform(min_m, max_m, (int(n), 1))])
+
+
 def nearest_goal(wrist: np.ndarray, goals: np.ndarray) -> int:
     """Baseline: index of the goal nearest the wrist (3,)."""
     return int(np.argmin(np.linalg.norm(goals - np.asarray(wrist)[None], axis=1)))

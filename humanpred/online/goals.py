@@ -131,10 +131,8 @@ def calibrate_tau(delta_costs: Sequence[np.ndarray], true_index: Sequence[int],
         raise InputError("calibrate_tau needs at least one case")
     score = np.zeros(len(taus))
     for dv, i in zip(delta_costs, true_index, strict=True):
-        dv = np.asarray(dv, float)
-        for j, tau in enumerate(taus):
-            lp = -dv / tau
-            score[j] += lp[i] - logsumexp(lp)
+        lp = -np.asarray(dv, float)[None, :] / taus[:, None]  # (n_tau, K)
+        score += lp[:, i] - logsumexp(lp, axis=1)
     score /= len(delta_costs)
     return float(taus[int(np.argmax(score))]), taus, score
 

@@ -57,7 +57,8 @@ class Prediction:
         ok: False when there was not enough clean history (``message`` says why; the arrays are None).
         states: (D, d) predicted states (the GP rollout's mean, eq. 4), reach frame; variance: (D,) eq. (3).
         joints: {"shoulder", "elbow", "wrist"} -> (D, 3) predicted positions (reach frame, metres).
-        window: (T, d) the observed states the prediction started from.
+        window: (T, d) the observed states the prediction started from; window_t: the time (s) of its newest
+            state on the model's grid (older than ``t`` when the newest frames could not be used).
         goal_posterior: (K,) or None (no goals, or none computed yet); posterior_t: the stream time of the
             window it was computed on; posterior_age_s: wall seconds since it was computed.
         goal_trajectories: (K, H, d) the eq. (5) trajectory towards each goal (from the posterior's refresh);
@@ -75,6 +76,7 @@ class Prediction:
     variance: np.ndarray | None = None
     joints: dict[str, np.ndarray] = field(default_factory=dict)
     window: np.ndarray | None = None
+    window_t: float | None = None
     goal_posterior: np.ndarray | None = None
     posterior_t: float | None = None
     posterior_age_s: float | None = None
@@ -289,7 +291,7 @@ class OnlinePredictor:
         for k in ("rollout", "fk"):
             self._record(k, lat[k])
         pred = Prediction(frame=i, t=t, ok=True, states=states, variance=var, joints=joints, window=window,
-                          calibrated=calibrated)
+                          window_t=self.buffer.grid_time(self.buffer.n_grid - 1), calibrated=calibrated)
         if self.goals is not None:
             self._goal_step(window, t)
             self._attach_posterior(pred, lat)

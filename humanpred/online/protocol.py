@@ -97,7 +97,7 @@ def prediction_message(pred: Any, fps: float) -> bytes:
     """A :class:`~humanpred.online.Prediction` as a message line."""
     return encode({
         "type": "prediction", "frame": pred.frame, "t": pred.t, "ok": pred.ok, "message": pred.message,
-        "states": pred.states, "variance": pred.variance, "joints": pred.joints,
+        "window_t": pred.window_t, "states": pred.states, "variance": pred.variance, "joints": pred.joints,
         "goal_posterior": pred.goal_posterior, "posterior_t": pred.posterior_t,
         "posterior_age_s": pred.posterior_age_s, "map_goal": pred.map_goal, "latency_ms": pred.latency_ms,
         "calibrated": pred.calibrated, "fps": fps, "frame_of_reference": "reach",

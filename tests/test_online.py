@@ -1,0 +1,317 @@
+"""humanpred.online: the resampling buffer, the stream IK, goal inference, the OnlinePredictor, the protocol."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from humanpred import predictors
+from humanpred.data.sources import open_dataset
+from humanpred.errors import InputError
+from humanpred.kinematics.ik import fit_ik
+from humanpred.online import OnlinePredictor, ResampledBuffer, calibrate_tau, posterior
+from humanpred.online.calibration import IK_LANDMARKS, ReachFrame, StreamIK
+from humanpred.online.goals import GoalCosts, distractor_goals, nearest_goal, velocity_ray_goal
+from humanpred.online.protocol import ProtocolError, decode, encode, frame_message, parse_address
+from humanpred.online.replay import clip_frames, state_frames
+from humanpred.representation import default_model, joint_positions
+from humanpred.trajopt import TrajOptProblem, solve, state_goal
+
+FPS = 120.0
+IDENTITY = (np.zeros(3), np.eye(3))
+
+
+@pytest.fixture(scope="module")
+def fitted() -> dict:
+    """gp_multistep on a few synthetic reaches per representation (fixed hyperparameters: fast)."""
+    out = {}
+    for rep in ("wrist", "arm", "joint_angles"):
+        data = open_dataset("synthetic-reaches", rep, n_trajectories=10)
+        p = predictors.get("gp_multistep", representation=rep, max_windows=150, optimize=False)
+        p.fit(data.trajectories[:7])
+        out[rep] = (p, data)
+    return out
+
+
+def _replay(online: OnlinePredictor, frames) -> list:
+    out = []
+    for f, t in frames:
+        r = online.push(f, t)
+        if r is not None:
+            out.append(r)
+    return out
+
+
+# ---- buffer ----------------------------------------------------------------------------------------
+def test_buffer_passes_grid_samples_exactly_and_interpolates_irregular_ones():
+    buf = ResampledBuffer(FPS, 2)
+    x = np.random.default_rng(0).normal(size=(30, 2))
+    for i, s in enumerate(x):
+        buf.push(i / FPS, s)
+    w, why = buf.window(10)
+    assert why == "" and np.array_equal(w, x[-10:])
+    # a linear motion sampled at jittered times: resampled values are exact on the grid
+    buf = ResampledBuffer(FPS, 2)
+    rng = np.random.default_rng(1)
+    t = np.cumsum(rng.uniform(0.5, 1.5, 60)) / FPS
+    t -= t[0]
+    for ti in t:
+        buf.push(ti, np.array([2.0 * ti + 1.0, -ti]))
+    w, _ = buf.window(12)
+    tg = buf.grid_time(buf.n_grid - 1) - np.arange(11, -1, -1) / FPS
+    np.testing.assert_allclose(w, np.column_stack([2 * tg + 1, -tg]), atol=1e-12)
+
+
+def test_buffer_bridges_a_dropped_frame_but_reports_a_long_gap_and_rejects_nan_and_time_reversal():
+    buf = ResampledBuffer(FPS, 1)
+    for i in range(20):
+        if i != 12:  # one dropped frame: interpolated
+            buf.push(i / FPS, [float(i)])
+    w, _ = buf.window(10)
+    np.testing.assert_allclose(w[:, 0], np.arange(10, 20))
+    buf.push(40 / FPS, [40.0])  # 20 frames of silence, then frames again
+    w, why = buf.window(10)
+    assert w is None and "not enough history" in why and "gap" in why
+    for i in range(41, 49):
+        buf.push(i / FPS, [float(i)])
+    assert buf.window(10)[0] is None  # 9 frames after the gap
+    buf.push(49 / FPS, [49.0])
+    np.testing.assert_allclose(buf.window(10)[0][:, 0], np.arange(40, 50))
+    assert buf.push(49.5 / FPS, [np.nan]) == 0 and buf.push(45 / FPS, [1.0]) == 0
+    assert buf.rejected == {"NaN or inf in the state": 1, "time not increasing": 1}
+    with pytest.raises(InputError, match="1 values|holds 1"):
+        buf.push(60 / FPS, [1.0, 2.0])
+
+
+# ---- reach frame and stream IK ----------------------------------------------------------------------
+def test_reach_frame_is_the_datasets(hdm05_dir):
+    from humanpred.data.mocap import load_clips, reach_frame
+
+    clip = load_clips(hdm05_dir / "grabHighR" / "HDM_mm_grabHighR_018_120.amc")[0]
+    frame = next(clip_frames(clip))[0]
+    rf = ReachFrame()
+    assert rf.observe(frame)
+    o, R, _ = reach_frame(clip, 0)
+    assert np.array_equal(rf.origin, o) and np.array_equal(rf.R, R)
+    with pytest.raises(InputError, match="orthonormal"):
+        ReachFrame(np.zeros(3), 2 * np.eye(3))
+
+
+def test_stream_ik_matches_offline_fit_ik_after_calibration():
+    model = default_model()
+    data = open_dataset("synthetic-reaches", "joint_angles", n_trajectories=3)
+    Q = data.trajectories[0]
+    P = model.frame_positions(Q, IK_LANDMARKS)
+    targets = {f: P[:, k] for k, f in enumerate(IK_LANDMARKS)}
+    offline = fit_ik(model, targets).q
+    ik = StreamIK(model, fps=FPS, calibration_s=0.1)
+    online = np.array([ik.solve({f: P[i, k] for k, f in enumerate(IK_LANDMARKS)})[0] for i in range(len(Q))])
+    assert ik.calibrated
+    n = ik.n_calib
+    # the same per-frame problem warm-started the same way: differences only from the lengths' median set
+    np.testing.assert_allclose(online[n:], offline[n:], atol=1e-4)
+    wrist_on = model.frame_positions(online, ("wrist",))[:, 0]
+    assert np.abs(wrist_on - P[:, IK_LANDMARKS.index("wrist")]).max() < 2e-3
+    q, info = ik.solve({f: np.full(3, np.nan) for f in IK_LANDMARKS})
+    assert q is None and info["converged"] == 0.0
+
+
+# ---- replay equals the offline predictor -------------------------------------------------------------
+@pytest.mark.parametrize("rep", ["wrist", "arm"])
+def test_replay_predictions_equal_the_offline_predictor_exactly(fitted, rep):
+    pred, data = fitted[rep]
+    traj = data.trajectories[8]
+    online = OnlinePredictor(pred, fps=data.fps, reach_frame=IDENTITY, every=3)
+    out = _replay(online, state_frames(rep, traj, data.fps))
+    assert len(out) == len(traj) // 3
+    assert [r.ok for r in out[:3]] == [False, False, False] and "not enough history" in out[0].message
+    ok = [r for r in out if r.ok]
+    assert len(ok) == len(out) - 3
+    for r in ok:
+        past = traj[r.frame - 9 : r.frame + 1]
+        assert np.array_equal(r.window, past)
+        assert np.array_equal(r.states, pred.predict(past, 30))
+    assert online.latest() is out[-1]
+
+
+def test_replay_of_an_hdm05_clip_equals_the_dataset_windows(hdm05_dir, fitted):
+    from humanpred.data.mocap import build_dataset, load_clips
+
+    pred, _ = fitted["arm"]
+    clip = load_clips(hdm05_dir / "grabHighR" / "HDM_mm_grabHighR_018_120.amc")[0]
+    ds = build_dataset([clip], "arm")
+    info = ds.meta["trajectories"][0]
+    online = OnlinePredictor(pred, fps=clip.fps, every=4)  # the reach frame fixed at the first pushed frame
+    out = _replay(online, clip_frames(clip, info["start"], info["stop"]))
+    traj = ds.trajectories[0]
+    ok = [r for r in out if r.ok]
+    assert len(ok) > 10
+    for r in ok:
+        past = traj[r.frame - 9 : r.frame + 1]
+        # equal to rounding: the dataset moves the whole clip into the reach frame in one matrix product,
+        # the stream one frame at a time (BLAS may round the last bit differently)
+        np.testing.assert_allclose(r.window, past, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r.states, pred.predict(past, 30), rtol=0, atol=1e-9)
+
+
+def test_joint_angle_replay_matches_offline_within_tolerance(fitted):
+    """Landmarks in, warm-started IK: the predicted wrist is within 5 mm of the offline prediction made on the
+    offline IK of the same landmarks (fit_ik, what the dataset builder does; it takes the segment lengths from
+    the whole reach, the stream from its first 0.05 s here)."""
+    pred, data = fitted["joint_angles"]
+    model = default_model()
+    P = model.frame_positions(data.trajectories[8], IK_LANDMARKS)
+    Q = fit_ik(model, {f: P[:, k] for k, f in enumerate(IK_LANDMARKS)}).q
+    online = OnlinePredictor(pred, fps=data.fps, reach_frame=IDENTITY, every=4, calibration_s=0.05)
+    ok = [r for r in _replay(online, state_frames("joint_angles", data.trajectories[8], data.fps)) if r.ok]
+    assert len(ok) > 10 and all(r.calibrated for r in ok)
+    worst = 0.0
+    for r in ok:
+        off = joint_positions("joint_angles", pred.predict(Q[r.frame - 9 : r.frame + 1], 30))["wrist"]
+        worst = max(worst, float(np.abs(off - r.joints["wrist"]).max()))
+    assert worst < 5e-3, worst
+    # a joint-angle vector stream is the offline predictor exactly
+    online = OnlinePredictor(pred, fps=data.fps, every=4)
+    for r in [r for r in _replay(online, ((q, i / data.fps) for i, q in enumerate(Q))) if r.ok]:
+        assert np.array_equal(r.states, pred.predict(Q[r.frame - 9 : r.frame + 1], 30))
+
+
+# ---- bad streams --------------------------------------------------------------------------------------
+def test_irregular_dropped_and_nan_frames_never_crash_nor_give_a_wrong_window(fitted):
+    pred, data = fitted["arm"]
+    traj = data.trajectories[8]
+    rng = np.random.default_rng(3)
+    online = OnlinePredictor(pred, fps=data.fps, reach_frame=IDENTITY, every=2)
+    out, used_t, used_x, source = [], [], [], []
+    for i, (f, t) in enumerate(state_frames("arm", traj, data.fps)):
+        if 40 <= i < 60:
+            continue  # a 20-frame dropout
+        t = t + rng.uniform(-0.2, 0.2) / data.fps  # jittered timestamps
+        if i % 7 == 3:
+            f = {**f, "elbow": np.array([np.nan, 0.0, 0.0])}  # a NaN joint: the frame is not used
+        else:
+            used_t.append(t)
+            used_x.append(traj[i])
+        if i == 80:
+            r = online.push(f, t - 1.0)  # time going backwards: ignored
+            source.append(i)
+            if r is not None:
+                assert not r.ok or r.window_t < t
+                out.append(r)
+        r = online.push(f, t)
+        source.append(i)
+        if r is not None:
+            out.append(r)
+    assert online.buffer.rejected["time not increasing"] == 1 and online.buffer.rejected["NaN or inf in the state"] > 5
+    after_gap = [r for r in out if 60 <= source[r.frame] < 69]
+    assert after_gap and all(not r.ok and "not enough history" in r.message for r in after_gap)
+    ok = [r for r in out if r.ok]
+    assert len(ok) > 20
+    used_t, used_x = np.array(used_t), np.array(used_x)
+    for r in ok:
+        assert np.all(np.isfinite(r.states))
+        # the window is the accepted samples interpolated at the grid times, exactly
+        assert r.t - 4 / data.fps < r.window_t <= r.t + 1e-9  # never more than the bridged gap behind
+        tg = r.window_t - np.arange(9, -1, -1) / data.fps
+        expected = np.column_stack([np.interp(tg, used_t, used_x[:, j]) for j in range(9)])
+        np.testing.assert_allclose(r.window, expected, rtol=0, atol=1e-12)
+    with pytest.raises(InputError, match="no landmark"):
+        online.push({"wrist": np.zeros(3)}, 99.0)
+    with pytest.raises(InputError, match="joint_angles model only"):
+        online.push(np.zeros(17), 99.0)
+
+
+# ---- goal inference -------------------------------------------------------------------------------------
+def test_linearized_goal_cost_reaches_the_goal_and_is_close_to_the_full_trajopt(fitted):
+    pred, data = fitted["wrist"]
+    traj, goal = data.trajectories[8], data.goals[8]
+    past = traj[: len(traj) // 2]
+    goals = distractor_goals(goal, 4, np.random.default_rng(0))
+    lin = GoalCosts(pred.dynamics, "wrist", horizon=20)(past, goals)
+    np.testing.assert_allclose(lin["trajectories"][:, -1, :], goals, atol=1e-9)  # linear constraint: exact
+    # a goal where the rollout ends costs what the rollout costs (no step needed), in both methods
+    end = pred.dynamics.rollout(past, 20)[0][-1]
+    goals = np.vstack([goals, end])
+    lin = GoalCosts(pred.dynamics, "wrist", horizon=20)(past, goals)
+    full = GoalCosts(pred.dynamics, "wrist", horizon=20, method="trajopt")(past, goals)
+    assert full["success"].all()
+    assert np.argmin(lin["cost"]) == np.argmin(full["cost"]) == 5
+    assert lin["cost"][5] == pytest.approx(full["cost"][5], rel=1e-3)
+    assert np.all(full["cost"][:5] > full["cost"][5]) and np.all(lin["cost"][:5] > lin["cost"][5])
+    ref = solve(TrajOptProblem(pred.dynamics, past, 20, goal=state_goal("wrist", 3, goals[0])))
+    assert full["cost"][0] == pytest.approx(ref.cost, rel=1e-6)
+
+
+def test_posterior_formula_prior_and_tau_calibration():
+    v_q, v_s = np.array([1.0, 2.0, 4.0]), np.array([0.5, 0.5, 3.0])
+    prior = np.array([0.5, 0.25, 0.25])
+    p = posterior(v_q, v_s, prior, tau=2.0)
+    ref = prior * np.exp(-(v_q - v_s) / 2.0)
+    np.testing.assert_allclose(p, ref / ref.sum())
+    np.testing.assert_allclose(posterior(v_q, v_s, prior, 1e6), prior, atol=1e-5)
+    # cases where the true goal's cost is lower by a margin of about 2: the best tau is of that order
+    rng = np.random.default_rng(0)
+    cases = [rng.normal(0, 1, 5) + np.r_[0.0, 2.0, 2.0, 2.0, 2.0] for _ in range(300)]
+    tau, taus, score = calibrate_tau(cases, [0] * len(cases))
+    assert 0.3 < tau < 3.0 and score.max() > score[0] and score.max() > score[-1]
+    with pytest.raises(InputError, match="tau"):
+        posterior(v_q, v_s, prior, 0.0)
+
+
+def test_baselines():
+    goals = np.array([[1.0, 0, 0], [0, 1.0, 0], [0.2, 0.1, 0]])
+    assert nearest_goal(np.zeros(3), goals) == 2
+    assert velocity_ray_goal(np.zeros(3), np.array([0, 1.0, 0]), goals) == 1
+    assert velocity_ray_goal(np.zeros(3), np.zeros(3), goals) == 2
+
+
+def test_online_goal_posterior_in_a_worker_thread_finds_the_true_goal(fitted):
+    pred, data = fitted["wrist"]
+    traj, goal = data.trajectories[8], data.goals[8]
+    goals = distractor_goals(goal, 4, np.random.default_rng(5))
+    online = OnlinePredictor(pred, goals=goals, fps=data.fps, reach_frame=IDENTITY, every=4, threaded=True)
+    seen, done = [], threading.Event()
+
+    def read() -> None:
+        while not done.is_set():
+            seen.append(online.latest())
+            done.wait(0.001)
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    out = _replay(online, state_frames("wrist", traj, data.fps))
+    done.set()
+    reader.join()
+    assert online.wait_for_posterior(10.0)
+    online.stop()
+    last = online.latest()
+    assert last is out[-1] and any(s is not None for s in seen)
+    with_post = [r for r in out if r.goal_posterior is not None]
+    assert with_post and all(r.posterior_age_s >= 0 and abs(r.goal_posterior.sum() - 1) < 1e-9 for r in with_post)
+    sync = OnlinePredictor(pred, goals=goals, fps=data.fps, reach_frame=IDENTITY, every=4, threaded=False)
+    final = [r for r in _replay(sync, state_frames("wrist", traj, data.fps)) if r.goal_posterior is not None][-1]
+    assert final.map_goal == 0 and final.goal_trajectories.shape == (5, 30, 3)
+    np.testing.assert_allclose(final.mixture, np.einsum("k,khd->hd", final.goal_posterior, final.goal_trajectories))
+
+
+# ---- protocol --------------------------------------------------------------------------------------------
+def test_protocol_round_trip_versions_and_loopback_only():
+    line = frame_message(0.5, {"wrist": np.array([0.1, np.nan, 0.3])})
+    msg = decode(line)
+    assert msg["type"] == "frame" and msg["t"] == 0.5 and np.isnan(msg["landmarks"]["wrist"][1])
+    assert decode(encode({"type": "reset"}))["type"] == "reset"
+    with pytest.raises(ProtocolError, match="line 7.*'v'"):
+        decode(b'{"v": 2, "type": "frame"}', 7)
+    with pytest.raises(ProtocolError, match="'t'"):
+        decode(b'{"v": 1, "type": "frame", "landmarks": {"wrist": [0, 0, 0]}}')
+    with pytest.raises(ProtocolError, match="landmark 'wrist'"):
+        decode(b'{"v": 1, "type": "frame", "t": 0, "landmarks": {"wrist": [0, 0]}}')
+    with pytest.raises(ProtocolError, match="not JSON"):
+        decode(b"{nope")
+    assert parse_address("127.0.0.1:5555") == ("127.0.0.1", 5555)
+    with pytest.raises(InputError, match="loopback"):
+        parse_address("0.0.0.0:5555")
+    with pytest.raises(InputError, match="HOST:PORT"):
+        parse_address("5555")

@@ -41,6 +41,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--distractors", type=int, default=0, help="with a dataset source and no --goals: its true "
                    "goal plus this many distractors 0.2-0.4 m away (seeded by --seed)")
     p.add_argument("--seed", type=int, default=0, help="seed of the distractors (default 0)")
+    p.add_argument("--frame", default="first", choices=["first", "identity"], help="reach frame of --listen "
+                   "frames: fixed at the first frame from the pelvis and hips (default), or identity (the frames "
+                   "are already in the model's reach frame)")
     p.add_argument("--every", type=int, default=4, help="a prediction every N frames (default 4)")
     p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
     p.add_argument("--tau", type=float, default=None, help="goal-posterior temperature (default: the library's)")
@@ -160,7 +163,8 @@ def run(args: argparse.Namespace) -> int:
     dyn = GPDynamics.load(args.model)
     rep = dyn.extra_.get("representation", "state")
     fps = float(dyn.extra_.get("fps") or 0) or None
-    src: dict[str, Any] = {"reach_frame": None, "name": f"live {args.listen}"}
+    src: dict[str, Any] = {"reach_frame": (np.zeros(3), np.eye(3)) if args.frame == "identity" else None,
+                           "name": f"live {args.listen}"}
     if args.data is not None:
         src = _source(args, rep)
     goals = _goals(args, src)

@@ -1,0 +1,176 @@
+"""``humanpred stream``: replay with JSON and npz output, live frames over --listen with --publish, the live
+viewer's goal spheres in headless Chromium, and bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import socket
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from humanpred.cli import main as cli_main
+from humanpred.data.dataset import read_npz_header
+from humanpred.data.sources import open_dataset
+from humanpred.dynamics.gp import GPDynamics
+from humanpred.online.protocol import decode, encode, frame_message
+from humanpred.online.replay import state_frames
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic",
+                  "--no-first-run", "--disable-background-networking", "--disable-component-update",
+                  "--disable-sync", "--window-size=800,600", "--virtual-time-budget=5000"]
+
+
+@pytest.fixture(scope="module")
+def wrist_model(tmp_path_factory) -> tuple[Path, object]:
+    """A wrist GP (fixed hyperparameters, fast) saved as `humanpred fit` does, and the data."""
+    data = open_dataset("synthetic-reaches", "wrist")
+    dyn = GPDynamics(history=10, representation="relative", max_windows=150, optimize=False)
+    dyn.fit(data.trajectories[:20])
+    path = tmp_path_factory.mktemp("model") / "wrist.npz"
+    dyn.save(path, extra={"representation": "wrist", "fps": data.fps, "state_names": data.state_names})
+    return path, data
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_replay_writes_summary_json_and_predictions_npz(wrist_model, tmp_path, capsys):
+    model, data = wrist_model
+    js, npz = tmp_path / "s.json", tmp_path / "s.npz"
+    rc = cli_main(["stream", "--model", str(model), "--data", "synthetic-reaches", "--trajectory", "50",
+                   "--distractors", "4", "--sync-goals", "--json", str(js), "--out", str(npz), "--quiet"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "p50 ms" in printed and "rollout" in printed and "goal_inference" in printed
+    summary = json.loads(js.read_text())
+    assert set(summary["latency_ms"]["rollout"]) == {"p50", "p99"}
+    assert len(summary["goals"]) == 5 and np.allclose(summary["goals"][0], data.goals[50])
+    n = len(data.trajectories[50])
+    assert [p["frame"] for p in summary["predictions"]] == list(range(3, n, 4))
+    last = summary["predictions"][-1]["goal_posterior"]
+    assert len(last) == 5 and abs(sum(last) - 1) < 1e-9 and int(np.argmax(last)) == 0
+    header, z = read_npz_header(npz, "humanpred.stream", 1)
+    with z:
+        states, ok = z["states"], z["ok"]
+        assert states.shape == (len(summary["predictions"]), 30, 3) and ok.sum() == len(ok) - 2
+        past = data.trajectories[50][z["frame"][-1] - 9 : z["frame"][-1] + 1]
+        dyn = GPDynamics.load(model)
+        assert np.array_equal(states[-1], dyn.rollout(past, 30)[0])
+    assert header["representation"] == "wrist"
+
+
+def test_a_client_sends_a_clip_through_listen_and_receives_predictions(wrist_model, tmp_path):
+    model, data = wrist_model
+    goals = tmp_path / "goals.csv"
+    g = data.goals[50]
+    goals.write_text(f"# x, y, z (m)\n{g[0]},{g[1]},{g[2]}\n{g[0] + 0.3},{g[1]},{g[2]}\n")
+    lp, pp = _free_port(), _free_port()
+    rc: list[int] = []
+    cmd = ["stream", "--model", str(model), "--listen", f"127.0.0.1:{lp}", "--publish", f"127.0.0.1:{pp}",
+           "--goals", str(goals), "--sync-goals", "--every", "4", "--frame", "identity", "--quiet"]
+    server = threading.Thread(target=lambda: rc.append(cli_main(cmd)))
+    server.start()
+
+    def connect(port: int) -> socket.socket:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                return socket.create_connection(("127.0.0.1", port), timeout=30)
+            except OSError:
+                assert time.monotonic() < deadline, f"nothing listens on {port}"
+                time.sleep(0.05)
+
+    sub = connect(pp)
+    time.sleep(0.3)  # let the publisher register the subscriber before frames flow
+    src = connect(lp)
+    traj = data.trajectories[50]
+    lines: list[bytes] = []
+    reader = threading.Thread(target=lambda: lines.extend(sub.makefile("rb")))
+    reader.start()
+    for f, t in state_frames("wrist", traj, data.fps):
+        src.sendall(frame_message(t, landmarks=f))
+    src.sendall(encode({"type": "end"}))
+    src.close()
+    server.join(timeout=120)
+    reader.join(timeout=30)
+    sub.close()
+    assert rc == [0]
+    msgs = [decode(x) for x in lines]
+    assert [m["frame"] for m in msgs] == list(range(3, len(traj), 4))
+    dyn = GPDynamics.load(model)
+    for m in msgs[2:]:
+        assert m["type"] == "prediction" and m["v"] == 1 and m["ok"]
+        past = traj[m["frame"] - 9 : m["frame"] + 1]
+        assert np.array_equal(np.array(m["states"]), dyn.rollout(past, 30)[0])  # JSON floats round-trip exactly
+        assert len(m["goal_posterior"]) == 2 and m["posterior_age_s"] >= 0
+    assert not msgs[0]["ok"] and "not enough history" in msgs[0]["message"]
+    assert np.argmax(msgs[-1]["goal_posterior"]) == 0
+
+
+def test_bad_input_is_one_line_and_exit_status_2(wrist_model, tmp_path, capsys):
+    model, _ = wrist_model
+    bad = tmp_path / "goals.csv"
+    bad.write_text("0.1,0.2,0.3\n0.1,zero,0.3\n")
+    assert cli_main(["stream", "--model", str(model), "--data", "synthetic-reaches", "--goals", str(bad)]) == 2
+    assert "goals.csv:2" in capsys.readouterr().err
+    assert cli_main(["stream", "--model", str(model), "--listen", "0.0.0.0:5555"]) == 2
+    assert "loopback" in capsys.readouterr().err
+    assert cli_main(["stream", "--model", str(model), "--data", "synthetic-reaches", "--trajectory", "nope"]) == 2
+    assert "nope" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli_main(["stream", "--help"])
+    assert "example" in capsys.readouterr().out
+
+
+def _hue_pixels(img: np.ndarray, color: int, min_saturation: float = 0.4) -> int:
+    import matplotlib.colors as mcolors
+
+    rgb = np.array([(color >> 16) & 255, (color >> 8) & 255, color & 255]) / 255.0
+    hsv = mcolors.rgb_to_hsv(img)
+    dh = np.abs((hsv[..., 0] - mcolors.rgb_to_hsv(rgb)[0] + 0.5) % 1.0 - 0.5)
+    return int(((dh < 0.03) & (hsv[..., 1] > min_saturation)).sum())
+
+
+@pytest.mark.browser
+def test_live_page_shows_goal_spheres_sized_by_probability(wrist_model, tmp_path):
+    import matplotlib.image as mimage
+
+    from humanpred.online import OnlinePredictor
+    from humanpred.viewer.live import OTHER_GOAL_COLOR, LiveView, goal_radius
+    from humanpred.viewer.scene import TARGET_COLOR
+
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        pytest.skip("chromium not found (apt-get install -y chromium)")
+    model, data = wrist_model
+    g = data.goals[50]
+    goals = np.vstack([g, g + [0.0, 0.3, 0.0], g + [0.0, -0.3, 0.0]])
+    online = OnlinePredictor(str(model), goals=goals, reach_frame=(np.zeros(3), np.eye(3)), threaded=False)
+    view = LiveView("wrist", goals)
+    try:
+        assert view.url.startswith("http://127.0.0.1:")
+        for f, t in list(state_frames("wrist", data.trajectories[50], data.fps))[:100]:
+            p = online.push(f, t)
+            if p is not None:
+                view.update(p, online.goals)
+        assert p.map_goal == 0 and p.goal_posterior[0] > 0.9
+        png = tmp_path / "live.png"
+        subprocess.run([exe, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={png}",
+                        view.url], capture_output=True, timeout=120, cwd=tmp_path)
+        assert png.is_file()
+        img = mimage.imread(str(png))[..., :3]
+    finally:
+        view.close()
+    gold, violet = _hue_pixels(img, TARGET_COLOR), _hue_pixels(img, OTHER_GOAL_COLOR)
+    assert gold > 300, "no big gold sphere (the most probable goal) in the live page"
+    assert 0 < violet < gold, "the less probable goals are not there as smaller violet spheres"
+    assert goal_radius(1.0) > 3 * goal_radius(0.0)

@@ -4,7 +4,6 @@ viewer's goal spheres in headless Chromium, and bad input."""
 from __future__ import annotations
 
 import json
-import shutil
 import socket
 import subprocess
 import threading
@@ -13,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_viewer import CHROMIUM_FLAGS, _chromium, _hue_pixels  # the project's screenshot helpers
 
 from humanpred.cli import main as cli_main
 from humanpred.data.dataset import read_npz_header
@@ -20,10 +20,6 @@ from humanpred.data.sources import open_dataset
 from humanpred.dynamics.gp import GPDynamics
 from humanpred.online.protocol import decode, encode, frame_message
 from humanpred.online.replay import state_frames
-
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic",
-                  "--no-first-run", "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--window-size=800,600", "--virtual-time-budget=5000"]
 
 
 @pytest.fixture(scope="module")
@@ -131,15 +127,6 @@ def test_bad_input_is_one_line_and_exit_status_2(wrist_model, tmp_path, capsys):
     assert "example" in capsys.readouterr().out
 
 
-def _hue_pixels(img: np.ndarray, color: int, min_saturation: float = 0.4) -> int:
-    import matplotlib.colors as mcolors
-
-    rgb = np.array([(color >> 16) & 255, (color >> 8) & 255, color & 255]) / 255.0
-    hsv = mcolors.rgb_to_hsv(img)
-    dh = np.abs((hsv[..., 0] - mcolors.rgb_to_hsv(rgb)[0] + 0.5) % 1.0 - 0.5)
-    return int(((dh < 0.03) & (hsv[..., 1] > min_saturation)).sum())
-
-
 @pytest.mark.browser
 def test_live_page_shows_goal_spheres_sized_by_probability(wrist_model, tmp_path):
     import matplotlib.image as mimage
@@ -148,9 +135,7 @@ def test_live_page_shows_goal_spheres_sized_by_probability(wrist_model, tmp_path
     from humanpred.viewer.live import OTHER_GOAL_COLOR, LiveView, goal_radius
     from humanpred.viewer.scene import TARGET_COLOR
 
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
-    if exe is None:
-        pytest.skip("chromium not found (apt-get install -y chromium)")
+    exe = _chromium()
     model, data = wrist_model
     g = data.goals[50]
     goals = np.vstack([g, g + [0.0, 0.3, 0.0], g + [0.0, -0.3, 0.0]])

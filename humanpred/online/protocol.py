@@ -145,17 +145,22 @@ def decode(line: bytes | str, lineno: int = 0) -> dict[str, Any]:
     return msg
 
 
+def listening_socket(address: str, allow_remote: bool = False, backlog: int = 1) -> socket.socket:
+    """A TCP socket bound to ``address`` (loopback unless ``allow_remote``) and listening."""
+    host, port = parse_address(address, allow_remote)
+    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.bind((host, port))
+    sock.listen(backlog)
+    return sock
+
+
 class FrameServer:
     """Listens on a loopback address; :meth:`messages` accepts one client and yields its decoded messages
     until it sends ``end`` or closes the connection."""
 
     def __init__(self, address: str, allow_remote: bool = False, timeout_s: float | None = None) -> None:
-        host, port = parse_address(address, allow_remote)
-        fam = socket.AF_INET6 if ":" in host else socket.AF_INET
-        self.sock = socket.socket(fam, socket.SOCK_STREAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind((host, port))
-        self.sock.listen(1)
+        self.sock = listening_socket(address, allow_remote, 1)
         self.sock.settimeout(timeout_s)
         self.address = self.sock.getsockname()[:2]
 
@@ -182,12 +187,7 @@ class Publisher:
     client is dropped; nobody connected is fine)."""
 
     def __init__(self, address: str, allow_remote: bool = False) -> None:
-        host, port = parse_address(address, allow_remote)
-        fam = socket.AF_INET6 if ":" in host else socket.AF_INET
-        self.sock = socket.socket(fam, socket.SOCK_STREAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind((host, port))
-        self.sock.listen(8)
+        self.sock = listening_socket(address, allow_remote, 8)
         self.address = self.sock.getsockname()[:2]
         self.clients: list[socket.socket] = []
         self._lock = threading.Lock()

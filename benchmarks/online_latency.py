@@ -1,0 +1,146 @@
+"""Online latency: the stages of humanpred.online.OnlinePredictor at 120 Hz input, a prediction every 4 frames.
+
+1. Replay (as fast as possible, goal inference in line): HDM05 grabHighR test clips (actors mm, tr; world
+   landmarks, so the reach frame and the warm-started IK run on real data) through a joint-angle model
+   (ja_multistep's GP, N = ``--train-windows`` exact, T = 10, fitted on the synthetic reaches' training side),
+   D = 30, 5 goals (the reach end + 4 distractors 0.2-0.4 m away). Stages: ik (per frame), buffer, rollout
+   (ja_multistep D = 30), fk, goal_inference (one posterior refresh over the 5 goals, linearized V_g, H = 30),
+   total (push of a predicting frame, goal inference in line included).
+2. The exact alternative: the full SLSQP eq. (5) solve per goal (GoalCosts method="trajopt", warm-started
+   from the previous refresh), a few refreshes.
+3. Real time (``--realtime-s`` seconds): frames pushed at 120 Hz wall-clock pace, goal inference in the
+   worker thread; how often the posterior is refreshed, its age at each prediction, and how many frames
+   were pushed late (the 8.3 ms budget of a frame exceeded).
+
+    python benchmarks/online_latency.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from humanpred import predictors
+from humanpred.data.dataset import atomic_write_text
+from humanpred.data.mocap import load_clips
+from humanpred.data.sources import open_dataset
+from humanpred.evaluation.runner import standard_split
+from humanpred.online import OnlinePredictor
+from humanpred.online.goals import GoalCosts, distractor_goals
+from humanpred.online.replay import clip_frames
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def pct(v: list[float]) -> dict[str, float]:
+    return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)), "n": len(v)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--train-windows", type=int, default=300)
+    ap.add_argument("--clips", type=int, default=6, help="HDM05 test clips replayed")
+    ap.add_argument("--realtime-s", type=float, default=10.0)
+    ap.add_argument("--trajopt-refreshes", type=int, default=3)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=str(RESULTS / "online_latency.json"))
+    args = ap.parse_args()
+    if args.quick:
+        args.clips, args.realtime_s, args.trajopt_refreshes = 2, 3.0, 1
+    root = Path(os.environ.get("HUMANPRED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+    data = open_dataset("synthetic-reaches", "joint_angles")
+    train, _, _ = standard_split(data)
+    model = predictors.get("ja_multistep", max_windows=args.train_windows, gp_options={"max_iter": 50})
+    model.fit(train.trajectories)
+    amcs = sorted(p for a in ("mm", "tr") for p in (root / "hdm05_reach" / "grabHighR").glob(f"HDM_{a}_*.amc"))
+    clips = [load_clips(p)[0] for p in amcs[: args.clips]]
+    rng = np.random.default_rng(0)
+    out: dict[str, Any] = {"config": {
+        "model": f"ja_multistep GP, exact, N = {model.dynamics.n_windows_} windows, T = 10, D = 30",
+        "input": "HDM05 grabHighR test clips (mm, tr), 120 Hz, world landmarks", "every": 4, "goals": 5,
+        "goal_method": "linearized, H = 30", "clips": [c.name for c in clips],
+        "machine": f"{platform.node()} ({os.cpu_count()} cores, shared with other jobs: timings are noisy)"}}
+
+    # 1. replay, goal inference in line
+    stages: dict[str, list[float]] = {}
+    last_windows = []
+    for clip in clips:
+        frames = list(clip_frames(clip))
+        wr = [f["wrist"] for f, _ in frames]
+        # goals: where the wrist is slowest in the clip's second half stands in for the object (world frame)
+        goal_world = wr[len(wr) // 2 + int(np.argmin(np.linalg.norm(np.diff(wr[len(wr) // 2 :], axis=0), axis=1)))]
+        goals = distractor_goals(np.asarray(goal_world), 4, rng)
+        online = OnlinePredictor(model, goals=goals, goals_in="world", fps=clip.fps, every=4, threaded=False,
+                                 goal_every=12)
+        for f, t in frames:
+            p = online.push(f, t)
+            if p is not None and p.ok:
+                last_windows.append((p.window, online.goals))
+        for k, v in online.stage_ms.items():
+            stages.setdefault(k, []).extend(v)
+    out["replay_ms"] = {k: pct(v) for k, v in stages.items()}
+
+    # 2. the exact eq. (5) solve per goal, warm-started
+    exact = GoalCosts(model.dynamics, "joint_angles", horizon=30, method="trajopt", max_iter=50)
+    ts = []
+    for window, goals in last_windows[len(last_windows) // 2 : len(last_windows) // 2 + args.trajopt_refreshes]:
+        t0 = time.perf_counter()
+        exact(window, goals, shift=4)
+        ts.append(1e3 * (time.perf_counter() - t0))
+    out["trajopt_refresh_ms"] = pct(ts)
+
+    # 3. real time with the worker thread
+    clip = clips[0]
+    frames = list(clip_frames(clip))
+    goals = last_windows[0][1]
+    online = OnlinePredictor(model, goals=goals, fps=clip.fps, every=4, threaded=True)
+    late, ages, n = 0, [], 0
+    t_start = time.perf_counter()
+    period = 1.0 / clip.fps
+    while time.perf_counter() - t_start < args.realtime_s:
+        online.reset()
+        for f, _ in frames:
+            due = t_start + n * period
+            now = time.perf_counter()
+            if now < due:
+                time.sleep(due - now)
+            elif now - due > period:
+                late += 1
+            p = online.push(f, n * period)
+            n += 1
+            if p is not None and p.goal_posterior is not None:
+                ages.append(1e3 * p.posterior_age_s)
+            if time.perf_counter() - t_start >= args.realtime_s:
+                break
+    online.stop()
+    wall = time.perf_counter() - t_start
+    refreshes = online.stage_ms.get("goal_inference", [])
+    out["realtime"] = {"seconds": wall, "frames": n, "frames_late_over_one_period": late,
+                       "posterior_refresh_hz": len(refreshes) / wall, "posterior_age_ms": pct(ages) if ages else None,
+                       "stages_ms": online.latency_summary()}
+    print(f"{'stage (replay)':>16} {'p50 ms':>8} {'p99 ms':>8} {'n':>6}")
+    for k, v in out["replay_ms"].items():
+        print(f"{k:>16} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")
+    v = out["trajopt_refresh_ms"]
+    print(f"{'goal (trajopt)':>16} {v['p50']:8.1f} {v['p99']:8.1f} {v['n']:6d}")
+    r = out["realtime"]
+    print(f"real time: {r['frames']} frames in {r['seconds']:.1f} s, {r['frames_late_over_one_period']} late; "
+          f"posterior refreshed at {r['posterior_refresh_hz']:.1f} Hz, age p50 "
+          f"{(r['posterior_age_ms'] or {}).get('p50', float('nan')):.0f} ms")
+    for k, v in r["stages_ms"].items():
+        print(f"{'rt ' + k:>16} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")
+    path = Path(args.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(out, indent=1) + "\n")
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

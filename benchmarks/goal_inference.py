@@ -98,6 +98,13 @@ def bootstrap_ci(per_reach: np.ndarray, n_boot: int = 2000, seed: int = 0) -> tu
     return float(np.percentile(m, 2.5)), float(np.percentile(m, 97.5))
 
 
+def top1(scores: np.ndarray) -> np.ndarray:
+    """Per row of (n, K) scores, the credit of the true goal (column 0) being the top: 1 when it is alone at the
+    top, 1 / m when m goals tie there (so that a tie never favours the true goal's place in the list)."""
+    top = scores >= scores.max(axis=1, keepdims=True)
+    return top[:, 0] / top.sum(axis=1)
+
+
 def score(cases: list[dict], taus: dict[str, float]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for method in METHODS:
@@ -112,7 +119,7 @@ def score(cases: list[dict], taus: dict[str, float]) -> dict[str, Any]:
                 norm = method == "dragan"
                 post = np.stack([posterior(c["v_q"][k], c["v_s"][k] if norm else np.zeros(5), np.full(5, 0.2),
                                            taus[method]) for k in range(len(c["v_q"]))])
-                hits.append((post.argmax(axis=1) == 0).mean())
+                hits.append(top1(np.log(post)).mean())
                 ptrue.append(post[:, 0].mean())
             hits_a = np.array(hits)
             lo, hi = bootstrap_ci(hits_a)

@@ -86,6 +86,25 @@ def main() -> None:
         for k, v in online.stage_ms.items():
             stages.setdefault(k, []).extend(v)
     out["replay_ms"] = {k: pct(v) for k, v in stages.items()}
+    # the same work done offline, in the same run (the machine is shared: ratios are what to trust)
+    from humanpred.kinematics.ik import fit_ik
+    from humanpred.online.calibration import IK_LANDMARKS, ReachFrame
+
+    ref_ik = []
+    for clip in clips[:2]:
+        rf = ReachFrame()
+        frames = [f for f, _ in clip_frames(clip)]
+        rf.observe(frames[0])
+        res = fit_ik(online.human_model, {k: rf.apply(np.array([f[k] for f in frames]))
+                                                              for k in IK_LANDMARKS})
+        ref_ik.append(res.ms_per_frame)
+    ref_roll = []
+    for window, _ in last_windows[:: max(1, len(last_windows) // 50)]:
+        t0 = time.perf_counter()
+        model.predict(window, 30)
+        ref_roll.append(1e3 * (time.perf_counter() - t0))
+    out["offline_reference_ms"] = {"fit_ik_per_frame_mean": float(np.mean(ref_ik)),
+                                   "ja_multistep_predict_D30": pct(ref_roll)}
 
     # 2. the exact eq. (5) solve per goal, warm-started
     exact = GoalCosts(model.dynamics, "joint_angles", horizon=30, method="trajopt", max_iter=50)
@@ -128,6 +147,9 @@ def main() -> None:
     print(f"{'stage (replay)':>16} {'p50 ms':>8} {'p99 ms':>8} {'n':>6}")
     for k, v in out["replay_ms"].items():
         print(f"{k:>16} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")
+    ref = out["offline_reference_ms"]
+    print(f"offline, same run: fit_ik {ref['fit_ik_per_frame_mean']:.2f} ms/frame (mean); ja_multistep.predict D=30 "
+          f"p50 {ref['ja_multistep_predict_D30']['p50']:.2f} p99 {ref['ja_multistep_predict_D30']['p99']:.2f} ms")
     v = out["trajopt_refresh_ms"]
     print(f"{'goal (trajopt)':>16} {v['p50']:8.1f} {v['p99']:8.1f} {v['n']:6d}")
     r = out["realtime"]

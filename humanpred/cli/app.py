@@ -400,12 +400,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     from humanpred.cli.data import add_parser as add_data
     from humanpred.cli.reproduce import add_parser as add_reproduce
+    from humanpred.cli.stream import add_parser as add_stream
     from humanpred.cli.view import add_parser as add_view
 
     add_reproduce(sub)
     add_view(sub)
     add_data(sub)
-    __import__("humanpred.cli.stream", fromlist=["add_parser"]).add_parser(sub)  # humanpred stream
+    add_stream(sub)
     return parser
 
 

@@ -21,6 +21,7 @@ from humanpred.errors import HumanPredError, InputError
 DEFAULT_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep"
 DEMO_METHODS = "zero_vel,vel_pred,lin_pred,ja_multistep,ja_trajopt"
 STATE_SPACE_DEMO_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep,gp_trajopt"
+DEMO_OUTPUTS = ("results.json", "results.md", "per_step_error.png", "prediction.html")
 
 
 def _formatter(prog: str) -> argparse.HelpFormatter:
@@ -34,15 +35,9 @@ def _add(sub: argparse._SubParsersAction, name: str, help_: str, example: str) -
 
 
 def _methods(text: str) -> list[str]:
-    from humanpred import predictors
+    from humanpred.cli._safety import parse_methods
 
-    names = [m.strip() for m in text.split(",") if m.strip()]
-    for m in names:
-        if m not in predictors.available():
-            from humanpred.errors import UnknownNameError
-
-            raise UnknownNameError("method", m, predictors.available())
-    return names
+    return parse_methods(text)
 
 
 def _parse_vector(text: str, what: str) -> np.ndarray:
@@ -58,12 +53,17 @@ def _parse_vector(text: str, what: str) -> np.ndarray:
 # ---- demo ---------------------------------------------------------------------------------------
 def cmd_demo(args: argparse.Namespace) -> int:
     """Fit on built-in data, evaluate the predictors, print the table, write results, a figure and a page."""
-    from humanpred.data.dataset import atomic_write_text
+    from humanpred._io import OutputBatch, atomic_write_text, check_outputs
+    from humanpred.cli._safety import check_counts, check_horizon, check_seed
     from humanpred.data.sources import open_dataset
     from humanpred.evaluation.runner import ExperimentConfig, results_markdown, run_experiment, save_json
     from humanpred.plots.figures import plot_per_step_error
 
     out = Path(args.out)
+    check_seed(args.seed)
+    check_counts(history=args.history, train_windows=args.train_windows, test_windows=args.test_windows)
+    check_horizon(args.horizon, _methods(args.methods))
+    check_outputs({"--out": out}, [args.data], folders=["--out"])
     t0 = time.perf_counter()
     data = open_dataset(args.data, args.representation, seed=args.seed)
     if args.methods == DEMO_METHODS and data.representation != "joint_angles":
@@ -77,35 +77,48 @@ def cmd_demo(args: argparse.Namespace) -> int:
     fitted: dict = {}
     results = run_experiment(data, methods, cfg, dataset_name=name, progress=not args.quiet, fitted=fitted)
     results["config"]["wall_time_s"] = time.perf_counter() - t0
-    written = [save_json(results, out / "results.json")]
     table = results_markdown(results)
-    written.append(atomic_write_text(out / "results.md", table + "\n"))
-    written.append(plot_per_step_error(results[name], out / "per_step_error.png", fps=data.fps, title=name))
-    if not args.no_page:
-        from humanpred.viewer.core import write_demo_page
+    # all outputs replace the previous run's together, or none do (humanpred._io.OutputBatch)
+    with OutputBatch(out, owned=DEMO_OUTPUTS) as batch:
+        save_json(results, batch.stage("results.json"))
+        atomic_write_text(batch.stage("results.md"), table + "\n")
+        plot_per_step_error(results[name], batch.stage("per_step_error.png"), fps=data.fps, title=name)
+        if not args.no_page:
+            from humanpred.viewer.core import write_demo_page
 
-        test = fitted.pop("_test")
-        page = write_demo_page(test, fitted, out / "prediction.html", horizon=args.horizon, history=args.history,
-                               seed=args.seed)
-        if page is not None:
-            written.append(page)
+            test = fitted.pop("_test")
+            write_demo_page(test, fitted, batch.stage("prediction.html"), horizon=args.horizon,
+                            history=args.history, seed=args.seed)
     print(table)
-    print(f"wrote {', '.join(map(str, written))}  ({time.perf_counter() - t0:.1f} s)")
+    print(f"wrote {', '.join(map(str, batch.written))}  ({time.perf_counter() - t0:.1f} s)")
+    if batch.stale:
+        print(f"removed {', '.join(map(str, batch.stale))}: left by an earlier run, not written by this one")
     return 0
 
 
 # ---- evaluate -----------------------------------------------------------------------------------
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from humanpred._io import check_outputs
+    from humanpred.cli._safety import check_counts, check_horizon, check_seed
     from humanpred.data.sources import open_dataset
     from humanpred.evaluation.runner import ExperimentConfig, results_markdown, run_experiment, save_json
 
+    check_seed(args.seed)
+    check_counts(history=args.history, train_windows=args.train_windows)
+    methods = _methods(args.methods)
+    check_horizon(args.horizon, methods)
+    check_outputs({"--json": args.json}, [args.data, args.test_data])
     data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
     test = open_dataset(args.test_data, args.representation, fps=args.fps, seed=args.seed) if args.test_data else None
+    if test is not None and abs(test.fps - data.fps) > 1e-6:
+        raise InputError(f"--test-data {args.test_data} is at {test.fps:g} Hz but --data {args.data} is at "
+                         f"{data.fps:g} Hz: a model of one frame rate cannot be scored on the other; resample one "
+                         "of them (or pass --fps for sources without a stored rate)")
     cfg = ExperimentConfig(
         horizon=args.horizon, history=args.history, n_test_windows=args.test_windows,
         max_train_windows=args.train_windows, seed=args.seed, goal=args.goal,
     )
-    results = run_experiment(data, _methods(args.methods), cfg, test_data=test, dataset_name=str(args.data),
+    results = run_experiment(data, methods, cfg, test_data=test, dataset_name=str(args.data),
                              progress=not args.quiet)
     print(results_markdown(results))
     if args.json:
@@ -116,9 +129,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 # ---- fit ----------------------------------------------------------------------------------------
 def cmd_fit(args: argparse.Namespace) -> int:
+    from humanpred._io import check_outputs
+    from humanpred.cli._safety import available_windows, check_counts, check_enough_windows, check_seed
     from humanpred.data.sources import open_dataset
     from humanpred.dynamics.gp import GPDynamics
 
+    check_seed(args.seed)
+    check_counts(history=args.history, max_windows=args.max_windows, max_iter=args.max_iter)
+    check_outputs({"--out": args.out}, [args.data])
     data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
     if args.train_only:
         from humanpred.evaluation.runner import standard_split
@@ -131,6 +149,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
         gp_rep = "absolute" if data.representation == "state" else "relative"
     dyn = GPDynamics(history=args.history, representation=gp_rep,
                      max_windows=args.max_windows, seed=args.seed, gp_options=gp_options)
+    n_windows = min(available_windows(data.trajectories, args.history), args.max_windows)
+    check_enough_windows(n_windows, args.history, data.dim, allow_few=args.allow_few_windows)
     t0 = time.perf_counter()
     dyn.fit(data.trajectories)
     fit_s = time.perf_counter() - t0
@@ -164,16 +184,9 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 # ---- predict ------------------------------------------------------------------------------------
 def _read_states(path: Path) -> np.ndarray:
-    if not path.exists():
-        raise InputError(f"{path}: no such file")
-    try:
-        if path.suffix == ".npy":
-            arr = np.load(path, allow_pickle=False)
-        else:
-            arr = np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None, ndmin=2)
-    except ValueError as exc:
-        raise InputError(f"{path}: cannot read states ({exc})") from None
-    return np.asarray(arr, dtype=np.float64)
+    from humanpred.cli._safety import read_past
+
+    return read_past(path)
 
 
 def parse_at(text: str, fps: float) -> int:
@@ -225,12 +238,15 @@ def _past_from_clip(args: argparse.Namespace, rep: str, history: int, fps_model:
 
 
 def cmd_predict(args: argparse.Namespace) -> int:
-    from humanpred.data.dataset import atomic_savez
+    from humanpred._io import OutputBatch, atomic_savez, check_outputs
+    from humanpred.cli._safety import check_horizon
     from humanpred.dynamics.gp import GPDynamics
     from humanpred.evaluation.runner import save_json
     from humanpred.predictors import from_dynamics
     from humanpred.representation import goal_of, joint_positions
 
+    check_horizon(args.horizon, [args.method, "gp_multistep"])  # the GP variance is rolled out too
+    check_outputs({"--out": args.out, "--json": args.json}, [args.model, args.past, args.data])
     dyn = GPDynamics.load(args.model)
     extra = dyn.extra_
     rep = extra.get("representation", "state")
@@ -283,7 +299,10 @@ def cmd_predict(args: argparse.Namespace) -> int:
         arrays["truth"] = clip["truth"]
     arrays["header"] = np.array(json.dumps(header))
     out = Path(args.out)
-    atomic_savez(out, arrays)
+    with OutputBatch() as batch:  # --out and --json are replaced together, or neither
+        atomic_savez(batch.stage(out), arrays)
+        if args.json:
+            save_json({**header, "states": states.tolist(), "gp_var": var.tolist()}, batch.stage(args.json))
     span = f"{args.horizon / fps:.3g} s" if fps else f"{args.horizon} steps"
     where = f" after frame {clip['frame']} of {clip['trajectory']}" if clip else ""
     print(f"{args.method}: predicted {args.horizon} states ({span}){where} in {dt * 1000:.1f} ms; wrote {out}")
@@ -297,7 +316,6 @@ def cmd_predict(args: argparse.Namespace) -> int:
         print(f"trajopt: success={result.success} cost={result.cost:.4g} "
               f"violation={result.constraint_violation['max']:.2g} ({result.message})")
     if args.json:
-        save_json({**header, "states": states.tolist(), "gp_var": var.tolist()}, args.json)
         print(f"wrote {args.json}")
     return 0
 
@@ -363,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "for the 1-D synthetic data, relative for mocap (each wins there)")
     p.add_argument("--optimizer", default="cg", choices=["cg", "lbfgsb"], help="hyperparameter optimiser")
     p.add_argument("--max-iter", type=int, default=200, help="optimiser iterations (default 200)")
+    p.add_argument("--allow-few-windows", action="store_true",
+                   help="fit even on fewer windows than the GP has inputs (T x d); warns instead of refusing")
     p.set_defaults(func=cmd_fit)
 
     p = _add(sub, "predict", "Load a model, take past states (a file, or a clip at a frame), predict, write npz.",

@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from humanpred.errors import HumanPredError
 
 INFO_EXAMPLE = "humanpred data info ../shared/data/hdm05_reach --json hdm05_info.json"
 CONVERT_EXAMPLE = "humanpred data convert ../shared/data/hdm05_reach --representation arm --out hdm05_arm.npz"
@@ -88,37 +85,32 @@ def format_info(info: dict[str, Any]) -> str:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    try:
-        info = data_info(args.path, fps=args.fps)
-    except HumanPredError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    from humanpred._io import atomic_write_text, check_outputs
+
+    check_outputs({"--json": args.json}, [args.path])
+    info = data_info(args.path, fps=args.fps)  # errors reach main, which prefixes "humanpred data: error:"
     print(format_info(info))
     if args.json:
-        from humanpred.data.dataset import atomic_write_text
-
         atomic_write_text(args.json, json.dumps(info, indent=2))
         print(f"wrote {args.json}")
     return 0
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
+    from humanpred._io import check_outputs
     from humanpred.data.mocap import build_dataset, load_clips
 
-    try:
-        clips = load_clips(args.path, fps=args.fps)
-        ds = build_dataset(
-            clips,
-            args.representation,
-            reaches=not args.whole_clips,
-            max_reaches=None if args.all_reaches else 1,
-            margin_frames=args.margin,
-            progress=args.progress,
-        )
-        out = ds.save(args.out)
-    except HumanPredError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    check_outputs({"--out": args.out}, [args.path])
+    clips = load_clips(args.path, fps=args.fps)
+    ds = build_dataset(
+        clips,
+        args.representation,
+        reaches=not args.whole_clips,
+        max_reaches=None if args.all_reaches else 1,
+        margin_frames=args.margin,
+        progress=args.progress,
+    )
+    out = ds.save(args.out)
     print(
         f"wrote {out}: {len(ds)} {ds.representation} trajectories (d={ds.dim}, {ds.fps:g} Hz) "
         f"from {len(clips)} clips, actors {', '.join(sorted(set(ds.actors)))}"

@@ -43,10 +43,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """``humanpred reproduce``: run the experiments, print the claims, return the exit code."""
+    from humanpred._io import check_outputs
+    from humanpred.cli._safety import check_seed
     from humanpred.evaluation.reproduce import ReproduceConfig, reproduce
 
     if args.jobs < 1:
         raise InputError(f"--jobs must be >= 1, got {args.jobs}")
+    check_seed(args.seed)
+    check_outputs({"--out": args.out}, [args.data], folders=["--out"])
     cfg = ReproduceConfig.preset(quick=args.quick, seed=args.seed, jobs=args.jobs, progress=not args.quiet)
     t0 = time.perf_counter()
     results = reproduce(args.data, args.out, cfg)

@@ -88,7 +88,7 @@ def _fit_predictors(train: Any, methods: Sequence[str], args: argparse.Namespace
 
 
 def _scene_from_prediction(args: argparse.Namespace) -> Any:
-    from humanpred.data.dataset import read_npz_header
+    from humanpred._io import read_npz_header
     from humanpred.data.sources import open_dataset
     from humanpred.viewer.core import PredictionTrack, ViewerScene
 
@@ -123,20 +123,14 @@ def build_scene(args: argparse.Namespace) -> Any:
     """The scene the flags describe (fits the methods, or reads --prediction)."""
     if args.prediction:
         return _scene_from_prediction(args)
-    from humanpred import predictors
+    from humanpred.cli._safety import parse_methods
     from humanpred.data.sources import open_dataset
-    from humanpred.errors import UnknownNameError
     from humanpred.evaluation.runner import standard_split
     from humanpred.viewer.core import scene_from_predictors
 
     if args.horizon < 1 or args.history < 2:
         raise InputError(f"need --horizon >= 1 and --history >= 2, got {args.horizon}, {args.history}")
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    if not methods:
-        raise InputError("--methods is empty; give e.g. vel_pred,gp_multistep")
-    for m in methods:
-        if m not in predictors.available():
-            raise UnknownNameError("method", m, predictors.available())
+    methods = parse_methods(args.methods)
     rep = args.representation or "joint_angles"
     data = open_dataset(args.data, rep, seed=args.seed)
     if data.representation not in ("wrist", "arm", "joint_angles"):
@@ -150,7 +144,11 @@ def build_scene(args: argparse.Namespace) -> Any:
 def run(args: argparse.Namespace) -> int:
     """``humanpred view``: write the page or serve the scene. Returns the exit code."""
     from humanpred import viewer
+    from humanpred._io import check_outputs
+    from humanpred.cli._safety import check_seed
 
+    check_seed(args.seed)
+    check_outputs({"--html": args.html}, [args.prediction, args.data])
     scene = build_scene(args)
     if args.serve:
         return viewer.serve(scene, announce=lambda m: print(m, flush=True))

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from humanpred._io import atomic_savez, atomic_write_text, read_npz_header  # noqa: F401 - re-exported here
 from humanpred.errors import InputError, ModelFileError, UnknownNameError
 
 REPRESENTATIONS = ("state", "wrist", "arm", "joint_angles")
@@ -162,61 +162,6 @@ class Dataset:
                 )
             except KeyError as exc:
                 raise ModelFileError(f"{path}: missing entry {exc}; the file is incomplete") from None
-
-
-def atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez_compressed`` to a temporary file beside ``path``, then rename: never a half file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
-    """Write text to ``path`` through a temporary file and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
-def read_npz_header(path: Path, expected_format: str, max_version: int) -> tuple[dict[str, Any], Any]:
-    """Open an npz written by humanpred and check its JSON header (format name and version).
-
-    Returns (header dict, the open NpzFile). Raises ModelFileError naming the file and what is wrong.
-    """
-    if not path.exists():
-        raise ModelFileError(f"{path}: no such file")
-    try:
-        z = np.load(path, allow_pickle=False)
-        header = json.loads(str(z["header"][()]))
-    except Exception as exc:  # noqa: BLE001 - any failure here means a bad file
-        raise ModelFileError(f"{path}: not a readable humanpred file ({type(exc).__name__}: {exc})") from None
-    if header.get("format") != expected_format:
-        z.close()
-        raise ModelFileError(
-            f"{path}: holds {header.get('format')!r}, expected {expected_format!r}"
-        )
-    version = header.get("format_version")
-    if not isinstance(version, int) or version > max_version:
-        z.close()
-        raise ModelFileError(
-            f"{path}: format version {version!r} is newer than this humanpred reads ({max_version}); "
-            "upgrade humanpred"
-        )
-    return header, z
+            except (TypeError, ValueError, AttributeError, OverflowError) as exc:
+                raise ModelFileError(f"{path}: inconsistent dataset file ({type(exc).__name__}: {exc}); "
+                                     "re-create it with `humanpred data convert`") from None

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,8 +24,8 @@ import numpy as np
 
 from humanpred.data.dataset import atomic_savez, read_npz_header
 from humanpred.data.windows import check_trajectories, make_windows
-from humanpred.errors import InputError, NotFittedError, UnknownNameError
-from humanpred.gp.exact import TrajectoryGP
+from humanpred.errors import InputError, ModelFileError, NotFittedError, UnknownNameError
+from humanpred.gp.exact import GP_FORMAT, GP_FORMAT_VERSION, TrajectoryGP
 
 STATE_REPRESENTATIONS = ("absolute", "relative")
 DYNAMICS_FORMAT = "humanpred.gp_dynamics"
@@ -248,16 +249,23 @@ class GPDynamics:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> GPDynamics:
         """Read a file written by :meth:`save`. ``.extra_`` holds its metadata."""
-        header, z = read_npz_header(Path(path), DYNAMICS_FORMAT, DYNAMICS_FORMAT_VERSION)
-        with z:
-            self = cls(**header["config"])
-            gp_arrays = {k[4:]: z[k] for k in z.files if k.startswith("gp__")}
-            self.gp_ = TrajectoryGP.from_state_dict(header["gp"], gp_arrays)
-            self.in_mean_, self.in_scale_ = z["in_mean"], z["in_scale"]
-            self.out_mean_, self.out_scale_ = z["out_mean"], z["out_scale"]
-        self.dim_ = int(header["dim"])
-        self.n_windows_ = int(header["n_windows"])
-        self.extra_ = dict(header.get("extra", {}))
+        header, z = read_npz_header(Path(path), DYNAMICS_FORMAT, DYNAMICS_FORMAT_VERSION,
+                                    nested={"gp": (GP_FORMAT, GP_FORMAT_VERSION)})
+        try:
+            with z:
+                self = cls(**header["config"])
+                gp_arrays = {k[4:]: z[k] for k in z.files if k.startswith("gp__")}
+                self.gp_ = TrajectoryGP.from_state_dict(header["gp"], gp_arrays)
+                self.in_mean_, self.in_scale_ = z["in_mean"], z["in_scale"]
+                self.out_mean_, self.out_scale_ = z["out_mean"], z["out_scale"]
+            self.dim_ = int(header["dim"])
+            self.n_windows_ = int(header["n_windows"])
+            self.extra_ = dict(header.get("extra", {}))
+        except ModelFileError as exc:
+            raise ModelFileError(f"{path}: {exc}") from None
+        except (KeyError, TypeError, ValueError, AttributeError, OverflowError, zipfile.BadZipFile, OSError) as exc:
+            raise ModelFileError(f"{path}: damaged or inconsistent model file ({type(exc).__name__}: {exc}); "
+                                 "re-fit it with `humanpred fit`") from None
         return self
 
     def get_config(self) -> dict[str, Any]:

@@ -221,6 +221,7 @@ def parse_asf(path: str | os.PathLike[str]) -> Skeleton:
                     bone["direction"] = _floats(path, lineno, tokens[1:], 3, "bone direction")
                 elif key == "length":
                     bone["length"] = float(_floats(path, lineno, tokens[1:], 1, "bone length")[0])
+                    bone["length_line"] = lineno
                 elif key == "axis":
                     if len(tokens) != 5:
                         raise ParseError(path, f"bone axis: expected 3 angles and an order, got {line!r}", lineno)
@@ -287,6 +288,9 @@ def _finish_bone(path: Path, b: dict) -> Bone:
             raise ParseError(path, f"bone block without {key!r}", b["line"])
     d = b["direction"]
     norm = float(np.linalg.norm(d))
+    if b["length"] < 0:
+        raise ParseError(path, f"bone {b['name']!r} has a negative length ({b['length']:g}); bone lengths are "
+                         ">= 0 (the direction gives the way it points)", b.get("length_line", b["line"]))
     if b["length"] != 0 and norm == 0:
         raise ParseError(path, f"bone {b['name']!r} has a zero direction", b["line"])
     return Bone(
@@ -463,6 +467,16 @@ def fps_from_name(stem: str) -> float | None:
     return None
 
 
+def _check_same_actor(asf_path: Path, amc_path: Path) -> None:
+    """Refuse an HDM05 AMC of one actor with the skeleton of another (``HDM_bd.asf`` for ``HDM_mm_...``)."""
+    motion_actor = actor_from_name(amc_path.stem)
+    skeleton_actor = actor_from_name(asf_path.stem + "_")  # HDM_bd.asf -> bd
+    if motion_actor and skeleton_actor and skeleton_actor != motion_actor:
+        raise ParseError(amc_path, f"is a motion of actor {motion_actor!r} but the skeleton found is {asf_path.name} "
+                         f"(actor {skeleton_actor!r}): bone lengths differ between actors; put HDM_{motion_actor}.asf "
+                         "beside the AMC file (or in ../asf)")
+
+
 def load_asf_amc(
     asf_path: str | os.PathLike[str],
     amc_path: str | os.PathLike[str],
@@ -484,6 +498,7 @@ def load_asf_amc(
     docstring), ``channels`` the AMC values (degrees as in the file) named ``<segment>_<dof>``, and
     HDM05/CMU ``landmarks`` where the skeleton has those bones.
     """
+    _check_same_actor(Path(asf_path), Path(amc_path))
     skel = parse_asf(asf_path)
     motion = parse_amc(amc_path, skel)
     pos, names = forward_kinematics(skel, motion)

@@ -9,8 +9,10 @@ channels in the order listed (``Zrotation Xrotation Yrotation`` -> ``R = Rz Rx R
 
 Joints: every JOINT/ROOT origin, plus each End Site as ``<joint>_end``.
 
-Units and axes: ``scale`` is metres per file unit, default 0.01 (centimetres, the most common BVH
-unit; pass ``scale=0.0254`` for inches or 1.0 for metres: BVH files do not state their unit). ``axes``:
+Units and axes: ``scale`` is metres per file unit. BVH files do not state their unit; by default it is
+found from the arm's length (centimetres, the most common BVH unit, when that gives a person's arm;
+else the one unit that does, e.g. the CMU conversions' 1/0.45 inch, with a warning; an implausible
+size is refused with the ``scale`` that would fit). ``axes``:
 ``"y_up"`` (default: the usual BVH convention, Y up, facing +Z, +X to the actor's left) maps
 to the world (z up, x forward, y left) by ``world = (z, x, y)``; ``"z_up"`` keeps the file's axes;
 or a (3, 3) matrix from file to world.
@@ -19,12 +21,13 @@ or a (3, 3) matrix from file to world.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from humanpred.data.clip import Clip, axes_rotation
-from humanpred.data.loaders.text import guess_landmarks
+from humanpred.data.loaders.bvh_names import ARM_RANGE_M, TYPICAL_ARM_M, UNITS, arm_length, detect_scale, naming_scheme
 from humanpred.errors import MissingDependencyError, ParseError
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -52,6 +55,54 @@ def _motion_start_line(lines: list[str]) -> int:
 _SENTINEL = "__humanpred_end_of_header__"
 
 
+def _check_header_lines(path: Path, header: list[str]) -> None:
+    """Check the HIERARCHY lines ourselves, so that an error names its own line (bvhio's line numbers
+    can be off by several lines): OFFSET with 3 finite numbers, CHANNELS with its count and known names,
+    balanced braces, ROOT/JOINT with a name, Frames and Frame Time numbers."""
+    depth = 0
+    for i, raw in enumerate(header, start=1):
+        toks = raw.split()
+        if not toks:
+            continue
+        key = toks[0].upper()
+        if key == "OFFSET":
+            vals = toks[1:]
+            try:
+                nums = [float(v) for v in vals]
+            except ValueError:
+                raise ParseError(path, f"OFFSET needs 3 numbers, got {' '.join(vals)!r}", i) from None
+            if len(nums) != 3 or not all(np.isfinite(nums)):
+                raise ParseError(path, f"OFFSET needs 3 finite numbers, got {' '.join(vals)!r}", i)
+        elif key == "CHANNELS":
+            try:
+                n = int(toks[1])
+            except (IndexError, ValueError):
+                raise ParseError(path, f"CHANNELS needs a count, got {raw.strip()!r}", i) from None
+            names = toks[2:]
+            if n != len(names):
+                raise ParseError(path, f"CHANNELS {n} lists {len(names)} channels", i)
+            unknown = [c for c in names if c not in _CHANNELS]
+            if unknown:
+                raise ParseError(path, f"unknown channel {unknown[0]!r} (known: {', '.join(_CHANNELS)})", i)
+        elif key in ("ROOT", "JOINT") and len(toks) < 2:
+            raise ParseError(path, f"{toks[0]} without a joint name", i)
+        elif key == "FRAMES:":
+            if len(toks) != 2 or not toks[1].isdigit():
+                raise ParseError(path, f"'Frames:' needs a whole number, got {raw.strip()!r}", i)
+        elif key == "FRAME" and len(toks) > 1 and toks[1].upper() == "TIME:":
+            try:
+                ft = float(toks[2])
+            except (IndexError, ValueError):
+                raise ParseError(path, f"'Frame Time:' needs a number, got {raw.strip()!r}", i) from None
+            if not (np.isfinite(ft) and ft > 0):
+                raise ParseError(path, f"Frame Time must be a positive number of seconds, got {toks[2]}", i)
+        depth += raw.count("{") - raw.count("}")
+        if depth < 0:
+            raise ParseError(path, "'}' without a matching '{'", i)
+        if key == "MOTION" and depth != 0:
+            raise ParseError(path, f"MOTION inside the hierarchy: {depth} '{{' not closed", i)
+
+
 def _read_header(bvhio, path: Path, header: list[str]):
     """bvhio's parse of the header lines. bvhio loops forever at an unexpected end of file, so it
     reads a copy of the header followed by sentinel lines, which make it raise instead."""
@@ -75,7 +126,7 @@ def _read_header(bvhio, path: Path, header: list[str]):
 def load_bvh(
     path: str | os.PathLike[str],
     *,
-    scale: float = 0.01,
+    scale: float | None = None,
     axes: str | np.ndarray = "y_up",
     fps: float | None = None,
     name: str | None = None,
@@ -85,12 +136,17 @@ def load_bvh(
 
     Args:
         path: the .bvh file.
-        scale: metres per file unit (default 0.01: centimetres).
+        scale: metres per file unit; default None: detected from the arm's length in the rest pose
+            (centimetres when plausible, else the one unit of ``bvh_names.UNITS`` that fits, with a warning
+            that says so; ParseError naming the ``scale`` that would fit when none does). An explicit
+            value is used as given.
         axes: "y_up", "z_up" or a (3, 3) file-to-world matrix (see module docstring).
         fps: override the frame rate; default 1 / Frame Time from the file.
         name, actor: clip labels (default name: the file stem).
 
     ``channels`` holds the raw MOTION values (degrees, file units) named ``<joint>_<channel>``.
+    ``landmarks`` follow the file's naming scheme (:func:`bvh_names.naming_scheme`: CMU/Mixamo, Biovision,
+    3ds Max Biped or generic names).
     Raises ParseError naming file and line for malformed input, MissingDependencyError without bvhio.
     """
     try:
@@ -109,6 +165,7 @@ def load_bvh(
         raise ParseError(
             path, "no 'Frame Time' line: the HIERARCHY/MOTION header is incomplete (truncated?)", len(lines)
         )
+    _check_header_lines(path, lines[:start])
     container = _read_header(bvhio, path, lines[:start])
     # layout of the skeleton
     joints: list[tuple[str, int, np.ndarray, list[str]]] = []  # name, parent index, offset, channels
@@ -126,6 +183,10 @@ def load_bvh(
             walk(c, idx)
 
     walk(container.Root, -1)
+    joint_names = [j[0] for j in joints]
+    scheme, landmarks = naming_scheme(joint_names)
+    if scale is None:
+        scale = _detect_scale(path, joints, landmarks, scheme)
     n_ch = sum(len(c) for _, _, _, c in joints)
     rows = []
     for i in range(start, len(lines)):
@@ -189,5 +250,29 @@ def load_bvh(
         source=str(path),
         channels=data,
         channel_names=ch_names,
-        landmarks=guess_landmarks(names),
+        landmarks=landmarks,
     )
+
+
+def _detect_scale(path: Path, joints: list, landmarks: dict[str, str], scheme: str) -> float:
+    """Metres per file unit from the rest-pose arm (see load_bvh); 0.01 when the file has no arm."""
+    rest: dict[str, np.ndarray] = {}
+    for name_j, parent, offset, _ in joints:
+        rest[name_j] = offset if parent < 0 else rest[joints[parent][0]] + offset
+    arm = arm_length(rest, landmarks)
+    if arm is None:
+        return UNITS["centimetres"]
+    found = detect_scale(arm)
+    lo, hi = ARM_RANGE_M
+    if found is None:
+        fit = TYPICAL_ARM_M / arm if arm > 0 else float("nan")
+        raise ParseError(path, f"the arm ({landmarks['shoulder']} to {landmarks['wrist']}, {scheme} names) is "
+                         f"{arm:.4g} file units long; no usual unit makes that a person's arm ({lo}-{hi} m; "
+                         f"centimetres give {arm * 0.01:.3g} m): pass scale=<metres per unit>, e.g. "
+                         f"scale={fit:.3g} for a {TYPICAL_ARM_M} m arm")
+    unit, metres = found
+    if unit != "centimetres":
+        warnings.warn(f"{path}: units taken as {unit} (scale={metres:.5g} m per unit): in centimetres the arm would "
+                      f"be {arm * 0.01:.3g} m, in {unit} {arm * metres:.2f} m; pass scale= to override",
+                      stacklevel=3)
+    return metres

@@ -47,7 +47,27 @@ HUMORO_LANDMARKS = {
 
 
 def _text(v) -> str:
-    return v.decode("utf-8") if isinstance(v, bytes | np.bytes_) else str(v)
+    return v.decode("utf-8", errors="replace") if isinstance(v, bytes | np.bytes_) else str(v)
+
+
+MAX_VALUES = 200_000_000  # refuse a 'data' larger than this (1.6 GB as float64) before reading it
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _check_signature(path: Path) -> None:
+    """Refuse a file without the HDF5 signature (at offset 0, 512, 1024, ...) before libhdf5 reads it."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+            offset = 512
+            while head != _HDF5_SIGNATURE and offset <= min(path.stat().st_size, 1 << 20):
+                fh.seek(offset)
+                head = fh.read(8)
+                offset *= 2
+    except OSError as exc:
+        raise ParseError(path, f"cannot read the file ({exc})") from None
+    if head != _HDF5_SIGNATURE:
+        raise ParseError(path, "not an HDF5 file (no HDF5 signature); humoro's layout is mocap.hdf5")
 
 
 def _h5py():
@@ -62,19 +82,28 @@ def read_segments(path: str | os.PathLike[str]) -> list[tuple[str, int, int]]:
     """(label, start, stop) of a humoro ``segment.hdf5`` (stop exclusive)."""
     h5py = _h5py()
     path = Path(path)
+    _check_signature(path)
     try:
         with h5py.File(path, "r") as f:
             if "segments" not in f:
                 raise ParseError(path, f"no 'segments' dataset (has: {', '.join(f.keys()) or 'nothing'})")
-            seg = f["segments"][()]
+            seg = f["segments"]
+            if not isinstance(seg, h5py.Dataset) or seg.ndim != 1 or seg.size > MAX_VALUES:
+                raise ParseError(path, "'segments' must be a 1-D dataset of (start, end, label) rows")
+            seg = seg[()]
     except OSError as exc:
         raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
+    except (ValueError, TypeError) as exc:
+        raise ParseError(path, f"unreadable 'segments' ({type(exc).__name__}: {exc})") from None
     names = seg.dtype.names or ()
     if not {"start", "end", "label"} <= set(names):
         raise ParseError(path, f"'segments' needs fields start, end, label; has {names}")
     out = []
     for k, row in enumerate(seg):
-        a, b = int(row["start"]), int(row["end"])
+        try:
+            a, b = int(row["start"]), int(row["end"])
+        except (ValueError, TypeError, OverflowError):
+            raise ParseError(path, f"segment {k}: start/end are not integers") from None
         if b < a:
             raise ParseError(path, f"segment {k} ends ({b}) before it starts ({a})")
         out.append((_text(row["label"]), a, b))
@@ -133,6 +162,7 @@ def load_humoro_hdf5(
     path = Path(path)
     if not path.is_file():
         raise ParseError(path, "no such file")
+    _check_signature(path)
     try:
         with h5py.File(path, "r") as f:
             if "data" not in f:
@@ -140,6 +170,14 @@ def load_humoro_hdf5(
                     path, f"no 'data' dataset (has: {', '.join(f.keys()) or 'nothing'}); not humoro's layout"
                 )
             dset = f["data"]
+            if not isinstance(dset, h5py.Dataset):
+                raise ParseError(path, "'data' is a group, not a dataset; not humoro's layout")
+            if dset.dtype.kind not in "biuf" or dset.dtype.fields is not None:
+                raise ParseError(path, f"'data' holds {dset.dtype} values; humoro's layout has numbers (joint "
+                                 "values, float)")
+            if dset.ndim != 2 or dset.size > MAX_VALUES:
+                raise ParseError(path, f"'data' has shape {dset.shape}; expected (n_frames, n_dims) with at most "
+                                 f"{MAX_VALUES:,} values")
             data = np.asarray(dset[()], dtype=np.float64)
             if "description" not in dset.attrs:
                 raise ParseError(path, "'data' has no 'description' attribute (the joint names)")
@@ -152,6 +190,10 @@ def load_humoro_hdf5(
                 fixed = dict(zip(keys, vals.tolist(), strict=True))
     except OSError as exc:
         raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
+    except (ValueError, TypeError, KeyError, OverflowError, UnicodeDecodeError) as exc:
+        raise ParseError(path, f"humoro layout with bad values ({type(exc).__name__}: {exc})") from None
+    if not np.all(np.isfinite(data)):
+        raise ParseError(path, "'data' contains NaN or inf")
     if data.ndim != 2 or data.shape[1] != len(desc):
         raise ParseError(path, f"'data' has shape {data.shape} but 'description' names {len(desc)} columns")
     if segment_path is None:

@@ -54,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = ReproduceConfig.preset(quick=args.quick, seed=args.seed, jobs=args.jobs, progress=not args.quiet)
     t0 = time.perf_counter()
     results = reproduce(args.data, args.out, cfg)
+    for method, why in results["config"].get("skipped", {}).items():
+        print(f"skipped {method}: {why}")
     for c in results["claims"]:
         holds = {True: "holds", False: "does not hold", None: "not tested"}[c["holds"]]
         ev = c["evidence"][0] if c["evidence"] else None

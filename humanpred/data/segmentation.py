@@ -12,6 +12,9 @@ A reach is one movement of the wrist that ends in a hold:
 3. **start** (onset): searched back from the peak, the first frame of the rise, i.e. one after the
    last frame slower than ``onset_speed``; frame 0 when the clip starts already moving.
 
+4. **size**: a candidate shorter than ``min_reach_s`` or whose wrist travels less than ``min_travel_m``
+   from onset to end is dropped as noise (camera tracking jitter), and the search continues after it.
+
 The goal is the wrist position at the reach end. After a reach, the search continues after its
 hold, so a clip can give several reaches (a retraction that ends at rest counts as one; a movement
 cut off by the end of the clip does not, since it has no goal).
@@ -98,6 +101,8 @@ def segment_reaches(
     smooth_s: float = 0.1,
     fallback_factor: float = 2.5,
     max_reaches: int | None = None,
+    min_reach_s: float = 0.4,
+    min_travel_m: float = 0.15,
 ) -> list[Reach]:
     """Detect reaches in a wrist trajectory (see the module docstring for the rules).
 
@@ -114,6 +119,9 @@ def segment_reaches(
         fallback_factor: a hold that never gets below ``plateau_speed`` is accepted at its slowest
             frame if that is below ``fallback_factor * plateau_speed`` (``plateau=False``).
         max_reaches: stop after this many (None: all).
+        min_reach_s: s; a candidate shorter than this from onset to end is not a reach (tracking jitter of
+            camera data gives 2-30 frame "reaches"), and the search goes on after it.
+        min_travel_m: m; nor is one whose wrist moves less than this from onset to end.
 
     Returns the reaches in time order (possibly empty). Raises InputError on NaN input.
     """
@@ -152,6 +160,9 @@ def segment_reaches(
         hold_end = end + int(moving[0]) if moving.size else n
         if not plateau:
             hold_end = end + 1
+        cursor = max(hold_end, end + 1)
+        if (end - start) / fps < min_reach_s or np.linalg.norm(wrist[end] - wrist[start]) < min_travel_m:
+            continue  # too short or too small to be a reach (noise)
         reaches.append(
             Reach(
                 start=start,
@@ -163,7 +174,6 @@ def segment_reaches(
                 hold_end=hold_end,
             )
         )
-        cursor = max(hold_end, end + 1)
     return reaches
 
 

@@ -60,6 +60,7 @@ class ReproduceConfig:
         seed: seed of the data generator, the split, the window draws, the GP and LSTM training windows.
         jobs: worker processes for the trajectory optimisation (1: in this process).
         progress: tqdm progress bars.
+        skip: method -> why it is left out (e.g. lstm without PyTorch); filled by :func:`reproduce`.
     """
 
     quick: bool = False
@@ -80,6 +81,7 @@ class ReproduceConfig:
     seed: int = 0
     jobs: int = 1
     progress: bool = True
+    skip: dict[str, str] = field(default_factory=dict)
 
     @classmethod
     def preset(cls, quick: bool = False, **overrides: Any) -> ReproduceConfig:
@@ -169,6 +171,8 @@ def fit_simple(train: Dataset, names: list[str], cfg: ReproduceConfig) -> dict[s
     """Baselines and the LSTM, fitted on ``train``."""
     out = {}
     for name in names:
+        if name in cfg.skip:
+            continue
         opts = dict(cfg.lstm, seed=cfg.seed) if name == "lstm" else {}
         p = predictors.get(name, representation=train.representation, history=cfg.history, **opts)
         t0 = time.perf_counter()
@@ -359,6 +363,11 @@ def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "re
     from humanpred.evaluation.figures import write_outputs
 
     cfg = config or ReproduceConfig.preset()
+    try:
+        import torch  # noqa: F401 - only whether the lstm baseline can run
+    except ImportError:
+        cfg = replace(cfg, skip={**cfg.skip, "lstm": 'PyTorch is not installed; pip install "humanpred[lstm]" '
+                                 "(the CPU wheel: torch==2.13.0) to include it"})
     t_start = time.perf_counter()
     spec = resolve_data(data)
     label = dataset_label(spec)
@@ -403,7 +412,7 @@ def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "re
                                              training_size=cfg.train_windows)},
     }
     results["config"] = {"data": label, "data_spec": str(data), "quick": cfg.quick, "seed": cfg.seed,
-                         "jobs": cfg.jobs, "timings": timings}
+                         "jobs": cfg.jobs, "timings": timings, "skipped": dict(cfg.skip)}
     results["config"]["timings"]["total_s"] = time.perf_counter() - t_start
     write_outputs(results, Path(out), q_data.fps, long_detail, cfg.n_examples)
     return results

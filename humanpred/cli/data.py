@@ -50,6 +50,11 @@ def data_info(path: str | Path, fps: float | None = None) -> dict[str, Any]:
         }
         if note:
             entry["note"] = note
+        if c.source.lower().endswith(".bvh"):  # BVH names follow one of several schemes: say which was used
+            from humanpred.data.loaders.bvh_names import naming_scheme
+
+            entry["landmark_scheme"] = naming_scheme(c.joint_names)[0]
+            entry["landmarks"] = dict(c.landmarks)
         per_clip.append(entry)
         a = actors.setdefault(c.actor, {"clips": 0, "frames": 0, "reaches": 0})
         a["clips"] += 1
@@ -81,6 +86,9 @@ def format_info(info: dict[str, Any]) -> str:
     for c in info["clips"]:
         rs = ", ".join(f"{r['start']}-{r['end']} ({r['goal_height_m']:.2f})" for r in c["reaches"])
         lines.append(f"{c['name']:<34}{c['frames']:>7}  {rs or c.get('note', 'none')}")
+        if "landmark_scheme" in c:
+            lm = ", ".join(f"{k}={v}" for k, v in c["landmarks"].items())
+            lines.append(f"{'':<34}{'':>7}  landmarks ({c['landmark_scheme']} names): {lm or 'none'}")
     return "\n".join(lines)
 
 

@@ -22,6 +22,7 @@ import os
 import shutil
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -30,7 +31,10 @@ import numpy as np
 
 from humanpred.errors import InputError, ModelFileError
 
-MANIFEST = ".humanpred-outputs.json"  # in an output folder: the files the last run wrote there
+#: in an output folder: the files the last run wrote there
+MANIFEST = ".humanpred-outputs.json"
+#: what reading a member of a damaged npz raises (bad CRC, bad deflate stream, short file, bad .npy header)
+NPZ_READ_ERRORS = (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError)
 
 
 # ---- atomic writes ------------------------------------------------------------------------------

@@ -324,64 +324,10 @@ def test_18_jitter_is_not_a_reach_and_too_few_windows_refuse(tmp_path, capsys):
 
 
 # ---- 20, 21: BVH naming schemes and units -----------------------------------------------------------
-CMU_BONES = [  # name, parent, offset in metres (Y up, facing +Z, +X to the left)
-    ("Hips", None, (0, 0.95, 0)), ("LeftUpLeg", "Hips", (0.09, 0, 0)), ("RightUpLeg", "Hips", (-0.09, 0, 0)),
-    ("Spine", "Hips", (0, 0.12, 0)), ("Spine1", "Spine", (0, 0.2, 0)), ("Neck", "Spine1", (0, 0.12, 0)),
-    ("Head", "Neck", (0, 0.1, 0)), ("LeftShoulder", "Spine1", (0.02, 0.1, 0)),
-    ("LeftArm", "LeftShoulder", (0.16, 0, 0)),
-    ("LeftForeArm", "LeftArm", (0.3, 0, 0)), ("LeftHand", "LeftForeArm", (0.26, 0, 0)),
-    ("RightShoulder", "Spine1", (-0.02, 0.1, 0)), ("RightArm", "RightShoulder", (-0.16, 0, 0)),
-    ("RightForeArm", "RightArm", (-0.3, 0, 0)), ("RightHand", "RightForeArm", (-0.26, 0, 0)),
-]
+def _cmu_bvh(path: Path, metres_per_unit: float = 0.01) -> Path:
+    from humanpred.data.loaders.bvh import write_example_bvh
 
-
-def _cmu_bvh(path: Path, metres_per_unit: float = 0.01, n: int = 150, fps: float = 120.0) -> Path:
-    """A CMU-named BVH: the right arm swings from the side to the front (min-jerk, 0.5 s) and holds."""
-    children: dict[str | None, list] = {}
-    for b in CMU_BONES:
-        children.setdefault(b[1], []).append(b)
-    lines = ["HIERARCHY"]
-
-    def emit(bone, depth):
-        name, parent, off = bone
-        pad = "  " * depth
-        o = " ".join(f"{v / metres_per_unit:.6f}" for v in off)
-        lines.append(f"{pad}{'ROOT' if parent is None else 'JOINT'} {name}")
-        lines.append(f"{pad}{{")
-        lines.append(f"{pad}  OFFSET {o}")
-        chans = "Xposition Yposition Zposition Zrotation Xrotation Yrotation" if parent is None else \
-            "Zrotation Xrotation Yrotation"
-        lines.append(f"{pad}  CHANNELS {6 if parent is None else 3} {chans}")
-        for c in children.get(name, []):
-            emit(c, depth + 1)
-        if name not in children:
-            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET 0 0 0", f"{pad}  }}"])
-        lines.append(f"{pad}}}")
-
-    emit(CMU_BONES[0], 0)
-    lines += ["MOTION", f"Frames: {n}", f"Frame Time: {1 / fps:.8f}"]
-    order = []
-
-    def walk(name):
-        order.append(name)
-        for c in children.get(name, []):
-            walk(c[0])
-
-    walk("Hips")
-    s = np.clip((np.arange(n) - 20) / (0.5 * fps), 0, 1)
-    swing = 90 * (10 * s**3 - 15 * s**4 + 6 * s**5)  # degrees about Y: -X (side) to +Z (front)
-    for f in range(n):
-        vals = []
-        for name in order:
-            if name == "Hips":
-                vals += [0.0, 0.95 / metres_per_unit, 0.0, 0.0, 0.0, 0.0]
-            elif name == "RightArm":
-                vals += [0.0, 0.0, swing[f]]
-            else:
-                vals += [0.0, 0.0, 0.0]
-        lines.append(" ".join(f"{v:.5f}" for v in vals))
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return write_example_bvh(path, metres_per_unit=metres_per_unit)
 
 
 def test_20_cmu_bvh_names_map_the_arm_not_the_clavicle(tmp_path, capsys):

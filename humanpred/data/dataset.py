@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from humanpred._io import atomic_savez, atomic_write_text, read_npz_header  # noqa: F401 - re-exported here
-from humanpred.errors import InputError, ModelFileError, UnknownNameError
+from humanpred._io import NPZ_READ_ERRORS, atomic_savez, atomic_write_text, read_npz_header  # noqa: F401 - re-exported
+from humanpred.errors import HumanPredError, InputError, ModelFileError, UnknownNameError
 
 REPRESENTATIONS = ("state", "wrist", "arm", "joint_angles")
 DATASET_FORMAT = "humanpred.dataset"
@@ -160,8 +160,10 @@ class Dataset:
                     names=list(header["names"]),
                     meta=dict(header.get("meta", {})),
                 )
+            except HumanPredError:
+                raise
             except KeyError as exc:
                 raise ModelFileError(f"{path}: missing entry {exc}; the file is incomplete") from None
-            except (TypeError, ValueError, AttributeError, OverflowError) as exc:
+            except (TypeError, AttributeError, OverflowError, *NPZ_READ_ERRORS) as exc:
                 raise ModelFileError(f"{path}: inconsistent dataset file ({type(exc).__name__}: {exc}); "
                                      "re-create it with `humanpred data convert`") from None

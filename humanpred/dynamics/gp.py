@@ -15,16 +15,15 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from humanpred.data.dataset import atomic_savez, read_npz_header
+from humanpred.data.dataset import NPZ_READ_ERRORS, atomic_savez, read_npz_header
 from humanpred.data.windows import check_trajectories, make_windows
-from humanpred.errors import InputError, ModelFileError, NotFittedError, UnknownNameError
+from humanpred.errors import HumanPredError, InputError, ModelFileError, NotFittedError, UnknownNameError
 from humanpred.gp.exact import GP_FORMAT, GP_FORMAT_VERSION, TrajectoryGP
 
 STATE_REPRESENTATIONS = ("absolute", "relative")
@@ -263,7 +262,9 @@ class GPDynamics:
             self.extra_ = dict(header.get("extra", {}))
         except ModelFileError as exc:
             raise ModelFileError(f"{path}: {exc}") from None
-        except (KeyError, TypeError, ValueError, AttributeError, OverflowError, zipfile.BadZipFile, OSError) as exc:
+        except HumanPredError:
+            raise
+        except (KeyError, TypeError, AttributeError, OverflowError, *NPZ_READ_ERRORS) as exc:
             raise ModelFileError(f"{path}: damaged or inconsistent model file ({type(exc).__name__}: {exc}); "
                                  "re-fit it with `humanpred fit`") from None
         return self

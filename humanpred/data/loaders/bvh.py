@@ -27,7 +27,15 @@ from pathlib import Path
 import numpy as np
 
 from humanpred.data.clip import Clip, axes_rotation
-from humanpred.data.loaders.bvh_names import ARM_RANGE_M, TYPICAL_ARM_M, UNITS, arm_length, detect_scale, naming_scheme
+from humanpred.data.loaders.bvh_names import (
+    ARM_RANGE_M,
+    CMU_EXAMPLE_BONES,
+    TYPICAL_ARM_M,
+    UNITS,
+    arm_length,
+    detect_scale,
+    naming_scheme,
+)
 from humanpred.errors import MissingDependencyError, ParseError
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -276,3 +284,44 @@ def _detect_scale(path: Path, joints: list, landmarks: dict[str, str], scheme: s
                       f"be {arm * 0.01:.3g} m, in {unit} {arm * metres:.2f} m; pass scale= to override",
                       stacklevel=3)
     return metres
+
+
+def write_example_bvh(path: str | os.PathLike[str], metres_per_unit: float = 0.01, n_frames: int = 150,
+                      fps: float = 120.0) -> Path:
+    """Write a BVH of :data:`bvh_names.CMU_EXAMPLE_BONES` (CMU names, ``metres_per_unit`` file units) whose
+    right arm (``RightArm``, Yrotation) swings from the side to the front in 0.5 s (min-jerk) from frame 20,
+    then holds: one reach. For tests and the fuzzing harness. Returns the path."""
+    path = Path(path)
+    children: dict[str | None, list[tuple]] = {}
+    for bone in CMU_EXAMPLE_BONES:
+        children.setdefault(bone[1], []).append(bone)
+    lines, order = ["HIERARCHY"], []
+
+    def emit(bone: tuple, depth: int) -> None:
+        name, parent, off = bone
+        pad = "  " * depth
+        order.append(name)
+        chans = "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" if parent is None else \
+            "3 Zrotation Xrotation Yrotation"
+        lines.extend([f"{pad}{'ROOT' if parent is None else 'JOINT'} {name}", f"{pad}{{",
+                      f"{pad}  OFFSET " + " ".join(f"{v / metres_per_unit:.6f}" for v in off),
+                      f"{pad}  CHANNELS {chans}"])
+        for child in children.get(name, []):
+            emit(child, depth + 1)
+        if name not in children:
+            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET 0 0 0", f"{pad}  }}"])
+        lines.append(f"{pad}}}")
+
+    emit(CMU_EXAMPLE_BONES[0], 0)
+    lines += ["MOTION", f"Frames: {n_frames}", f"Frame Time: {1 / fps:.8f}"]
+    s = np.clip((np.arange(n_frames) - 20) / (0.5 * fps), 0, 1)
+    swing = 90 * (10 * s**3 - 15 * s**4 + 6 * s**5)  # degrees about Y: from -X (the side) to +Z (the front)
+    hips_y = CMU_EXAMPLE_BONES[0][2][1] / metres_per_unit
+    for f in range(n_frames):
+        vals: list[float] = []
+        for name in order:
+            vals += [0.0, hips_y, 0.0, 0.0, 0.0, 0.0] if name == "Hips" else \
+                [0.0, 0.0, float(swing[f])] if name == "RightArm" else [0.0, 0.0, 0.0]
+        lines.append(" ".join(f"{v:.5f}" for v in vals))
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -89,3 +89,16 @@ def detect_scale(arm_units: float) -> tuple[str, float] | None:
     if fits and fits[0][0] == "centimetres":
         return fits[0]
     return fits[0] if len(fits) == 1 else None
+
+
+#: An adult skeleton in CMU/Mixamo names: (joint, parent, OFFSET in metres; Y up, facing +Z, +X to the left).
+#: Used to write example BVH files (tests, the fuzzing harness).
+CMU_EXAMPLE_BONES: tuple[tuple[str, str | None, tuple[float, float, float]], ...] = (
+    ("Hips", None, (0, 0.95, 0)), ("LeftUpLeg", "Hips", (0.09, 0, 0)), ("RightUpLeg", "Hips", (-0.09, 0, 0)),
+    ("Spine", "Hips", (0, 0.12, 0)), ("Spine1", "Spine", (0, 0.2, 0)), ("Neck", "Spine1", (0, 0.12, 0)),
+    ("Head", "Neck", (0, 0.1, 0)), ("LeftShoulder", "Spine1", (0.02, 0.1, 0)),
+    ("LeftArm", "LeftShoulder", (0.16, 0, 0)), ("LeftForeArm", "LeftArm", (0.3, 0, 0)),
+    ("LeftHand", "LeftForeArm", (0.26, 0, 0)), ("RightShoulder", "Spine1", (-0.02, 0.1, 0)),
+    ("RightArm", "RightShoulder", (-0.16, 0, 0)), ("RightForeArm", "RightArm", (-0.3, 0, 0)),
+    ("RightHand", "RightForeArm", (-0.26, 0, 0)),
+)

@@ -93,7 +93,7 @@ def read_segments(path: str | os.PathLike[str]) -> list[tuple[str, int, int]]:
             seg = seg[()]
     except OSError as exc:
         raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, KeyError, RuntimeError) as exc:
         raise ParseError(path, f"unreadable 'segments' ({type(exc).__name__}: {exc})") from None
     names = seg.dtype.names or ()
     if not {"start", "end", "label"} <= set(names):
@@ -190,7 +190,7 @@ def load_humoro_hdf5(
                 fixed = dict(zip(keys, vals.tolist(), strict=True))
     except OSError as exc:
         raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
-    except (ValueError, TypeError, KeyError, OverflowError, UnicodeDecodeError) as exc:
+    except (ValueError, TypeError, KeyError, OverflowError, UnicodeDecodeError, RuntimeError) as exc:
         raise ParseError(path, f"humoro layout with bad values ({type(exc).__name__}: {exc})") from None
     if not np.all(np.isfinite(data)):
         raise ParseError(path, "'data' contains NaN or inf")

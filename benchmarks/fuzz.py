@@ -1,0 +1,363 @@
+"""Fuzzing harness: mutated real files fed to every loader and model reader, each in a forked worker.
+
+Seeds: the shared data (HDM05 ASF and AMC, an ICL camera text file) and files the project writes itself (a
+CMU-named BVH, a CSV with a header, a humoro HDF5, a GP dynamics model and a dataset npz, a --past .npy).
+Mutations: truncation, bit flips, deleted / duplicated / swapped lines, numeric perturbation (NaN, inf,
+1e308, -1e308, 0, negative values, huge integers), random bytes (inserted or overwritten), and for npz files
+a mutated JSON header (a key dropped, a value replaced by another JSON type) or a member replaced.
+
+Every input runs in a forked child with a timeout, so that a crash inside a C library (libhdf5 via h5py,
+bvhio, numpy's zip reader) is reported apart from Python exceptions. Outcomes per parser:
+
+* ``ok``: parsed; ``humanpred_error``: a HumanPredError (the wanted refusal);
+* ``other_exception``: any other exception (a bug: type, message and the input are kept);
+* ``crash``: the child died by a signal; ``hang``: it ran past ``--timeout`` seconds and was killed.
+
+    python benchmarks/fuzz.py [--n 10000] [--parsers asf,amc,...] [--timeout 10] [--jobs 2]
+                              [--out benchmarks/results/fuzz.json]
+
+The issue's target is >= 10,000 inputs per parser (budget <= 1 h); the suite runs a small hypothesis-driven
+version of the same mutations in-process (tests/test_bad_input.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import random
+import re
+import select
+import shutil
+import signal
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(os.environ.get("HUMANPRED_DATA", ROOT.parent / "shared" / "data"))
+SPECIAL = ["nan", "NaN", "inf", "-inf", "1e308", "-1e308", "0", "-4", "-1", "1e-308", "99999999999999999999", ""]
+
+# ---- mutations -----------------------------------------------------------------------------------------
+
+
+def _lines(data: bytes) -> list[bytes]:
+    return data.split(b"\n")
+
+
+def m_truncate(data: bytes, rng: random.Random) -> bytes:
+    return data[: rng.randrange(0, max(1, len(data)))]
+
+
+def m_bitflip(data: bytes, rng: random.Random) -> bytes:
+    if not data:
+        return data
+    b = bytearray(data)
+    for _ in range(rng.choice([1, 1, 2, 8, 32])):
+        i = rng.randrange(len(b))
+        b[i] ^= 1 << rng.randrange(8)
+    return bytes(b)
+
+
+def m_random_bytes(data: bytes, rng: random.Random) -> bytes:
+    chunk = bytes(rng.randrange(256) for _ in range(rng.choice([1, 4, 16, 256])))
+    i = rng.randrange(len(data) + 1)
+    if rng.random() < 0.5:
+        return data[:i] + chunk + data[i:]
+    return data[:i] + chunk + data[i + len(chunk):]
+
+
+def m_delete_line(data: bytes, rng: random.Random) -> bytes:
+    ls = _lines(data)
+    for _ in range(rng.choice([1, 1, 3])):
+        if ls:
+            del ls[rng.randrange(len(ls))]
+    return b"\n".join(ls)
+
+
+def m_duplicate_line(data: bytes, rng: random.Random) -> bytes:
+    ls = _lines(data)
+    i = rng.randrange(len(ls))
+    ls[i:i] = [ls[i]] * rng.choice([1, 2, 50])
+    return b"\n".join(ls)
+
+
+def m_swap_lines(data: bytes, rng: random.Random) -> bytes:
+    ls = _lines(data)
+    i, j = rng.randrange(len(ls)), rng.randrange(len(ls))
+    ls[i], ls[j] = ls[j], ls[i]
+    return b"\n".join(ls)
+
+
+_NUM = re.compile(rb"-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
+
+
+def m_number(data: bytes, rng: random.Random) -> bytes:
+    spans = [m.span() for m in _NUM.finditer(data[:200_000])]
+    if not spans:
+        return m_bitflip(data, rng)
+    out = data
+    for _ in range(rng.choice([1, 1, 2, 5])):
+        a, b = rng.choice(spans)
+        tok = out[a:b]
+        if rng.random() < 0.3 and tok.lstrip(b"-"):  # negate (negative lengths, counts)
+            new = tok[1:] if tok.startswith(b"-") else b"-" + tok
+        else:
+            new = rng.choice(SPECIAL).encode()
+        out = out[:a] + new + out[b:]
+        spans = [m.span() for m in _NUM.finditer(out[:200_000])] or spans
+    return out
+
+
+TEXT_MUTATIONS = [m_truncate, m_bitflip, m_random_bytes, m_delete_line, m_duplicate_line, m_swap_lines, m_number,
+                  m_number, m_number]
+BINARY_MUTATIONS = [m_truncate, m_bitflip, m_bitflip, m_random_bytes]
+
+
+def _json_mutate(obj: Any, rng: random.Random) -> Any:
+    """A JSON value with one key dropped or one value replaced by another type (recursing into dicts)."""
+    replacements: list[Any] = [None, -1, 0, 7, 1e308, "1", "x", [], {}, [1, 2, 3], True, -1e308]
+    if isinstance(obj, dict) and obj:
+        key = rng.choice(list(obj))
+        out = dict(obj)
+        r = rng.random()
+        if r < 0.2:
+            del out[key]
+        elif r < 0.6 and isinstance(obj[key], (dict, list)):
+            out[key] = _json_mutate(obj[key], rng)
+        else:
+            out[key] = rng.choice(replacements)
+        return out
+    if isinstance(obj, list) and obj:
+        out = list(obj)
+        i = rng.randrange(len(out))
+        out[i] = _json_mutate(out[i], rng) if isinstance(out[i], (dict, list)) else rng.choice(replacements)
+        return out
+    return rng.choice(replacements)
+
+
+def npz_mutation(data: bytes, rng: random.Random, work: Path) -> bytes:
+    """An npz whose JSON header or one member is changed (or bytes, a third of the time)."""
+    if rng.random() < 0.34:
+        return rng.choice(BINARY_MUTATIONS)(data, rng)
+    src = work / "src.npz"
+    src.write_bytes(data)
+    with np.load(src) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(str(arrays["header"][()]))
+    if rng.random() < 0.6:
+        arrays["header"] = np.array(json.dumps(_json_mutate(header, rng)))
+    else:
+        key = rng.choice([k for k in arrays if k != "header"])
+        a = arrays[key]
+        choice = rng.randrange(6)
+        if choice == 0:
+            arrays[key] = a.reshape(-1)[: max(0, a.size - 1)]
+        elif choice == 1:
+            arrays[key] = np.full(a.shape, np.nan)
+        elif choice == 2:
+            arrays[key] = a.astype(str)
+        elif choice == 3:
+            arrays[key] = np.array([{"x": 1}], dtype=object)
+        elif choice == 4:
+            del arrays[key]
+        else:
+            arrays[key] = a.astype(np.complex128) * 1j
+    out = work / "out.npz"
+    np.savez(out, **arrays)  # allow_pickle: the object-dtype member is written on purpose
+    return out.read_bytes()
+
+
+# ---- seeds and parsers ---------------------------------------------------------------------------------
+def make_seeds(work: Path) -> dict[str, tuple[Path, Callable[[Path], Any], str]]:
+    """parser name -> (seed file, function reading a file, "text" | "binary" | "npz")."""
+    from humanpred.cli._safety import read_past
+    from humanpred.data.dataset import Dataset
+    from humanpred.data.loaders.asf_amc import parse_amc, parse_asf
+    from humanpred.data.loaders.bvh import load_bvh, write_example_bvh
+    from humanpred.data.loaders.humoro import load_humoro_hdf5, write_humoro_hdf5
+    from humanpred.data.loaders.text import load_joint_text
+    from humanpred.data.synthetic.splines import synthetic_dataset
+    from humanpred.dynamics.gp import GPDynamics
+
+    seeds: dict[str, tuple[Path, Callable[[Path], Any], str]] = {}
+    asf = DATA / "hdm05_reach" / "asf" / "HDM_bd.asf"
+    amc = DATA / "hdm05_reach" / "grabHighR" / "HDM_bd_grabHighR_001_120.amc"
+    icl = DATA / "icl_human_assembly_arm" / "Task2" / "Human1" / "trial1.txt"
+    if asf.is_file():
+        skeleton = parse_asf(asf)
+        seeds["asf"] = (asf, parse_asf, "text")
+        lines = amc.read_text(encoding="latin-1").splitlines()
+        starts = [i for i, ln in enumerate(lines) if ln.strip().isdigit()]
+        short = work / "seed_short.amc"  # the header and 10 frames: a full clip takes 50 ms a parse
+        short.write_text("\n".join(lines[: starts[10]]) + "\n", encoding="latin-1")
+        seeds["amc"] = (short, lambda p: parse_amc(p, skeleton), "text")
+    if icl.is_file():
+        seed = work / "seed_icl.txt"
+        seed.write_text("\n".join(icl.read_text().splitlines()[:80]) + "\n")
+        seeds["icl_text"] = (seed, lambda p: load_joint_text(p, fps=30.0), "text")
+    bvh = write_example_bvh(work / "seed.bvh", n_frames=30)
+    seeds["bvh"] = (bvh, load_bvh, "text")
+    csv = work / "seed.csv"
+    rng = np.random.default_rng(0)
+    header = ",".join(f"{j}_{a}" for j in ("RShoulder", "RElbow", "RWrist", "LShoulder") for a in "xyz")
+    rows = "\n".join(",".join(f"{v:.4f}" for v in r) for r in rng.normal(0, 0.3, (40, 12)))
+    csv.write_text(f"{header}\n{rows}\n")
+    seeds["csv"] = (csv, lambda p: load_joint_text(p, fps=30.0), "text")
+    h5 = work / "seed_mocap.hdf5"
+    write_humoro_hdf5(h5, rng.normal(size=(30, 6)), [f"j{i}" for i in range(6)], startframe=3,
+                      fixed={"len": 0.3})
+    seeds["humoro_hdf5"] = (h5, lambda p: load_humoro_hdf5(p, segment_path=None), "binary")
+    data = synthetic_dataset(n_trajectories=6, seed=0)
+    ds = data.save(work / "seed_dataset.npz")
+    seeds["dataset_npz"] = (ds, Dataset.load, "npz")
+    model = GPDynamics(history=5, max_windows=40, optimize=False).fit(data.trajectories)
+    mpath = model.save(work / "seed_model.npz", extra={"fps": data.fps, "representation": "state"})
+    seeds["model_npz"] = (mpath, GPDynamics.load, "npz")
+    past = work / "seed_past.csv"
+    past.write_text("\n".join(f"{v:.5f}" for v in np.linspace(0, 1, 12)) + "\n")
+    seeds["past"] = (past, read_past, "text")
+    return seeds
+
+
+# ---- running one input in a forked child ---------------------------------------------------------------
+def _child(fn: Callable[[Path], Any], path: Path, wfd: int) -> None:
+    from humanpred.errors import HumanPredError
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    try:
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fn(path)
+        msg = {"outcome": "ok"}
+    except HumanPredError as exc:
+        msg = {"outcome": "humanpred_error", "type": type(exc).__name__, "message": str(exc)[:300]}
+    except BaseException as exc:  # noqa: BLE001 - what the harness looks for
+        tb = traceback.extract_tb(exc.__traceback__)
+        where = f"{tb[-1].filename}:{tb[-1].lineno}" if tb else "?"
+        msg = {"outcome": "other_exception", "type": type(exc).__name__, "message": str(exc)[:300], "where": where}
+    os.write(wfd, json.dumps(msg).encode()[:60000])
+    os._exit(0)
+
+
+def run_one(fn: Callable[[Path], Any], path: Path, timeout: float) -> dict[str, Any]:
+    """Outcome of ``fn(path)`` in a forked child (see the module docstring)."""
+    rfd, wfd = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child
+        os.close(rfd)
+        _child(fn, path, wfd)
+    os.close(wfd)
+    deadline = time.monotonic() + timeout
+    chunks = []
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            os.close(rfd)
+            return {"outcome": "hang"}
+        ready, _, _ = select.select([rfd], [], [], left)
+        if ready:
+            chunk = os.read(rfd, 65536)
+            if not chunk:
+                break
+            chunks.append(chunk)
+    os.close(rfd)
+    _, status = os.waitpid(pid, 0)
+    if os.WIFSIGNALED(status):
+        return {"outcome": "crash", "signal": os.WTERMSIG(status)}
+    try:
+        return json.loads(b"".join(chunks))
+    except ValueError:
+        return {"outcome": "crash", "exit_status": os.WEXITSTATUS(status)}
+
+
+# ---- the campaign --------------------------------------------------------------------------------------
+OUTCOMES = ("ok", "humanpred_error", "other_exception", "crash", "hang")
+
+
+def fuzz_parser(name: str, seed: Path, fn: Callable[[Path], Any], kind: str, n: int, timeout: float,
+                work: Path, keep: Path, rng_seed: int) -> dict[str, Any]:
+    rng = random.Random(f"{rng_seed}-{name}")
+    data = seed.read_bytes()
+    counts = dict.fromkeys(OUTCOMES, 0)
+    examples: dict[str, list[dict[str, Any]]] = {k: [] for k in OUTCOMES[2:]}
+    mutations: dict[str, int] = {}
+    t0 = time.perf_counter()
+    target = work / f"input{seed.suffix}"
+    for i in range(n):
+        if kind == "npz":
+            mname = "npz"
+            mutated = npz_mutation(data, rng, work)
+        else:
+            op = rng.choice(TEXT_MUTATIONS if kind == "text" else BINARY_MUTATIONS)
+            mname = op.__name__
+            mutated = op(data, rng)
+            if rng.random() < 0.2:  # stack a second mutation
+                mutated = rng.choice(TEXT_MUTATIONS if kind == "text" else BINARY_MUTATIONS)(mutated, rng)
+        mutations[mname] = mutations.get(mname, 0) + 1
+        target.write_bytes(mutated)
+        res = run_one(fn, target, timeout)
+        counts[res["outcome"]] += 1
+        if res["outcome"] in examples and len(examples[res["outcome"]]) < 5:
+            kept = keep / f"{name}_{i}{seed.suffix}"
+            shutil.copy(target, kept)
+            examples[res["outcome"]].append({**res, "input": str(kept), "mutation": mname})
+    wall = time.perf_counter() - t0
+    return {"seed": str(seed), "inputs": n, "counts": counts, "mutations": mutations, "examples": examples,
+            "wall_s": wall, "inputs_per_s": n / wall if wall else None}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n", type=int, default=10_000, help="inputs per parser (default 10000)")
+    ap.add_argument("--parsers", default=None, help="comma-separated subset (default: all)")
+    ap.add_argument("--timeout", type=float, default=10.0, help="seconds per input before it counts as a hang")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "fuzz.json"))
+    ap.add_argument("--keep", default=None, help="folder for inputs that failed (default: beside --out)")
+    args = ap.parse_args(argv)
+    from humanpred._io import atomic_write_text
+
+    work = Path(tempfile.mkdtemp(prefix="humanpred-fuzz-"))
+    keep = Path(args.keep or Path(args.out).with_suffix("").as_posix() + "_inputs")
+    keep.mkdir(parents=True, exist_ok=True)
+    try:
+        seeds = make_seeds(work)
+        names = args.parsers.split(",") if args.parsers else list(seeds)
+        report: dict[str, Any] = {"config": {"n": args.n, "timeout_s": args.timeout, "seed": args.seed,
+                                             "python": platform.python_version(), "machine": platform.machine(),
+                                             "note": "wall times taken on a loaded shared machine"},
+                                  "parsers": {}}
+        print(f"{'parser':<13}{'inputs':>8}{'ok':>8}{'HPError':>9}{'other':>7}{'crash':>7}{'hang':>6}{'in/s':>7}")
+        for name in names:
+            seed, fn, kind = seeds[name]
+            r = fuzz_parser(name, seed, fn, kind, args.n, args.timeout, work, keep, args.seed)
+            report["parsers"][name] = r
+            c = r["counts"]
+            print(f"{name:<13}{r['inputs']:>8}{c['ok']:>8}{c['humanpred_error']:>9}{c['other_exception']:>7}"
+                  f"{c['crash']:>7}{c['hang']:>6}{r['inputs_per_s']:>7.0f}", flush=True)
+            for outcome, exs in r["examples"].items():
+                for e in exs[:2]:
+                    print(f"    {outcome}: {e.get('type', '')} {e.get('message', '')[:100]!r} {e.get('where', '')} "
+                          f"({e['mutation']}, {e['input']})")
+            atomic_write_text(args.out, json.dumps(report, indent=1) + "\n")  # after each parser: partial ok
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    bad = sum(r["counts"][k] for r in report["parsers"].values() for k in ("other_exception", "crash", "hang"))
+    print(f"wrote {args.out}; {bad} inputs gave something other than a result or a HumanPredError")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -377,3 +377,55 @@ def test_minor_bvh_line_numbers_and_data_prefix(tmp_path, capsys):
     _refused(capsys, "data", "info", str(p), match=f"line {k + 1}")
     _refused(capsys, "data", "convert", str(p), "--representation", "arm", "--out", str(tmp_path / "o.npz"),
              match=f"line {k + 1}")
+
+
+# ---- the fuzzing harness, small: hypothesis picks the mutations --------------------------------------
+def _fuzz_module():
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "benchmarks" / "fuzz.py"
+    spec = importlib.util.spec_from_file_location("humanpred_fuzz", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def fuzz_seeds(tmp_path_factory):
+    fuzz = _fuzz_module()
+    work = tmp_path_factory.mktemp("fuzz")
+    return fuzz, work, fuzz.make_seeds(work)
+
+
+PARSERS = ["asf", "amc", "icl_text", "bvh", "csv", "humoro_hdf5", "dataset_npz", "model_npz", "past"]
+
+
+@pytest.mark.parametrize("parser", PARSERS)
+def test_fuzzed_inputs_give_a_result_or_a_humanpred_error(fuzz_seeds, parser):
+    import random
+
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    fuzz, work, seeds = fuzz_seeds
+    if parser not in seeds:
+        pytest.skip(f"no seed file for {parser} (shared data missing)")
+    seed, fn, kind = seeds[parser]
+    data = seed.read_bytes()
+    ops = fuzz.TEXT_MUTATIONS if kind == "text" else fuzz.BINARY_MUTATIONS
+    target = work / f"{parser}_input{seed.suffix}"
+
+    @settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+    @given(st.integers(0, 2**32 - 1), st.integers(0, len(ops) - 1), st.booleans())
+    def check(rng_seed, op, twice):
+        rng = random.Random(rng_seed)
+        if kind == "npz":
+            mutated = fuzz.npz_mutation(data, rng, work)
+        else:
+            mutated = ops[op](data, rng)
+            mutated = ops[(op + 1) % len(ops)](mutated, rng) if twice else mutated
+        target.write_bytes(mutated)
+        res = fuzz.run_one(fn, target, timeout=30.0)
+        assert res["outcome"] in ("ok", "humanpred_error"), res
+
+    check()

@@ -13,8 +13,9 @@ bvhio, numpy's zip reader) is reported apart from Python exceptions. Outcomes pe
 * ``other_exception``: any other exception (a bug: type, message and the input are kept);
 * ``crash``: the child died by a signal; ``hang``: it ran past ``--timeout`` seconds and was killed.
 
-    python benchmarks/fuzz.py [--n 10000] [--parsers asf,amc,...] [--timeout 10] [--jobs 2]
+    python benchmarks/fuzz.py [--n 10000] [--parsers asf,amc,...] [--n-per bvh=2000] [--timeout 10]
                               [--out benchmarks/results/fuzz.json]
+    python benchmarks/fuzz.py --merge a.json b.json --out benchmarks/results/fuzz.json   # runs side by side
 
 The issue's target is >= 10,000 inputs per parser (budget <= 1 h); the suite runs a small hypothesis-driven
 version of the same mutations in-process (tests/test_bad_input.py).
@@ -322,12 +323,26 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=10_000, help="inputs per parser (default 10000)")
     ap.add_argument("--parsers", default=None, help="comma-separated subset (default: all)")
+    ap.add_argument("--n-per", default="", help="per-parser overrides of --n, e.g. bvh=2000,model_npz=4000")
+    ap.add_argument("--merge", nargs="+", default=None, metavar="JSON",
+                    help="only merge the reports of runs over disjoint parser subsets into --out")
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds per input before it counts as a hang")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "fuzz.json"))
     ap.add_argument("--keep", default=None, help="folder for inputs that failed (default: beside --out)")
     args = ap.parse_args(argv)
     from humanpred._io import atomic_write_text
+
+    if args.merge:
+        parts = [json.loads(Path(p).read_text()) for p in args.merge]
+        merged = {"config": {**parts[0]["config"], "merged_from": args.merge}, "parsers": {}}
+        for part in parts:
+            merged["parsers"].update(part["parsers"])
+        atomic_write_text(args.out, json.dumps(merged, indent=1) + "\n")
+        for name, r in merged["parsers"].items():
+            print(name, r["inputs"], r["counts"])
+        return 0
+    n_per = {k: int(v) for k, v in (item.split("=") for item in args.n_per.split(",") if item)}
 
     work = Path(tempfile.mkdtemp(prefix="humanpred-fuzz-"))
     keep = Path(args.keep or Path(args.out).with_suffix("").as_posix() + "_inputs")
@@ -342,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'parser':<13}{'inputs':>8}{'ok':>8}{'HPError':>9}{'other':>7}{'crash':>7}{'hang':>6}{'in/s':>7}")
         for name in names:
             seed, fn, kind = seeds[name]
-            r = fuzz_parser(name, seed, fn, kind, args.n, args.timeout, work, keep, args.seed)
+            r = fuzz_parser(name, seed, fn, kind, n_per.get(name, args.n), args.timeout, work, keep, args.seed)
             report["parsers"][name] = r
             c = r["counts"]
             print(f"{name:<13}{r['inputs']:>8}{c['ok']:>8}{c['humanpred_error']:>9}{c['other_exception']:>7}"
@@ -354,6 +369,8 @@ def main(argv: list[str] | None = None) -> int:
             atomic_write_text(args.out, json.dumps(report, indent=1) + "\n")  # after each parser: partial ok
     finally:
         shutil.rmtree(work, ignore_errors=True)
+        if keep.is_dir() and not any(keep.iterdir()):
+            keep.rmdir()
     bad = sum(r["counts"][k] for r in report["parsers"].values() for k in ("other_exception", "crash", "hang"))
     print(f"wrote {args.out}; {bad} inputs gave something other than a result or a HumanPredError")
     return 1 if bad else 0

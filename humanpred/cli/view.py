@@ -91,6 +91,7 @@ def _scene_from_prediction(args: argparse.Namespace) -> Any:
     from humanpred._io import read_npz_header
     from humanpred.data.sources import open_dataset
     from humanpred.viewer.core import PredictionTrack, ViewerScene
+    from humanpred.viewer.placement import body_origin_of
 
     path = Path(args.prediction)
     header, z = read_npz_header(path, "humanpred.prediction", 1)
@@ -116,7 +117,7 @@ def _scene_from_prediction(args: argparse.Namespace) -> Any:
     track = PredictionTrack(str(header.get("method", path.stem)), states, wrist_std=std, std_is_relative=True)
     _log(f"{path}: {track.name}, {len(states)} predicted {rep} states; past {where}")
     return ViewerScene(rep, fps, past, truth, [track], target=target, robot=args.robot,
-                       title=f"humanpred: {track.name} ({where})")
+                       title=f"humanpred: {track.name} ({where})", body_origin=body_origin_of(data.meta))
 
 
 def build_scene(args: argparse.Namespace) -> Any:

@@ -46,6 +46,7 @@ from meshcat.animation import Animation
 from humanpred.data.dataset import Dataset, atomic_write_text
 from humanpred.errors import InputError
 from humanpred.representation import ARM_JOINTS, goal_of, joint_positions
+from humanpred.viewer.placement import BODY_ORIGINS, body_offset, body_origin_of
 from humanpred.viewer.scene import (
     PAST_PATH_COLOR,
     PREDICTION_COLORS,
@@ -118,8 +119,11 @@ class ViewerScene:
     target: np.ndarray | None = None
     robot: str = "panda"
     title: str = "humanpred"
+    body_origin: str = "pelvis"  # the reach frame's origin: "pelvis", or "shoulders" (data without a pelvis)
 
     def __post_init__(self) -> None:
+        if self.body_origin not in BODY_ORIGINS:
+            raise InputError(f"body_origin must be one of {', '.join(BODY_ORIGINS)}, got {self.body_origin!r}")
         if self.representation not in ("wrist", "arm", "joint_angles"):
             raise InputError(f"the viewer shows wrist, arm or joint_angles data, not {self.representation!r}")
         if self.robot not in ROBOTS:
@@ -278,13 +282,15 @@ def draw_scene(vis: meshcat.Visualizer, scene: ViewerScene, *, animate: bool = T
     human, context_body = _human_models()
     floor_z = human.lowest_point(human.model.referenceConfigurations["neutral"]
                                  if "neutral" in human.model.referenceConfigurations else np.zeros(human.model.nq))
+    shift = body_offset(rep, scene.past, scene.body_origin, human.model)  # the body meets the data's arm
+    floor_z += shift[2]
     draw_floor_grid(root["floor"], floor_z)
     if scene.robot != "none":
         _draw_workspace(root, scene.robot, floor_z)
     if rep != "joint_angles":  # a faint body as context for position-only data
         context_body.draw(root["context_body"], TRUTH_COLOR, 0.25)
         for name, M in context_body.placements(np.zeros(context_body.model.nq)).items():
-            root["context_body"][name].set_transform(M)
+            root["context_body"][name].set_transform(translation(shift) @ M)
 
     past, truth = scene.past, scene.truth
     D = scene.horizon
@@ -465,7 +471,7 @@ def scene_from_predictors(
     target = test.goals[trajectory] if test.goals is not None else goal
     label = title or f"{test.names[trajectory]} frames {start - history}-{start + horizon}"
     return ViewerScene(rep, test.fps, past, truth, tracks, target=np.asarray(target)[-3:], robot=robot,
-                       title=f"humanpred: {label}")
+                       title=f"humanpred: {label}", body_origin=body_origin_of(test.meta))
 
 
 def write_demo_page(

@@ -91,6 +91,8 @@ def read_segments(path: str | os.PathLike[str]) -> list[tuple[str, int, int]]:
             if not isinstance(seg, h5py.Dataset) or seg.ndim != 1 or seg.size > MAX_VALUES:
                 raise ParseError(path, "'segments' must be a 1-D dataset of (start, end, label) rows")
             seg = seg[()]
+    except ParseError:
+        raise
     except OSError as exc:
         raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
     except (ValueError, TypeError, KeyError, RuntimeError) as exc:
@@ -188,6 +190,8 @@ def load_humoro_hdf5(
                 keys = [_text(x) for x in np.atleast_1d(dset.attrs["keys_fixed"])]
                 vals = np.atleast_1d(dset.attrs["values_fixed"]).astype(np.float64)
                 fixed = dict(zip(keys, vals.tolist(), strict=True))
+    except ParseError:
+        raise
     except OSError as exc:
         raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
     except (ValueError, TypeError, KeyError, OverflowError, UnicodeDecodeError, RuntimeError) as exc:

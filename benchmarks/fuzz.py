@@ -288,7 +288,10 @@ OUTCOMES = ("ok", "humanpred_error", "other_exception", "crash", "hang")
 
 
 def fuzz_parser(name: str, seed: Path, fn: Callable[[Path], Any], kind: str, n: int, timeout: float,
-                work: Path, keep: Path, rng_seed: int) -> dict[str, Any]:
+                work: Path, keep: Path, rng_seed: int, budget_s: float | None = None,
+                progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Feed ``n`` mutations of ``seed`` to ``fn`` (fewer if ``budget_s`` seconds run out first; the report
+    says how many ran). ``progress`` gets the partial report every 250 inputs."""
     rng = random.Random(f"{rng_seed}-{name}")
     data = seed.read_bytes()
     counts = dict.fromkeys(OUTCOMES, 0)
@@ -296,7 +299,19 @@ def fuzz_parser(name: str, seed: Path, fn: Callable[[Path], Any], kind: str, n: 
     mutations: dict[str, int] = {}
     t0 = time.perf_counter()
     target = work / f"input{seed.suffix}"
+
+    def report(done: int) -> dict[str, Any]:
+        wall = time.perf_counter() - t0
+        return {"seed": str(seed), "inputs": done, "inputs_asked": n, "counts": dict(counts),
+                "mutations": dict(mutations), "examples": examples, "wall_s": wall,
+                "inputs_per_s": done / wall if wall else None, "stopped_by_budget": done < n}
+
+    done = 0
     for i in range(n):
+        if budget_s is not None and time.perf_counter() - t0 > budget_s:
+            break
+        if progress is not None and i and i % 250 == 0:
+            progress(report(i))
         if kind == "npz":
             mname = "npz"
             mutated = npz_mutation(data, rng, work)
@@ -314,9 +329,8 @@ def fuzz_parser(name: str, seed: Path, fn: Callable[[Path], Any], kind: str, n: 
             kept = keep / f"{name}_{i}{seed.suffix}"
             shutil.copy(target, kept)
             examples[res["outcome"]].append({**res, "input": str(kept), "mutation": mname})
-    wall = time.perf_counter() - t0
-    return {"seed": str(seed), "inputs": n, "counts": counts, "mutations": mutations, "examples": examples,
-            "wall_s": wall, "inputs_per_s": n / wall if wall else None}
+        done = i + 1
+    return report(done)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -328,6 +342,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="only merge the reports of runs over disjoint parser subsets into --out")
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds per input before it counts as a hang")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--budget-s", type=float, default=None,
+                    help="seconds per parser; a parser stops early when they run out (the report counts what ran)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "fuzz.json"))
     ap.add_argument("--keep", default=None, help="folder for inputs that failed (default: beside --out)")
     args = ap.parse_args(argv)
@@ -357,7 +373,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'parser':<13}{'inputs':>8}{'ok':>8}{'HPError':>9}{'other':>7}{'crash':>7}{'hang':>6}{'in/s':>7}")
         for name in names:
             seed, fn, kind = seeds[name]
-            r = fuzz_parser(name, seed, fn, kind, n_per.get(name, args.n), args.timeout, work, keep, args.seed)
+            def partial(r: dict[str, Any], name: str = name) -> None:
+                report["parsers"][name] = r
+                atomic_write_text(args.out, json.dumps(report, indent=1) + "\n")
+
+            r = fuzz_parser(name, seed, fn, kind, n_per.get(name, args.n), args.timeout, work, keep, args.seed,
+                            budget_s=args.budget_s, progress=partial)
             report["parsers"][name] = r
             c = r["counts"]
             print(f"{name:<13}{r['inputs']:>8}{c['ok']:>8}{c['humanpred_error']:>9}{c['other_exception']:>7}"

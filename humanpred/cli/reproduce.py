@@ -7,7 +7,11 @@
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
+import tempfile
 import time
+from pathlib import Path
 
 from humanpred.errors import InputError
 
@@ -43,7 +47,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """``humanpred reproduce``: run the experiments, print the claims, return the exit code."""
-    from humanpred._io import check_outputs
+    from humanpred._io import OutputBatch, check_outputs
     from humanpred.cli._safety import check_seed
     from humanpred.evaluation.reproduce import ReproduceConfig, reproduce
 
@@ -53,7 +57,18 @@ def run(args: argparse.Namespace) -> int:
     check_outputs({"--out": args.out}, [args.data], folders=["--out"])
     cfg = ReproduceConfig.preset(quick=args.quick, seed=args.seed, jobs=args.jobs, progress=not args.quiet)
     t0 = time.perf_counter()
-    results = reproduce(args.data, args.out, cfg)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.staging-"))
+    try:  # everything is written aside, then replaces the folder's files together (or nothing does)
+        results = reproduce(args.data, staging, cfg)
+        with OutputBatch(out) as batch:
+            for f in sorted(p for p in staging.rglob("*") if p.is_file()):
+                os.replace(f, batch.stage(f.relative_to(staging)))
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    if batch.stale:
+        print(f"removed {', '.join(map(str, batch.stale))}: left by an earlier run, not written by this one")
     for method, why in results["config"].get("skipped", {}).items():
         print(f"skipped {method}: {why}")
     for c in results["claims"]:

@@ -215,7 +215,7 @@ def make_seeds(work: Path) -> dict[str, tuple[Path, Callable[[Path], Any], str]]
     h5 = work / "seed_mocap.hdf5"
     write_humoro_hdf5(h5, rng.normal(size=(30, 6)), [f"j{i}" for i in range(6)], startframe=3,
                       fixed={"len": 0.3})
-    seeds["humoro_hdf5"] = (h5, lambda p: load_humoro_hdf5(p, segment_path=None), "binary")
+    seeds["humoro_hdf5"] = (h5, lambda p: load_humoro_hdf5(p, segment_path=None, read_timeout_s=5.0), "binary")
     data = synthetic_dataset(n_trajectories=6, seed=0)
     ds = data.save(work / "seed_dataset.npz")
     seeds["dataset_npz"] = (ds, Dataset.load, "npz")

@@ -500,3 +500,39 @@ def test_19_screenshot_arm_meets_the_body_shoulder(tmp_path):
         gaps[origin] = int(np.nonzero(blue)[0].min() - np.nonzero(grey)[0].min())  # px from head top to arm top
     # body geometry: head top to shoulder ~0.33 m, head top to pelvis ~0.81 m (ratio ~0.4)
     assert 0 < gaps["shoulders"] < 0.55 * gaps["pelvis"], gaps
+
+
+# ---- found by benchmarks/fuzz.py --------------------------------------------------------------------
+def test_fuzz_found_hdf5_that_makes_libhdf5_loop_is_stopped():
+    """tests/data/fuzz_humoro_libhdf5_loop.hdf5: a humoro file with 256 random bytes written into it (fuzz
+    input humoro_hdf5_980); h5py's read of its 'description' attribute spun for minutes."""
+    from humanpred.data import load_humoro_hdf5
+
+    path = Path(__file__).parent / "data" / "fuzz_humoro_libhdf5_loop.hdf5"
+    with pytest.raises(ParseError, match="took more than 2 s and was stopped"):
+        load_humoro_hdf5(path, read_timeout_s=2.0)
+
+
+def test_isolated_reader_reports_a_crash_and_passes_errors_on(tmp_path):
+    import signal
+
+    from humanpred.data.loaders.isolated import run_isolated
+
+    def crash(path):
+        import faulthandler
+
+        faulthandler.disable()  # no traceback dump from the child
+        os.kill(os.getpid(), signal.SIGSEGV)
+
+    def refuse(path):
+        raise ParseError(path, "bad value", 3)
+
+    p = tmp_path / "x.h5"
+    p.write_bytes(b"")
+    with pytest.raises(ParseError, match="crashed reading the file"):
+        run_isolated(crash, p, 10.0)
+    with pytest.raises(ParseError, match="line 3: bad value"):
+        run_isolated(refuse, p, 10.0)
+    arrays, meta = run_isolated(lambda path: ({"a": np.arange(3.0)}, {"n": 3}), p, 10.0)
+    np.testing.assert_array_equal(arrays["a"], [0, 1, 2])
+    assert meta == {"n": 3}

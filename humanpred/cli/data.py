@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from humanpred.errors import HumanPredError
 
 INFO_EXAMPLE = "humanpred data info ../shared/data/hdm05_reach --json hdm05_info.json"
 CONVERT_EXAMPLE = "humanpred data convert ../shared/data/hdm05_reach --representation arm --out hdm05_arm.npz"
@@ -92,11 +95,19 @@ def format_info(info: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _refused(exc: HumanPredError) -> int:
+    print(f"humanpred data: error: {exc}", file=sys.stderr)
+    return 2
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     from humanpred._io import atomic_write_text, check_outputs
 
-    check_outputs({"--json": args.json}, [args.path])
-    info = data_info(args.path, fps=args.fps)  # errors reach main, which prefixes "humanpred data: error:"
+    try:
+        check_outputs({"--json": args.json}, [args.path])
+        info = data_info(args.path, fps=args.fps)
+    except HumanPredError as exc:
+        return _refused(exc)
     print(format_info(info))
     if args.json:
         atomic_write_text(args.json, json.dumps(info, indent=2))
@@ -108,17 +119,20 @@ def cmd_convert(args: argparse.Namespace) -> int:
     from humanpred._io import check_outputs
     from humanpred.data.mocap import build_dataset, load_clips
 
-    check_outputs({"--out": args.out}, [args.path])
-    clips = load_clips(args.path, fps=args.fps)
-    ds = build_dataset(
-        clips,
-        args.representation,
-        reaches=not args.whole_clips,
-        max_reaches=None if args.all_reaches else 1,
-        margin_frames=args.margin,
-        progress=args.progress,
-    )
-    out = ds.save(args.out)
+    try:
+        check_outputs({"--out": args.out}, [args.path])
+        clips = load_clips(args.path, fps=args.fps)
+        ds = build_dataset(
+            clips,
+            args.representation,
+            reaches=not args.whole_clips,
+            max_reaches=None if args.all_reaches else 1,
+            margin_frames=args.margin,
+            progress=args.progress,
+        )
+        out = ds.save(args.out)
+    except HumanPredError as exc:
+        return _refused(exc)
     print(
         f"wrote {out}: {len(ds)} {ds.representation} trajectories (d={ds.dim}, {ds.fps:g} Hz) "
         f"from {len(clips)} clips, actors {', '.join(sorted(set(ds.actors)))}"

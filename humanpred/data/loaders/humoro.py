@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from humanpred.data.clip import Clip
+from humanpred.data.loaders.isolated import run_isolated
 from humanpred.errors import MissingDependencyError, ParseError
 
 REACHING_LABELS = ("reaching", "reachingR", "reachingL")
@@ -140,31 +141,9 @@ def write_humoro_hdf5(
             s.attrs["labels"] = sorted({lbl for lbl, _, _ in segments})
 
 
-def load_humoro_hdf5(
-    path: str | os.PathLike[str],
-    segment_path: str | os.PathLike[str] | None = None,
-    *,
-    fps: float = 120.0,
-    urdf_path: str | os.PathLike[str] | None = None,
-    actor: str = "",
-) -> Clip:
-    """Load a humoro ``mocap.hdf5`` (and its ``segment.hdf5``) as one Clip.
-
-    Args:
-        path: the mocap file.
-        segment_path: the segment file; default ``segment.hdf5`` beside ``path`` if it exists.
-        fps: frame rate in Hz (not stored in the files; humoro uses 120).
-        urdf_path: humoro's human URDF; with it, ``positions`` are the joint origins (Pinocchio
-            FK, named by joint) and ``landmarks`` are guessed (HUMORO_LANDMARKS). Without it the
-            clip has no positions (n_joints = 0), only ``channels`` (the joint values).
-
-    The clip's ``segments`` are the labelled ranges; use the ``"reaching*"`` ones as reaches.
-    """
+def _read_mocap(path: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """The 'data' array and its attributes (run in a child by run_isolated: libhdf5 may loop on damage)."""
     h5py = _h5py()
-    path = Path(path)
-    if not path.is_file():
-        raise ParseError(path, "no such file")
-    _check_signature(path)
     try:
         with h5py.File(path, "r") as f:
             if "data" not in f:
@@ -196,6 +175,39 @@ def load_humoro_hdf5(
         raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
     except (ValueError, TypeError, KeyError, OverflowError, UnicodeDecodeError, RuntimeError) as exc:
         raise ParseError(path, f"humoro layout with bad values ({type(exc).__name__}: {exc})") from None
+    return {"data": data}, {"desc": desc, "startframe": startframe, "fixed": fixed}
+
+
+def load_humoro_hdf5(
+    path: str | os.PathLike[str],
+    segment_path: str | os.PathLike[str] | None = None,
+    *,
+    fps: float = 120.0,
+    urdf_path: str | os.PathLike[str] | None = None,
+    actor: str = "",
+    read_timeout_s: float = 120.0,
+) -> Clip:
+    """Load a humoro ``mocap.hdf5`` (and its ``segment.hdf5``) as one Clip.
+
+    Args:
+        path: the mocap file.
+        segment_path: the segment file; default ``segment.hdf5`` beside ``path`` if it exists.
+        fps: frame rate in Hz (not stored in the files; humoro uses 120).
+        urdf_path: humoro's human URDF; with it, ``positions`` are the joint origins (Pinocchio
+            FK, named by joint) and ``landmarks`` are guessed (HUMORO_LANDMARKS). Without it the
+            clip has no positions (n_joints = 0), only ``channels`` (the joint values).
+
+    The file is read in a forked child stopped after ``read_timeout_s`` seconds (a damaged file can make
+    libhdf5 loop: :mod:`humanpred.data.loaders.isolated`).
+    The clip's ``segments`` are the labelled ranges; use the ``"reaching*"`` ones as reaches.
+    """
+    _h5py()  # MissingDependencyError here, not in the child
+    path = Path(path)
+    if not path.is_file():
+        raise ParseError(path, "no such file")
+    _check_signature(path)
+    arrays, meta = run_isolated(_read_mocap, path, read_timeout_s)
+    data, desc, startframe, fixed = arrays["data"], meta["desc"], meta["startframe"], meta["fixed"]
     if not np.all(np.isfinite(data)):
         raise ParseError(path, "'data' contains NaN or inf")
     if data.ndim != 2 or data.shape[1] != len(desc):

@@ -32,7 +32,7 @@ import numpy as np
 from humanpred.errors import InputError, ModelFileError
 
 #: in an output folder: the files the last run wrote there
-MANIFEST = ".humanpred-outputs.json"
+MANIFEST = "humanpred_outputs.json"
 #: what reading a member of a damaged npz raises (bad CRC, bad deflate stream, short file, bad .npy header)
 NPZ_READ_ERRORS = (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError)
 

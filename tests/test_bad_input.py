@@ -163,7 +163,7 @@ def test_07_outputs_are_replaced_together_or_not_at_all(tmp_path):
         atomic_write_text(batch.stage("a.txt"), "new a")
         atomic_write_text(batch.stage("b.txt"), "new b")
     assert [(tmp_path / n).read_text() for n in ("a.txt", "b.txt")] == ["new a", "new b"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".humanpred-outputs.json", "a.txt", "b.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.txt", "humanpred_outputs.json"]
     with OutputBatch(tmp_path) as batch:  # b is not written this time: stale, removed and reported
         atomic_write_text(batch.stage("a.txt"), "newer a")
     assert batch.stale == [tmp_path / "b.txt"] and not (tmp_path / "b.txt").exists()

@@ -54,6 +54,11 @@ def data_info(path: str | Path, fps: float | None = None) -> dict[str, Any]:
         }
         if note:
             entry["note"] = note
+        if c.source.lower().endswith(".bvh"):  # BVH names follow one of several schemes: say which was used
+            from humanpred.data.loaders.bvh_names import naming_scheme
+
+            entry["landmark_scheme"] = naming_scheme(c.joint_names)[0]
+            entry["landmarks"] = dict(c.landmarks)
         per_clip.append(entry)
         a = actors.setdefault(c.actor, {"clips": 0, "frames": 0, "reaches": 0})
         a["clips"] += 1
@@ -85,28 +90,38 @@ def format_info(info: dict[str, Any]) -> str:
     for c in info["clips"]:
         rs = ", ".join(f"{r['start']}-{r['end']} ({r['goal_height_m']:.2f})" for r in c["reaches"])
         lines.append(f"{c['name']:<34}{c['frames']:>7}  {rs or c.get('note', 'none')}")
+        if "landmark_scheme" in c:
+            lm = ", ".join(f"{k}={v}" for k, v in c["landmarks"].items())
+            lines.append(f"{'':<34}{'':>7}  landmarks ({c['landmark_scheme']} names): {lm or 'none'}")
     return "\n".join(lines)
 
 
+def _refused(exc: HumanPredError) -> int:
+    print(f"humanpred data: error: {exc}", file=sys.stderr)
+    return 2
+
+
 def cmd_info(args: argparse.Namespace) -> int:
+    from humanpred._io import atomic_write_text, check_outputs
+
     try:
+        check_outputs({"--json": args.json}, [args.path])
         info = data_info(args.path, fps=args.fps)
     except HumanPredError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _refused(exc)
     print(format_info(info))
     if args.json:
-        from humanpred.data.dataset import atomic_write_text
-
         atomic_write_text(args.json, json.dumps(info, indent=2))
         print(f"wrote {args.json}")
     return 0
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
+    from humanpred._io import check_outputs
     from humanpred.data.mocap import build_dataset, load_clips
 
     try:
+        check_outputs({"--out": args.out}, [args.path])
         clips = load_clips(args.path, fps=args.fps)
         ds = build_dataset(
             clips,
@@ -118,8 +133,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
         )
         out = ds.save(args.out)
     except HumanPredError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _refused(exc)
     print(
         f"wrote {out}: {len(ds)} {ds.representation} trajectories (d={ds.dim}, {ds.fps:g} Hz) "
         f"from {len(clips)} clips, actors {', '.join(sorted(set(ds.actors)))}"

@@ -7,7 +7,11 @@
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
+import tempfile
 import time
+from pathlib import Path
 
 from humanpred.cli.options import add_scheduler_options
 from humanpred.cli.sources import AppendSource
@@ -59,14 +63,32 @@ def _spec(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     """``humanpred reproduce``: run the experiments, print the claims, return the exit code."""
+    from humanpred._io import OutputBatch, check_outputs
+    from humanpred.cli._safety import check_seed
     from humanpred.evaluation.reproduce import ReproduceConfig, reproduce
 
     if args.jobs < 1:
         raise InputError(f"--jobs must be >= 1, got {args.jobs}")
+    check_seed(args.seed)
+    inputs = args.data if isinstance(args.data, list) else [args.data]
+    check_outputs({"--out": args.out}, [*inputs, *(args.clips or [])], folders=["--out"])
     cfg = ReproduceConfig.preset(quick=args.quick, seed=args.seed, jobs=args.jobs, scheduler=args.scheduler,
                                  progress=not args.quiet)
     t0 = time.perf_counter()
-    results = reproduce(_spec(args), args.out, cfg)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.staging-"))
+    try:  # everything is written aside, then replaces the folder's files together (or nothing does)
+        results = reproduce(_spec(args), staging, cfg)
+        with OutputBatch(out) as batch:
+            for f in sorted(p for p in staging.rglob("*") if p.is_file()):
+                os.replace(f, batch.stage(f.relative_to(staging)))
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    if batch.stale:
+        print(f"removed {', '.join(map(str, batch.stale))}: left by an earlier run, not written by this one")
+    for method, why in results["config"].get("skipped", {}).items():
+        print(f"skipped {method}: {why}")
     for c in results["claims"]:
         holds = {True: "holds", False: "does not hold", None: "not tested"}[c["holds"]]
         ev = c["evidence"][0] if c["evidence"] else None

@@ -62,3 +62,13 @@ def sources(args: argparse.Namespace, test: bool = False) -> list[Source] | str 
     if data and len(data) == 1 and not clips:
         return data[0]
     return sources_from_args(data, clips)
+
+
+def input_paths(args: argparse.Namespace) -> list[str]:
+    """Every data path the parsed options read (training and test, reaching and whole-clip sources), for the
+    output-safety check (:func:`humanpred._io.check_outputs`); built-in names are in the list too (harmless)."""
+    out: list[str] = []
+    for dest in ("data", "clips", "test_data", "test_clips"):
+        value = getattr(args, dest, None)
+        out += [value] if isinstance(value, str) else list(value or [])
+    return out

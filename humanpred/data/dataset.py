@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,8 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from humanpred._io import NPZ_READ_ERRORS, atomic_savez, atomic_write_text, read_npz_header  # noqa: F401 - re-exported
 from humanpred.data.clip import motion_class_from_name
-from humanpred.errors import InputError, ModelFileError, UnknownNameError
+from humanpred.errors import HumanPredError, InputError, ModelFileError, UnknownNameError
 from humanpred.representation import REPRESENTATION_NAMES
 
 #: The representation names (from the one registry, :mod:`humanpred.representation`).
@@ -189,8 +189,13 @@ class Dataset:
                     classes=list(header.get("classes") or []),  # files before classes: from the names
                     meta=dict(header.get("meta", {})),
                 )
+            except HumanPredError:
+                raise
             except KeyError as exc:
                 raise ModelFileError(f"{path}: missing entry {exc}; the file is incomplete") from None
+            except (TypeError, AttributeError, OverflowError, *NPZ_READ_ERRORS) as exc:
+                raise ModelFileError(f"{path}: inconsistent dataset file ({type(exc).__name__}: {exc}); "
+                                     "re-create it with `humanpred data convert`") from None
 
 
 def standard_test_indices(ds: Dataset, seed: int = 0) -> tuple[list[int], dict[str, Any]]:
@@ -291,61 +296,3 @@ def concatenate_datasets(datasets: Sequence[Dataset], labels: Sequence[str] | No
         classes=[c for ds in datasets for c in ds.classes],
         meta=meta,
     )
-
-
-def atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez_compressed`` to a temporary file beside ``path``, then rename: never a half file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
-    """Write text to ``path`` through a temporary file and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
-def read_npz_header(path: Path, expected_format: str, max_version: int) -> tuple[dict[str, Any], Any]:
-    """Open an npz written by humanpred and check its JSON header (format name and version).
-
-    Returns (header dict, the open NpzFile). Raises ModelFileError naming the file and what is wrong.
-    """
-    if not path.exists():
-        raise ModelFileError(f"{path}: no such file")
-    try:
-        z = np.load(path, allow_pickle=False)
-        header = json.loads(str(z["header"][()]))
-    except Exception as exc:  # noqa: BLE001 - any failure here means a bad file
-        raise ModelFileError(f"{path}: not a readable humanpred file ({type(exc).__name__}: {exc})") from None
-    if header.get("format") != expected_format:
-        z.close()
-        raise ModelFileError(
-            f"{path}: holds {header.get('format')!r}, expected {expected_format!r}"
-        )
-    version = header.get("format_version")
-    if not isinstance(version, int) or version > max_version:
-        z.close()
-        raise ModelFileError(
-            f"{path}: format version {version!r} is newer than this humanpred reads ({max_version}); "
-            "upgrade humanpred"
-        )
-    return header, z

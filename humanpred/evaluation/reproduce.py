@@ -69,6 +69,7 @@ class ReproduceConfig:
             workers with ``scheduler="local"``.
         scheduler: None (local processes), ``"local"`` (a Dask LocalCluster) or a Dask scheduler address.
         progress: tqdm progress bars.
+        skip: method -> why it is left out (e.g. lstm without PyTorch); filled by :func:`reproduce`.
     """
 
     quick: bool = False
@@ -90,6 +91,7 @@ class ReproduceConfig:
     jobs: int = 1
     scheduler: str | None = None
     progress: bool = True
+    skip: dict[str, str] = field(default_factory=dict)
 
     @classmethod
     def preset(cls, quick: bool = False, **overrides: Any) -> ReproduceConfig:
@@ -166,6 +168,7 @@ def fit_gp_methods(train: Dataset, size: int, cfg: ReproduceConfig, long: bool =
 
 def fit_simple(train: Dataset, names: list[str], cfg: ReproduceConfig) -> dict[str, Any]:
     """Baselines and the LSTM, fitted on ``train``."""
+    names = [n for n in names if n not in cfg.skip]
     return fit_methods(train, names, cfg.history, cfg.train_windows, cfg.seed, {"lstm": dict(cfg.lstm, seed=cfg.seed)})
 
 
@@ -263,6 +266,11 @@ def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "re
     from humanpred.evaluation.figures import write_outputs
 
     cfg = config or ReproduceConfig.preset()
+    try:
+        import torch  # noqa: F401 - only whether the lstm baseline can run
+    except ImportError:
+        cfg = replace(cfg, skip={**cfg.skip, "lstm": 'PyTorch is not installed; pip install "humanpred[lstm]" '
+                                 "(the CPU wheel: torch==2.13.0) to include it"})
     t_start = time.perf_counter()
     spec = resolve_data(data)
     label = dataset_label(spec)
@@ -309,7 +317,8 @@ def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "re
                                              training_size=cfg.train_windows)},
     }
     results["config"] = {"data": label, "data_spec": str(data), "quick": cfg.quick, "seed": cfg.seed,
-                         "jobs": cfg.jobs, "scheduler": where, "timings": timings}
+                         "jobs": cfg.jobs, "scheduler": where, "timings": timings,
+                         "skipped": dict(cfg.skip)}
     results["config"]["timings"]["total_s"] = time.perf_counter() - t_start
     write_outputs(results, Path(out), q_data.fps, long_detail, cfg.n_examples)
     return results

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from humanpred.data.clip import Clip
+from humanpred.data.loaders.isolated import run_isolated
 from humanpred.errors import MissingDependencyError, ParseError
 
 REACHING_LABELS = ("reaching", "reachingR", "reachingL")
@@ -47,7 +48,27 @@ HUMORO_LANDMARKS = {
 
 
 def _text(v) -> str:
-    return v.decode("utf-8") if isinstance(v, bytes | np.bytes_) else str(v)
+    return v.decode("utf-8", errors="replace") if isinstance(v, bytes | np.bytes_) else str(v)
+
+
+MAX_VALUES = 200_000_000  # refuse a 'data' larger than this (1.6 GB as float64) before reading it
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _check_signature(path: Path) -> None:
+    """Refuse a file without the HDF5 signature (at offset 0, 512, 1024, ...) before libhdf5 reads it."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+            offset = 512
+            while head != _HDF5_SIGNATURE and offset <= min(path.stat().st_size, 1 << 20):
+                fh.seek(offset)
+                head = fh.read(8)
+                offset *= 2
+    except OSError as exc:
+        raise ParseError(path, f"cannot read the file ({exc})") from None
+    if head != _HDF5_SIGNATURE:
+        raise ParseError(path, "not an HDF5 file (no HDF5 signature); humoro's layout is mocap.hdf5")
 
 
 def _h5py():
@@ -62,19 +83,30 @@ def read_segments(path: str | os.PathLike[str]) -> list[tuple[str, int, int]]:
     """(label, start, stop) of a humoro ``segment.hdf5`` (stop exclusive)."""
     h5py = _h5py()
     path = Path(path)
+    _check_signature(path)
     try:
         with h5py.File(path, "r") as f:
             if "segments" not in f:
                 raise ParseError(path, f"no 'segments' dataset (has: {', '.join(f.keys()) or 'nothing'})")
-            seg = f["segments"][()]
+            seg = f["segments"]
+            if not isinstance(seg, h5py.Dataset) or seg.ndim != 1 or seg.size > MAX_VALUES:
+                raise ParseError(path, "'segments' must be a 1-D dataset of (start, end, label) rows")
+            seg = seg[()]
+    except ParseError:
+        raise
     except OSError as exc:
         raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
+    except (ValueError, TypeError, KeyError, RuntimeError) as exc:
+        raise ParseError(path, f"unreadable 'segments' ({type(exc).__name__}: {exc})") from None
     names = seg.dtype.names or ()
     if not {"start", "end", "label"} <= set(names):
         raise ParseError(path, f"'segments' needs fields start, end, label; has {names}")
     out = []
     for k, row in enumerate(seg):
-        a, b = int(row["start"]), int(row["end"])
+        try:
+            a, b = int(row["start"]), int(row["end"])
+        except (ValueError, TypeError, OverflowError):
+            raise ParseError(path, f"segment {k}: start/end are not integers") from None
         if b < a:
             raise ParseError(path, f"segment {k} ends ({b}) before it starts ({a})")
         out.append((_text(row["label"]), a, b))
@@ -109,6 +141,43 @@ def write_humoro_hdf5(
             s.attrs["labels"] = sorted({lbl for lbl, _, _ in segments})
 
 
+def _read_mocap(path: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """The 'data' array and its attributes (run in a child by run_isolated: libhdf5 may loop on damage)."""
+    h5py = _h5py()
+    try:
+        with h5py.File(path, "r") as f:
+            if "data" not in f:
+                raise ParseError(
+                    path, f"no 'data' dataset (has: {', '.join(f.keys()) or 'nothing'}); not humoro's layout"
+                )
+            dset = f["data"]
+            if not isinstance(dset, h5py.Dataset):
+                raise ParseError(path, "'data' is a group, not a dataset; not humoro's layout")
+            if dset.dtype.kind not in "biuf" or dset.dtype.fields is not None:
+                raise ParseError(path, f"'data' holds {dset.dtype} values; humoro's layout has numbers (joint "
+                                 "values, float)")
+            if dset.ndim != 2 or dset.size > MAX_VALUES:
+                raise ParseError(path, f"'data' has shape {dset.shape}; expected (n_frames, n_dims) with at most "
+                                 f"{MAX_VALUES:,} values")
+            data = np.asarray(dset[()], dtype=np.float64)
+            if "description" not in dset.attrs:
+                raise ParseError(path, "'data' has no 'description' attribute (the joint names)")
+            desc = [_text(x) for x in np.atleast_1d(dset.attrs["description"])]
+            startframe = int(dset.attrs.get("startframe", 0))
+            fixed = {}
+            if "keys_fixed" in dset.attrs:
+                keys = [_text(x) for x in np.atleast_1d(dset.attrs["keys_fixed"])]
+                vals = np.atleast_1d(dset.attrs["values_fixed"]).astype(np.float64)
+                fixed = dict(zip(keys, vals.tolist(), strict=True))
+    except ParseError:
+        raise
+    except OSError as exc:
+        raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
+    except (ValueError, TypeError, KeyError, OverflowError, UnicodeDecodeError, RuntimeError) as exc:
+        raise ParseError(path, f"humoro layout with bad values ({type(exc).__name__}: {exc})") from None
+    return {"data": data}, {"desc": desc, "startframe": startframe, "fixed": fixed}
+
+
 def load_humoro_hdf5(
     path: str | os.PathLike[str],
     segment_path: str | os.PathLike[str] | None = None,
@@ -116,6 +185,7 @@ def load_humoro_hdf5(
     fps: float = 120.0,
     urdf_path: str | os.PathLike[str] | None = None,
     actor: str = "",
+    read_timeout_s: float = 120.0,
 ) -> Clip:
     """Load a humoro ``mocap.hdf5`` (and its ``segment.hdf5``) as one Clip.
 
@@ -127,31 +197,19 @@ def load_humoro_hdf5(
             FK, named by joint) and ``landmarks`` are guessed (HUMORO_LANDMARKS). Without it the
             clip has no positions (n_joints = 0), only ``channels`` (the joint values).
 
+    The file is read in a forked child stopped after ``read_timeout_s`` seconds (a damaged file can make
+    libhdf5 loop: :mod:`humanpred.data.loaders.isolated`).
     The clip's ``segments`` are the labelled ranges; use the ``"reaching*"`` ones as reaches.
     """
-    h5py = _h5py()
+    _h5py()  # MissingDependencyError here, not in the child
     path = Path(path)
     if not path.is_file():
         raise ParseError(path, "no such file")
-    try:
-        with h5py.File(path, "r") as f:
-            if "data" not in f:
-                raise ParseError(
-                    path, f"no 'data' dataset (has: {', '.join(f.keys()) or 'nothing'}); not humoro's layout"
-                )
-            dset = f["data"]
-            data = np.asarray(dset[()], dtype=np.float64)
-            if "description" not in dset.attrs:
-                raise ParseError(path, "'data' has no 'description' attribute (the joint names)")
-            desc = [_text(x) for x in np.atleast_1d(dset.attrs["description"])]
-            startframe = int(dset.attrs.get("startframe", 0))
-            fixed = {}
-            if "keys_fixed" in dset.attrs:
-                keys = [_text(x) for x in np.atleast_1d(dset.attrs["keys_fixed"])]
-                vals = np.atleast_1d(dset.attrs["values_fixed"]).astype(np.float64)
-                fixed = dict(zip(keys, vals.tolist(), strict=True))
-    except OSError as exc:
-        raise ParseError(path, f"not a readable HDF5 file ({exc})") from None
+    _check_signature(path)
+    arrays, meta = run_isolated(_read_mocap, path, read_timeout_s)
+    data, desc, startframe, fixed = arrays["data"], meta["desc"], meta["startframe"], meta["fixed"]
+    if not np.all(np.isfinite(data)):
+        raise ParseError(path, "'data' contains NaN or inf")
     if data.ndim != 2 or data.shape[1] != len(desc):
         raise ParseError(path, f"'data' has shape {data.shape} but 'description' names {len(desc)} columns")
     if segment_path is None:

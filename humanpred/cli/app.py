@@ -119,8 +119,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed)
     test = open_dataset(test_spec, args.representation, fps=args.fps, seed=args.seed) if test_spec else None
     if test is not None and abs(test.fps - data.fps) > 1e-6:
-        raise InputError(f"the test data {describe_sources(test_spec)} is at {test.fps:g} Hz but the training "
-                         f"data {describe_sources(spec)} is at {data.fps:g} Hz: a model of one frame rate "
+        raise InputError(f"--test-data {describe_sources(test_spec)} is at {test.fps:g} Hz but --data "
+                         f"{describe_sources(spec)} is at {data.fps:g} Hz: a model of one frame rate "
                          "cannot be scored on the other; resample one of them (or pass --fps for sources "
                          "without a stored rate)")
     cfg = ExperimentConfig(

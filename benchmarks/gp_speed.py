@@ -130,7 +130,7 @@ def bench_rollout(sizes: list[int], repeats: int, trajs: list[np.ndarray]) -> li
         row["direct_loop_s"], _ = timed(direct, repeats)
         if GPDynamics is not None:
             try:
-                dyn = GPDynamics(history=T_HISTORY, representation="absolute", normalize=True, max_windows=N,
+                dyn = GPDynamics(history=T_HISTORY, window_encoding="absolute", normalize=True, max_windows=N,
                                  optimize=False).fit(trajs)
                 mean, var = dyn.rollout(past, steps=HORIZON)
                 assert mean.shape == (HORIZON, DIM) and var.shape == (HORIZON,)

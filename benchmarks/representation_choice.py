@@ -35,7 +35,7 @@ def main() -> None:
             for seed in seeds:
                 data = synthetic_dataset(100, seed=seed)
                 cfg = ExperimentConfig(horizon=30, history=10, n_test_windows=200, max_train_windows=size,
-                                       seed=seed, method_options={"gp_multistep": {"gp_representation": rep}})
+                                       seed=seed, method_options={"gp_multistep": {"window_encoding": rep}})
                 res = run_experiment(data, ["gp_multistep"], cfg, progress=False)
                 errs.append(res["synthetic"]["gp_multistep"]["state"]["mean"])
             rows.append({"training_size": size, "representation": rep, "mean_error": float(np.mean(errs)),
@@ -75,7 +75,7 @@ def mocap_rows(quick: bool) -> list[dict]:
             method = "ja_multistep" if rep == "joint_angles" else "gp_multistep"
             for gp_rep in ("absolute", "relative"):
                 cfg = ExperimentConfig(horizon=30, n_test_windows=60, max_train_windows=300,
-                                       method_options={method: {"gp_representation": gp_rep}})
+                                       method_options={method: {"window_encoding": gp_rep}})
                 res = run_experiment(data, [method], cfg, dataset_name=label, progress=False)[label][method]
                 out.append({"data": label, "representation": rep, "gp_representation": gp_rep,
                             "mean_error_m": {j: v["mean"] for j, v in res.items() if isinstance(v, dict)}})

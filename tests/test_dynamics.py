@@ -1,10 +1,17 @@
+import json
+import warnings
+from pathlib import Path
+
 import numpy as np
 import pytest
 from fdcheck import assert_jacobian
 
+from humanpred import predictors
 from humanpred.data import synthetic_splines
+from humanpred.dynamics.base import DifferentiableDynamics, Dynamics
+from humanpred.dynamics.encoding import resolve_window_encoding
 from humanpred.dynamics.gp import GPDynamics
-from humanpred.errors import InputError, ModelFileError, NotFittedError
+from humanpred.errors import HumanPredDeprecationWarning, InputError, ModelFileError, NotFittedError, UnknownNameError
 
 
 def _smooth_trajs(n=6, length=80, d=3, seed=0):
@@ -15,7 +22,7 @@ def _smooth_trajs(n=6, length=80, d=3, seed=0):
 
 def _fixed(rep, T=4, d=3):
     gp = {"alpha1": 1.3, "alpha2": 0.7, "theta": np.full((T, d), 0.2), "beta": 1e3}
-    return GPDynamics(history=T, representation=rep, max_windows=60, optimize=False, gp_options=gp)
+    return GPDynamics(history=T, window_encoding=rep, max_windows=60, optimize=False, gp_options=gp)
 
 
 @pytest.mark.parametrize("rep", ["absolute", "relative"])
@@ -118,3 +125,70 @@ def test_relative_last_step_weight_is_not_blown_up():
     dyn = GPDynamics(history=4, max_windows=60, gp_options={"max_iter": 5}).fit(_smooth_trajs())
     theta = dyn.gp_.theta
     assert np.all(theta[-1] < 1e3 * np.median(theta[:-1]))
+
+
+# ---------------------------------------------------------------- the Dynamics protocol, the window_encoding rename
+FIXTURE = Path(__file__).parent / "data" / "gp_dynamics_v1_pre_rename.npz"
+# the rollout of FIXTURE's past, computed by the code that wrote it (before the rename)
+FIXTURE_MEAN = [[0.7169048529239598, 0.4462141877381754], [0.8439773246159921, 0.5406422286606275],
+                [0.960770031563529, 0.6103680097360328], [1.0840917824968026, 0.6240851153536944]]
+FIXTURE_VAR = [0.003672812980182405, 0.000617187888139803, 0.002875980347404772, 0.01596831869869919]
+
+
+def test_gp_dynamics_implements_the_protocols_before_and_after_fit():
+    dyn = GPDynamics(history=4)
+    assert isinstance(dyn, Dynamics) and isinstance(dyn, DifferentiableDynamics)
+    assert dyn.dim_ is None and not dyn.is_fitted
+    assert isinstance(_fixed("relative").fit(_smooth_trajs()), DifferentiableDynamics)
+
+
+def test_model_file_saved_before_the_rename_loads_without_a_warning():
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 2 * np.pi, 40)[:, None]
+    past = np.sin(t * rng.uniform(0.5, 1.5, 2) + rng.uniform(0, 6, 2))[:3]  # the first trajectory's start
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        dyn = GPDynamics.load(FIXTURE)
+    assert dyn.window_encoding == "relative" and dyn.mean == "zero"
+    mean, var = dyn.rollout(past, 4)
+    np.testing.assert_allclose(mean, FIXTURE_MEAN, rtol=1e-10)
+    np.testing.assert_allclose(var, FIXTURE_VAR, rtol=1e-8)
+
+
+def test_old_names_are_deprecated_aliases(tmp_path):
+    with pytest.warns(HumanPredDeprecationWarning, match="window_encoding"):
+        dyn = GPDynamics(history=4, representation="relative")
+    assert dyn.window_encoding == "relative"
+    with pytest.warns(HumanPredDeprecationWarning):
+        assert dyn.representation == "relative"
+    with pytest.warns(HumanPredDeprecationWarning, match="window_encoding"):
+        pred = predictors.get("gp_multistep", representation="wrist", gp_representation="absolute")
+    assert pred.dynamics.window_encoding == "absolute"
+    dyn = _fixed("relative").fit(_smooth_trajs())
+    with np.load(dyn.save(tmp_path / "new.npz")) as z:
+        config = json.loads(str(z["header"]))["config"]
+    assert config["window_encoding"] == "relative" and "representation" not in config
+
+
+def test_the_auto_rule_lives_in_one_place():
+    assert resolve_window_encoding("auto", "state") == "absolute"
+    assert resolve_window_encoding("auto", "wrist") == "relative"
+    assert resolve_window_encoding("absolute", "wrist") == "absolute"
+    with pytest.raises(UnknownNameError, match="absolute, relative"):
+        resolve_window_encoding("delta", "wrist")
+    assert predictors.get("gp_multistep", representation="arm").dynamics.window_encoding == "relative"
+    assert predictors.get("gp_multistep", representation="state").dynamics.window_encoding == "absolute"
+
+
+def test_mean_only_rollout_and_batched_variance_match_the_step_loop():
+    dyn = _fixed("absolute").fit(_smooth_trajs())
+    pasts = np.stack([_smooth_trajs(1, 20, seed=s)[0][:4] for s in (1, 2, 3)])
+    mean, var = dyn.rollout_batch(pasts, 6)
+    m2, v2 = dyn.rollout_batch(pasts, 6, return_var=False)
+    assert v2 is None
+    np.testing.assert_array_equal(m2, mean)
+    w = pasts.copy()
+    for k in range(6):
+        m, v = dyn.predict_next(w)
+        np.testing.assert_allclose(var[:, k], v, rtol=1e-9, atol=1e-15)
+        w = np.concatenate([w[:, 1:], m[:, None]], axis=1)

@@ -285,3 +285,46 @@ def test_variance_bounds_and_kernel_symmetry(seed, a1, log_beta):
     K = gp.kernel(Xs, Xs)
     np.testing.assert_allclose(K, K.T, rtol=1e-12, atol=1e-300)
     np.testing.assert_allclose(np.diag(K), a1, rtol=1e-12)
+
+
+# ---------------------------------------------------------------- None = "not set" (scikit-learn behaviour)
+def test_none_defaults_and_documented_values_without_optimisation():
+    X, Y, _, _ = random_problem()
+    gp = TrajectoryGP()
+    assert (gp.alpha1, gp.alpha2, gp.theta, gp.beta) == (None, None, None, None)
+    gp.fit(X, Y, optimize=False)
+    assert (gp.alpha1, gp.alpha2, gp.beta) == (1.0, 1.0, 1e4)
+    np.testing.assert_array_equal(gp._theta_or_ones(), np.ones(X.shape[1:]))
+    ref = TrajectoryGP(alpha1=1.0, alpha2=1.0, theta=np.ones(X.shape[1:]), beta=1e4).fit(X, Y, optimize=False)
+    np.testing.assert_allclose(gp.predict(X), ref.predict(X), rtol=1e-12)
+
+
+def test_explicit_alpha1_equal_to_the_old_default_is_honoured():
+    X, Y, _, _ = random_problem()
+    v = float(Y.var(axis=0).mean())
+    assert abs(v - 1.0) > 0.1  # so that the data-driven start differs from 1
+    given = TrajectoryGP(alpha1=1.0, max_iter=3).fit(X, Y)
+    auto = TrajectoryGP(max_iter=3).fit(X, Y)
+    assert given.fit_info_["start"]["alpha1"] == 1.0
+    np.testing.assert_allclose(auto.fit_info_["start"]["alpha1"], v, rtol=1e-12)
+    np.testing.assert_allclose(auto.fit_info_["start"]["beta"], 100.0 / v, rtol=1e-12)
+    # after fit the attributes hold the fitted values, the start is kept apart
+    assert auto.alpha1 != auto.fit_info_["start"]["alpha1"]
+    np.testing.assert_allclose(auto.log_hyperparameters[0], np.log(auto.alpha1))
+
+
+def test_fitting_the_same_data_twice_gives_the_same_model():
+    X, Y, _, _ = random_problem(seed=3)
+    gp = TrajectoryGP(max_iter=15).fit(X, Y)
+    first, lml1, info1 = gp.log_hyperparameters.copy(), gp.log_marginal_likelihood(), dict(gp.fit_info_)
+    gp.fit(X, Y)
+    np.testing.assert_array_equal(gp.log_hyperparameters, first)
+    assert gp.log_marginal_likelihood() == lml1 and gp.fit_info_["lml_initial"] == info1["lml_initial"]
+    # hand-set values after a fit are the next fit's start
+    gp.alpha1 = 2.5
+    gp.fit(X, Y, optimize=False)
+    assert gp.alpha1 == 2.5
+    # and the constructor's values survive a save/load round trip
+    back = TrajectoryGP.from_state_dict(*TrajectoryGP(max_iter=15).fit(X, Y).state_dict())
+    back.fit(X, Y)
+    np.testing.assert_array_equal(back.log_hyperparameters, first)

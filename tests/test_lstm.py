@@ -52,7 +52,7 @@ def fitted() -> LSTMDynamics:
 
 def test_learns_sinusoids_better_than_zero_change_and_constant_velocity(fitted: LSTMDynamics) -> None:
     W, S = windows_of(sinusoids(4, seed=1))  # held-out trajectories
-    err = np.linalg.norm(fitted.predict_next(W) - S, axis=1).mean()
+    err = np.linalg.norm(fitted.predict_next(W)[0] - S, axis=1).mean()
     zero_change = np.linalg.norm(W[:, -1] - S, axis=1).mean()
     const_vel = np.linalg.norm(2 * W[:, -1] - W[:, -2] - S, axis=1).mean()
     assert err < 0.4 * zero_change
@@ -67,18 +67,18 @@ def test_learns_sinusoids_better_than_zero_change_and_constant_velocity(fitted: 
 def test_rollout_shapes_and_consistency(fitted: LSTMDynamics) -> None:
     trajs = sinusoids(3, seed=2)
     past = np.stack([a[:T] for a in trajs])  # (3, T, 2)
-    out = fitted.rollout_batch(past, 7)
+    out = fitted.rollout_batch(past, 7)[0]
     assert out.shape == (3, 7, 2) and out.dtype == np.float64 and np.all(np.isfinite(out))
-    single = fitted.rollout(trajs[0][:15], 7)  # a longer past: its last T states are used
+    single = fitted.rollout(trajs[0][:15], 7)[0]  # a longer past: its last T states are used
     assert single.shape == (7, 2)
-    np.testing.assert_allclose(fitted.rollout(trajs[0][5:15], 7), single)
-    np.testing.assert_allclose(fitted.rollout(past[1], 7), out[1], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(fitted.rollout(trajs[0][5:15], 7)[0], single)
+    np.testing.assert_allclose(fitted.rollout(past[1], 7)[0], out[1], rtol=1e-6, atol=1e-6)
     # the first step is predict_next; the second is predict_next on the window with it appended (eq. 4)
-    np.testing.assert_allclose(out[:, 0], fitted.predict_next(past), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(out[:, 0], fitted.predict_next(past)[0], rtol=1e-6, atol=1e-6)
     w2 = np.concatenate([past[:, 1:], out[:, :1]], axis=1)
-    np.testing.assert_allclose(out[:, 1], fitted.predict_next(w2), rtol=1e-6, atol=1e-6)
-    assert fitted.rollout(past[0], 0).shape == (0, 2)
-    assert fitted.predict_next(np.empty((0, T, 2))).shape == (0, 2)
+    np.testing.assert_allclose(out[:, 1], fitted.predict_next(w2)[0], rtol=1e-6, atol=1e-6)
+    assert fitted.rollout(past[0], 0)[0].shape == (0, 2)
+    assert fitted.predict_next(np.empty((0, T, 2)))[0].shape == (0, 2)
 
 
 def test_same_seed_same_weights_other_seed_differs() -> None:
@@ -104,14 +104,14 @@ def test_fit_leaves_global_torch_rng_alone() -> None:
 @pytest.mark.parametrize("representation", ["relative", "absolute"])
 def test_save_load_round_trip_is_exact(tmp_path, representation: str) -> None:
     data = sinusoids(3, seed=5, length=40)
-    m = LSTMDynamics(**dict(SMALL, epochs=2, representation=representation)).fit(data)
+    m = LSTMDynamics(**dict(SMALL, epochs=2, window_encoding=representation)).fit(data)
     path = m.save(tmp_path / "lstm.npz")
     m2 = LSTMDynamics.load(path)
     assert m2.get_config() == m.get_config()
     assert m2.history_["train_loss"] == m.history_["train_loss"]
     W, _ = windows_of(data)
-    np.testing.assert_array_equal(m2.predict_next(W), m.predict_next(W))
-    np.testing.assert_array_equal(m2.rollout_batch(W[:5], 12), m.rollout_batch(W[:5], 12))
+    np.testing.assert_array_equal(m2.predict_next(W)[0], m.predict_next(W)[0])
+    np.testing.assert_array_equal(m2.rollout_batch(W[:5], 12)[0], m.rollout_batch(W[:5], 12)[0])
     # no pickle inside: the archive loads with allow_pickle=False
     with np.load(path, allow_pickle=False) as z:
         assert all(z[k].dtype != object for k in z.files)
@@ -141,9 +141,9 @@ def test_window_split_with_few_trajectories_and_no_validation(capsys) -> None:
 
 def test_bad_inputs_raise_clear_errors(fitted: LSTMDynamics, tmp_path) -> None:
     with pytest.raises(NotFittedError, match="call fit"):
-        LSTMDynamics().predict_next(np.zeros((1, T, 2)))
+        LSTMDynamics().predict_next(np.zeros((1, T, 2)))[0]
     with pytest.raises(NotFittedError):
-        LSTMDynamics().rollout(np.zeros((T, 2)), 3)
+        LSTMDynamics().rollout(np.zeros((T, 2)), 3)[0]
     with pytest.raises(NotFittedError):
         LSTMDynamics().save(tmp_path / "x.npz")
     m = LSTMDynamics(**dict(SMALL, epochs=1))
@@ -154,7 +154,7 @@ def test_bad_inputs_raise_clear_errors(fitted: LSTMDynamics, tmp_path) -> None:
         ([], "non-empty"),
         (good, "list of"),
         ([good[:, 0]], "shape"),
-        ([good, good[:, :1]], "d=1"),
+        ([good, good[:, :1]], "1 dimensions"),
         ([bad_nan], "NaN"),
         ([good.copy() * np.inf], "NaN or inf"),
         ([good[:T]], "history \\+ 1"),
@@ -163,17 +163,17 @@ def test_bad_inputs_raise_clear_errors(fitted: LSTMDynamics, tmp_path) -> None:
         with pytest.raises(InputError, match=pattern):
             m.fit(trajs)
     with pytest.raises(InputError, match=r"\(N, 10, 2\)"):
-        fitted.predict_next(np.zeros((4, T - 1, 2)))
+        fitted.predict_next(np.zeros((4, T - 1, 2)))[0]
     with pytest.raises(InputError):
-        fitted.predict_next(np.zeros((4, T, 3)))
+        fitted.predict_next(np.zeros((4, T, 3)))[0]
     with pytest.raises(InputError, match="NaN"):
-        fitted.predict_next(np.full((1, T, 2), np.nan))
+        fitted.predict_next(np.full((1, T, 2), np.nan))[0]
     with pytest.raises(InputError):
-        fitted.rollout(np.zeros((T - 1, 2)), 3)
+        fitted.rollout(np.zeros((T - 1, 2)), 3)[0]
     with pytest.raises(InputError):
-        fitted.rollout(np.zeros((T, 2)), -1)
+        fitted.rollout(np.zeros((T, 2)), -1)[0]
     with pytest.raises(InputError):
-        fitted.rollout_batch(np.zeros((T, 2)), 3)
+        fitted.rollout_batch(np.zeros((T, 2)), 3)[0]
     for kwargs in [
         dict(history=0),
         dict(epochs=0),
@@ -186,7 +186,7 @@ def test_bad_inputs_raise_clear_errors(fitted: LSTMDynamics, tmp_path) -> None:
         with pytest.raises(InputError):
             LSTMDynamics(**kwargs)
     with pytest.raises(UnknownNameError, match="relative, absolute"):
-        LSTMDynamics(representation="delta")
+        LSTMDynamics(window_encoding="delta")
 
 
 def test_corrupt_or_newer_file_raises_model_file_error(fitted: LSTMDynamics, tmp_path) -> None:
@@ -232,3 +232,35 @@ def test_import_without_torch_and_clear_error_on_fit(monkeypatch) -> None:
     with pytest.raises(MissingDependencyError, match=r'pip install "humanpred\[lstm\]"') as info:
         m.fit(sinusoids(1, seed=9, length=30))
     assert isinstance(info.value, HumanPredError) and isinstance(info.value, ImportError)
+
+
+def test_lstm_is_a_dynamics_without_variance_and_old_names_are_aliases(fitted: LSTMDynamics, tmp_path) -> None:
+    import json
+    import warnings
+
+    from humanpred.data.dataset import atomic_savez
+    from humanpred.dynamics.base import DifferentiableDynamics, Dynamics
+    from humanpred.errors import HumanPredDeprecationWarning
+
+    fresh = LSTMDynamics(history=T)
+    assert isinstance(fresh, Dynamics) and not isinstance(fresh, DifferentiableDynamics)
+    assert fresh.dim_ is None and not fresh.is_fitted
+    mean, var = fitted.predict_next(np.zeros((3, T, 2)))
+    assert mean.shape == (3, 2) and var is None
+    assert fitted.rollout(np.zeros((T, 2)), 4)[1] is None
+    with pytest.warns(HumanPredDeprecationWarning, match="window_encoding"):
+        assert LSTMDynamics(representation="absolute").window_encoding == "absolute"
+    # a file written before the rename (config key "representation") loads without a warning
+    path = fitted.save(tmp_path / "new.npz")
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(str(arrays["header"][()]))
+    config = dict(header["config"])
+    config["representation"] = config.pop("window_encoding")
+    atomic_savez(tmp_path / "old.npz", dict(arrays, header=np.array(json.dumps(dict(header, config=config)))))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        old = LSTMDynamics.load(tmp_path / "old.npz")
+    assert old.window_encoding == fitted.window_encoding
+    W, _ = windows_of(sinusoids(2, seed=3))
+    np.testing.assert_array_equal(old.predict_next(W)[0], fitted.predict_next(W)[0])

@@ -28,7 +28,7 @@ def _smooth(n=6, length=80, d=3, seed=0):
 def _dyn(rep, trajs, T=4):
     d = trajs[0].shape[1]
     gp = {"alpha1": 1.3, "alpha2": 0.7, "theta": np.full((T, d), 1.0 / (T * d)), "beta": 1e3}
-    return GPDynamics(history=T, representation=rep, max_windows=60, optimize=False, gp_options=gp).fit(trajs)
+    return GPDynamics(history=T, window_encoding=rep, max_windows=60, optimize=False, gp_options=gp).fit(trajs)
 
 
 @pytest.fixture(scope="module")

@@ -117,6 +117,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 # ---- fit ----------------------------------------------------------------------------------------
 def cmd_fit(args: argparse.Namespace) -> int:
     from humanpred.data.sources import open_dataset
+    from humanpred.dynamics.encoding import resolve_window_encoding
     from humanpred.dynamics.gp import GPDynamics
 
     data = open_dataset(args.data, args.representation, fps=args.fps, seed=args.seed)
@@ -126,10 +127,11 @@ def cmd_fit(args: argparse.Namespace) -> int:
         data, _, split = standard_split(data, args.seed)
         print(f"fitting on the training side of the standard split (held out: {', '.join(map(str, split['test']))})")
     gp_options = {"optimizer": args.optimizer, "max_iter": args.max_iter, "verbose": not args.quiet}
-    gp_rep = args.gp_representation
-    if gp_rep == "auto":
-        gp_rep = "absolute" if data.representation == "state" else "relative"
-    dyn = GPDynamics(history=args.history, representation=gp_rep,
+    if getattr(args, "old_window_encoding", None) is not None:
+        print("note: --gp-representation is deprecated, use --window-encoding", file=sys.stderr)
+        args.window_encoding = args.old_window_encoding
+    gp_rep = resolve_window_encoding(args.window_encoding, data.representation)
+    dyn = GPDynamics(history=args.history, window_encoding=gp_rep,
                      max_windows=args.max_windows, seed=args.seed, gp_options=gp_options)
     t0 = time.perf_counter()
     dyn.fit(data.trajectories)
@@ -146,17 +148,17 @@ def cmd_fit(args: argparse.Namespace) -> int:
     gp = dyn.gp_
     info = getattr(gp, "fit_info_", {}) or {}
     theta = np.asarray(gp.theta)
-    top = np.argsort((theta[:-1] if dyn.representation == "relative" else theta).sum(axis=0))[::-1][:5]
+    top = np.argsort((theta[:-1] if dyn.window_encoding == "relative" else theta).sum(axis=0))[::-1][:5]
     print(f"fitted GP dynamics on {dyn.n_windows_} windows (T={dyn.history}, d={dyn.dim_}, "
-          f"{data.representation}, {dyn.representation}) in {fit_s:.1f} s")
+          f"{data.representation}, {dyn.window_encoding}) in {fit_s:.1f} s")
     if info:
         print(f"log marginal likelihood {info.get('lml_initial', float('nan')):.1f} -> "
               f"{info.get('lml_final', float('nan')):.1f} ({info.get('n_iter', '?')} iterations, "
               f"success={info.get('success')})")
     print(f"alpha1={gp.alpha1:.4g} alpha2={gp.alpha2:.4g} beta={gp.beta:.4g}")
-    rows = theta[:-1] if dyn.representation == "relative" else theta  # relative: the newest row is always 0
+    rows = theta[:-1] if dyn.window_encoding == "relative" else theta  # relative: the newest row is always 0
     print("Theta: largest total weight on " + ", ".join(f"{data.state_names[j]} ({rows[:, j].sum():.3g})" for j in top)
-          + f"; the newest {'informative ' if dyn.representation == 'relative' else ''}frame holds "
+          + f"; the newest {'informative ' if dyn.window_encoding == 'relative' else ''}frame holds "
           f"{rows[-1].sum() / rows.sum():.0%} of the total")
     print(f"wrote {args.out}")
     return 0
@@ -358,9 +360,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--train-only", action="store_true",
                    help="fit on the training side of the data's standard split (HDM05: actors bd, bk, dg), so "
                    "that its test side stays unseen")
-    p.add_argument("--gp-representation", default="auto", choices=["auto", "absolute", "relative"],
+    p.add_argument("--window-encoding", default="auto", choices=["auto", "absolute", "relative"],
                    help="GP inputs absolute (the paper) or relative to the last state; auto (default): absolute "
                    "for the 1-D synthetic data, relative for mocap (each wins there)")
+    p.add_argument("--gp-representation", dest="old_window_encoding", default=None,
+                   choices=["auto", "absolute", "relative"], help=argparse.SUPPRESS)  # deprecated name
     p.add_argument("--optimizer", default="cg", choices=["cg", "lbfgsb"], help="hyperparameter optimiser")
     p.add_argument("--max-iter", type=int, default=200, help="optimiser iterations (default 200)")
     p.set_defaults(func=cmd_fit)

@@ -1,20 +1,26 @@
 """GPDynamics: the trajectory GP applied to trajectories (the paper's learned dynamics, eq. 4).
 
-A window of the last T states is mapped to the next state. Two state representations:
+A window of the last T states is mapped to the next state:
 
-- ``"absolute"`` (the paper; the default): GP input = the window, output = the next state s_{t+1}.
-- ``"relative"``: input = the window minus its last state s_t, output = the delta s_{t+1} - s_t.
-  Invariant to where the motion happens, which is what lets a few reaches generalise.
+    s_{t+1} = m0(w) + r(w) + out_mean + out_scale * f(x),   x = (w - r(w) - in_mean) / in_scale
 
-Both are followed by per-dimension normalisation (mean and standard deviation from the training
-windows), so the GP always sees unit-scale inputs and outputs. All maps are affine in the window,
-so the gradients that trajectory optimisation needs pass through them exactly.
+- the window encoding (:mod:`humanpred.dynamics.encoding`): r(w) = 0 (``"absolute"``, the paper) or s_t
+  (``"relative"``), then per-dimension normalisation;
+- the prior mean m0 (:mod:`humanpred.dynamics.means`): ``"zero"`` (the paper: m0 = 0, outputs centred),
+  ``"constant_velocity"`` or ``"linear"`` (outputs scaled but not centred: far from its data f -> 0 and the
+  prediction is the prior's, not the average training motion). Here m0 enters relative to r(w);
+- f: a :class:`~humanpred.gp.exact.TrajectoryGP` (``gp="exact"``) or the inducing-point
+  ``SparseTrajectoryGP`` (``gp="sparse"``) on the residual.
+
+All maps are affine in the window, so the gradients that trajectory optimisation needs pass through them
+exactly (the prior's constant gradient added to the GP's).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,99 +29,161 @@ import numpy as np
 
 from humanpred.data.dataset import atomic_savez, read_npz_header
 from humanpred.data.windows import check_trajectories, make_windows
-from humanpred.errors import InputError, NotFittedError, UnknownNameError
+from humanpred.dynamics.encoding import WINDOW_ENCODINGS, WindowEncoding, check_window_encoding
+from humanpred.dynamics.means import PRIOR_MEANS, AffineMean, fit_prior_mean
+from humanpred.errors import (
+    HumanPredDeprecationWarning,
+    InputError,
+    MissingDependencyError,
+    ModelFileError,
+    NotFittedError,
+    UnknownNameError,
+)
 from humanpred.gp.exact import TrajectoryGP
 
-STATE_REPRESENTATIONS = ("absolute", "relative")
+STATE_REPRESENTATIONS = WINDOW_ENCODINGS  # deprecated name of the window encodings (kept for one release)
+GP_KINDS = ("exact", "sparse")
 DYNAMICS_FORMAT = "humanpred.gp_dynamics"
-DYNAMICS_FORMAT_VERSION = 1
-_SD_FLOOR = 1e-8  # normalisation floor for constant dimensions (e.g. segment lengths), in state units
+DYNAMICS_FORMAT_VERSION = 2  # 2: prior mean, GP kind; version-1 files (no prior, "representation") load as is
+#: Upper bound of alpha1 (normalised output units: the targets have unit RMS). The default TrajectoryGP bound
+#: (1e4 x the target variance) let alpha1 run to it, a high-amplitude regressor that extrapolates instead of
+#: reverting to the prior; 10 keeps the GP's prior variance within an order of magnitude of the data's.
+ALPHA1_MAX = 10.0
+
+
+def _sparse_gp_class() -> Any:
+    try:
+        from humanpred.gp.sparse import SparseTrajectoryGP
+    except ImportError as exc:
+        raise MissingDependencyError(f"gp='sparse' needs humanpred.gp.sparse.SparseTrajectoryGP ({exc})") from exc
+    return SparseTrajectoryGP
 
 
 class GPDynamics:
-    """Next-state model s_{t+1} = f(s_{t-T+1..t}) learned by a :class:`TrajectoryGP`.
+    """Next-state model s_{t+1} = f(s_{t-T+1..t}) learned by a trajectory GP (see the module docstring).
 
     Args:
         history: T, the number of past states in a window.
-        representation: ``"absolute"`` (default, as in the paper) or ``"relative"`` (see the module
-            docstring). On the paper's synthetic data absolute wins at every training size
-            (benchmarks/representation_choice.py): relative rollouts drift, they cannot know the level.
+        window_encoding: ``"absolute"`` (default, as in the paper) or ``"relative"``. On the paper's synthetic
+            data absolute wins at every training size (benchmarks/representation_choice.py): relative
+            rollouts drift, they cannot know the level.
         normalize: per-dimension standardisation of GP inputs and outputs.
-        max_windows: training windows drawn (seeded, at random start indices) from the trajectories;
-            exact GP cost grows as max_windows^3.
+        max_windows: GP training windows drawn (seeded, at random start indices); the exact GP costs
+            max_windows^3. The ``"linear"`` prior mean is fitted on all windows.
         seed: seed of the window draw.
         optimize: maximise the marginal likelihood (eq. 6) in fit; False keeps ``gp_options``' values.
-        gp_options: keyword arguments for :class:`TrajectoryGP` (e.g. ``optimizer``, ``max_iter``).
+        gp_options: keyword arguments for the GP (e.g. ``optimizer``, ``max_iter``, ``bounds``).
+        mean: prior mean, one of ``"zero"`` (the paper), ``"constant_velocity"``, ``"linear"``.
+        gp: ``"exact"`` (TrajectoryGP) or ``"sparse"`` (SparseTrajectoryGP with ``n_inducing`` windows).
+        n_inducing: M, inducing windows of the sparse GP.
+        representation: deprecated alias of ``window_encoding``.
+
+    Learned (after fit): ``dim_`` (d), ``gp_``, ``encoding_``, ``prior_`` (AffineMean or None), ``in_mean_``,
+    ``in_scale_``, ``out_mean_``, ``out_scale_`` (d,), ``n_windows_``.
     """
 
     def __init__(
         self,
         history: int = 10,
-        representation: str = "absolute",
+        window_encoding: str = "absolute",
         normalize: bool = True,
         max_windows: int = 1000,
         seed: int = 0,
         optimize: bool = True,
         gp_options: dict[str, Any] | None = None,
+        mean: str = "zero",
+        gp: str = "exact",
+        n_inducing: int = 500,
+        representation: str | None = None,
     ) -> None:
-        if representation not in STATE_REPRESENTATIONS:
-            raise UnknownNameError("state representation", representation, STATE_REPRESENTATIONS)
+        if representation is not None:
+            warnings.warn("GPDynamics(representation=) is now GPDynamics(window_encoding=); the old name goes "
+                          "in the next release", HumanPredDeprecationWarning, stacklevel=2)
+            window_encoding = representation
+        check_window_encoding(window_encoding)
+        if mean not in PRIOR_MEANS:
+            raise UnknownNameError("prior mean", str(mean), PRIOR_MEANS)
+        if gp not in GP_KINDS:
+            raise UnknownNameError("GP kind", str(gp), GP_KINDS)
         if history < 1:
             raise InputError(f"history must be >= 1, got {history}")
         if max_windows < 2:
             raise InputError(f"max_windows must be >= 2, got {max_windows}")
+        if n_inducing < 1:
+            raise InputError(f"n_inducing must be >= 1, got {n_inducing}")
         self.history = int(history)
-        self.representation = representation
+        self.window_encoding = window_encoding
         self.normalize = bool(normalize)
         self.max_windows = int(max_windows)
         self.seed = int(seed)
         self.optimize = bool(optimize)
         self.gp_options = dict(gp_options or {})
-        self.gp_: TrajectoryGP | None = None
+        self.mean, self.gp, self.n_inducing = mean, gp, int(n_inducing)
+        self.gp_: Any = None
+        self.dim_: int | None = None
+        self.prior_: AffineMean | None = None
+        self.encoding_: WindowEncoding | None = None
 
-    # ---- representation: affine maps between windows and GP inputs/outputs ---------------------
-    def _center(self, windows: np.ndarray) -> np.ndarray:
-        """The reference state subtracted from inputs and added to outputs: (B, d)."""
-        if self.representation == "relative":
-            return windows[:, -1, :]
-        return np.zeros((windows.shape[0], windows.shape[2]))
+    @property
+    def representation(self) -> str:
+        """Deprecated alias of ``window_encoding``."""
+        warnings.warn("GPDynamics.representation is now GPDynamics.window_encoding", HumanPredDeprecationWarning,
+                      stacklevel=2)
+        return self.window_encoding
+
+    # ---- the affine maps (encoding + prior) --------------------------------------------------------
+    def _offset(self, windows: np.ndarray) -> np.ndarray:
+        """The prior relative to the encoding's reference, m0(w) - r(w): (B, d) (0 for mean="zero")."""
+        if self.prior_ is None:
+            return np.zeros((windows.shape[0], windows.shape[2]))
+        return self.prior_(windows) - self.encoding_.reference(windows)
 
     def _encode(self, windows: np.ndarray) -> np.ndarray:
-        """Windows (B, T, d) in state units -> GP inputs (B, T, d)."""
-        return (windows - self._center(windows)[:, None, :] - self.in_mean_) / self.in_scale_
-
-    def _targets(self, windows: np.ndarray, nxt: np.ndarray) -> np.ndarray:
-        """Next states (B, d) -> GP outputs (B, d)."""
-        return (nxt - self._center(windows) - self.out_mean_) / self.out_scale_
+        return self.encoding_.encode(windows)
 
     def _decode(self, windows: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """GP outputs (B, d) -> next states (B, d)."""
-        return self._center(windows) + self.out_mean_ + self.out_scale_ * y
+        return self.encoding_.decode(windows, y) + self._offset(windows)
+
+    # normalisation arrays (d,) in state units, None before fit (read by trajopt, the viewer and tests)
+    in_mean_ = property(lambda self: None if self.encoding_ is None else self.encoding_.in_mean_)
+    in_scale_ = property(lambda self: None if self.encoding_ is None else self.encoding_.in_scale_)
+    out_mean_ = property(lambda self: None if self.encoding_ is None else self.encoding_.out_mean_)
+    out_scale_ = property(lambda self: None if self.encoding_ is None else self.encoding_.out_scale_)
+
+    def _new_gp(self) -> Any:
+        opts = dict(self.gp_options)
+        if self.mean != "zero" and self.optimize:  # see ALPHA1_MAX
+            bounds = dict(opts.get("bounds") or {})
+            bounds.setdefault("alpha1", (1e-4, ALPHA1_MAX))
+            opts["bounds"] = bounds
+        if self.gp == "sparse":
+            return _sparse_gp_class()(n_inducing=self.n_inducing, **opts)
+        return TrajectoryGP(**opts)
 
     # ---- fitting --------------------------------------------------------------------------------
     def fit(self, trajectories: Sequence[np.ndarray]) -> GPDynamics:
         """Fit on a list of (n_frames_i, d) trajectories; windows of T + 1 frames are drawn from them."""
         trajs = check_trajectories(trajectories, min_length=self.history + 1)
-        win = make_windows(trajs, self.history, 1, n_windows=self.max_windows, seed=self.seed)
+        n_win = None if self.gp == "sparse" else self.max_windows
+        win = make_windows(trajs, self.history, 1, n_windows=n_win, seed=self.seed)
         if len(win) < 2:
             raise InputError(
                 f"only {len(win)} training window(s) of {self.history + 1} frames; give longer or more "
                 "trajectories"
             )
         past, nxt = win.past, win.future[:, 0, :]
-        d = past.shape[2]
-        self.dim_ = d
-        self.in_mean_, self.in_scale_ = np.zeros(d), np.ones(d)
-        self.out_mean_, self.out_scale_ = np.zeros(d), np.ones(d)
-        if self.normalize:
-            rel_in = past - self._center(past)[:, None, :]
-            rel_out = nxt - self._center(past)
-            self.in_mean_ = rel_in.reshape(-1, d).mean(0)
-            self.in_scale_ = np.maximum(rel_in.reshape(-1, d).std(0), _SD_FLOOR)
-            self.out_mean_ = rel_out.mean(0)
-            self.out_scale_ = np.maximum(rel_out.std(0), _SD_FLOOR)
-        gp = TrajectoryGP(**self.gp_options)
-        self.gp_ = gp.fit(self._encode(past), self._targets(past, nxt), optimize=self.optimize)
+        if self.mean == "linear":  # the closed-form prior sees every window, the exact GP a subset
+            full = make_windows(trajs, self.history, 1, n_windows=None, seed=self.seed)
+            self.prior_ = fit_prior_mean("linear", full.past, full.future[:, 0, :])
+        else:
+            self.prior_ = fit_prior_mean(self.mean, past, nxt)
+        self.dim_ = past.shape[2]
+        enc = WindowEncoding(self.window_encoding, self.normalize, center_outputs=self.prior_ is None)
+        self.encoding_ = enc
+        raw = nxt - self._offset(past)
+        enc.fit(past, raw)
+        gp = self._new_gp()
+        self.gp_ = gp.fit(enc.encode(past), enc.targets(past, raw), optimize=self.optimize)
         self.n_windows_ = len(win)
         return self
 
@@ -166,46 +234,57 @@ class GPDynamics:
         """
         w = self._check(windows)
         y, v, dy, dv = self.gp_.predict_with_gradients(self._encode(w))
-        # chain rule through x = (w - c(w) - mu_in) / sd_in and mean = c(w) + mu_out + sd_out * y
-        dy = dy / self.in_scale_[None, None, None, :]
-        dv = dv / self.in_scale_[None, None, :]
-        dmean = self.out_scale_[None, :, None, None] * dy
-        if self.representation == "relative":
-            # c(w) = w[:, -1]: inputs lose the sum over t of their gradient at the last step ...
-            dmean[:, :, -1, :] -= dmean.sum(axis=2)
-            dv[:, -1, :] -= dv.sum(axis=1)
-            # ... and the output gains the identity there
-            dmean[:, :, -1, :] += np.eye(self.dim_)[None]
-        return self._decode(w, y), v, dmean, dv
+        dmean = self.encoding_.output_gradient(dy)  # through x(w) and r(w)
+        if self.prior_ is not None:  # d(m0 - r)/dw: r's term cancels the one output_gradient added
+            dmean += self.prior_.gradient(len(w))
+            if self.window_encoding == "relative":
+                dmean[:, :, -1, :] -= np.eye(self.dim_)[None]
+        return self._decode(w, y), v, dmean, self.encoding_.input_gradient(dv)
 
-    def rollout(self, past: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    def rollout(self, past: np.ndarray, steps: int, return_var: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """Multistep prediction with the mean (eq. 4): each predicted state joins the window.
 
         Args:
             past: (T', d) observed states, T' >= T (the last T are used).
             steps: D, number of states to predict.
+            return_var: also the variance (False skips it: the mean-only path is about 10x faster).
 
         Returns:
-            mean (D, d) in state units; var (D,) the GP variance of each step's window (eq. 3).
+            mean (D, d) in state units; var (D,) the GP variance of each step's window (eq. 3), or None.
         """
-        mean, var = self.rollout_batch(np.asarray(past, dtype=np.float64)[None], steps)
-        return mean[0], var[0]
+        mean, var = self.rollout_batch(np.asarray(past, dtype=np.float64)[None], steps, return_var)
+        return mean[0], (None if var is None else var[0])
 
-    def rollout_batch(self, pasts: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`rollout` for B windows at once: pasts (B, T', d) -> mean (B, D, d), var (B, D)."""
+    def rollout_batch(self, pasts: np.ndarray, steps: int,
+                      return_var: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`rollout` for B windows at once: pasts (B, T', d) -> mean (B, D, d), var (B, D) or None.
+
+        The mean does not depend on the variance, so the D steps run with the mean only and the variance of
+        all B * D windows is computed afterwards in one batched call (one triangular solve with B * D
+        right-hand sides instead of D solves)."""
         if int(steps) != steps or steps < 1:
             raise InputError(f"steps must be a positive integer, got {steps!r}")
         w = self._check(pasts).copy()
-        means, variances = [], []
-        for _ in range(int(steps)):
-            nxt, v = self.predict_next(w)
-            means.append(nxt)
-            variances.append(v)
+        B, T, d = w.shape
+        means = np.empty((B, int(steps), d))
+        inputs = np.empty((int(steps), B, T, d)) if return_var else None
+        for k in range(int(steps)):
+            x = self._encode(w)
+            if inputs is not None:
+                inputs[k] = x
+            nxt = self._decode(w, self.gp_.predict(x))
+            means[:, k] = nxt
             w = np.concatenate([w[:, 1:], nxt[:, None]], axis=1)  # eq. (4)
-        return np.stack(means, axis=1), np.stack(variances, axis=1)
+        if inputs is None:
+            return means, None
+        _, var = self.gp_.predict(inputs.reshape(-1, T, d), return_var=True)
+        return means, var.reshape(int(steps), B).T
 
-    def sample(self, past: np.ndarray, steps: int, n: int, seed: int = 0) -> np.ndarray:
+    def sample(self, past: np.ndarray, steps: int, n: int, seed: int = 0, noise: bool = False) -> np.ndarray:
         """n stochastic rollouts: each next state drawn from N(mean, var * out_scale^2) (eq. 4 sampled).
+
+        With ``noise`` the observation noise 1/beta is added to the latent variance (the predictive of a
+        measured next state, what calibration against recorded motion needs).
 
         Returns:
             (n, D, d) sampled future states in state units.
@@ -214,10 +293,11 @@ class GPDynamics:
             raise InputError(f"n must be >= 1, got {n}")
         rng = np.random.default_rng(seed)
         w = np.repeat(self._check(past), n, axis=0)
+        extra = 1.0 / float(self.gp_.beta) if noise else 0.0
         out = []
         for _ in range(int(steps)):
             mean, v = self.predict_next(w)
-            nxt = mean + np.sqrt(v)[:, None] * self.out_scale_ * rng.standard_normal(mean.shape)
+            nxt = mean + np.sqrt(v + extra)[:, None] * self.out_scale_ * rng.standard_normal(mean.shape)
             out.append(nxt)
             w = np.concatenate([w[:, 1:], nxt[:, None]], axis=1)
         return np.stack(out, axis=1)
@@ -235,38 +315,56 @@ class GPDynamics:
             "dim": self.dim_,
             "n_windows": self.n_windows_,
             "gp": gp_json,
+            "prior": None if self.prior_ is None else {"name": self.prior_.name, "info": self.prior_.info},
             "extra": extra or {},
         }
         arrays = {f"gp__{k}": v for k, v in gp_arrays.items()}
-        arrays.update(
-            in_mean=self.in_mean_, in_scale=self.in_scale_, out_mean=self.out_mean_, out_scale=self.out_scale_
-        )
+        arrays.update(in_mean=self.in_mean_, in_scale=self.in_scale_, out_mean=self.out_mean_,
+                      out_scale=self.out_scale_)
+        if self.prior_ is not None:
+            arrays.update(prior_A=self.prior_.A, prior_b=self.prior_.b)
         arrays["header"] = np.array(json.dumps(header))
         atomic_savez(Path(path), arrays)
         return Path(path)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> GPDynamics:
-        """Read a file written by :meth:`save`. ``.extra_`` holds its metadata."""
+        """Read a file written by :meth:`save` (also version-1 files, written before the prior means and the
+        ``window_encoding`` name). ``.extra_`` holds its metadata."""
         header, z = read_npz_header(Path(path), DYNAMICS_FORMAT, DYNAMICS_FORMAT_VERSION)
         with z:
-            self = cls(**header["config"])
-            gp_arrays = {k[4:]: z[k] for k in z.files if k.startswith("gp__")}
-            self.gp_ = TrajectoryGP.from_state_dict(header["gp"], gp_arrays)
-            self.in_mean_, self.in_scale_ = z["in_mean"], z["in_scale"]
-            self.out_mean_, self.out_scale_ = z["out_mean"], z["out_scale"]
-        self.dim_ = int(header["dim"])
-        self.n_windows_ = int(header["n_windows"])
+            try:
+                config = dict(header["config"])
+                if "representation" in config:  # a file saved before the rename: no warning to the user
+                    config["window_encoding"] = config.pop("representation")
+                self = cls(**config)
+                gp_arrays = {k[4:]: z[k] for k in z.files if k.startswith("gp__")}
+                gp_cls = _sparse_gp_class() if self.gp == "sparse" else TrajectoryGP
+                self.gp_ = gp_cls.from_state_dict(header["gp"], gp_arrays)
+                self.encoding_ = WindowEncoding(self.window_encoding, self.normalize,
+                                                center_outputs=header.get("prior") is None)
+                self.encoding_.set_state(z["in_mean"], z["in_scale"], z["out_mean"], z["out_scale"])
+                prior = header.get("prior")
+                if prior is not None:
+                    self.prior_ = AffineMean(prior["name"], z["prior_A"], z["prior_b"], prior.get("info"))
+                self.dim_ = int(header["dim"])
+                self.n_windows_ = int(header["n_windows"])
+            except (KeyError, TypeError, ValueError, InputError) as exc:
+                raise ModelFileError(f"{path}: incomplete or inconsistent GPDynamics file ({type(exc).__name__}: "
+                                     f"{exc}); re-save the model") from None
         self.extra_ = dict(header.get("extra", {}))
         return self
 
     def get_config(self) -> dict[str, Any]:
         return {
             "history": self.history,
-            "representation": self.representation,
+            "window_encoding": self.window_encoding,
             "normalize": self.normalize,
             "max_windows": self.max_windows,
             "seed": self.seed,
             "optimize": self.optimize,
-            "gp_options": self.gp_options,
+            "gp_options": {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in self.gp_options.items()},
+            "mean": self.mean,
+            "gp": self.gp,
+            "n_inducing": self.n_inducing,
         }

@@ -7,7 +7,7 @@ PyTorch is an optional extra (``pip install "humanpred[lstm]"``); it is imported
 that need it, so ``import humanpred.dynamics.lstm`` works without it and :class:`MissingDependencyError` says
 what to install when a method does need it.
 
-Representations:
+Window encodings (``window_encoding``, shared with the GP: :mod:`humanpred.dynamics.encoding`):
 
 - ``"relative"`` (default): the inputs are the window minus its last state, the target is the change
   ``s_{t+1} - s_t``; the prediction is added back to the last state.
@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import os
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -30,20 +31,28 @@ from typing import Any
 import numpy as np
 
 from humanpred.data.dataset import atomic_savez, read_npz_header
+from humanpred.dynamics.encoding import STD_FLOOR, WINDOW_ENCODINGS, WindowEncoding
+from humanpred.dynamics.lstm_train import (
+    PREDICT_BATCH,
+    build_net,
+    check_lstm_trajectories,
+    forward,
+    import_torch,
+    train_network,
+    validation_split,
+)
 from humanpred.errors import (
+    HumanPredDeprecationWarning,
     InputError,
-    MissingDependencyError,
     ModelFileError,
     NotFittedError,
-    NumericalError,
     UnknownNameError,
 )
 
 LSTM_FORMAT = "humanpred.lstm_dynamics"
 LSTM_FORMAT_VERSION = 1
-LSTM_REPRESENTATIONS = ("relative", "absolute")
-STD_FLOOR = 1e-8  # floor of the normalisation std, in the units of the state (metres, radians)
-_PREDICT_BATCH = 4096  # windows per forward pass in predict/validation (memory bound, not a result)
+LSTM_REPRESENTATIONS = tuple(reversed(WINDOW_ENCODINGS))  # ("relative", "absolute"); deprecated name
+__all__ = ["LSTMDynamics", "LSTM_FORMAT", "LSTM_FORMAT_VERSION", "LSTM_REPRESENTATIONS", "STD_FLOOR"]
 _CONFIG_KEYS = (
     "history",
     "hidden_size",
@@ -54,36 +63,9 @@ _CONFIG_KEYS = (
     "patience",
     "max_windows",
     "seed",
-    "representation",
+    "window_encoding",
     "verbose",
 )
-
-
-def _import_torch() -> Any:
-    """``import torch``, or a MissingDependencyError that says how to install it."""
-    try:
-        import torch
-    except ImportError as exc:
-        raise MissingDependencyError(
-            'the LSTM baseline needs PyTorch, which is not installed: pip install "humanpred[lstm]"'
-        ) from exc
-    return torch
-
-
-def _build_net(torch: Any, d: int, hidden_size: int) -> Any:
-    """One-layer LSTM over the window + a Linear head on its last hidden state: (N, T, d) -> (N, d)."""
-    return torch.nn.ModuleDict(
-        {
-            "lstm": torch.nn.LSTM(input_size=d, hidden_size=hidden_size, num_layers=1, batch_first=True),
-            "head": torch.nn.Linear(hidden_size, d),
-        }
-    )
-
-
-def _forward(net: Any, x: Any) -> Any:
-    """x (N, T, d) float32 tensor -> (N, d): the head applied to the LSTM output at the last step."""
-    out, _ = net["lstm"](x)
-    return net["head"](out[:, -1, :])
 
 
 def _check_int(name: str, value: Any, minimum: int) -> int:
@@ -108,9 +90,10 @@ class LSTMDynamics:
         max_windows: at most this many windows (a seeded random subset of all start indices).
         seed: seeds the window subset, the split, the weight initialisation and the batch order; two fits
             with one seed on the same data give identical weights.
-        representation: ``"relative"`` (inputs relative to the last observed state, target = the change
+        window_encoding: ``"relative"`` (inputs relative to the last observed state, target = the change
             of state) or ``"absolute"``.
         verbose: show a tqdm progress bar over the epochs.
+        representation: deprecated alias of ``window_encoding``.
 
     Learned attributes (after :meth:`fit`): ``dim_`` (d), ``in_mean_``, ``in_std_``, ``out_mean_``,
     ``out_std_`` (d,) normalisation arrays, ``net_`` (the torch module), ``history_`` (dict:
@@ -129,9 +112,14 @@ class LSTMDynamics:
         patience: int = 20,
         max_windows: int = 5000,
         seed: int = 0,
-        representation: str = "relative",
+        window_encoding: str = "relative",
         verbose: bool = False,
+        representation: str | None = None,
     ) -> None:
+        if representation is not None:
+            warnings.warn("LSTMDynamics(representation=) is now LSTMDynamics(window_encoding=); the old name "
+                          "goes in the next release", HumanPredDeprecationWarning, stacklevel=2)
+            window_encoding = representation
         self.history = _check_int("history", history, 1)
         self.hidden_size = _check_int("hidden_size", hidden_size, 1)
         self.epochs = _check_int("epochs", epochs, 1)
@@ -145,11 +133,19 @@ class LSTMDynamics:
         self.patience = _check_int("patience", patience, 1)
         self.max_windows = _check_int("max_windows", max_windows, 1)
         self.seed = _check_int("seed", seed, 0)
-        if representation not in LSTM_REPRESENTATIONS:
-            raise UnknownNameError("representation", str(representation), LSTM_REPRESENTATIONS)
-        self.representation = representation
+        if window_encoding not in LSTM_REPRESENTATIONS:
+            raise UnknownNameError("window encoding", str(window_encoding), LSTM_REPRESENTATIONS)
+        self.window_encoding = window_encoding
         self.verbose = bool(verbose)
         self.net_: Any = None
+        self.dim_: int | None = None
+
+    @property
+    def representation(self) -> str:
+        """Deprecated alias of ``window_encoding``."""
+        warnings.warn("LSTMDynamics.representation is now LSTMDynamics.window_encoding",
+                      HumanPredDeprecationWarning, stacklevel=2)
+        return self.window_encoding
 
     # ---- configuration ------------------------------------------------------------------------
     def get_config(self) -> dict[str, Any]:
@@ -168,51 +164,18 @@ class LSTMDynamics:
         if self.net_ is None:
             raise NotFittedError("this LSTMDynamics is not fitted yet; call fit(trajectories) or load(path)")
 
-    # ---- windows and representation -----------------------------------------------------------
+    # ---- windows and encoding (humanpred.dynamics.encoding) -------------------------------------
+    def _encoding(self) -> WindowEncoding:
+        enc = WindowEncoding(self.window_encoding)
+        return enc.set_state(self.in_mean_, self.in_std_, self.out_mean_, self.out_std_)
+
     def _encode(self, windows: np.ndarray) -> np.ndarray:
         """Windows (N, T, d) -> normalised network inputs (N, T, d), float64."""
-        x = windows - windows[:, -1:, :] if self.representation == "relative" else windows
-        return (x - self.in_mean_) / self.in_std_
-
-    def _targets(self, windows: np.ndarray, nxt: np.ndarray) -> np.ndarray:
-        """Raw targets (N, d): the change of state (relative) or the next state (absolute)."""
-        return nxt - windows[:, -1, :] if self.representation == "relative" else nxt.copy()
+        return self._encoding().encode(windows)
 
     def _decode(self, windows: np.ndarray, y_norm: np.ndarray) -> np.ndarray:
         """Normalised network outputs (N, d) -> next states (N, d), float64."""
-        y = y_norm * self.out_std_ + self.out_mean_
-        return windows[:, -1, :] + y if self.representation == "relative" else y
-
-    def _check_trajectories(self, trajectories: Sequence[np.ndarray]) -> list[np.ndarray]:
-        if isinstance(trajectories, np.ndarray):
-            if trajectories.ndim == 2:
-                raise InputError("fit takes a list of (n_frames, d) arrays; wrap a single trajectory in [ ]")
-            trajectories = list(trajectories)
-        if not isinstance(trajectories, Sequence) or len(trajectories) == 0:
-            raise InputError("fit needs a non-empty list of (n_frames, d) trajectories")
-        out: list[np.ndarray] = []
-        d = None
-        need = self.history + 1
-        for i, t in enumerate(trajectories):
-            try:
-                a = np.asarray(t, dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise InputError(f"trajectory {i} is not a numeric array ({exc})") from None
-            if a.ndim != 2 or a.shape[1] == 0:
-                raise InputError(f"trajectory {i} has shape {a.shape}; expected (n_frames, d)")
-            if d is None:
-                d = a.shape[1]
-            elif a.shape[1] != d:
-                raise InputError(f"trajectory {i} has d={a.shape[1]}; trajectory 0 has d={d}")
-            if not np.all(np.isfinite(a)):
-                raise InputError(f"trajectory {i} contains NaN or inf; fill or drop the gaps first")
-            if a.shape[0] < need:
-                raise InputError(
-                    f"trajectory {i} has {a.shape[0]} frames; a window needs history + 1 = {need} "
-                    "(drop short trajectories or lower history)"
-                )
-            out.append(a)
-        return out
+        return self._encoding().decode(windows, y_norm)
 
     def _check_windows(self, windows: Any, name: str = "windows") -> np.ndarray:
         self._check_fitted()
@@ -235,8 +198,8 @@ class LSTMDynamics:
         the MSE of the normalised target; the weights of the epoch with the lowest validation loss
         are kept.
         """
-        torch = _import_torch()
-        trajs = self._check_trajectories(trajectories)
+        torch = import_torch()
+        trajs = check_lstm_trajectories(trajectories, self.history)
         T, d = self.history, trajs[0].shape[1]
         rng = np.random.default_rng(self.seed)
         t0 = time.perf_counter()
@@ -254,36 +217,17 @@ class LSTMDynamics:
             keep = np.sort(rng.choice(len(W), size=self.max_windows, replace=False))
             W, S, O = W[keep], S[keep], O[keep]
 
-        # validation split: by trajectory with >= 3 of them, else by window
-        val_mask = np.zeros(len(W), dtype=bool)
-        split = "none"
-        if self.val_fraction > 0:
-            present = np.unique(O)
-            if len(present) >= 3:
-                n_val = int(np.clip(round(self.val_fraction * len(present)), 1, len(present) - 1))
-                val_traj = rng.permutation(present)[:n_val]
-                val_mask = np.isin(O, val_traj)
-                split = "trajectory"
-            elif len(W) >= 2:
-                n_val = int(np.clip(round(self.val_fraction * len(W)), 1, len(W) - 1))
-                val_mask[rng.permutation(len(W))[:n_val]] = True
-                split = "window"
+        val_mask, split = validation_split(O, self.val_fraction, rng)
         Wtr, Str, Wva, Sva = W[~val_mask], S[~val_mask], W[val_mask], S[val_mask]
 
         # normalisation from the training windows, per state dimension
-        self.dim_ = d
-        xin = Wtr - Wtr[:, -1:, :] if self.representation == "relative" else Wtr
-        self.in_mean_ = xin.reshape(-1, d).mean(axis=0)
-        self.in_std_ = np.maximum(xin.reshape(-1, d).std(axis=0), STD_FLOOR)
-        ytr = self._targets(Wtr, Str)
-        self.out_mean_ = ytr.mean(axis=0)
-        self.out_std_ = np.maximum(ytr.std(axis=0), STD_FLOOR)
+        enc = WindowEncoding(self.window_encoding).fit(Wtr, Str)
+        self.in_mean_, self.in_std_, self.out_mean_, self.out_std_ = (
+            enc.in_mean_, enc.in_scale_, enc.out_mean_, enc.out_scale_)
 
         def tensors(Wx: np.ndarray, Sx: np.ndarray) -> tuple[Any, Any]:
-            x = torch.from_numpy(self._encode(Wx).astype(np.float32))
-            y = torch.from_numpy(
-                ((self._targets(Wx, Sx) - self.out_mean_) / self.out_std_).astype(np.float32)
-            )
+            x = torch.from_numpy(enc.encode(Wx).astype(np.float32))
+            y = torch.from_numpy(enc.targets(Wx, Sx).astype(np.float32))
             return x, y
 
         xtr, ytr_t = tensors(Wtr, Str)
@@ -294,12 +238,13 @@ class LSTMDynamics:
         try:
             with torch.random.fork_rng(devices=[]):  # seed the init without touching the caller's RNG
                 torch.manual_seed(self.seed)
-                net = _build_net(torch, d, self.hidden_size).float()
-            history = self._train(torch, net, xtr, ytr_t, xva, yva_t, rng)
+                net = build_net(torch, d, self.hidden_size).float()
+            history = train_network(torch, net, xtr, ytr_t, xva, yva_t, rng, lr=self.lr, epochs=self.epochs,
+                                    batch_size=self.batch_size, patience=self.patience, verbose=self.verbose)
         finally:
             torch.use_deterministic_algorithms(was_deterministic)
         net.eval()
-        self.net_ = net
+        self.net_, self.dim_ = net, d
         history.update(
             n_train_windows=int(len(Wtr)),
             n_val_windows=int(len(Wva)),
@@ -309,97 +254,29 @@ class LSTMDynamics:
         self.history_ = history
         return self
 
-    def _train(
-        self, torch: Any, net: Any, xtr: Any, ytr: Any, xva: Any, yva: Any, rng: np.random.Generator
-    ) -> dict[str, Any]:
-        """Adam on the MSE with early stopping; loads the best weights into ``net``. Returns the history."""
-        from tqdm.auto import tqdm
-
-        opt = torch.optim.Adam(net.parameters(), lr=self.lr)
-        loss_fn = torch.nn.MSELoss()
-        n = xtr.shape[0]
-        train_loss: list[float] = []
-        val_loss: list[float] = []
-        best, best_epoch, wait = np.inf, -1, 0
-        best_state = None
-        bar = tqdm(range(self.epochs), desc="lstm fit", unit="epoch", disable=not self.verbose)
-        for epoch in bar:
-            net.train()
-            order = torch.from_numpy(rng.permutation(n))
-            total = 0.0
-            for start in range(0, n, self.batch_size):
-                b = order[start : start + self.batch_size]
-                opt.zero_grad()
-                loss = loss_fn(_forward(net, xtr[b]), ytr[b])
-                loss.backward()
-                opt.step()
-                total += float(loss.detach()) * len(b)
-            train_loss.append(total / n)
-            if not np.isfinite(train_loss[-1]):
-                raise NumericalError(
-                    f"LSTM training diverged at epoch {epoch} (loss {train_loss[-1]}); lower lr"
-                )
-            if xva is not None:
-                val_loss.append(self._eval_loss(torch, net, xva, yva))
-                watched = val_loss[-1]
-            else:
-                watched = train_loss[-1]
-            if watched < best:
-                best, best_epoch, wait = watched, epoch, 0
-                best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
-            else:
-                wait += 1
-            if self.verbose:
-                post = {"train": f"{train_loss[-1]:.4g}"}
-                if val_loss:
-                    post["val"] = f"{val_loss[-1]:.4g}"
-                bar.set_postfix(post)
-            if wait >= self.patience:
-                break
-        bar.close()
-        if best_state is not None:
-            net.load_state_dict(best_state)
-        return {
-            "train_loss": train_loss,
-            "val_loss": val_loss,
-            "best_epoch": int(best_epoch),
-            "best_loss": float(best),
-            "n_epochs": len(train_loss),
-            "stopped_early": len(train_loss) < self.epochs,
-        }
-
-    @staticmethod
-    def _eval_loss(torch: Any, net: Any, x: Any, y: Any) -> float:
-        net.eval()
-        total = 0.0
-        with torch.no_grad():
-            for start in range(0, x.shape[0], _PREDICT_BATCH):
-                p = _forward(net, x[start : start + _PREDICT_BATCH])
-                total += float(((p - y[start : start + _PREDICT_BATCH]) ** 2).sum())
-        return total / y.numel()
-
     # ---- prediction ----------------------------------------------------------------------------
     def _predict_checked(self, w: np.ndarray) -> np.ndarray:
-        torch = _import_torch()
+        torch = import_torch()
         out = np.empty((w.shape[0], self.dim_))
         self.net_.eval()
         with torch.no_grad():
-            for start in range(0, w.shape[0], _PREDICT_BATCH):
-                chunk = w[start : start + _PREDICT_BATCH]
+            for start in range(0, w.shape[0], PREDICT_BATCH):
+                chunk = w[start : start + PREDICT_BATCH]
                 x = torch.from_numpy(self._encode(chunk).astype(np.float32))
-                y = _forward(self.net_, x).numpy().astype(np.float64)
-                out[start : start + _PREDICT_BATCH] = self._decode(chunk, y)
+                y = forward(self.net_, x).numpy().astype(np.float64)
+                out[start : start + PREDICT_BATCH] = self._decode(chunk, y)
         return out
 
-    def predict_next(self, windows: np.ndarray) -> np.ndarray:
-        """The next state of each window: windows (N, T, d) -> (N, d)."""
+    def predict_next(self, windows: np.ndarray) -> tuple[np.ndarray, None]:
+        """The next state of each window: windows (N, T, d) -> (mean (N, d), None: the LSTM has no variance)."""
         w = self._check_windows(windows)
         if w.shape[0] == 0:
-            return np.empty((0, self.dim_))
-        return self._predict_checked(w)
+            return np.empty((0, self.dim_)), None
+        return self._predict_checked(w), None
 
-    def rollout_batch(self, past: np.ndarray, steps: int) -> np.ndarray:
-        """Roll out ``steps`` states from each past: past (B, n_past, d) with n_past >= T -> (B, steps, d).
+    def rollout_batch(self, past: np.ndarray, steps: int) -> tuple[np.ndarray, None]:
+        """Roll out ``steps`` states from each past: past (B, n_past, d) with n_past >= T -> (mean (B, steps, d),
+        None).
 
         The last T states of each past form the first window; each prediction is appended to the
         window and the oldest state dropped (eq. (4)), as in ``gp_multistep`` with the mean.
@@ -417,21 +294,21 @@ class LSTMDynamics:
         B = p.shape[0]
         out = np.empty((B, steps, self.dim_))
         if B == 0 or steps == 0:
-            return out
+            return out, None
         window = p[:, -self.history :, :].copy()
         for k in range(steps):
             nxt = self._predict_checked(window)
             out[:, k] = nxt
             window = np.concatenate([window[:, 1:], nxt[:, None, :]], axis=1)  # eq. (4)
-        return out
+        return out, None
 
-    def rollout(self, past: np.ndarray, steps: int) -> np.ndarray:
-        """Roll out ``steps`` states from one past: past (n_past, d) with n_past >= T -> (steps, d)."""
+    def rollout(self, past: np.ndarray, steps: int) -> tuple[np.ndarray, None]:
+        """Roll out ``steps`` states from one past: past (n_past, d) with n_past >= T -> (mean (steps, d), None)."""
         self._check_fitted()
         p = np.asarray(past)  # dtype checked by rollout_batch
         if p.ndim != 2:
             raise InputError(f"past has shape {p.shape}; expected (n_past >= {self.history}, {self.dim_})")
-        return self.rollout_batch(p[None], steps)[0]
+        return self.rollout_batch(p[None], steps)[0][0], None
 
     # ---- persistence ---------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -467,7 +344,10 @@ class LSTMDynamics:
         header, z = read_npz_header(path, LSTM_FORMAT, LSTM_FORMAT_VERSION)
         with z:
             try:
-                model = cls(**header["config"])
+                config = dict(header["config"])
+                if "representation" in config:  # a file saved before the rename: no warning to the user
+                    config["window_encoding"] = config.pop("representation")
+                model = cls(**config)
                 d = int(header["dim"])
                 state_np = {k: z[f"param__{k}"] for k in header["state_keys"]}
                 norms = {
@@ -478,8 +358,8 @@ class LSTMDynamics:
                 raise ModelFileError(f"{path}: missing entry {exc}; the file is incomplete") from None
             except (TypeError, InputError, UnknownNameError) as exc:
                 raise ModelFileError(f"{path}: invalid settings in the header ({exc})") from None
-        torch = _import_torch()
-        net = _build_net(torch, d, model.hidden_size).float()
+        torch = import_torch()
+        net = build_net(torch, d, model.hidden_size).float()
         try:
             net.load_state_dict({k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in state_np.items()})
         except (RuntimeError, TypeError) as exc:

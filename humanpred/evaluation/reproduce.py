@@ -191,7 +191,7 @@ def _predict_chunk(pred: Any, pasts: np.ndarray, goals: np.ndarray | None, steps
     A trajopt window whose solver raises or returns non-finite states is counted as a failure (violation
     inf) and scored as the GP rollout, the solver's starting point."""
     if pred.name == "lstm":  # LSTMPredictor.predict_batch loops over windows; its model rolls out a batch
-        return pred.model.rollout_batch(pasts, steps), [], []
+        return pred.model.rollout_batch(pasts, steps)[0], [], []
     if not pred.name.endswith("_trajopt"):
         return pred.predict_batch(pasts, steps, goals), [], []
     out, ok, viol = [], [], []

@@ -14,16 +14,15 @@ The numerical core (trace-form LML gradient, input gradients) is in :mod:`humanp
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
 import humanpred.gp.kernel as gk
 from humanpred.data.dataset import atomic_savez, read_npz_header
-from humanpred.errors import InputError, ModelFileError, NotFittedError, NumericalError
+from humanpred.errors import InputError, ModelFileError, NotFittedError
+from humanpred.gp.optimize import minimize_negative_lml
 
 GP_FORMAT = "humanpred.trajectory_gp"
 GP_FORMAT_VERSION = 1
@@ -49,7 +48,13 @@ def _as_float(name: str, a: Any, ndim: int | tuple[int, ...], hint: str) -> np.n
     return arr
 
 
-def _check_hyper(a1: float, a2: float, theta: np.ndarray | None, beta: float) -> None:
+def _with_defaults(a1: float | None, a2: float | None, beta: float | None) -> tuple[float, float, float]:
+    """(a1, a2, beta) with every None replaced by the documented value (1, 1, 1e4)."""
+    return (_DEFAULTS["alpha1"] if a1 is None else a1, _DEFAULTS["alpha2"] if a2 is None else a2,
+            _DEFAULTS["beta"] if beta is None else beta)
+
+
+def _check_hyper(a1: float, a2: float, beta: float, theta: np.ndarray | None) -> None:
     for name, v in (("alpha1", a1), ("alpha2", a2), ("beta", beta)):
         if not (np.isfinite(v) and v > 0):
             raise InputError(f"{name} = {v!r} must be a finite number > 0")
@@ -60,13 +65,17 @@ def _check_hyper(a1: float, a2: float, theta: np.ndarray | None, beta: float) ->
 class TrajectoryGP:
     """Exact GP regression from windows (N, T, d) to outputs (N, k) with the kernel of eq. (1).
 
-    Parameters (settings; ``fit`` changes only ``alpha1``, ``alpha2``, ``theta``, ``beta``):
-        alpha1, alpha2, theta (T, d) or None (= ones), beta: hyperparameters of eq. (1) and the noise
-            precision. ``fit(optimize=True)`` starts from the current values; with ``init="auto"`` every one
-            still at its default (alpha1 = 1, alpha2 = 1, theta None, beta = 1e4) is replaced by a
-            data-driven start: alpha1 = mean column variance v of Y, alpha2 = 1,
-            theta[t, j] = 1 / (T d var(x[:, t, j])) (so that the expected exponent sum of eq. (1) between two
-            random training windows is -1), beta = 100 / v (noise variance 1 % of the signal).
+    Parameters (settings; after ``fit`` the attributes ``alpha1``, ``alpha2``, ``theta``, ``beta`` hold the
+    fitted values, the starting values are in ``fit_info_["start"]``):
+        alpha1, alpha2, theta (T, d), beta: hyperparameters of eq. (1) and the noise precision; None (the
+            default) means "not set". ``fit(optimize=True)`` starts from the values given here, every None
+            replaced by a data-driven start (``init="auto"``): alpha1 = mean column variance v of Y,
+            alpha2 = 1, theta[t, j] = 1 / (T d var(x[:, t, j])) (so that the expected exponent sum of eq. (1)
+            between two random training windows is -1), beta = 100 / v (noise variance 1 % of the signal).
+            With ``optimize=False`` (or ``init="given"``) a None takes 1, 1, ones, 1e4. An explicit value is
+            always honoured, and fitting twice starts from the same values (not from the previous optimum),
+            so the same data gives the same model; values set by hand on the attributes after a fit are
+            used as the next fit's start.
         optimizer: "cg" (scipy CG, as in the paper) or "lbfgsb" (L-BFGS-B with bounds). Both minimise
             -eq. (6) / (N k) (so scipy's gtol does not depend on the data size) and the best point evaluated
             is kept; ``fit_info_`` reports the run. Only a2 * Theta enters eq. (1): a2 is redundant with
@@ -80,16 +89,16 @@ class TrajectoryGP:
             it is plain CG (a sigmoid reparametrisation would distort the geometry CG sees).
         jitter, max_jitter: if the Cholesky of C fails, jitter * mean(diag C) is added to the diagonal,
             growing x10 up to max_jitter (with a warning); beyond that NumericalError.
-        init: "auto" (see above) or "given" (start exactly from the given values).
+        init: "auto" (see above) or "given" (a None takes the documented value 1, 1, ones, 1e4).
         verbose: a tqdm progress bar over optimizer iterations.
     """
 
     def __init__(
         self,
-        alpha1: float = 1.0,
-        alpha2: float = 1.0,
+        alpha1: float | None = None,
+        alpha2: float | None = None,
         theta: np.ndarray | None = None,
-        beta: float = 1e4,
+        beta: float | None = None,
         optimizer: str = "cg",
         max_iter: int = 200,
         bounds: dict[str, tuple[float, float]] | None = None,
@@ -106,8 +115,12 @@ class TrajectoryGP:
             raise InputError(f"bounds must be a dict with keys among {', '.join(_BOUND_KEYS)}")
         if theta is not None:
             theta = _as_float("theta", theta, 2, "(T, d)").copy()
-        _check_hyper(alpha1, alpha2, theta, beta)
-        self.alpha1, self.alpha2, self.theta, self.beta = float(alpha1), float(alpha2), theta, float(beta)
+        _check_hyper(*_with_defaults(alpha1, alpha2, beta), theta)
+        self.alpha1 = None if alpha1 is None else float(alpha1)
+        self.alpha2 = None if alpha2 is None else float(alpha2)
+        self.theta, self.beta = theta, None if beta is None else float(beta)
+        self._given = self._current()  # the constructor's values: every fit starts from these
+        self._fitted: tuple | None = None  # the values the last fit left, to tell hand-set values apart
         self.optimizer, self.max_iter, self.bounds = optimizer, int(max_iter), bounds
         self.jitter, self.max_jitter = float(jitter), float(max_jitter)
         self.init, self.verbose = init, verbose
@@ -115,13 +128,24 @@ class TrajectoryGP:
         self.fit_info_: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ hyperparameters
+    def _current(self) -> tuple[float | None, float | None, np.ndarray | None, float | None]:
+        """(alpha1, alpha2, theta copy, beta) as the attributes hold them now (None = not set)."""
+        return self.alpha1, self.alpha2, None if self.theta is None else self.theta.copy(), self.beta
+
+    @staticmethod
+    def _same(a: tuple, b: tuple) -> bool:
+        ta, tb = a[2], b[2]
+        same_theta = (ta is None and tb is None) or (ta is not None and tb is not None and ta.shape == tb.shape
+                                                     and np.array_equal(ta, tb))
+        return a[0] == b[0] and a[1] == b[1] and a[3] == b[3] and same_theta
+
     @property
     def log_hyperparameters(self) -> np.ndarray:
         """[log a1, log a2, log Theta.ravel() (T*d, row-major over (t, j)), log beta]  (T*d + 3,)."""
         theta = self._theta_or_ones()
+        a1, a2, beta = _with_defaults(self.alpha1, self.alpha2, self.beta)
         with np.errstate(divide="ignore"):
-            return np.concatenate([[np.log(self.alpha1), np.log(self.alpha2)], np.log(theta.ravel()),
-                                   [np.log(self.beta)]])
+            return np.concatenate([[np.log(a1), np.log(a2)], np.log(theta.ravel()), [np.log(beta)]])
 
     def set_log_hyperparameters(self, vec: np.ndarray) -> None:
         """Set alpha1, alpha2, theta, beta from a log vector (layout of ``log_hyperparameters``); if fitted,
@@ -180,7 +204,15 @@ class TrajectoryGP:
         if self.theta is not None and self.theta.shape != (T, d):
             raise InputError(f"theta has shape {self.theta.shape} but the windows are {(T, d)}; "
                              "pass theta of shape (T, d) or theta=None")
-        _check_hyper(self.alpha1, self.alpha2, self.theta, self.beta)
+        start = self._current()
+        if self._fitted is not None and self._same(start, self._fitted):
+            start = self._given  # untouched since the last fit: start where that fit started, not at its optimum
+        if start[2] is not None and start[2].shape != (T, d):
+            raise InputError(f"theta has shape {start[2].shape} but the windows are {(T, d)}; "
+                             "pass theta of shape (T, d) or theta=None")
+        _check_hyper(*_with_defaults(start[0], start[1], start[3]), start[2])
+        self.alpha1, self.alpha2, self.beta = start[0], start[1], start[3]
+        self.theta = None if start[2] is None else start[2].copy()
         self.X_train_, self.Y_train_ = X.copy(), Y.copy()
         self.history, self.dim, self.n_outputs = T, d, Y.shape[1]
         Xf = X.reshape(N, T * d)
@@ -190,11 +222,23 @@ class TrajectoryGP:
         try:
             if optimize:
                 self._optimize()
+            else:
+                self.alpha1, self.alpha2, self.beta = _with_defaults(self.alpha1, self.alpha2, self.beta)
+                self.fit_info_ = {"start": self._start_info(self.log_hyperparameters), "optimized": False}
             self._factorize(warn=True)
         except BaseException:
             self.is_fitted = False
+            self.alpha1, self.alpha2, self.beta = start[0], start[1], start[3]
+            self.theta = start[2]
             raise
+        self._fitted = self._current()
         return self
+
+    def _start_info(self, vec: np.ndarray) -> dict[str, Any]:
+        """The starting hyperparameters of a log vector, JSON-serialisable."""
+        e = np.exp(vec)
+        return {"alpha1": float(e[0]), "alpha2": float(e[1]), "theta": e[2:-1].reshape(self.history, self.dim)
+                .tolist(), "beta": float(e[-1])}
 
     def _auto_start(self) -> tuple[np.ndarray, dict[str, tuple[float, float]]]:
         """Start log vector and resolved bounds (see the class docstring for the rules)."""
@@ -206,10 +250,10 @@ class TrajectoryGP:
         # get no gradient: start them at the typical variance instead of 1/0, so Theta stays readable
         var_f = np.where(informative, var_f, np.median(var_f[informative]) if informative.any() else 1.0)
         auto = self.init == "auto"
-        a1 = v if auto and self.alpha1 == _DEFAULTS["alpha1"] else self.alpha1
-        a2 = self.alpha2
+        a1d, a2, betad = _with_defaults(self.alpha1, self.alpha2, self.beta)
+        a1 = v if auto and self.alpha1 is None else a1d
         theta = 1.0 / (F * var_f) if auto and self.theta is None else self._theta_or_ones().ravel()
-        beta = 100.0 / v if auto and self.beta == _DEFAULTS["beta"] else self.beta
+        beta = 100.0 / v if auto and self.beta is None else betad
         bounds = {"alpha1": (1e-4 * v, 1e4 * v), "alpha2": (1e-4, 1e4), "theta": (1e-8, 1e8),
                   "beta": (1e-2 / v, 1e8 / v)}
         bounds.update(self.bounds or {})
@@ -218,84 +262,29 @@ class TrajectoryGP:
         return start, bounds
 
     def _optimize(self) -> None:
-        t0 = time.perf_counter()
         start, bounds = self._auto_start()
-        F = self._Xc.shape[1]
-        lo, hi = (np.log([b["alpha1"][i], b["alpha2"][i]] + [b["theta"][i]] * F + [b["beta"][i]])
-                  for b in (bounds,) for i in (0, 1))
-        if np.any(lo > hi):
-            raise InputError(f"bounds {bounds} have a low value above the high value")
-        start = np.clip(start, lo, hi)
-        scale = 1.0 / self._Xc.shape[0] / self.n_outputs  # per-value LML: gtol independent of N and k
-        state = {"n_eval": 0, "best": (np.inf, start), "jittered": 0}
-
-        def objective(p: np.ndarray) -> tuple[float, np.ndarray]:
-            state["n_eval"] += 1
-            q = np.clip(p, lo, hi)
-            try:
-                lml, grad, eps = self._lml_and_grad(q, warn=False)
-            except NumericalError:
-                return np.inf, np.zeros_like(p)
-            state["jittered"] += eps > 0
-            f = -lml * scale
-            if f < state["best"][0]:
-                state["best"] = (f, q.copy())
-            return f, -grad * scale * ((p >= lo) & (p <= hi))
-
-        f0, _ = objective(start)
-        if not np.isfinite(f0):
-            raise NumericalError("the LML is not finite at the starting hyperparameters; pass a smaller beta "
-                                 "(more noise) or other start values")
-        bar = None
-        if self.verbose:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=self.max_iter, desc=f"TrajectoryGP {self.optimizer}", unit="it")
-
-        def callback(*_args: Any) -> None:
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(lml=-state["best"][0] / scale)
-
-        method = _OPTIMIZERS[self.optimizer]
-        kw: dict[str, Any] = {"bounds": list(zip(lo, hi, strict=True))} if method == "L-BFGS-B" else {}
-        try:
-            res = minimize(objective, start, jac=True, method=method, callback=callback,
-                           options={"maxiter": self.max_iter}, **kw)
-        finally:
-            if bar is not None:
-                bar.close()
-        best_f, best_p = state["best"]
+        result = minimize_negative_lml(lambda q: self._lml_and_grad(q, warn=False), start, bounds,
+                                       n_features=self._Xc.shape[1], n_values=self._Xc.shape[0] * self.n_outputs,
+                                       optimizer=_OPTIMIZERS[self.optimizer], max_iter=self.max_iter,
+                                       verbose=self.verbose, desc=f"TrajectoryGP {self.optimizer}")
+        best_p, self.fit_info_ = result
         self.bounds_ = bounds
         self.set_log_hyperparameters(best_p)
-        self.fit_info_ = {
-            "success": bool(res.success), "message": str(res.message), "optimizer": method,
-            "n_iter": int(res.nit), "n_eval": int(state["n_eval"]),
-            "lml_initial": float(-f0 / scale), "lml_final": float(-best_f / scale),
-            "n_jittered_evals": int(state["jittered"]), "at_bounds": self._at_bounds(best_p, lo, hi),
-            "time_s": time.perf_counter() - t0,
-        }
-
-    @staticmethod
-    def _at_bounds(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[str]:
-        """Names of the hyperparameters that ended on a bound, e.g. ["beta:upper", "theta:lower x3"]."""
-        out = []
-        for name, sl in (("alpha1", slice(0, 1)), ("alpha2", slice(1, 2)), ("theta", slice(2, -1)),
-                         ("beta", slice(-1, None))):
-            for side, edge in (("lower", lo), ("upper", hi)):
-                n = int(np.sum(np.abs(p[sl] - edge[sl]) < 1e-9))
-                if n:
-                    out.append(f"{name}:{side}" + (f" x{n}" if name == "theta" else ""))
-        return out
+        self.fit_info_.update(start=self._start_info(self.fit_info_.pop("start_vector")), optimized=True)
 
     def _factorize(self, warn: bool) -> None:
         """Cholesky of C at the current hyperparameters, shared by all output columns: L_, alpha_ = C^-1 Y."""
-        _check_hyper(self.alpha1, self.alpha2, self.theta, self.beta)
+        _check_hyper(self.alpha1, self.alpha2, self.beta, self.theta)
         a1, w, beta = self.alpha1, self.alpha2 * self._theta_or_ones().ravel(), self.beta
         K = gk.train_kernel(self._Xc, a1, w)
         K[np.diag_indices_from(K)] += 1.0 / beta  # C = K + (1/beta) I
         self.L_, self.jitter_ = gk.cholesky_jitter(K, self.jitter, self.max_jitter, warn=warn)
         self.alpha_ = gk.cho_solve((self.L_, True), self.Y_train_, check_finite=False)
+        # prediction cache: training windows scaled by sqrt(w) and their squared norms, so a k* row costs one
+        # (M, F) x (F, N) product (eq. 1 expanded) instead of rescaling the N training windows every call
+        self._sqrt_w = np.sqrt(w)
+        self._Zs = self._Xc * self._sqrt_w
+        self._zz = np.einsum("nf,nf->n", self._Zs, self._Zs)
         self._alphaX = None
         self._factor_key = self._key()
 
@@ -335,8 +324,8 @@ class TrajectoryGP:
             raise InputError(f"windows are {XA.shape[1:]} but theta is {theta.shape}")
         F = theta.size
         mu = XA.reshape(len(XA), F).mean(axis=0)
-        return gk.kernel_matrix(XA.reshape(-1, F) - mu, XB.reshape(-1, F) - mu, self.alpha1,
-                                self.alpha2 * theta.ravel())
+        a1, a2, _ = _with_defaults(self.alpha1, self.alpha2, self.beta)
+        return gk.kernel_matrix(XA.reshape(-1, F) - mu, XB.reshape(-1, F) - mu, a1, a2 * theta.ravel())
 
     def _flat(self, X: np.ndarray) -> np.ndarray:
         X = self._check_windows(X)
@@ -346,9 +335,16 @@ class TrajectoryGP:
         """Mean (M, k), eq. (2), of windows X (M, T, d); with return_var also the latent variance (M,),
         eq. (3) (add 1/beta for the noisy-observation variance)."""
         self._require_fit()
-        Xs = self._flat(X)
-        a1, w = self.alpha1, self.alpha2 * self._theta_or_ones().ravel()
-        Ks = gk.kernel_matrix(Xs, self._Xc, a1, w)  # k* rows (M, N)
+        Zq = self._flat(X) * self._sqrt_w
+        a1 = self.alpha1
+        Ks = Zq @ self._Zs.T  # eq. (1) via |a - b|^2 = |a|^2 + |b|^2 - 2 a.b on the cached scaled windows
+        Ks *= -2.0
+        Ks += self._zz
+        Ks += np.einsum("mf,mf->m", Zq, Zq)[:, None]
+        np.maximum(Ks, 0.0, out=Ks)
+        Ks *= -0.5
+        np.exp(Ks, out=Ks)
+        Ks *= a1  # k* rows (M, N)
         mean = Ks @ self.alpha_  # eq. (2)
         if not return_var:
             return mean
@@ -381,8 +377,12 @@ class TrajectoryGP:
                          "jitter": self.jitter, "max_jitter": self.max_jitter, "init": self.init,
                          "verbose": bool(self.verbose)},
             "is_fitted": self.is_fitted, "fit_info": self.fit_info_,
+            "given": {"alpha1": self._given[0], "alpha2": self._given[1], "beta": self._given[3],
+                      "has_theta": self._given[2] is not None},
         }
         arrays: dict[str, np.ndarray] = {}
+        if self._given[2] is not None:
+            arrays["theta_given"] = self._given[2]
         if self.theta is not None:
             arrays["theta"] = self.theta
         if self.is_fitted:
@@ -403,6 +403,10 @@ class TrajectoryGP:
             if header["is_fitted"]:
                 gp.fit(np.asarray(arrays["X_train"]), np.asarray(arrays["Y_train"]), optimize=False)
             gp.fit_info_ = dict(header.get("fit_info") or {})
+            given = header.get("given")  # files before the None defaults have none: the fitted values stand
+            if given is not None:
+                tg = np.asarray(arrays["theta_given"], dtype=np.float64) if given["has_theta"] else None
+                gp._given = (given["alpha1"], given["alpha2"], tg, given["beta"])
         except (KeyError, TypeError, ValueError, InputError) as exc:
             raise ModelFileError(f"TrajectoryGP state is incomplete or inconsistent ({type(exc).__name__}: "
                                  f"{exc}); re-save the model") from None

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
 
-from humanpred.errors import InputError, NotFittedError
+from humanpred.errors import HumanPredDeprecationWarning, InputError, NotFittedError
 from humanpred.predictors.base import Predictor, get, register
 
 
@@ -15,14 +16,14 @@ class GPMultistep(Predictor):
     """The GP dynamics rolled out with its mean (eq. 4).
 
     Args:
-        gp_representation: ``"absolute"`` (the paper), ``"relative"`` (see GPDynamics) or ``"auto"``
+        window_encoding: ``"absolute"`` (the paper), ``"relative"`` (see GPDynamics) or ``"auto"``
             (default): absolute for the 1-D ``state`` data, relative for mocap representations
-            (benchmarks/representation_choice.py): on the paper's synthetic data relative rollouts drift
-            (they cannot know the level the splines live at); on reaches relative wins in 5 of 6 cases
-            (HDM05 joint angles: wrist 0.079 vs 0.186 m; the exception, synthetic-reaches wrist, 0.027 vs
-            0.023 m), since relative windows generalise across where the arm is.
+            (:func:`humanpred.dynamics.encoding.resolve_window_encoding`; benchmarks/representation_choice.py:
+            on reaches relative wins in 5 of 6 cases, HDM05 joint angles: wrist 0.079 vs 0.186 m; the
+            exception, synthetic-reaches wrist, 0.027 vs 0.023 m).
         max_windows: training windows drawn from the trajectories.
-        seed: window draw seed. Other keyword arguments go to :class:`GPDynamics`.
+        seed: window draw seed. Other keyword arguments go to :class:`GPDynamics` (e.g. ``mean``, ``gp``).
+        gp_representation: deprecated alias of ``window_encoding``.
     """
 
     needs_fit = True
@@ -31,20 +32,23 @@ class GPMultistep(Predictor):
         self,
         representation: str = "state",
         history: int = 10,
-        gp_representation: str = "auto",
+        window_encoding: str = "auto",
         max_windows: int = 1000,
         seed: int = 0,
+        gp_representation: str | None = None,
         **dynamics_options: Any,
     ) -> None:
         super().__init__(representation, history)
+        from humanpred.dynamics.encoding import resolve_window_encoding
         from humanpred.dynamics.gp import GPDynamics
 
-        if gp_representation == "auto":
-            gp_representation = "absolute" if representation == "state" else "relative"
-
+        if gp_representation is not None:
+            warnings.warn("gp_representation= is now window_encoding=; the old name goes in the next release",
+                          HumanPredDeprecationWarning, stacklevel=2)
+            window_encoding = gp_representation
         self.dynamics = GPDynamics(
             history=history,
-            representation=gp_representation,
+            window_encoding=resolve_window_encoding(window_encoding, representation),
             max_windows=max_windows,
             seed=seed,
             **dynamics_options,
@@ -54,7 +58,7 @@ class GPMultistep(Predictor):
         self.dynamics.fit(trajectories)
 
     def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
-        return self.dynamics.rollout(past, steps)[0]
+        return self.dynamics.rollout(past, steps, return_var=False)[0]
 
     def predict_batch(
         self, pasts: np.ndarray, steps: int, goals: np.ndarray | None = None
@@ -62,7 +66,7 @@ class GPMultistep(Predictor):
         """All windows rolled out together (one kernel evaluation per step for the whole batch)."""
         if self.dim_ is None:
             raise NotFittedError(f"{self.name} is not fitted; call fit(trajectories) first")
-        return self.dynamics.rollout_batch(np.asarray(pasts, dtype=np.float64), steps)[0]
+        return self.dynamics.rollout_batch(np.asarray(pasts, dtype=np.float64), steps, return_var=False)[0]
 
 
 @register("ja_multistep")

@@ -28,4 +28,4 @@ class LSTMPredictor(Predictor):
         self.model.fit(trajectories)
 
     def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
-        return self.model.rollout(past, steps)
+        return self.model.rollout(past, steps)[0]

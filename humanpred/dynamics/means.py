@@ -1,0 +1,125 @@
+"""Prior mean functions of the GP dynamics: what the prediction reverts to far from the training data.
+
+The GP of eq. (2) has a zero mean: far from its data, m(x*) -> 0, i.e. (after the output normalisation) the
+average training output, whatever the person does now. With a prior mean m0 the GP models the residual
+s_{t+1} - m0(window) and reverts to m0 instead (GPDynamics(mean=...)):
+
+- ``"zero"``: the paper's GP (no prior; outputs centred by their training mean).
+- ``"constant_velocity"``: m0 = s_t + (s_t - s_{t-1}) = 2 s_t - s_{t-1} (the vel_pred baseline for one step).
+- ``"linear"``: a ridge-regularised linear autoregressive model on all training windows, fitted in closed
+  form, its regularisation chosen by exact leave-one-out cross-validation (from one SVD):
+  s_{t+1} - s_t = sum_{u < T-1} C_u (s_u - s_t) + c. Translation invariant, like the relative encoding.
+
+Each is affine in the window: m0(w) = sum_{u,j} A[i, u, j] w[u, j] + b[i], so its gradient w.r.t. the window
+is the constant A (d, T, d), which trajectory optimisation adds to the GP's.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from humanpred.errors import InputError, UnknownNameError
+
+PRIOR_MEANS = ("zero", "constant_velocity", "linear")
+#: Ridge penalties tried by leave-one-out CV, relative to the mean eigenvalue of the standardised Gram matrix.
+RIDGE_GRID = np.logspace(-8, 2, 21)
+
+
+class AffineMean:
+    """m0(w) = einsum("iuj,buj->bi", A, w) + b over windows w (B, T, d) in state units.
+
+    Attributes:
+        name: the prior's name (one of :data:`PRIOR_MEANS`).
+        A: (d, T, d) weights; b: (d,) offset; info: how it was fitted (JSON-serialisable).
+    """
+
+    def __init__(self, name: str, A: np.ndarray, b: np.ndarray, info: dict[str, Any] | None = None) -> None:
+        self.name, self.A, self.b = name, np.asarray(A, float), np.asarray(b, float)
+        self.info = dict(info or {})
+
+    def __call__(self, windows: np.ndarray) -> np.ndarray:
+        """windows (B, T, d) -> prior next states (B, d)."""
+        B = windows.shape[0]
+        return windows.reshape(B, -1) @ self.A.reshape(self.A.shape[0], -1).T + self.b
+
+    def gradient(self, B: int) -> np.ndarray:
+        """d m0_i / d w[u, j] for B windows: (B, d, T, d) (the same constant A for each)."""
+        return np.broadcast_to(self.A, (B, *self.A.shape))
+
+
+def _check_name(name: str) -> str:
+    if name not in PRIOR_MEANS:
+        raise UnknownNameError("prior mean", str(name), PRIOR_MEANS)
+    return name
+
+
+def constant_velocity(T: int, d: int) -> AffineMean:
+    """m0 = 2 s_t - s_{t-1} (needs T >= 2)."""
+    if T < 2:
+        raise InputError("mean='constant_velocity' needs history >= 2 (a velocity needs two states)")
+    A = np.zeros((d, T, d))
+    A[:, -1, :] = 2.0 * np.eye(d)
+    A[:, -2, :] = -np.eye(d)
+    return AffineMean("constant_velocity", A, np.zeros(d))
+
+
+def ridge_loo(F: np.ndarray, Y: np.ndarray, grid: np.ndarray = RIDGE_GRID) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Ridge regression Y ~ F W + c with the penalty chosen by exact leave-one-out CV.
+
+    F (N, p) features, Y (N, k) targets. Features are standardised; lambda = g * mean eigenvalue of
+    Fs^T Fs for g in ``grid``; the LOO residual of ridge is e_i / (1 - H_ii) with H the hat matrix, so all
+    penalties cost one thin SVD. Returns W (p, k), c (k,), info (chosen penalty, LOO mean squared error).
+    """
+    N, p = F.shape
+    fm, fs = F.mean(0), np.maximum(F.std(0), 1e-12)
+    ym = Y.mean(0)
+    Fs, Yc = (F - fm) / fs, Y - ym
+    U, s, Vt = np.linalg.svd(Fs, full_matrices=False)
+    s2 = s**2
+    UtY = U.T @ Yc  # (r, k)
+    U2 = U**2
+    scale = float(s2.mean()) if s2.size else 1.0
+    loo = []
+    for g in grid:
+        f = s2 / (s2 + g * scale)
+        resid = Yc - U @ (f[:, None] * UtY)
+        h = U2 @ f + 1.0 / N  # + the intercept's leverage
+        loo.append(float(np.mean((resid / (1.0 - h)[:, None]) ** 2)))
+    best = int(np.argmin(loo))
+    lam = float(grid[best] * scale)
+    Ws = Vt.T @ ((s / (s2 + lam))[:, None] * UtY)  # (p, k) in standardised features
+    W = Ws / fs[:, None]
+    c = ym - fm @ W
+    info = {"ridge_lambda_relative": float(grid[best]), "loo_mse": loo[best], "loo_mse_grid": loo,
+            "n_windows": int(N)}
+    return W, c, info
+
+
+def linear_autoregressive(windows: np.ndarray, nxt: np.ndarray) -> AffineMean:
+    """The ridge AR prior fitted on training windows (N, T, d) and next states (N, d) (see the module)."""
+    N, T, d = windows.shape
+    last = windows[:, -1, :]
+    if T < 2:  # no past to regress on: the mean increment
+        A = np.zeros((d, T, d))
+        A[:, -1, :] = np.eye(d)
+        return AffineMean("linear", A, (nxt - last).mean(0), {"n_windows": int(N)})
+    F = (windows[:, :-1, :] - last[:, None, :]).reshape(N, (T - 1) * d)
+    W, c, info = ridge_loo(F, nxt - last)
+    # s_{t+1} = s_t + sum_u C_u (s_u - s_t) + c  ->  A[:, u] = C_u (u < T-1), A[:, T-1] = I - sum_u C_u
+    C = W.T.reshape(d, T - 1, d)
+    A = np.zeros((d, T, d))
+    A[:, :-1, :] = C
+    A[:, -1, :] = np.eye(d) - C.sum(axis=1)
+    return AffineMean("linear", A, c, info)
+
+
+def fit_prior_mean(name: str, windows: np.ndarray, nxt: np.ndarray) -> AffineMean | None:
+    """The prior mean ``name`` fitted on windows (N, T, d) -> next states (N, d); None for "zero"."""
+    _check_name(name)
+    if name == "zero":
+        return None
+    if name == "constant_velocity":
+        return constant_velocity(windows.shape[1], windows.shape[2])
+    return linear_autoregressive(windows, nxt)

@@ -5,8 +5,10 @@
    (ConstantKernel * RBF(ARD) + WhiteKernel), which builds an N x N x (T*d + 2) gradient tensor. Same windows,
    T = 10, d = 17; median wall time of a few repeats, peak traced memory (tracemalloc) of one more call.
    scikit-learn is skipped where its tensor copies would pass --sklearn-max-gb.
-2. Rollout time for D = 30 steps: humanpred.dynamics.GPDynamics (if importable) and a direct eq. (4) loop
-   over TrajectoryGP.predict.
+2. Rollout time for D = 30 steps, d = 17: GPDynamics.rollout with the mean only (return_var=False) and with
+   the variance (the D windows' variances in one batched solve after the mean rollout), against a direct
+   eq. (4) loop over TrajectoryGP.predict(return_var=True) (one triangular solve per step: the old path).
+   Targets (issue 11): N = 2000, mean only <= 5 ms, with variance <= 50 ms.
 
     python benchmarks/gp_speed.py [--quick] [--out benchmarks/results/gp_speed.json]
 """
@@ -135,6 +137,10 @@ def bench_rollout(sizes: list[int], repeats: int, trajs: list[np.ndarray]) -> li
                 mean, var = dyn.rollout(past, steps=HORIZON)
                 assert mean.shape == (HORIZON, DIM) and var.shape == (HORIZON,)
                 row["gpdynamics_s"], _ = timed(lambda dyn=dyn: dyn.rollout(past, steps=HORIZON), repeats)
+                row["gpdynamics_min_s"] = timed.last_min
+                row["gpdynamics_mean_only_s"], _ = timed(
+                    lambda dyn=dyn: dyn.rollout(past, steps=HORIZON, return_var=False), repeats)
+                row["gpdynamics_mean_only_min_s"] = timed.last_min
                 row["gpdynamics_windows"] = int(getattr(dyn, "n_windows_", N))
             except Exception as exc:  # noqa: BLE001 - report, keep the direct numbers
                 row["gpdynamics_error"] = f"{type(exc).__name__}: {exc}"
@@ -161,11 +167,16 @@ def markdown(lml: list[dict], roll: list[dict]) -> str:
             out.append(f"| {r['N']} | {1e3 * r['ours_s']:.1f} ({1e3 * r['ours_min_s']:.1f}) "
                        f"| skipped ({r['sklearn_skipped']}) | | "
                        f"{r['ours_peak_mib']:.1f} | | | |")
-    out += ["", f"Rollout, D={HORIZON} steps, d={DIM}", "",
-            "| N windows | GPDynamics.rollout (ms) | direct eq. (4) loop over TrajectoryGP.predict (ms) |",
-            "|---:|---:|---:|"]
+    out += ["", f"Rollout, D={HORIZON} steps, d={DIM} (median, best repeat in brackets)", "",
+            "| N windows | GPDynamics mean only (ms) | GPDynamics with variance (ms) "
+            "| per-step loop over TrajectoryGP.predict with variance (ms) |",
+            "|---:|---:|---:|---:|"]
     for r in roll:
-        g = f"{1e3 * r['gpdynamics_s']:.1f}" if "gpdynamics_s" in r else f"n/a ({r.get('gpdynamics_error')})"
+        if "gpdynamics_s" in r:
+            g = (f"{1e3 * r['gpdynamics_mean_only_s']:.1f} ({1e3 * r['gpdynamics_mean_only_min_s']:.1f}) "
+                 f"| {1e3 * r['gpdynamics_s']:.1f} ({1e3 * r['gpdynamics_min_s']:.1f})")
+        else:
+            g = f"n/a ({r.get('gpdynamics_error')}) |"
         out.append(f"| {r['N']} | {g} | {1e3 * r['direct_loop_s']:.1f} |")
     return "\n".join(out)
 

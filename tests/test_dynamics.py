@@ -192,3 +192,112 @@ def test_mean_only_rollout_and_batched_variance_match_the_step_loop():
         m, v = dyn.predict_next(w)
         np.testing.assert_allclose(var[:, k], v, rtol=1e-9, atol=1e-15)
         w = np.concatenate([w[:, 1:], m[:, None]], axis=1)
+
+
+# ---------------------------------------------------------------- prior means (issue 11)
+def _prior(rep, mean, T=4):
+    gp = {"alpha1": 0.8, "alpha2": 0.7, "theta": np.full((T, 3), 0.2), "beta": 1e3}
+    return GPDynamics(history=T, window_encoding=rep, mean=mean, max_windows=60, optimize=False, gp_options=gp)
+
+
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+@pytest.mark.parametrize("mean", ["constant_velocity", "linear"])
+def test_prior_mean_gradients_match_finite_differences(rep, mean):
+    dyn = _prior(rep, mean).fit(_smooth_trajs())
+    w = _smooth_trajs(1, 30, seed=5)[0][10:14] + 0.05
+    m, v, dmean, dvar = dyn.predict_next_with_gradients(w[None])
+    np.testing.assert_allclose(m, dyn.predict_next(w[None])[0], rtol=1e-12)
+    assert_jacobian(lambda x: dyn.predict_next(x[None])[0][0], w, dmean[0], rtol=1e-5, atol=1e-8)
+    assert_jacobian(lambda x: dyn.predict_next(x[None])[1][0], w, dvar[0], rtol=1e-5, atol=1e-9)
+
+
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+def test_far_from_the_data_the_prediction_is_the_prior_not_the_average_motion(rep):
+    trajs = _smooth_trajs()
+    far = np.cumsum(np.full((4, 3), 0.9), axis=0) + 40.0  # fast and far: no training window is near
+    cv = _prior(rep, "constant_velocity").fit(trajs)
+    np.testing.assert_allclose(cv.predict_next(far[None])[0][0], 2 * far[-1] - far[-2], atol=1e-9)
+    assert cv.predict_next(far[None])[1][0] == pytest.approx(0.8, rel=1e-9)  # the prior variance a1
+    assert np.allclose(cv.out_mean_, 0.0)  # scaled, not centred
+    zero = _prior(rep, "zero").fit(trajs)  # the paper's GP reverts to the mean training output instead
+    expect = zero.out_mean_ + (far[-1] if rep == "relative" else 0.0)
+    np.testing.assert_allclose(zero.predict_next(far[None])[0][0], expect, atol=1e-9)
+
+
+def test_linear_prior_recovers_a_linear_system_and_its_loo_choice():
+    rng = np.random.default_rng(0)
+    B = np.array([[0.8, 0.1], [0.0, 0.7]])  # s_{t+1} = s_t + B (s_t - s_{t-1}): translation invariant
+    A1, A2 = np.eye(2) + B, -B
+    trajs = []
+    for _ in range(5):
+        x = [rng.normal(size=2), rng.normal(size=2)]
+        for _ in range(200):
+            x.append(A1 @ x[-1] + A2 @ x[-2] + 0.01 * rng.normal(size=2))
+        trajs.append(np.array(x))
+    dyn = GPDynamics(history=3, mean="linear", max_windows=50, optimize=False).fit(trajs)
+    A = dyn.prior_.A  # (d, T, d), T = 3: the oldest state gets ~0 weight
+    np.testing.assert_allclose(A.sum(axis=1), np.broadcast_to(np.eye(2), (2, 2)), atol=1e-12)  # invariance
+    np.testing.assert_allclose(A[:, -2, :], A2, atol=0.1)
+    np.testing.assert_allclose(A[:, 0, :], 0.0, atol=0.05)
+    P = np.concatenate([np.stack([t[i:i + 3] for i in range(len(t) - 3)]) for t in trajs])  # all windows
+    S = np.concatenate([t[3:] for t in trajs])
+    F = np.c_[(P[:, :2] - P[:, 2:]).reshape(len(P), -1), np.ones(len(P))]
+    ols = np.linalg.lstsq(F, S - P[:, -1], rcond=None)[0][:-1].T.reshape(2, 2, 2)  # least squares, no ridge
+    np.testing.assert_allclose(A[:, :2, :], ols, atol=0.03)  # LOO picked a small penalty on this easy data
+    W = np.stack([trajs[0][i:i + 3] for i in range(150)])  # one-step error at the noise level (0.01)
+    err = dyn.prior_(W) - (W[:, -1] @ A1.T + W[:, -2] @ A2.T)
+    assert np.sqrt(np.mean(err**2)) < 0.005
+    assert dyn.prior_.info["n_windows"] == 5 * 199  # all windows, not max_windows
+    # the closed-form LOO error equals refitting without each point
+    from humanpred.dynamics.means import ridge_loo
+
+    F, Y = rng.normal(size=(25, 3)), rng.normal(size=(25, 2))
+    grid = np.array([0.3])
+    _, _, info = ridge_loo(F, Y, grid)
+    errs = []
+    for i in range(25):
+        keep = np.arange(25) != i
+        Fk, Yk = F[keep], Y[keep]
+        fm, fs = F.mean(0), F.std(0)  # standardisation from all points, as ridge_loo does
+        Z = (Fk - fm) / fs
+        lam = 0.3 * np.mean(np.linalg.svd((F - fm) / fs, compute_uv=False) ** 2)
+        Zc, yc = Z - Z.mean(0), Yk - Yk.mean(0)
+        W = np.linalg.solve(Zc.T @ Zc + lam * np.eye(3), Zc.T @ yc)
+        pred = ((F[i] - fm) / fs - Z.mean(0)) @ W + Yk.mean(0)
+        errs.append(np.mean((Y[i] - pred) ** 2))
+    assert info["loo_mse"] == pytest.approx(np.mean(errs), rel=1e-2)
+
+
+def test_prior_mean_save_load_round_trip_and_bad_names(tmp_path):
+    dyn = GPDynamics(history=4, mean="linear", window_encoding="relative", max_windows=60,
+                     gp_options={"max_iter": 5}).fit(_smooth_trajs())
+    back = GPDynamics.load(dyn.save(tmp_path / "m.npz"))
+    past = _smooth_trajs(1, 20, seed=9)[0][:4]
+    np.testing.assert_array_equal(back.rollout(past, 5)[0], dyn.rollout(past, 5)[0])
+    assert back.mean == "linear" and back.prior_.name == "linear"
+    assert dyn.gp_.alpha1 <= 10.0 * (1 + 1e-9)  # the capped amplitude (ALPHA1_MAX)
+    with pytest.raises(UnknownNameError, match="constant_velocity"):
+        GPDynamics(mean="ridge")
+    with pytest.raises(UnknownNameError, match="exact, sparse"):
+        GPDynamics(gp="inducing")
+
+
+def test_sampled_rollouts_with_noise_spread_wider():
+    dyn = _prior("relative", "constant_velocity").fit(_smooth_trajs())
+    past = _smooth_trajs(1, 20, seed=9)[0][:4]
+    latent = dyn.sample(past, 5, n=200, seed=1).std(axis=0)
+    noisy = dyn.sample(past, 5, n=200, seed=1, noise=True).std(axis=0)
+    assert np.all(noisy[0] > latent[0])
+
+
+def test_sparse_gp_option():
+    pytest.importorskip("humanpred.gp.sparse", reason="the sparse GP is written on another branch")
+    dyn = GPDynamics(history=4, gp="sparse", n_inducing=20, mean="constant_velocity", optimize=False)
+    dyn.fit(_smooth_trajs())
+    assert type(dyn.gp_).__name__ == "SparseTrajectoryGP"
+    past = _smooth_trajs(1, 20, seed=9)[0][:4]
+    mean, var = dyn.rollout(past, 5)
+    assert mean.shape == (5, 3) and var.shape == (5,) and np.all(np.isfinite(mean))
+    w = past + 0.01
+    _, _, dmean, _ = dyn.predict_next_with_gradients(w[None])
+    assert_jacobian(lambda x: dyn.predict_next(x[None])[0][0], w, dmean[0], rtol=1e-5, atol=1e-8)

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from humanpred.dynamics.base import DifferentiableDynamics, Dynamics  # noqa: F401
+from humanpred.dynamics.encoding import WINDOW_ENCODINGS, WindowEncoding, resolve_window_encoding  # noqa: F401
 from humanpred.dynamics.gp import (  # noqa: F401
     DYNAMICS_FORMAT,
     DYNAMICS_FORMAT_VERSION,
+    GP_KINDS,
     STATE_REPRESENTATIONS,
     GPDynamics,
 )
@@ -16,6 +18,7 @@ from humanpred.dynamics.lstm import (  # noqa: F401
     STD_FLOOR,
     LSTMDynamics,
 )
+from humanpred.dynamics.means import PRIOR_MEANS  # noqa: F401
 
 __all__ = [
     "DifferentiableDynamics",
@@ -23,7 +26,12 @@ __all__ = [
     "DYNAMICS_FORMAT",
     "DYNAMICS_FORMAT_VERSION",
     "GPDynamics",
+    "GP_KINDS",
     "LSTMDynamics",
+    "PRIOR_MEANS",
+    "WINDOW_ENCODINGS",
+    "WindowEncoding",
+    "resolve_window_encoding",
     "LSTM_FORMAT",
     "LSTM_FORMAT_VERSION",
     "LSTM_REPRESENTATIONS",

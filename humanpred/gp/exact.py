@@ -280,11 +280,12 @@ class TrajectoryGP:
         K[np.diag_indices_from(K)] += 1.0 / beta  # C = K + (1/beta) I
         self.L_, self.jitter_ = gk.cholesky_jitter(K, self.jitter, self.max_jitter, warn=warn)
         self.alpha_ = gk.cho_solve((self.L_, True), self.Y_train_, check_finite=False)
-        # prediction cache: training windows scaled by sqrt(w) and their squared norms, so a k* row costs one
-        # (M, F) x (F, N) product (eq. 1 expanded) instead of rescaling the N training windows every call
+        # prediction cache: training windows scaled by sqrt(w), and the per-window offset of the expanded
+        # exponent of eq. (1), log a1 - 0.5 |z_i|^2, so that a k* row costs one (M, F) x (F, N) product
         self._sqrt_w = np.sqrt(w)
         self._Zs = self._Xc * self._sqrt_w
-        self._zz = np.einsum("nf,nf->n", self._Zs, self._Zs)
+        self._log_a1 = float(np.log(a1))
+        self._k_offset = self._log_a1 - 0.5 * np.einsum("nf,nf->n", self._Zs, self._Zs)
         self._alphaX = None
         self._factor_key = self._key()
 
@@ -337,14 +338,12 @@ class TrajectoryGP:
         self._require_fit()
         Zq = self._flat(X) * self._sqrt_w
         a1 = self.alpha1
-        Ks = Zq @ self._Zs.T  # eq. (1) via |a - b|^2 = |a|^2 + |b|^2 - 2 a.b on the cached scaled windows
-        Ks *= -2.0
-        Ks += self._zz
-        Ks += np.einsum("mf,mf->m", Zq, Zq)[:, None]
-        np.maximum(Ks, 0.0, out=Ks)
-        Ks *= -0.5
-        np.exp(Ks, out=Ks)
-        Ks *= a1  # k* rows (M, N)
+        # eq. (1) expanded: log k_i = log a1 - 0.5 |z_i|^2 - 0.5 |z*|^2 + z*.z_i  (<= log a1, clipped there)
+        Ks = Zq @ self._Zs.T
+        Ks += self._k_offset
+        Ks += (-0.5 * np.einsum("mf,mf->m", Zq, Zq))[:, None]
+        np.minimum(Ks, self._log_a1, out=Ks)
+        np.exp(Ks, out=Ks)  # k* rows (M, N)
         mean = Ks @ self.alpha_  # eq. (2)
         if not return_var:
             return mean

@@ -239,11 +239,7 @@ def test_linear_prior_recovers_a_linear_system_and_its_loo_choice():
     np.testing.assert_allclose(A.sum(axis=1), np.broadcast_to(np.eye(2), (2, 2)), atol=1e-12)  # invariance
     np.testing.assert_allclose(A[:, -2, :], A2, atol=0.1)
     np.testing.assert_allclose(A[:, 0, :], 0.0, atol=0.05)
-    P = np.concatenate([np.stack([t[i:i + 3] for i in range(len(t) - 3)]) for t in trajs])  # all windows
-    S = np.concatenate([t[3:] for t in trajs])
-    F = np.c_[(P[:, :2] - P[:, 2:]).reshape(len(P), -1), np.ones(len(P))]
-    ols = np.linalg.lstsq(F, S - P[:, -1], rcond=None)[0][:-1].T.reshape(2, 2, 2)  # least squares, no ridge
-    np.testing.assert_allclose(A[:, :2, :], ols, atol=0.03)  # LOO picked a small penalty on this easy data
+    np.testing.assert_allclose(A[:, -1, :], A1, atol=0.1)
     W = np.stack([trajs[0][i:i + 3] for i in range(150)])  # one-step error at the noise level (0.01)
     err = dyn.prior_(W) - (W[:, -1] @ A1.T + W[:, -2] @ A2.T)
     assert np.sqrt(np.mean(err**2)) < 0.005
@@ -252,20 +248,16 @@ def test_linear_prior_recovers_a_linear_system_and_its_loo_choice():
     from humanpred.dynamics.means import ridge_loo
 
     F, Y = rng.normal(size=(25, 3)), rng.normal(size=(25, 2))
-    grid = np.array([0.3])
-    _, _, info = ridge_loo(F, Y, grid)
+    _, info = ridge_loo(F, Y, np.array([0.3]))
+    fs = np.sqrt(np.mean(F**2, axis=0))  # the scaling from all points, as ridge_loo does
+    Z = F / fs
+    lam = 0.3 * np.mean(np.linalg.svd(Z, compute_uv=False) ** 2)
     errs = []
     for i in range(25):
         keep = np.arange(25) != i
-        Fk, Yk = F[keep], Y[keep]
-        fm, fs = F.mean(0), F.std(0)  # standardisation from all points, as ridge_loo does
-        Z = (Fk - fm) / fs
-        lam = 0.3 * np.mean(np.linalg.svd((F - fm) / fs, compute_uv=False) ** 2)
-        Zc, yc = Z - Z.mean(0), Yk - Yk.mean(0)
-        W = np.linalg.solve(Zc.T @ Zc + lam * np.eye(3), Zc.T @ yc)
-        pred = ((F[i] - fm) / fs - Z.mean(0)) @ W + Yk.mean(0)
-        errs.append(np.mean((Y[i] - pred) ** 2))
-    assert info["loo_mse"] == pytest.approx(np.mean(errs), rel=1e-2)
+        W = np.linalg.solve(Z[keep].T @ Z[keep] + lam * np.eye(3), Z[keep].T @ Y[keep])
+        errs.append(np.mean((Y[i] - Z[i] @ W) ** 2))
+    assert info["loo_mse"] == pytest.approx(np.mean(errs), rel=1e-10)
 
 
 def test_prior_mean_save_load_round_trip_and_bad_names(tmp_path):
@@ -301,3 +293,18 @@ def test_sparse_gp_option():
     w = past + 0.01
     _, _, dmean, _ = dyn.predict_next_with_gradients(w[None])
     assert_jacobian(lambda x: dyn.predict_next(x[None])[0][0], w, dmean[0], rtol=1e-5, atol=1e-8)
+
+
+def test_the_prior_mean_auto_rule():
+    from humanpred.dynamics.means import resolve_prior_mean
+
+    assert resolve_prior_mean("auto", "state", 10) == "zero"  # the paper's 1-D data: the paper's GP
+    assert resolve_prior_mean("auto", "wrist", 10) == "linear"
+    assert resolve_prior_mean("auto", "arm", 2) == "zero"  # the linear prior needs history >= 3
+    assert resolve_prior_mean("constant_velocity", "wrist", 10) == "constant_velocity"
+    with pytest.raises(UnknownNameError):
+        resolve_prior_mean("ridge", "wrist", 10)
+    assert predictors.get("gp_multistep", representation="wrist").dynamics.mean == "linear"
+    assert predictors.get("gp_multistep", representation="state").dynamics.mean == "zero"
+    with pytest.raises(InputError, match="history >= 3"):
+        GPDynamics(history=2, mean="linear").fit(_smooth_trajs())

@@ -8,7 +8,10 @@ s_{t+1} - m0(window) and reverts to m0 instead (GPDynamics(mean=...)):
 - ``"constant_velocity"``: m0 = s_t + (s_t - s_{t-1}) = 2 s_t - s_{t-1} (the vel_pred baseline for one step).
 - ``"linear"``: a ridge-regularised linear autoregressive model on all training windows, fitted in closed
   form, its regularisation chosen by exact leave-one-out cross-validation (from one SVD):
-  s_{t+1} - s_t = sum_{u < T-1} C_u (s_u - s_t) + c. Translation invariant, like the relative encoding.
+  s_{t+1} = 2 s_t - s_{t-1} + sum_{u < T-1} C_u (s_u - s_t), the ridge shrinking C towards 0, i.e. the model
+  towards constant velocity (not towards "no motion"), and no intercept, so that it adds no average drift of
+  the training motions. Translation invariant, like the relative encoding. (benchmarks/generalisation.py: on
+  left-out HDM05 classes the intercept and shrinkage towards zero increments cost up to 13 % in error.)
 
 Each is affine in the window: m0(w) = sum_{u,j} A[i, u, j] w[u, j] + b[i], so its gradient w.r.t. the window
 is the constant A (d, T, d), which trajectory optimisation adds to the GP's.
@@ -49,6 +52,20 @@ class AffineMean:
         return np.broadcast_to(self.A, (B, *self.A.shape))
 
 
+def resolve_prior_mean(mean: str, representation: str, history: int) -> str:
+    """The one "auto" rule for the prior mean: ``"zero"`` (the paper) for the 1-D synthetic ``state`` data,
+    ``"linear"`` for mocap (wrist, arm, joint angles) when history >= 3.
+
+    benchmarks/generalisation.py (HDM05, leave one class out, wrist, D = 30): the linear prior has the lowest
+    gp_multistep error averaged over the left-out classes and the best calibrated intervals, and in
+    distribution (grabHighR) it lowers gp_multistep / vel_pred from 0.50 to 0.35 (docs/notes/dynamics.md).
+    Any other value is checked and returned as it is.
+    """
+    if mean == "auto":
+        return "linear" if representation != "state" and history >= 3 else "zero"
+    return _check_name(mean)
+
+
 def _check_name(name: str) -> str:
     if name not in PRIOR_MEANS:
         raise UnknownNameError("prior mean", str(name), PRIOR_MEANS)
@@ -65,17 +82,16 @@ def constant_velocity(T: int, d: int) -> AffineMean:
     return AffineMean("constant_velocity", A, np.zeros(d))
 
 
-def ridge_loo(F: np.ndarray, Y: np.ndarray, grid: np.ndarray = RIDGE_GRID) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Ridge regression Y ~ F W + c with the penalty chosen by exact leave-one-out CV.
+def ridge_loo(F: np.ndarray, Y: np.ndarray, grid: np.ndarray = RIDGE_GRID) -> tuple[np.ndarray, dict]:
+    """Ridge regression Y ~ F W (no intercept) with the penalty chosen by exact leave-one-out CV.
 
-    F (N, p) features, Y (N, k) targets. Features are standardised; lambda = g * mean eigenvalue of
-    Fs^T Fs for g in ``grid``; the LOO residual of ridge is e_i / (1 - H_ii) with H the hat matrix, so all
-    penalties cost one thin SVD. Returns W (p, k), c (k,), info (chosen penalty, LOO mean squared error).
+    F (N, p) features, Y (N, k) targets. Features are scaled by their root mean square; lambda = g * mean
+    eigenvalue of Fs^T Fs for g in ``grid``; the LOO residual of ridge is e_i / (1 - H_ii) with H the hat
+    matrix, so all penalties cost one thin SVD. Returns W (p, k), info (chosen penalty, LOO mean squared error).
     """
     N, p = F.shape
-    fm, fs = F.mean(0), np.maximum(F.std(0), 1e-12)
-    ym = Y.mean(0)
-    Fs, Yc = (F - fm) / fs, Y - ym
+    fs = np.maximum(np.sqrt(np.mean(F**2, axis=0)), 1e-12)
+    Fs, Yc = F / fs, Y
     U, s, Vt = np.linalg.svd(Fs, full_matrices=False)
     s2 = s**2
     UtY = U.T @ Yc  # (r, k)
@@ -85,34 +101,33 @@ def ridge_loo(F: np.ndarray, Y: np.ndarray, grid: np.ndarray = RIDGE_GRID) -> tu
     for g in grid:
         f = s2 / (s2 + g * scale)
         resid = Yc - U @ (f[:, None] * UtY)
-        h = U2 @ f + 1.0 / N  # + the intercept's leverage
+        h = U2 @ f
         loo.append(float(np.mean((resid / (1.0 - h)[:, None]) ** 2)))
     best = int(np.argmin(loo))
     lam = float(grid[best] * scale)
     Ws = Vt.T @ ((s / (s2 + lam))[:, None] * UtY)  # (p, k) in standardised features
     W = Ws / fs[:, None]
-    c = ym - fm @ W
     info = {"ridge_lambda_relative": float(grid[best]), "loo_mse": loo[best], "loo_mse_grid": loo,
             "n_windows": int(N)}
-    return W, c, info
+    return W, info
 
 
 def linear_autoregressive(windows: np.ndarray, nxt: np.ndarray) -> AffineMean:
     """The ridge AR prior fitted on training windows (N, T, d) and next states (N, d) (see the module)."""
     N, T, d = windows.shape
-    last = windows[:, -1, :]
-    if T < 2:  # no past to regress on: the mean increment
-        A = np.zeros((d, T, d))
-        A[:, -1, :] = np.eye(d)
-        return AffineMean("linear", A, (nxt - last).mean(0), {"n_windows": int(N)})
+    if T < 3:
+        raise InputError("mean='linear' needs history >= 3 (a velocity and at least one more state)")
+    last, prev = windows[:, -1, :], windows[:, -2, :]
     F = (windows[:, :-1, :] - last[:, None, :]).reshape(N, (T - 1) * d)
-    W, c, info = ridge_loo(F, nxt - last)
-    # s_{t+1} = s_t + sum_u C_u (s_u - s_t) + c  ->  A[:, u] = C_u (u < T-1), A[:, T-1] = I - sum_u C_u
+    W, info = ridge_loo(F, nxt - (2.0 * last - prev))
+    # s_{t+1} = 2 s_t - s_{t-1} + sum_u C_u (s_u - s_t): A[:, u] = C_u (u < T-1), minus I at u = T-2, and
+    # A[:, T-1] = 2 I - sum_u C_u (the rows of A sum to I: translation invariance)
     C = W.T.reshape(d, T - 1, d)
     A = np.zeros((d, T, d))
     A[:, :-1, :] = C
-    A[:, -1, :] = np.eye(d) - C.sum(axis=1)
-    return AffineMean("linear", A, c, info)
+    A[:, -2, :] -= np.eye(d)
+    A[:, -1, :] = 2.0 * np.eye(d) - C.sum(axis=1)
+    return AffineMean("linear", A, np.zeros(d), info)
 
 
 def fit_prior_mean(name: str, windows: np.ndarray, nxt: np.ndarray) -> AffineMean | None:

@@ -22,7 +22,11 @@ class GPMultistep(Predictor):
             on reaches relative wins in 5 of 6 cases, HDM05 joint angles: wrist 0.079 vs 0.186 m; the
             exception, synthetic-reaches wrist, 0.027 vs 0.023 m).
         max_windows: training windows drawn from the trajectories.
-        seed: window draw seed. Other keyword arguments go to :class:`GPDynamics` (e.g. ``mean``, ``gp``).
+        seed: window draw seed.
+        mean: the GP's prior mean (``"zero"``, ``"constant_velocity"``, ``"linear"``) or ``"auto"`` (default):
+            zero (the paper) for the 1-D ``state`` data, linear for mocap
+            (:func:`humanpred.dynamics.means.resolve_prior_mean`, chosen by benchmarks/generalisation.py).
+            Other keyword arguments go to :class:`GPDynamics` (e.g. ``gp``, ``n_inducing``).
         gp_representation: deprecated alias of ``window_encoding``.
     """
 
@@ -35,12 +39,14 @@ class GPMultistep(Predictor):
         window_encoding: str = "auto",
         max_windows: int = 1000,
         seed: int = 0,
+        mean: str = "auto",
         gp_representation: str | None = None,
         **dynamics_options: Any,
     ) -> None:
         super().__init__(representation, history)
         from humanpred.dynamics.encoding import resolve_window_encoding
         from humanpred.dynamics.gp import GPDynamics
+        from humanpred.dynamics.means import resolve_prior_mean
 
         if gp_representation is not None:
             warnings.warn("gp_representation= is now window_encoding=; the old name goes in the next release",
@@ -49,6 +55,7 @@ class GPMultistep(Predictor):
         self.dynamics = GPDynamics(
             history=history,
             window_encoding=resolve_window_encoding(window_encoding, representation),
+            mean=resolve_prior_mean(mean, representation, history),
             max_windows=max_windows,
             seed=seed,
             **dynamics_options,

@@ -1,0 +1,239 @@
+"""Do the GP dynamics generalise to motions they were not trained on? Leave one class out over HDM05.
+
+Classes: grabHighR (../shared/data/hdm05_reach, segmented into reaches) and the eight whole-motion classes of
+../shared/data/hdm05_more (windows over each clip). For each left-out class: train on the training actors
+(bd, bk, dg) of every other class, test on the test actors (mm, tr) of the left-out class. In distribution:
+grabHighR alone and all classes together, each with the standard split. Representations wrist and arm, T = 10,
+D = 30 (0.25 s at 120 Hz), the exact GP with relative windows and each prior mean (zero = the paper,
+constant_velocity, linear).
+
+Methods: vel_pred, lin_pred (goal = the true wrist at the last step, as in the paper), gp_multistep (mean
+rollout) and gp_trajopt (eq. 5, on a subset of the test windows; lin_pred is scored on the same subset for
+its ratio). Scores are the wrist's mean Euclidean error over the D steps and the test windows.
+
+Calibration (gp_multistep): for a subset of windows, ``--samples`` rollouts sampled with eq. (4), each next
+state drawn from N(mean, (v + 1/beta) out_scale^2) (latent variance plus observation noise); per coordinate and
+step the 5 % and 95 % sample quantiles form a 90 % interval, and coverage is the share of true coordinates
+inside; NLL is the mean negative log density of each true coordinate under a Gaussian fitted to its samples.
+
+Subsampling to keep the run short on the shared 2-core machine: ``--n-test`` test windows per class (random
+start indices, seeded), ``--n-train`` GP training windows drawn from all training trajectories (the linear
+prior mean is fitted on every training window), ``--n-trajopt`` windows for gp_trajopt and ``--n-calib``
+for calibration. The built datasets are cached under $HUMANPRED_CACHE (default ~/.cache/humanpred).
+
+    python benchmarks/generalisation.py [--quick] [--out benchmarks/results/generalisation.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from humanpred import predictors
+from humanpred.data.dataset import Dataset, atomic_write_text
+from humanpred.data.windows import make_windows
+from humanpred.dynamics.gp import GPDynamics
+from humanpred.representation import goal_of, joint_positions
+
+DATA = Path(os.environ.get("HUMANPRED_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data"))
+TRAIN_ACTORS, TEST_ACTORS = ("bd", "bk", "dg"), ("mm", "tr")
+MEANS = ("zero", "constant_velocity", "linear")
+T_HISTORY, HORIZON = 10, 30
+
+
+# ---- data ------------------------------------------------------------------------------------------
+def _cache_file(rep: str) -> Path:
+    root = Path(os.environ.get("HUMANPRED_CACHE", Path.home() / ".cache" / "humanpred"))
+    h = hashlib.sha256(rep.encode())
+    for folder in (DATA / "hdm05_more", DATA / "hdm05_reach"):
+        for f in sorted(folder.rglob("*.amc")):
+            h.update(f"{f}:{f.stat().st_size}:{f.stat().st_mtime_ns}".encode())
+    return root / f"generalisation_{rep}_{h.hexdigest()[:16]}.json"
+
+
+def load_classes(rep: str) -> dict[str, Dataset]:
+    """{class: Dataset} for grabHighR (reaches) and the hdm05_more classes (whole clips)."""
+    from humanpred.data.mocap import build_dataset, load_clips, load_dataset
+
+    cache = _cache_file(rep)
+    if cache.is_file():
+        index = json.loads(cache.read_text())
+        return {c: Dataset.load(p) for c, p in index.items()}
+    out = {"grabHighR": load_dataset(DATA / "hdm05_reach", rep)}
+    # hdm05_more: a class folder alone does not find its ../asf skeletons yet (issue 14), so the whole
+    # folder is loaded (its asf/ is found) and the clips are grouped by the class in their file names
+    by_class: dict[str, list] = {}
+    for clip in load_clips(DATA / "hdm05_more"):
+        by_class.setdefault(clip.name.split("_")[2], []).append(clip)
+    for c, clips in sorted(by_class.items()):
+        out[c] = build_dataset(clips, rep, reaches=False)
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    paths = {c: str(ds.save(cache.with_name(f"{cache.stem}_{c}.npz"))) for c, ds in out.items()}
+    atomic_write_text(cache, json.dumps(paths))
+    return out
+
+
+def by_actor(ds: Dataset, actors: tuple[str, ...]) -> list[np.ndarray]:
+    return [t for t, a in zip(ds.trajectories, ds.actors, strict=True) if a in actors]
+
+
+# ---- scoring ---------------------------------------------------------------------------------------
+def wrist_error(rep: str, pred: np.ndarray, truth: np.ndarray) -> float:
+    """Mean wrist distance (m) over windows and steps of (B, D, d) predictions."""
+    p, t = joint_positions(rep, pred)["wrist"], joint_positions(rep, truth)["wrist"]
+    return float(np.linalg.norm(p - t, axis=-1).mean())
+
+
+def calibration(dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray, n_samples: int, seed: int) -> dict:
+    """Coverage of the 90 % sample intervals and the Gaussian NLL of the truth, over coordinates and steps."""
+    inside, nll = [], []
+    for b, past in enumerate(pasts):
+        s = dyn.sample(past, truth.shape[1], n=n_samples, seed=seed + b, noise=True)  # (n, D, d)
+        lo, hi = np.quantile(s, [0.05, 0.95], axis=0)
+        inside.append((truth[b] >= lo) & (truth[b] <= hi))
+        mu, var = s.mean(0), np.maximum(s.var(0, ddof=1), 1e-12)
+        nll.append(0.5 * (np.log(2 * np.pi * var) + (truth[b] - mu) ** 2 / var))
+    inside, nll = np.array(inside), np.array(nll)
+    return {"coverage_90": float(inside.mean()), "coverage_90_per_step": inside.mean(axis=(0, 2)).tolist(),
+            "nll": float(nll.mean()), "n_windows": int(len(pasts)), "n_samples": int(n_samples)}
+
+
+def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: argparse.Namespace,
+             means: tuple[str, ...]) -> dict[str, Any]:
+    """Every method on one train/test pair."""
+    rng_seed = args.seed
+    win = make_windows(test, T_HISTORY, HORIZON, n_windows=args.n_test, seed=rng_seed)
+    pasts, truth = win.past, win.future
+    goals = goal_of(rep, truth[:, -1, :])
+    sub = np.random.default_rng(rng_seed).permutation(len(pasts))
+    opt_idx, cal_idx = np.sort(sub[: args.n_trajopt]), np.sort(sub[: args.n_calib])
+    out: dict[str, Any] = {"n_test_windows": len(pasts), "n_train_trajectories": len(train)}
+    vel = predictors.get("vel_pred", representation=rep, history=T_HISTORY).fit(train)
+    lin = predictors.get("lin_pred", representation=rep, history=T_HISTORY).fit(train)
+    pv = vel.predict_batch(pasts, HORIZON)
+    pl = lin.predict_batch(pasts, HORIZON, goals)
+    out["vel_pred"] = wrist_error(rep, pv, truth)
+    out["lin_pred"] = wrist_error(rep, pl, truth)
+    out["lin_pred_trajopt_subset"] = wrist_error(rep, pl[opt_idx], truth[opt_idx])
+    for mean in means:
+        t0 = time.perf_counter()
+        dyn = GPDynamics(history=T_HISTORY, window_encoding="relative", mean=mean, max_windows=args.n_train,
+                         seed=rng_seed, gp_options={"max_iter": args.max_iter}).fit(train)
+        fit_s = time.perf_counter() - t0
+        pm, _ = dyn.rollout_batch(pasts, HORIZON, return_var=False)
+        opt = predictors.from_dynamics("gp_trajopt", dyn, representation=rep)
+        t1 = time.perf_counter()
+        po = np.stack([opt.predict(pasts[i], HORIZON, goals[i]) for i in opt_idx])
+        trajopt_s = (time.perf_counter() - t1) / max(len(opt_idx), 1)
+        gp = dyn.gp_
+        entry = {
+            "gp_multistep": wrist_error(rep, pm, truth),
+            "gp_trajopt": wrist_error(rep, po, truth[opt_idx]),
+            "fit_s": fit_s, "trajopt_s_per_window": trajopt_s,
+            "alpha1": gp.alpha1, "alpha2": gp.alpha2, "beta": gp.beta, "at_bounds": gp.fit_info_.get("at_bounds"),
+            "calibration": calibration(dyn, pasts[cal_idx], truth[cal_idx], args.samples, rng_seed),
+        }
+        if dyn.prior_ is not None:  # the prior mean alone, rolled out with eq. (4) (no GP)
+            w, steps = pasts.copy(), []
+            for _ in range(HORIZON):
+                steps.append(dyn.prior_(w))
+                w = np.concatenate([w[:, 1:], steps[-1][:, None]], axis=1)
+            entry["prior_only"] = wrist_error(rep, np.stack(steps, axis=1), truth)
+            entry["prior_only/vel_pred"] = entry["prior_only"] / out["vel_pred"]
+            entry["ridge_lambda_relative"] = dyn.prior_.info.get("ridge_lambda_relative")
+        entry["gp_multistep/vel_pred"] = entry["gp_multistep"] / out["vel_pred"]
+        entry["gp_trajopt/lin_pred"] = entry["gp_trajopt"] / out["lin_pred_trajopt_subset"]
+        out[mean] = entry
+        print(f"    {mean:17s} multistep/vel {entry['gp_multistep/vel_pred']:.3f}  trajopt/lin "
+              f"{entry['gp_trajopt/lin_pred']:.3f}  cover {entry['calibration']['coverage_90']:.3f}  "
+              f"NLL {entry['calibration']['nll']:.2f}  a1 {gp.alpha1:.3g}  fit {fit_s:.0f} s", flush=True)
+    return out
+
+
+# ---- report ----------------------------------------------------------------------------------------
+def markdown(results: dict[str, Any], means: tuple[str, ...]) -> str:
+    lines = []
+    for rep, block in results.items():
+        lines += [f"### {rep}: gp_multistep / vel_pred, gp_trajopt / lin_pred, 90 % coverage (per prior mean)", "",
+                  "| test | vel_pred (m) | lin_pred (m) | " + " | ".join(
+                      f"{m}: multi/vel, opt/lin, cover" for m in means) + " |",
+                  "|---|---:|---:|" + "---:|" * len(means)]
+        for name, r in block.items():
+            cells = [f"{r[m]['gp_multistep/vel_pred']:.2f}, {r[m]['gp_trajopt/lin_pred']:.2f}, "
+                     f"{100 * r[m]['calibration']['coverage_90']:.0f} %" for m in means]
+            lines.append(f"| {name} | {r['vel_pred']:.4f} | {r['lin_pred']:.4f} | " + " | ".join(cells) + " |")
+        left = [r for n, r in block.items() if n.startswith("left out")]
+        if left:
+            cells = [f"{np.mean([r[m]['gp_multistep/vel_pred'] for r in left]):.2f}, "
+                     f"{np.mean([r[m]['gp_trajopt/lin_pred'] for r in left]):.2f}, "
+                     f"{100 * np.mean([r[m]['calibration']['coverage_90'] for r in left]):.0f} %" for m in means]
+            lines.append("| **left-out mean** | | | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="two classes, wrist, small sizes (a smoke test)")
+    ap.add_argument("--out", default="benchmarks/results/generalisation.json")
+    ap.add_argument("--reps", default="wrist,arm")
+    ap.add_argument("--means", default=",".join(MEANS))
+    ap.add_argument("--classes", default=None, help="left-out classes (default all)")
+    ap.add_argument("--n-test", type=int, default=100, help="test windows per class")
+    ap.add_argument("--n-train", type=int, default=400, help="GP training windows")
+    ap.add_argument("--n-trajopt", type=int, default=8, help="test windows scored with gp_trajopt")
+    ap.add_argument("--n-calib", type=int, default=30, help="test windows for calibration")
+    ap.add_argument("--samples", type=int, default=50, help="sampled rollouts per calibration window")
+    ap.add_argument("--max-iter", type=int, default=60, help="CG iterations of the GP fit")
+    ap.add_argument("--no-in-distribution", action="store_true")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    reps = ("wrist",) if args.quick else tuple(args.reps.split(","))
+    means = tuple(args.means.split(","))
+    if args.quick:
+        args.n_test, args.n_train, args.n_trajopt, args.n_calib, args.max_iter = 40, 150, 3, 10, 20
+    t0 = time.perf_counter()
+    results: dict[str, Any] = {}
+    for rep in reps:
+        classes = load_classes(rep)
+        print(f"{rep}: {', '.join(f'{c} ({len(d)})' for c, d in classes.items())}", file=sys.stderr, flush=True)
+        left_out = args.classes.split(",") if args.classes else list(classes)
+        if args.quick:
+            left_out = left_out[:2]
+        block: dict[str, Any] = {}
+        if not args.no_in_distribution:
+            print("  in distribution: grabHighR", flush=True)
+            g = classes["grabHighR"]
+            block["grabHighR (in distribution)"] = run_fold(rep, by_actor(g, TRAIN_ACTORS), by_actor(g, TEST_ACTORS),
+                                                            args, means)
+            if not args.quick:
+                print("  in distribution: all classes", flush=True)
+                tr = [t for d in classes.values() for t in by_actor(d, TRAIN_ACTORS)]
+                te = [t for d in classes.values() for t in by_actor(d, TEST_ACTORS)]
+                block["all classes (in distribution)"] = run_fold(rep, tr, te, args, means)
+        for c in left_out:
+            print(f"  left out: {c}", flush=True)
+            tr = [t for k, d in classes.items() if k != c for t in by_actor(d, TRAIN_ACTORS)]
+            block[f"left out {c}"] = run_fold(rep, tr, by_actor(classes[c], TEST_ACTORS), args, means)
+        results[rep] = block
+    table = markdown(results, means)
+    print(table)
+    config = {k: v for k, v in vars(args).items()}
+    config.update(T=T_HISTORY, D=HORIZON, window_encoding="relative", gp="exact", total_s=time.perf_counter() - t0,
+                  load_average=os.getloadavg(), cpu_count=os.cpu_count())
+    path = atomic_write_text(args.out, json.dumps({"config": config, "results": results, "markdown": table},
+                                                  indent=1) + "\n")
+    print(f"wrote {path} ({config['total_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -202,6 +202,15 @@ def main(argv: list[str] | None = None) -> int:
         args.n_test, args.n_train, args.n_trajopt, args.n_calib, args.max_iter = 40, 150, 3, 10, 20
     t0 = time.perf_counter()
     results: dict[str, Any] = {}
+    config = {k: v for k, v in vars(args).items()}
+    config.update(T=T_HISTORY, D=HORIZON, window_encoding="relative", gp="exact", cpu_count=os.cpu_count())
+
+    def save(done: bool) -> Path:  # after every fold, so that a stopped run keeps what it measured
+        table = markdown(results, means)
+        config.update(total_s=time.perf_counter() - t0, load_average=os.getloadavg(), complete=done)
+        return atomic_write_text(args.out, json.dumps({"config": config, "results": results, "markdown": table},
+                                                      indent=1) + "\n")
+
     for rep in reps:
         classes = load_classes(rep)
         print(f"{rep}: {', '.join(f'{c} ({len(d)})' for c, d in classes.items())}", file=sys.stderr, flush=True)
@@ -209,28 +218,24 @@ def main(argv: list[str] | None = None) -> int:
         if args.quick:
             left_out = left_out[:2]
         block: dict[str, Any] = {}
-        if not args.no_in_distribution:
-            print("  in distribution: grabHighR", flush=True)
-            g = classes["grabHighR"]
-            block["grabHighR (in distribution)"] = run_fold(rep, by_actor(g, TRAIN_ACTORS), by_actor(g, TEST_ACTORS),
-                                                            args, means)
-            if not args.quick:
-                print("  in distribution: all classes", flush=True)
-                tr = [t for d in classes.values() for t in by_actor(d, TRAIN_ACTORS)]
-                te = [t for d in classes.values() for t in by_actor(d, TEST_ACTORS)]
-                block["all classes (in distribution)"] = run_fold(rep, tr, te, args, means)
-        for c in left_out:
-            print(f"  left out: {c}", flush=True)
-            tr = [t for k, d in classes.items() if k != c for t in by_actor(d, TRAIN_ACTORS)]
-            block[f"left out {c}"] = run_fold(rep, tr, by_actor(classes[c], TEST_ACTORS), args, means)
         results[rep] = block
-    table = markdown(results, means)
-    print(table)
-    config = {k: v for k, v in vars(args).items()}
-    config.update(T=T_HISTORY, D=HORIZON, window_encoding="relative", gp="exact", total_s=time.perf_counter() - t0,
-                  load_average=os.getloadavg(), cpu_count=os.cpu_count())
-    path = atomic_write_text(args.out, json.dumps({"config": config, "results": results, "markdown": table},
-                                                  indent=1) + "\n")
+        folds: list[tuple[str, list[np.ndarray], list[np.ndarray]]] = []
+        if not args.no_in_distribution:
+            g = classes["grabHighR"]
+            folds.append(("grabHighR (in distribution)", by_actor(g, TRAIN_ACTORS), by_actor(g, TEST_ACTORS)))
+            if not args.quick:
+                folds.append(("all classes (in distribution)",
+                              [t for d in classes.values() for t in by_actor(d, TRAIN_ACTORS)],
+                              [t for d in classes.values() for t in by_actor(d, TEST_ACTORS)]))
+        for c in left_out:
+            folds.append((f"left out {c}", [t for k, d in classes.items() if k != c for t in by_actor(d, TRAIN_ACTORS)],
+                          by_actor(classes[c], TEST_ACTORS)))
+        for name, tr, te in folds:
+            print(f"  {name}", flush=True)
+            block[name] = run_fold(rep, tr, te, args, means)
+            save(False)
+    path = save(True)
+    print(markdown(results, means))
     print(f"wrote {path} ({config['total_s']:.0f} s)")
     return 0
 

@@ -301,6 +301,7 @@ def test_the_prior_mean_auto_rule():
     assert resolve_prior_mean("auto", "state", 10) == "zero"  # the paper's 1-D data: the paper's GP
     assert resolve_prior_mean("auto", "wrist", 10) == "linear"
     assert resolve_prior_mean("auto", "arm", 2) == "zero"  # the linear prior needs history >= 3
+    assert resolve_prior_mean("auto", "joint_angles", 10) == "zero"  # not benchmarked; stiff trajopt
     assert resolve_prior_mean("constant_velocity", "wrist", 10) == "constant_velocity"
     with pytest.raises(UnknownNameError):
         resolve_prior_mean("ridge", "wrist", 10)

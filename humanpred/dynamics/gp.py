@@ -18,6 +18,7 @@ exactly (the prior's constant gradient added to the GP's).
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 import warnings
@@ -68,8 +69,8 @@ class GPDynamics:
             data absolute wins at every training size (benchmarks/representation_choice.py): relative
             rollouts drift, they cannot know the level.
         normalize: per-dimension standardisation of GP inputs and outputs.
-        max_windows: GP training windows drawn (seeded, at random start indices); the exact GP costs
-            max_windows^3. The ``"linear"`` prior mean is fitted on all windows.
+        max_windows: exact-GP training windows drawn (seeded, at random start indices); the exact GP costs
+            max_windows^3. The sparse GP and the ``"linear"`` prior mean are fitted on all windows.
         seed: seed of the window draw.
         optimize: maximise the marginal likelihood (eq. 6) in fit; False keeps ``gp_options``' values.
         gp_options: keyword arguments for the GP (e.g. ``optimizer``, ``max_iter``, ``bounds``).
@@ -152,13 +153,15 @@ class GPDynamics:
 
     def _new_gp(self) -> Any:
         opts = dict(self.gp_options)
-        if self.mean != "zero" and self.optimize:  # see ALPHA1_MAX
+        cls = _sparse_gp_class() if self.gp == "sparse" else TrajectoryGP
+        takes_bounds = "bounds" in inspect.signature(cls).parameters
+        if self.mean != "zero" and self.optimize and takes_bounds:  # see ALPHA1_MAX
             bounds = dict(opts.get("bounds") or {})
             bounds.setdefault("alpha1", (1e-4, ALPHA1_MAX))
             opts["bounds"] = bounds
         if self.gp == "sparse":
-            return _sparse_gp_class()(n_inducing=self.n_inducing, **opts)
-        return TrajectoryGP(**opts)
+            return cls(n_inducing=self.n_inducing, **opts)
+        return cls(**opts)
 
     # ---- fitting --------------------------------------------------------------------------------
     def fit(self, trajectories: Sequence[np.ndarray]) -> GPDynamics:

@@ -53,8 +53,10 @@ class AffineMean:
 
 
 def resolve_prior_mean(mean: str, representation: str, history: int) -> str:
-    """The one "auto" rule for the prior mean: ``"zero"`` (the paper) for the 1-D synthetic ``state`` data,
-    ``"linear"`` for mocap (wrist, arm, joint angles) when history >= 3.
+    """The one "auto" rule for the prior mean: ``"linear"`` for the mocap position representations ``wrist``
+    and ``arm`` when history >= 3, else ``"zero"`` (the paper; the 1-D ``state`` data and ``joint_angles``,
+    which the benchmark below does not cover: there the linear prior's much smaller residual scale makes
+    eq. (5)'s mean term so stiff that SLSQP misses the goal, e.g. the README's ja_trajopt walkthrough).
 
     benchmarks/generalisation.py (HDM05, leave one class out, wrist, D = 30): the linear prior has the lowest
     gp_multistep error averaged over the left-out classes and the best calibrated intervals, and in
@@ -62,7 +64,7 @@ def resolve_prior_mean(mean: str, representation: str, history: int) -> str:
     Any other value is checked and returned as it is.
     """
     if mean == "auto":
-        return "linear" if representation != "state" and history >= 3 else "zero"
+        return "linear" if representation in ("wrist", "arm") and history >= 3 else "zero"
     return _check_name(mean)
 
 

@@ -24,7 +24,8 @@ class GPMultistep(Predictor):
         max_windows: training windows drawn from the trajectories.
         seed: window draw seed.
         mean: the GP's prior mean (``"zero"``, ``"constant_velocity"``, ``"linear"``) or ``"auto"`` (default):
-            zero (the paper) for the 1-D ``state`` data, linear for mocap
+            linear for the wrist and arm representations, zero (the paper) for the 1-D ``state`` data and joint
+            angles
             (:func:`humanpred.dynamics.means.resolve_prior_mean`, chosen by benchmarks/generalisation.py).
             Other keyword arguments go to :class:`GPDynamics` (e.g. ``gp``, ``n_inducing``).
         gp_representation: deprecated alias of ``window_encoding``.

@@ -116,7 +116,8 @@ class WindowEncoding:
 
     def decode(self, windows: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Normalised outputs (B, d) -> raw outputs in state units (B, d)."""
-        return self.reference(windows) + self.out_mean_ + self.out_scale_ * y
+        out = self.out_mean_ + self.out_scale_ * y
+        return windows[:, -1, :] + out if self.kind == "relative" else out
 
     def input_gradient(self, g: np.ndarray) -> np.ndarray:
         """Chain rule through :meth:`encode`: a gradient w.r.t. the normalised input, (..., T, d), becomes the

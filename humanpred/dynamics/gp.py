@@ -143,7 +143,8 @@ class GPDynamics:
         return self.encoding_.encode(windows)
 
     def _decode(self, windows: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return self.encoding_.decode(windows, y) + self._offset(windows)
+        out = self.encoding_.decode(windows, y)
+        return out if self.prior_ is None else out + self._offset(windows)
 
     # normalisation arrays (d,) in state units, None before fit (read by trajopt, the viewer and tests)
     in_mean_ = property(lambda self: None if self.encoding_ is None else self.encoding_.in_mean_)
@@ -271,11 +272,15 @@ class GPDynamics:
         B, T, d = w.shape
         means = np.empty((B, int(steps), d))
         inputs = np.empty((int(steps), B, T, d)) if return_var else None
+        mean_of = self.gp_.predict
+        if hasattr(self.gp_, "mean_unchecked"):  # the windows are checked above and stay finite
+            self.gp_.predict(self._encode(w[:1]))  # refactorises if hyperparameters were set by hand
+            mean_of = self.gp_.mean_unchecked
         for k in range(int(steps)):
             x = self._encode(w)
             if inputs is not None:
                 inputs[k] = x
-            nxt = self._decode(w, self.gp_.predict(x))
+            nxt = self._decode(w, mean_of(x))
             means[:, k] = nxt
             w = np.concatenate([w[:, 1:], nxt[:, None]], axis=1)  # eq. (4)
         if inputs is None:

@@ -336,20 +336,29 @@ class TrajectoryGP:
         """Mean (M, k), eq. (2), of windows X (M, T, d); with return_var also the latent variance (M,),
         eq. (3) (add 1/beta for the noisy-observation variance)."""
         self._require_fit()
-        Zq = self._flat(X) * self._sqrt_w
+        Ks = self._kstar(self._flat(X))
         a1 = self.alpha1
-        # eq. (1) expanded: log k_i = log a1 - 0.5 |z_i|^2 - 0.5 |z*|^2 + z*.z_i  (<= log a1, clipped there)
-        Ks = Zq @ self._Zs.T
-        Ks += self._k_offset
-        Ks += (-0.5 * np.einsum("mf,mf->m", Zq, Zq))[:, None]
-        np.minimum(Ks, self._log_a1, out=Ks)
-        np.exp(Ks, out=Ks)  # k* rows (M, N)
         mean = Ks @ self.alpha_  # eq. (2)
         if not return_var:
             return mean
         V = gk.solve_triangular(self.L_, Ks.T, lower=True, check_finite=False)
         var = np.maximum(a1 - np.einsum("nm,nm->m", V, V), 0.0)  # eq. (3), tiny negatives clipped
         return mean, var
+
+    def _kstar(self, Xs: np.ndarray) -> np.ndarray:
+        """k* rows (M, N) of centred flattened windows Xs (M, F), eq. (1) expanded on the cached scaled
+        training windows: log k_i = log a1 - 0.5 |z_i|^2 - 0.5 |z*|^2 + z*.z_i (<= log a1, clipped there)."""
+        Zq = Xs * self._sqrt_w
+        Ks = Zq @ self._Zs.T
+        Ks += self._k_offset
+        Ks += (-0.5 * np.einsum("mf,mf->m", Zq, Zq))[:, None]
+        np.minimum(Ks, self._log_a1, out=Ks)
+        return np.exp(Ks, out=Ks)
+
+    def mean_unchecked(self, X: np.ndarray) -> np.ndarray:
+        """eq. (2) for windows X (M, T, d) already checked by the caller (finite float64 of the trained shape):
+        the inner loop of rollouts, without :meth:`predict`'s input checks. Call ``predict`` once first."""
+        return self._kstar(X.reshape(len(X), -1) - self._mu) @ self.alpha_
 
     def predict_with_gradients(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Mean (M, k), var (M,), dmean (M, k, T, d) = d mean[m, c] / d X[m] and dvar (M, T, d) =

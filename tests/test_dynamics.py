@@ -1,10 +1,17 @@
+import json
+import warnings
+from pathlib import Path
+
 import numpy as np
 import pytest
 from fdcheck import assert_jacobian
 
+from humanpred import predictors
 from humanpred.data import synthetic_splines
+from humanpred.dynamics.base import DifferentiableDynamics, Dynamics
+from humanpred.dynamics.encoding import resolve_window_encoding
 from humanpred.dynamics.gp import GPDynamics
-from humanpred.errors import InputError, ModelFileError, NotFittedError
+from humanpred.errors import HumanPredDeprecationWarning, InputError, ModelFileError, NotFittedError, UnknownNameError
 
 
 def _smooth_trajs(n=6, length=80, d=3, seed=0):
@@ -15,7 +22,7 @@ def _smooth_trajs(n=6, length=80, d=3, seed=0):
 
 def _fixed(rep, T=4, d=3):
     gp = {"alpha1": 1.3, "alpha2": 0.7, "theta": np.full((T, d), 0.2), "beta": 1e3}
-    return GPDynamics(history=T, representation=rep, max_windows=60, optimize=False, gp_options=gp)
+    return GPDynamics(history=T, window_encoding=rep, max_windows=60, optimize=False, gp_options=gp)
 
 
 @pytest.mark.parametrize("rep", ["absolute", "relative"])
@@ -118,3 +125,187 @@ def test_relative_last_step_weight_is_not_blown_up():
     dyn = GPDynamics(history=4, max_windows=60, gp_options={"max_iter": 5}).fit(_smooth_trajs())
     theta = dyn.gp_.theta
     assert np.all(theta[-1] < 1e3 * np.median(theta[:-1]))
+
+
+# ---------------------------------------------------------------- the Dynamics protocol, the window_encoding rename
+FIXTURE = Path(__file__).parent / "data" / "gp_dynamics_v1_pre_rename.npz"
+# the rollout of FIXTURE's past, computed by the code that wrote it (before the rename)
+FIXTURE_MEAN = [[0.7169048529239598, 0.4462141877381754], [0.8439773246159921, 0.5406422286606275],
+                [0.960770031563529, 0.6103680097360328], [1.0840917824968026, 0.6240851153536944]]
+FIXTURE_VAR = [0.003672812980182405, 0.000617187888139803, 0.002875980347404772, 0.01596831869869919]
+
+
+def test_gp_dynamics_implements_the_protocols_before_and_after_fit():
+    dyn = GPDynamics(history=4)
+    assert isinstance(dyn, Dynamics) and isinstance(dyn, DifferentiableDynamics)
+    assert dyn.dim_ is None and not dyn.is_fitted
+    assert isinstance(_fixed("relative").fit(_smooth_trajs()), DifferentiableDynamics)
+
+
+def test_model_file_saved_before_the_rename_loads_without_a_warning():
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 2 * np.pi, 40)[:, None]
+    past = np.sin(t * rng.uniform(0.5, 1.5, 2) + rng.uniform(0, 6, 2))[:3]  # the first trajectory's start
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        dyn = GPDynamics.load(FIXTURE)
+    assert dyn.window_encoding == "relative" and dyn.mean == "zero"
+    mean, var = dyn.rollout(past, 4)
+    np.testing.assert_allclose(mean, FIXTURE_MEAN, rtol=1e-10)
+    np.testing.assert_allclose(var, FIXTURE_VAR, rtol=1e-8)
+
+
+def test_old_names_are_deprecated_aliases(tmp_path):
+    with pytest.warns(HumanPredDeprecationWarning, match="window_encoding"):
+        dyn = GPDynamics(history=4, representation="relative")
+    assert dyn.window_encoding == "relative"
+    with pytest.warns(HumanPredDeprecationWarning):
+        assert dyn.representation == "relative"
+    with pytest.warns(HumanPredDeprecationWarning, match="window_encoding"):
+        pred = predictors.get("gp_multistep", representation="wrist", gp_representation="absolute")
+    assert pred.dynamics.window_encoding == "absolute"
+    dyn = _fixed("relative").fit(_smooth_trajs())
+    with np.load(dyn.save(tmp_path / "new.npz")) as z:
+        config = json.loads(str(z["header"]))["config"]
+    assert config["window_encoding"] == "relative" and "representation" not in config
+
+
+def test_the_auto_rule_lives_in_one_place():
+    assert resolve_window_encoding("auto", "state") == "absolute"
+    assert resolve_window_encoding("auto", "wrist") == "relative"
+    assert resolve_window_encoding("absolute", "wrist") == "absolute"
+    with pytest.raises(UnknownNameError, match="absolute, relative"):
+        resolve_window_encoding("delta", "wrist")
+    assert predictors.get("gp_multistep", representation="arm").dynamics.window_encoding == "relative"
+    assert predictors.get("gp_multistep", representation="state").dynamics.window_encoding == "absolute"
+
+
+def test_mean_only_rollout_and_batched_variance_match_the_step_loop():
+    dyn = _fixed("absolute").fit(_smooth_trajs())
+    pasts = np.stack([_smooth_trajs(1, 20, seed=s)[0][:4] for s in (1, 2, 3)])
+    mean, var = dyn.rollout_batch(pasts, 6)
+    m2, v2 = dyn.rollout_batch(pasts, 6, return_var=False)
+    assert v2 is None
+    np.testing.assert_array_equal(m2, mean)
+    w = pasts.copy()
+    for k in range(6):
+        m, v = dyn.predict_next(w)
+        np.testing.assert_allclose(var[:, k], v, rtol=1e-9, atol=1e-15)
+        w = np.concatenate([w[:, 1:], m[:, None]], axis=1)
+
+
+# ---------------------------------------------------------------- prior means (issue 11)
+def _prior(rep, mean, T=4):
+    gp = {"alpha1": 0.8, "alpha2": 0.7, "theta": np.full((T, 3), 0.2), "beta": 1e3}
+    return GPDynamics(history=T, window_encoding=rep, mean=mean, max_windows=60, optimize=False, gp_options=gp)
+
+
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+@pytest.mark.parametrize("mean", ["constant_velocity", "linear"])
+def test_prior_mean_gradients_match_finite_differences(rep, mean):
+    dyn = _prior(rep, mean).fit(_smooth_trajs())
+    w = _smooth_trajs(1, 30, seed=5)[0][10:14] + 0.05
+    m, v, dmean, dvar = dyn.predict_next_with_gradients(w[None])
+    np.testing.assert_allclose(m, dyn.predict_next(w[None])[0], rtol=1e-12)
+    assert_jacobian(lambda x: dyn.predict_next(x[None])[0][0], w, dmean[0], rtol=1e-5, atol=1e-8)
+    assert_jacobian(lambda x: dyn.predict_next(x[None])[1][0], w, dvar[0], rtol=1e-5, atol=1e-9)
+
+
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+def test_far_from_the_data_the_prediction_is_the_prior_not_the_average_motion(rep):
+    trajs = _smooth_trajs()
+    far = np.cumsum(np.full((4, 3), 0.9), axis=0) + 40.0  # fast and far: no training window is near
+    cv = _prior(rep, "constant_velocity").fit(trajs)
+    np.testing.assert_allclose(cv.predict_next(far[None])[0][0], 2 * far[-1] - far[-2], atol=1e-9)
+    assert cv.predict_next(far[None])[1][0] == pytest.approx(0.8, rel=1e-9)  # the prior variance a1
+    assert np.allclose(cv.out_mean_, 0.0)  # scaled, not centred
+    zero = _prior(rep, "zero").fit(trajs)  # the paper's GP reverts to the mean training output instead
+    expect = zero.out_mean_ + (far[-1] if rep == "relative" else 0.0)
+    np.testing.assert_allclose(zero.predict_next(far[None])[0][0], expect, atol=1e-9)
+
+
+def test_linear_prior_recovers_a_linear_system_and_its_loo_choice():
+    rng = np.random.default_rng(0)
+    B = np.array([[0.8, 0.1], [0.0, 0.7]])  # s_{t+1} = s_t + B (s_t - s_{t-1}): translation invariant
+    A1, A2 = np.eye(2) + B, -B
+    trajs = []
+    for _ in range(5):
+        x = [rng.normal(size=2), rng.normal(size=2)]
+        for _ in range(200):
+            x.append(A1 @ x[-1] + A2 @ x[-2] + 0.01 * rng.normal(size=2))
+        trajs.append(np.array(x))
+    dyn = GPDynamics(history=3, mean="linear", max_windows=50, optimize=False).fit(trajs)
+    A = dyn.prior_.A  # (d, T, d), T = 3: the oldest state gets ~0 weight
+    np.testing.assert_allclose(A.sum(axis=1), np.broadcast_to(np.eye(2), (2, 2)), atol=1e-12)  # invariance
+    np.testing.assert_allclose(A[:, -2, :], A2, atol=0.1)
+    np.testing.assert_allclose(A[:, 0, :], 0.0, atol=0.05)
+    np.testing.assert_allclose(A[:, -1, :], A1, atol=0.1)
+    W = np.stack([trajs[0][i:i + 3] for i in range(150)])  # one-step error at the noise level (0.01)
+    err = dyn.prior_(W) - (W[:, -1] @ A1.T + W[:, -2] @ A2.T)
+    assert np.sqrt(np.mean(err**2)) < 0.005
+    assert dyn.prior_.info["n_windows"] == 5 * 199  # all windows, not max_windows
+    # the closed-form LOO error equals refitting without each point
+    from humanpred.dynamics.means import ridge_loo
+
+    F, Y = rng.normal(size=(25, 3)), rng.normal(size=(25, 2))
+    _, info = ridge_loo(F, Y, np.array([0.3]))
+    fs = np.sqrt(np.mean(F**2, axis=0))  # the scaling from all points, as ridge_loo does
+    Z = F / fs
+    lam = 0.3 * np.mean(np.linalg.svd(Z, compute_uv=False) ** 2)
+    errs = []
+    for i in range(25):
+        keep = np.arange(25) != i
+        W = np.linalg.solve(Z[keep].T @ Z[keep] + lam * np.eye(3), Z[keep].T @ Y[keep])
+        errs.append(np.mean((Y[i] - Z[i] @ W) ** 2))
+    assert info["loo_mse"] == pytest.approx(np.mean(errs), rel=1e-10)
+
+
+def test_prior_mean_save_load_round_trip_and_bad_names(tmp_path):
+    dyn = GPDynamics(history=4, mean="linear", window_encoding="relative", max_windows=60,
+                     gp_options={"max_iter": 5}).fit(_smooth_trajs())
+    back = GPDynamics.load(dyn.save(tmp_path / "m.npz"))
+    past = _smooth_trajs(1, 20, seed=9)[0][:4]
+    np.testing.assert_array_equal(back.rollout(past, 5)[0], dyn.rollout(past, 5)[0])
+    assert back.mean == "linear" and back.prior_.name == "linear"
+    assert dyn.gp_.alpha1 <= 10.0 * (1 + 1e-9)  # the capped amplitude (ALPHA1_MAX)
+    with pytest.raises(UnknownNameError, match="constant_velocity"):
+        GPDynamics(mean="ridge")
+    with pytest.raises(UnknownNameError, match="exact, sparse"):
+        GPDynamics(gp="inducing")
+
+
+def test_sampled_rollouts_with_noise_spread_wider():
+    dyn = _prior("relative", "constant_velocity").fit(_smooth_trajs())
+    past = _smooth_trajs(1, 20, seed=9)[0][:4]
+    latent = dyn.sample(past, 5, n=200, seed=1).std(axis=0)
+    noisy = dyn.sample(past, 5, n=200, seed=1, noise=True).std(axis=0)
+    assert np.all(noisy[0] > latent[0])
+
+
+def test_sparse_gp_option():
+    pytest.importorskip("humanpred.gp.sparse", reason="the sparse GP is written on another branch")
+    dyn = GPDynamics(history=4, gp="sparse", n_inducing=20, mean="constant_velocity", optimize=False)
+    dyn.fit(_smooth_trajs())
+    assert type(dyn.gp_).__name__ == "SparseTrajectoryGP"
+    past = _smooth_trajs(1, 20, seed=9)[0][:4]
+    mean, var = dyn.rollout(past, 5)
+    assert mean.shape == (5, 3) and var.shape == (5,) and np.all(np.isfinite(mean))
+    w = past + 0.01
+    _, _, dmean, _ = dyn.predict_next_with_gradients(w[None])
+    assert_jacobian(lambda x: dyn.predict_next(x[None])[0][0], w, dmean[0], rtol=1e-5, atol=1e-8)
+
+
+def test_the_prior_mean_auto_rule():
+    from humanpred.dynamics.means import resolve_prior_mean
+
+    assert resolve_prior_mean("auto", "state", 10) == "zero"  # the paper's 1-D data: the paper's GP
+    assert resolve_prior_mean("auto", "wrist", 10) == "linear"
+    assert resolve_prior_mean("auto", "arm", 2) == "zero"  # the linear prior needs history >= 3
+    assert resolve_prior_mean("auto", "joint_angles", 10) == "zero"  # not benchmarked; stiff trajopt
+    assert resolve_prior_mean("constant_velocity", "wrist", 10) == "constant_velocity"
+    with pytest.raises(UnknownNameError):
+        resolve_prior_mean("ridge", "wrist", 10)
+    assert predictors.get("gp_multistep", representation="wrist").dynamics.mean == "linear"
+    assert predictors.get("gp_multistep", representation="state").dynamics.mean == "zero"
+    with pytest.raises(InputError, match="history >= 3"):
+        GPDynamics(history=2, mean="linear").fit(_smooth_trajs())

@@ -30,7 +30,7 @@ class LSTMPredictor(Predictor):
         self.model.fit(trajectories)
 
     def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
-        return self.model.rollout(past, steps)
+        return self.model.rollout(past, steps)[0]
 
     def predict_batch(
         self, pasts: np.ndarray, steps: int, goals: np.ndarray | None = None
@@ -38,4 +38,4 @@ class LSTMPredictor(Predictor):
         """All windows rolled out together by the network: pasts (B, T', d) -> (B, steps, d)."""
         if self.dim_ is None:
             raise NotFittedError(f"{self.name} is not fitted; call fit(trajectories) first")
-        return self.model.rollout_batch(np.asarray(pasts, dtype=np.float64), steps)
+        return self.model.rollout_batch(np.asarray(pasts, dtype=np.float64), steps)[0]

@@ -350,9 +350,9 @@ class GPDynamics:
                 if self.gp == "sparse":
                     from humanpred.gp.sparse import SPARSE_GP_FORMAT, SPARSE_GP_FORMAT_VERSION
 
-                    check_format(header["gp"], SPARSE_GP_FORMAT, SPARSE_GP_FORMAT_VERSION, f"{path} (its GP)")
+                    check_format(header["gp"], SPARSE_GP_FORMAT, SPARSE_GP_FORMAT_VERSION, f"{path}: header['gp']")
                 else:
-                    check_format(header["gp"], GP_FORMAT, GP_FORMAT_VERSION, f"{path} (its GP)")
+                    check_format(header["gp"], GP_FORMAT, GP_FORMAT_VERSION, f"{path}: header['gp']")
                 gp_arrays = {k[4:]: z[k] for k in z.files if k.startswith("gp__")}
                 gp_cls = _sparse_gp_class() if self.gp == "sparse" else TrajectoryGP
                 self.gp_ = gp_cls.from_state_dict(header["gp"], gp_arrays)

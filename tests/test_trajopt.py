@@ -7,7 +7,7 @@ from humanpred.data.synthetic.reaches import synthetic_reaches
 from humanpred.dynamics.gp import GPDynamics
 from humanpred.errors import InputError, NotFittedError
 from humanpred.representation import default_model, goal_of
-from humanpred.trajopt.core import (
+from humanpred.trajopt import (
     Jerk,
     SphereObstacles,
     TrajOptProblem,
@@ -17,6 +17,7 @@ from humanpred.trajopt.core import (
     solve,
     state_goal,
 )
+from humanpred.trajopt.slsqp import SLSQPEvaluator
 
 
 def _smooth(n=6, length=80, d=3, seed=0):
@@ -51,12 +52,14 @@ def test_state_space_gradients_match_finite_differences(rep):
     X = pb.initial_states() + 0.02 * np.random.default_rng(1).normal(size=(7, 3))
     _, g = pb.cost_and_grad(X)
     assert_jacobian(lambda x: np.array(pb.cost(x)), X, g, rtol=1e-5, atol=1e-7)
-    z = pb.variables(X)
-    np.testing.assert_allclose(pb.states(z), X, atol=1e-12)
-    assert_jacobian(lambda x: np.array(pb.fun(x)), z, pb.grad(z), rtol=1e-5, atol=1e-7, eps=1e-4)
-    assert_jacobian(lambda x: pb.goal.fun(x), X, pb.goal.jac(X), rtol=1e-5, atol=1e-8)
-    assert_jacobian(obst.fun, X, obst.jac(X), rtol=1e-5, atol=1e-8)
-    assert_jacobian(lambda x: pb._cons("eq", x, False), z, pb._cons("eq", z, True), rtol=1e-5, atol=1e-8)
+    ev = SLSQPEvaluator(pb)
+    z = ev.variables(X)
+    np.testing.assert_allclose(ev.states(z), X, atol=1e-12)
+    assert_jacobian(lambda x: np.array(ev.fun(x)), z, ev.grad(z), rtol=1e-5, atol=1e-7, eps=1e-4)
+    assert_jacobian(lambda x: pb.goal.residual(x), X, pb.goal.jacobian(X), rtol=1e-5, atol=1e-8)
+    assert_jacobian(obst.residual, X, obst.jacobian(X), rtol=1e-5, atol=1e-8)
+    eq = pb.equalities()
+    assert_jacobian(lambda x: ev.constraint(eq, x, False), z, ev.constraint(eq, z, True), rtol=1e-5, atol=1e-8)
 
 
 def test_joint_angle_gradients_match_finite_differences(ja_dyn, reaches):
@@ -78,11 +81,12 @@ def test_joint_angle_gradients_match_finite_differences(ja_dyn, reaches):
         return wrapped
 
     assert_jacobian(on_free(lambda x: np.array(pb.cost(x))), X[:, f], g[:, f], rtol=1e-5, atol=1e-7)
-    assert_jacobian(goal.fun, X, goal.jac(X), rtol=1e-5, atol=1e-8)
-    assert_jacobian(obst.fun, X, obst.jac(X), rtol=1e-5, atol=1e-8)
-    z = pb.variables(X)
-    assert_jacobian(lambda x: np.array(pb.fun(x)), z, pb.grad(z), rtol=1e-5, atol=1e-7, eps=1e-4)
-    lim = pb.scipy_constraints(True, limit_joints=[13])[-1]
+    assert_jacobian(goal.residual, X, goal.jacobian(X), rtol=1e-5, atol=1e-8)
+    assert_jacobian(obst.residual, X, obst.jacobian(X), rtol=1e-5, atol=1e-8)
+    ev = SLSQPEvaluator(pb)
+    z = ev.variables(X)
+    assert_jacobian(lambda x: np.array(ev.fun(x)), z, ev.grad(z), rtol=1e-5, atol=1e-7, eps=1e-4)
+    lim = ev.scipy_constraints(True, limit_joints=[13])[-1]
     assert_jacobian(lim["fun"], z, lim["jac"](z), rtol=1e-5, atol=1e-8)
 
 

@@ -45,6 +45,7 @@ from scipy.optimize import least_squares
 
 from humanpred.errors import InputError, UnknownNameError
 from humanpred.kinematics.model import LENGTH_JOINTS, HumanModel
+from humanpred.kinematics.tracking import track_positions
 
 __all__ = ["IKResult", "fit_ik", "fit_segment_lengths", "track_frame", "TRUNK_JOINTS", "PELVIS_TRANSLATION"]
 
@@ -481,7 +482,7 @@ def track_frame(
     path = np.asarray(path, dtype=np.float64)
     if path.ndim != 2 or path.shape[1] != 3 or not np.all(np.isfinite(path)):
         raise InputError(f"path must be a finite (n, 3) array, got shape {path.shape}")
-    fid = model.frame_id(frame)
+    model.frame_id(frame)  # UnknownNameError lists the frames
     free = np.array([model.joint_index(j) for j in free_joints], dtype=int)
     damp = np.full(free.size, 1e-4)
     for k, v in (joint_weights or {}).items():
@@ -492,19 +493,7 @@ def track_frame(
             c[list(free_joints).index(k)] = float(v)
     else:
         c = np.full(free.size, float(posture_weight))
-    c2 = c**2
-    q = model.clip_to_limits(model._check_q(q_start))
-    qp = q.copy() if q_posture is None else model._check_q(q_posture)
-    lo, hi = model.lower[free], model.upper[free]
-    A0 = np.diag(damp + c2)
-    out = np.empty((path.shape[0], model.nq))
-    for i, target in enumerate(path):
-        for _ in range(iterations):
-            P, J = model._pos_jac_ids([fid], q)
-            Jf = J[0][:, free]
-            e = target - P[0]
-            g = Jf.T @ e - c2 * (q[free] - qp[free])
-            dq = np.linalg.solve(Jf.T @ Jf + A0, g)
-            q[free] = np.clip(q[free] + dq, lo, hi)
-        out[i] = q
-    return out
+    q = model.clip_to_limits(model.check_q(q_start))
+    qp = q.copy() if q_posture is None else model.check_q(q_posture)
+    return track_positions(model, frame, path, q, free, damp, iterations=iterations, posture_weight=c**2,
+                           q_posture=qp)

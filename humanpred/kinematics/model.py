@@ -189,13 +189,16 @@ class HumanModel:
         """q clipped into [lower, upper]."""
         return np.clip(np.asarray(q, dtype=np.float64), self.lower, self.upper)
 
-    def _check_q(self, q: np.ndarray) -> np.ndarray:
+    def check_q(self, q: np.ndarray) -> np.ndarray:
+        """q as a float (nq,) array; InputError for a wrong shape or NaN/inf."""
         q = np.asarray(q, dtype=np.float64)
         if q.shape != (self.nq,):
             raise InputError(f"q has shape {q.shape}; expected ({self.nq},) in the order of joint_names")
         if not np.all(np.isfinite(q)):
             raise InputError("q contains NaN or inf")
         return q
+
+    _check_q = check_q
 
     def _check_traj(self, Q: np.ndarray) -> np.ndarray:
         Q = np.asarray(Q, dtype=np.float64)

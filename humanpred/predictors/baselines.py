@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from humanpred.errors import InputError
+from humanpred.kinematics.tracking import track_positions
 from humanpred.predictors.base import Predictor, register
 from humanpred.representation import default_model, goal_slice
 
@@ -63,22 +64,10 @@ class LinearToGoal(Predictor):
         # e.g. when the person steps towards the shelf
         free = np.ones(model.nq, dtype=bool)
         free[list(model.length_indices)] = False
-        w_inv = np.where(arm_joint_mask(model), 1.0, 1.0 / self.trunk_cost)[free]
+        damping = self.damping * np.where(arm_joint_mask(model), 1.0, self.trunk_cost)[free]
         start = model.frame_position("wrist", q0)
-        q = q0.copy()
-        out = np.empty((len(frac), q0.size))
-        for k, f in enumerate(frac[:, 0]):
-            target = start + f * (goal - start)
-            for _ in range(self.iterations):
-                err = target - model.frame_position("wrist", q)
-                if np.linalg.norm(err) < 1e-7:
-                    break
-                J = model.frame_jacobian("wrist", q)[:, free]
-                JW = J * w_inv
-                dq = JW.T @ np.linalg.solve(JW @ J.T + self.damping * np.eye(3), err)
-                q[free] = np.clip(q[free] + dq, model.lower[free], model.upper[free])
-            out[k] = q
-        return out
+        targets = start + frac * (goal - start)
+        return track_positions(model, "wrist", targets, q0, free, damping, iterations=self.iterations, tol=1e-7)
 
 
 def arm_joint_mask(model: Any) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""gp_trajopt and ja_trajopt: eq. (5) solved from the gp_multistep rollout."""
+"""gp_trajopt and ja_trajopt: eq. (5) solved from the gp_multistep rollout (structured SQP by default,
+``solver="slsqp"`` for the paper's SLSQP)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from humanpred.representation import default_model, goal_slice
 
 
 class _TrajOptMixin:
-    """Shared by gp_trajopt and ja_trajopt: eq. (5) solved by SLSQP from the gp_multistep rollout."""
+    """Shared by gp_trajopt and ja_trajopt: eq. (5) solved from the gp_multistep rollout."""
 
     uses_goal = True
     last_result_: Any = None
@@ -21,27 +22,33 @@ class _TrajOptMixin:
     def _trajopt_init(
         self,
         gamma: float | None,
-        max_iter: int,
+        max_iter: int | None,
         tol: float,
         constraint_tol: float,
         metric: str,
         jerk_weight: float,
         obstacles: dict[str, Any] | None,
+        solver: str,
     ) -> None:
-        from humanpred.trajopt.core import DEFAULT_GAMMA, METRICS
+        from humanpred.trajopt.problem import DEFAULT_GAMMA, METRICS
+        from humanpred.trajopt.solve import SOLVERS
 
         if metric not in METRICS:
             raise UnknownNameError("metric", metric, METRICS)
+        if solver not in SOLVERS:
+            raise UnknownNameError("solver", solver, SOLVERS)
+        self.solver = solver
         self.gamma = DEFAULT_GAMMA if gamma is None else float(gamma)
         if not (np.isfinite(self.gamma) and self.gamma >= 0):
             raise InputError(f"gamma must be finite and >= 0, got {gamma}")
-        self.max_iter, self.tol, self.constraint_tol = int(max_iter), float(tol), float(constraint_tol)
+        self.max_iter = None if max_iter is None else int(max_iter)
+        self.tol, self.constraint_tol = float(tol), float(constraint_tol)
         self.metric, self.jerk_weight = metric, float(jerk_weight)
         self.obstacles = dict(obstacles) if obstacles else None
         self.last_result_ = None
 
     def _terms(self, model: Any) -> list[Any]:
-        from humanpred.trajopt.core import Jerk, SphereObstacles, frame_coords
+        from humanpred.trajopt.terms import Jerk, SphereObstacles, frame_coords
 
         terms: list[Any] = []
         if self.jerk_weight > 0:
@@ -58,19 +65,21 @@ class _TrajOptMixin:
         return terms
 
     def _solve(self, past: np.ndarray, steps: int, goal_term: Any, model: Any) -> np.ndarray:
-        from humanpred.trajopt.core import TrajOptProblem, solve
+        from humanpred.trajopt.problem import TrajOptProblem
+        from humanpred.trajopt.solve import solve
 
         problem = TrajOptProblem(
             self.dynamics, past, steps, gamma=self.gamma, goal=goal_term, terms=self._terms(model),
             metric=self.metric,
         )
-        self.last_result_ = solve(problem, max_iter=self.max_iter, tol=self.tol, constraint_tol=self.constraint_tol)
+        self.last_result_ = solve(problem, solver=self.solver, max_iter=self.max_iter, tol=self.tol,
+                                  constraint_tol=self.constraint_tol)
         return self.last_result_.states
 
     def predict_batch(
         self, pasts: np.ndarray, steps: int, goals: np.ndarray | None = None
     ) -> np.ndarray:
-        """One SLSQP solve per window (:attr:`last_result_` holds the last window's result)."""
+        """One solve per window (:attr:`last_result_` holds the last window's result)."""
         if self.dim_ is None:
             raise NotFittedError(f"{self.name} is not fitted; call fit(trajectories) first")
         return Predictor.predict_batch(self, pasts, steps, goals)  # type: ignore[arg-type]
@@ -83,13 +92,15 @@ class GPTrajOpt(_TrajOptMixin, GPMultistep):
 
     Args:
         gamma: variance weight of eq. (5) (default :data:`humanpred.trajopt.DEFAULT_GAMMA`).
-        max_iter, tol, constraint_tol: SLSQP iterations, its ftol, the accepted constraint violation.
+        solver: "sqp" (default, the structured SQP) or "slsqp" (the paper's SLSQP).
+        max_iter, tol, constraint_tol: solver iterations (None: the solver's default, 100 SQP / 200 SLSQP),
+            SLSQP's ftol, the accepted constraint violation.
         metric: ``"normalized"`` (residuals in the GP's output units) or ``"state"``.
         jerk_weight: weight of the optional squared-jerk term (0: off).
         obstacles: optional {"centers": (n, 3), "radii": (n,), "frames": (...)} spheres the wrist and elbow
             avoid (needs ``wrist`` or ``arm`` data).
         Other keyword arguments as for gp_multistep. ``last_result_`` is the TrajOptResult of the last call;
-        when a solve fails, the prediction is SLSQP's last iterate (or the rollout for an unreachable goal).
+        when a solve fails, the prediction is the solver's last iterate (or the rollout for an unreachable goal).
     """
 
     def __init__(
@@ -97,21 +108,22 @@ class GPTrajOpt(_TrajOptMixin, GPMultistep):
         representation: str = "state",
         history: int = 10,
         gamma: float | None = None,
-        max_iter: int = 200,
+        max_iter: int | None = None,
         tol: float = 1e-6,
         constraint_tol: float = 1e-6,
         metric: str = "normalized",
         jerk_weight: float = 0.0,
         obstacles: dict[str, Any] | None = None,
+        solver: str = "sqp",
         **options: Any,
     ) -> None:
         if representation == "joint_angles":
             raise InputError("gp_trajopt works in state space; use ja_trajopt for joint_angles data")
         super().__init__(representation, history, **options)
-        self._trajopt_init(gamma, max_iter, tol, constraint_tol, metric, jerk_weight, obstacles)
+        self._trajopt_init(gamma, max_iter, tol, constraint_tol, metric, jerk_weight, obstacles, solver)
 
     def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
-        from humanpred.trajopt.core import state_goal
+        from humanpred.trajopt.terms import state_goal
 
         sl = goal_slice(self.representation, past.shape[1])
         assert goal is not None and sl is not None
@@ -134,23 +146,24 @@ class JointAngleTrajOpt(_TrajOptMixin, GPMultistep):
         representation: str = "joint_angles",
         history: int = 10,
         gamma: float | None = None,
-        max_iter: int = 200,
+        max_iter: int | None = None,
         tol: float = 1e-6,
         constraint_tol: float = 1e-6,
         metric: str = "normalized",
         jerk_weight: float = 0.0,
         obstacles: dict[str, Any] | None = None,
         model: Any = None,
+        solver: str = "sqp",
         **options: Any,
     ) -> None:
         if representation != "joint_angles":
             raise InputError(f"ja_trajopt works on joint_angles data, not {representation!r}; use gp_trajopt")
         super().__init__(representation, history, **options)
-        self._trajopt_init(gamma, max_iter, tol, constraint_tol, metric, jerk_weight, obstacles)
+        self._trajopt_init(gamma, max_iter, tol, constraint_tol, metric, jerk_weight, obstacles, solver)
         self.model = model
 
     def _predict(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> np.ndarray:
-        from humanpred.trajopt.core import WristGoal
+        from humanpred.trajopt.terms import WristGoal
 
         assert goal is not None
         if goal.size != 3:

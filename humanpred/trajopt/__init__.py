@@ -1,19 +1,25 @@
-"""Trajectory optimisation of eq. (5): the problem, its cost and constraint terms, the solvers."""
+"""Trajectory optimisation of eq. (5): the problem (immutable), its cost and constraint terms, the solvers
+(structured SQP by default, SLSQP as in the paper)."""
 
 from __future__ import annotations
 
-from humanpred.trajopt.core import (  # noqa: F401
+from humanpred.trajopt.problem import (  # noqa: F401
     CONSTANT_SD,
     DEFAULT_GAMMA,
     DEFAULT_REGULARIZATION,
     METRICS,
     TrajOptProblem,
-    TrajOptResult,
-    blend_to_goal,
-    solve,
 )
+from humanpred.trajopt.result import TrajOptResult  # noqa: F401
+from humanpred.trajopt.solve import SOLVERS, blend_to_goal, solve  # noqa: F401
 from humanpred.trajopt.terms import (  # noqa: F401
     REACH_MARGIN_M,
+    ConstraintTerm,
+    CostTerm,
+    CurvatureBlocks,
+    EqualityConstraint,
+    GoalConstraint,
+    InequalityConstraint,
     Jerk,
     SphereObstacles,
     StateGoal,
@@ -24,11 +30,18 @@ from humanpred.trajopt.terms import (  # noqa: F401
 
 __all__ = [
     "CONSTANT_SD",
+    "ConstraintTerm",
+    "CostTerm",
+    "CurvatureBlocks",
     "DEFAULT_GAMMA",
     "DEFAULT_REGULARIZATION",
+    "EqualityConstraint",
+    "GoalConstraint",
+    "InequalityConstraint",
     "Jerk",
     "METRICS",
     "REACH_MARGIN_M",
+    "SOLVERS",
     "SphereObstacles",
     "StateGoal",
     "TrajOptProblem",

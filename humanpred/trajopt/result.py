@@ -1,0 +1,73 @@
+"""What a trajectory-optimisation solve returns, and the per-phase clock a solve keeps while it runs."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["PhaseClock", "TrajOptResult"]
+
+PHASES = ("gp", "kinematics", "qp")
+
+
+@dataclass
+class PhaseClock:
+    """Seconds spent per phase ("gp": dynamics calls, "kinematics": constraint residuals and Jacobians,
+    "qp": the solver's own linear algebra) and evaluation counts; owned by one solve."""
+
+    seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(PHASES, 0.0))
+    n_fev: int = 0  # cost-only evaluations
+    n_jev: int = 0  # cost + gradient evaluations
+    n_cev: int = 0  # constraint evaluations
+
+    @contextmanager
+    def phase(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] += time.perf_counter() - t0
+
+
+@dataclass
+class TrajOptResult:
+    """What :func:`humanpred.trajopt.solve` returns. ``success`` is False whenever the stopping test is unmet
+    or the constraints are violated beyond the tolerance (``message`` says why); ``states`` is then the best
+    the solver found (or the initialisation).
+
+    Attributes:
+        states: (D, d) optimised states, state units.
+        kkt_residual: ||grad of the Lagrangian||_inf in the scaled states (least-squares multipliers; bound
+            multipliers of the wrong sign count), and kkt_tolerance the stopping test's bound on it.
+        time_s: wall time; gp_time_s (dynamics), kinematics_time_s (constraints: FK, Jacobians), qp_time_s
+            (the solver's own work: SLSQP's internals, or the SQP's banded QPs) split it; solver_time_s is
+            everything but GP and kinematics (kept for earlier callers); times holds the same by phase.
+    """
+
+    states: np.ndarray
+    success: bool
+    message: str
+    n_iter: int
+    n_fev: int
+    n_jev: int
+    cost: float
+    initial_cost: float
+    cost_terms: dict[str, float]
+    initial_states: np.ndarray
+    constraint_violation: dict[str, float]
+    time_s: float
+    gp_time_s: float
+    constraint_time_s: float
+    solver_time_s: float
+    scipy_message: str = ""
+    solver: str = "slsqp"
+    kkt_residual: float = float("nan")
+    kkt_tolerance: float = float("nan")
+    kinematics_time_s: float = 0.0
+    qp_time_s: float = 0.0
+    n_qp_fallback: int = 0
+    times: dict[str, float] = field(default_factory=dict)

@@ -1,0 +1,193 @@
+"""Eq. (5) by a structured SQP: Gauss-Newton in the scaled states, banded QPs, an l1-merit line search.
+
+Decision variables: the scaled free states Y (D, nf), Y_k = (s_{t+k+1} - s_t) / u, so that
+- the Gauss-Newton Hessian of the mean residuals ||(s_{k+1} - m(w_k)) / u||^2 is block-banded (window k
+  touches the T + 1 states S[k : k + T + 1]: bandwidth (T + 1) nf), as are the jerk's and the regularization's;
+  the variance term adds no curvature (zero is PSD; its Hessian is not in general);
+- joint limits are simple bounds on Y.
+The goal constraint is linearised through its Jacobian (the FK Jacobian for the wrist), and the Lagrangian
+curvature of a nonlinear goal (sum_i lam_i d^2 c_i on the last state, by finite differences of its
+Jacobian) is added after projection onto the PSD cone. Each QP (:mod:`humanpred.trajopt.qp`): banded
+Cholesky, the goal rows by a Schur complement, the bounds by an active-set loop; OSQP when the loop does not
+settle, when many bounds are active, or with inequality terms (obstacles). Globalisation: backtracking on
+the l1 merit V + mu (|c_eq|_1 + |max(0, -c_in)|_1), with one second-order correction of a rejected full step
+(against the Maratos effect of the curved wrist goal).
+
+Stopping test (issue 12): ||grad_Y L||_inf <= kkt_rtol * max(1, ||grad_Y V(X0)||_inf) (least-squares
+multipliers, :func:`humanpred.trajopt.optimality.kkt_residual`) and constraint violation <= constraint_tol.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from humanpred.trajopt.optimality import kkt_residual, make_result, scaled_gradient, scaled_jacobian
+from humanpred.trajopt.problem import TrajOptProblem
+from humanpred.trajopt.qp import QPSolution, solve_banded_qp, solve_osqp
+from humanpred.trajopt.result import PhaseClock, TrajOptResult
+from humanpred.trajopt.terms.base import CurvatureBlocks
+from humanpred.trajopt.terms.goals import GoalConstraint, StateGoal
+
+__all__ = ["solve_sqp", "assemble_hessian"]
+
+ARMIJO = 1e-4
+MIN_STEP = 1e-10
+FD_STEP = 1e-6  # finite-difference step of the goal's Lagrangian curvature (state units)
+
+
+@dataclass
+class _Point:
+    """Everything the SQP needs at one iterate."""
+
+    Y: np.ndarray  # (n,)
+    X: np.ndarray  # (D, d)
+    f: float
+    g: np.ndarray  # (n,)
+    blocks: list[CurvatureBlocks]
+    c_eq: np.ndarray
+    A: np.ndarray  # (m, n)
+    c_in: np.ndarray
+    C: np.ndarray  # (p, n)
+
+    def infeasibility(self) -> float:
+        return float(np.abs(self.c_eq).sum() + np.maximum(-self.c_in, 0.0).sum())
+
+
+def assemble_hessian(problem: TrajOptProblem, blocks: list[CurvatureBlocks]) -> tuple[np.ndarray, int]:
+    """sum 2 J^T J of the curvature blocks in the scaled free states: dense (n, n) and its bandwidth u."""
+    T, D, f, nf = problem.T, problem.horizon, problem.free, problem.n_free
+    n = D * nf
+    H = np.zeros((n, n))
+    u = nf - 1
+    for blk in blocks:
+        J = blk.jacobian[..., f] * problem.scale[f]  # (G, r, w, nf), w.r.t. Y
+        G, r, w, _ = J.shape
+        JJ = 2.0 * np.einsum("gri,grj->gij", J.reshape(G, r, w * nf), J.reshape(G, r, w * nf))
+        for k, s in enumerate(np.asarray(blk.start)):
+            skip = max(T - int(s), 0)  # rows of the observed past are not variables
+            if skip >= w:
+                continue
+            a = (int(s) + skip - T) * nf
+            sub = JJ[k, skip * nf :, skip * nf :]
+            H[a : a + sub.shape[0], a : a + sub.shape[0]] += sub
+            u = max(u, sub.shape[0] - 1)
+    return H, min(u, n - 1)
+
+
+def _goal_curvature(problem: TrajOptProblem, x: np.ndarray, lam: np.ndarray) -> np.ndarray | None:
+    """PSD part of sum_i lam_i d^2 c_i / dY_last^2 (nf, nf) for a nonlinear goal, or None (linear goal)."""
+    goal = problem.goal
+    if not isinstance(goal, GoalConstraint) or isinstance(goal, StateGoal) or not lam.size:
+        return None
+    free = np.flatnonzero(problem.free)
+    g0 = goal.last_jacobian(x).T @ lam[: goal.target.size]
+    Hc = np.empty((free.size, free.size))
+    for i, j in enumerate(free):
+        xp = x.copy()
+        xp[j] += FD_STEP
+        Hc[:, i] = (goal.last_jacobian(xp).T @ lam[: goal.target.size] - g0)[free] / FD_STEP
+    s = problem.scale[free]
+    Hc = 0.5 * (Hc + Hc.T) * s[:, None] * s[None, :]
+    w, V = np.linalg.eigh(Hc)
+    return (V * np.maximum(w, 0.0)) @ V.T
+
+
+def _evaluate(problem: TrajOptProblem, Y: np.ndarray, clock: PhaseClock) -> _Point:
+    X = problem.from_scaled(Y)
+    f, G, blocks = problem.gauss_newton(X, clock)
+    eq, ineq = problem.equalities(), problem.inequalities()
+    return _Point(Y, X, f, scaled_gradient(problem, G), blocks,
+                  problem.residuals(X, eq, clock), scaled_jacobian(problem, problem.jacobians(X, eq, clock)),
+                  problem.residuals(X, ineq, clock), scaled_jacobian(problem, problem.jacobians(X, ineq, clock)))
+
+
+def _merit_value(problem: TrajOptProblem, Y: np.ndarray, mu: float, clock: PhaseClock) -> tuple[float, float]:
+    X = problem.from_scaled(Y)
+    f = problem.cost(X, clock)
+    c = problem.residuals(X, problem.equalities(), clock)
+    ci = problem.residuals(X, problem.inequalities(), clock)
+    return f + mu * float(np.abs(c).sum() + np.maximum(-ci, 0.0).sum()), f
+
+
+def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constraint_tol: float, kkt_rtol: float,
+              clock: PhaseClock, t_start: float, initial_cost: float, goal_curvature: bool = True,
+              qp: str = "auto") -> TrajOptResult:
+    """SQP from in-bounds states X0 (D, d); see :func:`humanpred.trajopt.solve.solve`.
+
+    Args:
+        qp: "auto" (banded, OSQP as fallback), "banded" (no fallback) or "osqp" (every QP by OSQP).
+    """
+    D, nf = problem.horizon, problem.n_free
+    lo_y = np.tile((problem.lower[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free], D)
+    hi_y = np.tile((problem.upper[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free], D)
+    pt = _evaluate(problem, problem.to_scaled(X0).ravel(), clock)
+    kkt_tol = kkt_rtol * max(1.0, float(np.abs(pt.g).max(initial=0.0)))
+    mu, n_fallback = 0.0, 0
+    at_lo = at_hi = None
+    lam_ls = np.zeros(pt.c_eq.size)
+    msg, ok, it = "", False, 0
+    for it in range(max_iter + 1):
+        kkt, lam_ls = kkt_residual(problem, pt.X, pt.g, pt.A, pt.C, pt.c_in)
+        viol = max(float(np.abs(pt.c_eq).max(initial=0.0)), float(np.maximum(-pt.c_in, 0).max(initial=0.0)))
+        if kkt <= kkt_tol and viol <= constraint_tol:
+            ok, msg = True, "converged"
+            break
+        if it == max_iter:
+            msg = (f"SQP did not converge in {max_iter} iterations (KKT residual {kkt:.2e} > {kkt_tol:.1e} or "
+                   f"violation {viol:.2e} > {constraint_tol:g})")
+            break
+        with clock.phase("qp"):
+            H, u = assemble_hessian(problem, pt.blocks)
+            if goal_curvature:
+                Hc = _goal_curvature(problem, pt.X[-1], lam_ls)
+                if Hc is not None:
+                    H[-nf:, -nf:] += Hc
+            H[np.diag_indices_from(H)] += 1e-12 * max(1.0, float(np.abs(np.diag(H)).max()))
+            dlo, dhi = lo_y - pt.Y, hi_y - pt.Y
+            sol: QPSolution | None = None
+            if qp != "osqp" and not pt.C.shape[0]:
+                sol = solve_banded_qp(H, u, pt.g, pt.A, -pt.c_eq, dlo, dhi, at_lo=at_lo, at_hi=at_hi)
+                if not sol.ok and qp == "banded":
+                    msg = f"QP failed: {sol.message}"
+                    break
+            if sol is None or not sol.ok:
+                n_fallback += sol is not None
+                sol = solve_osqp(H, pt.g, pt.A, -pt.c_eq, dlo, dhi, pt.C, -pt.c_in)
+                if not sol.ok:
+                    msg = f"QP failed: {sol.message}"
+                    break
+        at_lo, at_hi = sol.at_lo, sol.at_hi
+        dy = sol.dx
+        mu = max(mu, 1.5 * float(np.abs(np.concatenate([sol.lam, sol.nu])).max(initial=0.0)) + 1e-8)
+        phi0 = pt.f + mu * pt.infeasibility()
+        dphi = float(pt.g @ dy) - mu * pt.infeasibility()
+        if dphi >= 0 and np.abs(dy).max(initial=0.0) < 1e-14:
+            msg = "SQP stalled: the QP step is zero but the stopping test is unmet"
+            break
+        alpha, new = 1.0, None
+        trial = _evaluate(problem, np.clip(pt.Y + dy, lo_y, hi_y), clock)
+        if trial.f + mu * trial.infeasibility() <= phi0 + ARMIJO * dphi:
+            new = trial
+        elif qp != "osqp" and not pt.C.shape[0] and trial.c_eq.size:  # second-order correction
+            with clock.phase("qp"):
+                soc = solve_banded_qp(H, u, np.zeros_like(pt.g), pt.A, -trial.c_eq, dlo - dy, dhi - dy,
+                                      at_lo=at_lo, at_hi=at_hi)
+            if soc.ok:
+                phi_s, _ = _merit_value(problem, np.clip(pt.Y + dy + soc.dx, lo_y, hi_y), mu, clock)
+                if phi_s <= phi0 + ARMIJO * dphi:
+                    new = _evaluate(problem, np.clip(pt.Y + dy + soc.dx, lo_y, hi_y), clock)
+        while new is None and alpha > MIN_STEP:
+            alpha *= 0.5
+            phi_a, _ = _merit_value(problem, pt.Y + alpha * dy, mu, clock)
+            if phi_a <= phi0 + ARMIJO * alpha * dphi:
+                new = _evaluate(problem, pt.Y + alpha * dy, clock)
+        if new is None:
+            msg = f"line search failed at iteration {it + 1} (KKT residual {kkt:.2e})"
+            break
+        pt = new
+    X = pt.X
+    kkt = kkt_residual(problem, X, pt.g, pt.A, pt.C, pt.c_in)[0]
+    return make_result(problem, X, X0, initial_cost, ok, msg, it, clock, t_start, constraint_tol, "sqp", kkt,
+                       kkt_tol, n_fallback=n_fallback)

@@ -1,0 +1,104 @@
+"""The plug-in points of trajectory optimisation: cost terms and constraint terms (pink's Task and mink's
+Limit are the model: a term is data plus its value and derivatives; the solvers know nothing else about it).
+
+Every term works on the decision states X (D, d) (the predicted states s_{t+1..t+D}, state units) or on the
+full sequence S (T + D, d) = (observed past window, X):
+
+- :class:`CostTerm`: a value and its gradient w.r.t. S, and optionally its Gauss-Newton curvature as
+  :class:`CurvatureBlocks` (what the structured SQP solver assembles into its banded Hessian).
+- :class:`ConstraintTerm`: a residual c(X) and its Jacobian (m, D, d); :class:`EqualityConstraint`
+  (c = 0) and :class:`InequalityConstraint` (c >= 0) tell the solvers which kind it is.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from humanpred.errors import InputError
+
+if TYPE_CHECKING:
+    from humanpred.kinematics.model import HumanModel
+
+__all__ = ["CostTerm", "ConstraintTerm", "EqualityConstraint", "InequalityConstraint", "CurvatureBlocks"]
+
+
+@dataclass(frozen=True)
+class CurvatureBlocks:
+    """A PSD curvature sum_g 2 J_g^T J_g of residual groups that each touch ``width`` consecutive rows of S.
+
+    Attributes:
+        start: (G,) row of S of the first state each group touches.
+        jacobian: (G, r, width, d) d(residuals of group g)/d(S[start_g : start_g + width]), state units.
+    """
+
+    start: np.ndarray
+    jacobian: np.ndarray
+
+
+def finite_vector(name: str, value: Any, size: int | None = None) -> np.ndarray:
+    """``value`` as a finite float vector (of ``size`` values if given); InputError otherwise."""
+    try:
+        v = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be numeric, got {value!r}") from None
+    if size is not None and v.size != size:
+        raise InputError(f"{name} has {v.size} values; expected {size}")
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"{name} contains NaN or inf: {v}")
+    return v
+
+
+class CostTerm(ABC):
+    """A cost added to eq. (5). Subclasses set ``name`` (the key in ``TrajOptResult.cost_terms``)."""
+
+    name: str = "cost"
+    #: the human model the term evaluates (None: works on the state coordinates)
+    model: HumanModel | None = None
+
+    @abstractmethod
+    def value_and_grad(self, S: np.ndarray, T: int, scale: np.ndarray) -> tuple[float, np.ndarray]:
+        """S (T + D, d) -> value and gradient (T + D, d); ``scale`` (d,) is the problem's metric scale."""
+
+    def curvature(self, S: np.ndarray, T: int, scale: np.ndarray) -> CurvatureBlocks | None:
+        """A positive semi-definite (Gauss-Newton) curvature of the term, or None (taken as zero)."""
+        return None
+
+    def validate(self, d: int) -> None:  # noqa: B027 (optional hook: most terms work on any d)
+        """Raise InputError if the term cannot work on d-dimensional states."""
+
+
+class ConstraintTerm(ABC):
+    """A constraint on the decision states. Subclass :class:`EqualityConstraint` or
+    :class:`InequalityConstraint`."""
+
+    model: HumanModel | None = None
+
+    @abstractmethod
+    def residual(self, X: np.ndarray) -> np.ndarray:
+        """X (D, d) -> (m,) residual (metres or state units)."""
+
+    @abstractmethod
+    def jacobian(self, X: np.ndarray) -> np.ndarray:
+        """X (D, d) -> (m, D, d) d residual / d X."""
+
+    def validate(self, d: int) -> None:  # noqa: B027 (optional hook: most terms work on any d)
+        """Raise InputError if the term cannot work on d-dimensional states."""
+
+    # the names of the earlier interface (SLSQP's fun / jac)
+    def fun(self, X: np.ndarray) -> np.ndarray:
+        return self.residual(X)
+
+    def jac(self, X: np.ndarray) -> np.ndarray:
+        return self.jacobian(X)
+
+
+class EqualityConstraint(ConstraintTerm):
+    """residual(X) = 0."""
+
+
+class InequalityConstraint(ConstraintTerm):
+    """residual(X) >= 0."""

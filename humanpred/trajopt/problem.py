@@ -174,9 +174,21 @@ class TrajOptProblem:
         put("lower", _readonly(lo))
         put("upper", _readonly(hi))
         put("ref", _readonly(self.window[-1]))
-        X, _ = dyn.rollout(self.window, self.horizon)  # the gp_multistep mean rollout (eq. 4)
-        X[:, ~self.free] = self.ref[~self.free]
-        put("rollout", _readonly(np.clip(X, lo, hi)))
+        put("rollout", _readonly(self._bounded_rollout()))
+
+    def _bounded_rollout(self) -> np.ndarray:
+        """The gp_multistep mean rollout (eq. 4) with every predicted state put into the bounds (fixed
+        coordinates held) before it enters the next window: (D, d). Within the bounds it is the plain
+        rollout; where the GP's extrapolation leaves the joint limits (it does at D = 120), clipping each
+        state keeps the later windows consistent, so eq. (5) starts small instead of at 1e5."""
+        S = np.vstack([self.window, np.zeros((self.horizon, self.dim))])
+        fixed = ~self.free
+        for k in range(self.horizon):
+            mean, _ = self.dynamics.predict_next(S[None, k : k + self.T])
+            x = np.clip(mean[0], self.lower, self.upper)
+            x[fixed] = self.ref[fixed]
+            S[self.T + k] = x
+        return S[self.T :]
 
     # ---- structure -------------------------------------------------------------------------------------
     @property
@@ -217,7 +229,8 @@ class TrajOptProblem:
         return X
 
     def initial_states(self) -> np.ndarray:
-        """The gp_multistep mean rollout (eq. 4), fixed coordinates held, clipped into the bounds: (D, d)."""
+        """The gp_multistep mean rollout (eq. 4), fixed coordinates held, each state clipped into the bounds
+        before it enters the next window (see :meth:`_bounded_rollout`): (D, d)."""
         return self.rollout.copy()
 
     # ---- cost, eq. (5) -----------------------------------------------------------------------------

@@ -6,9 +6,12 @@ H (n, n) is symmetric positive definite and banded (the Gauss-Newton Hessian of 
 window k couples the T + 1 states it touches, bandwidth (T + 1) d); A (m, n) holds the few goal rows.
 
 :func:`solve_banded_qp` (no C): a banded Cholesky of H (scipy.linalg.cholesky_banded, O(n u^2) for
-bandwidth u), the goal rows by the Schur complement A H^-1 A^T (m x m), and the bounds by an active-set loop:
-variables that leave their box are fixed on it (their rows and columns of H replaced by the identity,
-which keeps the band), fixed ones whose multiplier has the wrong sign are released, until neither happens.
+bandwidth u), the goal rows by the Schur complement A H^-1 A^T (m x m), and the bounds by the primal
+active-set method: variables in the working set are fixed on their bound (their rows and columns of H
+replaced by the identity's, which keeps the band); a step that would leave the box stops at the first bound
+(which joins the set); at the subproblem's minimiser the bound whose multiplier has the most wrong sign
+leaves it. The start is a point of the box that meets the goal rows, found on the few variables the goal
+touches (scipy's bounded least squares); none means the linearised goal is out of reach.
 :func:`solve_osqp`: the general QP by OSQP through qpsolvers (the fallback when many bounds are active or
 the loop does not settle, with inequality rows C, and the cross-check in the tests).
 """
@@ -60,71 +63,121 @@ def _fix_rows(ab: np.ndarray, fixed: np.ndarray) -> np.ndarray:
     return ab
 
 
+def _eqp(ab: np.ndarray, H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, W: np.ndarray,
+         vW: np.ndarray) -> tuple[np.ndarray, np.ndarray] | str:
+    """min 0.5 x^T H x + g^T x s.t. A x = b, x[W] = vW[W]: banded Cholesky, the rows of A by Schur complement.
+    Returns (x, lam) or why it failed."""
+    m = A.shape[0]
+    rhs = -g - (H[:, W] @ vW[W] if W.any() else 0.0)
+    rhs[W] = vW[W]
+    Am = A.copy()
+    Am[:, W] = 0.0
+    bm = b - A[:, W] @ vW[W]
+    try:
+        cb = cholesky_banded(_fix_rows(ab, W) if W.any() else ab, lower=True)
+    except LinAlgError as err:
+        return f"banded Cholesky failed: {err}"
+    Z = cho_solve_banded((cb, True), np.column_stack([rhs, Am.T]))
+    x0, HiAt = Z[:, 0], Z[:, 1:]
+    lam = np.zeros(m)
+    if m:
+        try:
+            lam = np.linalg.solve(Am @ HiAt, Am @ x0 - bm)  # Schur complement A H^-1 A^T (m, m)
+        except np.linalg.LinAlgError:
+            return "singular goal rows (their variables are all on bounds)"
+    x = x0 - HiAt @ lam
+    x[W] = vW[W]
+    return x, lam
+
+
+def _feasible_start(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float) -> np.ndarray | None:
+    """A point in the box with A x = b, moving only the columns A touches (the last state for a goal), or
+    None when there is none (the linearised goal is out of reach within the bounds)."""
+    from scipy.optimize import lsq_linear
+
+    x = np.zeros(lo.size)
+    if not A.shape[0]:
+        return x
+    cols = np.flatnonzero(np.any(A != 0.0, axis=0))
+    k = cols.size
+    M = np.vstack([A[:, cols], 1e-6 * np.eye(k)])  # the small second block picks a short step
+    r = lsq_linear(M, np.concatenate([b, np.zeros(k)]), bounds=(lo[cols], hi[cols]), method="bvls", tol=1e-14)
+    x[cols] = np.clip(r.x, lo[cols], hi[cols])
+    if np.abs(A @ x - b).max(initial=0.0) > tol * (1.0 + np.abs(b).max(initial=0.0)):
+        # the damping leaves a residual of order 1e-12 |x|: polish on the columns off their bounds
+        free = cols[(x[cols] > lo[cols]) & (x[cols] < hi[cols])]
+        if free.size:
+            x[free] += np.linalg.lstsq(A[:, free], b - A @ x, rcond=None)[0]
+        if np.abs(A @ x - b).max(initial=0.0) > 1e3 * tol * (1.0 + np.abs(b).max(initial=0.0)) or \
+                np.any(x < lo - tol) or np.any(x > hi + tol):
+            return None
+    return x
+
+
 def solve_banded_qp(H: np.ndarray, u: int, g: np.ndarray, A: np.ndarray, b: np.ndarray, lo: np.ndarray,
-                    hi: np.ndarray, *, tol: float = 1e-12, max_loops: int = 30, max_active: int | None = None,
+                    hi: np.ndarray, *, tol: float = 1e-10, max_loops: int = 60,
                     at_lo: np.ndarray | None = None, at_hi: np.ndarray | None = None) -> QPSolution:
-    """The QP without general inequalities (see the module docstring).
+    """The QP without general inequalities, by the primal active-set method (Nocedal & Wright, Alg. 16.3)
+    on the bounds, every equality-constrained subproblem by :func:`_eqp` (banded Cholesky + Schur).
 
     Args:
         H: (n, n) SPD, nonzero only within bandwidth u of the diagonal.
         g: (n,); A: (m, n), b: (m,); lo, hi: (n,) bounds on dx (-inf / inf: none), lo <= 0 <= hi.
-        tol: feasibility / multiplier-sign tolerance of the active-set loop.
-        max_active: give up (ok False) when more bounds than this are active (default n // 4).
-        at_lo, at_hi: a starting active set (warm start from the previous SQP iteration).
+        tol: feasibility and multiplier-sign tolerance (relative to max(1, |g|_inf) for multipliers).
+        max_loops: at most this many subproblems (each a banded factorisation), then ok False.
+        at_lo, at_hi: bounds active in the previous SQP iteration (warm start: those still on their bound
+            start in the working set).
     """
     n, m = g.size, A.shape[0]
-    ab = band_lower(H, u)
-    at_lo = np.zeros(n, dtype=bool) if at_lo is None else at_lo & np.isfinite(lo)
-    at_hi = np.zeros(n, dtype=bool) if at_hi is None else at_hi & np.isfinite(hi) & ~at_lo
-    max_active = n // 4 if max_active is None else max_active
     empty = np.zeros(0)
+    ab = band_lower(H, u)
+    p = _feasible_start(A, b, lo, hi, tol)
+    if p is None:
+        return QPSolution(np.zeros(n), np.zeros(m), empty, np.zeros(n, bool), np.zeros(n, bool), 0, "banded",
+                          False, "the linearised goal is out of reach within the bounds")
+    on_lo, on_hi = np.isfinite(lo) & (p <= lo + tol), np.isfinite(hi) & (p >= hi - tol)
+    if at_lo is None or at_hi is None:  # start: bounds the gradient pushes against
+        at_lo, at_hi = on_lo & (g > 0), on_hi & (g < 0) & ~on_lo
+    else:
+        at_lo, at_hi = at_lo & on_lo, at_hi & on_hi & ~on_lo
+    p = np.where(at_lo, lo, np.where(at_hi, hi, p))
+    mscale = max(1.0, float(np.abs(g).max(initial=0.0)))
     for loop in range(1, max_loops + 1):
         W = at_lo | at_hi
-        if W.sum() > max_active:
-            return QPSolution(np.zeros(n), np.zeros(m), empty, at_lo, at_hi, loop, "banded", False,
-                              f"{int(W.sum())} active bounds > {max_active}")
-        vW = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
-        rhs = -g - (H[:, W] @ vW[W] if W.any() else 0.0)
-        rhs[W] = vW[W]
-        Am = A.copy()
-        Am[:, W] = 0.0
-        bm = b - A[:, W] @ vW[W]
-        try:
-            cb = cholesky_banded(_fix_rows(ab, W) if W.any() else ab, lower=True)
-        except LinAlgError as err:
-            return QPSolution(np.zeros(n), np.zeros(m), empty, at_lo, at_hi, loop, "banded", False,
-                              f"banded Cholesky failed: {err}")
-        Z = cho_solve_banded((cb, True), np.column_stack([rhs, Am.T]))
-        x0, HiAt = Z[:, 0], Z[:, 1:]
-        lam = np.zeros(m)
-        if m:
-            S = Am @ HiAt  # Schur complement A H^-1 A^T (m, m)
-            try:
-                lam = np.linalg.solve(S, Am @ x0 - bm)
-            except np.linalg.LinAlgError:
-                return QPSolution(np.zeros(n), np.zeros(m), empty, at_lo, at_hi, loop, "banded", False,
-                                  "singular goal rows (their variables are all on bounds)")
-        dx = x0 - HiAt @ lam
-        dx[W] = vW[W]
-        out_lo, out_hi = ~W & (dx < lo - tol), ~W & (dx > hi + tol)
-        if out_lo.any() or out_hi.any():
-            at_lo, at_hi = at_lo | out_lo, at_hi | out_hi
+        sol = _eqp(ab, H, g, A, b, W, p)
+        if isinstance(sol, str):
+            return QPSolution(np.zeros(n), np.zeros(m), empty, at_lo, at_hi, loop, "banded", False, sol)
+        x, lam = sol
+        s = x - p
+        if np.abs(s).max(initial=0.0) <= 1e-13 * (1.0 + np.abs(p).max(initial=0.0)):
+            mu = H @ x + g + A.T @ lam  # bound multipliers: >= 0 on a lower bound, <= 0 on an upper one
+            wrong = np.where(at_lo, -mu, 0.0) + np.where(at_hi, mu, 0.0)
+            if wrong.max(initial=0.0) <= tol * mscale:
+                return QPSolution(np.clip(x, lo, hi), lam, empty, at_lo, at_hi, loop, "banded")
+            i = int(np.argmax(wrong))  # release the bound that holds its variable back most
+            at_lo[i] = at_hi[i] = False
             continue
-        mu = H @ dx + g + A.T @ lam  # bound multipliers: >= 0 on a lower bound, <= 0 on an upper one
-        scale = max(1.0, float(np.abs(g).max(initial=0.0)))
-        release = (at_lo & (mu < -tol * scale)) | (at_hi & (mu > tol * scale))
-        if release.any():
-            at_lo, at_hi = at_lo & ~release, at_hi & ~release
+        # ratio test: the longest step along s that keeps the variables outside W in their box
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = np.where(~W & (s < 0), (lo - p) / s, np.where(~W & (s > 0), (hi - p) / s, np.inf))
+        i = int(np.argmin(a))
+        if a[i] >= 1.0:
+            p = x
             continue
-        return QPSolution(np.clip(dx, lo, hi), lam, empty, at_lo, at_hi, loop, "banded")
+        p = p + max(a[i], 0.0) * s
+        if s[i] < 0:
+            at_lo[i], p[i] = True, lo[i]
+        else:
+            at_hi[i], p[i] = True, hi[i]
     return QPSolution(np.zeros(n), np.zeros(m), empty, at_lo, at_hi, max_loops, "banded", False,
-                      f"active-set loop did not settle in {max_loops} passes")
+                      f"active-set method did not finish in {max_loops} subproblems")
 
 
 def solve_osqp(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-               C: np.ndarray | None = None, e: np.ndarray | None = None, eps: float = 1e-10,
-               max_iter: int = 100000) -> QPSolution:
-    """The general QP by OSQP (qpsolvers), tolerances ``eps`` (absolute and relative), solution polished."""
+               C: np.ndarray | None = None, e: np.ndarray | None = None, eps: float = 1e-8,
+               max_iter: int = 10000, time_limit: float = 1.0) -> QPSolution:
+    """The general QP by OSQP (qpsolvers), tolerances ``eps`` (absolute and relative), solution polished,
+    at most ``max_iter`` ADMM iterations and ``time_limit`` seconds."""
     import scipy.sparse as sp
     from qpsolvers import Problem, solve_problem
 
@@ -137,8 +190,7 @@ def solve_osqp(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, lo: n
     prob = Problem(sp.csc_matrix(np.triu(H) + np.triu(H, 1).T), g, G, h,
                    sp.csc_matrix(A) if A.shape[0] else None, b if A.shape[0] else None, lb, ub)
     sol = solve_problem(prob, solver="osqp", eps_abs=eps, eps_rel=eps, max_iter=max_iter, polishing=True,
-                        raise_error=False,
-                        verbose=False)
+                        time_limit=time_limit, raise_error=False, verbose=False)
     ok = bool(sol.found) and sol.x is not None and np.all(np.isfinite(sol.x))
     if not ok:
         return QPSolution(np.zeros(n), np.zeros(A.shape[0]), np.zeros(0 if C is None else C.shape[0]),

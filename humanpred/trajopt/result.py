@@ -46,6 +46,10 @@ class TrajOptResult:
         time_s: wall time; gp_time_s (dynamics), kinematics_time_s (constraints: FK, Jacobians), qp_time_s
             (the solver's own work: SLSQP's internals, or the SQP's banded QPs) split it; solver_time_s is
             everything but GP and kinematics (kept for earlier callers); times holds the same by phase.
+        gradient_noise: SQP only: the measured rounding noise of the cost gradient where the steps fell below
+            the cost's noise (0: not measured); a solve whose KKT residual is within twice of it is reported
+            as converged, and ``message`` says that the strict test was unmet.
+        n_qp_fallback: SQP only: QPs the banded solver handed to OSQP.
     """
 
     states: np.ndarray
@@ -70,4 +74,5 @@ class TrajOptResult:
     kinematics_time_s: float = 0.0
     qp_time_s: float = 0.0
     n_qp_fallback: int = 0
+    gradient_noise: float = 0.0
     times: dict[str, float] = field(default_factory=dict)

@@ -33,7 +33,10 @@ from humanpred.trajopt.terms.goals import GoalConstraint, StateGoal
 __all__ = ["solve_sqp", "assemble_hessian"]
 
 ARMIJO = 1e-4
-MIN_STEP = 1e-10
+#: near the optimum the GP mean is noisier than the decrease a step predicts (an ill-conditioned kernel
+#: matrix: measured ~1e-10 in the cost of a D = 30 reach); a step predicting less than this (relative to
+#: max(1, merit)) is accepted if the merit grows by no more than the same (the gradients stay accurate)
+NOISE = 1e-9
 FD_STEP = 1e-6  # finite-difference step of the goal's Lagrangian curvature (state units)
 
 
@@ -64,7 +67,8 @@ def assemble_hessian(problem: TrajOptProblem, blocks: list[CurvatureBlocks]) -> 
     for blk in blocks:
         J = blk.jacobian[..., f] * problem.scale[f]  # (G, r, w, nf), w.r.t. Y
         G, r, w, _ = J.shape
-        JJ = 2.0 * np.einsum("gri,grj->gij", J.reshape(G, r, w * nf), J.reshape(G, r, w * nf))
+        Jg = np.ascontiguousarray(J.reshape(G, r, w * nf))
+        JJ = 2.0 * np.matmul(Jg.transpose(0, 2, 1), Jg)  # batched BLAS (einsum here took 0.1 s at D = 120)
         for k, s in enumerate(np.asarray(blk.start)):
             skip = max(T - int(s), 0)  # rows of the observed past are not variables
             if skip >= w:
@@ -111,83 +115,126 @@ def _merit_value(problem: TrajOptProblem, Y: np.ndarray, mu: float, clock: Phase
     return f + mu * float(np.abs(c).sum() + np.maximum(-ci, 0.0).sum()), f
 
 
+def gradient_noise(problem: TrajOptProblem, pt: _Point, clock: PhaseClock, delta: float = 1e-9) -> float:
+    """The rounding noise of dV/dY at pt: the change of the gradient under two random perturbations of size
+    ``delta`` (scaled units), whose true effect (~ H delta) is negligible. An ill-conditioned GP (e.g.
+    alpha1 ~ 1e4, beta ~ 1e8 after the hyperparameter fit) measured ~4e-6 on a D = 30 reach."""
+    rng = np.random.default_rng(0)
+    return max(float(np.abs(_evaluate(problem, pt.Y + delta * rng.standard_normal(pt.Y.size), clock).g - pt.g).max())
+               for _ in range(2))
+
+
+def _qp_step(problem: TrajOptProblem, pt: _Point, H: np.ndarray, u: int, dlo: np.ndarray, dhi: np.ndarray,
+             qp: str, warm: tuple[np.ndarray, np.ndarray] | None, theta: float = 1.0) -> tuple[QPSolution, bool]:
+    """The QP step at pt, asking for ``theta`` of the linearised constraint correction: banded unless
+    ``qp == "osqp"`` or there are inequality rows; OSQP as fallback (unless ``qp == "banded"``).
+    Returns (solution, whether the fallback ran)."""
+    sol: QPSolution | None = None
+    if qp != "osqp" and not pt.C.shape[0]:
+        at_lo, at_hi = warm if warm is not None else (None, None)
+        sol = solve_banded_qp(H, u, pt.g, pt.A, -theta * pt.c_eq, dlo, dhi, at_lo=at_lo, at_hi=at_hi)
+        if sol.ok or qp == "banded" or "did not finish" in sol.message:  # damping next, not OSQP
+            return sol, False
+    c_in = np.minimum(pt.c_in, 0.0) * theta + np.maximum(pt.c_in, 0.0)
+    return solve_osqp(H, pt.g, pt.A, -theta * pt.c_eq, dlo, dhi, pt.C, -c_in), sol is not None
+
+
 def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constraint_tol: float, kkt_rtol: float,
               clock: PhaseClock, t_start: float, initial_cost: float, goal_curvature: bool = True,
-              qp: str = "auto") -> TrajOptResult:
+              qp: str = "auto", log: list[dict[str, float]] | None = None) -> TrajOptResult:
     """SQP from in-bounds states X0 (D, d); see :func:`humanpred.trajopt.solve.solve`.
 
     Args:
         qp: "auto" (banded, OSQP as fallback), "banded" (no fallback) or "osqp" (every QP by OSQP).
+        log: if given, one dict per iteration is appended (cost, violation, KKT residual, step, damping).
+
+    A step the merit rejects is shortened (backtracking to 1/16) and then retried with Levenberg-Marquardt
+    damping nu I added to the Hessian (nu x10 per retry; /4 after each full step), which keeps the
+    linearised goal from pulling the trajectory far along directions eq. (5) is flat in.
     """
     D, nf = problem.horizon, problem.n_free
     lo_y = np.tile((problem.lower[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free], D)
     hi_y = np.tile((problem.upper[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free], D)
     pt = _evaluate(problem, problem.to_scaled(X0).ravel(), clock)
     kkt_tol = kkt_rtol * max(1.0, float(np.abs(pt.g).max(initial=0.0)))
-    mu, n_fallback = 0.0, 0
-    at_lo = at_hi = None
-    lam_ls = np.zeros(pt.c_eq.size)
-    msg, ok, it = "", False, 0
+    mu, nu, n_fallback = 0.0, 0.0, 0
+    warm: tuple[np.ndarray, np.ndarray] | None = None
+    msg, ok, it, noise, history = "", False, 0, 0.0, []
     for it in range(max_iter + 1):
         kkt, lam_ls = kkt_residual(problem, pt.X, pt.g, pt.A, pt.C, pt.c_in)
+        history.append(kkt)
+        # stagnation: the KKT residual fell by less than half over the last three iterations
+        stalled = len(history) > 3 and min(history[-3:]) > 0.5 * history[-4]
         viol = max(float(np.abs(pt.c_eq).max(initial=0.0)), float(np.maximum(-pt.c_in, 0).max(initial=0.0)))
-        if kkt <= kkt_tol and viol <= constraint_tol:
+        if log is not None:
+            log.append({"cost": pt.f, "violation": viol, "kkt": kkt, "nu": nu, "mu": mu, "noise": noise})
+        if viol <= constraint_tol and kkt <= kkt_tol:
             ok, msg = True, "converged"
+            break
+        if viol <= constraint_tol and stalled and not noise:  # measure the floor the gradient can reach
+            noise = gradient_noise(problem, pt, clock)
+        if viol <= constraint_tol and kkt <= max(kkt_tol, 2.0 * noise):
+            ok, msg = True, (f"converged to the noise floor of the dynamics' gradient: KKT residual {kkt:.2e} "
+                             f"<= 2 x noise {noise:.2e} (strict test {kkt_tol:.1e} unmet)")
             break
         if it == max_iter:
             msg = (f"SQP did not converge in {max_iter} iterations (KKT residual {kkt:.2e} > {kkt_tol:.1e} or "
                    f"violation {viol:.2e} > {constraint_tol:g})")
             break
         with clock.phase("qp"):
-            H, u = assemble_hessian(problem, pt.blocks)
+            H0, u = assemble_hessian(problem, pt.blocks)
             if goal_curvature:
                 Hc = _goal_curvature(problem, pt.X[-1], lam_ls)
                 if Hc is not None:
-                    H[-nf:, -nf:] += Hc
-            H[np.diag_indices_from(H)] += 1e-12 * max(1.0, float(np.abs(np.diag(H)).max()))
-            dlo, dhi = lo_y - pt.Y, hi_y - pt.Y
-            sol: QPSolution | None = None
-            if qp != "osqp" and not pt.C.shape[0]:
-                sol = solve_banded_qp(H, u, pt.g, pt.A, -pt.c_eq, dlo, dhi, at_lo=at_lo, at_hi=at_hi)
-                if not sol.ok and qp == "banded":
-                    msg = f"QP failed: {sol.message}"
-                    break
-            if sol is None or not sol.ok:
-                n_fallback += sol is not None
-                sol = solve_osqp(H, pt.g, pt.A, -pt.c_eq, dlo, dhi, pt.C, -pt.c_in)
-                if not sol.ok:
-                    msg = f"QP failed: {sol.message}"
-                    break
-        at_lo, at_hi = sol.at_lo, sol.at_hi
-        dy = sol.dx
-        mu = max(mu, 1.5 * float(np.abs(np.concatenate([sol.lam, sol.nu])).max(initial=0.0)) + 1e-8)
-        phi0 = pt.f + mu * pt.infeasibility()
-        dphi = float(pt.g @ dy) - mu * pt.infeasibility()
-        if dphi >= 0 and np.abs(dy).max(initial=0.0) < 1e-14:
-            msg = "SQP stalled: the QP step is zero but the stopping test is unmet"
-            break
-        alpha, new = 1.0, None
-        trial = _evaluate(problem, np.clip(pt.Y + dy, lo_y, hi_y), clock)
-        if trial.f + mu * trial.infeasibility() <= phi0 + ARMIJO * dphi:
-            new = trial
-        elif qp != "osqp" and not pt.C.shape[0] and trial.c_eq.size:  # second-order correction
+                    H0[-nf:, -nf:] += Hc
+            H0[np.diag_indices_from(H0)] += 1e-12 * max(1.0, float(np.abs(np.diag(H0)).max()))
+        dlo, dhi = lo_y - pt.Y, hi_y - pt.Y
+        new: _Point | None = None
+        theta = 1.0  # constraint relaxation: the QP asks for theta of the linearised goal correction
+        for _ in range(12):  # relaxation and damping retries
             with clock.phase("qp"):
-                soc = solve_banded_qp(H, u, np.zeros_like(pt.g), pt.A, -trial.c_eq, dlo - dy, dhi - dy,
-                                      at_lo=at_lo, at_hi=at_hi)
-            if soc.ok:
-                phi_s, _ = _merit_value(problem, np.clip(pt.Y + dy + soc.dx, lo_y, hi_y), mu, clock)
-                if phi_s <= phi0 + ARMIJO * dphi:
-                    new = _evaluate(problem, np.clip(pt.Y + dy + soc.dx, lo_y, hi_y), clock)
-        while new is None and alpha > MIN_STEP:
-            alpha *= 0.5
-            phi_a, _ = _merit_value(problem, pt.Y + alpha * dy, mu, clock)
-            if phi_a <= phi0 + ARMIJO * alpha * dphi:
-                new = _evaluate(problem, pt.Y + alpha * dy, clock)
+                H = H0 + nu * np.eye(H0.shape[0]) if nu > 0 else H0
+                sol, fell_back = _qp_step(problem, pt, H, u, dlo, dhi, qp, warm, theta)
+            n_fallback += fell_back
+            if not sol.ok:  # too many bounds in the way, or the goal out of reach: a shorter step, less goal
+                theta *= 0.5
+                nu = max(10 * nu, 1e-1)
+                continue
+            dy = sol.dx
+            mu = max(mu, 1.5 * float(np.abs(np.concatenate([sol.lam, sol.nu])).max(initial=0.0)) + 1e-8)
+            infeas = pt.infeasibility()
+            phi0 = pt.f + mu * infeas
+            dphi = float(pt.g @ dy) - mu * theta * infeas
+            slack = NOISE * max(1.0, abs(phi0)) if -dphi <= NOISE * max(1.0, abs(phi0)) else 0.0
+            trial = _evaluate(problem, np.clip(pt.Y + dy, lo_y, hi_y), clock)
+            if trial.f + mu * trial.infeasibility() <= phi0 + ARMIJO * dphi + slack:
+                new = trial
+            elif theta == 1.0 and qp != "osqp" and not pt.C.shape[0] and trial.c_eq.size:  # second-order corr.
+                with clock.phase("qp"):
+                    soc = solve_banded_qp(H, u, np.zeros_like(pt.g), pt.A, -trial.c_eq, dlo - dy, dhi - dy,
+                                          at_lo=sol.at_lo, at_hi=sol.at_hi)
+                if soc.ok:
+                    Ys = np.clip(pt.Y + dy + soc.dx, lo_y, hi_y)
+                    if _merit_value(problem, Ys, mu, clock)[0] <= phi0 + ARMIJO * dphi:
+                        new = _evaluate(problem, Ys, clock)
+            alpha = 1.0
+            while new is None and alpha > 1.0 / 16:
+                alpha *= 0.5
+                if _merit_value(problem, pt.Y + alpha * dy, mu, clock)[0] <= phi0 + ARMIJO * alpha * dphi:
+                    new = _evaluate(problem, pt.Y + alpha * dy, clock)
+            if new is not None:
+                warm = (sol.at_lo, sol.at_hi)
+                nu = nu / 4 if alpha == 1.0 else nu
+                nu = 0.0 if nu < 1e-8 else nu
+                break
+            nu = max(10 * nu, 1e-3)
         if new is None:
-            msg = f"line search failed at iteration {it + 1} (KKT residual {kkt:.2e})"
+            msg = (f"QP failed: {sol.message}" if not sol.ok else
+                   f"line search failed at iteration {it + 1} (KKT residual {kkt:.2e}, violation {viol:.2e})")
             break
         pt = new
-    X = pt.X
-    kkt = kkt_residual(problem, X, pt.g, pt.A, pt.C, pt.c_in)[0]
-    return make_result(problem, X, X0, initial_cost, ok, msg, it, clock, t_start, constraint_tol, "sqp", kkt,
-                       kkt_tol, n_fallback=n_fallback)
+    kkt = kkt_residual(problem, pt.X, pt.g, pt.A, pt.C, pt.c_in)[0]
+    res = make_result(problem, pt.X, X0, initial_cost, ok, msg, it, clock, t_start, constraint_tol, "sqp", kkt,
+                      kkt_tol, n_fallback=n_fallback)
+    res.gradient_noise = noise
+    return res

@@ -1,16 +1,16 @@
-"""Trajectory optimisation (eq. 5) speed: analytic gradients against SLSQP's own finite differences.
+"""Trajectory optimisation (eq. 5) speed: the structured SQP against SLSQP on the same problems, same start.
 
-The same ja_trajopt problem (joint angles, d = 17, T = 10, GP on N training windows of synthetic reaches,
-wrist goal in task space, joint limits) is solved twice from the same gp_multistep initialisation:
-with the analytic cost gradient and constraint Jacobians, and with no Jacobians (SLSQP's 2-point finite
-differences). Reported: wall time, iterations, final cost, constraint violation, and the ratio, for
-D = 30 (0.25 s) and D = 120 (1 s). Finite differences at D = 120 are slow (one cost evaluation per
-variable per gradient), so ``--fd-max-iter-120`` caps them and the table then also gives the time per
-iteration (``--fd-max-iter-30`` does the same at D = 30 on a busy machine).
-Finally the median time of one ja_trajopt prediction at D = 30 and its split into GP
-evaluations, constraint evaluations (kinematics) and SLSQP's own work.
+For each dataset (the synthetic reaches, HDM05 grabHighR; standard actor split), each method (ja_trajopt:
+joint angles, wrist goal through FK, joint limits; gp_trajopt on ``arm``: the wrist coordinates), each GP
+training size N and each horizon D, test windows are drawn (seeded) from the test actors' reaches, the goal
+is the true wrist at the last predicted step, and each window is solved from the bounded gp_multistep
+rollout by SQP (``--sqp-windows``) and, on the first ``--slsqp-windows`` of them, by SLSQP. Reported:
+convergence rate (SQP: its stopping test, strict or at the measured noise floor of the GP's gradient; SLSQP:
+its own test), iterations, time per window (median, p95), time per phase, final cost, violation, and on the
+windows both solved the cost difference (SQP - SLSQP) / |SLSQP| where SLSQP converged.
 
-    python benchmarks/trajopt_speed.py [--quick] [--out benchmarks/results/trajopt_speed.json]
+    python benchmarks/trajopt_speed.py [--data synthetic-reaches --data PATH] [--sizes 300,1000]
+        [--horizons 30,120] [--sqp-windows 50] [--slsqp-windows 10] [--out benchmarks/results/trajopt_speed.json]
 """
 
 from __future__ import annotations
@@ -19,109 +19,126 @@ import argparse
 import json
 import os
 import platform
-import statistics
 import time
 from typing import Any
 
-from humanpred import predictors
+import numpy as np
+
 from humanpred.data.dataset import atomic_write_text
-from humanpred.data.synthetic.reaches import synthetic_reaches
+from humanpred.data.windows import make_windows
 from humanpred.dynamics.gp import GPDynamics
+from humanpred.evaluation.reproduce import dataset_label, load_reaches, resolve_data
+from humanpred.evaluation.runner import standard_split
 from humanpred.representation import goal_of
-from humanpred.trajopt.core import DEFAULT_GAMMA, TrajOptProblem, WristGoal, solve
+from humanpred.trajopt import DEFAULT_GAMMA, TrajOptProblem, WristGoal, solve, state_goal
 
 HISTORY = 10
+METHODS = {"ja_trajopt": "joint_angles", "gp_trajopt": "arm"}
 
 
-def _row(label: str, res: Any) -> dict[str, Any]:
-    return {
-        "gradients": label, "time_s": res.time_s, "n_iter": res.n_iter, "n_fev": res.n_fev, "n_jev": res.n_jev,
-        "cost": res.cost, "initial_cost": res.initial_cost, "violation": res.constraint_violation["max"],
-        "success": bool(res.success), "message": res.message, "gp_time_s": res.gp_time_s,
-        "time_per_iter_s": res.time_s / max(res.n_iter, 1),
-    }
+def _problem(dyn: GPDynamics, method: str, past: np.ndarray, future: np.ndarray) -> TrajOptProblem:
+    rep = METHODS[method]
+    target = goal_of(rep, future[-1])
+    goal = WristGoal(target) if rep == "joint_angles" else state_goal(rep, past.shape[1], target)
+    return TrajOptProblem(dyn, past, len(future), gamma=DEFAULT_GAMMA, goal=goal)
+
+
+def _row(res: Any) -> dict[str, Any]:
+    return {"success": bool(res.success), "strict": res.message == "converged", "n_iter": res.n_iter,
+            "time_s": res.time_s, "times": res.times, "cost": res.cost, "violation": res.constraint_violation["max"],
+            "kkt": res.kkt_residual, "kkt_tol": res.kkt_tolerance, "message": res.message}
+
+
+def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    t = np.array([r["time_s"] for r in rows])
+    return {"n": len(rows), "converged": float(np.mean([r["success"] for r in rows])),
+            "strict": float(np.mean([r["strict"] for r in rows])),
+            "iter_median": float(np.median([r["n_iter"] for r in rows])),
+            "time_median_s": float(np.median(t)), "time_p95_s": float(np.percentile(t, 95)),
+            "phase_median_s": {k: float(np.median([r["times"][k] for r in rows])) for k in ("gp", "kinematics", "qp")},
+            "violation_max": float(max(r["violation"] for r in rows))}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="N = 300 windows, capped finite differences")
-    ap.add_argument("--n-windows", type=int, default=1000, help="GP training windows (default 1000)")
-    ap.add_argument("--gp-iter", type=int, default=30, help="hyperparameter optimiser iterations")
-    ap.add_argument("--fd-max-iter-30", type=int, default=200, help="SLSQP iterations for FD at D = 30")
-    ap.add_argument("--fd-max-iter-120", type=int, default=10, help="SLSQP iterations for FD at D = 120")
-    ap.add_argument("--max-iter", type=int, default=200)
-    ap.add_argument("--repeats", type=int, default=5, help="ja_trajopt predictions for the median time")
+    ap.add_argument("--data", action="append", help="synthetic-reaches or a reach folder (repeat)")
+    ap.add_argument("--methods", default="ja_trajopt,gp_trajopt")
+    ap.add_argument("--sizes", default="300", help="GP training windows N (comma-separated)")
     ap.add_argument("--horizons", default="30,120")
+    ap.add_argument("--sqp-windows", type=int, default=50)
+    ap.add_argument("--slsqp-windows", type=int, default=10)
+    ap.add_argument("--sqp-windows-120", type=int, default=None, help="SQP windows at D > 30 (default as D = 30)")
+    ap.add_argument("--slsqp-windows-120", type=int, default=None)
+    ap.add_argument("--gp-iter", type=int, default=30, help="hyperparameter optimiser iterations")
+    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=os.path.join("benchmarks", "results", "trajopt_speed.json"))
     args = ap.parse_args()
-    n_windows = 300 if args.quick else args.n_windows
-    fd_cap_120 = 3 if args.quick else args.fd_max_iter_120
-
-    data = synthetic_reaches(60, seed=0, representation="joint_angles")
-    train = [t for t, a in zip(data.trajectories, data.actors, strict=True) if a not in ("s4", "s5")]
-    test = [t for t, a in zip(data.trajectories, data.actors, strict=True) if a in ("s4", "s5")]
-    t0 = time.perf_counter()
-    dyn = GPDynamics(history=HISTORY, max_windows=n_windows, gp_options={"max_iter": args.gp_iter}).fit(train)
-    fit_s = time.perf_counter() - t0
-    print(f"GP fit on {dyn.n_windows_} windows: {fit_s:.1f} s", flush=True)
-
-    rows: list[dict[str, Any]] = []
-    for D in (int(h) for h in args.horizons.split(",")):
-        traj = next(t for t in test if len(t) >= HISTORY + D + 20)
-        past, future = traj[20 : 20 + HISTORY], traj[20 + HISTORY : 20 + HISTORY + D]
-        goal = WristGoal(goal_of("joint_angles", future[-1]))
-        res = {}
-        for label, analytic in (("analytic", True), ("finite differences", False)):
-            problem = TrajOptProblem(dyn, past, D, gamma=DEFAULT_GAMMA, goal=goal)
-            cap = args.max_iter if analytic else (args.fd_max_iter_30 if D <= 30 else fd_cap_120)
-            r = solve(problem, max_iter=cap, analytic=analytic)
-            res[label] = _row(label, r)
-            res[label].update(horizon=D, n_var=problem.n_var, max_iter=cap)
-            print(f"D={D} {label}: {r.time_s:.2f} s, {r.n_iter} it, cost {r.cost:.6g}, {r.message}", flush=True)
-        a, f = res["analytic"], res["finite differences"]
-        complete = f["n_iter"] < f["max_iter"] or f["success"]
-        for r_ in (a, f):
-            r_["ratio_time"] = f["time_s"] / a["time_s"]
-            r_["ratio_time_per_iter"] = f["time_per_iter_s"] / a["time_per_iter_s"]
-            r_["fd_complete"] = bool(complete)
-            r_["cost_rel_diff"] = abs(f["cost"] - a["cost"]) / max(abs(a["cost"]), 1e-300)
-        rows += [a, f]
-
-    # one ja_trajopt prediction at D = 30: median time and its split
-    pred = predictors.from_dynamics("ja_trajopt", dyn, representation="joint_angles")
-    splits = []
-    for i, traj in enumerate(test[: args.repeats]):
-        s = 15 + i
-        pred.predict(traj[s : s + HISTORY], 30, goal_of("joint_angles", traj[s + HISTORY + 29]))
-        r = pred.last_result_
-        splits.append({"time_s": r.time_s, "gp_time_s": r.gp_time_s, "constraint_time_s": r.constraint_time_s,
-                       "solver_time_s": r.solver_time_s, "n_iter": r.n_iter, "success": bool(r.success)})
-    med = {k: statistics.median(s[k] for s in splits) for k in ("time_s", "gp_time_s", "constraint_time_s",
-                                                                 "solver_time_s", "n_iter")}
-
-    lines = [
-        f"GP: N = {dyn.n_windows_} windows, T = {HISTORY}, d = 17, gamma = {DEFAULT_GAMMA}; fit {fit_s:.1f} s", "",
-        "| D | gradients | n_var | time (s) | iterations | time/iter (s) | final cost | violation | success | ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        ratio = "" if r["gradients"] == "analytic" else (
-            f"{r['ratio_time']:.1f}x" if r["fd_complete"]
-            else f"{r['ratio_time_per_iter']:.1f}x per iteration (FD capped at {r['max_iter']} it)")
-        lines.append(
-            f"| {r['horizon']} | {r['gradients']} | {r['n_var']} | {r['time_s']:.2f} | {r['n_iter']} | "
-            f"{r['time_per_iter_s']:.3f} | {r['cost']:.6g} | {r['violation']:.1e} | {r['success']} | {ratio} |")
-    lines += ["", f"ja_trajopt at D = 30, median of {len(splits)}: {med['time_s']:.3f} s "
-              f"(GP {med['gp_time_s']:.3f} s, constraints {med['constraint_time_s']:.3f} s, "
-              f"SLSQP and Python {med['solver_time_s']:.3f} s), {med['n_iter']:.0f} iterations"]
+    specs = args.data or ["synthetic-reaches"]
+    results: list[dict[str, Any]] = []
+    for spec in specs:
+        label = dataset_label(resolve_data(spec))
+        reaches = load_reaches(resolve_data(spec), args.seed)
+        for method in args.methods.split(","):
+            train, test, _ = standard_split(reaches[METHODS[method]], args.seed)
+            for size in (int(s) for s in args.sizes.split(",")):
+                t0 = time.perf_counter()
+                dyn = GPDynamics(history=HISTORY, max_windows=size, seed=args.seed,
+                                 gp_options={"max_iter": args.gp_iter}).fit(train.trajectories)
+                fit_s = time.perf_counter() - t0
+                for D in (int(h) for h in args.horizons.split(",")):
+                    n_sqp = args.sqp_windows if D <= 30 or args.sqp_windows_120 is None else args.sqp_windows_120
+                    n_sl = args.slsqp_windows if D <= 30 or args.slsqp_windows_120 is None else args.slsqp_windows_120
+                    try:
+                        wins = make_windows(test.trajectories, HISTORY, D, n_sqp, args.seed)
+                    except Exception as err:  # noqa: BLE001 (no test reach long enough: reported)
+                        print(f"{label} {method} N={size} D={D}: no windows ({err})", flush=True)
+                        continue
+                    sqp, sl = [], []
+                    for b in range(len(wins.past)):
+                        pb = _problem(dyn, method, wins.past[b], wins.future[b])
+                        sqp.append(_row(solve(pb, solver="sqp")))
+                        if b < n_sl:
+                            sl.append(_row(solve(pb, solver="slsqp")))
+                    rel = [(a["cost"] - s["cost"]) / abs(s["cost"]) for a, s in zip(sqp, sl, strict=False)
+                           if s["success"]]
+                    entry = {"data": label, "method": method, "N": dyn.n_windows_, "D": D, "fit_s": fit_s,
+                             "n_var": D * _problem(dyn, method, wins.past[0], wins.future[0]).n_free,
+                             "sqp": _summary(sqp), "slsqp": _summary(sl) if sl else None,
+                             "cost_rel_diff_where_slsqp_converged": rel,
+                             "cost_within_1e-6_or_lower": float(np.mean([r <= 1e-6 for r in rel])) if rel else None,
+                             "solves": {"sqp": sqp, "slsqp": sl}}
+                    results.append(entry)
+                    s = entry["sqp"]
+                    print(f"{label} {method} N={size} D={D}: SQP {s['n']} windows, converged {s['converged']:.0%} "
+                          f"(strict {s['strict']:.0%}), median {s['time_median_s']:.3f} s, p95 {s['time_p95_s']:.3f} s"
+                          + (f"; SLSQP {entry['slsqp']['n']}: converged {entry['slsqp']['converged']:.0%}, median "
+                             f"{entry['slsqp']['time_median_s']:.2f} s" if sl else ""), flush=True)
+    lines = ["| data | method | N | D | solver | windows | converged (strict) | iterations (median) | "
+             "time median (s) | time p95 (s) | GP / kin. / QP median (s) | max violation | cost vs SLSQP |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for e in results:
+        for solver in ("sqp", "slsqp"):
+            s = e[solver]
+            if not s:
+                continue
+            ph = s["phase_median_s"]
+            cmp = ""
+            if solver == "sqp" and e["cost_rel_diff_where_slsqp_converged"]:
+                r = np.array(e["cost_rel_diff_where_slsqp_converged"])
+                cmp = f"{e['cost_within_1e-6_or_lower']:.0%} within 1e-6 or lower (max {r.max():+.1e}, n={r.size})"
+            strict = f" ({s['strict']:.0%})" if solver == "sqp" else ""
+            lines.append(f"| {e['data']} | {e['method']} | {e['N']} | {e['D']} | {solver} | {s['n']} | "
+                         f"{s['converged']:.0%}{strict} | {s['iter_median']:.0f} | {s['time_median_s']:.3f} | "
+                         f"{s['time_p95_s']:.3f} | {ph['gp']:.3f} / {ph['kinematics']:.3f} / {ph['qp']:.3f} | "
+                         f"{s['violation_max']:.1e} | {cmp} |")
     table = "\n".join(lines)
     print(table)
-    out = {
-        "config": {"n_windows": dyn.n_windows_, "history": HISTORY, "dim": 17, "gamma": DEFAULT_GAMMA,
-                   "fit_s": fit_s, "quick": args.quick, "machine": platform.platform(),
-                   "cpu_count": os.cpu_count()},
-        "solves": rows, "ja_trajopt_d30": {"median": med, "runs": splits}, "markdown": table,
-    }
+    out = {"config": {"history": HISTORY, "gamma": DEFAULT_GAMMA, "sizes": args.sizes, "horizons": args.horizons,
+                      "sqp_windows": args.sqp_windows, "slsqp_windows": args.slsqp_windows,
+                      "sqp_windows_120": args.sqp_windows_120, "slsqp_windows_120": args.slsqp_windows_120,
+                      "gp_iter": args.gp_iter, "seed": args.seed, "machine": platform.platform(),
+                      "cpu_count": os.cpu_count()},
+           "results": results, "markdown": table}
     atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
     print(f"wrote {args.out}")
 

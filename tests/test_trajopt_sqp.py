@@ -1,0 +1,203 @@
+"""The structured SQP solver of eq. (5) against SLSQP, its banded QP against OSQP, and its curvature blocks
+against finite differences."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from fdcheck import assert_jacobian, numerical_jacobian
+
+from humanpred import predictors
+from humanpred.data.synthetic.reaches import synthetic_reaches
+from humanpred.data.synthetic.splines import synthetic_splines
+from humanpred.dynamics.gp import GPDynamics
+from humanpred.errors import UnknownNameError
+from humanpred.representation import default_model, goal_of
+from humanpred.trajopt import Jerk, TrajOptProblem, WristGoal, solve, state_goal
+from humanpred.trajopt.qp import solve_banded_qp, solve_osqp
+from humanpred.trajopt.result import PhaseClock
+from humanpred.trajopt.sqp import _goal_curvature, assemble_hessian
+
+
+def _dyn(rep, trajs, T=4, **gp):
+    d = trajs[0].shape[1]
+    opts = {"alpha1": 1.3, "alpha2": 0.7, "theta": np.full((T, d), 1.0 / (T * d)), "beta": 1e3, **gp}
+    return GPDynamics(history=T, representation=rep, max_windows=80, optimize=False, gp_options=opts).fit(trajs)
+
+
+@pytest.fixture(scope="module")
+def reaches():
+    return synthetic_reaches(6, seed=0, representation="joint_angles")
+
+
+def _spline_problem(rep):
+    trajs = synthetic_splines(8, seed=0)
+    dyn = _dyn(rep, trajs[:6])
+    traj = trajs[7]
+    past = traj[40:44]
+    return TrajOptProblem(dyn, past, 15, gamma=0.1, goal=state_goal("state", 1, traj[58]), terms=(Jerk(0.05),))
+
+
+def _reach_problem(reaches, rep, D=12):
+    dyn = _dyn(rep, reaches.trajectories[:5], T=6)
+    traj = reaches.trajectories[5]
+    past, future = traj[30:36], traj[36 : 36 + D]
+    return TrajOptProblem(dyn, past, D, gamma=0.1, goal=WristGoal(goal_of("joint_angles", future[-1])))
+
+
+def _assert_same_optimum(pb):
+    ref = solve(pb, solver="slsqp", max_iter=2000, tol=1e-15)
+    assert ref.success, ref.message
+    sqp = solve(pb, solver="sqp", kkt_rtol=1e-10)
+    assert sqp.success and sqp.message == "converged", sqp.message
+    assert sqp.solver == "sqp" and sqp.kkt_residual <= sqp.kkt_tolerance
+    assert sqp.constraint_violation["max"] < 1e-9
+    assert abs(sqp.cost - ref.cost) <= 1e-6 * abs(ref.cost)
+    np.testing.assert_allclose(sqp.states, ref.states, atol=1e-5)
+    assert sqp.n_iter < ref.n_iter
+    return ref, sqp
+
+
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+def test_sqp_matches_converged_slsqp_on_the_1d_data(rep):
+    ref, sqp = _assert_same_optimum(_spline_problem(rep))
+    assert set(sqp.cost_terms) == set(ref.cost_terms) == {"mean", "variance", "jerk", "regularization"}
+    assert sqp.times["total"] == sqp.time_s and sqp.gp_time_s + sqp.qp_time_s <= sqp.time_s
+
+
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+def test_sqp_matches_converged_slsqp_on_synthetic_reaches(reaches, rep):
+    pb = _reach_problem(reaches, rep)
+    ref, sqp = _assert_same_optimum(pb)
+    target = pb.goal.target
+    assert np.linalg.norm(default_model().frame_position("wrist", sqp.states[-1]) - target) < 1e-9
+    assert np.all(sqp.states >= pb.lower - 1e-12) and np.all(sqp.states <= pb.upper + 1e-12)
+    # the problem is immutable: solving again from the same start gives the same result
+    again = solve(pb, solver="sqp", kkt_rtol=1e-10)
+    np.testing.assert_array_equal(again.states, sqp.states)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        pb.horizon = 3
+    with pytest.raises(ValueError):
+        pb.rollout[0, 0] = 1.0
+
+
+def test_every_qp_by_osqp_gives_the_same_optimum(reaches):
+    pb = _reach_problem(reaches, "relative", D=8)
+    banded = solve(pb, solver="sqp", kkt_rtol=1e-9)
+    osqp = solve(pb, solver="sqp", kkt_rtol=1e-9, qp="osqp")
+    assert banded.success and osqp.success, (banded.message, osqp.message)
+    np.testing.assert_allclose(osqp.states, banded.states, atol=1e-5)
+    assert abs(osqp.cost - banded.cost) <= 1e-6 * banded.cost
+
+
+def test_a_failing_solve_says_so(reaches):
+    pb = _reach_problem(reaches, "relative")
+    res = solve(pb, solver="sqp", max_iter=1)
+    assert not res.success and "did not converge in 1 iterations" in res.message
+    assert res.kkt_residual > res.kkt_tolerance
+    far = WristGoal(default_model().frame_position("pelvis", pb.ref) + [10.0, 0, 0])
+    bad = solve(dataclasses.replace(pb, goal=far), solver="sqp")
+    assert not bad.success and "unreachable" in bad.message
+    with pytest.raises(UnknownNameError, match="sqp"):
+        solve(pb, solver="newton")
+
+
+def _random_band_qp(rng, n=60, u=7, m=3):
+    B = np.zeros((n, n))
+    for o in range(u + 1):
+        B += np.diag(rng.normal(size=n - o), -o)
+    H = B @ B.T + 0.1 * np.eye(n)
+    H[np.abs(np.subtract.outer(np.arange(n), np.arange(n))) > 2 * u] = 0.0  # keep it banded (and SPD)
+    g = rng.normal(size=n) * 3
+    A = np.zeros((m, n))
+    A[:, -9:] = rng.normal(size=(m, 9))
+    b = rng.normal(size=m) * 0.1
+    lo, hi = -np.full(n, 0.3), np.full(n, 0.3)
+    return H + 1e-3 * np.eye(n), 2 * u, g, A, b, lo, hi
+
+
+def test_banded_qp_matches_osqp_with_many_active_bounds():
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        H, u, g, A, b, lo, hi = _random_band_qp(rng)
+        if np.linalg.eigvalsh(H).min() <= 0:
+            continue
+        a = solve_banded_qp(H, u, g, A, b, lo, hi)
+        o = solve_osqp(H, g, A, b, lo, hi, eps=1e-10)
+        assert a.ok and o.ok, (a.message, o.message)
+        n_active = int(a.at_lo.sum() + a.at_hi.sum())
+        assert n_active >= 5  # the test exercises the active set
+        np.testing.assert_allclose(a.dx, o.dx, atol=1e-6)
+        np.testing.assert_allclose(A @ a.dx, b, atol=1e-10)
+        # KKT of the banded solution: stationarity with bound multipliers of the right sign
+        mu = H @ a.dx + g + A.T @ a.lam
+        assert np.all(mu[a.at_lo] >= -1e-8) and np.all(mu[a.at_hi] <= 1e-8)
+        assert np.abs(mu[~(a.at_lo | a.at_hi)]).max() < 1e-8
+
+
+def test_curvature_blocks_match_finite_differences(reaches):
+    # the blocks' residual Jacobians: 2 J^T r of the mean residuals is the mean term's gradient
+    pb = _reach_problem(reaches, "relative", D=6)
+    pb0 = dataclasses.replace(pb, gamma=0.0, regularization=0.0)
+    X = pb.initial_states() + 0.01 * np.random.default_rng(4).normal(size=pb.rollout.shape) * pb.free
+    val, G, blocks = pb0.gauss_newton(X, PhaseClock())
+    S, W = pb0._sequence(X)
+    mean, _ = pb0.dynamics.predict_next(W)
+    R = (X - mean) / pb0.scale  # residual k over S[k : k + T + 1]
+    gS = np.zeros_like(S)
+    J = blocks[0].jacobian
+    for k, s in enumerate(blocks[0].start):
+        gS[s : s + J.shape[2]] += 2.0 * np.einsum("r,rwd->wd", R[k], J[k])
+    np.testing.assert_allclose(gS[pb0.T :], G, rtol=1e-8, atol=1e-12)
+    # each block's Jacobian against finite differences of its residual
+    k = 3
+
+    def resid(window):
+        Sk = S.copy()
+        Sk[k : k + pb0.T + 1] = window
+        m, _ = pb0.dynamics.predict_next(Sk[None, k : k + pb0.T])
+        return (Sk[k + pb0.T] - m[0]) / pb0.scale
+
+    assert_jacobian(resid, S[k : k + pb0.T + 1], J[k], rtol=1e-5, atol=1e-7)
+
+
+def test_jerk_and_regularization_curvature_is_their_exact_hessian():
+    pb = _spline_problem("relative")
+    pb = dataclasses.replace(pb, gamma=0.0)
+    X = pb.initial_states()
+    _, _, blocks = pb.gauss_newton(X, PhaseClock())
+    H, _ = assemble_hessian(pb, blocks[1:])  # jerk and regularization: quadratic, GN is exact
+    pb_q = dataclasses.replace(pb, goal=None)
+
+    def grad_y(y):
+        Xy = pb_q.from_scaled(y)
+        S = np.vstack([pb_q.window, Xy])
+        g = Jerk(0.05).value_and_grad(S, pb_q.T, pb_q.scale)[1][pb_q.T :] + pb_q._regularization(Xy)[1]
+        return (g[:, pb_q.free] * pb_q.scale[pb_q.free]).ravel()
+
+    y = pb_q.to_scaled(X).ravel()
+    np.testing.assert_allclose(numerical_jacobian(grad_y, y, eps=1e-4), H, atol=1e-6)
+
+
+def test_goal_curvature_is_psd_and_zero_for_state_goals(reaches):
+    pb = _reach_problem(reaches, "relative")
+    x = pb.rollout[-1]
+    Hc = _goal_curvature(pb, x, np.array([0.3, -0.2, 0.5]))
+    assert Hc.shape == (pb.n_free, pb.n_free)
+    assert np.linalg.eigvalsh(Hc).min() >= -1e-10
+    assert _goal_curvature(_spline_problem("relative"), np.zeros(1), np.ones(1)) is None
+
+
+def test_predictors_choose_the_solver(reaches):
+    dyn = _dyn("relative", reaches.trajectories[:5], T=6)
+    traj = reaches.trajectories[5]
+    target = goal_of("joint_angles", traj[47])
+    out = {}
+    for solver in ("sqp", "slsqp"):
+        p = predictors.from_dynamics("ja_trajopt", dyn, representation="joint_angles", solver=solver)
+        out[solver] = p.predict(traj[30:36], 12, target)
+        assert p.last_result_.success and p.last_result_.solver == solver, p.last_result_.message
+    np.testing.assert_allclose(out["sqp"], out["slsqp"], atol=1e-3)
+    assert predictors.get("ja_trajopt").solver == "sqp"
+    with pytest.raises(UnknownNameError):
+        predictors.get("gp_trajopt", representation="wrist", solver="ipopt")

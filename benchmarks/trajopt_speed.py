@@ -113,6 +113,12 @@ def main() -> None:
                           f"(strict {s['strict']:.0%}), median {s['time_median_s']:.3f} s, p95 {s['time_p95_s']:.3f} s"
                           + (f"; SLSQP {entry['slsqp']['n']}: converged {entry['slsqp']['converged']:.0%}, median "
                              f"{entry['slsqp']['time_median_s']:.2f} s" if sl else ""), flush=True)
+                    _write(args, results)
+    _write(args, results)
+
+
+def _write(args: argparse.Namespace, results: list[dict[str, Any]]) -> None:
+    """Print the table and write the JSON (after every configuration, so that a cut run keeps what it did)."""
     lines = ["| data | method | N | D | solver | windows | converged (strict) | iterations (median) | "
              "time median (s) | time p95 (s) | GP / kin. / QP median (s) | max violation | cost vs SLSQP |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -132,7 +138,8 @@ def main() -> None:
                          f"{s['time_p95_s']:.3f} | {ph['gp']:.3f} / {ph['kinematics']:.3f} / {ph['qp']:.3f} | "
                          f"{s['violation_max']:.1e} | {cmp} |")
     table = "\n".join(lines)
-    print(table)
+    if len(results) and results[-1] is not None:
+        print(table, flush=True)
     out = {"config": {"history": HISTORY, "gamma": DEFAULT_GAMMA, "sizes": args.sizes, "horizons": args.horizons,
                       "sqp_windows": args.sqp_windows, "slsqp_windows": args.slsqp_windows,
                       "sqp_windows_120": args.sqp_windows_120, "slsqp_windows_120": args.slsqp_windows_120,

@@ -34,8 +34,9 @@ from humanpred import predictors
 from humanpred.data.dataset import Dataset
 from humanpred.data.windows import Windows, make_windows
 from humanpred.errors import HumanPredError, InputError
+from humanpred.evaluation.long_reach import LONG_STRIDE, onset_windows, per_clip_summary, whole_test_clips
 from humanpred.evaluation.runner import per_step_distance, standard_split, summarize, window_goals
-from humanpred.representation import joint_positions
+from humanpred.representation import goal_of, joint_positions
 
 REACH_REPRESENTATIONS = ("wrist", "arm", "joint_angles")
 #: predictions beyond this (state units: metres, radians) count as diverged
@@ -69,7 +70,7 @@ class ReproduceConfig:
     sizes: tuple[int, ...] = (25, 50, 100, 200, 400)
     train_windows: int = 300
     n_test_windows: int = 60
-    n_long_windows: int = 12
+    n_long_windows: int | None = None  # all windows of the 1 s study (a cap when set)
     n_examples: int = 3
     gp_max_iter: int = 200
     trajopt_max_iter: int = 100
@@ -328,27 +329,52 @@ def arm_experiment(reaches: Mapping[str, Dataset], cfg: ReproduceConfig) -> tupl
 
 def long_reach_experiment(ja: Mapping[str, Any], tests: Mapping[str, Dataset], cfg: ReproduceConfig
                           ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The 1 s study: D = long_horizon, goal = the reach's end, joint-angle methods vs lin_pred (joint angles,
-    the wrist tracks the straight line by IK) and vel_pred, scored on the wrist (and elbow, shoulder)."""
+    """The 1 s study (issue 12): on whole test clips, windows from the reach onset every LONG_STRIDE frames to
+    the middle of the reach, D = long_horizon, goal = the true wrist D frames later (the hand may then rest
+    on the shelf); joint-angle methods vs lin_pred (joint angles, the wrist tracks the straight line by IK)
+    and vel_pred, scored on the wrist, elbow and shoulder, errors averaged per clip first."""
     D = cfg.long_horizon
-    need = cfg.history + D
-    q_test = tests["joint_angles"]
-    lengths = [len(t) for t in q_test.trajectories]
-    info = {"horizon": D, "horizon_s": D / q_test.fps, "frames_needed": need,
-            "n_reaches_long_enough": int(sum(n >= need for n in lengths)), "n_test_reaches": len(lengths),
-            "n_windows_available": int(sum(max(0, n - need + 1) for n in lengths)), "goal": "reach_end"}
-    if info["n_reaches_long_enough"] == 0:
-        info["skipped"] = f"no test reach has {need} frames (T + D); the longest has {max(lengths)}"
+    clips, spans = whole_test_clips(tests)
+    info: dict[str, Any] = {"horizon": D, "horizon_s": D / tests["joint_angles"].fps, "frames_needed": cfg.history + D,
+                            "goal": "true wrist at the last predicted step", "stride": LONG_STRIDE,
+                            "windows": "reach onset + every stride frames up to the middle of the reach, whole clips",
+                            "n_test_reaches": len(spans)}
+    try:
+        wins = onset_windows(clips, spans, cfg.history, D)
+    except InputError as err:
+        info["skipped"] = str(err)
         return {}, {"info": info}
+    if cfg.n_long_windows is not None and len(wins["arm"]) > cfg.n_long_windows:  # a cap (quick runs)
+        keep = np.unique(np.linspace(0, len(wins["arm"]) - 1, cfg.n_long_windows).round().astype(int))
+        wins = {r: Windows(w.past[keep], w.future[keep], w.trajectory[keep], w.start[keep]) for r, w in wins.items()}
     opt = predictors.from_dynamics("ja_trajopt", ja["ja_multistep"].dynamics, representation="joint_angles",
                                    max_iter=cfg.long_trajopt_max_iter)
     opt.fit_time_s_ = ja["ja_multistep"].fit_time_s_
-    simple = fit_simple(q_test, ["vel_pred", "lin_pred"], cfg)  # analytic: nothing is learned from the test set
+    simple = fit_simple(tests["joint_angles"], ["vel_pred", "lin_pred"], cfg)  # analytic: nothing learned
     methods = {"lin_pred": simple["lin_pred"], "vel_pred": simple["vel_pred"], "ja_multistep": ja["ja_multistep"],
                "ja_trajopt": opt}
-    res, detail = score_methods(methods, tests, "arm", D, cfg.n_long_windows, "reach_end", cfg, desc="1 s reaches")
-    info["n_windows"] = len(detail["windows"])
-    return res, {"info": info, **detail}
+    tw = wins["arm"]
+    truth = joint_positions("arm", tw.future)
+    goals = goal_of("arm", tw.future[:, -1, :])
+    res: dict[str, Any] = {}
+    positions: dict[str, Any] = {}
+    for name, pred in tqdm(list(methods.items()), desc="1 s reaches", disable=not cfg.progress):
+        t0 = time.perf_counter()
+        states, stats = predict_windows(pred, wins["joint_angles"].past, goals, D, cfg.jobs, cfg.progress)
+        dt = time.perf_counter() - t0
+        pos = joint_positions("joint_angles", states)
+        entry: dict[str, Any] = {j: per_clip_summary(per_step_distance(pos[j], truth[j]), tw.trajectory)
+                                 for j in truth}
+        entry.update(fit_time_s=float(getattr(pred, "fit_time_s_", 0.0)), predict_time_s_per_window=dt / len(tw),
+                     representation="joint_angles", **stats)
+        res[name] = entry
+        positions[name] = pos
+    info.update(n_windows=len(tw), n_clips=int(len(np.unique(tw.trajectory))))
+    if "ja_trajopt" in res and "lin_pred" in res:
+        info["ja_trajopt_over_lin_pred_wrist"] = res["ja_trajopt"]["wrist"]["mean"] / res["lin_pred"]["wrist"]["mean"]
+        info["elbow_ja_trajopt_vs_ja_multistep"] = [res["ja_trajopt"]["elbow"]["mean"],
+                                                    res["ja_multistep"]["elbow"]["mean"]]
+    return res, {"info": info, "windows": tw, "truth": truth, "predictions": positions}
 
 
 def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "reproduce_out",

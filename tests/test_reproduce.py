@@ -83,7 +83,7 @@ def test_results_json_layout(quick_run):
             assert all(len(row[m][joint]["per_step_mean"]) == cfg.horizon for m in row)
 
     long = res["reach_1s"]
-    assert long["config"]["horizon"] == cfg.long_horizon and long["config"]["goal"] == "reach_end"
+    assert long["config"]["horizon"] == cfg.long_horizon and long["config"]["goal"] == "last_step"  # issue 12
     assert long["config"]["n_windows"] == cfg.n_long_windows <= long["config"]["n_windows_available"]
     assert {"ja_trajopt", "lin_pred"} <= set(long["synthetic-reaches"])
     assert long["paper"]["ja_trajopt"] == {"mean": 0.078, "sd": 0.061}

@@ -80,4 +80,6 @@ def per_clip_summary(dist: np.ndarray, clip: np.ndarray) -> dict[str, Any]:
     return {"per_step_mean": curves.mean(axis=0).tolist(),
             "per_step_sem": (curves.std(axis=0, ddof=1) / np.sqrt(n) if n > 1 else np.zeros(curves.shape[1])).tolist(),
             "mean": float(means.mean()), "sd": float(means.std(ddof=1)) if n > 1 else 0.0,
-            "per_clip_mean": means.tolist(), "n_clips": int(n), "n_windows": int(len(dist))}
+            "per_clip_mean": means.tolist(), "n_clips": int(n), "n_windows": int(len(dist)),
+            # what the claims' paired comparisons (figures.compare) pair between methods: here the clips
+            "per_window_mean": means.tolist()}

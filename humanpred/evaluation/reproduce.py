@@ -336,14 +336,16 @@ def long_reach_experiment(ja: Mapping[str, Any], tests: Mapping[str, Dataset], c
     D = cfg.long_horizon
     clips, spans = whole_test_clips(tests)
     info: dict[str, Any] = {"horizon": D, "horizon_s": D / tests["joint_angles"].fps, "frames_needed": cfg.history + D,
-                            "goal": "true wrist at the last predicted step", "stride": LONG_STRIDE,
+                            "goal": "last_step", "stride": LONG_STRIDE,
                             "windows": "reach onset + every stride frames up to the middle of the reach, whole clips",
-                            "n_test_reaches": len(spans)}
+                            "n_test_reaches": len(spans), "n_windows_available": 0, "n_reaches_long_enough": 0}
     try:
         wins = onset_windows(clips, spans, cfg.history, D)
     except InputError as err:
         info["skipped"] = str(err)
         return {}, {"info": info}
+    info.update(n_windows_available=len(wins["arm"]),
+                n_reaches_long_enough=int(len(np.unique(wins["arm"].trajectory))))
     if cfg.n_long_windows is not None and len(wins["arm"]) > cfg.n_long_windows:  # a cap (quick runs)
         keep = np.unique(np.linspace(0, len(wins["arm"]) - 1, cfg.n_long_windows).round().astype(int))
         wins = {r: Windows(w.past[keep], w.future[keep], w.trajectory[keep], w.start[keep]) for r, w in wins.items()}

@@ -214,7 +214,7 @@ class GoalCosts:
         nf = free.size
         u = prob.scale
         X0 = prob.initial_states()  # the rollout (eq. 4), fixed coordinates held
-        S = np.vstack([prob.past, X0])
+        S = np.vstack([prob.window, X0])
         W = S[np.arange(H)[:, None] + np.arange(T)[None]]  # (H, T, d)
         mean, var, dmean, dvar = dyn.predict_next_with_gradients(W)
         r0 = ((X0 - mean) / u).ravel()  # ~0: the rollout follows the mean
@@ -233,9 +233,9 @@ class GoalCosts:
         c = 2.0 * A.T @ r0 + g.ravel()
         base = float(r0 @ r0 + self.gamma * var.sum())
         term = self._goal_term(goals[0])
-        term.bind(d)
-        E = (term.jac(X0)[:, :, free] * u[free][None, None]).reshape(3, H * nf)
-        reached = term.fun(X0) + goals[0]  # where the rollout's wrist ends
+        term.validate(d)
+        E = (term.jacobian(X0)[:, :, free] * u[free][None, None]).reshape(3, H * nf)
+        reached = term.residual(X0) + goals[0]  # where the rollout's wrist ends
         B = goals.T - reached[:, None]  # (3, K): E dy = b per goal
         cf = cho_factor(Q)
         Qi_c = cho_solve(cf, c)

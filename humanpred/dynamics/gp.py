@@ -364,6 +364,7 @@ class GPDynamics:
                     self.prior_ = AffineMean(prior["name"], z["prior_A"], z["prior_b"], prior.get("info"))
                 self.dim_ = int(header["dim"])
                 self.n_windows_ = int(header["n_windows"])
+                self.extra_ = dict(header.get("extra", {}))
         except ModelFileError:
             raise
         except HumanPredError as exc:
@@ -372,7 +373,6 @@ class GPDynamics:
         except (KeyError, TypeError, ValueError, AttributeError, OverflowError, *NPZ_READ_ERRORS) as exc:
             raise ModelFileError(f"{path}: damaged or inconsistent GPDynamics file ({type(exc).__name__}: {exc}); "
                                  "re-fit it with `humanpred fit`") from None
-        self.extra_ = dict(header.get("extra", {}))
         return self
 
     def get_config(self) -> dict[str, Any]:

@@ -154,12 +154,13 @@ def wrist_errors(dyn: Any, test_trajs: list, cases: list[dict], taus: dict, n_tr
         if c["reach"] < n_trajopt:
             for key, goal in (("ja_trajopt_true_goal", c["sets"][0][0]), ("ja_trajopt_map_goal", goals[0])):
                 t0 = time.perf_counter()
-                X = ja.predict(Q[q - T : q], D, goal)
+                result = ja.predict_result(Q[q - T : q], D, goal)
+                X = result.states
                 wj = joint_positions("joint_angles", X)["wrist"]
                 top[key].append(float(np.linalg.norm(wj - truth, axis=1).mean()))
                 if not quiet:
                     print(f"  ja_trajopt reach {c['reach']} {key}: {top[key][-1]:.3f} m "
-                          f"({time.perf_counter() - t0:.1f} s, success={ja.last_result_.success})", flush=True)
+                          f"({time.perf_counter() - t0:.1f} s, success={result.solver.success})", flush=True)
     out = {k: {"mean_m": float(np.mean(v)), "sem_m": float(np.std(v) / np.sqrt(len(v))), "n": len(v)}
            for k, v in {**err, **top}.items() if v}
     if "map_goal" in out:

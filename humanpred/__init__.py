@@ -40,7 +40,8 @@ _EXPORTS: dict[str, str] = {
     "solve": "humanpred.trajopt",
 }
 
-__all__ = ["HumanPredError", "__version__", *_SUBPACKAGES, *sorted(_EXPORTS)]
+# the subpackages are reached lazily too (humanpred.predictors), but are not re-exported names of this module
+__all__ = ["HumanPredError", "__version__", *sorted(_EXPORTS)]
 
 
 def __getattr__(name: str) -> Any:
@@ -55,4 +56,4 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted(set(__all__) | set(globals()))
+    return sorted(set(__all__) | set(_SUBPACKAGES) | set(globals()))

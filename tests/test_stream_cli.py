@@ -26,7 +26,7 @@ from humanpred.online.replay import state_frames
 def wrist_model(tmp_path_factory) -> tuple[Path, object]:
     """A wrist GP (fixed hyperparameters, fast) saved as `humanpred fit` does, and the data."""
     data = open_dataset("synthetic-reaches", "wrist")
-    dyn = GPDynamics(history=10, representation="relative", max_windows=150, optimize=False)
+    dyn = GPDynamics(history=10, window_encoding="relative", max_windows=150, optimize=False)
     dyn.fit(data.trajectories[:20])
     path = tmp_path_factory.mktemp("model") / "wrist.npz"
     dyn.save(path, extra={"representation": "wrist", "fps": data.fps, "state_names": data.state_names})

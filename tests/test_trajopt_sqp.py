@@ -22,7 +22,7 @@ from humanpred.trajopt.sqp import _goal_curvature, assemble_hessian
 def _dyn(rep, trajs, T=4, **gp):
     d = trajs[0].shape[1]
     opts = {"alpha1": 1.3, "alpha2": 0.7, "theta": np.full((T, d), 1.0 / (T * d)), "beta": 1e3, **gp}
-    return GPDynamics(history=T, representation=rep, max_windows=80, optimize=False, gp_options=opts).fit(trajs)
+    return GPDynamics(history=T, window_encoding=rep, max_windows=80, optimize=False, gp_options=opts).fit(trajs)
 
 
 @pytest.fixture(scope="module")
@@ -195,8 +195,9 @@ def test_predictors_choose_the_solver(reaches):
     out = {}
     for solver in ("sqp", "slsqp"):
         p = predictors.from_dynamics("ja_trajopt", dyn, representation="joint_angles", solver=solver)
-        out[solver] = p.predict(traj[30:36], 12, target)
-        assert p.last_result_.success and p.last_result_.solver == solver, p.last_result_.message
+        res = p.predict_result(traj[30:36], 12, target)
+        out[solver] = res.states
+        assert res.solver.success and res.solver.solver == solver, res.solver.message
     np.testing.assert_allclose(out["sqp"], out["slsqp"], atol=1e-3)
     assert predictors.get("ja_trajopt").solver == "sqp"
     with pytest.raises(UnknownNameError):

@@ -22,44 +22,13 @@ import numpy as np
 import humanpred.gp.kernel as gk
 from humanpred.data.dataset import atomic_savez, read_npz_header
 from humanpred.errors import InputError, ModelFileError, NotFittedError
+from humanpred.gp.boxmin import METHODS as OPTIMIZERS
+from humanpred.gp.checks import _as_float, _check_hyper, _with_defaults, check_training_data  # noqa: F401
 from humanpred.gp.optimize import minimize_negative_lml
 
 GP_FORMAT = "humanpred.trajectory_gp"
 GP_FORMAT_VERSION = 1
-_DEFAULTS = {"alpha1": 1.0, "alpha2": 1.0, "beta": 1e4}
-_OPTIMIZERS = {"cg": "CG", "lbfgsb": "L-BFGS-B"}
 _BOUND_KEYS = ("alpha1", "alpha2", "theta", "beta")
-
-
-def _as_float(name: str, a: Any, ndim: int | tuple[int, ...], hint: str) -> np.ndarray:
-    """a as a finite float64 array of the given ndim, else InputError naming the problem and the fix."""
-    if isinstance(a, np.ndarray) and np.iscomplexobj(a):
-        raise InputError(f"{name} is complex; pass real float64 values")
-    try:
-        arr = np.asarray(a, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        msg = f"{name} cannot be converted to float64 ({exc}); pass a numeric array {hint}"
-        raise InputError(msg) from None
-    ndims = (ndim,) if isinstance(ndim, int) else ndim
-    if arr.ndim not in ndims:
-        raise InputError(f"{name} has shape {arr.shape}; expected {hint}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{name} contains NaN or inf; remove or interpolate those samples first")
-    return arr
-
-
-def _with_defaults(a1: float | None, a2: float | None, beta: float | None) -> tuple[float, float, float]:
-    """(a1, a2, beta) with every None replaced by the documented value (1, 1, 1e4)."""
-    return (_DEFAULTS["alpha1"] if a1 is None else a1, _DEFAULTS["alpha2"] if a2 is None else a2,
-            _DEFAULTS["beta"] if beta is None else beta)
-
-
-def _check_hyper(a1: float, a2: float, beta: float, theta: np.ndarray | None) -> None:
-    for name, v in (("alpha1", a1), ("alpha2", a2), ("beta", beta)):
-        if not (np.isfinite(v) and v > 0):
-            raise InputError(f"{name} = {v!r} must be a finite number > 0")
-    if theta is not None and (np.any(~np.isfinite(theta)) or np.any(theta < 0)):
-        raise InputError("theta must be finite and non-negative (one weight per time step and dimension)")
 
 
 class TrajectoryGP:
@@ -95,6 +64,9 @@ class TrajectoryGP:
         verbose: a tqdm progress bar over optimizer iterations.
     """
 
+    FORMAT = GP_FORMAT  # what save writes and load accepts
+    FORMAT_VERSION = GP_FORMAT_VERSION
+
     def __init__(
         self,
         alpha1: float | None = None,
@@ -109,8 +81,8 @@ class TrajectoryGP:
         init: str = "auto",
         verbose: bool = False,
     ) -> None:
-        if optimizer not in _OPTIMIZERS:
-            raise InputError(f"unknown optimizer {optimizer!r}; valid: {', '.join(_OPTIMIZERS)}")
+        if optimizer not in OPTIMIZERS:
+            raise InputError(f"unknown optimizer {optimizer!r}; valid: {', '.join(OPTIMIZERS)}")
         if init not in ("auto", "given"):
             raise InputError(f"init must be 'auto' or 'given', not {init!r}")
         if bounds is not None and (not isinstance(bounds, dict) or set(bounds) - set(_BOUND_KEYS)):
@@ -195,17 +167,8 @@ class TrajectoryGP:
         optimize=False uses alpha1, alpha2, theta (None -> ones), beta as they are; optimize=True maximises
         the summed eq. (6) (see the class docstring). No normalisation is done here.
         """
-        X = _as_float("X", X, 3, "(N, T, d): N windows of T states of dimension d")
-        Y = _as_float("Y", Y, (1, 2), "(N, k): one row of outputs per window")
-        Y = Y[:, None] if Y.ndim == 1 else Y
+        X, Y = check_training_data(X, Y, self.theta)
         N, T, d = X.shape
-        if Y.shape[0] != N:
-            raise InputError(f"Y has {Y.shape[0]} rows but X has {N} windows; pass one output row per window")
-        if N < 2 or Y.shape[1] < 1:
-            raise InputError(f"need at least 2 windows and 1 output column, got X {X.shape}, Y {Y.shape}")
-        if self.theta is not None and self.theta.shape != (T, d):
-            raise InputError(f"theta has shape {self.theta.shape} but the windows are {(T, d)}; "
-                             "pass theta of shape (T, d) or theta=None")
         start = self._current()
         if self._fitted is not None and self._same(start, self._fitted):
             start = self._given  # untouched since the last fit: start where that fit started, not at its optimum
@@ -267,7 +230,7 @@ class TrajectoryGP:
         start, bounds = self._auto_start()
         result = minimize_negative_lml(lambda q: self._lml_and_grad(q, warn=False), start, bounds,
                                        n_features=self._Xc.shape[1], n_values=self._Xc.shape[0] * self.n_outputs,
-                                       optimizer=_OPTIMIZERS[self.optimizer], max_iter=self.max_iter,
+                                       optimizer=self.optimizer, max_iter=self.max_iter,
                                        verbose=self.verbose, desc=f"TrajectoryGP {self.optimizer}")
         best_p, self.fit_info_ = result
         self.bounds_ = bounds
@@ -433,11 +396,11 @@ class TrajectoryGP:
 
     @classmethod
     def load(cls, path: str | Path) -> TrajectoryGP:
-        """Read a model written by ``save``.
+        """Read a model written by ``save`` (the format named by the class's FORMAT / FORMAT_VERSION).
 
         Raises ModelFileError for a missing, corrupted, foreign or newer file."""
         path = Path(path)
-        header, z = read_npz_header(path, GP_FORMAT, GP_FORMAT_VERSION)
+        header, z = read_npz_header(path, cls.FORMAT, cls.FORMAT_VERSION)
         with z:
             try:
                 arrays = {name: z[name] for name in z.files if name != "header"}

@@ -1,5 +1,6 @@
 """Hyperparameter search on the log marginal likelihood (eq. 6, or a bound on it): scipy CG (as in the paper)
-or L-BFGS-B inside a box, keeping the best point evaluated.
+or L-BFGS-B inside a box, keeping the best point evaluated: the layout and the bookkeeping of eq. (6) around
+:func:`humanpred.gp.boxmin.minimize_in_box` (the box search that the sparse GP's bound uses too).
 
 The vector layout is the GP's: [log a1, log a2, log Theta (F = T*d), log beta].
 """
@@ -11,9 +12,9 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
-from humanpred.errors import InputError, NumericalError
+from humanpred.errors import InputError
+from humanpred.gp.boxmin import METHODS, at_bounds, minimize_in_box
 
 LmlFunction = Callable[[np.ndarray], tuple[float, np.ndarray, float]]
 
@@ -27,16 +28,7 @@ def log_box(bounds: dict[str, tuple[float, float]], n_features: int) -> tuple[np
     return lo, hi
 
 
-def at_bounds(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[str]:
-    """Names of the hyperparameters that ended on a bound, e.g. ["beta:upper", "theta:lower x3"]."""
-    out = []
-    for name, sl in (("alpha1", slice(0, 1)), ("alpha2", slice(1, 2)), ("theta", slice(2, -1)),
-                     ("beta", slice(-1, None))):
-        for side, edge in (("lower", lo), ("upper", hi)):
-            n = int(np.sum(np.abs(p[sl] - edge[sl]) < 1e-9))
-            if n:
-                out.append(f"{name}:{side}" + (f" x{n}" if name == "theta" else ""))
-    return out
+__all__ = ["LmlFunction", "at_bounds", "log_box", "minimize_negative_lml"]
 
 
 def minimize_negative_lml(
@@ -46,7 +38,8 @@ def minimize_negative_lml(
     """Minimise -lml / n_values (so that scipy's gtol does not depend on the data size) from ``start``.
 
     ``lml_and_grad(vec)`` returns (lml, gradient w.r.t. the log vector, jitter used) and may raise
-    NumericalError (treated as +inf). CG has no bounds, so its objective evaluates the LML at the point
+    NumericalError (treated as +inf). ``optimizer`` is scipy's name ("CG" or "L-BFGS-B") or a key of
+    :data:`humanpred.gp.boxmin.METHODS`. CG has no bounds, so its objective evaluates the LML at the point
     clipped into the box (gradient zero in clipped coordinates); the best point evaluated is returned, so
     the hyperparameters never leave the box. Returns (best log vector, info dict with "start_vector").
     """
@@ -54,49 +47,20 @@ def minimize_negative_lml(
     lo, hi = log_box(bounds, n_features)
     start = np.clip(start, lo, hi)
     scale = 1.0 / n_values
-    state = {"n_eval": 0, "best": (np.inf, start), "jittered": 0}
+    jittered = [0]
 
-    def objective(p: np.ndarray) -> tuple[float, np.ndarray]:
-        state["n_eval"] += 1
-        q = np.clip(p, lo, hi)
-        try:
-            lml, grad, eps = lml_and_grad(q)
-        except NumericalError:
-            return np.inf, np.zeros_like(p)
-        state["jittered"] += eps > 0
-        f = -lml * scale
-        if f < state["best"][0]:
-            state["best"] = (f, q.copy())
-        return f, -grad * scale * ((p >= lo) & (p <= hi))
+    def objective(q: np.ndarray) -> tuple[float, np.ndarray]:
+        lml, grad, eps = lml_and_grad(q)
+        jittered[0] += eps > 0
+        return -lml * scale, -grad * scale
 
-    f0, _ = objective(start)
-    if not np.isfinite(f0):
-        raise NumericalError("the LML is not finite at the starting hyperparameters; pass a smaller beta "
-                             "(more noise) or other start values")
-    bar = None
-    if verbose:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=max_iter, desc=desc, unit="it")
-
-    def callback(*_args: Any) -> None:
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(lml=-state["best"][0] / scale)
-
-    kw: dict[str, Any] = {"bounds": list(zip(lo, hi, strict=True))} if optimizer == "L-BFGS-B" else {}
-    try:
-        res = minimize(objective, start, jac=True, method=optimizer, callback=callback,
-                       options={"maxiter": max_iter}, **kw)
-    finally:
-        if bar is not None:
-            bar.close()
-    best_f, best_p = state["best"]
+    key = {name: k for k, name in METHODS.items()}.get(optimizer, optimizer)
+    res = minimize_in_box(objective, start, lo, hi, key, max_iter, desc, verbose)
     info = {
-        "success": bool(res.success), "message": str(res.message), "optimizer": optimizer,
-        "n_iter": int(res.nit), "n_eval": int(state["n_eval"]),
-        "lml_initial": float(-f0 / scale), "lml_final": float(-best_f / scale),
-        "n_jittered_evals": int(state["jittered"]), "at_bounds": at_bounds(best_p, lo, hi),
+        "success": res.success, "message": res.message, "optimizer": res.method,
+        "n_iter": res.n_iter, "n_eval": res.n_eval,
+        "lml_initial": float(-res.fun_initial / scale), "lml_final": float(-res.fun / scale),
+        "n_jittered_evals": int(jittered[0]), "at_bounds": at_bounds(res.x, lo, hi),
         "time_s": time.perf_counter() - t0, "start_vector": start,
     }
-    return best_p, info
+    return res.x, info

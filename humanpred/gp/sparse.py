@@ -11,16 +11,14 @@ inducing windows in :mod:`humanpred.gp.inducing`.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import humanpred.gp.sparse_bound as sb
-from humanpred.data.dataset import read_npz_header
 from humanpred.errors import InputError, ModelFileError, NotFittedError
 from humanpred.gp.boxmin import METHODS, at_bounds, minimize_in_box
-from humanpred.gp.exact import TrajectoryGP, _as_float, _check_hyper
+from humanpred.gp.exact import TrajectoryGP, _as_float, _check_hyper, check_training_data
 from humanpred.gp.inducing import kmeans_pp
 
 SPARSE_GP_FORMAT = "humanpred.sparse_trajectory_gp"
@@ -35,7 +33,9 @@ _SETTINGS = ("n_inducing", "optimizer", "max_iter", "bounds", "optimize_inducing
 class SparseTrajectoryGP:
     """Sparse GP regression from windows (N, T, d) to outputs (N, k) with the kernel of eq. (1).
 
-    Parameters (settings; ``fit`` sets ``alpha1``, ``alpha2``, ``theta``, ``beta`` and the learned state):
+    Settings; ``fit`` sets ``alpha1``, ``alpha2``, ``theta``, ``beta`` and the learned state.
+
+    Args:
         n_inducing: number M of inducing windows (k-means++ on the normalised training windows, seeded by
             ``seed``; all training windows if N <= M), unless ``fit(inducing=...)`` fixes them.
         alpha1, alpha2, theta (T, d), beta: hyperparameters of eq. (1) and the noise precision; None = not
@@ -58,6 +58,9 @@ class SparseTrajectoryGP:
         chunk_size: windows per block when streaming the N x M kernel (memory chunk_size * M * 8 bytes).
         verbose: a tqdm progress bar over optimizer iterations.
     """
+
+    FORMAT = SPARSE_GP_FORMAT  # what save writes and load accepts
+    FORMAT_VERSION = SPARSE_GP_FORMAT_VERSION
 
     def __init__(
         self, n_inducing: int = 500, alpha1: float | None = None, alpha2: float | None = None,
@@ -135,17 +138,8 @@ class SparseTrajectoryGP:
         inducing (M, T, d) fixes the inducing windows (else k-means++, see the class docstring); optimize=False
         uses the hyperparameters as they are (unset -> 1, 1, ones, 1e4); no normalisation is done here."""
         t0 = time.perf_counter()
-        X = _as_float("X", X, 3, "(N, T, d): N windows of T states of dimension d")
-        Y = _as_float("Y", Y, (1, 2), "(N, k): one row of outputs per window")
-        Y = Y[:, None] if Y.ndim == 1 else Y
+        X, Y = check_training_data(X, Y, self.theta)
         N, T, d = X.shape
-        if Y.shape[0] != N:
-            raise InputError(f"Y has {Y.shape[0]} rows but X has {N} windows; pass one output row per window")
-        if N < 2 or Y.shape[1] < 1:
-            raise InputError(f"need at least 2 windows and 1 output column, got X {X.shape}, Y {Y.shape}")
-        if self.theta is not None and self.theta.shape != (T, d):
-            raise InputError(f"theta has shape {self.theta.shape} but the windows are {(T, d)}; "
-                             "pass theta of shape (T, d) or theta=None")
         if inducing is not None:
             inducing = _as_float("inducing", inducing, 3, f"(M, {T}, {d}): M inducing windows like X's")
             if inducing.shape[1:] != (T, d) or len(inducing) < 1:
@@ -365,18 +359,4 @@ class SparseTrajectoryGP:
 
     save = TrajectoryGP.save  # state_dict() as npz + JSON header, atomically (the format is in the header)
 
-    @classmethod
-    def load(cls, path: str | Path) -> SparseTrajectoryGP:
-        """Read a model written by ``save``. Raises ModelFileError for a missing, corrupted, foreign or newer
-        file."""
-        path = Path(path)
-        header, z = read_npz_header(path, SPARSE_GP_FORMAT, SPARSE_GP_FORMAT_VERSION)
-        with z:
-            try:
-                arrays = {name: z[name] for name in z.files if name != "header"}
-            except Exception as exc:  # noqa: BLE001 - a damaged member means a bad file
-                raise ModelFileError(f"{path}: unreadable array ({type(exc).__name__}: {exc})") from None
-        try:
-            return cls.from_state_dict(header, arrays)
-        except ModelFileError as exc:
-            raise ModelFileError(f"{path}: {exc}") from None
+    load = classmethod(TrajectoryGP.load.__func__)  # read_npz_header with FORMAT / FORMAT_VERSION below

@@ -7,12 +7,12 @@ per-feature weights w = a2 * Theta.ravel() (F,), noise variance s2 = 1 / beta):
 - Kmm = c(Z, Z) (+ jitter), Knm = c(X, Z); Qnn = Knm Kmm^-1 Kmn; Sigma = Qnn + s2 I (N, N, never formed).
 - bound F = sum over the k columns y of  log N(y | 0, Sigma) - tr(Knn - Qnn) / (2 s2)      (Titsias eq. 9)
 - With Lm = chol(Kmm), At = Lm^-1 Kmn Knm Lm^-T, B = I + beta At = LB LB^T, v = Lm^-1 Kmn Y, c = LB^-1 v:
-  log|Sigma| = -N log beta + 2 sum log diag LB, y^T Sigma^-1 y = beta y^T y - beta^2 |c|^2, tr Qnn = tr At.
+  ``log|Sigma| = -N log beta + 2 sum log diag LB``, ``y^T Sigma^-1 y = beta y^T y - beta^2 |c|^2``, tr Qnn = tr At.
 - Gradient, trace form: dF = sum G_nm * dKnm + sum G_mm * dKmm + sum_n G_nn dKnn_nn + g_s2 ds2 with
   gamma = beta Lm^-T B^-1 v (M, k) (the predictive weights: mean = K*m gamma), Cv = Lm^-T (I - B^-1) Lm^-1,
   residual weights alpha = Sigma^-1 Y = beta (Y - Knm gamma) (N, k):
   G_nm = alpha gamma^T + k beta Knm Cv,  G_mm = -1/2 (gamma gamma^T + k Lm^-T (B - 2 I + B^-1) Lm^-1),
-  G_nn = -k beta / 2,  g_s2 = 1/2 (|alpha|^2 - k tr Sigma^-1) + k beta^2 / 2 (N a1 - tr At),
+  G_nn = -k beta / 2,  ``g_s2 = 1/2 (|alpha|^2 - k tr Sigma^-1) + k beta^2 / 2 (N a1 - tr At)``,
   tr Sigma^-1 = beta (N - M + tr B^-1).
   Every sum over pairs is contracted as in kernel.lml_gradient (H = G * K elementwise:
   sum_ab H_ab (x_af - z_bf)^2 = (H 1)^T X^2 + (1^T H) Z^2 - 2 (H^T X * Z) summed over rows), so one evaluation
@@ -161,7 +161,7 @@ def bound_gradient(
 
 def scaled_cross_kernel(Xs: np.ndarray, Zs: np.ndarray, zz: np.ndarray, a1: float) -> np.ndarray:
     """eq. (1) between windows whose features are already scaled by sqrt(w): Xs (Ms, F), Zs (M, F) with
-    zz = |Zs|^2 (M,) precomputed (the prediction fast path: the M x F work is done once per fit) -> (Ms, M)."""
+    ``zz = |Zs|^2`` (M,) precomputed (the prediction fast path: the M x F work is done once per fit) -> (Ms, M)."""
     K = Xs @ Zs.T
     K *= -2.0
     K += np.einsum("mf,mf->m", Xs, Xs)[:, None]

@@ -237,7 +237,8 @@ def badinput_page() -> str:
     """MyST text that includes ``docs/notes/badinput.md`` (the bad-input table) when that file exists."""
     if not (DOCS / "notes" / "badinput.md").is_file():
         return ""
-    return "```{include} ../../notes/badinput.md\n:relative-images:\n```\n"
+    # "/" = the source folder: a nested include resolves relative paths against the including page (refuses.md)
+    return "```{include} /notes/badinput.md\n:relative-images:\n```\n"
 
 
 def _write_if_changed(path: Path, text: str) -> None:

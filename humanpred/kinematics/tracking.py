@@ -4,13 +4,13 @@ Used by lin_pred in joint angles (:class:`humanpred.predictors.baselines.LinearT
 baseline of trajectory optimisation (:func:`humanpred.trajopt.solve.blend_to_goal`) and by the synthetic-reach
 generator (:func:`humanpred.kinematics.ik.track_frame`).
 
-Each step solves, over the free joints (k of them),
+Each step solves, over the free joints (k of them), ::
 
     min_dq  |J dq - e|^2 + sum_j w_j dq_j^2 + sum_j c_j (q_j + dq_j - qp_j)^2
 
 (e = target - p(q), metres; J the (3, k) position Jacobian; w_j > 0 the step damping, m^2 per rad^2 or per
 m^2; c_j >= 0 an optional pull towards a posture qp), then clips the free joints into their limits. With
-A = diag(w + c) and d0 = -c (q - qp) / A the minimiser in its 3 x 3 (dual) form is
+A = diag(w + c) and d0 = -c (q - qp) / A the minimiser in its 3 x 3 (dual) form is ::
 
     dq = d0 + A^-1 J^T (I + J A^-1 J^T)^-1 (e - J d0),
 
@@ -80,7 +80,7 @@ def track_positions(
         free: indices (or an (nq,) bool mask) of the joints that move.
         damping: step damping w_j, one number or (k,) per free joint.
         iterations: at most this many steps per target.
-        tol: stop a target's steps once |e| < tol (metres; 0: always take ``iterations`` steps).
+        tol: stop a target's steps once ``|e| < tol`` (metres; 0: always take ``iterations`` steps).
         posture_weight: (k,) c_j of the posture term (None: no posture term).
         q_posture: (nq,) the posture qp (default q_start).
         lower, upper: (nq,) joint limits the free joints are clipped to (default the model's).

@@ -107,7 +107,7 @@ class Predictor:
     """
 
     name: ClassVar[str] = "base"
-    #: the method needs ``goal`` (lin_pred, *_trajopt)
+    #: the method needs ``goal`` (lin_pred, ``*_trajopt``)
     uses_goal: ClassVar[bool] = False
     #: the method learns from data (``fit`` is required before ``predict``)
     needs_fit: ClassVar[bool] = False

@@ -111,8 +111,9 @@ class GPTrajOpt(_TrajOptMixin, GPMultistep):
         jerk_weight: weight of the optional squared-jerk term (0: off).
         obstacles: optional {"centers": (n, 3), "radii": (n,), "frames": (...)} spheres the wrist and elbow
             avoid (needs ``wrist`` or ``arm`` data).
-        Other keyword arguments as for gp_multistep. ``predict_result(...).solver`` is the TrajOptResult;
-        when a solve fails, the prediction is the solver's last iterate (or the rollout for an unreachable goal).
+
+    Other keyword arguments as for gp_multistep. ``predict_result(...).solver`` is the TrajOptResult;
+    when a solve fails, the prediction is the solver's last iterate (or the rollout for an unreachable goal).
     """
 
     def __init__(

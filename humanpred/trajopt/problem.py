@@ -335,7 +335,7 @@ class TrajOptProblem:
             return np.concatenate([t.jacobian(X) for t in terms], axis=0)
 
     def violation(self, X: np.ndarray) -> tuple[float, float]:
-        """(max |equality residual|, max inequality violation incl. bounds), in the terms' units."""
+        """(max ``|equality residual|``, max inequality violation incl. bounds), in the terms' units."""
         eq = [np.abs(t.residual(X)).max() for t in self.equalities()]
         ineq = [np.maximum(-t.residual(X), 0.0).max() for t in self.inequalities()]
         with np.errstate(invalid="ignore"):

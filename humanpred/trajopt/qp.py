@@ -123,7 +123,7 @@ def solve_banded_qp(H: np.ndarray, u: int, g: np.ndarray, A: np.ndarray, b: np.n
     Args:
         H: (n, n) SPD, nonzero only within bandwidth u of the diagonal.
         g: (n,); A: (m, n), b: (m,); lo, hi: (n,) bounds on dx (-inf / inf: none), lo <= 0 <= hi.
-        tol: feasibility and multiplier-sign tolerance (relative to max(1, |g|_inf) for multipliers).
+        tol: feasibility and multiplier-sign tolerance (relative to ``max(1, |g|_inf)`` for multipliers).
         max_loops: at most this many subproblems (each a banded factorisation), then ok False.
         at_lo, at_hi: bounds active in the previous SQP iteration (warm start: those still on their bound
             start in the working set).

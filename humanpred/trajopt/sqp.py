@@ -1,19 +1,21 @@
 """Eq. (5) by a structured SQP: Gauss-Newton in the scaled states, banded QPs, an l1-merit line search.
 
 Decision variables: the scaled free states Y (D, nf), Y_k = (s_{t+k+1} - s_t) / u, so that
-- the Gauss-Newton Hessian of the mean residuals ||(s_{k+1} - m(w_k)) / u||^2 is block-banded (window k
+
+- the Gauss-Newton Hessian of the mean residuals ``||(s_{k+1} - m(w_k)) / u||^2`` is block-banded (window k
   touches the T + 1 states S[k : k + T + 1]: bandwidth (T + 1) nf), as are the jerk's and the regularization's;
   the variance term adds no curvature (zero is PSD; its Hessian is not in general);
 - joint limits are simple bounds on Y.
+
 The goal constraint is linearised through its Jacobian (the FK Jacobian for the wrist), and the Lagrangian
 curvature of a nonlinear goal (sum_i lam_i d^2 c_i on the last state, by finite differences of its
 Jacobian) is added after projection onto the PSD cone. Each QP (:mod:`humanpred.trajopt.qp`): banded
 Cholesky, the goal rows by a Schur complement, the bounds by an active-set loop; OSQP when the loop does not
 settle, when many bounds are active, or with inequality terms (obstacles). Globalisation: backtracking on
-the l1 merit V + mu (|c_eq|_1 + |max(0, -c_in)|_1), with one second-order correction of a rejected full step
+the l1 merit ``V + mu (|c_eq|_1 + |max(0, -c_in)|_1)``, with one second-order correction of a rejected full step
 (against the Maratos effect of the curved wrist goal).
 
-Stopping test (issue 12): ||grad_Y L||_inf <= kkt_rtol * max(1, ||grad_Y V(X0)||_inf) (least-squares
+Stopping test (issue 12): ``||grad_Y L||_inf <= kkt_rtol * max(1, ||grad_Y V(X0)||_inf)`` (least-squares
 multipliers, :func:`humanpred.trajopt.optimality.kkt_residual`) and constraint violation <= constraint_tol.
 """
 

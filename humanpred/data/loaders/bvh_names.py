@@ -74,7 +74,7 @@ def naming_scheme(joint_names: Sequence[str]) -> tuple[str, dict[str, str]]:
 
 
 def arm_length(rest: dict[str, np.ndarray], landmarks: dict[str, str]) -> float | None:
-    """Upper arm + forearm in file units: |elbow - shoulder| + |wrist - elbow| of the rest pose (``rest``:
+    """Upper arm + forearm in file units: ``|elbow - shoulder| + |wrist - elbow|`` of the rest pose (``rest``:
     joint -> (3,) position, the sum of OFFSETs from the root); None without the three landmarks."""
     if not all(a in landmarks and landmarks[a] in rest for a in ARM):
         return None

@@ -66,7 +66,7 @@ class StateGoal(GoalConstraint):
         target: (g,) goal values, state units.
         coords: the constrained coordinates (a slice or g indices).
         arm_coords: for the ``arm`` representation, (shoulder slice, elbow slice): the up-front reach check
-            compares |target - shoulder| with the segment lengths of the last observed state.
+            compares ``|target - shoulder|`` with the segment lengths of the last observed state.
     """
 
     def __init__(self, target: Any, coords: slice | Sequence[int], arm_coords: tuple[slice, slice] | None = None):

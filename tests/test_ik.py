@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from humanpred.errors import InputError, UnknownNameError
-from humanpred.kinematics.ik import IKResult, fit_ik, fit_segment_lengths, track_frame
+from humanpred.kinematics.ik import IKResult, fit_ik, fit_segment_lengths
 from humanpred.kinematics.model import HumanModel
+from humanpred.kinematics.tracking import track_frame
 
 FRAMES = ("pelvis", "thorax", "shoulder", "elbow", "wrist")
 

@@ -8,7 +8,6 @@ from humanpred.kinematics.ik import (  # noqa: F401
     IKResult,
     fit_ik,
     fit_segment_lengths,
-    track_frame,
 )
 from humanpred.kinematics.model import (  # noqa: F401
     ARM_FRAMES,
@@ -20,6 +19,7 @@ from humanpred.kinematics.model import (  # noqa: F401
     HumanModel,
     default_urdf_path,
 )
+from humanpred.kinematics.tracking import track_frame  # noqa: F401
 
 __all__ = [
     "ARM_FRAMES",

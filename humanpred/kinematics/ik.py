@@ -37,15 +37,15 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
 
 from humanpred.errors import InputError, UnknownNameError
+from humanpred.kinematics.ik_result import IKResult
 from humanpred.kinematics.model import LENGTH_JOINTS, HumanModel
-from humanpred.kinematics.tracking import track_positions
+from humanpred.kinematics.tracking import track_frame  # noqa: F401  (its earlier home; the tracker lives there)
 
 __all__ = ["IKResult", "fit_ik", "fit_segment_lengths", "track_frame", "TRUNK_JOINTS", "PELVIS_TRANSLATION"]
 
@@ -53,80 +53,6 @@ PELVIS_TRANSLATION = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 #: Joints held at q0 for arm-only data without a thorax target.
 TRUNK_JOINTS = ("pelvis_yaw", "torso_flexion", "torso_lateral_bending", "torso_axial_rotation",
                 "clavicle_elevation_r", "clavicle_protraction_r")
-
-
-@dataclass
-class IKResult:
-    """The outcome of :func:`fit_ik`.
-
-    Attributes:
-        q: (n, nq) joint trajectory (columns in ``model.joint_names`` order).
-        residual_mm: frame name -> (n,) Euclidean fit residual per frame in millimetres (NaN where the
-            target was NaN).
-        success: True when every frame converged.
-        n_failed: frames where the solver did not converge or no target was finite.
-        failed_frames: (n_failed,) their indices.
-        segment_lengths: {"upper_arm": m, "forearm": m} used for the whole trajectory.
-        time_s: wall time of the fit.
-        free_joints: names of the joints fitted per frame.
-        nfev: total residual evaluations.
-        message: notes (e.g. a segment length clipped to its joint limit).
-    """
-
-    q: np.ndarray
-    residual_mm: dict[str, np.ndarray]
-    success: bool
-    n_failed: int
-    segment_lengths: dict[str, float]
-    time_s: float
-    failed_frames: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
-    free_joints: list[str] = field(default_factory=list)
-    nfev: int = 0
-    message: str = ""
-
-    @property
-    def n_frames(self) -> int:
-        return int(self.q.shape[0])
-
-    @property
-    def ms_per_frame(self) -> float:
-        return 1e3 * self.time_s / max(self.n_frames, 1)
-
-    def median_residual_mm(self) -> dict[str, float]:
-        """Frame name -> median residual (mm) over the frames with a finite residual."""
-        out = {}
-        for k, r in self.residual_mm.items():
-            r = r[np.isfinite(r)]
-            out[k] = float(np.median(r)) if r.size else float("nan")
-        return out
-
-    def summary(self) -> str:
-        """A few lines for logs: frames, failures, time, lengths, median/95th-percentile residuals."""
-        lines = [
-            f"IK fit: {self.n_frames} frames, {self.n_failed} failed, {self.time_s:.2f} s "
-            f"({self.ms_per_frame:.2f} ms/frame), success={self.success}",
-            "segment lengths: " + ", ".join(f"{k} {v:.4f} m" for k, v in self.segment_lengths.items()),
-        ]
-        for k, r in self.residual_mm.items():
-            rf = r[np.isfinite(r)]
-            if rf.size:
-                lines.append(f"  {k:>10}: median {np.median(rf):7.3f} mm, "
-                             f"p95 {np.percentile(rf, 95):7.3f} mm, max {rf.max():7.3f} mm")
-            else:
-                lines.append(f"  {k:>10}: no finite residual")
-        if self.message:
-            lines.append(self.message)
-        return "\n".join(lines)
-
-    def to_json(self) -> dict[str, Any]:
-        """JSON-serialisable digest (no per-frame arrays)."""
-        return {
-            "n_frames": self.n_frames, "n_failed": self.n_failed, "success": self.success,
-            "time_s": self.time_s, "ms_per_frame": self.ms_per_frame,
-            "segment_lengths": dict(self.segment_lengths),
-            "median_residual_mm": self.median_residual_mm(), "free_joints": list(self.free_joints),
-            "message": self.message,
-        }
 
 
 # ---- input checks ----------------------------------------------------------------------------------
@@ -454,46 +380,3 @@ def fit_ik(
         time_s=time.perf_counter() - t_start, failed_frames=np.flatnonzero(failed),
         free_joints=[model.joint_names[i] for i in free], nfev=nfev, message="; ".join(notes),
     )
-
-
-def track_frame(
-    model: HumanModel,
-    frame: str,
-    path: np.ndarray,
-    q_start: np.ndarray,
-    *,
-    free_joints: Sequence[str],
-    joint_weights: Mapping[str, float] | None = None,
-    posture_weight: float | Mapping[str, float] = 1e-2,
-    q_posture: np.ndarray | None = None,
-    iterations: int = 2,
-) -> np.ndarray:
-    """Fast differential IK: follow a smooth path (n, 3) of one frame, one damped Gauss-Newton step or two
-    per sample, warm-started from the previous sample.
-
-    Each step solves ``min |J dq - e|^2 + sum_j w_j dq_j^2 + sum_j c_j^2 (q_j + dq_j - q_posture_j)^2``
-    over ``free_joints`` (e = path[i] - p(q); step damping w_j from ``joint_weights``, default 1e-4,
-    m^2 per rad^2; posture weights c_j in m per rad: ``posture_weight``, one number or per joint name,
-    default 1e-2 for joints not named), then clips to the joint limits. Joint trajectories come out
-    smooth because the path is smooth and every step is small. About 20 us per step: meant for
-    generating data (see :mod:`humanpred.data.synthetic_reaches`), where a path is followed exactly
-    only as far as it is reachable. Returns (n, nq).
-    """
-    path = np.asarray(path, dtype=np.float64)
-    if path.ndim != 2 or path.shape[1] != 3 or not np.all(np.isfinite(path)):
-        raise InputError(f"path must be a finite (n, 3) array, got shape {path.shape}")
-    model.frame_id(frame)  # UnknownNameError lists the frames
-    free = np.array([model.joint_index(j) for j in free_joints], dtype=int)
-    damp = np.full(free.size, 1e-4)
-    for k, v in (joint_weights or {}).items():
-        damp[list(free_joints).index(k)] = float(v)
-    if isinstance(posture_weight, Mapping):
-        c = np.full(free.size, 1e-2)
-        for k, v in posture_weight.items():
-            c[list(free_joints).index(k)] = float(v)
-    else:
-        c = np.full(free.size, float(posture_weight))
-    q = model.clip_to_limits(model.check_q(q_start))
-    qp = q.copy() if q_posture is None else model.check_q(q_posture)
-    return track_positions(model, frame, path, q, free, damp, iterations=iterations, posture_weight=c**2,
-                           q_posture=qp)

@@ -2,7 +2,7 @@
 
 Used by lin_pred in joint angles (:class:`humanpred.predictors.baselines.LinearToGoal`), by the feasible
 baseline of trajectory optimisation (:func:`humanpred.trajopt.solve.blend_to_goal`) and by the synthetic-reach
-generator (:func:`humanpred.kinematics.ik.track_frame`).
+generator (:func:`track_frame`).
 
 Each step solves, over the free joints (k of them), ::
 
@@ -19,7 +19,7 @@ which stays well conditioned for tiny damping (w = 1e-10: the Gauss-Newton step 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -110,3 +110,46 @@ def track_positions(
             q[free] = np.clip(q[free] + dls_step(J[0][:, free], err, damp, pull), lo, hi)
         out[i] = q
     return out
+
+
+def track_frame(
+    model: HumanModel,
+    frame: str,
+    path: np.ndarray,
+    q_start: np.ndarray,
+    *,
+    free_joints: Sequence[str],
+    joint_weights: Mapping[str, float] | None = None,
+    posture_weight: float | Mapping[str, float] = 1e-2,
+    q_posture: np.ndarray | None = None,
+    iterations: int = 2,
+) -> np.ndarray:
+    """Fast differential IK: follow a smooth path (n, 3) of one frame, one damped Gauss-Newton step or two
+    per sample, warm-started from the previous sample.
+
+    Each step solves ``min |J dq - e|^2 + sum_j w_j dq_j^2 + sum_j c_j^2 (q_j + dq_j - q_posture_j)^2``
+    over ``free_joints`` (e = path[i] - p(q); step damping w_j from ``joint_weights``, default 1e-4,
+    m^2 per rad^2; posture weights c_j in m per rad: ``posture_weight``, one number or per joint name,
+    default 1e-2 for joints not named), then clips to the joint limits. Joint trajectories come out
+    smooth because the path is smooth and every step is small. About 20 us per step: meant for
+    generating data (see :mod:`humanpred.data.synthetic.reaches`), where a path is followed exactly
+    only as far as it is reachable. Returns (n, nq).
+    """
+    path = np.asarray(path, dtype=np.float64)
+    if path.ndim != 2 or path.shape[1] != 3 or not np.all(np.isfinite(path)):
+        raise InputError(f"path must be a finite (n, 3) array, got shape {path.shape}")
+    model.frame_id(frame)  # UnknownNameError lists the frames
+    free = np.array([model.joint_index(j) for j in free_joints], dtype=int)
+    damp = np.full(free.size, 1e-4)
+    for k, v in (joint_weights or {}).items():
+        damp[list(free_joints).index(k)] = float(v)
+    if isinstance(posture_weight, Mapping):
+        c = np.full(free.size, 1e-2)
+        for k, v in posture_weight.items():
+            c[list(free_joints).index(k)] = float(v)
+    else:
+        c = np.full(free.size, float(posture_weight))
+    q = model.clip_to_limits(model.check_q(q_start))
+    qp = q.copy() if q_posture is None else model.check_q(q_posture)
+    return track_positions(model, frame, path, q, free, damp, iterations=iterations, posture_weight=c**2,
+                           q_posture=qp)

@@ -5,7 +5,8 @@ briefly, moves the wrist along a minimum-jerk path (Flash & Hogan 1985,
 x(t) = x0 + (xf - x0)(10 tau^3 - 15 tau^4 + 6 tau^5), with a small sideways bow so the paths are not all
 straight) to a random reachable target in front of the body, and holds again. The wrist path is turned into
 joint angles of :class:`~humanpred.kinematics.HumanModel` by fast differential IK with a posture term
-(:func:`humanpred.kinematics.ik.track_frame`: arm, clavicle and, a little, torso move; the pelvis stays at the origin),
+(:func:`humanpred.kinematics.tracking.track_frame`: arm, clavicle and, a little, torso move; the pelvis stays
+at the origin),
 so the joint angles are smooth in time. Forearm pronation and wrist flexion, which do not move the wrist,
 follow their own minimum-jerk profiles to random final values.
 
@@ -28,8 +29,8 @@ import numpy as np
 
 from humanpred.data.dataset import Dataset
 from humanpred.errors import InputError, UnknownNameError
-from humanpred.kinematics.ik import track_frame
 from humanpred.kinematics.model import ARM_FRAMES, HumanModel
+from humanpred.kinematics.tracking import track_frame
 
 __all__ = ["synthetic_reaches", "rest_posture", "SUBJECT_HEIGHTS", "TEST_ACTORS", "minimum_jerk"]
 

@@ -91,7 +91,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         atomic_write_text(batch.stage("results.md"), table + "\n")
         plot_per_step_error(results[name], batch.stage("per_step_error.png"), fps=data.fps, title=name)
         if not args.no_page:
-            from humanpred.viewer.core import write_demo_page
+            from humanpred.viewer.from_data import write_demo_page
 
             write_demo_page(test, fitted, batch.stage("prediction.html"), horizon=args.horizon,
                             history=args.history, seed=args.seed)

@@ -125,7 +125,7 @@ def build_scene(args: argparse.Namespace) -> Any:
     from humanpred.cli._safety import parse_methods
     from humanpred.data.sources import open_dataset
     from humanpred.evaluation.runner import standard_split
-    from humanpred.viewer.core import scene_from_predictors
+    from humanpred.viewer.from_data import scene_from_predictors
 
     if args.horizon < 1 or args.history < 2:
         raise InputError(f"need --horizon >= 1 and --history >= 2, got {args.horizon}, {args.history}")

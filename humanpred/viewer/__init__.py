@@ -17,13 +17,11 @@ from humanpred.viewer.core import (  # noqa: F401
     PredictionTrack,
     ViewerScene,
     draw_scene,
-    pick_start,
-    scene_from_predictors,
     scene_html,
     serve,
-    write_demo_page,
     write_html,
 )
+from humanpred.viewer.from_data import pick_start, scene_from_predictors, write_demo_page  # noqa: F401
 from humanpred.viewer.scene import (  # noqa: F401
     PREDICTION_COLORS,
     TRUTH_COLOR,

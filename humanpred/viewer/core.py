@@ -19,8 +19,8 @@ and optionally a robot co-worker at a table. :func:`draw_scene` puts it into a m
 
 :func:`write_html` writes the page atomically (no server is started for it, no network is touched:
 the meshcat JavaScript and every command are inlined); :func:`serve` runs meshcat's live server on
-127.0.0.1 until Ctrl-C and then stops it. :func:`scene_from_predictors` builds a scene from a test
-Dataset and fitted predictors; :func:`write_demo_page` is what ``humanpred demo`` calls.
+127.0.0.1 until Ctrl-C and then stops it. :mod:`humanpred.viewer.from_data` builds scenes from a
+test Dataset and fitted predictors (``scene_from_predictors``, ``write_demo_page``: what ``humanpred demo`` calls).
 
 Example:
     >>> scene = scene_from_predictors(test, {"vel_pred": fitted}, trajectory=0, horizon=30)
@@ -33,7 +33,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,10 +43,10 @@ import meshcat.geometry as mg
 import numpy as np
 from meshcat.animation import Animation
 
-from humanpred.data.dataset import Dataset, atomic_write_text
+from humanpred.data.dataset import atomic_write_text
 from humanpred.errors import InputError
-from humanpred.representation import ARM_JOINTS, goal_of, joint_positions
-from humanpred.viewer.placement import BODY_ORIGINS, body_offset, body_origin_of
+from humanpred.representation import ARM_JOINTS, joint_positions
+from humanpred.viewer.placement import BODY_ORIGINS, body_offset
 from humanpred.viewer.scene import (
     PAST_PATH_COLOR,
     PREDICTION_COLORS,
@@ -68,8 +68,8 @@ from humanpred.viewer.scene import (
     translation,
 )
 
-__all__ = ["PredictionTrack", "ViewerScene", "draw_scene", "scene_html", "write_html", "serve",
-           "scene_from_predictors", "write_demo_page", "pick_start", "ROBOTS"]
+__all__ = ["PredictionTrack", "ViewerScene", "draw_scene", "scene_html", "write_html", "serve", "wrist_path",
+           "ROBOTS"]
 
 ROBOTS = ("panda", "stick", "none")
 RIGHT_ARM_LINKS = ("clavicle_r", "shoulder", "elbow", "wrist", "hand")
@@ -253,7 +253,7 @@ def _draw_stick_robot(node: meshcat.Visualizer, base: np.ndarray) -> None:
 
 
 # ---- the scene ----------------------------------------------------------------------------------
-def _wrist_path(rep: str, states: np.ndarray) -> np.ndarray:
+def wrist_path(rep: str, states: np.ndarray) -> np.ndarray:
     return joint_positions(rep, states)["wrist"]
 
 
@@ -327,7 +327,7 @@ def draw_scene(vis: meshcat.Visualizer, scene: ViewerScene, *, animate: bool = T
     for _, node, b, states in tracks:
         for rel, M in b.transforms(states[-1]).items():
             node[rel].set_transform(M)
-    focus = np.mean(np.vstack([_wrist_path(rep, past), _wrist_path(rep, truth_future)]), axis=0)
+    focus = np.mean(np.vstack([wrist_path(rep, past), wrist_path(rep, truth_future)]), axis=0)
     _camera(vis, focus)
     if animate:
         anim = Animation(default_framerate=scene.fps)
@@ -350,10 +350,10 @@ def _pad(states: np.ndarray, n: int) -> np.ndarray:
 
 def _draw_uncertainty(node: meshcat.Visualizer, rep: str, p: PredictionTrack, last: np.ndarray,
                       n_spheres: int) -> None:
-    wrist = _wrist_path(rep, p.states)
+    wrist = wrist_path(rep, p.states)
     if p.samples is not None:
         for k, s in enumerate(np.asarray(p.samples, dtype=np.float64)):
-            draw_path(node[f"sample{k}"], _wrist_path(rep, np.vstack([last, s])), p.color, opacity=0.25,
+            draw_path(node[f"sample{k}"], wrist_path(rep, np.vstack([last, s])), p.color, opacity=0.25,
                       point_size=0.003)
     if p.wrist_std is None:
         return
@@ -414,80 +414,3 @@ def serve(scene: ViewerScene, *, announce: Callable[[str], None] = print,
         signal.signal(signal.SIGTERM, previous)
         announce("meshcat server stopped")
     return 0
-
-
-# ---- scenes from data and predictors -------------------------------------------------------------
-def pick_start(trajectory: np.ndarray, representation: str, history: int, horizon: int) -> int:
-    """The frame where the prediction starts: the one whose next ``horizon`` frames move the wrist most
-    (the middle of the reach), with at least ``history`` frames before it."""
-    n = len(trajectory)
-    if n < history + horizon:
-        raise InputError(f"a trajectory of {n} frames is too short for history {history} + horizon {horizon}")
-    wrist = _wrist_path(representation, trajectory)
-    starts = np.arange(history, n - horizon + 1)
-    travel = np.linalg.norm(wrist[starts + horizon - 1] - wrist[starts - 1], axis=1)
-    return int(starts[int(np.argmax(travel))])
-
-
-def scene_from_predictors(
-    test: Dataset,
-    predictors: Mapping[str, Any],
-    *,
-    trajectory: int = 0,
-    start: int | None = None,
-    horizon: int = 30,
-    history: int = 10,
-    n_samples: int = 8,
-    seed: int = 0,
-    robot: str = "panda",
-    title: str | None = None,
-) -> ViewerScene:
-    """A scene of one test window: past = frames [start - history, start), truth = [start, start + horizon).
-
-    Each fitted predictor predicts ``horizon`` steps; goal-informed methods get the true wrist at the last
-    predicted step (as in the evaluation). Predictors with GP dynamics (``.dynamics.sample``) also get
-    ``n_samples`` sampled rollouts and the wrist's standard deviation over them.
-    """
-    if not 0 <= trajectory < len(test):
-        raise InputError(f"trajectory index {trajectory} out of range: the test set has {len(test)} trajectories")
-    traj = test.trajectories[trajectory]
-    rep = test.representation
-    if start is None:
-        start = pick_start(traj, rep, history, horizon)
-    if not history <= start <= len(traj) - horizon:
-        raise InputError(f"start {start} must lie in [{history}, {len(traj) - horizon}] for this trajectory")
-    past, truth = traj[start - history:start], traj[start:start + horizon]
-    goal = goal_of(rep, truth[-1])
-    tracks = []
-    for name, pred in predictors.items():
-        states = pred.predict(past, horizon, goal)
-        samples = std = None
-        dyn = getattr(pred, "dynamics", None)
-        if n_samples > 1 and dyn is not None and hasattr(dyn, "sample"):
-            samples = dyn.sample(past, horizon, n_samples, seed=seed)
-            w = _wrist_path(rep, samples)  # (n, D, 3)
-            std = np.sqrt(np.sum(w.var(axis=0), axis=-1))
-        tracks.append(PredictionTrack(name, states, wrist_std=std, samples=samples))
-    target = test.goals[trajectory] if test.goals is not None else goal
-    label = title or f"{test.names[trajectory]} frames {start - history}-{start + horizon}"
-    return ViewerScene(rep, test.fps, past, truth, tracks, target=np.asarray(target)[-3:], robot=robot,
-                       title=f"humanpred: {label}", body_origin=body_origin_of(test.meta))
-
-
-def write_demo_page(
-    test: Dataset,
-    predictors: Mapping[str, Any],
-    out: str | os.PathLike[str],
-    *,
-    trajectory: int = 0,
-    horizon: int = 30,
-    history: int = 10,
-    **options: Any,
-) -> Path | None:
-    """For ``humanpred demo``: write ``out`` (e.g. ``results/page.html``) showing one test window with the
-    fitted ``predictors``; returns the path, or None for data the viewer cannot show (the 1-D ``state``)."""
-    if test.representation not in ("wrist", "arm", "joint_angles"):
-        return None
-    scene = scene_from_predictors(test, predictors, trajectory=trajectory, horizon=horizon, history=history,
-                                  **options)
-    return write_html(scene, out)

@@ -107,15 +107,17 @@ def walk(package: str = PACKAGE) -> tuple[list[ModuleEntry], list[tuple[str, str
             moved.append((name, target))
         else:
             modules[name] = module
-    # where each object is documented: at the outermost package face whose __all__ exports it. Constants are
-    # matched by name too: small ints and strings are shared objects (GP_FORMAT_VERSION is DYNAMICS_FORMAT_VERSION).
+    # where each object is documented: at the outermost subpackage face whose __all__ exports it (humanpred.gp.
+    # TrajectoryGP, the path DESIGN.md names), the top-level shortcuts only for what no subpackage face exports.
+    # Constants are matched by name too: small ints and strings are shared objects (GP_FORMAT_VERSION is
+    # DYNAMICS_FORMAT_VERSION).
     documented_at: dict[tuple[int, str], str] = {}
-    for name in sorted(modules, key=lambda n: n.count(".")):
+    for name in sorted(modules, key=lambda n: (n == package, n.count("."))):
         exported = getattr(modules[name], "__all__", None)
         if exported is None or not hasattr(modules[name], "__path__"):
             continue
-        for member in exported:
-            if not member.startswith("__"):
+        for member in exported:  # not where the name is also a module's (humanpred.trajopt.solve)
+            if not member.startswith("__") and f"{name}.{member}" not in modules:
                 documented_at.setdefault(_key(getattr(modules[name], member), member), f"{name}.{member}")
     entries = []
     for name, module in modules.items():

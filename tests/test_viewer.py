@@ -147,6 +147,7 @@ def _chromium() -> str:
 def _screenshot(html: Path, tmp_path: Path) -> np.ndarray:
     import matplotlib.image as mimage
 
+    tmp_path.mkdir(parents=True, exist_ok=True)
     png = tmp_path / "shot.png"
     cmd = [_chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={png}",
            html.resolve().as_uri()]
@@ -180,7 +181,12 @@ def test_static_page_renders_human_and_predictions_in_chromium(reaches, tmp_path
     # no legend: its colour swatches must not be what the pixel checks find
     page = tmp_path / "page.html"
     page.write_text(viewer.scene_html(scene, legend=False), encoding="utf-8")
-    img = _screenshot(page, tmp_path)
+    # under CPU load headless Chromium sometimes captures before every mesh is drawn (measured: ~395 grey
+    # pixels instead of thousands, on a fully loaded 2-core machine): up to three fresh captures, same checks
+    for attempt in range(3):
+        img = _screenshot(page, tmp_path / f"capture{attempt}")
+        if _grey_pixels(img) > 500 and _hue_pixels(img, PREDICTION_COLORS[0]) > 100:
+            break
     assert img.shape[:2] == (600, 800)
     assert img.std() > 0.05 and len(np.unique((img * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 200
     assert _grey_pixels(img) > 500, "no ground-truth grey in the screenshot"

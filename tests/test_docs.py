@@ -140,8 +140,9 @@ def test_every_subcommand_of_the_parser_is_in_the_cli_reference(site):
     ends = sorted([*starts.values(), len(page)])
     for name, parser in sub.choices.items():
         section = page[starts[name]:ends[ends.index(starts[name]) + 1]]
-        for action in parser._actions:
-            for flag in [] if isinstance(action, argparse._HelpAction) else action.option_strings:
+        for action in parser._actions:  # hidden ones (help=SUPPRESS: deprecated spellings) are not on the page
+            hidden = isinstance(action, argparse._HelpAction) or action.help == argparse.SUPPRESS
+            for flag in [] if hidden else action.option_strings:
                 assert f"{flag}</kbd>" in section, f"humanpred {name} {flag}"
 
 

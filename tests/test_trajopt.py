@@ -157,6 +157,17 @@ def test_bad_input_and_unreachable_goal(reaches):
     adyn = _dyn("relative", [a + 0.01 * t for t in _smooth(4, 40, 9) for a in [arm[:1]]])
     bad = solve(TrajOptProblem(adyn, arm, 5, goal=state_goal("arm", 9, [2.0, 0, 0])))
     assert not bad.success and "unreachable" in bad.message
+    # ... from where the rollout carries the shoulder too: a goal just beyond the reach of the last observed
+    # shoulder, towards which the body moves, is not refused
+    past = arm + 0.01 * np.arange(4)[:, None]
+    pb = TrajOptProblem(adyn, past, 5, goal=state_goal("arm", 9, [0.0, 0.0, 0.0]))
+    sh0, sh_end = past[-1, :3], pb.rollout[-1, :3]
+    ahead = (sh_end - sh0) / np.linalg.norm(sh_end - sh0)
+    reach = 0.3 + 0.25 + pb.reach_margin
+    target = sh0 + (reach + 0.5 * np.linalg.norm(sh_end - sh0)) * ahead
+    pb = TrajOptProblem(adyn, past, 5, goal=state_goal("arm", 9, target))
+    assert pb.goal.unreachable(pb.ref, pb.reach_margin, pb.free) is not None  # from the last observed state
+    assert pb.unreachable() is None
 
 
 def test_obstacle_is_kept_out_and_jerk_is_reduced():

@@ -2,6 +2,7 @@
 against finite differences."""
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from humanpred.representation import default_model, goal_of
 from humanpred.trajopt import Jerk, TrajOptProblem, WristGoal, solve, state_goal
 from humanpred.trajopt.qp import solve_banded_qp, solve_osqp
 from humanpred.trajopt.result import PhaseClock
-from humanpred.trajopt.sqp import _goal_curvature, assemble_hessian
+from humanpred.trajopt.sqp import _goal_curvature, assemble_hessian, secant_correction, solve_sqp
 
 
 def _dyn(rep, trajs, T=4, **gp):
@@ -133,6 +134,53 @@ def test_banded_qp_matches_osqp_with_many_active_bounds():
         mu = H @ a.dx + g + A.T @ a.lam
         assert np.all(mu[a.at_lo] >= -1e-8) and np.all(mu[a.at_hi] <= 1e-8)
         assert np.abs(mu[~(a.at_lo | a.at_hi)]).max() < 1e-8
+
+
+def test_banded_qp_with_a_low_rank_term_matches_the_dense_qp():
+    # the SQP's quasi-Newton correction U C U^T (not banded) enters by the Woodbury identity: the same
+    # solution as OSQP on the dense H + U C U^T, with active bounds
+    rng = np.random.default_rng(1)
+    H, u, g, A, b, lo, hi = _random_band_qp(rng)
+    s, y = rng.normal(size=(2, g.size))
+    y = H @ s + 0.5 * y  # y^T s > 0 mostly; damping covers the rest
+    low = secant_correction(H, [(rng.normal(size=g.size), H @ rng.normal(size=g.size)), (s, y)])
+    assert low is not None and low.U.shape[1] == 4
+    B = H + low.dense()
+    assert np.linalg.eigvalsh(B).min() > 0  # BFGS with Powell's damping keeps it positive definite
+    a = solve_banded_qp(H, u, g, A, b, lo, hi, low_rank=low)
+    o = solve_osqp(B, g, A, b, lo, hi, eps=1e-10)
+    assert a.ok and o.ok, (a.message, o.message)
+    assert int(a.at_lo.sum() + a.at_hi.sum()) >= 5
+    np.testing.assert_allclose(a.dx, o.dx, atol=1e-6)
+    mu = B @ a.dx + g + A.T @ a.lam
+    assert np.all(mu[a.at_lo] >= -1e-8) and np.all(mu[a.at_hi] <= 1e-8)
+    assert np.abs(mu[~(a.at_lo | a.at_hi)]).max() < 1e-8
+
+
+def test_secant_correction_meets_the_newest_secant_condition():
+    rng = np.random.default_rng(2)
+    H = np.diag(rng.uniform(1.0, 3.0, 12))
+    pairs = [(rng.normal(size=12), rng.normal(size=12)) for _ in range(2)]
+    pairs = [(sv, H @ sv * 0.3 + 0.05 * yv) for sv, yv in pairs]  # the model overestimates the curvature
+    low = secant_correction(H, pairs)
+    s, y = pairs[-1]
+    np.testing.assert_allclose((H + low.dense()) @ s, y, rtol=1e-10, atol=1e-12)
+    # a pair of negative curvature is damped (Powell), not taken: B stays positive definite
+    bad = secant_correction(H, [(s, -H @ s)])
+    assert np.linalg.eigvalsh(H + bad.dense()).min() > 0
+    assert secant_correction(H, []) is None
+
+
+def test_secant_pairs_change_the_path_not_the_optimum(reaches):
+    pb = _reach_problem(reaches, "relative")
+    X0 = pb.initial_states()
+    res = {}
+    for memory in (0, 2):
+        res[memory] = solve_sqp(pb, X0, max_iter=100, constraint_tol=1e-9, kkt_rtol=1e-9, clock=PhaseClock(),
+                                t_start=time.perf_counter(), initial_cost=pb.cost(X0), memory=memory)
+        assert res[memory].success, res[memory].message
+    assert abs(res[0].cost - res[2].cost) <= 1e-8 * abs(res[0].cost)
+    np.testing.assert_allclose(res[0].states, res[2].states, atol=1e-6)
 
 
 def test_curvature_blocks_match_finite_differences(reaches):

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
 
-__all__ = ["QPSolution", "band_lower", "solve_banded_qp", "solve_osqp"]
+__all__ = ["QPSolution", "LowRank", "band_lower", "solve_banded_qp", "solve_osqp"]
 
 
 @dataclass
@@ -40,6 +40,20 @@ class QPSolution:
     method: str
     ok: bool = True
     message: str = ""
+
+
+@dataclass(frozen=True)
+class LowRank:
+    """A symmetric low-rank term U diag(c) U^T: U (n, r), c (r,) nonzero (the SQP's quasi-Newton pairs)."""
+
+    U: np.ndarray
+    c: np.ndarray
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        return self.U @ (self.c * (self.U.T @ x))
+
+    def dense(self) -> np.ndarray:
+        return (self.U * self.c) @ self.U.T
 
 
 def band_lower(H: np.ndarray, u: int) -> np.ndarray:
@@ -64,11 +78,14 @@ def _fix_rows(ab: np.ndarray, fixed: np.ndarray) -> np.ndarray:
 
 
 def _eqp(ab: np.ndarray, H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, W: np.ndarray,
-         vW: np.ndarray) -> tuple[np.ndarray, np.ndarray] | str:
-    """min 0.5 x^T H x + g^T x s.t. A x = b, x[W] = vW[W]: banded Cholesky, the rows of A by Schur complement.
+         vW: np.ndarray, low_rank: LowRank | None = None) -> tuple[np.ndarray, np.ndarray] | str:
+    """min 0.5 x^T M x + g^T x s.t. A x = b, x[W] = vW[W], M = H + U C U^T (``low_rank``, else H): banded
+    Cholesky of H, the low-rank part by the Woodbury identity, the rows of A by Schur complement.
     Returns (x, lam) or why it failed."""
     m = A.shape[0]
     rhs = -g - (H[:, W] @ vW[W] if W.any() else 0.0)
+    if low_rank is not None and W.any():
+        rhs -= low_rank.U @ (low_rank.c * (low_rank.U[W].T @ vW[W]))
     rhs[W] = vW[W]
     Am = A.copy()
     Am[:, W] = 0.0
@@ -77,12 +94,24 @@ def _eqp(ab: np.ndarray, H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndar
         cb = cholesky_banded(_fix_rows(ab, W) if W.any() else ab, lower=True)
     except LinAlgError as err:
         return f"banded Cholesky failed: {err}"
-    Z = cho_solve_banded((cb, True), np.column_stack([rhs, Am.T]))
+    cols = [rhs[:, None], Am.T]
+    if low_rank is not None:
+        Uw = low_rank.U.copy()
+        Uw[W] = 0.0  # fixed rows and columns of M are the identity's, as in _fix_rows
+        cols.append(Uw)
+    Z = cho_solve_banded((cb, True), np.column_stack(cols))
+    if low_rank is not None:  # (B + U C U^T)^-1 z = B^-1 z - B^-1 U (C^-1 + U^T B^-1 U)^-1 U^T B^-1 z
+        r = Uw.shape[1]
+        BiU = Z[:, -r:]
+        try:
+            Z = Z[:, :-r] - BiU @ np.linalg.solve(np.diag(1.0 / low_rank.c) + Uw.T @ BiU, Uw.T @ Z[:, :-r])
+        except np.linalg.LinAlgError:
+            return "singular low-rank correction"
     x0, HiAt = Z[:, 0], Z[:, 1:]
     lam = np.zeros(m)
     if m:
         try:
-            lam = np.linalg.solve(Am @ HiAt, Am @ x0 - bm)  # Schur complement A H^-1 A^T (m, m)
+            lam = np.linalg.solve(Am @ HiAt, Am @ x0 - bm)  # Schur complement A M^-1 A^T (m, m)
         except np.linalg.LinAlgError:
             return "singular goal rows (their variables are all on bounds)"
     x = x0 - HiAt @ lam
@@ -116,7 +145,8 @@ def _feasible_start(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray
 
 def solve_banded_qp(H: np.ndarray, u: int, g: np.ndarray, A: np.ndarray, b: np.ndarray, lo: np.ndarray,
                     hi: np.ndarray, *, tol: float = 1e-10, max_loops: int = 60,
-                    at_lo: np.ndarray | None = None, at_hi: np.ndarray | None = None) -> QPSolution:
+                    at_lo: np.ndarray | None = None, at_hi: np.ndarray | None = None,
+                    low_rank: LowRank | None = None) -> QPSolution:
     """The QP without general inequalities, by the primal active-set method (Nocedal & Wright, Alg. 16.3)
     on the bounds, every equality-constrained subproblem by :func:`_eqp` (banded Cholesky + Schur).
 
@@ -127,6 +157,8 @@ def solve_banded_qp(H: np.ndarray, u: int, g: np.ndarray, A: np.ndarray, b: np.n
         max_loops: at most this many subproblems (each a banded factorisation), then ok False.
         at_lo, at_hi: bounds active in the previous SQP iteration (warm start: those still on their bound
             start in the working set).
+        low_rank: a term U C U^T added to H (the SQP's quasi-Newton correction; H + U C U^T must be positive
+            definite): every subproblem by the Woodbury identity around the banded factorisation of H.
     """
     n, m = g.size, A.shape[0]
     empty = np.zeros(0)
@@ -142,15 +174,19 @@ def solve_banded_qp(H: np.ndarray, u: int, g: np.ndarray, A: np.ndarray, b: np.n
         at_lo, at_hi = at_lo & on_lo, at_hi & on_hi & ~on_lo
     p = np.where(at_lo, lo, np.where(at_hi, hi, p))
     mscale = max(1.0, float(np.abs(g).max(initial=0.0)))
+    same = False  # the working set is unchanged since the last subproblem, whose minimiser p now is
     for loop in range(1, max_loops + 1):
         W = at_lo | at_hi
-        sol = _eqp(ab, H, g, A, b, W, p)
-        if isinstance(sol, str):
-            return QPSolution(np.zeros(n), np.zeros(m), empty, at_lo, at_hi, loop, "banded", False, sol)
-        x, lam = sol
+        if not same:
+            sol = _eqp(ab, H, g, A, b, W, p, low_rank)
+            if isinstance(sol, str):
+                return QPSolution(np.zeros(n), np.zeros(m), empty, at_lo, at_hi, loop, "banded", False, sol)
+            x, lam = sol
+        same = False
         s = x - p
         if np.abs(s).max(initial=0.0) <= 1e-13 * (1.0 + np.abs(p).max(initial=0.0)):
-            mu = H @ x + g + A.T @ lam  # bound multipliers: >= 0 on a lower bound, <= 0 on an upper one
+            # bound multipliers: >= 0 on a lower bound, <= 0 on an upper one
+            mu = H @ x + g + A.T @ lam + (low_rank.matvec(x) if low_rank is not None else 0.0)
             wrong = np.where(at_lo, -mu, 0.0) + np.where(at_hi, mu, 0.0)
             if wrong.max(initial=0.0) <= tol * mscale:
                 return QPSolution(np.clip(x, lo, hi), lam, empty, at_lo, at_hi, loop, "banded")
@@ -162,7 +198,7 @@ def solve_banded_qp(H: np.ndarray, u: int, g: np.ndarray, A: np.ndarray, b: np.n
             a = np.where(~W & (s < 0), (lo - p) / s, np.where(~W & (s > 0), (hi - p) / s, np.inf))
         i = int(np.argmin(a))
         if a[i] >= 1.0:
-            p = x
+            p, same = x, True  # the full step: the next loop only checks the multipliers
             continue
         p = p + max(a[i], 0.0) * s
         if s[i] < 0:

@@ -41,6 +41,7 @@ def solve(
     limit_margin: float = 0.1,
     kkt_rtol: float = 1e-6,
     qp: str = "auto",
+    memory: int = 2,
 ) -> TrajOptResult:
     """Minimise eq. (5) subject to the problem's constraints.
 
@@ -59,6 +60,8 @@ def solve(
         kkt_rtol: SQP's stopping test ||grad L||_inf <= kkt_rtol * max(1, ||grad V(X0)||_inf) (scaled
             states); reported (``kkt_residual``, ``kkt_tolerance``) for SLSQP too.
         qp: SQP only: "auto", "banded" or "osqp" (see :func:`humanpred.trajopt.sqp.solve_sqp`).
+        memory: SQP only: secant pairs that correct the Gauss-Newton model (0: plain Gauss-Newton; see
+            :func:`humanpred.trajopt.sqp.secant_correction`).
 
     BLAS runs single-threaded inside the solve: SLSQP makes thousands of small matrix calls, and a second
     BLAS thread spinning on each made ``humanpred demo`` 6x slower here (247 s vs 40 s on 2 cores).
@@ -83,7 +86,7 @@ def solve(
         if solver == "sqp":
             return solve_sqp(problem, X0, max_iter=100 if max_iter is None else int(max_iter),
                              constraint_tol=constraint_tol, kkt_rtol=kkt_rtol, clock=clock, t_start=t_start,
-                             initial_cost=initial_cost, qp=qp)
+                             initial_cost=initial_cost, qp=qp, memory=int(memory))
         _, G = problem.cost_and_grad(X0)
         kkt_tol = kkt_rtol * max(1.0, float(np.abs(scaled_gradient(problem, G)).max(initial=0.0)))
         return solve_slsqp(problem, X0, max_iter=200 if max_iter is None else int(max_iter), tol=tol,

@@ -15,6 +15,12 @@ settle, when many bounds are active, or with inequality terms (obstacles). Globa
 the l1 merit ``V + mu (|c_eq|_1 + |max(0, -c_in)|_1)``, with one second-order correction of a rejected full step
 (against the Maratos effect of the curved wrist goal).
 
+Curvature the Gauss-Newton model leaves out (the GP mean's second derivatives times the residuals, the
+variance term's) is as large as what it keeps along eq. (5)'s nearly flat directions, where plain
+Gauss-Newton converges only linearly. Near the goal (violation <= ``SECANT_VIOLATION``) the last ``memory``
+accepted steps give secant pairs of the Lagrangian's gradient, and the model is their BFGS update: banded
+plus a rank-2-per-pair term, which every QP takes by the Woodbury identity (:func:`secant_correction`).
+
 Stopping test (issue 12): ``||grad_Y L||_inf <= kkt_rtol * max(1, ||grad_Y V(X0)||_inf)`` (least-squares
 multipliers, :func:`humanpred.trajopt.optimality.kkt_residual`) and constraint violation <= constraint_tol.
 """
@@ -27,7 +33,7 @@ import numpy as np
 
 from humanpred.trajopt.optimality import kkt_residual, make_result, scaled_gradient, scaled_jacobian
 from humanpred.trajopt.problem import TrajOptProblem
-from humanpred.trajopt.qp import QPSolution, solve_banded_qp, solve_osqp
+from humanpred.trajopt.qp import LowRank, QPSolution, solve_banded_qp, solve_osqp
 from humanpred.trajopt.result import PhaseClock, TrajOptResult
 from humanpred.trajopt.terms.base import CurvatureBlocks
 from humanpred.trajopt.terms.goals import GoalConstraint, StateGoal
@@ -39,6 +45,11 @@ ARMIJO = 1e-4
 #: matrix: measured ~1e-10 in the cost of a D = 30 reach); a step predicting less than this (relative to
 #: max(1, merit)) is accepted if the merit grows by no more than the same (the gradients stay accurate)
 NOISE = 1e-9
+#: secant pairs are taken only from steps that start this close to the goal (m, state units): further out the
+#: FK's curvature and the joint limits entering the active set make them mislead (measured, HDM05 wrist goal,
+#: 24 windows at D = 30 / 5 at D = 120, mean SQP iterations: no pairs 8.8 / 30.4, pairs from every step
+#: 7.3 / -, from steps within 1e-2: 6.8 / 25.2, within 1e-3: 6.7 / 19.2)
+SECANT_VIOLATION = 1e-3
 FD_STEP = 1e-6  # finite-difference step of the goal's Lagrangian curvature (state units)
 
 
@@ -100,6 +111,31 @@ def _goal_curvature(problem: TrajOptProblem, x: np.ndarray, lam: np.ndarray) -> 
     return (V * np.maximum(w, 0.0)) @ V.T
 
 
+def secant_correction(H: np.ndarray, pairs: list[tuple[np.ndarray, np.ndarray]]) -> LowRank | None:
+    """The BFGS updates of H by the secant pairs (s, y), oldest first, as one low-rank term U C U^T, so that
+    B = H + U C U^T meets B s = y for the newest pair (Powell's damping keeps B positive definite when
+    y^T s is small; Nocedal & Wright, Procedure 18.2). H: the Gauss-Newton model (n, n) at the current
+    iterate, PD; the pairs correct the curvature it leaves out (the GP mean's second derivatives times the
+    residuals, the variance term's), which along eq. (5)'s nearly flat directions is of the same size as
+    what it keeps: without them the SQP converges only linearly there (measured: rate ~0.6 per iteration on
+    the HDM05 wrist goal)."""
+    cols: list[np.ndarray] = []
+    coef: list[float] = []
+    for sv, yv in pairs:
+        Bs = H @ sv + (np.column_stack(cols) @ (np.asarray(coef) * (np.column_stack(cols).T @ sv)) if cols else 0.0)
+        sBs = float(sv @ Bs)
+        ys = float(yv @ sv)
+        if not (sBs > 0.0 and np.isfinite(sBs) and np.isfinite(ys)):
+            continue
+        if ys < 0.2 * sBs:  # damping: y <- theta y + (1 - theta) B s
+            theta = 0.8 * sBs / (sBs - ys)
+            yv = theta * yv + (1.0 - theta) * Bs
+            ys = float(yv @ sv)
+        cols += [Bs, yv]
+        coef += [-1.0 / sBs, 1.0 / ys]
+    return LowRank(np.column_stack(cols), np.asarray(coef)) if cols else None
+
+
 def _evaluate(problem: TrajOptProblem, Y: np.ndarray, clock: PhaseClock) -> _Point:
     X = problem.from_scaled(Y)
     f, G, blocks = problem.gauss_newton(X, clock)
@@ -127,27 +163,32 @@ def gradient_noise(problem: TrajOptProblem, pt: _Point, clock: PhaseClock, delta
 
 
 def _qp_step(problem: TrajOptProblem, pt: _Point, H: np.ndarray, u: int, dlo: np.ndarray, dhi: np.ndarray,
-             qp: str, warm: tuple[np.ndarray, np.ndarray] | None, theta: float = 1.0) -> tuple[QPSolution, bool]:
+             qp: str, warm: tuple[np.ndarray, np.ndarray] | None, theta: float = 1.0,
+             low_rank: LowRank | None = None) -> tuple[QPSolution, bool]:
     """The QP step at pt, asking for ``theta`` of the linearised constraint correction: banded unless
     ``qp == "osqp"`` or there are inequality rows; OSQP as fallback (unless ``qp == "banded"``).
     Returns (solution, whether the fallback ran)."""
     sol: QPSolution | None = None
     if qp != "osqp" and not pt.C.shape[0]:
         at_lo, at_hi = warm if warm is not None else (None, None)
-        sol = solve_banded_qp(H, u, pt.g, pt.A, -theta * pt.c_eq, dlo, dhi, at_lo=at_lo, at_hi=at_hi)
+        sol = solve_banded_qp(H, u, pt.g, pt.A, -theta * pt.c_eq, dlo, dhi, at_lo=at_lo, at_hi=at_hi,
+                              low_rank=low_rank)
         if sol.ok or qp == "banded" or "did not finish" in sol.message:  # damping next, not OSQP
             return sol, False
     c_in = np.minimum(pt.c_in, 0.0) * theta + np.maximum(pt.c_in, 0.0)
-    return solve_osqp(H, pt.g, pt.A, -theta * pt.c_eq, dlo, dhi, pt.C, -c_in), sol is not None
+    Hd = H + low_rank.dense() if low_rank is not None else H
+    return solve_osqp(Hd, pt.g, pt.A, -theta * pt.c_eq, dlo, dhi, pt.C, -c_in), sol is not None
 
 
 def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constraint_tol: float, kkt_rtol: float,
               clock: PhaseClock, t_start: float, initial_cost: float, goal_curvature: bool = True,
-              qp: str = "auto", log: list[dict[str, float]] | None = None) -> TrajOptResult:
+              qp: str = "auto", memory: int = 2, log: list[dict[str, float]] | None = None) -> TrajOptResult:
     """SQP from in-bounds states X0 (D, d); see :func:`humanpred.trajopt.solve.solve`.
 
     Args:
         qp: "auto" (banded, OSQP as fallback), "banded" (no fallback) or "osqp" (every QP by OSQP).
+        memory: secant pairs of the last accepted steps that correct the Gauss-Newton model
+            (:func:`secant_correction`); 0: plain Gauss-Newton.
         log: if given, one dict per iteration is appended (cost, violation, KKT residual, step, damping).
 
     A step the merit rejects is shortened (backtracking to 1/16) and then retried with Levenberg-Marquardt
@@ -161,13 +202,15 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
     kkt_tol = kkt_rtol * max(1.0, float(np.abs(pt.g).max(initial=0.0)))
     mu, nu, n_fallback = 0.0, 0.0, 0
     warm: tuple[np.ndarray, np.ndarray] | None = None
+    pairs: list[tuple[np.ndarray, np.ndarray]] = []
     msg, ok, it, noise, history = "", False, 0, 0.0, []
     for it in range(max_iter + 1):
         kkt, lam_ls = kkt_residual(problem, pt.X, pt.g, pt.A, pt.C, pt.c_in)
-        history.append(kkt)
-        # stagnation: the KKT residual fell by less than half over the last three iterations
-        stalled = len(history) > 3 and min(history[-3:]) > 0.5 * history[-4]
         viol = max(float(np.abs(pt.c_eq).max(initial=0.0)), float(np.maximum(-pt.c_in, 0).max(initial=0.0)))
+        if viol <= constraint_tol:
+            history.append(kkt)
+        # stagnation: over the feasible iterates, the KKT residual fell by less than half in three iterations
+        stalled = len(history) > 3 and min(history[-3:]) > 0.5 * history[-4]
         if log is not None:
             log.append({"cost": pt.f, "violation": viol, "kkt": kkt, "nu": nu, "mu": mu, "noise": noise})
         if viol <= constraint_tol and kkt <= kkt_tol:
@@ -190,13 +233,14 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
                 if Hc is not None:
                     H0[-nf:, -nf:] += Hc
             H0[np.diag_indices_from(H0)] += 1e-12 * max(1.0, float(np.abs(np.diag(H0)).max()))
+            low = secant_correction(H0, pairs) if memory > 0 else None
         dlo, dhi = lo_y - pt.Y, hi_y - pt.Y
         new: _Point | None = None
         theta = 1.0  # constraint relaxation: the QP asks for theta of the linearised goal correction
         for _ in range(12):  # relaxation and damping retries
             with clock.phase("qp"):
                 H = H0 + nu * np.eye(H0.shape[0]) if nu > 0 else H0
-                sol, fell_back = _qp_step(problem, pt, H, u, dlo, dhi, qp, warm, theta)
+                sol, fell_back = _qp_step(problem, pt, H, u, dlo, dhi, qp, warm, theta, low)
             n_fallback += fell_back
             if not sol.ok:  # too many bounds in the way, or the goal out of reach: a shorter step, less goal
                 theta *= 0.5
@@ -214,7 +258,7 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
             elif theta == 1.0 and qp != "osqp" and not pt.C.shape[0] and trial.c_eq.size:  # second-order corr.
                 with clock.phase("qp"):
                     soc = solve_banded_qp(H, u, np.zeros_like(pt.g), pt.A, -trial.c_eq, dlo - dy, dhi - dy,
-                                          at_lo=sol.at_lo, at_hi=sol.at_hi)
+                                          at_lo=sol.at_lo, at_hi=sol.at_hi, low_rank=low)
                 if soc.ok:
                     Ys = np.clip(pt.Y + dy + soc.dx, lo_y, hi_y)
                     if _merit_value(problem, Ys, mu, clock)[0] <= phi0 + ARMIJO * dphi:
@@ -226,6 +270,10 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
                     new = _evaluate(problem, pt.Y + alpha * dy, clock)
             if new is not None:
                 warm = (sol.at_lo, sol.at_hi)
+                if memory > 0 and viol <= SECANT_VIOLATION:  # secant pair of grad L, at the QP's multipliers
+                    lam = sol.lam[: pt.A.shape[0]]
+                    yv = new.g - pt.g + (new.A - pt.A).T @ lam if lam.size else new.g - pt.g
+                    pairs = (pairs + [(new.Y - pt.Y, yv)])[-memory:]
                 nu = nu / 4 if alpha == 1.0 else nu
                 nu = 0.0 if nu < 1e-8 else nu
                 break

@@ -15,6 +15,7 @@ from humanpred.dynamics.gp import GPDynamics
 from humanpred.errors import UnknownNameError
 from humanpred.representation import default_model, goal_of
 from humanpred.trajopt import Jerk, TrajOptProblem, WristGoal, solve, state_goal
+from humanpred.trajopt.band import SymBand, band_blocks
 from humanpred.trajopt.qp import solve_banded_qp, solve_osqp
 from humanpred.trajopt.result import PhaseClock
 from humanpred.trajopt.sqp import _goal_curvature, assemble_hessian, secant_correction, solve_sqp
@@ -214,7 +215,7 @@ def test_jerk_and_regularization_curvature_is_their_exact_hessian():
     pb = dataclasses.replace(pb, gamma=0.0)
     X = pb.initial_states()
     _, _, blocks = pb.gauss_newton(X, PhaseClock())
-    H, _ = assemble_hessian(pb, blocks[1:])  # jerk and regularization: quadratic, GN is exact
+    H = assemble_hessian(pb, blocks[1:]).dense()  # jerk and regularization: quadratic, GN is exact
     pb_q = dataclasses.replace(pb, goal=None)
 
     def grad_y(y):
@@ -250,3 +251,30 @@ def test_predictors_choose_the_solver(reaches):
     assert predictors.get("ja_trajopt").solver == "sqp"
     with pytest.raises(UnknownNameError):
         predictors.get("gp_trajopt", representation="wrist", solver="ipopt")
+
+
+def test_symmetric_band_storage_matches_the_dense_matrix():
+    rng = np.random.default_rng(5)
+    n, u = 23, 5
+    H = rng.normal(size=(n, n))
+    H = H + H.T
+    H[np.abs(np.subtract.outer(np.arange(n), np.arange(n))) > u] = 0.0
+    S = SymBand.from_dense(H, u)
+    assert S.u == u and S.n == n
+    np.testing.assert_array_equal(S.dense(), H)
+    x = rng.normal(size=n)
+    np.testing.assert_allclose(S @ x, H @ x, rtol=1e-13, atol=1e-13)
+    M = rng.normal(size=(4, 4))
+    M = M + M.T
+    H2 = H.copy()
+    H2[17:21, 17:21] += M
+    np.testing.assert_allclose(S.copy().add_block(17, M).dense(), H2, atol=1e-15)
+    np.testing.assert_array_equal(S.dense(), H)  # copy() left S alone
+    W = np.zeros(n, bool)
+    W[[0, 9, 22]] = True
+    F = H.copy()
+    F[W], F[:, W] = 0.0, 0.0
+    F[W, W] = 1.0
+    np.testing.assert_array_equal(S.fixed(W).dense(), F)
+    B = band_blocks(np.stack([M, 2 * M]))
+    assert B.shape == (2, 4, 4) and B[1, 1, 2] == 2 * M[3, 2] and B[0, 2, 2] == 0.0

@@ -23,7 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
 
-__all__ = ["QPSolution", "LowRank", "band_lower", "solve_banded_qp", "solve_osqp"]
+from humanpred.trajopt.band import SymBand
+
+__all__ = ["QPSolution", "LowRank", "solve_banded_qp", "solve_osqp"]
 
 
 @dataclass
@@ -56,34 +58,13 @@ class LowRank:
         return (self.U * self.c) @ self.U.T
 
 
-def band_lower(H: np.ndarray, u: int) -> np.ndarray:
-    """Lower banded storage (u + 1, n) of a symmetric (n, n) matrix: ab[o, j] = H[j + o, j]."""
-    n = H.shape[0]
-    ab = np.zeros((u + 1, n))
-    for o in range(min(u, n - 1) + 1):
-        ab[o, : n - o] = np.diagonal(H, -o)
-    return ab
-
-
-def _fix_rows(ab: np.ndarray, fixed: np.ndarray) -> np.ndarray:
-    """ab with the rows and columns of ``fixed`` variables replaced by the identity's."""
-    ab = ab.copy()
-    idx = np.flatnonzero(fixed)
-    ab[:, idx] = 0.0
-    for o in range(1, ab.shape[0]):
-        j = idx - o
-        ab[o, j[j >= 0]] = 0.0
-    ab[0, idx] = 1.0
-    return ab
-
-
-def _eqp(ab: np.ndarray, H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, W: np.ndarray,
+def _eqp(H: SymBand, g: np.ndarray, A: np.ndarray, b: np.ndarray, W: np.ndarray,
          vW: np.ndarray, low_rank: LowRank | None = None) -> tuple[np.ndarray, np.ndarray] | str:
     """min 0.5 x^T M x + g^T x s.t. A x = b, x[W] = vW[W], M = H + U C U^T (``low_rank``, else H): banded
     Cholesky of H, the low-rank part by the Woodbury identity, the rows of A by Schur complement.
     Returns (x, lam) or why it failed."""
     m = A.shape[0]
-    rhs = -g - (H[:, W] @ vW[W] if W.any() else 0.0)
+    rhs = -g - (H.matvec(np.where(W, vW, 0.0)) if W.any() else 0.0)
     if low_rank is not None and W.any():
         rhs -= low_rank.U @ (low_rank.c * (low_rank.U[W].T @ vW[W]))
     rhs[W] = vW[W]
@@ -91,13 +72,13 @@ def _eqp(ab: np.ndarray, H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndar
     Am[:, W] = 0.0
     bm = b - A[:, W] @ vW[W]
     try:
-        cb = cholesky_banded(_fix_rows(ab, W) if W.any() else ab, lower=True)
+        cb = cholesky_banded(H.fixed(W).ab if W.any() else H.ab, lower=True)
     except LinAlgError as err:
         return f"banded Cholesky failed: {err}"
     cols = [rhs[:, None], Am.T]
     if low_rank is not None:
         Uw = low_rank.U.copy()
-        Uw[W] = 0.0  # fixed rows and columns of M are the identity's, as in _fix_rows
+        Uw[W] = 0.0  # fixed rows and columns of M are the identity's, as in SymBand.fixed
         cols.append(Uw)
     Z = cho_solve_banded((cb, True), np.column_stack(cols))
     if low_rank is not None:  # (B + U C U^T)^-1 z = B^-1 z - B^-1 U (C^-1 + U^T B^-1 U)^-1 U^T B^-1 z
@@ -143,7 +124,7 @@ def _feasible_start(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray
     return x
 
 
-def solve_banded_qp(H: np.ndarray, u: int, g: np.ndarray, A: np.ndarray, b: np.ndarray, lo: np.ndarray,
+def solve_banded_qp(H: np.ndarray | SymBand, u: int, g: np.ndarray, A: np.ndarray, b: np.ndarray, lo: np.ndarray,
                     hi: np.ndarray, *, tol: float = 1e-10, max_loops: int = 60,
                     at_lo: np.ndarray | None = None, at_hi: np.ndarray | None = None,
                     low_rank: LowRank | None = None) -> QPSolution:
@@ -151,7 +132,7 @@ def solve_banded_qp(H: np.ndarray, u: int, g: np.ndarray, A: np.ndarray, b: np.n
     on the bounds, every equality-constrained subproblem by :func:`_eqp` (banded Cholesky + Schur).
 
     Args:
-        H: (n, n) SPD, nonzero only within bandwidth u of the diagonal.
+        H: (n, n) SPD, nonzero only within bandwidth u of the diagonal, dense or a SymBand (then u is H.u).
         g: (n,); A: (m, n), b: (m,); lo, hi: (n,) bounds on dx (-inf / inf: none), lo <= 0 <= hi.
         tol: feasibility and multiplier-sign tolerance (relative to ``max(1, |g|_inf)`` for multipliers).
         max_loops: at most this many subproblems (each a banded factorisation), then ok False.
@@ -162,7 +143,8 @@ def solve_banded_qp(H: np.ndarray, u: int, g: np.ndarray, A: np.ndarray, b: np.n
     """
     n, m = g.size, A.shape[0]
     empty = np.zeros(0)
-    ab = band_lower(H, u)
+    if not isinstance(H, SymBand):
+        H = SymBand.from_dense(H, u)
     p = _feasible_start(A, b, lo, hi, tol)
     if p is None:
         return QPSolution(np.zeros(n), np.zeros(m), empty, np.zeros(n, bool), np.zeros(n, bool), 0, "banded",
@@ -178,7 +160,7 @@ def solve_banded_qp(H: np.ndarray, u: int, g: np.ndarray, A: np.ndarray, b: np.n
     for loop in range(1, max_loops + 1):
         W = at_lo | at_hi
         if not same:
-            sol = _eqp(ab, H, g, A, b, W, p, low_rank)
+            sol = _eqp(H, g, A, b, W, p, low_rank)
             if isinstance(sol, str):
                 return QPSolution(np.zeros(n), np.zeros(m), empty, at_lo, at_hi, loop, "banded", False, sol)
             x, lam = sol
@@ -186,7 +168,7 @@ def solve_banded_qp(H: np.ndarray, u: int, g: np.ndarray, A: np.ndarray, b: np.n
         s = x - p
         if np.abs(s).max(initial=0.0) <= 1e-13 * (1.0 + np.abs(p).max(initial=0.0)):
             # bound multipliers: >= 0 on a lower bound, <= 0 on an upper one
-            mu = H @ x + g + A.T @ lam + (low_rank.matvec(x) if low_rank is not None else 0.0)
+            mu = H.matvec(x) + g + A.T @ lam + (low_rank.matvec(x) if low_rank is not None else 0.0)
             wrong = np.where(at_lo, -mu, 0.0) + np.where(at_hi, mu, 0.0)
             if wrong.max(initial=0.0) <= tol * mscale:
                 return QPSolution(np.clip(x, lo, hi), lam, empty, at_lo, at_hi, loop, "banded")

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from humanpred.trajopt.band import SymBand, sum_window_blocks
 from humanpred.trajopt.optimality import kkt_residual, make_result, scaled_gradient, scaled_jacobian
 from humanpred.trajopt.problem import TrajOptProblem
 from humanpred.trajopt.qp import LowRank, QPSolution, solve_banded_qp, solve_osqp
@@ -71,26 +72,17 @@ class _Point:
         return float(np.abs(self.c_eq).sum() + np.maximum(-self.c_in, 0.0).sum())
 
 
-def assemble_hessian(problem: TrajOptProblem, blocks: list[CurvatureBlocks]) -> tuple[np.ndarray, int]:
-    """sum 2 J^T J of the curvature blocks in the scaled free states: dense (n, n) and its bandwidth u."""
-    T, D, f, nf = problem.T, problem.horizon, problem.free, problem.n_free
-    n = D * nf
-    H = np.zeros((n, n))
-    u = nf - 1
+def assemble_hessian(problem: TrajOptProblem, blocks: list[CurvatureBlocks]) -> SymBand:
+    """sum 2 J^T J of the curvature blocks in the scaled free states Y, straight into band storage
+    (:func:`humanpred.trajopt.band.sum_window_blocks`; rows of the observed past are dropped)."""
+    free = np.flatnonzero(problem.free)
+    parts = []
     for blk in blocks:
-        J = blk.jacobian[..., f] * problem.scale[f]  # (G, r, w, nf), w.r.t. Y
-        G, r, w, _ = J.shape
-        Jg = np.ascontiguousarray(J.reshape(G, r, w * nf))
-        JJ = 2.0 * np.matmul(Jg.transpose(0, 2, 1), Jg)  # batched BLAS (einsum here took 0.1 s at D = 120)
-        for k, s in enumerate(np.asarray(blk.start)):
-            skip = max(T - int(s), 0)  # rows of the observed past are not variables
-            if skip >= w:
-                continue
-            a = (int(s) + skip - T) * nf
-            sub = JJ[k, skip * nf :, skip * nf :]
-            H[a : a + sub.shape[0], a : a + sub.shape[0]] += sub
-            u = max(u, sub.shape[0] - 1)
-    return H, min(u, n - 1)
+        J = np.take(blk.jacobian * problem.scale, free, axis=3)  # (G, r, w, nf), w.r.t. Y
+        G, r, w, nf = J.shape
+        Jg = J.reshape(G, r, w * nf)
+        parts.append((2.0 * np.matmul(Jg.transpose(0, 2, 1), Jg), blk.start))  # batched BLAS
+    return sum_window_blocks(parts, problem.T, problem.horizon, problem.n_free)
 
 
 def _goal_curvature(problem: TrajOptProblem, x: np.ndarray, lam: np.ndarray) -> np.ndarray | None:
@@ -111,7 +103,7 @@ def _goal_curvature(problem: TrajOptProblem, x: np.ndarray, lam: np.ndarray) -> 
     return (V * np.maximum(w, 0.0)) @ V.T
 
 
-def secant_correction(H: np.ndarray, pairs: list[tuple[np.ndarray, np.ndarray]]) -> LowRank | None:
+def secant_correction(H: np.ndarray | SymBand, pairs: list[tuple[np.ndarray, np.ndarray]]) -> LowRank | None:
     """The BFGS updates of H by the secant pairs (s, y), oldest first, as one low-rank term U C U^T, so that
     B = H + U C U^T meets B s = y for the newest pair (Powell's damping keeps B positive definite when
     y^T s is small; Nocedal & Wright, Procedure 18.2). H: the Gauss-Newton model (n, n) at the current
@@ -162,7 +154,7 @@ def gradient_noise(problem: TrajOptProblem, pt: _Point, clock: PhaseClock, delta
                for _ in range(2))
 
 
-def _qp_step(problem: TrajOptProblem, pt: _Point, H: np.ndarray, u: int, dlo: np.ndarray, dhi: np.ndarray,
+def _qp_step(problem: TrajOptProblem, pt: _Point, H: SymBand, dlo: np.ndarray, dhi: np.ndarray,
              qp: str, warm: tuple[np.ndarray, np.ndarray] | None, theta: float = 1.0,
              low_rank: LowRank | None = None) -> tuple[QPSolution, bool]:
     """The QP step at pt, asking for ``theta`` of the linearised constraint correction: banded unless
@@ -171,12 +163,12 @@ def _qp_step(problem: TrajOptProblem, pt: _Point, H: np.ndarray, u: int, dlo: np
     sol: QPSolution | None = None
     if qp != "osqp" and not pt.C.shape[0]:
         at_lo, at_hi = warm if warm is not None else (None, None)
-        sol = solve_banded_qp(H, u, pt.g, pt.A, -theta * pt.c_eq, dlo, dhi, at_lo=at_lo, at_hi=at_hi,
+        sol = solve_banded_qp(H, H.u, pt.g, pt.A, -theta * pt.c_eq, dlo, dhi, at_lo=at_lo, at_hi=at_hi,
                               low_rank=low_rank)
         if sol.ok or qp == "banded" or "did not finish" in sol.message:  # damping next, not OSQP
             return sol, False
     c_in = np.minimum(pt.c_in, 0.0) * theta + np.maximum(pt.c_in, 0.0)
-    Hd = H + low_rank.dense() if low_rank is not None else H
+    Hd = H.dense() + low_rank.dense() if low_rank is not None else H.dense()
     return solve_osqp(Hd, pt.g, pt.A, -theta * pt.c_eq, dlo, dhi, pt.C, -c_in), sol is not None
 
 
@@ -227,20 +219,20 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
                    f"violation {viol:.2e} > {constraint_tol:g})")
             break
         with clock.phase("qp"):
-            H0, u = assemble_hessian(problem, pt.blocks)
+            H0 = assemble_hessian(problem, pt.blocks)
             if goal_curvature:
                 Hc = _goal_curvature(problem, pt.X[-1], lam_ls)
                 if Hc is not None:
-                    H0[-nf:, -nf:] += Hc
-            H0[np.diag_indices_from(H0)] += 1e-12 * max(1.0, float(np.abs(np.diag(H0)).max()))
+                    H0.add_block(H0.n - nf, Hc)
+            H0.add_diagonal(1e-12 * max(1.0, float(np.abs(H0.diagonal()).max())))
             low = secant_correction(H0, pairs) if memory > 0 else None
         dlo, dhi = lo_y - pt.Y, hi_y - pt.Y
         new: _Point | None = None
         theta = 1.0  # constraint relaxation: the QP asks for theta of the linearised goal correction
         for _ in range(12):  # relaxation and damping retries
             with clock.phase("qp"):
-                H = H0 + nu * np.eye(H0.shape[0]) if nu > 0 else H0
-                sol, fell_back = _qp_step(problem, pt, H, u, dlo, dhi, qp, warm, theta, low)
+                H = H0.copy().add_diagonal(nu) if nu > 0 else H0
+                sol, fell_back = _qp_step(problem, pt, H, dlo, dhi, qp, warm, theta, low)
             n_fallback += fell_back
             if not sol.ok:  # too many bounds in the way, or the goal out of reach: a shorter step, less goal
                 theta *= 0.5
@@ -257,7 +249,7 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
                 new = trial
             elif theta == 1.0 and qp != "osqp" and not pt.C.shape[0] and trial.c_eq.size:  # second-order corr.
                 with clock.phase("qp"):
-                    soc = solve_banded_qp(H, u, np.zeros_like(pt.g), pt.A, -trial.c_eq, dlo - dy, dhi - dy,
+                    soc = solve_banded_qp(H, H.u, np.zeros_like(pt.g), pt.A, -trial.c_eq, dlo - dy, dhi - dy,
                                           at_lo=sol.at_lo, at_hi=sol.at_hi, low_rank=low)
                 if soc.ok:
                     Ys = np.clip(pt.Y + dy + soc.dx, lo_y, hi_y)

@@ -1,0 +1,145 @@
+"""Symmetric banded matrices in LAPACK's lower band storage: the SQP's Gauss-Newton Hessian without the
+n x n zeros (at D = 120 on HDM05, n = 1,800 and bandwidth u = 142: 0.26 M stored entries instead of 3.2 M).
+
+Storage: ``ab`` (u + 1, n) with ``ab[o, j] = H[j + o, j]`` (entries past the matrix end are zero), what
+scipy.linalg.cholesky_banded(lower=True) factorises and BLAS dsbmv multiplies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numpy.lib.stride_tricks import as_strided
+from scipy.linalg.blas import dsbmv
+
+__all__ = ["SymBand", "band_blocks", "sum_window_blocks"]
+
+
+@dataclass
+class SymBand:
+    """A symmetric (n, n) matrix of bandwidth u, stored as ``ab`` (u + 1, n) (see the module docstring)."""
+
+    ab: np.ndarray
+
+    @property
+    def u(self) -> int:
+        return self.ab.shape[0] - 1
+
+    @property
+    def n(self) -> int:
+        return self.ab.shape[1]
+
+    @classmethod
+    def zeros(cls, n: int, u: int) -> SymBand:
+        return cls(np.zeros((min(u, n - 1) + 1, n)))
+
+    @classmethod
+    def from_dense(cls, H: np.ndarray, u: int) -> SymBand:
+        """The band of a symmetric H (n, n); entries beyond bandwidth u are dropped."""
+        n = H.shape[0]
+        ab = np.zeros((min(u, n - 1) + 1, n))
+        for o in range(ab.shape[0]):
+            ab[o, : n - o] = np.diagonal(H, -o)
+        return cls(ab)
+
+    def dense(self) -> np.ndarray:
+        """The full (n, n) matrix."""
+        n = self.n
+        H = np.zeros((n, n))
+        for o in range(self.ab.shape[0]):
+            d = self.ab[o, : n - o]
+            H[np.arange(o, n), np.arange(n - o)] = d
+            H[np.arange(n - o), np.arange(o, n)] = d
+        return H
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        """H @ x for x (n,) (BLAS dsbmv)."""
+        return dsbmv(self.u, 1.0, self.ab, np.asarray(x, dtype=np.float64), lower=1)
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        return self.matvec(x)
+
+    def copy(self) -> SymBand:
+        return SymBand(self.ab.copy())
+
+    def diagonal(self) -> np.ndarray:
+        return self.ab[0]
+
+    def add_diagonal(self, v: float | np.ndarray) -> SymBand:
+        """In place: H += diag(v) (v scalar or (n,)); returns self."""
+        self.ab[0] += v
+        return self
+
+    def add_block(self, a: int, M: np.ndarray) -> SymBand:
+        """In place: H[a : a + m, a : a + m] += M for a symmetric M (m, m), m - 1 <= u; returns self."""
+        m = M.shape[0]
+        self.ab[:m, a : a + m] += band_blocks(M[None])[0]
+        return self
+
+    def fixed(self, fixed: np.ndarray) -> SymBand:
+        """A copy with the rows and columns of the ``fixed`` (n,) bool variables replaced by the identity's."""
+        ab = self.ab.copy()
+        idx = np.flatnonzero(fixed)
+        ab[:, idx] = 0.0
+        for o in range(1, ab.shape[0]):
+            j = idx - o
+            ab[o, j[j >= 0]] = 0.0
+        ab[0, idx] = 1.0
+        return SymBand(ab)
+
+
+def band_blocks(M: np.ndarray) -> np.ndarray:
+    """Lower band forms of a batch of symmetric blocks M (G, m, m): B (G, m, m), B[k, o, j] = M[k, j + o, j]
+    for j + o < m, else 0 (one strided view of a padded copy, no loop over the diagonals)."""
+    G, m, _ = M.shape
+    P = np.zeros((G + 1, m, m))
+    P[:G] = M
+    s = P.strides
+    B = as_strided(P, shape=(G, m, m), strides=(s[0], s[1], s[1] + s[2]), writeable=False)
+    return B * (np.add.outer(np.arange(m), np.arange(m)) < m)
+
+
+def sum_window_blocks(blocks: list[tuple[np.ndarray, np.ndarray]], n_past: int, n_states: int, nf: int) -> SymBand:
+    """sum_k of symmetric window blocks as one SymBand over the last ``n_states`` of a sequence of
+    ``n_past + n_states`` states of ``nf`` coordinates each (the first ``n_past`` are dropped).
+
+    Args:
+        blocks: (M, starts) pairs: M (G, w nf, w nf) the blocks, each over the w consecutive states
+            starts[k] .. starts[k] + w - 1 of the sequence; starts (G,) distinct within a pair.
+
+    The blocks are summed into state-block band storage (offset, state, nf, nf) by w (w + 1) / 2 batched
+    additions, then gathered into LAPACK's scalar band storage by one precomputed index; no (n, n) array.
+    """
+    w_max = max(M.shape[1] // nf for M, _ in blocks)
+    S = n_past + n_states
+    Hb = np.zeros((w_max, S, nf, nf))
+    for M, starts in blocks:
+        G, m, _ = M.shape
+        w = m // nf
+        M5 = M.reshape(G, w, nf, w, nf)
+        st = np.asarray(starts, dtype=int)
+        run = G > 0 and bool(np.all(np.diff(st) == 1))  # consecutive windows: slices, not fancy indexing
+        for t2 in range(w):
+            rows = slice(st[0] + t2, st[0] + t2 + G) if run else st + t2
+            for t1 in range(t2, w):  # block (row state s + t1, column state s + t2), lower triangle
+                Hb[t1 - t2, rows] += M5[:, t1, :, t2, :]
+    idx = _band_gather(n_states, nf, w_max, n_past)
+    return SymBand(np.append(Hb.ravel(), 0.0)[idx])
+
+
+@lru_cache(maxsize=32)
+def _band_gather(n_states: int, nf: int, w: int, n_past: int) -> np.ndarray:
+    """Flat indices into the state-block storage of :func:`sum_window_blocks` (its last element: a zero)
+    for every entry of the scalar lower band storage (u + 1, n), u = w nf - 1."""
+    n, S = n_states * nf, n_past + n_states
+    u = min(w * nf - 1, n - 1)
+    o, j = np.arange(u + 1)[:, None], np.arange(n)[None, :]
+    i = j + o
+    p, c, q, r = j // nf, j % nf, i // nf, i % nf
+    od = q - p
+    idx = (((od * S + p + n_past) * nf + r) * nf) + c
+    idx = np.where((i < n) & (od < w), idx, w * S * nf * nf)
+    idx.flags.writeable = False
+    return idx

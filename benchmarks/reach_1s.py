@@ -3,7 +3,7 @@
 :func:`humanpred.evaluation.reproduce.long_reach_experiment` on the whole test clips.
 
     python benchmarks/reach_1s.py --data synthetic-reaches|PATH [--train-windows 300] [--jobs 1]
-        [--max-windows N] [--out benchmarks/results/reach_1s_<data>.json]
+        [--max-windows N] [--stride 6] [--out benchmarks/results/reach_1s_<data>.json]
 """
 
 from __future__ import annotations
@@ -32,12 +32,13 @@ def main() -> None:
     ap.add_argument("--gp-iter", type=int, default=200)
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--max-windows", type=int, default=None, help="cap on the study's windows (default all)")
+    ap.add_argument("--stride", type=int, default=6, help="frames between window starts (the issue's rule: 6)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     spec = resolve_data(args.data)
     label = dataset_label(spec)
     cfg = ReproduceConfig.preset(train_windows=args.train_windows, gp_max_iter=args.gp_iter, jobs=args.jobs,
-                                 n_long_windows=args.max_windows, progress=False)
+                                 n_long_windows=args.max_windows, long_stride=args.stride, progress=False)
     t0 = time.perf_counter()
     reaches = load_reaches(spec, cfg.seed)
     splits = {rep: standard_split(d, cfg.seed) for rep, d in reaches.items()}

@@ -65,6 +65,8 @@ class ReproduceConfig:
         sizes: GP training sizes (windows) of the Fig. 5 sweep.
         train_windows: GP training windows of Fig. 4, 6 and the 1 s study.
         n_test_windows, n_long_windows: test windows (seeded draw) of Fig. 5-6 and of the 1 s study.
+        long_stride: frames between the 1 s study's window starts (issue 12: 6; HDM05 grabHighR's 11 test clips
+            then hold only 12 windows, so benchmarks/reach_1s.py takes --stride for more).
         n_examples: Fig. 7-style example plots.
         gp_max_iter: marginal-likelihood optimiser iterations of each GP fit.
         trajopt_max_iter, long_trajopt_max_iter: SLSQP iterations per window (D = horizon, long_horizon).
@@ -85,6 +87,7 @@ class ReproduceConfig:
     train_windows: int = 300
     n_test_windows: int = 60
     n_long_windows: int | None = None  # all windows of the 1 s study (a cap when set)
+    long_stride: int = LONG_STRIDE  # frames between the 1 s study's window starts
     n_examples: int = 3
     gp_max_iter: int = 200
     trajopt_max_iter: int = 100
@@ -118,6 +121,8 @@ class ReproduceConfig:
         if not self.sizes or min(self.sizes) < 2:
             raise InputError(f"sizes must be training window counts >= 2, got {self.sizes}")
         self.sizes = tuple(int(s) for s in self.sizes)
+        if int(self.long_stride) != self.long_stride or self.long_stride < 1:
+            raise InputError(f"long_stride must be a positive number of frames, got {self.long_stride!r}")
         self.scheduler = check_scheduler(self.scheduler)
 
 
@@ -240,18 +245,18 @@ def arm_experiment(reaches: Mapping[str, Dataset], cfg: ReproduceConfig) -> tupl
 
 def long_reach_experiment(ja: Mapping[str, Any], tests: Mapping[str, Dataset], cfg: ReproduceConfig
                           ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The 1 s study (issue 12): on whole test clips, windows from the reach onset every LONG_STRIDE frames to
+    """The 1 s study (issue 12): on whole test clips, windows from the reach onset every cfg.long_stride frames to
     the middle of the reach, D = long_horizon, goal = the true wrist D frames later (the hand may then rest
     on the shelf); joint-angle methods vs lin_pred (joint angles, the wrist tracks the straight line by IK)
     and vel_pred, scored on the wrist, elbow and shoulder, errors averaged per clip first."""
     D = cfg.long_horizon
     clips, spans = whole_test_clips(tests)
     info: dict[str, Any] = {"horizon": D, "horizon_s": D / tests["joint_angles"].fps, "frames_needed": cfg.history + D,
-                            "goal": "last_step", "stride": LONG_STRIDE,
+                            "goal": "last_step", "stride": cfg.long_stride,
                             "windows": "reach onset + every stride frames up to the middle of the reach, whole clips",
                             "n_test_reaches": len(spans), "n_windows_available": 0, "n_reaches_long_enough": 0}
     try:
-        wins = onset_windows(clips, spans, cfg.history, D)
+        wins = onset_windows(clips, spans, cfg.history, D, stride=cfg.long_stride)
     except InputError as err:
         info["skipped"] = str(err)
         return {}, {"info": info}

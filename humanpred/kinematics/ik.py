@@ -227,20 +227,31 @@ class _FrameProblem:
             WJ = w2 * Jf
             g = np.einsum("kin,ki->n", WJ, P - tgt) + reg * x - wref
             H = np.einsum("kin,kim->nm", WJ, Jf)
-            H[np.diag_indices_from(H)] += reg
+            H.flat[:: H.shape[0] + 1] += reg
             active = ((x <= lb) & (g > 0)) | ((x >= ub) & (g < 0))
             f = ~active
             if not f.any():
                 return x, True, nfev
-            Hf = H[np.ix_(f, f)]
-            Hf[np.diag_indices_from(Hf)] += mu * (1.0 + np.diag(Hf))
+            Hf = H if f.all() else H[np.ix_(f, f)]
+            gf = g[f]
+            H_gn = Hf.copy()
+            Hf.flat[:: Hf.shape[0] + 1] += mu * (1.0 + np.diag(Hf))
             step = np.zeros_like(x)
-            step[f] = -np.linalg.solve(Hf, g[f])
+            step[f] = sf = -np.linalg.solve(Hf, gf)
+            # the Gauss-Newton model's decrease (x2: the cost has no 1/2): below the tolerance this step is
+            # the last one, taken if it does not raise the cost (instead of the ~5 rejected evaluations a
+            # frame that raising the damping at a minimum cost, measured on the HDM05 stream)
+            last = -(2.0 * float(gf @ sf) + float(sf @ H_gn @ sf)) < ftol * cost + ftol_abs
             x_new = np.clip(x + step, lb, ub)
             q[free] = x_new
             P_new = model.positions_at_ids(idm, q)
             nfev += 1
             cost_new = cost_of(x_new, P_new)
+            if last:
+                if cost_new <= cost:
+                    return x_new, True, nfev
+                q[free] = x
+                return x, True, nfev
             if cost_new <= cost:
                 moved = float(np.abs(x_new - x).max())
                 done = moved < xtol or cost - cost_new < ftol * cost + ftol_abs

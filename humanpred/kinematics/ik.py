@@ -47,7 +47,8 @@ from humanpred.kinematics.ik_result import IKResult
 from humanpred.kinematics.model import LENGTH_JOINTS, HumanModel
 from humanpred.kinematics.tracking import track_frame  # noqa: F401  (its earlier home; the tracker lives there)
 
-__all__ = ["IKResult", "fit_ik", "fit_segment_lengths", "track_frame", "TRUNK_JOINTS", "PELVIS_TRANSLATION"]
+__all__ = ["IKResult", "FrameProblem", "choose_free_joints", "fit_ik", "fit_segment_lengths", "track_frame",
+           "TRUNK_JOINTS", "PELVIS_TRANSLATION"]
 
 PELVIS_TRANSLATION = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 #: Joints held at q0 for arm-only data without a thorax target.
@@ -120,8 +121,10 @@ def fit_segment_lengths(
     return base, "; ".join(notes)
 
 
-def _choose_free(model: HumanModel, names: list[str]) -> list[int]:
-    """Indices of the joints fitted per frame (see the module docstring)."""
+def choose_free_joints(model: HumanModel, names: list[str]) -> list[int]:
+    """Indices of the joints fitted per frame for targets on the frames ``names`` (see the module docstring):
+    not the segment lengths, not the trunk without pelvis or thorax targets, and none that moves no target.
+    Shared by :func:`fit_ik` and the stream IK of :mod:`humanpred.online.calibration`."""
     fixed = set(LENGTH_JOINTS)
     if "pelvis" not in names and "thorax" not in names:
         fixed |= set(TRUNK_JOINTS)
@@ -138,8 +141,10 @@ def _choose_free(model: HumanModel, names: list[str]) -> list[int]:
     return sorted(free)
 
 
-class _FrameProblem:
-    """Residual and Jacobian of one frame's least-squares problem, sharing one kinematics pass."""
+class FrameProblem:
+    """One frame's IK least-squares problem (weighted target positions, posture and smoothness rows) and its
+    bounded Levenberg-Marquardt solver :meth:`solve_lm`; set a frame with :meth:`set_frame`. Shared by
+    :func:`fit_ik` (offline) and :class:`humanpred.online.calibration.StreamIK` (warm-started per frame)."""
 
     def __init__(self, model: HumanModel, ids: list[int], weights: np.ndarray, free: np.ndarray,
                  posture_rows: np.ndarray, posture_weight: float, smooth_weight: float) -> None:
@@ -326,11 +331,11 @@ def fit_ik(
         if note:
             notes.append(note)
 
-    free = np.array(_choose_free(model, names), dtype=int)
+    free = np.array(choose_free_joints(model, names), dtype=int)
     is_rev = np.array([model.joint_types[i] == "revolute" for i in free], dtype=bool)
     posture_rows = np.flatnonzero(is_rev)
     ids = [model.frame_id(f) for f in names]
-    prob = _FrameProblem(model, ids, w, free, posture_rows, posture_weight, smooth_weight)
+    prob = FrameProblem(model, ids, w, free, posture_rows, posture_weight, smooth_weight)
     lb, ub = model.lower[free], model.upper[free]
 
     # first-frame start: put the pelvis translation where the data is

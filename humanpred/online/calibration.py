@@ -22,7 +22,7 @@ import numpy as np
 from humanpred.data.clip import Clip
 from humanpred.data.mocap import reach_frame, to_reach_frame
 from humanpred.errors import InputError
-from humanpred.kinematics.ik import PELVIS_TRANSLATION, _choose_free, _FrameProblem, fit_segment_lengths
+from humanpred.kinematics.ik import PELVIS_TRANSLATION, FrameProblem, choose_free_joints, fit_segment_lengths
 from humanpred.kinematics.model import HumanModel
 
 #: Landmarks the joint-angle IK fits (the dataset builder's set).
@@ -105,10 +105,10 @@ class StreamIK:
         self.n_calib = max(1, int(round(calibration_s * fps)))
         self.posture_weight, self.max_nfev = float(posture_weight), int(max_nfev)
         m = self.model
-        self.free = np.array(_choose_free(m, list(IK_LANDMARKS)), dtype=int)
+        self.free = np.array(choose_free_joints(m, list(IK_LANDMARKS)), dtype=int)
         is_rev = np.array([m.joint_types[i] == "revolute" for i in self.free], dtype=bool)
         ids = [m.frame_id(f) for f in IK_LANDMARKS]
-        self.problem = _FrameProblem(m, ids, np.ones(len(IK_LANDMARKS)), self.free, np.flatnonzero(is_rev),
+        self.problem = FrameProblem(m, ids, np.ones(len(IK_LANDMARKS)), self.free, np.flatnonzero(is_rev),
                                      self.posture_weight, 0.0)
         self.lb, self.ub = m.lower[self.free], m.upper[self.free]
         self._given = None if calibration is None else {k: np.asarray(v, float) for k, v in calibration.items()}

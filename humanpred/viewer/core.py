@@ -69,7 +69,7 @@ from humanpred.viewer.scene import (
 )
 
 __all__ = ["PredictionTrack", "ViewerScene", "draw_scene", "scene_html", "write_html", "serve", "wrist_path",
-           "ROBOTS"]
+           "set_camera", "ROBOTS"]
 
 ROBOTS = ("panda", "stick", "none")
 RIGHT_ARM_LINKS = ("clavicle_r", "shoulder", "elbow", "wrist", "hand")
@@ -257,7 +257,8 @@ def wrist_path(rep: str, states: np.ndarray) -> np.ndarray:
     return joint_positions(rep, states)["wrist"]
 
 
-def _camera(vis: meshcat.Visualizer, focus: np.ndarray) -> None:
+def set_camera(vis: meshcat.Visualizer, focus: np.ndarray) -> None:
+    """Point the scene's camera at ``focus`` (3,), reach frame (m): behind-right of the person."""
     # orbit target at the focus; camera behind-right of the person, looking at the arm and the table
     vis["/Cameras/default"].set_transform(translation(focus))
     offset = np.array([-0.9, -1.3, 0.7])  # reach frame (z up)
@@ -328,7 +329,7 @@ def draw_scene(vis: meshcat.Visualizer, scene: ViewerScene, *, animate: bool = T
         for rel, M in b.transforms(states[-1]).items():
             node[rel].set_transform(M)
     focus = np.mean(np.vstack([wrist_path(rep, past), wrist_path(rep, truth_future)]), axis=0)
-    _camera(vis, focus)
+    set_camera(vis, focus)
     if animate:
         anim = Animation(default_framerate=scene.fps)
         n_frames = len(tracks[0][3])

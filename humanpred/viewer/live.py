@@ -17,7 +17,7 @@ import meshcat.geometry as mg
 import numpy as np
 
 from humanpred.representation import ARM_JOINTS, joint_positions
-from humanpred.viewer.core import _camera
+from humanpred.viewer.core import set_camera
 from humanpred.viewer.scene import (
     PAST_PATH_COLOR,
     PREDICTION_COLORS,
@@ -71,7 +71,7 @@ class LiveView:
             self.root["arm"][j].set_object(mg.Sphere(JOINT_RADIUS_M), material(TRUTH_COLOR))
         self.set_goals(goals)
         focus = np.array([0.25, -0.15, 0.2]) if goals is None else np.asarray(goals, float).reshape(-1, 3).mean(0)
-        _camera(self.vis, 0.5 * focus)
+        set_camera(self.vis, 0.5 * focus)
 
     @property
     def url(self) -> str:

@@ -69,6 +69,25 @@ def test_evaluate_fit_predict(tmp_path, capsys):
     assert len(json.loads((tmp_path / "p.json").read_text())["states"]) == 12
 
 
+def test_fit_with_a_sparse_gp_and_a_prior_mean(tmp_path, capsys):
+    from humanpred.dynamics.gp import GPDynamics
+    from humanpred.gp.sparse import SparseTrajectoryGP
+
+    model = tmp_path / "s.npz"
+    assert main(["fit", "--data", "synthetic-reaches", "--representation", "wrist", "--gp", "sparse",
+                 "--n-inducing", "30", "--max-iter", "5", "--out", str(model), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "sparse GP, M=30, prior mean linear" in out  # auto: the linear prior for the wrist
+    assert "evidence lower bound" in out and "nan" not in out.split("evidence lower bound")[1].split("(")[0]
+    dyn = GPDynamics.load(model)
+    assert isinstance(dyn.gp_, SparseTrajectoryGP) and dyn.gp_.inducing_.shape[0] == 30 and dyn.mean == "linear"
+    assert main(["fit", "--data", "synthetic", "--mean", "constant_velocity", "--max-windows", "60", "--max-iter",
+                 "5", "--out", str(tmp_path / "c.npz"), "--quiet"]) == 0
+    assert GPDynamics.load(tmp_path / "c.npz").mean == "constant_velocity"
+    assert main(["fit", "--data", "synthetic", "--n-inducing", "0", "--out", str(tmp_path / "z.npz")]) == 2
+    assert "--n-inducing must be >= 1" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [

@@ -118,6 +118,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from humanpred.data.sources import open_dataset
     from humanpred.dynamics.encoding import resolve_window_encoding
     from humanpred.dynamics.gp import GPDynamics
+    from humanpred.dynamics.means import resolve_prior_mean
 
     check_seed(args.seed)
     check_counts(history=args.history, max_windows=args.max_windows, max_iter=args.max_iter)
@@ -134,8 +135,10 @@ def cmd_fit(args: argparse.Namespace) -> int:
         print("note: --gp-representation is deprecated, use --window-encoding", file=sys.stderr)
         args.window_encoding = args.old_window_encoding
     gp_rep = resolve_window_encoding(args.window_encoding, data.representation)
-    dyn = GPDynamics(history=args.history, window_encoding=gp_rep,
-                     max_windows=args.max_windows, seed=args.seed, gp_options=gp_options)
+    check_counts(n_inducing=args.n_inducing)
+    mean = resolve_prior_mean(args.mean, data.representation, args.history)
+    dyn = GPDynamics(history=args.history, window_encoding=gp_rep, max_windows=args.max_windows, seed=args.seed,
+                     gp_options=gp_options, mean=mean, gp=args.gp, n_inducing=args.n_inducing)
     n_windows = min(available_windows(data.trajectories, args.history), args.max_windows)
     check_enough_windows(n_windows, args.history, data.dim, allow_few=args.allow_few_windows)
     t0 = time.perf_counter()
@@ -154,11 +157,14 @@ def cmd_fit(args: argparse.Namespace) -> int:
     info = getattr(gp, "fit_info_", {}) or {}
     theta = np.asarray(gp.theta)
     top = np.argsort((theta[:-1] if dyn.window_encoding == "relative" else theta).sum(axis=0))[::-1][:5]
+    kind = f"sparse GP, M={args.n_inducing}" if args.gp == "sparse" else "exact GP"
     print(f"fitted GP dynamics on {dyn.n_windows_} windows (T={dyn.history}, d={dyn.dim_}, "
-          f"{data.representation}, {dyn.window_encoding}) in {fit_s:.1f} s")
+          f"{data.representation}, {dyn.window_encoding}, {kind}, prior mean {mean}) in {fit_s:.1f} s")
     if info:
-        print(f"log marginal likelihood {info.get('lml_initial', float('nan')):.1f} -> "
-              f"{info.get('lml_final', float('nan')):.1f} ({info.get('n_iter', '?')} iterations, "
+        what = "evidence lower bound" if args.gp == "sparse" else "log marginal likelihood"
+        key = "bound" if args.gp == "sparse" else "lml"
+        print(f"{what} {info.get(key + '_initial', float('nan')):.1f} -> "
+              f"{info.get(key + '_final', float('nan')):.1f} ({info.get('n_iter', '?')} iterations, "
               f"success={info.get('success')})")
     print(f"alpha1={gp.alpha1:.4g} alpha2={gp.alpha2:.4g} beta={gp.beta:.4g}")
     rows = theta[:-1] if dyn.window_encoding == "relative" else theta  # relative: the newest row is always 0
@@ -171,6 +177,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 # ---- parser -------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
+    from humanpred.dynamics.means import PRIOR_MEANS
     from humanpred.evaluation.runner import GOAL_MODES
     from humanpred.representation import MOCAP_REPRESENTATIONS
 
@@ -225,7 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
              "humanpred fit --data synthetic-reaches --representation joint_angles --out model.npz")
     common(p)
     p.add_argument("--out", required=True, help="model file to write (.npz)")
-    p.add_argument("--max-windows", type=int, default=1000, help="training windows (default 1000)")
+    p.add_argument("--max-windows", type=int, default=1000,
+                   help="exact-GP training windows (default 1000); the sparse GP and the linear prior use all")
     p.add_argument("--train-only", action="store_true",
                    help="fit on the training side of the data's standard split (HDM05: actors bd, bk, dg), so "
                    "that its test side stays unseen")
@@ -234,6 +242,12 @@ def build_parser() -> argparse.ArgumentParser:
                    "for the 1-D synthetic data, relative for mocap (each wins there)")
     p.add_argument("--gp-representation", dest="old_window_encoding", default=None,
                    choices=["auto", "absolute", "relative"], help=argparse.SUPPRESS)  # deprecated name
+    p.add_argument("--mean", default="auto", choices=["auto", *PRIOR_MEANS],
+                   help="prior mean the GP models the residual of; auto (default): linear for the wrist and arm "
+                   "representations, zero (the paper) otherwise")
+    p.add_argument("--gp", default="exact", choices=["exact", "sparse"],
+                   help="exact (default) or sparse (variational inducing points, for many windows)")
+    p.add_argument("--n-inducing", type=int, default=500, help="inducing windows of --gp sparse (default 500)")
     p.add_argument("--optimizer", default="cg", choices=["cg", "lbfgsb"], help="hyperparameter optimiser")
     p.add_argument("--max-iter", type=int, default=200, help="optimiser iterations (default 200)")
     p.add_argument("--allow-few-windows", action="store_true",

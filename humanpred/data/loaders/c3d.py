@@ -89,3 +89,30 @@ def load_c3d(
         source=str(path),
         landmarks=guess_landmarks(names) if landmarks is None else dict(landmarks),
     )
+
+
+def write_c3d(path: str | os.PathLike[str], positions: np.ndarray, labels: list[str], fps: float) -> Path:
+    """Write markers as a C3D file (millimetres, ``POINT:UNITS`` "mm") through ezc3d: fixtures and fuzz seeds.
+
+    Args:
+        positions: (n_frames, n_markers, 3) marker positions in metres.
+        labels: n_markers marker names (``POINT:LABELS``).
+        fps: frames per second (``POINT:RATE``).
+    """
+    try:
+        import ezc3d
+    except ImportError:
+        raise MissingDependencyError("write_c3d needs ezc3d: pip install 'humanpred[c3d]'") from None
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[2] != 3 or pos.shape[1] != len(labels):
+        raise ValueError(f"positions of shape {pos.shape} for {len(labels)} labels; expected (n_frames, n, 3)")
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [float(fps)]
+    c["parameters"]["POINT"]["LABELS"]["value"] = tuple(labels)
+    c["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    pts = np.ones((4, pos.shape[1], pos.shape[0]))
+    pts[:3] = np.transpose(pos, (2, 1, 0)) * 1000.0
+    c["data"]["points"] = pts
+    path = Path(path)
+    c.write(str(path))
+    return path

@@ -238,7 +238,7 @@ def make_seeds(work: Path) -> dict[str, tuple[Path, Callable[[Path], Any], str]]
 
         markers = np.random.default_rng(1).uniform(-0.5, 1.5, (8, 4, 3))  # 8 frames of 4 markers, metres
         c3d = write_c3d(work / "seed.c3d", markers, ["RSHO", "RELB", "RWRA", "LSHO"], fps=100.0)
-        seeds["c3d"] = (c3d, load_c3d, "binary")
+        seeds["c3d"] = (c3d, lambda p: load_c3d(p, read_timeout_s=2.0), "binary")
     except MissingDependencyError:
         pass
     try:

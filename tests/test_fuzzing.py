@@ -3,6 +3,7 @@ case 19 (the viewer's body meets the arm of data without a pelvis)."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -32,7 +33,8 @@ def fuzz_seeds(tmp_path_factory):
     return fuzz, work, fuzz.make_seeds(work)
 
 
-PARSERS = ["asf", "amc", "icl_text", "bvh", "csv", "humoro_hdf5", "dataset_npz", "model_npz", "past"]
+PARSERS = ["asf", "amc", "icl_text", "bvh", "csv", "humoro_hdf5", "c3d", "dataset_npz", "model_npz", "lstm_model_npz",
+           "past"]
 
 
 @pytest.mark.parametrize("parser", PARSERS)
@@ -44,7 +46,7 @@ def test_fuzzed_inputs_give_a_result_or_a_humanpred_error(fuzz_seeds, parser):
 
     fuzz, work, seeds = fuzz_seeds
     if parser not in seeds:
-        pytest.skip(f"no seed file for {parser} (shared data missing)")
+        pytest.skip(f"no seed file for {parser} (shared data or an optional extra missing)")
     seed, fn, kind = seeds[parser]
     data = seed.read_bytes()
     ops = fuzz.TEXT_MUTATIONS if kind == "text" else fuzz.BINARY_MUTATIONS
@@ -171,3 +173,42 @@ def test_isolated_reader_reports_a_crash_and_passes_errors_on(tmp_path):
     arrays, meta = run_isolated(lambda path: ({"a": np.arange(3.0)}, {"n": 3}), p, 10.0)
     np.testing.assert_array_equal(arrays["a"], [0, 1, 2])
     assert meta == {"n": 3}
+
+
+def test_fuzz_found_c3d_files_that_crash_or_hang_ezc3d_are_refused():
+    """tests/data/fuzz_c3d_ezc3d_*.c3d: fuzz inputs c3d_102 (the 8-frame seed cut to 520 bytes; ezc3d died by
+    SIGSEGV) and c3d_17 (4 random bytes written into it; ezc3d looped for good). Both killed or hung the
+    process before ezc3d read in a forked child."""
+    pytest.importorskip("ezc3d")
+    from humanpred.data import load_c3d
+
+    data = Path(__file__).parent / "data"
+    with pytest.raises(ParseError, match="ezc3d crashed reading the file"):
+        load_c3d(data / "fuzz_c3d_ezc3d_segfault.c3d")
+    with pytest.raises(ParseError, match="took more than 2 s and was stopped"):
+        load_c3d(data / "fuzz_c3d_ezc3d_loop.c3d", read_timeout_s=2.0)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"dim": 0}, "'dim' must be a positive integer"),  # was torch's ValueError: input_size must be > 0
+    ({"dim": 10**9}, "has shape"),  # before the net is built: not a 10**9-wide LSTM
+    ({"config": [1, 2, 3]}, "'config' is list"),  # was ValueError: dictionary update sequence element
+    ({"config": {"hidden_size": 10**6}}, "head.weight has shape"),
+    ({"state_keys": "x"}, "'state_keys' must be a list"),
+])
+def test_fuzz_found_lstm_model_headers_are_refused(fuzz_seeds, tmp_path, change, match):
+    from humanpred.errors import ModelFileError
+
+    fuzz, work, seeds = fuzz_seeds
+    if "lstm_model_npz" not in seeds:
+        pytest.skip("torch is not installed")
+    seed, load, _ = seeds["lstm_model_npz"]
+    with np.load(seed) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(str(arrays["header"][()]))
+    for key, value in change.items():
+        header[key] = {**header[key], **value} if isinstance(value, dict) else value
+    arrays["header"] = np.array(json.dumps(header))
+    np.savez(tmp_path / "m.npz", **arrays)
+    with pytest.raises(ModelFileError, match=match):
+        load(tmp_path / "m.npz")

@@ -343,30 +343,42 @@ class LSTMDynamics:
         path = Path(path)
         header, z = read_npz_header(path, LSTM_FORMAT, LSTM_FORMAT_VERSION)
         with z:
+            config, d, keys = header.get("config"), header.get("dim"), header.get("state_keys")
+            if not isinstance(config, dict):
+                raise ModelFileError(f"{path}: header 'config' is {type(config).__name__}, not an object; "
+                                     "re-save the model with humanpred")
+            if not (isinstance(d, int) and not isinstance(d, bool) and d >= 1):
+                raise ModelFileError(f"{path}: header 'dim' must be a positive integer, got {d!r}")
+            if not (isinstance(keys, list) and all(isinstance(k, str) for k in keys)):
+                raise ModelFileError(f"{path}: header 'state_keys' must be a list of names, got {keys!r}")
             try:
-                config = dict(header["config"])
+                config = dict(config)
                 if "representation" in config:  # a file saved before the rename: no warning to the user
                     config["window_encoding"] = config.pop("representation")
                 model = cls(**config)
-                d = int(header["dim"])
-                state_np = {k: z[f"param__{k}"] for k in header["state_keys"]}
+                state_np = {k: z[f"param__{k}"] for k in keys}
                 norms = {
                     k: np.asarray(z[f"norm__{k}"], dtype=np.float64)
                     for k in ("in_mean_", "in_std_", "out_mean_", "out_std_")
                 }
+                head = state_np["head.weight"].shape
             except KeyError as exc:
                 raise ModelFileError(f"{path}: missing entry {exc}; the file is incomplete") from None
-            except (TypeError, InputError, UnknownNameError) as exc:
-                raise ModelFileError(f"{path}: invalid settings in the header ({exc})") from None
+            except (TypeError, ValueError, InputError, UnknownNameError) as exc:
+                raise ModelFileError(f"{path}: invalid settings or members ({exc})") from None
+        for k, v in norms.items():
+            if v.shape != (d,):
+                raise ModelFileError(f"{path}: {k} has shape {v.shape}; expected ({d},)")
+        if head != (d, model.hidden_size):  # before the net is built: its size is bounded by what the file holds
+            raise ModelFileError(f"{path}: the weights do not fit the settings (head.weight has shape {head}; the "
+                                 f"header says ({d}, {model.hidden_size}))")
         torch = import_torch()
         net = build_net(torch, d, model.hidden_size).float()
         try:
             net.load_state_dict({k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in state_np.items()})
-        except (RuntimeError, TypeError) as exc:
+        except (RuntimeError, TypeError, ValueError) as exc:
             raise ModelFileError(f"{path}: the weights do not fit the settings ({exc})") from None
         for k, v in norms.items():
-            if v.shape != (d,):
-                raise ModelFileError(f"{path}: {k} has shape {v.shape}; expected ({d},)")
             setattr(model, k, v)
         net.eval()
         model.dim_ = d

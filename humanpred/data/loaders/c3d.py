@@ -15,14 +15,33 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from humanpred.data.clip import Clip, axes_rotation
+from humanpred.data.loaders.isolated import run_isolated
 from humanpred.data.loaders.text import guess_landmarks
 from humanpred.errors import MissingDependencyError, ParseError
 
 _UNITS = {"mm": 0.001, "cm": 0.01, "m": 1.0, "dm": 0.1, "in": 0.0254}
+
+
+def _read_c3d(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """ezc3d's read (in a child, by run_isolated): {"points": (4, n_markers, n_frames)}, labels, rate, unit."""
+    import ezc3d
+
+    try:
+        c = ezc3d.c3d(str(path))
+        pt = c["parameters"]["POINT"]
+        labels = [str(s).strip() for s in pt["LABELS"]["value"]]
+        pts = np.asarray(c["data"]["points"], dtype=np.float64)
+        rate = float(np.atleast_1d(pt["RATE"]["value"])[0])
+        units = pt.get("UNITS", {}).get("value", [])
+    except Exception as exc:  # noqa: BLE001 - ezc3d raises plain RuntimeError/IOError, a damaged file KeyError
+        raise ParseError(path, f"not a readable C3D file ({type(exc).__name__}: {exc})") from None
+    unit = str(units[0]).strip().lower() if len(units) else "mm"
+    return {"points": pts}, {"labels": labels, "rate": rate, "unit": unit}
 
 
 def load_c3d(
@@ -34,37 +53,37 @@ def load_c3d(
     virtual: dict[str, list[str]] | None = None,
     name: str | None = None,
     actor: str = "",
+    read_timeout_s: float = 120.0,
 ) -> Clip:
     """Load the markers of a C3D file as a Clip (see module docstring for units and axes).
 
     Args:
         virtual: new joints as the mean of markers, e.g. ``{"RWrist": ["RWRA", "RWRB"]}``.
         landmarks: canonical landmark -> joint/marker name; default guessed from the names.
+        read_timeout_s: ezc3d reads the file in a forked child stopped after this many seconds (damaged
+            files made it loop or crash, benchmarks/fuzz.py); either is a ParseError.
     """
     try:
-        import ezc3d
+        import ezc3d  # noqa: F401 - checked here; read in a child by _read_c3d
     except ImportError:
         raise MissingDependencyError("load_c3d needs ezc3d: pip install 'humanpred[c3d]'") from None
     path = Path(path)
     if not path.is_file():
         raise ParseError(path, "no such file")
-    try:
-        c = ezc3d.c3d(str(path))
-    except Exception as exc:  # noqa: BLE001 - ezc3d raises plain RuntimeError/IOError
-        raise ParseError(path, f"not a readable C3D file ({type(exc).__name__}: {exc})") from None
-    pt = c["parameters"]["POINT"]
-    labels = [str(s).strip() for s in pt["LABELS"]["value"]]
-    pts = np.asarray(c["data"]["points"], dtype=np.float64)  # (4, n_markers, n_frames)
+    with open(path, "rb") as fh:
+        head = fh.read(2)
+    if len(head) < 2 or head[1] != 0x50:  # C3D header word 1: parameter block, then the key 0x50
+        raise ParseError(path, "not a C3D file (its second byte is not the C3D key 0x50)")
+    arrays, meta = run_isolated(_read_c3d, path, read_timeout_s, library="ezc3d", kind="C3D")
+    pts, labels, rate = arrays["points"], meta["labels"], meta["rate"]
     if pts.ndim != 3 or pts.shape[1] != len(labels):
         raise ParseError(path, f"points of shape {pts.shape} for {len(labels)} labels")
     if pts.shape[2] == 0 or not labels:
         raise ParseError(path, "no markers or no frames")
-    rate = float(np.atleast_1d(pt["RATE"]["value"])[0])
     if not rate > 0:
         raise ParseError(path, f"POINT:RATE must be positive, got {rate}")
     if scale is None:
-        units = pt.get("UNITS", {}).get("value", [])
-        unit = str(units[0]).strip().lower() if len(units) else "mm"
+        unit = meta["unit"]
         if unit not in _UNITS:
             raise ParseError(path, f"unknown POINT:UNITS {unit!r}; pass scale= (metres per unit)")
         scale = _UNITS[unit]

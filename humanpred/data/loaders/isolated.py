@@ -1,12 +1,14 @@
-"""Run a C-library file reader (libhdf5 through h5py) in a forked child, so that a damaged file that makes
-the library loop or crash becomes a ParseError instead of a hung or killed humanpred.
+"""Run a C-library file reader (libhdf5 through h5py, ezc3d) in a forked child, so that a damaged file that
+makes the library loop or crash becomes a ParseError instead of a hung or killed humanpred.
 
 Measured (benchmarks/fuzz.py): a humoro HDF5 with 256 random bytes written into it made h5py's read of a
 string attribute spin for minutes; validation before the read (signature, dtype, shape) cannot see that.
+Truncated or bit-flipped C3D files made ezc3d loop for good or crash with SIGSEGV (6 of 200 fuzz inputs).
 """
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import os
 import select
@@ -24,8 +26,11 @@ from humanpred.errors import HumanPredError, ParseError
 Reader = Callable[[Path], tuple[dict[str, np.ndarray], dict[str, Any]]]
 
 
-def run_isolated(read: Reader, path: Path, timeout_s: float) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+def run_isolated(read: Reader, path: Path, timeout_s: float, library: str = "libhdf5",
+                 kind: str = "HDF5") -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """``read(path)`` -> (arrays, JSON-able dict), run in a forked child with a time limit.
+
+    ``library`` and ``kind`` name the C library and the file type in the messages.
 
     Without ``os.fork`` (Windows) it runs in this process. A HumanPredError of the child is raised again
     (as a ParseError with its message); a child that runs past ``timeout_s`` or dies by a signal gives a
@@ -39,6 +44,7 @@ def run_isolated(read: Reader, path: Path, timeout_s: float) -> tuple[dict[str, 
         pid = os.fork()
         if pid == 0:  # pragma: no cover - the child
             os.close(rfd)
+            faulthandler.disable()  # a crash is the parent's ParseError, not a fatal-error dump on stderr
             try:
                 arrays, meta = read(path)
                 np.savez(out, **arrays)
@@ -60,8 +66,8 @@ def run_isolated(read: Reader, path: Path, timeout_s: float) -> tuple[dict[str, 
                     os.waitpid(pid, 0)
                     pid = 0
                     raise ParseError(path, f"reading the file took more than {timeout_s:g} s and was stopped (a "
-                                     "damaged HDF5 file can make libhdf5 loop); check the file, or pass a longer "
-                                     "read_timeout_s for a very large one")
+                                     f"damaged {kind} file can make {library} loop); check the file, or pass a "
+                                     "longer read_timeout_s for a very large one")
                 ready, _, _ = select.select([rfd], [], [], left)
                 if ready:
                     chunk = os.read(rfd, 1 << 16)
@@ -72,7 +78,8 @@ def run_isolated(read: Reader, path: Path, timeout_s: float) -> tuple[dict[str, 
             os.close(rfd)
         _, status = os.waitpid(pid, 0)
         if os.WIFSIGNALED(status) or not chunks:
-            raise ParseError(path, f"the HDF5 library crashed reading the file (status {status}); it is damaged")
+            raise ParseError(path, f"{library} crashed reading the file (status {status}); the {kind} file is "
+                             "damaged")
         msg = json.loads(b"".join(chunks))
         if not msg["ok"]:
             raise ParseError(path, msg["message"].removeprefix(f"{path}: "))

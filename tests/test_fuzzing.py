@@ -68,6 +68,46 @@ def test_fuzzed_inputs_give_a_result_or_a_humanpred_error(fuzz_seeds, parser):
     check()
 
 
+def _harness_probe(path: Path) -> None:
+    """What a parser may do with an input, picked by the input's text (for the ForkServer test)."""
+    import signal
+    import time
+
+    what = path.read_text()
+    if what == "segv":
+        import faulthandler
+
+        faulthandler.disable()
+        os.kill(os.getpid(), signal.SIGSEGV)
+    elif what == "loop":
+        time.sleep(60)
+    elif what == "exit":
+        os._exit(3)
+    elif what == "alloc":
+        np.ones(2**31)  # 16 GiB: over the worker's address-space cap
+    elif what == "bug":
+        raise KeyError("x")
+    elif what == "refuse":
+        raise ParseError(path, "bad value", 2)
+
+
+def test_fork_server_reports_each_outcome_and_replaces_a_dead_worker(tmp_path):
+    fuzz = _fuzz_module()
+    inputs = ["ok", "segv", "ok", "loop", "refuse", "exit", "bug", "alloc", "ok"]
+    with fuzz.ForkServer(_harness_probe, timeout=2.0, recycle=100, mem_mb=512) as server:
+        outcomes = []
+        for i, what in enumerate(inputs):
+            (tmp_path / f"{i}.txt").write_text(what)
+            outcomes.append(server.run(tmp_path / f"{i}.txt"))
+        forks = server.forks
+    assert [o["outcome"] for o in outcomes] == ["ok", "crash", "ok", "hang", "humanpred_error", "crash",
+                                               "other_exception", "other_exception", "ok"]
+    assert outcomes[1]["signal"] == 11 and outcomes[5]["exit_status"] == 3
+    assert outcomes[6]["type"] == "KeyError" and outcomes[7]["type"] == "MemoryError"
+    assert "line 2: bad value" in outcomes[4]["message"]
+    assert forks == 4  # the first worker, then a fresh one after the crash, the hang and the exit
+
+
 # ---- 19: the body meets the arm of data without a pelvis --------------------------------------------
 def test_19_body_placed_from_the_shoulders_without_a_pelvis():
     from humanpred.viewer.placement import body_offset, body_origin_of

@@ -68,6 +68,23 @@ def test_local_cluster_binds_localhost_reruns_dead_workers_and_shuts_down(tmp_pa
     assert cluster.status.name == "closed"
 
 
+def _where(shared: object, i: int) -> tuple[int, int, str | None]:
+    return i, os.getpid(), os.environ.get("MALLOC_TRIM_THRESHOLD_")
+
+
+@needs_dask
+def test_one_worker_computes_on_the_worker_in_batches_with_the_parents_malloc_settings():
+    parent = os.environ.get("MALLOC_TRIM_THRESHOLD_")
+    with Executor(jobs=1, scheduler="local") as ex:
+        out = ex.map(_where, None, [(i,) for i in range(6)])
+    assert [i for i, _, _ in out] == list(range(6))
+    # joblib's Dask backend ran everything in this process when the cluster had one thread (its n_jobs == 1)
+    assert os.getpid() not in {pid for _, pid, _ in out}
+    # Dask's default MALLOC_TRIM_THRESHOLD_=65536 made every solve's large arrays fresh mmaps (2x slower)
+    assert {env for _, _, env in out} == {parent} and os.environ.get("MALLOC_TRIM_THRESHOLD_") == parent
+    assert parallel.batch_size(48, 2) == 6 and parallel.batch_size(4, 2) == 1 and parallel.batch_size(9, 1) == 3
+
+
 @needs_dask
 def test_ctrl_c_shuts_the_cluster_down_and_writes_nothing(tmp_path, monkeypatch, capsys):
     children = set(multiprocessing.active_children())  # e.g. joblib's reusable workers of earlier tests

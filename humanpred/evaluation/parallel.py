@@ -9,7 +9,9 @@ of a running ``dask scheduler`` (``tcp://host:8786``). Dask is imported only whe
 Every task runs with single-threaded BLAS (threadpoolctl), in whatever process it lands, so that a window's
 prediction has the same bits wherever it was computed; the shared object of :meth:`Executor.map` (a fitted
 predictor: the GP and its training windows) is scattered to the Dask workers once, not sent with each task;
-a task whose worker dies is rerun elsewhere, one that raises is retried ``retries`` times.
+a task whose worker dies is rerun elsewhere, one that raises is retried ``retries`` times. On Dask the items
+go in batches (:func:`batch_size`: about four tasks a worker thread), which changes no result: each item is
+computed alone.
 """
 
 from __future__ import annotations
@@ -95,14 +97,19 @@ class Executor:
 
     def _connect(self) -> None:
         try:
+            import dask
             from dask.distributed import Client, LocalCluster
         except ImportError:
             raise MissingDependencyError(f"--scheduler needs Dask's distributed scheduler: {DASK_INSTALL}") from None
         if self.scheduler == "local":
-            # every socket on 127.0.0.1 (Dask's default dashboard binds every interface); one thread a worker
-            self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
-                                        host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                                        silence_logs=logging.WARNING)
+            # every socket on 127.0.0.1 (Dask's default dashboard binds every interface); one thread a worker.
+            # Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which also fixes glibc's mmap
+            # threshold at 128 KiB: every larger array of a solve is then a fresh mmap, and a window of SQP
+            # took twice as long in a worker as in this process (docs/notes/evalrun.md); left unset here.
+            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+                self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
+                                            host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                            silence_logs=logging.WARNING)
             self.client = Client(self.cluster, set_as_default=False)
             return
         try:
@@ -130,16 +137,46 @@ class Executor:
         if self.scheduler is None and (self.jobs == 1 or len(items) < 2):
             yield from (_single_threaded(func, shared, *item) for item in items)
             return
-        from joblib import Parallel, delayed, parallel_config
-
-        tasks = (delayed(_single_threaded)(func, shared, *item) for item in items)
         if self.scheduler is None:
+            from joblib import Parallel, delayed
+
+            tasks = (delayed(_single_threaded)(func, shared, *item) for item in items)
             yield from Parallel(n_jobs=self.jobs, return_as="generator")(tasks)
             return
+        yield from self._run_dask(func, shared, items)
+
+    def _run_dask(self, func: Callable[..., Any], shared: Any, items: Sequence[tuple[Any, ...]]) -> Iterator[Any]:
+        """The items in batches of :func:`batch_size`, one Dask task a batch, ``shared`` broadcast once.
+
+        Submitted with the Dask client itself, not joblib's Dask backend: joblib runs everything in the calling
+        process when the cluster has one thread in all (its ``n_jobs == 1`` shortcut), and its batching
+        depends on timings. A batch's results do not depend on the batch: each item is computed alone.
+        """
         if self.client is None:
             raise InputError("the Dask executor is closed; use it inside `with Executor(...)`")
-        with parallel_config(backend="dask", client=self.client, scatter=[shared], retries=self.retries):
-            yield from Parallel(n_jobs=-1, return_as="generator")(tasks)
+        if not items:
+            return
+        size = batch_size(len(items), max(1, sum(self.client.ncores().values())))
+        [data] = self.client.scatter([shared], broadcast=True, hash=False)
+        futures = [self.client.submit(_run_batch, func, data, list(items[i:i + size]), pure=False,
+                                      retries=self.retries) for i in range(0, len(items), size)]
+        try:
+            for future in futures:
+                yield from future.result()
+        finally:  # done, failed or interrupted (Ctrl-C): nothing of this call is left running on the cluster
+            self.client.cancel([*futures, data])
+
+
+def batch_size(n_items: int, n_threads: int, tasks_per_thread: int = 4) -> int:
+    """Items per Dask task: about ``tasks_per_thread`` tasks for each worker thread (load balance) and no more
+    (each task costs the scheduler a few milliseconds, against ~0.1 s a window of SQP)."""
+    return max(1, -(-n_items // (tasks_per_thread * max(1, n_threads))))
+
+
+def _run_batch(func: Callable[..., Any], shared: Any, items: Sequence[tuple[Any, ...]]) -> list[Any]:
+    """``[func(shared, *item) for item in items]`` with single-threaded BLAS (one Dask task)."""
+    with threadpool_limits(limits=1):
+        return [func(shared, *item) for item in items]
 
 
 def active() -> Executor | None:

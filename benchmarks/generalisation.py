@@ -21,7 +21,12 @@ start indices, seeded), ``--n-train`` GP training windows drawn from all trainin
 prior mean is fitted on every training window), ``--n-trajopt`` windows for gp_trajopt and ``--n-calib``
 for calibration. The built datasets are cached under $HUMANPRED_CACHE (default ~/.cache/humanpred).
 
-    python benchmarks/generalisation.py [--quick] [--out benchmarks/results/generalisation.json]
+Each fold (train/test pair) is one task of :class:`humanpred.evaluation.parallel.Executor`: in this process,
+``--jobs`` processes or on a Dask ``--scheduler`` (``local`` or an address), the classes scattered once; a fold
+depends only on its classes and the seed, so the results are the same wherever it ran.
+
+    python benchmarks/generalisation.py [--quick] [--jobs N] [--scheduler ADDRESS|local]
+        [--out benchmarks/results/generalisation.json]
 """
 
 from __future__ import annotations
@@ -32,21 +37,25 @@ import json
 import os
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from humanpred import predictors
+from humanpred.cli.options import add_scheduler_options
 from humanpred.data.dataset import Dataset, atomic_write_text
 from humanpred.data.windows import make_windows
 from humanpred.dynamics.gp import GPDynamics
+from humanpred.evaluation.parallel import Executor
 from humanpred.representation import goal_of, joint_positions
 
 DATA = Path(os.environ.get("HUMANPRED_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data"))
 TRAIN_ACTORS, TEST_ACTORS = ("bd", "bk", "dg"), ("mm", "tr")
 MEANS = ("zero", "constant_velocity", "linear")
 T_HISTORY, HORIZON = 10, 30
+Part = tuple[str, tuple[str, ...]]  # (class, actors): the trajectories of these actors in this class
 
 
 # ---- data ------------------------------------------------------------------------------------------
@@ -152,10 +161,52 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
         entry["gp_multistep/vel_pred"] = entry["gp_multistep"] / out["vel_pred"]
         entry["gp_trajopt/lin_pred"] = entry["gp_trajopt"] / out["lin_pred_trajopt_subset"]
         out[mean] = entry
-        print(f"    {mean:17s} multistep/vel {entry['gp_multistep/vel_pred']:.3f}  trajopt/lin "
-              f"{entry['gp_trajopt/lin_pred']:.3f}  cover {entry['calibration']['coverage_90']:.3f}  "
-              f"NLL {entry['calibration']['nll']:.2f}  a1 {gp.alpha1:.3g}  fit {fit_s:.0f} s", flush=True)
     return out
+
+
+# ---- the folds: one task each ------------------------------------------------------------------------
+def folds_of(names: list[str], left_out: list[str], in_distribution: bool, all_classes: bool
+             ) -> list[tuple[str, list[Part], list[Part]]]:
+    """(fold name, training parts, test parts): grabHighR in distribution (and all classes with ``all_classes``),
+    then each left-out class: trained on the training actors of the others, tested on its test actors."""
+    folds: list[tuple[str, list[Part], list[Part]]] = []
+    if in_distribution:
+        folds.append(("grabHighR (in distribution)", [("grabHighR", TRAIN_ACTORS)], [("grabHighR", TEST_ACTORS)]))
+        if all_classes:
+            folds.append(("all classes (in distribution)", [(c, TRAIN_ACTORS) for c in names],
+                          [(c, TEST_ACTORS) for c in names]))
+    for c in left_out:
+        folds.append((f"left out {c}", [(k, TRAIN_ACTORS) for k in names if k != c], [(c, TEST_ACTORS)]))
+    return folds
+
+
+def _trajectories(classes: dict[str, Dataset], parts: list[Part]) -> list[np.ndarray]:
+    return [t for c, actors in parts for t in by_actor(classes[c], actors)]
+
+
+def _fold_task(shared: tuple[dict[str, dict[str, Dataset]], argparse.Namespace, tuple[str, ...]], rep: str,
+               train: list[Part], test: list[Part]) -> dict[str, Any]:
+    classes_by_rep, args, means = shared
+    classes = classes_by_rep[rep]
+    return run_fold(rep, _trajectories(classes, train), _trajectories(classes, test), args, means)
+
+
+def run_folds(classes_by_rep: dict[str, dict[str, Dataset]], folds: list[tuple[str, str, list[Part], list[Part]]],
+              args: argparse.Namespace, means: tuple[str, ...], executor: Executor
+              ) -> Iterator[tuple[str, str, dict[str, Any]]]:
+    """(rep, fold name, :func:`run_fold`'s result) for each (rep, name, train parts, test parts), in order, each
+    fold one task of ``executor`` (the classes sent to its workers once)."""
+    items = [(rep, train, test) for rep, _, train, test in folds]
+    for (rep, name, _, _), out in zip(folds, executor.imap(_fold_task, (classes_by_rep, args, means), items),
+                                      strict=True):
+        yield rep, name, out
+
+
+def _fold_lines(out: dict[str, Any], means: tuple[str, ...]) -> str:
+    return "\n".join(
+        f"    {mean:17s} multistep/vel {e['gp_multistep/vel_pred']:.3f}  trajopt/lin {e['gp_trajopt/lin_pred']:.3f}  "
+        f"cover {e['calibration']['coverage_90']:.3f}  NLL {e['calibration']['nll']:.2f}  a1 {e['alpha1']:.3g}  "
+        f"fit {e['fit_s']:.0f} s" for mean in means for e in [out[mean]])
 
 
 # ---- report ----------------------------------------------------------------------------------------
@@ -195,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-iter", type=int, default=60, help="CG iterations of the GP fit")
     ap.add_argument("--no-in-distribution", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
+    add_scheduler_options(ap, work="the folds")
     args = ap.parse_args(argv)
     reps = ("wrist",) if args.quick else tuple(args.reps.split(","))
     means = tuple(args.means.split(","))
@@ -211,28 +263,21 @@ def main(argv: list[str] | None = None) -> int:
         return atomic_write_text(args.out, json.dumps({"config": config, "results": results, "markdown": table},
                                                       indent=1) + "\n")
 
+    classes_by_rep: dict[str, dict[str, Dataset]] = {}
+    folds: list[tuple[str, str, list[Part], list[Part]]] = []
     for rep in reps:
-        classes = load_classes(rep)
+        classes = classes_by_rep[rep] = load_classes(rep)
         print(f"{rep}: {', '.join(f'{c} ({len(d)})' for c, d in classes.items())}", file=sys.stderr, flush=True)
         left_out = args.classes.split(",") if args.classes else list(classes)
         if args.quick:
             left_out = left_out[:2]
-        block: dict[str, Any] = {}
-        results[rep] = block
-        folds: list[tuple[str, list[np.ndarray], list[np.ndarray]]] = []
-        if not args.no_in_distribution:
-            g = classes["grabHighR"]
-            folds.append(("grabHighR (in distribution)", by_actor(g, TRAIN_ACTORS), by_actor(g, TEST_ACTORS)))
-            if not args.quick:
-                folds.append(("all classes (in distribution)",
-                              [t for d in classes.values() for t in by_actor(d, TRAIN_ACTORS)],
-                              [t for d in classes.values() for t in by_actor(d, TEST_ACTORS)]))
-        for c in left_out:
-            folds.append((f"left out {c}", [t for k, d in classes.items() if k != c for t in by_actor(d, TRAIN_ACTORS)],
-                          by_actor(classes[c], TEST_ACTORS)))
-        for name, tr, te in folds:
-            print(f"  {name}", flush=True)
-            block[name] = run_fold(rep, tr, te, args, means)
+        results[rep] = {}
+        folds += [(rep, *f) for f in folds_of(list(classes), left_out, not args.no_in_distribution, not args.quick)]
+    with Executor(args.jobs, args.scheduler) as ex:
+        config["scheduler"] = ex.describe()
+        for rep, name, out in run_folds(classes_by_rep, folds, args, means, ex):
+            print(f"  {rep}: {name}\n{_fold_lines(out, means)}", flush=True)
+            results[rep][name] = out
             save(False)
     path = save(True)
     print(markdown(results, means))

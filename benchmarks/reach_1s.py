@@ -2,8 +2,11 @@
 (ja_multistep, N = --train-windows) fitted on the training actors' reaches, then
 :func:`humanpred.evaluation.reproduce.long_reach_experiment` on the whole test clips.
 
+The windows' trajectory optimisations run on :class:`humanpred.evaluation.parallel.Executor` (``--jobs`` processes,
+or Dask with ``--scheduler local|ADDRESS``); the results are the same wherever they ran.
+
     python benchmarks/reach_1s.py --data synthetic-reaches|PATH [--train-windows 300] [--jobs 1]
-        [--max-windows N] [--out benchmarks/results/reach_1s_<data>.json]
+        [--scheduler ADDRESS|local] [--max-windows N] [--out benchmarks/results/reach_1s_<data>.json]
 """
 
 from __future__ import annotations
@@ -13,7 +16,9 @@ import json
 import os
 import time
 
+from humanpred.cli.options import add_scheduler_options
 from humanpred.data.dataset import atomic_write_text
+from humanpred.evaluation.parallel import Executor
 from humanpred.evaluation.reproduce import (
     ReproduceConfig,
     dataset_label,
@@ -30,20 +35,22 @@ def main() -> None:
     ap.add_argument("--data", default="synthetic-reaches")
     ap.add_argument("--train-windows", type=int, default=300)
     ap.add_argument("--gp-iter", type=int, default=200)
-    ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--max-windows", type=int, default=None, help="cap on the study's windows (default all)")
     ap.add_argument("--out", default=None)
+    add_scheduler_options(ap)
     args = ap.parse_args()
     spec = resolve_data(args.data)
     label = dataset_label(spec)
     cfg = ReproduceConfig.preset(train_windows=args.train_windows, gp_max_iter=args.gp_iter, jobs=args.jobs,
-                                 n_long_windows=args.max_windows, progress=False)
+                                 scheduler=args.scheduler, n_long_windows=args.max_windows, progress=False)
     t0 = time.perf_counter()
     reaches = load_reaches(spec, cfg.seed)
     splits = {rep: standard_split(d, cfg.seed) for rep, d in reaches.items()}
     ja = fit_gp_methods(splits["joint_angles"][0], cfg.train_windows, cfg, long=True)
     tests = {rep: s[1] for rep, s in splits.items()}
-    res, detail = long_reach_experiment(ja, tests, cfg)
+    with Executor(cfg.jobs, cfg.scheduler) as ex:
+        res, detail = long_reach_experiment(ja, tests, cfg)
+        where = ex.describe()
     info = detail["info"]
     lines = [f"{label}: {info.get('n_windows')} windows from {info.get('n_clips')} test clips, D = {cfg.long_horizon}",
              "| method | wrist (m) | wrist SD over clips | elbow (m) | shoulder (m) | trajopt success |",
@@ -59,7 +66,7 @@ def main() -> None:
     print(table)
     out = args.out or os.path.join("benchmarks", "results", f"reach_1s_{label}.json")
     atomic_write_text(out, json.dumps({"data": label, "results": res, "info": info, "markdown": table,
-                                       "total_s": time.perf_counter() - t0,
+                                       "total_s": time.perf_counter() - t0, "scheduler": where,
                                        "gp": ja["ja_multistep"].dynamics.get_config()}, indent=1) + "\n")
     print(f"wrote {out}")
 

@@ -9,8 +9,13 @@ convergence rate (SQP: its stopping test, strict or at the measured noise floor 
 its own test), iterations, time per window (median, p95), time per phase, final cost, violation, and on the
 windows both solved the cost difference (SQP - SLSQP) / |SLSQP| where SLSQP converged.
 
+The windows' solves are tasks of :class:`humanpred.evaluation.parallel.Executor` (``--jobs``, ``--scheduler``;
+default: one after another in this process). Parallel solves share the machine, so their times are not those of
+a solve alone: time per window is meant to be measured without them.
+
     python benchmarks/trajopt_speed.py [--data synthetic-reaches --data PATH] [--sizes 300,1000]
-        [--horizons 30,120] [--sqp-windows 50] [--slsqp-windows 10] [--out benchmarks/results/trajopt_speed.json]
+        [--horizons 30,120] [--sqp-windows 50] [--slsqp-windows 10] [--jobs N] [--scheduler ADDRESS|local]
+        [--out benchmarks/results/trajopt_speed.json]
 """
 
 from __future__ import annotations
@@ -24,9 +29,11 @@ from typing import Any
 
 import numpy as np
 
+from humanpred.cli.options import add_scheduler_options
 from humanpred.data.dataset import atomic_write_text
 from humanpred.data.windows import make_windows
 from humanpred.dynamics.gp import GPDynamics
+from humanpred.evaluation.parallel import Executor, current
 from humanpred.evaluation.reproduce import dataset_label, load_reaches, resolve_data
 from humanpred.evaluation.runner import standard_split
 from humanpred.representation import goal_of
@@ -47,6 +54,13 @@ def _row(res: Any) -> dict[str, Any]:
     return {"success": bool(res.success), "strict": res.message == "converged", "n_iter": res.n_iter,
             "time_s": res.time_s, "times": res.times, "cost": res.cost, "violation": res.constraint_violation["max"],
             "kkt": res.kkt_residual, "kkt_tol": res.kkt_tolerance, "message": res.message}
+
+
+def _solve_window(dyn: GPDynamics, method: str, past: np.ndarray, future: np.ndarray, slsqp: bool
+                  ) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """One window (one Executor task): the SQP solve's row and, with ``slsqp``, SLSQP's on the same problem."""
+    pb = _problem(dyn, method, past, future)
+    return _row(solve(pb, solver="sqp")), _row(solve(pb, solver="slsqp")) if slsqp else None
 
 
 def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -72,7 +86,15 @@ def main() -> None:
     ap.add_argument("--gp-iter", type=int, default=30, help="hyperparameter optimiser iterations")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=os.path.join("benchmarks", "results", "trajopt_speed.json"))
+    add_scheduler_options(ap, work="the windows' solves")
     args = ap.parse_args()
+    with Executor(args.jobs, args.scheduler) as ex:
+        _sweep(args, ex.describe())
+
+
+def _sweep(args: argparse.Namespace, where: dict[str, Any]) -> None:
+    """Every (data, method, N, D) configuration, its windows solved on the active Executor."""
+    args.where = where
     specs = args.data or ["synthetic-reaches"]
     results: list[dict[str, Any]] = []
     for spec in specs:
@@ -93,12 +115,9 @@ def main() -> None:
                     except Exception as err:  # noqa: BLE001 (no test reach long enough: reported)
                         print(f"{label} {method} N={size} D={D}: no windows ({err})", flush=True)
                         continue
-                    sqp, sl = [], []
-                    for b in range(len(wins.past)):
-                        pb = _problem(dyn, method, wins.past[b], wins.future[b])
-                        sqp.append(_row(solve(pb, solver="sqp")))
-                        if b < n_sl:
-                            sl.append(_row(solve(pb, solver="slsqp")))
+                    items = [(method, wins.past[b], wins.future[b], b < n_sl) for b in range(len(wins.past))]
+                    rows = current().map(_solve_window, dyn, items)
+                    sqp, sl = [r[0] for r in rows], [r[1] for r in rows if r[1] is not None]
                     rel = [(a["cost"] - s["cost"]) / abs(s["cost"]) for a, s in zip(sqp, sl, strict=False)
                            if s["success"]]
                     entry = {"data": label, "method": method, "N": dyn.n_windows_, "D": D, "fit_s": fit_s,
@@ -144,7 +163,7 @@ def _write(args: argparse.Namespace, results: list[dict[str, Any]]) -> None:
                       "sqp_windows": args.sqp_windows, "slsqp_windows": args.slsqp_windows,
                       "sqp_windows_120": args.sqp_windows_120, "slsqp_windows_120": args.slsqp_windows_120,
                       "gp_iter": args.gp_iter, "seed": args.seed, "machine": platform.platform(),
-                      "cpu_count": os.cpu_count()},
+                      "cpu_count": os.cpu_count(), "scheduler": args.where},
            "results": results, "markdown": table}
     atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
     print(f"wrote {args.out}")

@@ -126,12 +126,16 @@ class Executor:
 
         ``func`` must be a module-level function (it is pickled); ``shared`` is sent once per worker.
         """
-        out = []
+        return list(self.imap(func, shared, items, desc, progress))
+
+    def imap(self, func: Callable[..., Any], shared: Any, items: Sequence[tuple[Any, ...]], desc: str = "",
+             progress: bool = False) -> Iterator[Any]:
+        """:meth:`map` as a generator: each result in the order of ``items`` as soon as it and those before it
+        are done (e.g. to save a sweep's results after every fold)."""
         with tqdm(total=len(items), desc=desc, leave=False, disable=not progress) as bar:
             for result in self._run(func, shared, items):
-                out.append(result)
+                yield result
                 bar.update()
-        return out
 
     def _run(self, func: Callable[..., Any], shared: Any, items: Sequence[tuple[Any, ...]]) -> Iterator[Any]:
         if self.scheduler is None and (self.jobs == 1 or len(items) < 2):

@@ -42,12 +42,12 @@ def save_json(obj: Any, path: str | Path) -> Path:
 
 
 def without_timings(results: Any) -> Any:
-    """``results`` less what differs between runs of the same experiment: timings (keys ending in ``_s`` or
-    holding ``time``) and where the work ran (``scheduler``). Two runs with the same seeds, locally or on Dask,
-    give equal dumps of this."""
+    """``results`` less what differs between runs of the same experiment: timings (keys ending in ``_s``,
+    holding ``_s_per_`` or ``time``) and where the work ran (``scheduler``). Two runs with the same seeds, locally
+    or on Dask, give equal dumps of this."""
     if isinstance(results, Mapping):
         return {k: without_timings(v) for k, v in results.items()
-                if not (k.endswith("_s") or "time" in k or k == "scheduler")}
+                if not (k.endswith("_s") or "_s_per_" in k or "time" in k or k == "scheduler")}
     if isinstance(results, list):
         return [without_timings(v) for v in results]
     return results

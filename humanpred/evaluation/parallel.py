@@ -105,8 +105,10 @@ class Executor:
             # every socket on 127.0.0.1 (Dask's default dashboard binds every interface); one thread a worker.
             # Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which also fixes glibc's mmap
             # threshold at 128 KiB: every larger array of a solve is then a fresh mmap, and a window of SQP
-            # took twice as long in a worker as in this process (docs/notes/evalrun.md); left unset here.
-            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+            # took twice as long in a worker as in this process (docs/notes/evalrun.md); left unset here. The
+            # workers' statistical profiler (a thread taking the GIL every 10 ms, for the dashboard) is off.
+            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                                  "distributed.worker.profile.enabled": False}):
                 self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
                                             host="127.0.0.1", dashboard_address="127.0.0.1:0",
                                             silence_logs=logging.WARNING)

@@ -14,7 +14,8 @@ default: one after another in this process). Parallel solves share the machine, 
 a solve alone: time per window is meant to be measured without them.
 
     python benchmarks/trajopt_speed.py [--data synthetic-reaches --data PATH] [--sizes 300,1000]
-        [--horizons 30,120] [--sqp-windows 50] [--slsqp-windows 10] [--jobs N] [--scheduler ADDRESS|local]
+        [--horizons 30,120] [--sqp-windows 50] [--slsqp-windows 10] [--long-windows]
+        [--jobs N] [--scheduler ADDRESS|local]
         [--out benchmarks/results/trajopt_speed.json]
 """
 
@@ -63,6 +64,19 @@ def _solve_window(dyn: GPDynamics, method: str, past: np.ndarray, future: np.nda
     return _row(solve(pb, solver="sqp")), _row(solve(pb, solver="slsqp")) if slsqp else None
 
 
+def _long_windows(reaches: dict[str, Any], method: str, D: int, n: int, seed: int) -> Any:
+    """``n`` windows (evenly spread) of the 1 s study's kind: whole test clips, from the reach onset every 6th
+    frame to mid-reach (:mod:`humanpred.evaluation.long_reach`); the cut reaches are too short for D = 120."""
+    from humanpred.data.windows import Windows
+    from humanpred.evaluation.long_reach import onset_windows, whole_test_clips
+
+    tests = {rep: standard_split(reaches[rep], seed)[1] for rep in ("arm", "joint_angles")}
+    clips, spans = whole_test_clips(tests)
+    w = onset_windows(clips, spans, HISTORY, D)[METHODS[method]]
+    keep = np.unique(np.linspace(0, len(w) - 1, min(n, len(w))).round().astype(int))
+    return Windows(w.past[keep], w.future[keep], w.trajectory[keep], w.start[keep])
+
+
 def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     t = np.array([r["time_s"] for r in rows])
     return {"n": len(rows), "converged": float(np.mean([r["success"] for r in rows])),
@@ -83,6 +97,8 @@ def main() -> None:
     ap.add_argument("--slsqp-windows", type=int, default=10)
     ap.add_argument("--sqp-windows-120", type=int, default=None, help="SQP windows at D > 30 (default as D = 30)")
     ap.add_argument("--slsqp-windows-120", type=int, default=None)
+    ap.add_argument("--long-windows", action="store_true",
+                    help="at D > 30, windows from whole test clips (the 1 s study's) instead of the cut reaches")
     ap.add_argument("--gp-iter", type=int, default=30, help="hyperparameter optimiser iterations")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=os.path.join("benchmarks", "results", "trajopt_speed.json"))
@@ -111,7 +127,8 @@ def _sweep(args: argparse.Namespace, where: dict[str, Any]) -> None:
                     n_sqp = args.sqp_windows if D <= 30 or args.sqp_windows_120 is None else args.sqp_windows_120
                     n_sl = args.slsqp_windows if D <= 30 or args.slsqp_windows_120 is None else args.slsqp_windows_120
                     try:
-                        wins = make_windows(test.trajectories, HISTORY, D, n_sqp, args.seed)
+                        wins = (_long_windows(reaches, method, D, n_sqp, args.seed) if D > 30 and args.long_windows
+                                else make_windows(test.trajectories, HISTORY, D, n_sqp, args.seed))
                     except Exception as err:  # noqa: BLE001 (no test reach long enough: reported)
                         print(f"{label} {method} N={size} D={D}: no windows ({err})", flush=True)
                         continue
@@ -162,7 +179,8 @@ def _write(args: argparse.Namespace, results: list[dict[str, Any]]) -> None:
     out = {"config": {"history": HISTORY, "gamma": DEFAULT_GAMMA, "sizes": args.sizes, "horizons": args.horizons,
                       "sqp_windows": args.sqp_windows, "slsqp_windows": args.slsqp_windows,
                       "sqp_windows_120": args.sqp_windows_120, "slsqp_windows_120": args.slsqp_windows_120,
-                      "gp_iter": args.gp_iter, "seed": args.seed, "machine": platform.platform(),
+                      "gp_iter": args.gp_iter, "long_windows": args.long_windows, "seed": args.seed,
+                      "machine": platform.platform(),
                       "cpu_count": os.cpu_count(), "scheduler": args.where},
            "results": results, "markdown": table}
     atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")

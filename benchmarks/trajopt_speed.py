@@ -61,7 +61,19 @@ def _solve_window(dyn: GPDynamics, method: str, past: np.ndarray, future: np.nda
                   ) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """One window (one Executor task): the SQP solve's row and, with ``slsqp``, SLSQP's on the same problem."""
     pb = _problem(dyn, method, past, future)
-    return _row(solve(pb, solver="sqp")), _row(solve(pb, solver="slsqp")) if slsqp else None
+    a = solve(pb, solver="sqp")
+    if not slsqp:
+        return _row(a), None
+    b = solve(pb, solver="slsqp")
+    row = _row(b)
+    # SLSQP stops with the goal met to ~1e-7 m: its cost is then lower by ~ -lam^T c than at c = 0. The
+    # Lagrangian at SQP's (least-squares) multipliers compares the two at first order in the violation.
+    _, G = pb.cost_and_grad(a.states)
+    J = pb.jacobians(a.states, pb.equalities())
+    f = pb.free
+    lam = np.linalg.lstsq(J[:, :, f].reshape(len(J), -1).T, -G[:, f].ravel(), rcond=None)[0]
+    row["lagrangian"] = float(b.cost + lam @ pb.residuals(b.states, pb.equalities()))
+    return _row(a), row
 
 
 def _long_windows(reaches: dict[str, Any], method: str, D: int, n: int, seed: int) -> Any:
@@ -137,11 +149,16 @@ def _sweep(args: argparse.Namespace, where: dict[str, Any]) -> None:
                     sqp, sl = [r[0] for r in rows], [r[1] for r in rows if r[1] is not None]
                     rel = [(a["cost"] - s["cost"]) / abs(s["cost"]) for a, s in zip(sqp, sl, strict=False)
                            if s["success"]]
+                    rel_l = [(a["cost"] - s["lagrangian"]) / abs(s["lagrangian"])
+                             for a, s in zip(sqp, sl, strict=False) if s["success"]]
                     entry = {"data": label, "method": method, "N": dyn.n_windows_, "D": D, "fit_s": fit_s,
                              "n_var": D * _problem(dyn, method, wins.past[0], wins.future[0]).n_free,
                              "sqp": _summary(sqp), "slsqp": _summary(sl) if sl else None,
                              "cost_rel_diff_where_slsqp_converged": rel,
                              "cost_within_1e-6_or_lower": float(np.mean([r <= 1e-6 for r in rel])) if rel else None,
+                             "cost_vs_slsqp_lagrangian": rel_l,
+                             "lagrangian_within_1e-6_or_lower": (float(np.mean([r <= 1e-6 for r in rel_l]))
+                                                                 if rel_l else None),
                              "solves": {"sqp": sqp, "slsqp": sl}}
                     results.append(entry)
                     s = entry["sqp"]
@@ -167,7 +184,9 @@ def _write(args: argparse.Namespace, results: list[dict[str, Any]]) -> None:
             cmp = ""
             if solver == "sqp" and e["cost_rel_diff_where_slsqp_converged"]:
                 r = np.array(e["cost_rel_diff_where_slsqp_converged"])
-                cmp = f"{e['cost_within_1e-6_or_lower']:.0%} within 1e-6 or lower (max {r.max():+.1e}, n={r.size})"
+                rl = np.array(e["cost_vs_slsqp_lagrangian"])
+                cmp = (f"{e['cost_within_1e-6_or_lower']:.0%} within 1e-6 or lower (max {r.max():+.1e}, n={r.size}); "
+                       f"vs its Lagrangian {e['lagrangian_within_1e-6_or_lower']:.0%} (max {rl.max():+.1e})")
             strict = f" ({s['strict']:.0%})" if solver == "sqp" else ""
             lines.append(f"| {e['data']} | {e['method']} | {e['N']} | {e['D']} | {solver} | {s['n']} | "
                          f"{s['converged']:.0%}{strict} | {s['iter_median']:.0f} | {s['time_median_s']:.3f} | "

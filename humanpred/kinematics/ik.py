@@ -40,6 +40,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 from scipy.optimize import least_squares
 
 from humanpred.errors import InputError, UnknownNameError
@@ -190,7 +191,7 @@ class FrameProblem:
         return self._J
 
     def solve_lm(self, x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, max_nfev: int,
-                 xtol: float = 1e-7, ftol: float = 1e-4, ftol_abs: float = 1e-11,
+                 xtol: float = 1e-7, ftol: float = 1e-4, ftol_abs: float = 1e-11, mu0: float = 1e-6,
                  ) -> tuple[np.ndarray, bool, int]:
         """Bounded Levenberg-Marquardt on the normal equations: returns (x, converged, nfev).
 
@@ -198,11 +199,11 @@ class FrameProblem:
         the damped Gauss-Newton step, clipped into the bounds. Stops when the step is below ``xtol``
         (rad or m) or an accepted step lowers the cost (sum of squared residual rows, m^2) by less than
         ``ftol * cost + ftol_abs``: the near-redundant trunk directions need not converge further, since
-        they barely change the positions, and the next frame's warm start carries on from there.
+        they barely change the positions, and the next frame's warm start carries on from there. ``mu0``: the
+        starting damping; the final one is left in ``self.mu_`` (a stream starts each frame from the last).
         """
         model, ids, free = self.model, self.ids, self.free
         m = self.mask
-        w2 = (self.w[m] ** 2)[:, None, None]
         tgt = self.target[m]
         idm = [i for i, k in zip(ids, m, strict=True) if k]
         reg = np.zeros(free.size)
@@ -216,33 +217,39 @@ class FrameProblem:
         q = self.q
         x = np.clip(x0, lb, ub)
 
-        def cost_of(x: np.ndarray, P: np.ndarray) -> float:
-            e = P - tgt
-            c = float(np.sum(w2[:, :, 0] * e * e))
-            c += float(np.sum(self.pw**2 * (x[self.posture_rows] - self.ref) ** 2))
-            c += float(np.sum(self.sw**2 * (x - self.prev) ** 2))
-            return c
+        w2r = np.repeat(self.w[m] ** 2, 3)  # (3k,) weights of the flattened position residuals
+        pw2, sw2, rows, nf = self.pw**2, self.sw**2, self.posture_rows, free.size
+
+        def cost_of(x: np.ndarray, P: np.ndarray) -> float:  # dot products: this runs ~5 times a frame
+            e = (P - tgt).ravel()
+            dp, dx = x[rows] - self.ref, x - self.prev
+            return float(e @ (w2r * e)) + pw2 * float(dp @ dp) + sw2 * float(dx @ dx)
 
         q[free] = x
         P, J = model.positions_and_jacobians_at_ids(idm, q)
         cost = cost_of(x, P)
-        mu, nfev = 1e-6, 1
+        mu, nfev = float(mu0), 1
         while nfev < max_nfev:
-            Jf = J[:, :, free]  # (k, 3, nf)
-            WJ = w2 * Jf
-            g = np.einsum("kin,ki->n", WJ, P - tgt) + reg * x - wref
-            H = np.einsum("kin,kim->nm", WJ, Jf)
-            H.flat[:: H.shape[0] + 1] += reg
+            Jr = J[:, :, free].reshape(-1, nf)  # (3k, nf)
+            WJ = w2r[:, None] * Jr
+            g = WJ.T @ (P - tgt).ravel() + reg * x - wref
+            H = WJ.T @ Jr
+            H.flat[:: nf + 1] += reg
             active = ((x <= lb) & (g > 0)) | ((x >= ub) & (g < 0))
             f = ~active
             if not f.any():
+                self.mu_ = mu
                 return x, True, nfev
             Hf = H if f.all() else H[np.ix_(f, f)]
             gf = g[f]
             H_gn = Hf.copy()
             Hf.flat[:: Hf.shape[0] + 1] += mu * (1.0 + np.diag(Hf))
             step = np.zeros_like(x)
-            step[f] = sf = -np.linalg.solve(Hf, gf)
+            _, sf, info = dposv(Hf, gf)  # LAPACK Cholesky solve (np.linalg.solve took 16 us of ~60 here)
+            if info != 0:
+                sf = np.linalg.lstsq(Hf, gf, rcond=None)[0]
+            sf = -sf
+            step[f] = sf
             # the Gauss-Newton model's decrease (x2: the cost has no 1/2): below the tolerance this step is
             # the last one, taken if it does not raise the cost (instead of the ~5 rejected evaluations a
             # frame that raising the damping at a minimum cost, measured on the HDM05 stream)
@@ -254,8 +261,10 @@ class FrameProblem:
             cost_new = cost_of(x_new, P_new)
             if last:
                 if cost_new <= cost:
+                    self.mu_ = mu
                     return x_new, True, nfev
                 q[free] = x
+                self.mu_ = mu
                 return x, True, nfev
             if cost_new <= cost:
                 moved = float(np.abs(x_new - x).max())
@@ -263,13 +272,16 @@ class FrameProblem:
                 x, cost = x_new, cost_new
                 mu = max(mu / 4.0, 1e-9)
                 if done:
+                    self.mu_ = mu
                     return x, True, nfev
                 P, J = model.positions_and_jacobians_at_ids(idm, q)
             else:
                 q[free] = x
                 mu *= 8.0
                 if mu > 1e6:
+                    self.mu_ = mu
                     return x, True, nfev  # no decrease possible: at a (bounded) minimum
+        self.mu_ = mu
         return x, False, nfev
 
 

@@ -116,6 +116,7 @@ class StreamIK:
 
     def reset(self) -> None:
         self.q_prev: np.ndarray | None = None
+        self._mu = 1e-6
         self.seen: list[np.ndarray] = []  # (5, 3) frames for the calibration
         self.calibrated = False
         self.q_ref = self.model.neutral()
@@ -162,7 +163,8 @@ class StreamIK:
             q_prev[m.length_indices] = self.q_ref[m.length_indices]
         self.problem.set_frame(q_prev, T, mask, self.q_ref, q_prev)
         x, converged, nfev = self.problem.solve_lm(np.clip(q_prev[self.free], self.lb, self.ub), self.lb,
-                                                   self.ub, self.max_nfev)
+                                                   self.ub, self.max_nfev, mu0=self._mu)
+        self._mu = min(max(self.problem.mu_, 1e-6), 1e2)  # the next frame starts from this frame's damping
         q = q_prev.copy()
         q[self.free] = x
         if not np.all(np.isfinite(q)):

@@ -33,6 +33,7 @@ import numpy as np
 from humanpred.cli.options import add_scheduler_options
 from humanpred.data.dataset import atomic_write_text
 from humanpred.data.windows import make_windows
+from humanpred.dynamics.encoding import resolve_window_encoding
 from humanpred.dynamics.gp import GPDynamics
 from humanpred.evaluation.parallel import Executor, current
 from humanpred.evaluation.reproduce import dataset_label, load_reaches, resolve_data
@@ -112,6 +113,9 @@ def main() -> None:
     ap.add_argument("--long-windows", action="store_true",
                     help="at D > 30, windows from whole test clips (the 1 s study's) instead of the cut reaches")
     ap.add_argument("--gp-iter", type=int, default=30, help="hyperparameter optimiser iterations")
+    ap.add_argument("--window-encoding", default="absolute", choices=["absolute", "relative", "auto"],
+                    help="the GP's windows (default absolute, GPDynamics' default; auto: relative for mocap, as the "
+                    "CLI and the predictors choose)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=os.path.join("benchmarks", "results", "trajopt_speed.json"))
     add_scheduler_options(ap, work="the windows' solves")
@@ -133,6 +137,7 @@ def _sweep(args: argparse.Namespace, where: dict[str, Any]) -> None:
             for size in (int(s) for s in args.sizes.split(",")):
                 t0 = time.perf_counter()
                 dyn = GPDynamics(history=HISTORY, max_windows=size, seed=args.seed,
+                                 window_encoding=resolve_window_encoding(args.window_encoding, METHODS[method]),
                                  gp_options={"max_iter": args.gp_iter}).fit(train.trajectories)
                 fit_s = time.perf_counter() - t0
                 for D in (int(h) for h in args.horizons.split(",")):
@@ -198,7 +203,8 @@ def _write(args: argparse.Namespace, results: list[dict[str, Any]]) -> None:
     out = {"config": {"history": HISTORY, "gamma": DEFAULT_GAMMA, "sizes": args.sizes, "horizons": args.horizons,
                       "sqp_windows": args.sqp_windows, "slsqp_windows": args.slsqp_windows,
                       "sqp_windows_120": args.sqp_windows_120, "slsqp_windows_120": args.slsqp_windows_120,
-                      "gp_iter": args.gp_iter, "long_windows": args.long_windows, "seed": args.seed,
+                      "gp_iter": args.gp_iter, "long_windows": args.long_windows,
+                      "window_encoding": args.window_encoding, "seed": args.seed,
                       "machine": platform.platform(),
                       "cpu_count": os.cpu_count(), "scheduler": args.where},
            "results": results, "markdown": table}

@@ -18,6 +18,7 @@ the loop does not settle, with inequality rows C, and the cross-check in the tes
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -207,12 +208,16 @@ def solve_osqp(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, lo: n
         G, h = sp.csc_matrix(-C), -np.asarray(e)  # C dx >= e  <=>  -C dx <= -e
     prob = Problem(sp.csc_matrix(np.triu(H) + np.triu(H, 1).T), g, G, h,
                    sp.csc_matrix(A) if A.shape[0] else None, b if A.shape[0] else None, lb, ub)
-    sol = solve_problem(prob, solver="osqp", eps_abs=eps, eps_rel=eps, max_iter=max_iter, polishing=True,
-                        time_limit=time_limit, raise_error=False, verbose=False)
+    with warnings.catch_warnings():  # "OSQP exited with status ...": the failure is in the returned solution
+        warnings.simplefilter("ignore", UserWarning)
+        sol = solve_problem(prob, solver="osqp", eps_abs=eps, eps_rel=eps, max_iter=max_iter, polishing=True,
+                            time_limit=time_limit, raise_error=False, verbose=False)
     ok = bool(sol.found) and sol.x is not None and np.all(np.isfinite(sol.x))
     if not ok:
+        status = getattr(sol.extras.get("info"), "status", "unknown")
         return QPSolution(np.zeros(n), np.zeros(A.shape[0]), np.zeros(0 if C is None else C.shape[0]),
-                          np.zeros(n, bool), np.zeros(n, bool), 0, "osqp", False, "OSQP found no solution")
+                          np.zeros(n, bool), np.zeros(n, bool), 0, "osqp", False,
+                          f"OSQP found no solution (status: {status})")
     dx = np.clip(sol.x, lo, hi)
     lam = np.asarray(sol.y) if A.shape[0] else np.zeros(0)
     nu = np.asarray(sol.z) if G is not None else np.zeros(0)

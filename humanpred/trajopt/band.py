@@ -112,6 +112,8 @@ def sum_window_blocks(blocks: list[tuple[np.ndarray, np.ndarray]], n_past: int, 
     The blocks are summed into state-block band storage (offset, state, nf, nf) by w (w + 1) / 2 batched
     additions, then gathered into LAPACK's scalar band storage by one precomputed index; no (n, n) array.
     """
+    if not blocks:
+        return SymBand.zeros(n_states * nf, nf - 1)
     w_max = max(M.shape[1] // nf for M, _ in blocks)
     S = n_past + n_states
     Hb = np.zeros((w_max, S, nf, nf))

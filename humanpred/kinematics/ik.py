@@ -228,33 +228,38 @@ class FrameProblem:
         q[free] = x
         P, J = model.positions_and_jacobians_at_ids(idm, q)
         cost = cost_of(x, P)
-        mu, nfev = float(mu0), 1
+        mu, nfev, fresh = float(mu0), 1, True
         while nfev < max_nfev:
-            Jr = J[:, :, free].reshape(-1, nf)  # (3k, nf)
-            WJ = w2r[:, None] * Jr
-            g = WJ.T @ (P - tgt).ravel() + reg * x - wref
-            H = WJ.T @ Jr
-            H.flat[:: nf + 1] += reg
-            active = ((x <= lb) & (g > 0)) | ((x >= ub) & (g < 0))
-            f = ~active
-            if not f.any():
-                self.mu_ = mu
-                return x, True, nfev
-            Hf = H if f.all() else H[np.ix_(f, f)]
-            gf = g[f]
-            H_gn = Hf.copy()
-            Hf.flat[:: Hf.shape[0] + 1] += mu * (1.0 + np.diag(Hf))
-            step = np.zeros_like(x)
+            if fresh:  # the Gauss-Newton model at x: rebuilt after an accepted step only, not after a rejected one
+                Jr = J[:, :, free].reshape(-1, nf)  # (3k, nf)
+                WJ = w2r[:, None] * Jr
+                g = WJ.T @ (P - tgt).ravel() + reg * x - wref
+                H = WJ.T @ Jr
+                H.flat[:: nf + 1] += reg
+                f = ~(((x <= lb) & (g > 0)) | ((x >= ub) & (g < 0)))  # not held at a bound
+                if not f.any():
+                    self.mu_ = mu
+                    return x, True, nfev
+                all_free = bool(f.all())
+                H_gn, gf = (H, g) if all_free else (H[np.ix_(f, f)], g[f])
+                d_gn = np.diag(H_gn).copy()
+                fresh = False
+            Hf = H_gn.copy()
+            Hf.flat[:: Hf.shape[0] + 1] += mu * (1.0 + d_gn)
             _, sf, info = dposv(Hf, gf)  # LAPACK Cholesky solve (np.linalg.solve took 16 us of ~60 here)
             if info != 0:
                 sf = np.linalg.lstsq(Hf, gf, rcond=None)[0]
             sf = -sf
-            step[f] = sf
+            if all_free:
+                step = sf
+            else:
+                step = np.zeros_like(x)
+                step[f] = sf
             # the Gauss-Newton model's decrease (x2: the cost has no 1/2): below the tolerance this step is
             # the last one, taken if it does not raise the cost (instead of the ~5 rejected evaluations a
             # frame that raising the damping at a minimum cost, measured on the HDM05 stream)
             last = -(2.0 * float(gf @ sf) + float(sf @ H_gn @ sf)) < ftol * cost + ftol_abs
-            x_new = np.clip(x + step, lb, ub)
+            x_new = np.minimum(np.maximum(x + step, lb), ub)
             q[free] = x_new
             P_new = model.positions_at_ids(idm, q)
             nfev += 1
@@ -275,6 +280,7 @@ class FrameProblem:
                     self.mu_ = mu
                     return x, True, nfev
                 P, J = model.positions_and_jacobians_at_ids(idm, q)
+                fresh = True
             else:
                 q[free] = x
                 mu *= 8.0

@@ -135,7 +135,8 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
     for mean in means:
         t0 = time.perf_counter()
         dyn = GPDynamics(history=T_HISTORY, window_encoding="relative", mean=mean, max_windows=args.n_train,
-                         seed=rng_seed, gp_options={"max_iter": args.max_iter}).fit(train)
+                         seed=rng_seed, gp_options={"max_iter": args.max_iter}, gp=args.gp,
+                         n_inducing=args.n_inducing).fit(train)
         fit_s = time.perf_counter() - t0
         pm, _ = dyn.rollout_batch(pasts, HORIZON, return_var=False)
         opt = predictors.from_dynamics("gp_trajopt", dyn, representation=rep)
@@ -146,7 +147,7 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
         entry = {
             "gp_multistep": wrist_error(rep, pm, truth),
             "gp_trajopt": wrist_error(rep, po, truth[opt_idx]),
-            "fit_s": fit_s, "trajopt_s_per_window": trajopt_s,
+            "fit_s": fit_s, "trajopt_s_per_window": trajopt_s, "gp_windows": dyn.n_windows_,
             "alpha1": gp.alpha1, "alpha2": gp.alpha2, "beta": gp.beta, "at_bounds": gp.fit_info_.get("at_bounds"),
             "calibration": calibration(dyn, pasts[cal_idx], truth[cal_idx], args.samples, rng_seed),
         }
@@ -239,7 +240,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--means", default=",".join(MEANS))
     ap.add_argument("--classes", default=None, help="left-out classes (default all)")
     ap.add_argument("--n-test", type=int, default=100, help="test windows per class")
-    ap.add_argument("--n-train", type=int, default=400, help="GP training windows")
+    ap.add_argument("--n-train", type=int, default=400, help="exact-GP training windows")
+    ap.add_argument("--gp", default="exact", choices=["exact", "sparse"],
+                    help="exact (on --n-train windows) or sparse (all training windows, --n-inducing of them)")
+    ap.add_argument("--n-inducing", type=int, default=500, help="inducing windows of --gp sparse")
     ap.add_argument("--n-trajopt", type=int, default=8, help="test windows scored with gp_trajopt")
     ap.add_argument("--n-calib", type=int, default=30, help="test windows for calibration")
     ap.add_argument("--samples", type=int, default=50, help="sampled rollouts per calibration window")
@@ -255,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     results: dict[str, Any] = {}
     config = {k: v for k, v in vars(args).items()}
-    config.update(T=T_HISTORY, D=HORIZON, window_encoding="relative", gp="exact", cpu_count=os.cpu_count())
+    config.update(T=T_HISTORY, D=HORIZON, window_encoding="relative", cpu_count=os.cpu_count())
 
     def save(done: bool) -> Path:  # after every fold, so that a stopped run keeps what it measured
         table = markdown(results, means)

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from humanpred.errors import InputError
+from humanpred.errors import InputError, NotFittedError
 
 #: the documented value of a hyperparameter left unset (None) when a GP is used without optimisation
 _DEFAULTS = {"alpha1": 1.0, "alpha2": 1.0, "beta": 1e4}
@@ -58,3 +58,12 @@ def check_training_data(X: Any, Y: Any, theta: np.ndarray | None) -> tuple[np.nd
         raise InputError(f"theta has shape {theta.shape} but the windows are {(T, d)}; "
                          "pass theta of shape (T, d) or theta=None")
     return X, Y
+
+
+def require_current_factor(gp: Any) -> None:
+    """NotFittedError unless ``gp`` (TrajectoryGP or SparseTrajectoryGP) is fitted; its factorisation redone when
+    the hyperparameters were changed by hand since (``gp._key()`` differs from the factorised one)."""
+    if not gp.is_fitted:
+        raise NotFittedError(f"this {type(gp).__name__} is not fitted yet: call fit first")
+    if gp._factor_key != gp._key():
+        gp._factorize(warn=True)

@@ -23,7 +23,13 @@ import humanpred.gp.kernel as gk
 from humanpred.data.dataset import atomic_savez, read_npz_header
 from humanpred.errors import InputError, ModelFileError, NotFittedError
 from humanpred.gp.boxmin import METHODS as OPTIMIZERS
-from humanpred.gp.checks import _as_float, _check_hyper, _with_defaults, check_training_data  # noqa: F401
+from humanpred.gp.checks import (  # noqa: F401
+    _as_float,
+    _check_hyper,
+    _with_defaults,
+    check_training_data,
+    require_current_factor,
+)
 from humanpred.gp.optimize import minimize_negative_lml
 
 GP_FORMAT = "humanpred.trajectory_gp"
@@ -255,10 +261,7 @@ class TrajectoryGP:
         self._factor_key = self._key()
 
     def _require_fit(self) -> None:
-        if not self.is_fitted:
-            raise NotFittedError("this TrajectoryGP is not fitted yet: call fit first")
-        if self._factor_key != self._key():  # hyperparameters were changed by hand
-            self._factorize(warn=True)
+        require_current_factor(self)
 
     # ------------------------------------------------------------------ likelihood
     def _lml_and_grad(self, vec: np.ndarray, warn: bool = True) -> tuple[float, np.ndarray, float]:

@@ -18,6 +18,7 @@ import numpy as np
 import humanpred.gp.sparse_bound as sb
 from humanpred.errors import InputError, ModelFileError, NotFittedError
 from humanpred.gp.boxmin import METHODS, at_bounds, minimize_in_box
+from humanpred.gp.checks import require_current_factor
 from humanpred.gp.exact import TrajectoryGP, _as_float, _check_hyper, check_training_data
 from humanpred.gp.inducing import kmeans_pp
 
@@ -260,10 +261,7 @@ class SparseTrajectoryGP:
         self._factor_key = self._key()
 
     def _require_fit(self) -> None:
-        if not self.is_fitted:
-            raise NotFittedError("this SparseTrajectoryGP is not fitted yet: call fit first")
-        if self._factor_key != self._key():  # hyperparameters were changed by hand
-            self._factorize(warn=True)
+        require_current_factor(self)
 
     # ------------------------------------------------------------------ bound
     @property

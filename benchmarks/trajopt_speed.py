@@ -40,6 +40,7 @@ from humanpred.evaluation.reproduce import dataset_label, load_reaches, resolve_
 from humanpred.evaluation.runner import standard_split
 from humanpred.representation import goal_of
 from humanpred.trajopt import DEFAULT_GAMMA, TrajOptProblem, WristGoal, solve, state_goal
+from humanpred.trajopt.optimality import kkt_residual, scaled_gradient, scaled_jacobian
 
 HISTORY = 10
 METHODS = {"ja_trajopt": "joint_angles", "gp_trajopt": "arm"}
@@ -70,9 +71,9 @@ def _solve_window(dyn: GPDynamics, method: str, past: np.ndarray, future: np.nda
     # SLSQP stops with the goal met to ~1e-7 m: its cost is then lower by ~ -lam^T c than at c = 0. The
     # Lagrangian at SQP's (least-squares) multipliers compares the two at first order in the violation.
     _, G = pb.cost_and_grad(a.states)
-    J = pb.jacobians(a.states, pb.equalities())
-    f = pb.free
-    lam = np.linalg.lstsq(J[:, :, f].reshape(len(J), -1).T, -G[:, f].ravel(), rcond=None)[0]
+    A = scaled_jacobian(pb, pb.jacobians(a.states, pb.equalities()))
+    C = scaled_jacobian(pb, pb.jacobians(a.states, pb.inequalities()))
+    lam = kkt_residual(pb, a.states, scaled_gradient(pb, G), A, C, pb.residuals(a.states, pb.inequalities()))[1]
     row["lagrangian"] = float(b.cost + lam @ pb.residuals(b.states, pb.equalities()))
     return _row(a), row
 

@@ -121,7 +121,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from humanpred.dynamics.means import resolve_prior_mean
 
     check_seed(args.seed)
-    check_counts(history=args.history, max_windows=args.max_windows, max_iter=args.max_iter)
+    check_counts(history=args.history, max_windows=args.max_windows, max_iter=args.max_iter,
+                 n_inducing=args.n_inducing)
     check_outputs({"--out": args.out}, input_paths(args))
     spec = cli_sources(args)
     data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed)
@@ -135,7 +136,6 @@ def cmd_fit(args: argparse.Namespace) -> int:
         print("note: --gp-representation is deprecated, use --window-encoding", file=sys.stderr)
         args.window_encoding = args.old_window_encoding
     gp_rep = resolve_window_encoding(args.window_encoding, data.representation)
-    check_counts(n_inducing=args.n_inducing)
     mean = resolve_prior_mean(args.mean, data.representation, args.history)
     dyn = GPDynamics(history=args.history, window_encoding=gp_rep, max_windows=args.max_windows, seed=args.seed,
                      gp_options=gp_options, mean=mean, gp=args.gp, n_inducing=args.n_inducing)

@@ -206,19 +206,14 @@ class FrameProblem:
         m = self.mask
         tgt = self.target[m]
         idm = [i for i, k in zip(ids, m, strict=True) if k]
-        reg = np.zeros(free.size)
-        reg[self.posture_rows] += self.pw**2
-        reg += self.sw**2
-        ref = np.zeros(free.size)
-        ref[self.posture_rows] = self.ref
-        wref = reg * 0.0
-        wref[self.posture_rows] = self.pw**2 * self.ref
-        wref += self.sw**2 * self.prev
+        pw2, sw2, rows, nf = self.pw**2, self.sw**2, self.posture_rows, free.size
+        reg = np.full(nf, sw2)
+        reg[rows] += pw2
+        wref = sw2 * self.prev
+        wref[rows] += pw2 * self.ref
         q = self.q
         x = np.clip(x0, lb, ub)
-
         w2r = np.repeat(self.w[m] ** 2, 3)  # (3k,) weights of the flattened position residuals
-        pw2, sw2, rows, nf = self.pw**2, self.sw**2, self.posture_rows, free.size
 
         def cost_of(x: np.ndarray, P: np.ndarray) -> float:  # dot products: this runs ~5 times a frame
             e = (P - tgt).ravel()
@@ -228,7 +223,7 @@ class FrameProblem:
         q[free] = x
         P, J = model.positions_and_jacobians_at_ids(idm, q)
         cost = cost_of(x, P)
-        mu, nfev, fresh = float(mu0), 1, True
+        self.mu_, nfev, fresh = float(mu0), 1, True  # the damping lives on self: a stream starts from it
         while nfev < max_nfev:
             if fresh:  # the Gauss-Newton model at x: rebuilt after an accepted step only, not after a rejected one
                 Jr = J[:, :, free].reshape(-1, nf)  # (3k, nf)
@@ -238,14 +233,13 @@ class FrameProblem:
                 H.flat[:: nf + 1] += reg
                 f = ~(((x <= lb) & (g > 0)) | ((x >= ub) & (g < 0)))  # not held at a bound
                 if not f.any():
-                    self.mu_ = mu
                     return x, True, nfev
                 all_free = bool(f.all())
                 H_gn, gf = (H, g) if all_free else (H[np.ix_(f, f)], g[f])
                 d_gn = np.diag(H_gn).copy()
                 fresh = False
             Hf = H_gn.copy()
-            Hf.flat[:: Hf.shape[0] + 1] += mu * (1.0 + d_gn)
+            Hf.flat[:: Hf.shape[0] + 1] += self.mu_ * (1.0 + d_gn)
             _, sf, info = dposv(Hf, gf)  # LAPACK Cholesky solve (np.linalg.solve took 16 us of ~60 here)
             if info != 0:
                 sf = np.linalg.lstsq(Hf, gf, rcond=None)[0]
@@ -266,28 +260,23 @@ class FrameProblem:
             cost_new = cost_of(x_new, P_new)
             if last:
                 if cost_new <= cost:
-                    self.mu_ = mu
                     return x_new, True, nfev
                 q[free] = x
-                self.mu_ = mu
                 return x, True, nfev
             if cost_new <= cost:
                 moved = float(np.abs(x_new - x).max())
                 done = moved < xtol or cost - cost_new < ftol * cost + ftol_abs
                 x, cost = x_new, cost_new
-                mu = max(mu / 4.0, 1e-9)
+                self.mu_ = max(self.mu_ / 4.0, 1e-9)
                 if done:
-                    self.mu_ = mu
                     return x, True, nfev
                 P, J = model.positions_and_jacobians_at_ids(idm, q)
                 fresh = True
             else:
                 q[free] = x
-                mu *= 8.0
-                if mu > 1e6:
-                    self.mu_ = mu
+                self.mu_ *= 8.0
+                if self.mu_ > 1e6:
                     return x, True, nfev  # no decrease possible: at a (bounded) minimum
-        self.mu_ = mu
         return x, False, nfev
 
 

@@ -107,7 +107,7 @@ class StreamIK:
         m = self.model
         self.free = np.array(choose_free_joints(m, list(IK_LANDMARKS)), dtype=int)
         is_rev = np.array([m.joint_types[i] == "revolute" for i in self.free], dtype=bool)
-        ids = self._ids = [m.frame_id(f) for f in IK_LANDMARKS]
+        ids = [m.frame_id(f) for f in IK_LANDMARKS]
         self.problem = FrameProblem(m, ids, np.ones(len(IK_LANDMARKS)), self.free, np.flatnonzero(is_rev),
                                      self.posture_weight, 0.0)
         self.lb, self.ub = m.lower[self.free], m.upper[self.free]
@@ -170,7 +170,7 @@ class StreamIK:
         if not np.all(np.isfinite(q)):
             return None, {"time_s": time.perf_counter() - t0, "converged": 0.0}
         self.q_prev = q
-        P = m.positions_at_ids([i for i, k in zip(self._ids, mask, strict=True) if k], q)  # q is finite
+        P = m.positions_at_ids([i for i, k in zip(self.problem.ids, mask, strict=True) if k], q)  # q is finite
         res = float(np.linalg.norm(P - T[mask], axis=1).max())
         return q, {"time_s": time.perf_counter() - t0, "residual_m": res, "nfev": float(nfev),
                    "converged": float(converged)}

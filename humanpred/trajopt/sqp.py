@@ -114,7 +114,7 @@ def secant_correction(H: np.ndarray | SymBand, pairs: list[tuple[np.ndarray, np.
     cols: list[np.ndarray] = []
     coef: list[float] = []
     for sv, yv in pairs:
-        Bs = H @ sv + (np.column_stack(cols) @ (np.asarray(coef) * (np.column_stack(cols).T @ sv)) if cols else 0.0)
+        Bs = H @ sv + (LowRank(np.column_stack(cols), np.asarray(coef)).matvec(sv) if cols else 0.0)
         sBs = float(sv @ Bs)
         ys = float(yv @ sv)
         if not (sBs > 0.0 and np.isfinite(sBs) and np.isfinite(ys)):

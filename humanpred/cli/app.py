@@ -11,6 +11,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -152,6 +153,9 @@ def cmd_fit(args: argparse.Namespace) -> int:
         "n_trajectories": len(data),
         "fit_time_s": fit_s,
     }
+    endpoint = _fit_endpoint_model(data)
+    if endpoint is not None:
+        extra["goal_endpoint_model"] = endpoint.to_dict()
     dyn.save(args.out, extra=extra)
     gp = dyn.gp_
     info = getattr(gp, "fit_info_", {}) or {}
@@ -171,8 +175,25 @@ def cmd_fit(args: argparse.Namespace) -> int:
     print("Theta: largest total weight on " + ", ".join(f"{data.state_names[j]} ({rows[:, j].sum():.3g})" for j in top)
           + f"; the newest {'informative ' if dyn.window_encoding == 'relative' else ''}frame holds "
           f"{rows[-1].sum() / rows.sum():.0%} of the total")
+    if endpoint is not None:
+        print(f"endpoint model for goal inference (humanpred stream): {endpoint.n_samples_} frames of "
+              f"{len(data)} reaches, residual {endpoint.rms_m_:.3f} m RMS")
     print(f"wrote {args.out}")
     return 0
+
+
+def _fit_endpoint_model(data: Any) -> Any:
+    """The goal-inference endpoint model (humanpred.online.endpoint) on reaching data with goals, else None."""
+    from humanpred.online.endpoint import EndpointModel
+    from humanpred.representation import joint_positions
+
+    if data.goals is None or data.representation not in ("wrist", "arm", "joint_angles"):
+        return None
+    model = EndpointModel()
+    tracks = [joint_positions(data.representation, Q)["wrist"] for Q in data.trajectories]
+    if sum(max(0, len(w) - model.window + 1) for w in tracks) < 7:
+        return None
+    return model.fit(tracks, data.goals, data.fps)
 
 
 # ---- parser -------------------------------------------------------------------------------------

@@ -46,7 +46,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "are already in the model's reach frame)")
     p.add_argument("--every", type=int, default=4, help="a prediction every N frames (default 4)")
     p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
-    p.add_argument("--tau", type=float, default=None, help="goal-posterior temperature (default: the library's)")
+    p.add_argument("--tau", type=float, default=None, help="temperature of the cost likelihood (default: the "
+                   "library's)")
+    p.add_argument("--goal-likelihood", default="auto", choices=["auto", "endpoint", "cost", "endpoint+cost"],
+                   help="goal likelihood: the model file's learned endpoint model, Dragan & Srinivasa's over eq. (5) "
+                   "costs, or both; auto (default) = endpoint when the model file has one (fitted on reaching data)")
     p.add_argument("--sync-goals", action="store_true", help="goal inference in line every 12 frames instead of "
                    "in a worker thread (deterministic)")
     p.add_argument("--realtime", action="store_true", help="replay at the clip's real rate")
@@ -169,7 +173,10 @@ def run(args: argparse.Namespace) -> int:
         src = _source(args, rep)
     goals = _goals(args, src)
     online = OnlinePredictor(dyn, goals=goals, every=args.every, reach_frame=src["reach_frame"], horizon=args.horizon,
-                             fps=fps, tau=args.tau or DEFAULT_TAU, threaded=not args.sync_goals)
+                             fps=fps, tau=args.tau or DEFAULT_TAU, threaded=not args.sync_goals,
+                             goal_likelihood=args.goal_likelihood)
+    if goals is not None:
+        print(f"goal inference over {len(goals)} goals: {online.goal_likelihood} likelihood")
     publisher = Publisher(args.publish) if args.publish else None
     live = None
     if args.serve:
@@ -243,7 +250,8 @@ def run(args: argparse.Namespace) -> int:
                                 "goal_posterior": None if p.goal_posterior is None else p.goal_posterior.tolist()}
                                for p in preds],
                "model": str(args.model), "source": src["name"], "representation": rep, "fps": online.fps,
-               "every": args.every, "horizon": args.horizon, "n_frames": online.n_frames, "wall_s": wall}
+               "every": args.every, "horizon": args.horizon, "n_frames": online.n_frames, "wall_s": wall,
+               "goal_likelihood": online.goal_likelihood}
     if args.out:
         _write_out(args.out, preds, {k: summary[k] for k in ("model", "source", "representation", "fps", "every",
                                                                "horizon", "goals")}, K)

@@ -1,7 +1,8 @@
 """Online prediction from a live stream of frames, and inference of which goal the person reaches for.
 
 :class:`OnlinePredictor` (:mod:`.predictor`) takes frames one at a time and returns predictions;
-:mod:`.goals` holds the goal posterior (Dragan & Srinivasa over eq. 5) and its baselines; :mod:`.buffer`
+:mod:`.goals` holds the goal posterior (Dragan & Srinivasa over eq. 5) and its baselines; :mod:`.endpoint`
+the learned endpoint model (where the wrist will stop), the other goal likelihood; :mod:`.buffer`
 the resampling ring buffer; :mod:`.calibration` the reach frame and the warm-started IK; :mod:`.protocol`
 the JSON-lines messages and their local TCP transport.
 """
@@ -9,8 +10,9 @@ the JSON-lines messages and their local TCP transport.
 from __future__ import annotations
 
 from humanpred.online.buffer import ResampledBuffer
+from humanpred.online.endpoint import EndpointModel
 from humanpred.online.goals import GoalCosts, calibrate_tau, nearest_goal, posterior, velocity_ray_goal
 from humanpred.online.predictor import OnlinePredictor, Prediction
 
-__all__ = ["GoalCosts", "OnlinePredictor", "Prediction", "ResampledBuffer", "calibrate_tau", "nearest_goal",
-           "posterior", "velocity_ray_goal"]
+__all__ = ["EndpointModel", "GoalCosts", "OnlinePredictor", "Prediction", "ResampledBuffer", "calibrate_tau",
+           "nearest_goal", "posterior", "velocity_ray_goal"]

@@ -32,6 +32,7 @@ import numpy as np
 from humanpred.errors import InputError
 from humanpred.online.buffer import ResampledBuffer
 from humanpred.online.calibration import IK_LANDMARKS, ReachFrame, StreamIK
+from humanpred.online.endpoint import resolve_endpoint_model
 from humanpred.online.goals import (
     DEFAULT_GOAL_HORIZON,
     DEFAULT_TAU,
@@ -126,7 +127,14 @@ class OnlinePredictor:
         horizon: D, predicted steps.
         fps: the model's frame rate when the model does not carry it (Hz).
         goals_in: ``"reach"`` or ``"world"``.
-        goal_horizon, tau, goal_method: V_g's horizon, the temperature, "linearized" or "trajopt".
+        goal_likelihood: ``"endpoint"`` (the learned endpoint model, :mod:`humanpred.online.endpoint`),
+            ``"cost"`` (Dragan & Srinivasa's over eq. (5) costs, :mod:`humanpred.online.goals`), their product
+            ``"endpoint+cost"``, or ``"auto"`` (default): ``"endpoint"`` when there is an endpoint model (the
+            model file's, or ``endpoint_model``), else ``"cost"``. benchmarks/goal_inference.py compares them.
+        endpoint_model: a fitted EndpointModel (or its ``to_dict()``) instead of the model file's.
+        endpoint_tau: the endpoint likelihood's temperature (1 = its fitted Gaussian).
+        goal_horizon, tau, goal_method: V_g's horizon, the cost likelihood's temperature, "linearized" or
+            "trajopt" (V_g, and the trajectory towards each goal that every likelihood reports).
         onset_normalization: divide by exp(-V_g(S)/tau) as in Dragan & Srinivasa (True), or leave V_g(S) out
             (False, default: measured better with fixed-horizon costs; docs/notes/online.md).
         threaded: goal inference in a worker thread (True) or in line every ``goal_every`` frames.
@@ -142,8 +150,16 @@ class OnlinePredictor:
                  fps: float | None = None, goals_in: str = "reach", goal_horizon: int = DEFAULT_GOAL_HORIZON,
                  tau: float = DEFAULT_TAU, goal_method: str = "linearized", onset_normalization: bool = False,
                  threaded: bool = True, goal_every: int = 12, calibration: Mapping[str, np.ndarray] | None = None,
-                 calibration_s: float = 1.0, max_gap_s: float | None = None, human_model: Any = None) -> None:
+                 calibration_s: float = 1.0, max_gap_s: float | None = None, human_model: Any = None,
+                 goal_likelihood: str = "auto", endpoint_model: Any = None, endpoint_tau: float = 1.0) -> None:
         self.dynamics, self.representation, self.fps = _load_model(model, fps)
+        self.endpoint = resolve_endpoint_model(endpoint_model, self.dynamics, self.fps, goal_likelihood)
+        if goal_likelihood == "auto":
+            goal_likelihood = "endpoint" if self.endpoint is not None else "cost"
+        self.goal_likelihood = goal_likelihood
+        if not endpoint_tau > 0:
+            raise InputError(f"endpoint_tau must be > 0, got {endpoint_tau}")
+        self.endpoint_tau = float(endpoint_tau)
         if int(every) < 1 or int(horizon) < 1 or int(goal_every) < 1:
             raise InputError(f"every, horizon and goal_every must be >= 1, got {every}, {horizon}, {goal_every}")
         if goals_in not in ("reach", "world"):
@@ -293,7 +309,10 @@ class OnlinePredictor:
         pred = Prediction(frame=i, t=t, ok=True, states=states, variance=var, joints=joints, window=window,
                           window_t=self.buffer.grid_time(self.buffer.n_grid - 1), calibrated=calibrated)
         if self.goals is not None:
-            self._goal_step(window, t)
+            L = self.endpoint.window if self.endpoint is not None and "endpoint" in self.goal_likelihood else 0
+            goal_window = window if L <= self.T else self.buffer.window(L)[0]
+            if goal_window is not None:  # else the posterior keeps its last refresh (and says its age)
+                self._goal_step(goal_window, t)
             self._attach_posterior(pred, lat)
         return pred
 
@@ -305,6 +324,7 @@ class OnlinePredictor:
     def _refresh(self, window: np.ndarray, t: float, grid: int) -> dict[str, Any]:
         """One posterior refresh for the window ending at grid frame ``grid`` (time t)."""
         assert self.goal_costs is not None and self.goals is not None and self.prior is not None
+        t0 = time.perf_counter()
         shift = max(0, grid - self._last_goal_grid)
         out = self.goal_costs(window, self.goals, shift=shift)
         self._last_goal_grid = grid
@@ -312,11 +332,18 @@ class OnlinePredictor:
         if self._v_s is None or self._at_rest(window):
             self._v_s = v_q.copy()  # at rest the reach has not started: S = Q, posterior = prior
         v_s = self._v_s if self.onset_normalization else np.zeros_like(v_q)
-        post = posterior(v_q, v_s, self.prior, self.tau)
+        cost = np.zeros_like(v_q)  # -log likelihood of each goal, temperatures applied
+        if "cost" in self.goal_likelihood:
+            cost += (v_q - v_s) / self.tau
+        if "endpoint" in self.goal_likelihood:
+            assert self.endpoint is not None
+            wrist = joint_positions(self.representation, window[-self.endpoint.window :], self.human_model)["wrist"]
+            cost += self.endpoint.cost(wrist, self.goals) / self.endpoint_tau
+        post = posterior(cost, np.zeros_like(cost), self.prior, 1.0)
         trajs = out["trajectories"]
         return {"posterior": post, "t": t, "wall": time.perf_counter(), "trajectories": trajs,
                 "map": int(np.argmax(post)), "mixture": np.einsum("k,khd->hd", post, trajs),
-                "ms": 1e3 * out["time_s"], "cost": v_q}
+                "ms": 1e3 * (time.perf_counter() - t0), "cost": v_q, "neg_log_likelihood": cost}
 
     def _goal_step(self, window: np.ndarray, t: float) -> None:
         grid = self.buffer.n_grid

@@ -46,9 +46,8 @@ class EndpointModel:
         window: wrist positions (frames) the velocity and acceleration are estimated from, >= 3.
         ridge: ridge weight on the standardised features, relative to the number of training frames.
 
-    Attributes (after :meth:`fit`):
-        coef_: (6, 3) A; cov_: (3, 3) Sigma (m^2); fps_: the frame rate (Hz) it was fitted at;
-        n_samples_: training frames; rms_m_: root-mean-square training residual (m).
+    Learned by :meth:`fit`: ``coef_`` (6, 3) A; ``cov_`` (3, 3) Sigma (m^2); ``fps_`` the frame rate (Hz) it
+    was fitted at; ``n_samples_`` the training frames; ``rms_m_`` the root-mean-square training residual (m).
     """
 
     def __init__(self, window: int = 10, ridge: float = 1e-4) -> None:

@@ -5,7 +5,10 @@
    (ja_multistep's GP, N = ``--train-windows`` exact, T = 10, fitted on the synthetic reaches' training side),
    D = 30, 5 goals (the reach end + 4 distractors 0.2-0.4 m away). Stages: ik (per frame), buffer, rollout
    (ja_multistep D = 30), fk, goal_inference (one posterior refresh over the 5 goals, linearized V_g, H = 30),
-   total (push of a predicting frame, goal inference in line included).
+   total (push of a predicting frame, goal inference in line included). Goal likelihood: the endpoint model
+   (fitted on the same training reaches), the library's default for a model file fitted on reaches; the
+   refresh also computes the linearised eq. (5) trajectory towards each goal. The stream IK is timed once
+   more on its own, its calibration frames (the first second of each clip) apart from the rest.
 2. The exact alternative: the full SLSQP eq. (5) solve per goal (GoalCosts method="trajopt", warm-started
    from the previous refresh), a few refreshes.
 3. Real time (``--realtime-s`` seconds): frames pushed at 120 Hz wall-clock pace, goal inference in the
@@ -32,9 +35,10 @@ from humanpred.data.dataset import atomic_write_text
 from humanpred.data.mocap import load_clips
 from humanpred.data.sources import open_dataset
 from humanpred.evaluation.runner import standard_split
-from humanpred.online import OnlinePredictor
+from humanpred.online import EndpointModel, OnlinePredictor
 from humanpred.online.goals import GoalCosts, distractor_goals
 from humanpred.online.replay import clip_frames
+from humanpred.representation import joint_positions
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -59,6 +63,9 @@ def main() -> None:
     train, _, _ = standard_split(data)
     model = predictors.get("ja_multistep", max_windows=args.train_windows, gp_options={"max_iter": 50})
     model.fit(train.trajectories)
+    # the goal likelihood the library defaults to with a model file fitted on reaches (humanpred fit stores it)
+    endpoint = EndpointModel().fit([joint_positions("joint_angles", Q)["wrist"] for Q in train.trajectories],
+                                   train.goals, data.fps)
     amcs = sorted(p for a in ("mm", "tr") for p in (root / "hdm05_reach" / "grabHighR").glob(f"HDM_{a}_*.amc"))
     clips = [load_clips(p)[0] for p in amcs[: args.clips]]
     rng = np.random.default_rng(0)
@@ -78,7 +85,7 @@ def main() -> None:
         goal_world = wr[len(wr) // 2 + int(np.argmin(np.linalg.norm(np.diff(wr[len(wr) // 2 :], axis=0), axis=1)))]
         goals = distractor_goals(np.asarray(goal_world), 4, rng)
         online = OnlinePredictor(model, goals=goals, goals_in="world", fps=clip.fps, every=4, threaded=False,
-                                 goal_every=12)
+                                 goal_every=12, endpoint_model=endpoint)
         for f, t in frames:
             p = online.push(f, t)
             if p is not None and p.ok:
@@ -88,7 +95,7 @@ def main() -> None:
     out["replay_ms"] = {k: pct(v) for k, v in stages.items()}
     # the same work done offline, in the same run (the machine is shared: ratios are what to trust)
     from humanpred.kinematics.ik import fit_ik
-    from humanpred.online.calibration import IK_LANDMARKS, ReachFrame
+    from humanpred.online.calibration import IK_LANDMARKS, ReachFrame, StreamIK
 
     ref_ik = []
     for clip in clips[:2]:
@@ -103,6 +110,22 @@ def main() -> None:
         t0 = time.perf_counter()
         model.predict(window, 30)
         ref_roll.append(1e3 * (time.perf_counter() - t0))
+    # the stream IK alone, its frames split into the calibration second and the rest
+    ik_rows = []
+    for clip in clips:
+        rf, ik = ReachFrame(), StreamIK(online.human_model, fps=clip.fps)
+        frames = [f for f, _ in clip_frames(clip)]
+        rf.observe(frames[0])
+        for f in frames:
+            calibrated = ik.calibrated
+            local = {k: rf.apply(np.asarray(v)) for k, v in f.items()}
+            t0 = time.perf_counter()
+            ik.solve(local)
+            ik_rows.append((1e3 * (time.perf_counter() - t0), calibrated))
+    ik_ms = np.array([r[0] for r in ik_rows])
+    ik_cal = np.array([r[1] for r in ik_rows], bool)
+    out["stream_ik_ms"] = {"all": pct(list(ik_ms)), "calibrated": pct(list(ik_ms[ik_cal])),
+                           "calibrating": pct(list(ik_ms[~ik_cal]))}
     out["offline_reference_ms"] = {"fit_ik_per_frame_mean": float(np.mean(ref_ik)),
                                    "ja_multistep_predict_D30": pct(ref_roll)}
 
@@ -119,7 +142,7 @@ def main() -> None:
     clip = clips[0]
     frames = list(clip_frames(clip))
     goals = last_windows[0][1]
-    online = OnlinePredictor(model, goals=goals, fps=clip.fps, every=4, threaded=True)
+    online = OnlinePredictor(model, goals=goals, fps=clip.fps, every=4, threaded=True, endpoint_model=endpoint)
     late, ages, n = 0, [], 0
     t_start = time.perf_counter()
     period = 1.0 / clip.fps
@@ -150,6 +173,8 @@ def main() -> None:
     ref = out["offline_reference_ms"]
     print(f"offline, same run: fit_ik {ref['fit_ik_per_frame_mean']:.2f} ms/frame (mean); ja_multistep.predict D=30 "
           f"p50 {ref['ja_multistep_predict_D30']['p50']:.2f} p99 {ref['ja_multistep_predict_D30']['p99']:.2f} ms")
+    for k, v in out["stream_ik_ms"].items():
+        print(f"{'stream ik ' + k:>22} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")
     v = out["trajopt_refresh_ms"]
     print(f"{'goal (trajopt)':>16} {v['p50']:8.1f} {v['p99']:8.1f} {v['n']:6d}")
     r = out["realtime"]

@@ -160,7 +160,7 @@ def claims_markdown(rows: list[dict[str, Any]]) -> str:
 
 
 def trajopt_markdown(results: Mapping[str, Any]) -> str:
-    lines = ["| experiment | method | SLSQP success | solver errors | mean constraint violation | fit (s) | "
+    lines = ["| experiment | method | trajopt success | solver errors | mean constraint violation | fit (s) | "
              "predict (s/window) |", "|---|---|---|---|---|---|---|"]
     for exp in ("fig6_arm", "reach_1s"):
         for _, res in _datasets(results[exp]).items():

@@ -116,8 +116,8 @@ def calibration(dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray, n_samples
 
 
 def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: argparse.Namespace,
-             means: tuple[str, ...]) -> dict[str, Any]:
-    """Every method on one train/test pair."""
+             means: tuple[str, ...], groups: list[str] | None = None) -> dict[str, Any]:
+    """Every method on one train/test pair (groups: the training trajectories' classes, for --calibrate)."""
     rng_seed = args.seed
     win = make_windows(test, T_HISTORY, HORIZON, n_windows=args.n_test, seed=rng_seed)
     pasts, truth = win.past, win.future
@@ -136,7 +136,8 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
         t0 = time.perf_counter()
         dyn = GPDynamics(history=T_HISTORY, window_encoding="relative", mean=mean, max_windows=args.n_train,
                          seed=rng_seed, gp_options={"max_iter": args.max_iter}, gp=args.gp,
-                         n_inducing=args.n_inducing).fit(train)
+                         n_inducing=args.n_inducing, calibrate=getattr(args, "calibrate", False)
+                         ).fit(train, groups=groups)
         fit_s = time.perf_counter() - t0
         pm, _ = dyn.rollout_batch(pasts, HORIZON, return_var=False)
         opt = predictors.from_dynamics("gp_trajopt", dyn, representation=rep)
@@ -159,6 +160,10 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
             entry["prior_only"] = wrist_error(rep, np.stack(steps, axis=1), truth)
             entry["prior_only/vel_pred"] = entry["prior_only"] / out["vel_pred"]
             entry["ridge_lambda_relative"] = dyn.prior_.info.get("ridge_lambda_relative")
+        if dyn.calibrate:  # chosen on the training classes only (humanpred.dynamics.calibration)
+            entry["calibrated"] = {k: dyn.calibration_.get(k) for k in (
+                "residual_weight", "variance_scale", "ridge_lambda_relative", "n_folds", "residual_ratio",
+                "ridge_ratio", "variance_passes")}
         entry["gp_multistep/vel_pred"] = entry["gp_multistep"] / out["vel_pred"]
         entry["gp_trajopt/lin_pred"] = entry["gp_trajopt"] / out["lin_pred_trajopt_subset"]
         out[mean] = entry
@@ -185,11 +190,17 @@ def _trajectories(classes: dict[str, Dataset], parts: list[Part]) -> list[np.nda
     return [t for c, actors in parts for t in by_actor(classes[c], actors)]
 
 
+def _classes_of(classes: dict[str, Dataset], parts: list[Part]) -> list[str]:
+    """The class of each trajectory of :func:`_trajectories` (the groups of --calibrate)."""
+    return [c for c, actors in parts for _ in by_actor(classes[c], actors)]
+
+
 def _fold_task(shared: tuple[dict[str, dict[str, Dataset]], argparse.Namespace, tuple[str, ...]], rep: str,
                train: list[Part], test: list[Part]) -> dict[str, Any]:
     classes_by_rep, args, means = shared
     classes = classes_by_rep[rep]
-    return run_fold(rep, _trajectories(classes, train), _trajectories(classes, test), args, means)
+    return run_fold(rep, _trajectories(classes, train), _trajectories(classes, test), args, means,
+                    _classes_of(classes, train))
 
 
 def run_folds(classes_by_rep: dict[str, dict[str, Dataset]], folds: list[tuple[str, str, list[Part], list[Part]]],
@@ -207,7 +218,12 @@ def _fold_lines(out: dict[str, Any], means: tuple[str, ...]) -> str:
     return "\n".join(
         f"    {mean:17s} multistep/vel {e['gp_multistep/vel_pred']:.3f}  trajopt/lin {e['gp_trajopt/lin_pred']:.3f}  "
         f"cover {e['calibration']['coverage_90']:.3f}  NLL {e['calibration']['nll']:.2f}  a1 {e['alpha1']:.3g}  "
-        f"fit {e['fit_s']:.0f} s" for mean in means for e in [out[mean]])
+        f"fit {e['fit_s']:.0f} s" + _calibrated_line(e) for mean in means for e in [out[mean]])
+
+
+def _calibrated_line(e: dict[str, Any]) -> str:
+    c = e.get("calibrated")
+    return "" if c is None else f"  s {c['residual_weight']:.2f}  c {c['variance_scale']:.2f}"
 
 
 # ---- report ----------------------------------------------------------------------------------------
@@ -249,6 +265,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples", type=int, default=50, help="sampled rollouts per calibration window")
     ap.add_argument("--max-iter", type=int, default=60, help="CG iterations of the GP fit")
     ap.add_argument("--no-in-distribution", action="store_true")
+    ap.add_argument("--calibrate", action="store_true",
+                    help="GPDynamics(calibrate=True): residual weight, variance scale and ridge penalty by "
+                         "leave-training-classes-out cross-validation (the training classes are the groups)")
     ap.add_argument("--seed", type=int, default=0)
     add_scheduler_options(ap, work="the folds")
     args = ap.parse_args(argv)

@@ -10,7 +10,10 @@ A window of the last T states is mapped to the next state:
   ``"constant_velocity"`` or ``"linear"`` (outputs scaled but not centred: far from its data f -> 0 and the
   prediction is the prior's, not the average training motion). Here m0 enters relative to r(w);
 - f: a :class:`~humanpred.gp.exact.TrajectoryGP` (``gp="exact"``) or the inducing-point
-  ``SparseTrajectoryGP`` (``gp="sparse"``) on the residual.
+  ``SparseTrajectoryGP`` (``gp="sparse"``) on the residual;
+- with ``calibrate=True`` (:mod:`humanpred.dynamics.calibration`) the residual is weighted,
+  m0 + r + s (out_mean + out_scale f), and the rollout and sampling variances are scaled by c, s and c (and the
+  linear prior's ridge penalty) chosen by held-out-group cross-validation on the training trajectories.
 
 All maps are affine in the window, so the gradients that trajectory optimisation needs pass through them
 exactly (the prior's constant gradient added to the GP's).
@@ -30,6 +33,7 @@ import numpy as np
 
 from humanpred._io import NPZ_READ_ERRORS, atomic_savez, check_format, read_npz_header
 from humanpred.data.windows import check_trajectories, make_windows
+from humanpred.dynamics import calibration as cal
 from humanpred.dynamics.encoding import WINDOW_ENCODINGS, WindowEncoding, check_window_encoding
 from humanpred.dynamics.means import PRIOR_MEANS, AffineMean, fit_prior_mean
 from humanpred.errors import (
@@ -46,7 +50,7 @@ from humanpred.gp.exact import GP_FORMAT, GP_FORMAT_VERSION, TrajectoryGP
 STATE_REPRESENTATIONS = WINDOW_ENCODINGS  # deprecated name of the window encodings (kept for one release)
 GP_KINDS = ("exact", "sparse")
 DYNAMICS_FORMAT = "humanpred.gp_dynamics"
-DYNAMICS_FORMAT_VERSION = 2  # 2: prior mean, GP kind; version-1 files (no prior, "representation") load as is
+DYNAMICS_FORMAT_VERSION = 3  # 3: calibration; 2: prior mean, GP kind; older files load (s = c = 1, no prior)
 #: Upper bound of alpha1 (normalised output units: the targets have unit RMS). The default TrajectoryGP bound
 #: (1e4 x the target variance) let alpha1 run to it, a high-amplitude regressor that extrapolates instead of
 #: reverting to the prior; 10 keeps the GP's prior variance within an order of magnitude of the data's.
@@ -79,9 +83,15 @@ class GPDynamics:
         gp: ``"exact"`` (TrajectoryGP) or ``"sparse"`` (SparseTrajectoryGP with ``n_inducing`` windows).
         n_inducing: M, inducing windows of the sparse GP.
         representation: deprecated alias of ``window_encoding``.
+        calibrate: choose the residual weight, the variance scale and (``mean="linear"``) the prior's ridge
+            penalty by held-out-group cross-validation (:mod:`humanpred.dynamics.calibration`); False: s = c = 1.
+        calibration_folds: folds of that cross-validation (groups or trajectories held out together).
+        calibration_horizon: D of its held-out rollouts (steps).
+        calibration_windows: held-out windows per fold for the mean (half of them, at most 30, for the variance).
 
     Learned (after fit): ``dim_`` (d), ``gp_``, ``encoding_``, ``prior_`` (AffineMean or None), ``in_mean_``,
-    ``in_scale_``, ``out_mean_``, ``out_scale_`` (d,), ``n_windows_``.
+    ``in_scale_``, ``out_mean_``, ``out_scale_`` (d,), ``n_windows_``, ``residual_weight_`` (s),
+    ``variance_scale_`` (c), ``calibration_`` (how they were chosen, a JSON-serialisable dict; {} without).
     """
 
     def __init__(
@@ -97,6 +107,10 @@ class GPDynamics:
         gp: str = "exact",
         n_inducing: int = 500,
         representation: str | None = None,
+        calibrate: bool = False,
+        calibration_folds: int = 5,
+        calibration_horizon: int = 30,
+        calibration_windows: int = 60,
     ) -> None:
         if representation is not None:
             warnings.warn("GPDynamics(representation=) is now GPDynamics(window_encoding=); the old name goes "
@@ -113,6 +127,10 @@ class GPDynamics:
             raise InputError(f"max_windows must be >= 2, got {max_windows}")
         if n_inducing < 1:
             raise InputError(f"n_inducing must be >= 1, got {n_inducing}")
+        for name, val, low in (("calibration_folds", calibration_folds, 2), ("calibration_horizon",
+                               calibration_horizon, 1), ("calibration_windows", calibration_windows, 2)):
+            if int(val) != val or val < low:
+                raise InputError(f"{name} must be an integer >= {low}, got {val!r}")
         self.history = int(history)
         self.window_encoding = window_encoding
         self.normalize = bool(normalize)
@@ -121,6 +139,10 @@ class GPDynamics:
         self.optimize = bool(optimize)
         self.gp_options = dict(gp_options or {})
         self.mean, self.gp, self.n_inducing = mean, gp, int(n_inducing)
+        self.calibrate, self.calibration_folds = bool(calibrate), int(calibration_folds)
+        self.calibration_horizon, self.calibration_windows = int(calibration_horizon), int(calibration_windows)
+        self.residual_weight_, self.variance_scale_ = 1.0, 1.0
+        self.calibration_: dict[str, Any] = {}
         self.gp_: Any = None
         self.dim_: int | None = None
         self.prior_: AffineMean | None = None
@@ -144,7 +166,7 @@ class GPDynamics:
         return self.encoding_.encode(windows)
 
     def _decode(self, windows: np.ndarray, y: np.ndarray) -> np.ndarray:
-        out = self.encoding_.decode(windows, y)
+        out = self.encoding_.decode(windows, self.residual_weight_ * y)  # s weights the GP residual
         return out if self.prior_ is None else out + self._offset(windows)
 
     # normalisation arrays (d,) in state units, None before fit (read by trajopt, the viewer and tests)
@@ -166,9 +188,22 @@ class GPDynamics:
         return cls(**opts)
 
     # ---- fitting --------------------------------------------------------------------------------
-    def fit(self, trajectories: Sequence[np.ndarray]) -> GPDynamics:
-        """Fit on a list of (n_frames_i, d) trajectories; windows of T + 1 frames are drawn from them."""
+    def fit(self, trajectories: Sequence[np.ndarray], groups: Sequence[Any] | None = None) -> GPDynamics:
+        """Fit on a list of (n_frames_i, d) trajectories; windows of T + 1 frames are drawn from them.
+
+        groups: one label per trajectory (e.g. its motion class), used only with ``calibrate``: the
+        cross-validation holds out whole groups (without groups, or with one, whole trajectories)."""
         trajs = check_trajectories(trajectories, min_length=self.history + 1)
+        self.residual_weight_, self.variance_scale_, self.calibration_ = 1.0, 1.0, {}
+        if not self.calibrate:
+            return self._fit_core(trajs)
+        cal.calibrate(self, trajs, groups)  # fits self (with the chosen ridge penalty), then s and c
+        return self
+
+    def _fit_core(self, trajs: list[np.ndarray], penalty: float | None = None,
+                  fixed_gp: tuple[dict[str, Any], np.ndarray | None] | None = None) -> GPDynamics:
+        """The fit itself: prior (ridge ``penalty`` fixed if given), encoding, GP. ``fixed_gp`` =
+        (hyperparameters, inducing windows in relative state units or None) reuses them without optimising."""
         n_win = None if self.gp == "sparse" else self.max_windows
         win = make_windows(trajs, self.history, 1, n_windows=n_win, seed=self.seed)
         if len(win) < 2:
@@ -179,7 +214,7 @@ class GPDynamics:
         past, nxt = win.past, win.future[:, 0, :]
         if self.mean == "linear":  # the closed-form prior sees every window, the exact GP a subset
             full = make_windows(trajs, self.history, 1, n_windows=None, seed=self.seed)
-            self.prior_ = fit_prior_mean("linear", full.past, full.future[:, 0, :])
+            self.prior_ = fit_prior_mean("linear", full.past, full.future[:, 0, :], penalty)
         else:
             self.prior_ = fit_prior_mean(self.mean, past, nxt)
         self.dim_ = past.shape[2]
@@ -188,7 +223,17 @@ class GPDynamics:
         raw = nxt - self._offset(past)
         enc.fit(past, raw)
         gp = self._new_gp()
-        self.gp_ = gp.fit(enc.encode(past), enc.targets(past, raw), optimize=self.optimize)
+        X, Y = enc.encode(past), enc.targets(past, raw)
+        if fixed_gp is None:
+            self.gp_ = gp.fit(X, Y, optimize=self.optimize)
+        else:
+            hyper, inducing = fixed_gp
+            for k, v in hyper.items():
+                setattr(gp, k, v)
+            if inducing is None:
+                self.gp_ = gp.fit(X, Y, optimize=False)
+            else:
+                self.gp_ = gp.fit(X, Y, optimize=False, inducing=(inducing - enc.in_mean_) / enc.in_scale_)
         self.n_windows_ = len(win)
         return self
 
@@ -239,7 +284,7 @@ class GPDynamics:
         """
         w = self._check(windows)
         y, v, dy, dv = self.gp_.predict_with_gradients(self._encode(w))
-        dmean = self.encoding_.output_gradient(dy)  # through x(w) and r(w)
+        dmean = self.encoding_.output_gradient(self.residual_weight_ * dy)  # through x(w) and r(w); s of _decode
         if self.prior_ is not None:  # d(m0 - r)/dw: r's term cancels the one output_gradient added
             dmean += self.prior_.gradient(len(w))
             if self.window_encoding == "relative":
@@ -255,7 +300,8 @@ class GPDynamics:
             return_var: also the variance (False skips it: the mean-only path is about 10x faster).
 
         Returns:
-            mean (D, d) in state units; var (D,) the GP variance of each step's window (eq. 3), or None.
+            mean (D, d) in state units; var (D,) the GP variance of each step's window (eq. 3) times the
+            variance scale c (1 unless calibrated), or None.
         """
         mean, var = self.rollout_batch(np.asarray(past, dtype=np.float64)[None], steps, return_var)
         return mean[0], (None if var is None else var[0])
@@ -287,16 +333,17 @@ class GPDynamics:
         if inputs is None:
             return means, None
         _, var = self.gp_.predict(inputs.reshape(-1, T, d), return_var=True)
-        return means, var.reshape(int(steps), B).T
+        return means, self.variance_scale_ * var.reshape(int(steps), B).T
 
     def sample(self, past: np.ndarray, steps: int, n: int, seed: int = 0, noise: bool = False) -> np.ndarray:
-        """n stochastic rollouts: each next state drawn from N(mean, var * out_scale^2) (eq. 4 sampled).
+        """n stochastic rollouts: each next state drawn from N(mean, c var out_scale^2) (eq. 4 sampled).
 
         With ``noise`` the observation noise 1/beta is added to the latent variance (the predictive of a
-        measured next state, what calibration against recorded motion needs).
+        measured next state, what calibration against recorded motion needs); c is the variance scale.
+        past may be (B, T', d): then the B * n rollouts come window by window (rows b * n ... b * n + n - 1).
 
         Returns:
-            (n, D, d) sampled future states in state units.
+            (n, D, d) (or (B * n, D, d)) sampled future states in state units.
         """
         if n < 1:
             raise InputError(f"n must be >= 1, got {n}")
@@ -306,7 +353,8 @@ class GPDynamics:
         out = []
         for _ in range(int(steps)):
             mean, v = self.predict_next(w)
-            nxt = mean + np.sqrt(v + extra)[:, None] * self.out_scale_ * rng.standard_normal(mean.shape)
+            sd = np.sqrt(self.variance_scale_ * (v + extra))[:, None] * self.out_scale_
+            nxt = mean + sd * rng.standard_normal(mean.shape)
             out.append(nxt)
             w = np.concatenate([w[:, 1:], nxt[:, None]], axis=1)
         return np.stack(out, axis=1)
@@ -325,6 +373,8 @@ class GPDynamics:
             "n_windows": self.n_windows_,
             "gp": gp_json,
             "prior": None if self.prior_ is None else {"name": self.prior_.name, "info": self.prior_.info},
+            "calibration": {"residual_weight": self.residual_weight_, "variance_scale": self.variance_scale_,
+                            "info": self.calibration_},
             "extra": extra or {},
         }
         arrays = {f"gp__{k}": v for k, v in gp_arrays.items()}
@@ -362,6 +412,8 @@ class GPDynamics:
                 prior = header.get("prior")
                 if prior is not None:
                     self.prior_ = AffineMean(prior["name"], z["prior_A"], z["prior_b"], prior.get("info"))
+                self.residual_weight_, self.variance_scale_, self.calibration_ = cal.from_header(
+                    header.get("calibration"), path)  # none before version 3: s = c = 1
                 self.dim_ = int(header["dim"])
                 self.n_windows_ = int(header["n_windows"])
                 self.extra_ = dict(header.get("extra", {}))
@@ -387,4 +439,8 @@ class GPDynamics:
             "mean": self.mean,
             "gp": self.gp,
             "n_inducing": self.n_inducing,
+            "calibrate": self.calibrate,
+            "calibration_folds": self.calibration_folds,
+            "calibration_horizon": self.calibration_horizon,
+            "calibration_windows": self.calibration_windows,
         }

@@ -84,44 +84,52 @@ def constant_velocity(T: int, d: int) -> AffineMean:
     return AffineMean("constant_velocity", A, np.zeros(d))
 
 
+def _ridge_svd(F: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Thin SVD of the RMS-scaled features: (fs, U, s, Vt, U^T Y, mean eigenvalue) shared by every penalty."""
+    fs = np.maximum(np.sqrt(np.mean(F**2, axis=0)), 1e-12)
+    U, s, Vt = np.linalg.svd(F / fs, full_matrices=False)
+    s2 = s**2
+    return fs, U, s, Vt, U.T @ Y, float(s2.mean()) if s2.size else 1.0
+
+
+def _ridge_weights(svd: tuple[np.ndarray, ...], g: float) -> np.ndarray:
+    """W (p, k) of penalty lambda = g * mean eigenvalue, in the original feature units."""
+    fs, _, s, Vt, UtY, scale = svd
+    return (Vt.T @ ((s / (s**2 + g * scale))[:, None] * UtY)) / fs[:, None]
+
+
 def ridge_loo(F: np.ndarray, Y: np.ndarray, grid: np.ndarray = RIDGE_GRID) -> tuple[np.ndarray, dict]:
     """Ridge regression Y ~ F W (no intercept) with the penalty chosen by exact leave-one-out CV.
 
     F (N, p) features, Y (N, k) targets. Features are scaled by their root mean square; lambda = g * mean
     eigenvalue of Fs^T Fs for g in ``grid``; the LOO residual of ridge is e_i / (1 - H_ii) with H the hat
-    matrix, so all penalties cost one thin SVD. Returns W (p, k), info (chosen penalty, LOO mean squared error).
+    matrix, so all penalties cost one thin SVD. A one-element grid fixes the penalty. Returns W (p, k),
+    info (chosen penalty, LOO mean squared error).
     """
-    N, p = F.shape
-    fs = np.maximum(np.sqrt(np.mean(F**2, axis=0)), 1e-12)
-    Fs, Yc = F / fs, Y
-    U, s, Vt = np.linalg.svd(Fs, full_matrices=False)
-    s2 = s**2
-    UtY = U.T @ Yc  # (r, k)
-    U2 = U**2
-    scale = float(s2.mean()) if s2.size else 1.0
+    svd = _ridge_svd(F, Y)
+    _, U, s, _, UtY, scale = svd
+    s2, U2 = s**2, U**2
     loo = []
     for g in grid:
         f = s2 / (s2 + g * scale)
-        resid = Yc - U @ (f[:, None] * UtY)
+        resid = Y - U @ (f[:, None] * UtY)
         h = U2 @ f
         loo.append(float(np.mean((resid / (1.0 - h)[:, None]) ** 2)))
     best = int(np.argmin(loo))
-    lam = float(grid[best] * scale)
-    Ws = Vt.T @ ((s / (s2 + lam))[:, None] * UtY)  # (p, k) in standardised features
-    W = Ws / fs[:, None]
     info = {"ridge_lambda_relative": float(grid[best]), "loo_mse": loo[best], "loo_mse_grid": loo,
-            "n_windows": int(N)}
-    return W, info
+            "n_windows": int(F.shape[0])}
+    return _ridge_weights(svd, float(grid[best])), info
 
 
-def linear_autoregressive(windows: np.ndarray, nxt: np.ndarray) -> AffineMean:
-    """The ridge AR prior fitted on training windows (N, T, d) and next states (N, d) (see the module)."""
+def _ar_features(windows: np.ndarray, nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     N, T, d = windows.shape
     if T < 3:
         raise InputError("mean='linear' needs history >= 3 (a velocity and at least one more state)")
     last, prev = windows[:, -1, :], windows[:, -2, :]
-    F = (windows[:, :-1, :] - last[:, None, :]).reshape(N, (T - 1) * d)
-    W, info = ridge_loo(F, nxt - (2.0 * last - prev))
+    return (windows[:, :-1, :] - last[:, None, :]).reshape(N, (T - 1) * d), nxt - (2.0 * last - prev)
+
+
+def _ar_mean(W: np.ndarray, T: int, d: int, info: dict[str, Any]) -> AffineMean:
     # s_{t+1} = 2 s_t - s_{t-1} + sum_u C_u (s_u - s_t): A[:, u] = C_u (u < T-1), minus I at u = T-2, and
     # A[:, T-1] = 2 I - sum_u C_u (the rows of A sum to I: translation invariance)
     C = W.T.reshape(d, T - 1, d)
@@ -132,11 +140,35 @@ def linear_autoregressive(windows: np.ndarray, nxt: np.ndarray) -> AffineMean:
     return AffineMean("linear", A, np.zeros(d), info)
 
 
-def fit_prior_mean(name: str, windows: np.ndarray, nxt: np.ndarray) -> AffineMean | None:
-    """The prior mean ``name`` fitted on windows (N, T, d) -> next states (N, d); None for "zero"."""
+def linear_autoregressive(windows: np.ndarray, nxt: np.ndarray, penalty: float | None = None) -> AffineMean:
+    """The ridge AR prior fitted on training windows (N, T, d) and next states (N, d) (see the module).
+
+    penalty: the relative ridge penalty g (lambda = g * mean eigenvalue); None chooses it by leave-one-out CV
+    over :data:`RIDGE_GRID`."""
+    F, Y = _ar_features(windows, nxt)
+    W, info = ridge_loo(F, Y, RIDGE_GRID if penalty is None else np.array([float(penalty)]))
+    if penalty is not None:
+        info["penalty_given"] = True
+    return _ar_mean(W, windows.shape[1], windows.shape[2], info)
+
+
+def linear_autoregressive_path(windows: np.ndarray, nxt: np.ndarray, grid: np.ndarray = RIDGE_GRID
+                               ) -> list[AffineMean]:
+    """The ridge AR prior for every relative penalty of ``grid`` (one SVD): a list of AffineMean."""
+    F, Y = _ar_features(windows, nxt)
+    svd = _ridge_svd(F, Y)
+    N, T, d = windows.shape
+    return [_ar_mean(_ridge_weights(svd, float(g)), T, d, {"ridge_lambda_relative": float(g), "n_windows": N})
+            for g in grid]
+
+
+def fit_prior_mean(name: str, windows: np.ndarray, nxt: np.ndarray, penalty: float | None = None
+                   ) -> AffineMean | None:
+    """The prior mean ``name`` fitted on windows (N, T, d) -> next states (N, d); None for "zero".
+    ``penalty`` fixes the linear prior's relative ridge penalty (None: leave-one-out CV)."""
     _check_name(name)
     if name == "zero":
         return None
     if name == "constant_velocity":
         return constant_velocity(windows.shape[1], windows.shape[2])
-    return linear_autoregressive(windows, nxt)
+    return linear_autoregressive(windows, nxt, penalty)

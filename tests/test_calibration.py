@@ -1,0 +1,141 @@
+"""Held-out-group calibration of GPDynamics (issue 11): residual weight s, variance scale c, ridge penalty."""
+
+import json
+
+import numpy as np
+import pytest
+from fdcheck import assert_jacobian
+
+from humanpred.dynamics import calibration as cal
+from humanpred.dynamics.gp import GPDynamics
+from humanpred.errors import InputError, ModelFileError
+
+
+def _trajs(n=8, length=90, d=3, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 2 * np.pi, length)[:, None]
+    return [np.sin(t * rng.uniform(0.5, 1.5, d) + rng.uniform(0, 6, d)) for _ in range(n)]
+
+
+def _model(mean="linear", rep="relative", **kw):
+    gp = {"alpha1": 0.8, "alpha2": 0.7, "theta": np.full((4, 3), 0.2), "beta": 1e3}
+    return GPDynamics(history=4, window_encoding=rep, mean=mean, max_windows=60, optimize=False, gp_options=gp, **kw)
+
+
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+@pytest.mark.parametrize("mean", ["zero", "linear"])
+def test_weighted_residual_gradients_match_finite_differences(rep, mean):
+    dyn = _model(mean, rep).fit(_trajs())
+    dyn.residual_weight_ = 0.37
+    w = _trajs(1, 30, seed=5)[0][10:14] + 0.05
+    m, v, dmean, dvar = dyn.predict_next_with_gradients(w[None])
+    np.testing.assert_allclose(m, dyn.predict_next(w[None])[0], rtol=1e-12)
+    assert_jacobian(lambda x: dyn.predict_next(x[None])[0][0], w, dmean[0], rtol=1e-5, atol=1e-8)
+    assert_jacobian(lambda x: dyn.predict_next(x[None])[1][0], w, dvar[0], rtol=1e-5, atol=1e-9)
+
+
+def test_residual_weight_interpolates_between_the_prior_and_the_gp():
+    dyn = _model("linear").fit(_trajs())
+    W = np.stack([_trajs(1, 30, seed=5)[0][i:i + 4] for i in range(5)])
+    full = dyn.predict_next(W)[0]
+    dyn.residual_weight_ = 0.0
+    np.testing.assert_allclose(dyn.predict_next(W)[0], dyn.prior_(W), atol=1e-12)  # s = 0: the prior alone
+    dyn.residual_weight_ = 0.25
+    np.testing.assert_allclose(dyn.predict_next(W)[0], dyn.prior_(W) + 0.25 * (full - dyn.prior_(W)), atol=1e-12)
+
+
+def test_variance_scale_scales_rollout_variance_and_sample_spread():
+    dyn = _model("constant_velocity").fit(_trajs())
+    past = _trajs(1, 20, seed=9)[0][:4]
+    mean, var = dyn.rollout(past, 5)
+    s1 = dyn.sample(past, 1, n=50, seed=3, noise=True)
+    dyn.variance_scale_ = 4.0
+    mean4, var4 = dyn.rollout(past, 5)
+    np.testing.assert_allclose(mean4, mean, rtol=1e-12)  # the mean does not depend on c
+    np.testing.assert_allclose(var4, 4.0 * var, rtol=1e-12)
+    s4 = dyn.sample(past, 1, n=50, seed=3, noise=True)  # same draws, twice the deviation at the first step
+    m0 = dyn.predict_next(past[None])[0]
+    np.testing.assert_allclose(s4[:, 0] - m0, 2.0 * (s1[:, 0] - m0), rtol=1e-10, atol=1e-14)
+
+
+def test_group_folds_keep_groups_whole():
+    groups = ["a"] * 3 + ["b"] * 2 + ["c"] * 4 + ["d"]
+    folds = cal.group_folds(10, groups, 3, seed=0)
+    assert len(folds) == 3 and sorted(np.concatenate(folds).tolist()) == list(range(10))
+    for f in folds:  # no group is split between folds
+        for g in {groups[i] for i in f}:
+            assert {i for i, x in enumerate(groups) if x == g} <= set(f.tolist())
+    assert len(cal.group_folds(10, None, 4, seed=0)) == 4  # no groups: trajectories
+    assert len(cal.group_folds(10, ["x"] * 10, 4, seed=0)) == 4  # one group: trajectories as well
+    with pytest.raises(InputError, match="one group per trajectory"):
+        cal.group_folds(10, ["a"] * 3, 3, seed=0)
+
+
+class _Stub:
+    """A fake model: the mean rollout is s A + (1 - s) B, samples N(0, c sd^2)."""
+
+    def __init__(self, A, B, sd):
+        self.A, self.B, self.sd = A, B, sd
+        self.residual_weight_, self.variance_scale_ = 1.0, 1.0
+
+    def rollout_batch(self, past, steps, return_var=True):
+        s = self.residual_weight_
+        return s * self.A + (1 - s) * self.B, None
+
+    def sample(self, past, steps, n, seed=0, noise=False):
+        rng = np.random.default_rng(seed)
+        B, d = len(past), self.A.shape[2]
+        return np.sqrt(self.variance_scale_) * self.sd * rng.standard_normal((B * n, steps, d))
+
+
+def _fold(truth, past):
+    f = cal.HeldOut.__new__(cal.HeldOut)
+    f.past, f.future, f.ok = past, truth, True
+    f.vel_error = cal.mean_error(cal.velocity_rollout(past, truth.shape[1]), truth)
+    return f
+
+
+def test_residual_weight_and_variance_scale_are_recovered_on_a_known_case():
+    rng = np.random.default_rng(0)
+    past = rng.normal(size=(40, 4, 3))
+    A, B = rng.normal(size=(40, 6, 3)), rng.normal(size=(40, 6, 3))
+    truth = 0.3 * A + 0.7 * B  # the best weight is 0.3
+    s, info = cal.choose_residual_weight([_Stub(A, B, 1.0)], [_fold(truth, past)])
+    assert s == pytest.approx(0.3) and np.argmin(info["residual_ratio"]) == 3
+    truth = 2.0 * rng.standard_normal((40, 6, 3))  # samples sd 0.5 around 0: c = (2 / 0.5)^2 = 16
+    c, info = cal.choose_variance_scale([_Stub(A, B, 0.5)], [_fold(truth, past)], 40, seed=1)
+    assert c == pytest.approx(16.0, rel=0.2)  # 30 samples a window: their mean and sd are noisy
+    assert info["variance_passes"][0]["coverage_90"] < 0.5 and info["variance_passes"][1]["coverage_90"] > 0.8
+
+
+def test_calibrated_fit_is_chosen_on_held_out_groups_and_saved(tmp_path):
+    trajs = _trajs(9, 90)
+    groups = ["slow"] * 3 + ["mid"] * 3 + ["fast"] * 3
+    dyn = _model("linear", calibrate=True, calibration_folds=3, calibration_horizon=10,
+                 calibration_windows=8).fit(trajs, groups=groups)
+    info = dyn.calibration_
+    assert info["n_folds"] == 3 and info["grouped"]
+    assert 0.0 <= dyn.residual_weight_ <= 1.0 and dyn.residual_weight_ in cal.RESIDUAL_GRID
+    assert dyn.residual_weight_ == cal.RESIDUAL_GRID[int(np.argmin(info["residual_ratio"]))]
+    assert dyn.variance_scale_ > 0 and np.isfinite(dyn.variance_scale_)
+    assert dyn.prior_.info["ridge_lambda_relative"] == info["ridge_lambda_relative"]  # the chosen penalty
+    json.dumps(info)  # stored in the JSON header
+    back = GPDynamics.load(dyn.save(tmp_path / "c.npz"))
+    assert (back.residual_weight_, back.variance_scale_) == (dyn.residual_weight_, dyn.variance_scale_)
+    past = trajs[0][:4]
+    np.testing.assert_array_equal(back.rollout(past, 5)[1], dyn.rollout(past, 5)[1])
+    np.testing.assert_array_equal(back.rollout(past, 5)[0], dyn.rollout(past, 5)[0])
+    plain = _model("linear").fit(trajs)
+    assert (plain.residual_weight_, plain.variance_scale_, plain.calibration_) == (1.0, 1.0, {})
+
+
+def test_bad_calibration_in_a_file_is_refused(tmp_path):
+    dyn = _model("constant_velocity").fit(_trajs())
+    dyn.residual_weight_ = 1.5
+    path = dyn.save(tmp_path / "bad.npz")
+    with pytest.raises(ModelFileError, match="residual_weight"):
+        GPDynamics.load(path)
+    with pytest.raises(InputError, match="calibration_folds"):
+        GPDynamics(calibrate=True, calibration_folds=1)
+    with pytest.raises(InputError, match="at least 4 \\+ 500 frames"):
+        _model("zero", calibrate=True, calibration_horizon=500).fit(_trajs())

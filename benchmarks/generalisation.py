@@ -136,8 +136,9 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
         t0 = time.perf_counter()
         dyn = GPDynamics(history=T_HISTORY, window_encoding="relative", mean=mean, max_windows=args.n_train,
                          seed=rng_seed, gp_options={"max_iter": args.max_iter}, gp=args.gp,
-                         n_inducing=args.n_inducing, calibrate=getattr(args, "calibrate", False)
-                         ).fit(train, groups=groups)
+                         n_inducing=args.n_inducing, calibrate=getattr(args, "calibrate", False),
+                         calibration_folds=getattr(args, "calibration_folds", 5),
+                         calibration_objective=getattr(args, "calibration_objective", "mean")).fit(train, groups=groups)
         fit_s = time.perf_counter() - t0
         pm, _ = dyn.rollout_batch(pasts, HORIZON, return_var=False)
         opt = predictors.from_dynamics("gp_trajopt", dyn, representation=rep)
@@ -163,7 +164,7 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
         if dyn.calibrate:  # chosen on the training classes only (humanpred.dynamics.calibration)
             entry["calibrated"] = {k: dyn.calibration_.get(k) for k in (
                 "residual_weight", "variance_scale", "ridge_lambda_relative", "n_folds", "residual_ratio",
-                "ridge_ratio", "variance_passes")}
+                "residual_ratio_worst", "ridge_ratio", "ridge_ratio_worst", "variance_passes", "objective")}
         entry["gp_multistep/vel_pred"] = entry["gp_multistep"] / out["vel_pred"]
         entry["gp_trajopt/lin_pred"] = entry["gp_trajopt"] / out["lin_pred_trajopt_subset"]
         out[mean] = entry
@@ -268,6 +269,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--calibrate", action="store_true",
                     help="GPDynamics(calibrate=True): residual weight, variance scale and ridge penalty by "
                          "leave-training-classes-out cross-validation (the training classes are the groups)")
+    ap.add_argument("--calibration-folds", type=int, default=5, help="folds of --calibrate (classes held out together)")
+    ap.add_argument("--calibration-objective", default="mean", choices=["mean", "worst"],
+                    help="--calibrate's objective over the held-out folds: mean or worst ratio to vel_pred")
     ap.add_argument("--seed", type=int, default=0)
     add_scheduler_options(ap, work="the folds")
     args = ap.parse_args(argv)

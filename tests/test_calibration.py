@@ -8,7 +8,7 @@ from fdcheck import assert_jacobian
 
 from humanpred.dynamics import calibration as cal
 from humanpred.dynamics.gp import GPDynamics
-from humanpred.errors import InputError, ModelFileError
+from humanpred.errors import InputError, ModelFileError, UnknownNameError
 
 
 def _trajs(n=8, length=90, d=3, seed=0):
@@ -49,7 +49,8 @@ def test_variance_scale_scales_rollout_variance_and_sample_spread():
     past = _trajs(1, 20, seed=9)[0][:4]
     mean, var = dyn.rollout(past, 5)
     s1 = dyn.sample(past, 1, n=50, seed=3, noise=True)
-    dyn.variance_scale_ = 4.0
+    speed = np.linalg.norm(past[-1] - past[-2])  # c(w) = c0 (speed / ref)^p = 4 here
+    dyn.variance_scale_, dyn.variance_speed_power_, dyn.variance_speed_ref_ = 1.0, 2.0, speed / 2.0
     mean4, var4 = dyn.rollout(past, 5)
     np.testing.assert_allclose(mean4, mean, rtol=1e-12)  # the mean does not depend on c
     np.testing.assert_allclose(var4, 4.0 * var, rtol=1e-12)
@@ -76,7 +77,7 @@ class _Stub:
 
     def __init__(self, A, B, sd):
         self.A, self.B, self.sd = A, B, sd
-        self.residual_weight_, self.variance_scale_ = 1.0, 1.0
+        cal.reset(self)
 
     def rollout_batch(self, past, steps, return_var=True):
         s = self.residual_weight_
@@ -85,7 +86,8 @@ class _Stub:
     def sample(self, past, steps, n, seed=0, noise=False):
         rng = np.random.default_rng(seed)
         B, d = len(past), self.A.shape[2]
-        return np.sqrt(self.variance_scale_) * self.sd * rng.standard_normal((B * n, steps, d))
+        c = np.repeat(cal.rollout_scale(self, past), n)[:, None, None]
+        return np.sqrt(c) * self.sd * rng.standard_normal((B * n, steps, d))
 
 
 def _fold(truth, past):
@@ -103,9 +105,27 @@ def test_residual_weight_and_variance_scale_are_recovered_on_a_known_case():
     s, info = cal.choose_residual_weight([_Stub(A, B, 1.0)], [_fold(truth, past)])
     assert s == pytest.approx(0.3) and np.argmin(info["residual_ratio"]) == 3
     truth = 2.0 * rng.standard_normal((40, 6, 3))  # samples sd 0.5 around 0: c = (2 / 0.5)^2 = 16
-    c, info = cal.choose_variance_scale([_Stub(A, B, 0.5)], [_fold(truth, past)], 40, seed=1)
+    c, p, info = cal.choose_variance_scale([_Stub(A, B, 0.5)], [_fold(truth, past)], 40, seed=1)
     assert c == pytest.approx(16.0, rel=0.2)  # 30 samples a window: their mean and sd are noisy
+    assert p == 0.0  # the errors do not grow with the speed
     assert info["variance_passes"][0]["coverage_90"] < 0.5 and info["variance_passes"][1]["coverage_90"] > 0.8
+
+
+def test_the_variance_scale_grows_with_speed_when_the_errors_do():
+    rng = np.random.default_rng(4)
+    past = rng.normal(size=(60, 4, 3))
+    speed = cal.window_speed(past)  # errors with sd 0.8 * speed / v_ref: variance ~ speed^2, p = 2
+    ref = float(np.median(speed))
+    truth = 0.8 * (speed / ref)[:, None, None] * rng.standard_normal((60, 6, 3))
+    A = np.zeros((60, 6, 3))
+    c, p, info = cal.choose_variance_scale([_Stub(A, A, 0.2)], [_fold(truth, past)], 60, seed=1, ref=ref)
+    assert p == 2.0 and c == pytest.approx(16.0, rel=0.25)  # c0 = (0.8 / 0.2)^2
+    assert np.argmin(info["speed_power_nll"]) == 4
+    m = _Stub(A, A, 1.0)
+    m.variance_scale_, m.variance_speed_power_, m.variance_speed_ref_ = 3.0, 2.0, ref
+    still = np.zeros((1, 4, 3))  # at rest the factor is floored, not zero
+    np.testing.assert_allclose(cal.rollout_scale(m, np.concatenate([past[:2], still])),
+                               [3.0 * (speed[0] / ref) ** 2, 3.0 * (speed[1] / ref) ** 2, 3.0 * cal.SPEED_FLOOR**2])
 
 
 def test_calibrated_fit_is_chosen_on_held_out_groups_and_saved(tmp_path):
@@ -121,12 +141,14 @@ def test_calibrated_fit_is_chosen_on_held_out_groups_and_saved(tmp_path):
     assert dyn.prior_.info["ridge_lambda_relative"] == info["ridge_lambda_relative"]  # the chosen penalty
     json.dumps(info)  # stored in the JSON header
     back = GPDynamics.load(dyn.save(tmp_path / "c.npz"))
-    assert (back.residual_weight_, back.variance_scale_) == (dyn.residual_weight_, dyn.variance_scale_)
+    for k in cal.STATE:
+        assert getattr(back, k + "_") == getattr(dyn, k + "_")
+    assert dyn.variance_speed_ref_ > 0 and dyn.variance_speed_power_ in cal.SPEED_POWERS
     past = trajs[0][:4]
     np.testing.assert_array_equal(back.rollout(past, 5)[1], dyn.rollout(past, 5)[1])
     np.testing.assert_array_equal(back.rollout(past, 5)[0], dyn.rollout(past, 5)[0])
     plain = _model("linear").fit(trajs)
-    assert (plain.residual_weight_, plain.variance_scale_, plain.calibration_) == (1.0, 1.0, {})
+    assert {k: getattr(plain, k + "_") for k in cal.STATE} == cal.STATE and plain.calibration_ == {}
 
 
 def test_bad_calibration_in_a_file_is_refused(tmp_path):
@@ -139,3 +161,19 @@ def test_bad_calibration_in_a_file_is_refused(tmp_path):
         GPDynamics(calibrate=True, calibration_folds=1)
     with pytest.raises(InputError, match="at least 4 \\+ 500 frames"):
         _model("zero", calibrate=True, calibration_horizon=500).fit(_trajs())
+
+
+def test_the_worst_objective_protects_the_worst_fold():
+    rng = np.random.default_rng(2)
+    past = rng.normal(size=(30, 4, 3))
+    A, B = rng.normal(size=(30, 6, 3)), rng.normal(size=(30, 6, 3))
+    folds = [_fold(0.1 * A + 0.9 * B, past), _fold(0.1 * A + 0.9 * B, past), _fold(A, past)]
+    stubs = [_Stub(A, B, 1.0) for _ in folds]
+    s_mean, info = cal.choose_residual_weight(stubs, folds)
+    s_worst, _ = cal.choose_residual_weight(stubs, folds, objective="worst")
+    assert s_mean < s_worst  # two folds want s = 0.1, one wants 1: the worst-case weight lies between
+    worst = [max(cal.mean_error(s * A + (1 - s) * B, f.future) / f.vel_error for f in folds)
+             for s in cal.RESIDUAL_GRID]
+    assert s_worst == cal.RESIDUAL_GRID[int(np.argmin(worst))]
+    with pytest.raises(UnknownNameError, match="worst"):
+        GPDynamics(calibration_objective="median")

@@ -12,14 +12,21 @@ D steps (eq. 4) on windows of the held-out fold. Three numbers are chosen from t
 2. the residual weight s in [0, 1] (grid :data:`RESIDUAL_GRID`): the mean becomes m0 + r + s * GP residual
    (s = 1: the fitted GP, s = 0: the prior alone), the s with the lowest held-out D-step error of the mean
    rollout;
-3. the variance scale c: sampled rollouts (eq. 4, latent variance plus noise 1/beta, times c) of the
-   held-out windows; c is chosen so that the central 90 % Gaussian interval of the samples covers 90 % of
-   the held-out true coordinates (two fixed-point passes of c <- c (q90(|z|) / 1.645)^2, z the truth's
-   standardised distance from the samples' mean; sampled spread grows as sqrt(c)).
+3. the variance scale c(w) = c0 max(v(w) / v_ref, 0.1)^p of a rollout, v(w) = |s_t - s_{t-1}| the speed of
+   its observed window (state units per frame), v_ref the median training speed: the one-step variance of
+   every step of the rollout (eq. 4, latent variance plus noise 1/beta) is multiplied by it. Fast motions
+   err more than the GP's homoscedastic noise says, slow ones less. From sampled rollouts of the held-out
+   windows at c = 1 and z the truth's standardised distance from the samples' mean (sampled spread grows as
+   sqrt(c)): for each p of :data:`SPEED_POWERS`, c0 makes the central 90 % Gaussian interval cover 90 % of
+   the held-out true coordinates, c0 = (q90(|z| / sqrt(g)) / 1.645)^2 with g = max(v / v_ref, 0.1)^p, and
+   p is the one with the lowest held-out Gaussian negative log-likelihood; a second sampling pass at (c0, p)
+   refines c0 by the same fixed point.
 
 The errors are the mean Euclidean distance over the D steps in state units, divided per fold by the
-constant-velocity extrapolation's (so that fast motions do not outweigh slow ones; the objective is the mean
-over folds of the ratio to vel_pred). Fold models reuse the full fit's GP hyperparameters (and inducing
+constant-velocity extrapolation's (so that fast motions do not outweigh slow ones). The objective over folds
+(``objective``) is their mean ratio to vel_pred (``"mean"``) or the worst fold's (``"worst"``: the choice
+that is safest for the group the model fits worst, as the target "no unseen class worse than constant
+velocity" asks). Fold models reuse the full fit's GP hyperparameters (and inducing
 windows), so each costs one posterior solve, not a hyperparameter search.
 """
 
@@ -31,12 +38,27 @@ from typing import Any
 import numpy as np
 
 from humanpred.data.windows import make_windows
-from humanpred.errors import InputError, ModelFileError
+from humanpred.errors import InputError, ModelFileError, UnknownNameError
 
 #: Residual weights s tried (prediction = prior + s * GP residual).
 RESIDUAL_GRID = np.linspace(0.0, 1.0, 11)
+OBJECTIVES = ("mean", "worst")
 Z90 = 1.6448536269514722  # the standard normal's 95 % quantile: a central 90 % interval is mean +- Z90 std
 N_SAMPLES = 30  # sampled rollouts per held-out window for the variance scale
+SPEED_POWERS = np.array([0.0, 0.5, 1.0, 1.5, 2.0])  # p tried in the speed-dependent variance scale
+SPEED_FLOOR = 0.1  # v / v_ref is floored here, so that a window at rest keeps some variance
+#: The learned calibration state of a GPDynamics (attribute name + "_") and its value without calibration.
+STATE = {"residual_weight": 1.0, "variance_scale": 1.0, "variance_speed_power": 0.0, "variance_speed_ref": 1.0}
+
+
+def check_settings(folds: int, horizon: int, windows: int, objective: str) -> None:
+    """GPDynamics' calibration settings: InputError / UnknownNameError naming the bad one."""
+    for name, val, low in (("calibration_folds", folds, 2), ("calibration_horizon", horizon, 1),
+                           ("calibration_windows", windows, 2)):
+        if isinstance(val, bool) or int(val) != val or val < low:
+            raise InputError(f"{name} must be an integer >= {low}, got {val!r}")
+    if objective not in OBJECTIVES:
+        raise UnknownNameError("calibration objective", str(objective), OBJECTIVES)
 
 
 def group_folds(n: int, groups: Sequence[Any] | None, n_folds: int, seed: int) -> list[np.ndarray]:
@@ -98,8 +120,16 @@ class HeldOut:
             self.vel_error = max(mean_error(velocity_rollout(self.past, horizon), self.future), 1e-12)
 
 
-def choose_ridge(folds: list[HeldOut], history: int, grid: np.ndarray) -> tuple[float, dict[str, Any]]:
-    """The relative ridge penalty of the linear prior with the lowest mean held-out ratio to vel_pred."""
+def _aggregate(ratios: np.ndarray, objective: str) -> np.ndarray:
+    """(folds, grid) held-out ratios -> (grid,) objective: their mean, or their maximum (the worst fold)."""
+    if objective not in OBJECTIVES:
+        raise InputError(f"calibration objective must be one of {', '.join(OBJECTIVES)}, not {objective!r}")
+    return ratios.max(axis=0) if objective == "worst" else ratios.mean(axis=0)
+
+
+def choose_ridge(folds: list[HeldOut], history: int, grid: np.ndarray, objective: str = "mean"
+                 ) -> tuple[float, dict[str, Any]]:
+    """The relative ridge penalty of the linear prior with the lowest held-out ratio to vel_pred (objective)."""
     from humanpred.dynamics.means import linear_autoregressive_path
 
     ratios = np.zeros((len(folds), len(grid)))
@@ -108,42 +138,83 @@ def choose_ridge(folds: list[HeldOut], history: int, grid: np.ndarray) -> tuple[
         priors = linear_autoregressive_path(win.past, win.future[:, 0, :], grid)
         D = f.future.shape[1]
         ratios[i] = [mean_error(affine_rollout(p, f.past, D), f.future) / f.vel_error for p in priors]
-    best = int(np.argmin(ratios.mean(axis=0)))
+    best = int(np.argmin(_aggregate(ratios, objective)))
     return float(grid[best]), {"ridge_grid": np.asarray(grid).tolist(), "ridge_ratio": ratios.mean(0).tolist(),
-                               "ridge_lambda_relative": float(grid[best])}
+                               "ridge_ratio_worst": ratios.max(0).tolist(), "ridge_lambda_relative": float(grid[best])}
 
 
-def choose_residual_weight(models: list[Any], folds: list[HeldOut], grid: np.ndarray = RESIDUAL_GRID
-                           ) -> tuple[float, dict[str, Any]]:
-    """The residual weight s with the lowest mean held-out D-step ratio to vel_pred (models: one per fold)."""
+def choose_residual_weight(models: list[Any], folds: list[HeldOut], grid: np.ndarray = RESIDUAL_GRID,
+                           objective: str = "mean") -> tuple[float, dict[str, Any]]:
+    """The residual weight s with the lowest held-out D-step ratio to vel_pred (objective; one model a fold)."""
     ratios = np.zeros((len(folds), len(grid)))
     for i, (m, f) in enumerate(zip(models, folds, strict=True)):
         for j, s in enumerate(grid):
             m.residual_weight_ = float(s)
             pred, _ = m.rollout_batch(f.past, f.future.shape[1], return_var=False)
             ratios[i, j] = mean_error(pred, f.future) / f.vel_error
-    best = int(np.argmin(ratios.mean(axis=0)))
+    best = int(np.argmin(_aggregate(ratios, objective)))
     return float(grid[best]), {"residual_grid": np.asarray(grid).tolist(), "residual_ratio": ratios.mean(0).tolist(),
+                               "residual_ratio_worst": ratios.max(0).tolist(),
                                "residual_ratio_per_fold": ratios[:, best].tolist()}
 
 
-def choose_variance_scale(models: list[Any], folds: list[HeldOut], n_windows: int, seed: int, passes: int = 2
-                          ) -> tuple[float, dict[str, Any]]:
-    """The variance scale c for which 90 % Gaussian intervals of sampled rollouts cover 90 % of held-out truth."""
-    c, history = 1.0, []
-    for _ in range(passes):
-        z = []
-        for k, (m, f) in enumerate(zip(models, folds, strict=True)):
-            m.variance_scale_ = c
-            past, truth = f.past[:n_windows], f.future[:n_windows]
-            B, D, d = truth.shape
-            s = m.sample(past, D, N_SAMPLES, seed=seed + k, noise=True).reshape(B, N_SAMPLES, D, d)
-            sd = np.maximum(s.std(axis=1, ddof=1), 1e-12)
-            z.append(np.abs(truth - s.mean(axis=1)).ravel() / sd.ravel())
-        z = np.concatenate(z)
-        history.append({"variance_scale": c, "coverage_90": float(np.mean(z <= Z90))})
-        c *= float(np.quantile(z, 0.9) / Z90) ** 2
-    return c, {"variance_passes": history}
+def window_speed(windows: np.ndarray) -> np.ndarray:
+    """|s_t - s_{t-1}| of windows (B, T, d), state units per frame: (B,) (ones for T = 1)."""
+    if windows.shape[1] < 2:
+        return np.ones(len(windows))
+    return np.linalg.norm(windows[:, -1] - windows[:, -2], axis=-1)
+
+
+def speed_factor(speed: np.ndarray, ref: float, power: float) -> np.ndarray:
+    """g = max(speed / ref, SPEED_FLOOR)^power, (B,)."""
+    if power == 0.0:
+        return np.ones(len(speed))
+    return np.maximum(speed / max(ref, 1e-300), SPEED_FLOOR) ** power
+
+
+def rollout_scale(model: Any, windows: np.ndarray) -> np.ndarray:
+    """The variance scale c(w) (B,) of rollouts that start from windows (B, T, d) (see the module)."""
+    g = speed_factor(window_speed(windows), model.variance_speed_ref_, model.variance_speed_power_)
+    return model.variance_scale_ * g
+
+
+def _held_out_z(models: list[Any], folds: list[HeldOut], n_windows: int, seed: int
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """|truth - sample mean| / sample sd, the sample sd, and the start window's speed, per held-out coordinate."""
+    z, sd_all, speed = [], [], []
+    for k, (m, f) in enumerate(zip(models, folds, strict=True)):
+        past, truth = f.past[:n_windows], f.future[:n_windows]
+        B, D, d = truth.shape
+        s = m.sample(past, D, N_SAMPLES, seed=seed + k, noise=True).reshape(B, N_SAMPLES, D, d)
+        sd = np.maximum(s.std(axis=1, ddof=1), 1e-12)
+        z.append((np.abs(truth - s.mean(axis=1)) / sd).ravel())
+        sd_all.append(sd.ravel())
+        speed.append(np.repeat(window_speed(past), D * d))
+    return np.concatenate(z), np.concatenate(sd_all), np.concatenate(speed)
+
+
+def choose_variance_scale(models: list[Any], folds: list[HeldOut], n_windows: int, seed: int, ref: float = 1.0,
+                          powers: np.ndarray = SPEED_POWERS) -> tuple[float, float, dict[str, Any]]:
+    """(c0, p, info): the speed-dependent variance scale whose 90 % intervals cover 90 % of held-out truth."""
+    for m in models:
+        m.variance_scale_, m.variance_speed_power_, m.variance_speed_ref_ = 1.0, 0.0, ref
+    z, sd, speed = _held_out_z(models, folds, n_windows, seed)
+    nll, c0s = [], []
+    for p in powers:  # the truth's Gaussian NLL under N(sample mean, c0 g sd^2), up to the constant
+        g = speed_factor(speed, ref, float(p))
+        c0 = float(np.quantile(z / np.sqrt(g), 0.9) / Z90) ** 2
+        c0s.append(c0)
+        nll.append(float(np.mean(0.5 * np.log(2 * np.pi * c0 * g * sd**2) + 0.5 * z**2 / (c0 * g))))
+    best = int(np.argmin(nll))
+    p, c0 = float(powers[best]), c0s[best]
+    passes = [{"variance_scale": 1.0, "variance_speed_power": 0.0, "coverage_90": float(np.mean(z <= Z90))}]
+    for m in models:
+        m.variance_scale_, m.variance_speed_power_ = c0, p
+    z2, _, _ = _held_out_z(models, folds, n_windows, seed)
+    passes.append({"variance_scale": c0, "variance_speed_power": p, "coverage_90": float(np.mean(z2 <= Z90))})
+    c0 *= float(np.quantile(z2, 0.9) / Z90) ** 2
+    return c0, p, {"variance_passes": passes, "speed_powers": np.asarray(powers).tolist(), "speed_power_nll": nll,
+                   "variance_speed_ref": ref}
 
 
 def fold_model(model: Any, train: list[np.ndarray], penalty: float | None) -> Any:
@@ -171,26 +242,51 @@ def calibrate(model: Any, trajs: list[np.ndarray], groups: Sequence[Any] | None)
         raise InputError(f"calibrate=True needs held-out trajectories of at least {model.history} + "
                          f"{model.calibration_horizon} frames; give longer trajectories or a smaller "
                          "calibration_horizon")
-    info: dict[str, Any] = {"n_folds": len(folds), "grouped": groups is not None}
+    info: dict[str, Any] = {"n_folds": len(folds), "grouped": groups is not None,
+                            "objective": model.calibration_objective,
+                            "held_out_groups": [sorted({str(groups[i]) for i in h}) for h in held] if groups else None}
     penalty = None
     if model.mean == "linear":
-        penalty, info_r = choose_ridge(folds, model.history, RIDGE_GRID)
+        penalty, info_r = choose_ridge(folds, model.history, RIDGE_GRID, model.calibration_objective)
         info.update(info_r)
     model._fit_core(trajs, penalty=penalty)
     models = [fold_model(model, f.train, penalty) for f in folds]
-    s, info_s = choose_residual_weight(models, folds)
+    s, info_s = choose_residual_weight(models, folds, objective=model.calibration_objective)
     for m in models:
         m.residual_weight_ = s
-    c, info_c = choose_variance_scale(models, folds, min(30, max(2, model.calibration_windows // 2)), model.seed)
-    info.update(info_s, **info_c, residual_weight=s, variance_scale=c)
+    ref = float(np.median(np.concatenate([np.linalg.norm(np.diff(t, axis=0), axis=1) for t in trajs])))
+    c, p, info_c = choose_variance_scale(models, folds, min(30, max(2, model.calibration_windows // 2)), model.seed,
+                                         ref, SPEED_POWERS if model.history >= 2 else np.zeros(1))
+    info.update(info_s, **info_c, residual_weight=s, variance_scale=c, variance_speed_power=p)
     model.residual_weight_, model.variance_scale_, model.calibration_ = s, c, info
+    model.variance_speed_power_, model.variance_speed_ref_ = p, ref
 
 
-def from_header(calib: dict[str, Any] | None, path: Any) -> tuple[float, float, dict[str, Any]]:
-    """(s, c, info) from a saved model's header["calibration"] (None, before format 3: 1, 1, {}), checked."""
+def reset(model: Any) -> None:
+    """The state of an uncalibrated model: s = c0 = 1, p = 0 (see :data:`STATE`)."""
+    for k, v in STATE.items():
+        setattr(model, k + "_", v)
+    model.calibration_ = {}
+
+
+def to_header(model: Any) -> dict[str, Any]:
+    """The JSON of the learned calibration state (header["calibration"] of a saved model)."""
+    return {**{k: float(getattr(model, k + "_")) for k in STATE}, "info": model.calibration_}
+
+
+def from_header(model: Any, calib: dict[str, Any] | None, path: Any) -> None:
+    """Set the calibration state from a saved header["calibration"] (None, before format 3: :func:`reset`),
+    checked: ModelFileError naming the file and the field."""
+    reset(model)
     calib = calib or {}
-    s, c = float(calib.get("residual_weight", 1.0)), float(calib.get("variance_scale", 1.0))
-    if not (0.0 <= s <= 1.0 and np.isfinite(c) and c > 0):
-        raise ModelFileError(f"{path}: header['calibration'] has residual_weight {s} (must be in [0, 1]) and "
-                             f"variance_scale {c} (must be > 0 and finite); re-fit it with `humanpred fit`")
-    return s, c, dict(calib.get("info", {}))
+    vals = {k: float(calib.get(k, v)) for k, v in STATE.items()}
+    ok = {"residual_weight": 0.0 <= vals["residual_weight"] <= 1.0, "variance_scale": vals["variance_scale"] > 0,
+          "variance_speed_power": vals["variance_speed_power"] >= 0,
+          "variance_speed_ref": vals["variance_speed_ref"] > 0}
+    for k, v in vals.items():
+        if not (ok[k] and np.isfinite(v)):
+            raise ModelFileError(f"{path}: header['calibration']['{k}'] = {v} is out of range (residual_weight in "
+                                 "[0, 1], variance_scale > 0, variance_speed_power >= 0, variance_speed_ref > 0); "
+                                 "re-fit it with `humanpred fit`")
+        setattr(model, k + "_", v)
+    model.calibration_ = dict(calib.get("info", {}))

@@ -31,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
+import humanpred.dynamics.calibration as cal
 from humanpred._io import NPZ_READ_ERRORS, atomic_savez, check_format, read_npz_header
 from humanpred.data.windows import check_trajectories, make_windows
-from humanpred.dynamics import calibration as cal
 from humanpred.dynamics.encoding import WINDOW_ENCODINGS, WindowEncoding, check_window_encoding
 from humanpred.dynamics.means import PRIOR_MEANS, AffineMean, fit_prior_mean
 from humanpred.errors import (
@@ -86,12 +86,15 @@ class GPDynamics:
         calibrate: choose the residual weight, the variance scale and (``mean="linear"``) the prior's ridge
             penalty by held-out-group cross-validation (:mod:`humanpred.dynamics.calibration`); False: s = c = 1.
         calibration_folds: folds of that cross-validation (groups or trajectories held out together).
+        calibration_objective: ``"mean"`` (mean held-out ratio to constant velocity) or ``"worst"`` (the
+            worst held-out fold's), see :mod:`humanpred.dynamics.calibration`.
         calibration_horizon: D of its held-out rollouts (steps).
         calibration_windows: held-out windows per fold for the mean (half of them, at most 30, for the variance).
 
     Learned (after fit): ``dim_`` (d), ``gp_``, ``encoding_``, ``prior_`` (AffineMean or None), ``in_mean_``,
     ``in_scale_``, ``out_mean_``, ``out_scale_`` (d,), ``n_windows_``, ``residual_weight_`` (s),
-    ``variance_scale_`` (c), ``calibration_`` (how they were chosen, a JSON-serialisable dict; {} without).
+    ``variance_scale_`` (c0), ``variance_speed_power_`` (p), ``variance_speed_ref_`` (v_ref, state units per
+    frame), ``calibration_`` (how they were chosen, a JSON-serialisable dict; {} without).
     """
 
     def __init__(
@@ -111,6 +114,7 @@ class GPDynamics:
         calibration_folds: int = 5,
         calibration_horizon: int = 30,
         calibration_windows: int = 60,
+        calibration_objective: str = "mean",
     ) -> None:
         if representation is not None:
             warnings.warn("GPDynamics(representation=) is now GPDynamics(window_encoding=); the old name goes "
@@ -127,10 +131,7 @@ class GPDynamics:
             raise InputError(f"max_windows must be >= 2, got {max_windows}")
         if n_inducing < 1:
             raise InputError(f"n_inducing must be >= 1, got {n_inducing}")
-        for name, val, low in (("calibration_folds", calibration_folds, 2), ("calibration_horizon",
-                               calibration_horizon, 1), ("calibration_windows", calibration_windows, 2)):
-            if int(val) != val or val < low:
-                raise InputError(f"{name} must be an integer >= {low}, got {val!r}")
+        cal.check_settings(calibration_folds, calibration_horizon, calibration_windows, calibration_objective)
         self.history = int(history)
         self.window_encoding = window_encoding
         self.normalize = bool(normalize)
@@ -141,8 +142,8 @@ class GPDynamics:
         self.mean, self.gp, self.n_inducing = mean, gp, int(n_inducing)
         self.calibrate, self.calibration_folds = bool(calibrate), int(calibration_folds)
         self.calibration_horizon, self.calibration_windows = int(calibration_horizon), int(calibration_windows)
-        self.residual_weight_, self.variance_scale_ = 1.0, 1.0
-        self.calibration_: dict[str, Any] = {}
+        self.calibration_objective = calibration_objective
+        cal.reset(self)  # residual_weight_, variance_scale_, variance_speed_power_, variance_speed_ref_, calibration_
         self.gp_: Any = None
         self.dim_: int | None = None
         self.prior_: AffineMean | None = None
@@ -194,7 +195,7 @@ class GPDynamics:
         groups: one label per trajectory (e.g. its motion class), used only with ``calibrate``: the
         cross-validation holds out whole groups (without groups, or with one, whole trajectories)."""
         trajs = check_trajectories(trajectories, min_length=self.history + 1)
-        self.residual_weight_, self.variance_scale_, self.calibration_ = 1.0, 1.0, {}
+        cal.reset(self)
         if not self.calibrate:
             return self._fit_core(trajs)
         cal.calibrate(self, trajs, groups)  # fits self (with the chosen ridge penalty), then s and c
@@ -315,7 +316,7 @@ class GPDynamics:
         right-hand sides instead of D solves)."""
         if int(steps) != steps or steps < 1:
             raise InputError(f"steps must be a positive integer, got {steps!r}")
-        w = self._check(pasts).copy()
+        w = pasts_w = self._check(pasts).copy()
         B, T, d = w.shape
         means = np.empty((B, int(steps), d))
         inputs = np.empty((int(steps), B, T, d)) if return_var else None
@@ -333,7 +334,7 @@ class GPDynamics:
         if inputs is None:
             return means, None
         _, var = self.gp_.predict(inputs.reshape(-1, T, d), return_var=True)
-        return means, self.variance_scale_ * var.reshape(int(steps), B).T
+        return means, cal.rollout_scale(self, pasts_w)[:, None] * var.reshape(int(steps), B).T
 
     def sample(self, past: np.ndarray, steps: int, n: int, seed: int = 0, noise: bool = False) -> np.ndarray:
         """n stochastic rollouts: each next state drawn from N(mean, c var out_scale^2) (eq. 4 sampled).
@@ -350,10 +351,11 @@ class GPDynamics:
         rng = np.random.default_rng(seed)
         w = np.repeat(self._check(past), n, axis=0)
         extra = 1.0 / float(self.gp_.beta) if noise else 0.0
+        c = cal.rollout_scale(self, w)  # the variance scale, set by each rollout's observed window
         out = []
         for _ in range(int(steps)):
             mean, v = self.predict_next(w)
-            sd = np.sqrt(self.variance_scale_ * (v + extra))[:, None] * self.out_scale_
+            sd = np.sqrt(c * (v + extra))[:, None] * self.out_scale_
             nxt = mean + sd * rng.standard_normal(mean.shape)
             out.append(nxt)
             w = np.concatenate([w[:, 1:], nxt[:, None]], axis=1)
@@ -373,8 +375,7 @@ class GPDynamics:
             "n_windows": self.n_windows_,
             "gp": gp_json,
             "prior": None if self.prior_ is None else {"name": self.prior_.name, "info": self.prior_.info},
-            "calibration": {"residual_weight": self.residual_weight_, "variance_scale": self.variance_scale_,
-                            "info": self.calibration_},
+            "calibration": cal.to_header(self),
             "extra": extra or {},
         }
         arrays = {f"gp__{k}": v for k, v in gp_arrays.items()}
@@ -412,8 +413,7 @@ class GPDynamics:
                 prior = header.get("prior")
                 if prior is not None:
                     self.prior_ = AffineMean(prior["name"], z["prior_A"], z["prior_b"], prior.get("info"))
-                self.residual_weight_, self.variance_scale_, self.calibration_ = cal.from_header(
-                    header.get("calibration"), path)  # none before version 3: s = c = 1
+                cal.from_header(self, header.get("calibration"), path)  # none before version 3: uncalibrated
                 self.dim_ = int(header["dim"])
                 self.n_windows_ = int(header["n_windows"])
                 self.extra_ = dict(header.get("extra", {}))
@@ -443,4 +443,5 @@ class GPDynamics:
             "calibration_folds": self.calibration_folds,
             "calibration_horizon": self.calibration_horizon,
             "calibration_windows": self.calibration_windows,
+            "calibration_objective": self.calibration_objective,
         }

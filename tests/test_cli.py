@@ -84,6 +84,11 @@ def test_fit_with_a_sparse_gp_and_a_prior_mean(tmp_path, capsys):
     assert main(["fit", "--data", "synthetic", "--mean", "constant_velocity", "--max-windows", "60", "--max-iter",
                  "5", "--out", str(tmp_path / "c.npz"), "--quiet"]) == 0
     assert GPDynamics.load(tmp_path / "c.npz").mean == "constant_velocity"
+    assert main(["fit", "--data", "synthetic-reaches", "--representation", "wrist", "--gp", "sparse", "--n-inducing",
+                 "30", "--max-iter", "5", "--calibrate", "--out", str(tmp_path / "k.npz"), "--quiet"]) == 0
+    assert "calibrated on" in capsys.readouterr().out
+    k = GPDynamics.load(tmp_path / "k.npz")
+    assert k.calibrate and k.calibration_["n_folds"] >= 2 and 0 <= k.residual_weight_ <= 1
     assert main(["fit", "--data", "synthetic", "--n-inducing", "0", "--out", str(tmp_path / "z.npz")]) == 2
     assert "--n-inducing must be >= 1" in capsys.readouterr().err
 

@@ -138,11 +138,12 @@ def cmd_fit(args: argparse.Namespace) -> int:
     gp_rep = resolve_window_encoding(args.window_encoding, data.representation)
     mean = resolve_prior_mean(args.mean, data.representation, args.history)
     dyn = GPDynamics(history=args.history, window_encoding=gp_rep, max_windows=args.max_windows, seed=args.seed,
-                     gp_options=gp_options, mean=mean, gp=args.gp, n_inducing=args.n_inducing)
+                     gp_options=gp_options, mean=mean, gp=args.gp, n_inducing=args.n_inducing,
+                     calibrate=args.calibrate, calibration_objective=args.calibration_objective)
     n_windows = min(available_windows(data.trajectories, args.history), args.max_windows)
     check_enough_windows(n_windows, args.history, data.dim, allow_few=args.allow_few_windows)
     t0 = time.perf_counter()
-    dyn.fit(data.trajectories)
+    dyn.fit(data.trajectories, groups=data.classes)  # groups: used by --calibrate only
     fit_s = time.perf_counter() - t0
     extra = {
         "representation": data.representation,
@@ -167,6 +168,10 @@ def cmd_fit(args: argparse.Namespace) -> int:
               f"{info.get(key + '_final', float('nan')):.1f} ({info.get('n_iter', '?')} iterations, "
               f"success={info.get('success')})")
     print(f"alpha1={gp.alpha1:.4g} alpha2={gp.alpha2:.4g} beta={gp.beta:.4g}")
+    if dyn.calibrate:
+        print(f"calibrated on {dyn.calibration_['n_folds']} held-out folds ({args.calibration_objective}): residual "
+              f"weight {dyn.residual_weight_:.2f}, variance scale {dyn.variance_scale_:.3g} x (speed / "
+              f"{dyn.variance_speed_ref_:.3g})^{dyn.variance_speed_power_:g}")
     rows = theta[:-1] if dyn.window_encoding == "relative" else theta  # relative: the newest row is always 0
     print("Theta: largest total weight on " + ", ".join(f"{data.state_names[j]} ({rows[:, j].sum():.3g})" for j in top)
           + f"; the newest {'informative ' if dyn.window_encoding == 'relative' else ''}frame holds "
@@ -248,6 +253,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gp", default="exact", choices=["exact", "sparse"],
                    help="exact (default) or sparse (variational inducing points, for many windows)")
     p.add_argument("--n-inducing", type=int, default=500, help="inducing windows of --gp sparse (default 500)")
+    p.add_argument("--calibrate", action="store_true",
+                   help="choose the GP residual's weight, the variance scale and the linear prior's ridge penalty by "
+                   "cross-validation over held-out motion classes of the data (one class: held-out trajectories)")
+    p.add_argument("--calibration-objective", default="worst", choices=["mean", "worst"],
+                   help="--calibrate's objective over held-out folds: the worst (default) or the mean ratio of the "
+                   "D = 30 rollout error to constant velocity")
     p.add_argument("--optimizer", default="cg", choices=["cg", "lbfgsb"], help="hyperparameter optimiser")
     p.add_argument("--max-iter", type=int, default=200, help="optimiser iterations (default 200)")
     p.add_argument("--allow-few-windows", action="store_true",

@@ -105,9 +105,9 @@ def test_residual_weight_and_variance_scale_are_recovered_on_a_known_case():
     s, info = cal.choose_residual_weight([_Stub(A, B, 1.0)], [_fold(truth, past)])
     assert s == pytest.approx(0.3) and np.argmin(info["residual_ratio"]) == 3
     truth = 2.0 * rng.standard_normal((40, 6, 3))  # samples sd 0.5 around 0: c = (2 / 0.5)^2 = 16
-    c, p, info = cal.choose_variance_scale([_Stub(A, B, 0.5)], [_fold(truth, past)], 40, seed=1)
+    c, p, q, info = cal.choose_variance_scale([_Stub(A, B, 0.5)], [_fold(truth, past)], 40, seed=1)
     assert c == pytest.approx(16.0, rel=0.2)  # 30 samples a window: their mean and sd are noisy
-    assert p == 0.0  # the errors do not grow with the speed
+    assert p == 0.0 and q == 0.0  # the errors do not grow with the speed or the acceleration
     assert info["variance_passes"][0]["coverage_90"] < 0.5 and info["variance_passes"][1]["coverage_90"] > 0.8
 
 
@@ -118,9 +118,14 @@ def test_the_variance_scale_grows_with_speed_when_the_errors_do():
     ref = float(np.median(speed))
     truth = 0.8 * (speed / ref)[:, None, None] * rng.standard_normal((60, 6, 3))
     A = np.zeros((60, 6, 3))
-    c, p, info = cal.choose_variance_scale([_Stub(A, A, 0.2)], [_fold(truth, past)], 60, seed=1, ref=ref)
-    assert p == 2.0 and c == pytest.approx(16.0, rel=0.25)  # c0 = (0.8 / 0.2)^2
-    assert np.argmin(info["speed_power_nll"]) == 4
+    c, p, q, info = cal.choose_variance_scale([_Stub(A, A, 0.2)], [_fold(truth, past)], 60, seed=1, refs=(ref, 1.0))
+    assert (p, q) == (2.0, 0.0) and c == pytest.approx(16.0, rel=0.25)  # c0 = (0.8 / 0.2)^2
+    assert info["variance_powers"][int(np.argmin(info["variance_power_nll"]))] == (2.0, 0.0)
+    accel = cal.window_accel(past)  # now errors that grow with the acceleration (variance ~ a^1)
+    aref = float(np.median(accel))
+    truth = 0.8 * np.sqrt(accel / aref)[:, None, None] * rng.standard_normal((60, 6, 3))
+    c, p, q, _ = cal.choose_variance_scale([_Stub(A, A, 0.2)], [_fold(truth, past)], 60, seed=1, refs=(ref, aref))
+    assert (p, q) == (0.0, 1.0) and c == pytest.approx(16.0, rel=0.25)
     m = _Stub(A, A, 1.0)
     m.variance_scale_, m.variance_speed_power_, m.variance_speed_ref_ = 3.0, 2.0, ref
     still = np.zeros((1, 4, 3))  # at rest the factor is floored, not zero

@@ -12,15 +12,16 @@ D steps (eq. 4) on windows of the held-out fold. Three numbers are chosen from t
 2. the residual weight s in [0, 1] (grid :data:`RESIDUAL_GRID`): the mean becomes m0 + r + s * GP residual
    (s = 1: the fitted GP, s = 0: the prior alone), the s with the lowest held-out D-step error of the mean
    rollout;
-3. the variance scale c(w) = c0 max(v(w) / v_ref, 0.1)^p of a rollout, v(w) = |s_t - s_{t-1}| the speed of
-   its observed window (state units per frame), v_ref the median training speed: the one-step variance of
-   every step of the rollout (eq. 4, latent variance plus noise 1/beta) is multiplied by it. Fast motions
-   err more than the GP's homoscedastic noise says, slow ones less. From sampled rollouts of the held-out
-   windows at c = 1 and z the truth's standardised distance from the samples' mean (sampled spread grows as
-   sqrt(c)): for each p of :data:`SPEED_POWERS`, c0 makes the central 90 % Gaussian interval cover 90 % of
-   the held-out true coordinates, c0 = (q90(|z| / sqrt(g)) / 1.645)^2 with g = max(v / v_ref, 0.1)^p, and
-   p is the one with the lowest held-out Gaussian negative log-likelihood; a second sampling pass at (c0, p)
-   refines c0 by the same fixed point.
+3. the variance scale c(w) = c0 max(v(w) / v_ref, 0.1)^p max(a(w) / a_ref, 0.1)^q of a rollout, v(w) =
+   |s_t - s_{t-1}| the speed of its observed window (state units per frame), a(w) the window's mean
+   |s_u - 2 s_{u-1} + s_{u-2}| (per frame^2), v_ref and a_ref their training medians: the one-step variance of
+   every step of the rollout (eq. 4, latent variance plus noise 1/beta) is multiplied by it. Fast and jerky
+   motions err more than the GP's homoscedastic noise says, slow smooth ones less. From sampled rollouts of
+   the held-out windows at c = 1 and z the truth's standardised distance from the samples' mean (sampled
+   spread grows as sqrt(c)): for each (p, q) of :data:`SPEED_POWERS` squared, c0 makes the central 90 %
+   Gaussian interval cover 90 % of the held-out true coordinates, c0 = (q90(|z| / sqrt(g)) / 1.645)^2 with
+   g the two factors, and (p, q) is the pair with the lowest held-out Gaussian negative log-likelihood; a
+   second sampling pass at (c0, p, q) refines c0 by the same fixed point.
 
 The errors are the mean Euclidean distance over the D steps in state units, divided per fold by the
 constant-velocity extrapolation's (so that fast motions do not outweigh slow ones). The objective over folds
@@ -48,7 +49,8 @@ N_SAMPLES = 30  # sampled rollouts per held-out window for the variance scale
 SPEED_POWERS = np.array([0.0, 0.5, 1.0, 1.5, 2.0])  # p tried in the speed-dependent variance scale
 SPEED_FLOOR = 0.1  # v / v_ref is floored here, so that a window at rest keeps some variance
 #: The learned calibration state of a GPDynamics (attribute name + "_") and its value without calibration.
-STATE = {"residual_weight": 1.0, "variance_scale": 1.0, "variance_speed_power": 0.0, "variance_speed_ref": 1.0}
+STATE = {"residual_weight": 1.0, "variance_scale": 1.0, "variance_speed_power": 0.0, "variance_speed_ref": 1.0,
+         "variance_accel_power": 0.0, "variance_accel_ref": 1.0}
 
 
 def check_settings(folds: int, horizon: int, windows: int, objective: str) -> None:
@@ -165,6 +167,13 @@ def window_speed(windows: np.ndarray) -> np.ndarray:
     return np.linalg.norm(windows[:, -1] - windows[:, -2], axis=-1)
 
 
+def window_accel(windows: np.ndarray) -> np.ndarray:
+    """Mean |s_u - 2 s_{u-1} + s_{u-2}| over windows (B, T, d), state units per frame^2: (B,) (ones for T < 3)."""
+    if windows.shape[1] < 3:
+        return np.ones(len(windows))
+    return np.linalg.norm(np.diff(windows, n=2, axis=1), axis=-1).mean(axis=1)
+
+
 def speed_factor(speed: np.ndarray, ref: float, power: float) -> np.ndarray:
     """g = max(speed / ref, SPEED_FLOOR)^power, (B,)."""
     if power == 0.0:
@@ -175,13 +184,14 @@ def speed_factor(speed: np.ndarray, ref: float, power: float) -> np.ndarray:
 def rollout_scale(model: Any, windows: np.ndarray) -> np.ndarray:
     """The variance scale c(w) (B,) of rollouts that start from windows (B, T, d) (see the module)."""
     g = speed_factor(window_speed(windows), model.variance_speed_ref_, model.variance_speed_power_)
+    g = g * speed_factor(window_accel(windows), model.variance_accel_ref_, model.variance_accel_power_)
     return model.variance_scale_ * g
 
 
 def _held_out_z(models: list[Any], folds: list[HeldOut], n_windows: int, seed: int
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """|truth - sample mean| / sample sd, the sample sd, and the start window's speed, per held-out coordinate."""
-    z, sd_all, speed = [], [], []
+    z, sd_all, speed, accel = [], [], [], []
     for k, (m, f) in enumerate(zip(models, folds, strict=True)):
         past, truth = f.past[:n_windows], f.future[:n_windows]
         B, D, d = truth.shape
@@ -190,31 +200,37 @@ def _held_out_z(models: list[Any], folds: list[HeldOut], n_windows: int, seed: i
         z.append((np.abs(truth - s.mean(axis=1)) / sd).ravel())
         sd_all.append(sd.ravel())
         speed.append(np.repeat(window_speed(past), D * d))
-    return np.concatenate(z), np.concatenate(sd_all), np.concatenate(speed)
+        accel.append(np.repeat(window_accel(past), D * d))
+    return np.concatenate(z), np.concatenate(sd_all), np.concatenate(speed), np.concatenate(accel)
 
 
-def choose_variance_scale(models: list[Any], folds: list[HeldOut], n_windows: int, seed: int, ref: float = 1.0,
-                          powers: np.ndarray = SPEED_POWERS) -> tuple[float, float, dict[str, Any]]:
-    """(c0, p, info): the speed-dependent variance scale whose 90 % intervals cover 90 % of held-out truth."""
+def choose_variance_scale(models: list[Any], folds: list[HeldOut], n_windows: int, seed: int,
+                          refs: tuple[float, float] = (1.0, 1.0), powers: np.ndarray = SPEED_POWERS,
+                          accel_powers: np.ndarray = SPEED_POWERS) -> tuple[float, float, float, dict[str, Any]]:
+    """(c0, p, q, info): the variance scale c0 g_v^p g_a^q whose 90 % intervals cover 90 % of held-out truth."""
     for m in models:
-        m.variance_scale_, m.variance_speed_power_, m.variance_speed_ref_ = 1.0, 0.0, ref
-    z, sd, speed = _held_out_z(models, folds, n_windows, seed)
+        m.variance_scale_, m.variance_speed_power_, m.variance_accel_power_ = 1.0, 0.0, 0.0
+        m.variance_speed_ref_, m.variance_accel_ref_ = refs
+    z, sd, speed, accel = _held_out_z(models, folds, n_windows, seed)
+    grid = [(float(p), float(q)) for p in powers for q in accel_powers]
     nll, c0s = [], []
-    for p in powers:  # the truth's Gaussian NLL under N(sample mean, c0 g sd^2), up to the constant
-        g = speed_factor(speed, ref, float(p))
+    for p, q in grid:  # the truth's Gaussian NLL under N(sample mean, c0 g sd^2)
+        g = speed_factor(speed, refs[0], p) * speed_factor(accel, refs[1], q)
         c0 = float(np.quantile(z / np.sqrt(g), 0.9) / Z90) ** 2
         c0s.append(c0)
         nll.append(float(np.mean(0.5 * np.log(2 * np.pi * c0 * g * sd**2) + 0.5 * z**2 / (c0 * g))))
     best = int(np.argmin(nll))
-    p, c0 = float(powers[best]), c0s[best]
-    passes = [{"variance_scale": 1.0, "variance_speed_power": 0.0, "coverage_90": float(np.mean(z <= Z90))}]
+    (p, q), c0 = grid[best], c0s[best]
+    passes = [{"variance_scale": 1.0, "variance_speed_power": 0.0, "variance_accel_power": 0.0,
+               "coverage_90": float(np.mean(z <= Z90))}]
     for m in models:
-        m.variance_scale_, m.variance_speed_power_ = c0, p
-    z2, _, _ = _held_out_z(models, folds, n_windows, seed)
-    passes.append({"variance_scale": c0, "variance_speed_power": p, "coverage_90": float(np.mean(z2 <= Z90))})
+        m.variance_scale_, m.variance_speed_power_, m.variance_accel_power_ = c0, p, q
+    z2 = _held_out_z(models, folds, n_windows, seed)[0]
+    passes.append({"variance_scale": c0, "variance_speed_power": p, "variance_accel_power": q,
+                   "coverage_90": float(np.mean(z2 <= Z90))})
     c0 *= float(np.quantile(z2, 0.9) / Z90) ** 2
-    return c0, p, {"variance_passes": passes, "speed_powers": np.asarray(powers).tolist(), "speed_power_nll": nll,
-                   "variance_speed_ref": ref}
+    return c0, p, q, {"variance_passes": passes, "variance_powers": grid, "variance_power_nll": nll,
+                      "variance_speed_ref": refs[0], "variance_accel_ref": refs[1]}
 
 
 def fold_model(model: Any, train: list[np.ndarray], penalty: float | None) -> Any:
@@ -254,12 +270,15 @@ def calibrate(model: Any, trajs: list[np.ndarray], groups: Sequence[Any] | None)
     s, info_s = choose_residual_weight(models, folds, objective=model.calibration_objective)
     for m in models:
         m.residual_weight_ = s
-    ref = float(np.median(np.concatenate([np.linalg.norm(np.diff(t, axis=0), axis=1) for t in trajs])))
-    c, p, info_c = choose_variance_scale(models, folds, min(30, max(2, model.calibration_windows // 2)), model.seed,
-                                         ref, SPEED_POWERS if model.history >= 2 else np.zeros(1))
-    info.update(info_s, **info_c, residual_weight=s, variance_scale=c, variance_speed_power=p)
+    windows = make_windows(trajs, model.history, 1, n_windows=None, seed=0).past
+    refs = (max(float(np.median(window_speed(windows))), 1e-12), max(float(np.median(window_accel(windows))), 1e-12))
+    c, p, q, info_c = choose_variance_scale(
+        models, folds, min(30, max(2, model.calibration_windows // 2)), model.seed, refs,
+        SPEED_POWERS if model.history >= 2 else np.zeros(1), SPEED_POWERS if model.history >= 3 else np.zeros(1))
+    info.update(info_s, **info_c, residual_weight=s, variance_scale=c, variance_speed_power=p, variance_accel_power=q)
     model.residual_weight_, model.variance_scale_, model.calibration_ = s, c, info
-    model.variance_speed_power_, model.variance_speed_ref_ = p, ref
+    model.variance_speed_power_, model.variance_accel_power_ = p, q
+    model.variance_speed_ref_, model.variance_accel_ref_ = refs
 
 
 def reset(model: Any) -> None:
@@ -280,13 +299,11 @@ def from_header(model: Any, calib: dict[str, Any] | None, path: Any) -> None:
     reset(model)
     calib = calib or {}
     vals = {k: float(calib.get(k, v)) for k, v in STATE.items()}
-    ok = {"residual_weight": 0.0 <= vals["residual_weight"] <= 1.0, "variance_scale": vals["variance_scale"] > 0,
-          "variance_speed_power": vals["variance_speed_power"] >= 0,
-          "variance_speed_ref": vals["variance_speed_ref"] > 0}
-    for k, v in vals.items():
-        if not (ok[k] and np.isfinite(v)):
+    for k, v in vals.items():  # the weight in [0, 1], the powers >= 0, the scale and the refs > 0
+        ok = 0.0 <= v <= 1.0 if k == "residual_weight" else v >= 0 if k.endswith("power") else v > 0
+        if not (ok and np.isfinite(v)):
             raise ModelFileError(f"{path}: header['calibration']['{k}'] = {v} is out of range (residual_weight in "
-                                 "[0, 1], variance_scale > 0, variance_speed_power >= 0, variance_speed_ref > 0); "
+                                 "[0, 1], variance_scale and the refs > 0, the powers >= 0); "
                                  "re-fit it with `humanpred fit`")
         setattr(model, k + "_", v)
     model.calibration_ = dict(calib.get("info", {}))

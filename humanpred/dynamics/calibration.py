@@ -5,10 +5,11 @@ when a person does something new: the training trajectories are split into folds
 motion class; without groups, by trajectory), and for each fold a model fitted on the other folds rolls out
 D steps (eq. 4) on windows of the held-out fold. Three numbers are chosen from these held-out rollouts:
 
-1. the linear prior's ridge penalty g (``mean="linear"`` only): the g of :data:`~humanpred.dynamics.means.
-   RIDGE_GRID` whose prior-only D-step rollouts have the lowest held-out error. The window-level leave-one-out
-   of the prior's own fit picks a small penalty, because neighbouring windows of one trajectory are almost
-   the same; a held-out group tells how far the AR coefficients carry to other motions;
+1. the linear prior's ridge penalty g (``mean="linear"`` only): the g of
+   :data:`~humanpred.dynamics.means.RIDGE_GRID` whose prior-only D-step rollouts have the lowest held-out
+   error. The window-level leave-one-out of the prior's own fit picks a small penalty, because neighbouring
+   windows of one trajectory are almost the same; a held-out group tells how far the AR coefficients carry to
+   other motions;
 2. the residual weight s in [0, 1] (grid :data:`RESIDUAL_GRID`): the mean becomes m0 + r + s * GP residual
    (s = 1: the fitted GP, s = 0: the prior alone), the s with the lowest held-out D-step error of the mean
    rollout;

@@ -94,7 +94,8 @@ class GPDynamics:
     Learned (after fit): ``dim_`` (d), ``gp_``, ``encoding_``, ``prior_`` (AffineMean or None), ``in_mean_``,
     ``in_scale_``, ``out_mean_``, ``out_scale_`` (d,), ``n_windows_``, ``residual_weight_`` (s),
     ``variance_scale_`` (c0), ``variance_speed_power_`` (p), ``variance_speed_ref_`` (v_ref, state units per
-    frame), ``calibration_`` (how they were chosen, a JSON-serialisable dict; {} without).
+    frame), ``variance_accel_power_`` (q), ``variance_accel_ref_`` (a_ref, per frame^2), ``calibration_`` (how
+    they were chosen, a JSON-serialisable dict; {} without).
     """
 
     def __init__(
@@ -143,7 +144,7 @@ class GPDynamics:
         self.calibrate, self.calibration_folds = bool(calibrate), int(calibration_folds)
         self.calibration_horizon, self.calibration_windows = int(calibration_horizon), int(calibration_windows)
         self.calibration_objective = calibration_objective
-        cal.reset(self)  # residual_weight_, variance_scale_, variance_speed_power_, variance_speed_ref_, calibration_
+        cal.reset(self)  # the calibration state (cal.STATE) and calibration_
         self.gp_: Any = None
         self.dim_: int | None = None
         self.prior_: AffineMean | None = None

@@ -14,13 +14,13 @@ D steps (eq. 4) on windows of the held-out fold. Three numbers are chosen from t
    (s = 1: the fitted GP, s = 0: the prior alone), the s with the lowest held-out D-step error of the mean
    rollout;
 3. the variance scale c(w) = c0 max(v(w) / v_ref, 0.1)^p max(a(w) / a_ref, 0.1)^q of a rollout, v(w) =
-   |s_t - s_{t-1}| the speed of its observed window (state units per frame), a(w) the window's mean
-   |s_u - 2 s_{u-1} + s_{u-2}| (per frame^2), v_ref and a_ref their training medians: the one-step variance of
+   norm(s_t - s_{t-1}), the speed of its observed window (state units per frame), a(w) the window's mean
+   norm(s_u - 2 s_{u-1} + s_{u-2}) (per frame^2), v_ref and a_ref their training medians: the one-step variance of
    every step of the rollout (eq. 4, latent variance plus noise 1/beta) is multiplied by it. Fast and jerky
    motions err more than the GP's homoscedastic noise says, slow smooth ones less. From sampled rollouts of
    the held-out windows at c = 1 and z the truth's standardised distance from the samples' mean (sampled
    spread grows as sqrt(c)): for each (p, q) of :data:`SPEED_POWERS` squared, c0 makes the central 90 %
-   Gaussian interval cover 90 % of the held-out true coordinates, c0 = (q90(|z| / sqrt(g)) / 1.645)^2 with
+   Gaussian interval cover 90 % of the held-out true coordinates, c0 = (q90(abs(z) / sqrt(g)) / 1.645)^2 with
    g the two factors, and (p, q) is the pair with the lowest held-out Gaussian negative log-likelihood; a
    second sampling pass at (c0, p, q) refines c0 by the same fixed point.
 
@@ -162,14 +162,14 @@ def choose_residual_weight(models: list[Any], folds: list[HeldOut], grid: np.nda
 
 
 def window_speed(windows: np.ndarray) -> np.ndarray:
-    """|s_t - s_{t-1}| of windows (B, T, d), state units per frame: (B,) (ones for T = 1)."""
+    """norm(s_t - s_{t-1}) of windows (B, T, d), state units per frame: (B,) (ones for T = 1)."""
     if windows.shape[1] < 2:
         return np.ones(len(windows))
     return np.linalg.norm(windows[:, -1] - windows[:, -2], axis=-1)
 
 
 def window_accel(windows: np.ndarray) -> np.ndarray:
-    """Mean |s_u - 2 s_{u-1} + s_{u-2}| over windows (B, T, d), state units per frame^2: (B,) (ones for T < 3)."""
+    """Mean norm(s_u - 2 s_{u-1} + s_{u-2}) over windows (B, T, d), state units per frame^2: (B,) (ones for T < 3)."""
     if windows.shape[1] < 3:
         return np.ones(len(windows))
     return np.linalg.norm(np.diff(windows, n=2, axis=1), axis=-1).mean(axis=1)
@@ -191,7 +191,7 @@ def rollout_scale(model: Any, windows: np.ndarray) -> np.ndarray:
 
 def _held_out_z(models: list[Any], folds: list[HeldOut], n_windows: int, seed: int
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """|truth - sample mean| / sample sd, the sample sd, and the start window's speed, per held-out coordinate."""
+    """abs(truth - sample mean) / sample sd, the sample sd, and the start window's speed, per held-out coordinate."""
     z, sd_all, speed, accel = [], [], [], []
     for k, (m, f) in enumerate(zip(models, folds, strict=True)):
         past, truth = f.past[:n_windows], f.future[:n_windows]

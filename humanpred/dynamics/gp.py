@@ -10,7 +10,10 @@ A window of the last T states is mapped to the next state:
   ``"constant_velocity"`` or ``"linear"`` (outputs scaled but not centred: far from its data f -> 0 and the
   prediction is the prior's, not the average training motion). Here m0 enters relative to r(w);
 - f: a :class:`~humanpred.gp.exact.TrajectoryGP` (``gp="exact"``) or the inducing-point
-  ``SparseTrajectoryGP`` (``gp="sparse"``) on the residual.
+  ``SparseTrajectoryGP`` (``gp="sparse"``) on the residual;
+- with ``calibrate=True`` (:mod:`humanpred.dynamics.calibration`) the residual is weighted,
+  m0 + r + s (out_mean + out_scale f), and the rollout and sampling variances are scaled by c, s and c (and the
+  linear prior's ridge penalty) chosen by held-out-group cross-validation on the training trajectories.
 
 All maps are affine in the window, so the gradients that trajectory optimisation needs pass through them
 exactly (the prior's constant gradient added to the GP's).
@@ -28,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+import humanpred.dynamics.calibration as cal
 from humanpred._io import NPZ_READ_ERRORS, atomic_savez, check_format, read_npz_header
 from humanpred.data.windows import check_trajectories, make_windows
 from humanpred.dynamics.encoding import WINDOW_ENCODINGS, WindowEncoding, check_window_encoding
@@ -46,7 +50,7 @@ from humanpred.gp.exact import GP_FORMAT, GP_FORMAT_VERSION, TrajectoryGP
 STATE_REPRESENTATIONS = WINDOW_ENCODINGS  # deprecated name of the window encodings (kept for one release)
 GP_KINDS = ("exact", "sparse")
 DYNAMICS_FORMAT = "humanpred.gp_dynamics"
-DYNAMICS_FORMAT_VERSION = 2  # 2: prior mean, GP kind; version-1 files (no prior, "representation") load as is
+DYNAMICS_FORMAT_VERSION = 3  # 3: calibration; 2: prior mean, GP kind; older files load (s = c = 1, no prior)
 #: Upper bound of alpha1 (normalised output units: the targets have unit RMS). The default TrajectoryGP bound
 #: (1e4 x the target variance) let alpha1 run to it, a high-amplitude regressor that extrapolates instead of
 #: reverting to the prior; 10 keeps the GP's prior variance within an order of magnitude of the data's.
@@ -79,9 +83,19 @@ class GPDynamics:
         gp: ``"exact"`` (TrajectoryGP) or ``"sparse"`` (SparseTrajectoryGP with ``n_inducing`` windows).
         n_inducing: M, inducing windows of the sparse GP.
         representation: deprecated alias of ``window_encoding``.
+        calibrate: choose the residual weight, the variance scale and (``mean="linear"``) the prior's ridge
+            penalty by held-out-group cross-validation (:mod:`humanpred.dynamics.calibration`); False: s = c = 1.
+        calibration_folds: folds of that cross-validation (groups or trajectories held out together).
+        calibration_objective: ``"mean"`` (mean held-out ratio to constant velocity) or ``"worst"`` (the
+            worst held-out fold's), see :mod:`humanpred.dynamics.calibration`.
+        calibration_horizon: D of its held-out rollouts (steps).
+        calibration_windows: held-out windows per fold for the mean (half of them, at most 30, for the variance).
 
     Learned (after fit): ``dim_`` (d), ``gp_``, ``encoding_``, ``prior_`` (AffineMean or None), ``in_mean_``,
-    ``in_scale_``, ``out_mean_``, ``out_scale_`` (d,), ``n_windows_``.
+    ``in_scale_``, ``out_mean_``, ``out_scale_`` (d,), ``n_windows_``, ``residual_weight_`` (s),
+    ``variance_scale_`` (c0), ``variance_speed_power_`` (p), ``variance_speed_ref_`` (v_ref, state units per
+    frame), ``variance_accel_power_`` (q), ``variance_accel_ref_`` (a_ref, per frame^2), ``calibration_`` (how
+    they were chosen, a JSON-serialisable dict; {} without).
     """
 
     def __init__(
@@ -97,6 +111,11 @@ class GPDynamics:
         gp: str = "exact",
         n_inducing: int = 500,
         representation: str | None = None,
+        calibrate: bool = False,
+        calibration_folds: int = 5,
+        calibration_horizon: int = 30,
+        calibration_windows: int = 60,
+        calibration_objective: str = "mean",
     ) -> None:
         if representation is not None:
             warnings.warn("GPDynamics(representation=) is now GPDynamics(window_encoding=); the old name goes "
@@ -113,6 +132,7 @@ class GPDynamics:
             raise InputError(f"max_windows must be >= 2, got {max_windows}")
         if n_inducing < 1:
             raise InputError(f"n_inducing must be >= 1, got {n_inducing}")
+        cal.check_settings(calibration_folds, calibration_horizon, calibration_windows, calibration_objective)
         self.history = int(history)
         self.window_encoding = window_encoding
         self.normalize = bool(normalize)
@@ -121,6 +141,10 @@ class GPDynamics:
         self.optimize = bool(optimize)
         self.gp_options = dict(gp_options or {})
         self.mean, self.gp, self.n_inducing = mean, gp, int(n_inducing)
+        self.calibrate, self.calibration_folds = bool(calibrate), int(calibration_folds)
+        self.calibration_horizon, self.calibration_windows = int(calibration_horizon), int(calibration_windows)
+        self.calibration_objective = calibration_objective
+        cal.reset(self)  # the calibration state (cal.STATE) and calibration_
         self.gp_: Any = None
         self.dim_: int | None = None
         self.prior_: AffineMean | None = None
@@ -144,7 +168,7 @@ class GPDynamics:
         return self.encoding_.encode(windows)
 
     def _decode(self, windows: np.ndarray, y: np.ndarray) -> np.ndarray:
-        out = self.encoding_.decode(windows, y)
+        out = self.encoding_.decode(windows, self.residual_weight_ * y)  # s weights the GP residual
         return out if self.prior_ is None else out + self._offset(windows)
 
     # normalisation arrays (d,) in state units, None before fit (read by trajopt, the viewer and tests)
@@ -166,9 +190,22 @@ class GPDynamics:
         return cls(**opts)
 
     # ---- fitting --------------------------------------------------------------------------------
-    def fit(self, trajectories: Sequence[np.ndarray]) -> GPDynamics:
-        """Fit on a list of (n_frames_i, d) trajectories; windows of T + 1 frames are drawn from them."""
+    def fit(self, trajectories: Sequence[np.ndarray], groups: Sequence[Any] | None = None) -> GPDynamics:
+        """Fit on a list of (n_frames_i, d) trajectories; windows of T + 1 frames are drawn from them.
+
+        groups: one label per trajectory (e.g. its motion class), used only with ``calibrate``: the
+        cross-validation holds out whole groups (without groups, or with one, whole trajectories)."""
         trajs = check_trajectories(trajectories, min_length=self.history + 1)
+        cal.reset(self)
+        if not self.calibrate:
+            return self._fit_core(trajs)
+        cal.calibrate(self, trajs, groups)  # fits self (with the chosen ridge penalty), then s and c
+        return self
+
+    def _fit_core(self, trajs: list[np.ndarray], penalty: float | None = None,
+                  fixed_gp: tuple[dict[str, Any], np.ndarray | None] | None = None) -> GPDynamics:
+        """The fit itself: prior (ridge ``penalty`` fixed if given), encoding, GP. ``fixed_gp`` =
+        (hyperparameters, inducing windows in relative state units or None) reuses them without optimising."""
         n_win = None if self.gp == "sparse" else self.max_windows
         win = make_windows(trajs, self.history, 1, n_windows=n_win, seed=self.seed)
         if len(win) < 2:
@@ -179,7 +216,7 @@ class GPDynamics:
         past, nxt = win.past, win.future[:, 0, :]
         if self.mean == "linear":  # the closed-form prior sees every window, the exact GP a subset
             full = make_windows(trajs, self.history, 1, n_windows=None, seed=self.seed)
-            self.prior_ = fit_prior_mean("linear", full.past, full.future[:, 0, :])
+            self.prior_ = fit_prior_mean("linear", full.past, full.future[:, 0, :], penalty)
         else:
             self.prior_ = fit_prior_mean(self.mean, past, nxt)
         self.dim_ = past.shape[2]
@@ -188,7 +225,17 @@ class GPDynamics:
         raw = nxt - self._offset(past)
         enc.fit(past, raw)
         gp = self._new_gp()
-        self.gp_ = gp.fit(enc.encode(past), enc.targets(past, raw), optimize=self.optimize)
+        X, Y = enc.encode(past), enc.targets(past, raw)
+        if fixed_gp is None:
+            self.gp_ = gp.fit(X, Y, optimize=self.optimize)
+        else:
+            hyper, inducing = fixed_gp
+            for k, v in hyper.items():
+                setattr(gp, k, v)
+            if inducing is None:
+                self.gp_ = gp.fit(X, Y, optimize=False)
+            else:
+                self.gp_ = gp.fit(X, Y, optimize=False, inducing=(inducing - enc.in_mean_) / enc.in_scale_)
         self.n_windows_ = len(win)
         return self
 
@@ -239,7 +286,7 @@ class GPDynamics:
         """
         w = self._check(windows)
         y, v, dy, dv = self.gp_.predict_with_gradients(self._encode(w))
-        dmean = self.encoding_.output_gradient(dy)  # through x(w) and r(w)
+        dmean = self.encoding_.output_gradient(self.residual_weight_ * dy)  # through x(w) and r(w); s of _decode
         if self.prior_ is not None:  # d(m0 - r)/dw: r's term cancels the one output_gradient added
             dmean += self.prior_.gradient(len(w))
             if self.window_encoding == "relative":
@@ -255,7 +302,8 @@ class GPDynamics:
             return_var: also the variance (False skips it: the mean-only path is about 10x faster).
 
         Returns:
-            mean (D, d) in state units; var (D,) the GP variance of each step's window (eq. 3), or None.
+            mean (D, d) in state units; var (D,) the GP variance of each step's window (eq. 3) times the
+            variance scale c (1 unless calibrated), or None.
         """
         mean, var = self.rollout_batch(np.asarray(past, dtype=np.float64)[None], steps, return_var)
         return mean[0], (None if var is None else var[0])
@@ -269,7 +317,7 @@ class GPDynamics:
         right-hand sides instead of D solves)."""
         if int(steps) != steps or steps < 1:
             raise InputError(f"steps must be a positive integer, got {steps!r}")
-        w = self._check(pasts).copy()
+        w = pasts_w = self._check(pasts).copy()
         B, T, d = w.shape
         means = np.empty((B, int(steps), d))
         inputs = np.empty((int(steps), B, T, d)) if return_var else None
@@ -287,26 +335,29 @@ class GPDynamics:
         if inputs is None:
             return means, None
         _, var = self.gp_.predict(inputs.reshape(-1, T, d), return_var=True)
-        return means, var.reshape(int(steps), B).T
+        return means, cal.rollout_scale(self, pasts_w)[:, None] * var.reshape(int(steps), B).T
 
     def sample(self, past: np.ndarray, steps: int, n: int, seed: int = 0, noise: bool = False) -> np.ndarray:
-        """n stochastic rollouts: each next state drawn from N(mean, var * out_scale^2) (eq. 4 sampled).
+        """n stochastic rollouts: each next state drawn from N(mean, c var out_scale^2) (eq. 4 sampled).
 
         With ``noise`` the observation noise 1/beta is added to the latent variance (the predictive of a
-        measured next state, what calibration against recorded motion needs).
+        measured next state, what calibration against recorded motion needs); c is the variance scale.
+        past may be (B, T', d): then the B * n rollouts come window by window (rows b * n ... b * n + n - 1).
 
         Returns:
-            (n, D, d) sampled future states in state units.
+            (n, D, d) (or (B * n, D, d)) sampled future states in state units.
         """
         if n < 1:
             raise InputError(f"n must be >= 1, got {n}")
         rng = np.random.default_rng(seed)
         w = np.repeat(self._check(past), n, axis=0)
         extra = 1.0 / float(self.gp_.beta) if noise else 0.0
+        c = cal.rollout_scale(self, w)  # the variance scale, set by each rollout's observed window
         out = []
         for _ in range(int(steps)):
             mean, v = self.predict_next(w)
-            nxt = mean + np.sqrt(v + extra)[:, None] * self.out_scale_ * rng.standard_normal(mean.shape)
+            sd = np.sqrt(c * (v + extra))[:, None] * self.out_scale_
+            nxt = mean + sd * rng.standard_normal(mean.shape)
             out.append(nxt)
             w = np.concatenate([w[:, 1:], nxt[:, None]], axis=1)
         return np.stack(out, axis=1)
@@ -325,6 +376,7 @@ class GPDynamics:
             "n_windows": self.n_windows_,
             "gp": gp_json,
             "prior": None if self.prior_ is None else {"name": self.prior_.name, "info": self.prior_.info},
+            "calibration": cal.to_header(self),
             "extra": extra or {},
         }
         arrays = {f"gp__{k}": v for k, v in gp_arrays.items()}
@@ -362,6 +414,7 @@ class GPDynamics:
                 prior = header.get("prior")
                 if prior is not None:
                     self.prior_ = AffineMean(prior["name"], z["prior_A"], z["prior_b"], prior.get("info"))
+                cal.from_header(self, header.get("calibration"), path)  # none before version 3: uncalibrated
                 self.dim_ = int(header["dim"])
                 self.n_windows_ = int(header["n_windows"])
                 self.extra_ = dict(header.get("extra", {}))
@@ -387,4 +440,9 @@ class GPDynamics:
             "mean": self.mean,
             "gp": self.gp,
             "n_inducing": self.n_inducing,
+            "calibrate": self.calibrate,
+            "calibration_folds": self.calibration_folds,
+            "calibration_horizon": self.calibration_horizon,
+            "calibration_windows": self.calibration_windows,
+            "calibration_objective": self.calibration_objective,
         }

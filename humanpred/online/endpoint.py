@@ -25,6 +25,7 @@ from data. ``humanpred fit`` fits one on reaching data and stores it in the mode
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -37,6 +38,17 @@ ENDPOINT_FORMAT, ENDPOINT_FORMAT_VERSION = "humanpred.endpoint_model", 1
 GOAL_LIKELIHOODS = ("auto", "cost", "endpoint", "endpoint+cost")
 #: Where ``humanpred fit`` stores the endpoint model in a model file's header (``extra``).
 ENDPOINT_KEY = "goal_endpoint_model"
+
+
+@lru_cache(maxsize=16)
+def _derivative_rows(window: int, fps: float) -> np.ndarray:
+    """(2, window): rows that map the last ``window`` positions to velocity and acceleration at the newest (a
+    least-squares quadratic; computed once per (window, fps), not at every posterior refresh)."""
+    t = (np.arange(window) - (window - 1)) / float(fps)
+    V = np.stack([np.ones_like(t), t, 0.5 * t * t], axis=1)  # p(t) = c0 + v t + a t^2 / 2
+    rows = np.linalg.pinv(V)[1:]
+    rows.flags.writeable = False
+    return rows
 
 
 class EndpointModel:
@@ -61,19 +73,13 @@ class EndpointModel:
     def is_fitted(self) -> bool:
         return hasattr(self, "coef_")
 
-    def _derivative_rows(self, fps: float) -> np.ndarray:
-        """(2, window): rows that map the last ``window`` positions to velocity and acceleration at the newest."""
-        t = (np.arange(self.window) - (self.window - 1)) / float(fps)
-        V = np.stack([np.ones_like(t), t, 0.5 * t * t], axis=1)  # p(t) = c0 + v t + a t^2 / 2
-        return np.linalg.pinv(V)[1:]
-
     def features(self, wrist: np.ndarray, fps: float | None = None) -> np.ndarray:
         """phi = [v; a] (..., 6) from wrist positions (..., n, 3), n >= window (the last ``window`` are used)."""
         fps = float(fps if fps is not None else self._require_fit().fps_)
         w = np.asarray(wrist, dtype=np.float64)
         if w.ndim < 2 or w.shape[-1] != 3 or w.shape[-2] < self.window:
             raise InputError(f"wrist positions have shape {w.shape}; expected (..., n >= {self.window}, 3)")
-        va = np.einsum("rl,...lc->...rc", self._derivative_rows(fps), w[..., -self.window :, :])
+        va = np.einsum("rl,...lc->...rc", _derivative_rows(self.window, fps), w[..., -self.window :, :])
         return va.reshape(*va.shape[:-2], 6)
 
     def fit(self, tracks: Sequence[np.ndarray], goals: Sequence[np.ndarray], fps: float) -> EndpointModel:

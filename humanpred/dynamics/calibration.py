@@ -190,8 +190,9 @@ def rollout_scale(model: Any, windows: np.ndarray) -> np.ndarray:
 
 
 def _held_out_z(models: list[Any], folds: list[HeldOut], n_windows: int, seed: int
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """abs(truth - sample mean) / sample sd, the sample sd, and the start window's speed, per held-out coordinate."""
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """abs(truth - sample mean) / sample sd, the sample sd, and the start window's speed and acceleration, per
+    held-out coordinate."""
     z, sd_all, speed, accel = [], [], [], []
     for k, (m, f) in enumerate(zip(models, folds, strict=True)):
         past, truth = f.past[:n_windows], f.future[:n_windows]

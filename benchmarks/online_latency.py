@@ -95,7 +95,7 @@ def main() -> None:
     out["replay_ms"] = {k: pct(v) for k, v in stages.items()}
     # the same work done offline, in the same run (the machine is shared: ratios are what to trust)
     from humanpred.kinematics.ik import fit_ik
-    from humanpred.online.calibration import IK_LANDMARKS, ReachFrame, StreamIK
+    from humanpred.online.calibration import COLD_START_EVALUATIONS, IK_LANDMARKS, ReachFrame, StreamIK
 
     ref_ik = []
     for clip in clips[:2]:
@@ -110,22 +110,36 @@ def main() -> None:
         t0 = time.perf_counter()
         model.predict(window, 30)
         ref_roll.append(1e3 * (time.perf_counter() - t0))
-    # the stream IK alone, its frames split into the calibration second and the rest
-    ik_rows = []
+    # the stream IK alone, its frames split into the calibration second and the rest; beside it the same
+    # stream without the per-frame evaluation budget (fit_ik's 100), to see what the budget costs in accuracy
+    ik_rows, q_budget, q_full, budget = [], [], [], None
     for clip in clips:
         rf, ik = ReachFrame(), StreamIK(online.human_model, fps=clip.fps)
+        full = StreamIK(online.human_model, fps=clip.fps, max_nfev=COLD_START_EVALUATIONS)
+        budget = ik.max_nfev
         frames = [f for f, _ in clip_frames(clip)]
         rf.observe(frames[0])
         for f in frames:
             calibrated = ik.calibrated
             local = {k: rf.apply(np.asarray(v)) for k, v in f.items()}
             t0 = time.perf_counter()
-            ik.solve(local)
-            ik_rows.append((1e3 * (time.perf_counter() - t0), calibrated))
+            q, info = ik.solve(local)
+            ik_rows.append((1e3 * (time.perf_counter() - t0), calibrated, info.get("nfev", 0.0)))
+            q_budget.append(q)
+            q_full.append(full.solve(local)[0])
     ik_ms = np.array([r[0] for r in ik_rows])
     ik_cal = np.array([r[1] for r in ik_rows], bool)
     out["stream_ik_ms"] = {"all": pct(list(ik_ms)), "calibrated": pct(list(ik_ms[ik_cal])),
                            "calibrating": pct(list(ik_ms[~ik_cal]))}
+    both = [i for i, (a, b) in enumerate(zip(q_budget, q_full, strict=True)) if a is not None and b is not None]
+    hm = online.human_model
+    gap = np.linalg.norm(hm.frame_positions(np.array([q_budget[i] for i in both]))
+                         - hm.frame_positions(np.array([q_full[i] for i in both])), axis=2)  # (n, 3 arm joints)
+    out["stream_ik_budget"] = {
+        "evaluations": budget, "frames": len(ik_rows),
+        "fraction_at_budget": float(np.mean([r[2] >= budget for r in ik_rows])),
+        "arm_joint_gap_to_unbudgeted_mm": {"mean": 1e3 * float(gap.mean()), "p99": 1e3 * float(np.percentile(gap, 99)),
+                                           "max": 1e3 * float(gap.max())}}
     out["offline_reference_ms"] = {"fit_ik_per_frame_mean": float(np.mean(ref_ik)),
                                    "ja_multistep_predict_D30": pct(ref_roll)}
 
@@ -175,6 +189,10 @@ def main() -> None:
           f"p50 {ref['ja_multistep_predict_D30']['p50']:.2f} p99 {ref['ja_multistep_predict_D30']['p99']:.2f} ms")
     for k, v in out["stream_ik_ms"].items():
         print(f"{'stream ik ' + k:>22} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")
+    b = out["stream_ik_budget"]
+    g = b["arm_joint_gap_to_unbudgeted_mm"]
+    print(f"stream ik budget {b['evaluations']} evaluations: {100 * b['fraction_at_budget']:.1f} % of frames reach it; "
+          f"shoulder/elbow/wrist vs unbudgeted: mean {g['mean']:.2f} mm, p99 {g['p99']:.2f} mm, max {g['max']:.1f} mm")
     v = out["trajopt_refresh_ms"]
     print(f"{'goal (trajopt)':>16} {v['p50']:8.1f} {v['p99']:8.1f} {v['n']:6d}")
     r = out["realtime"]

@@ -118,6 +118,22 @@ def test_stream_ik_matches_offline_fit_ik_after_calibration():
     assert q is None and info["converged"] == 0.0
 
 
+def test_stream_ik_keeps_its_evaluation_budget_after_the_cold_first_frame():
+    model = default_model()
+    data = open_dataset("synthetic-reaches", "joint_angles", n_trajectories=9)
+    P = model.frame_positions(data.trajectories[8], IK_LANDMARKS)
+    frames = [{f: P[i, k] for k, f in enumerate(IK_LANDMARKS)} for i in range(len(P))]
+    ik = StreamIK(model, fps=FPS, calibration_s=0.05, max_nfev=3)
+    infos = [ik.solve(f)[1] for f in frames]
+    assert infos[0]["nfev"] > 3  # the cold start from the neutral pose is not cut short
+    assert max(i["nfev"] for i in infos[1:]) <= 3
+    # cut short at the start, the warm start catches up: the wrist tracks its target within 1 mm later on
+    assert max(i["residual_m"] for i in infos[20:]) < 1e-3
+    assert not all(i["converged"] for i in infos)  # some frame did stop at the budget
+    with pytest.raises(InputError, match="max_nfev"):
+        StreamIK(model, max_nfev=1)
+
+
 # ---- replay equals the offline predictor -------------------------------------------------------------
 @pytest.mark.parametrize("rep", ["wrist", "arm"])
 def test_replay_predictions_equal_the_offline_predictor_exactly(fitted, rep):

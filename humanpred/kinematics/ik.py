@@ -111,11 +111,13 @@ def fit_segment_lengths(
         if d.size == 0:
             notes.append(f"{key} length not fitted (no frame with finite {a!r} and {b!r})")
             continue
-        off = float(np.median(d)) - default[key]
+        d = np.sort(d)  # the median (np.median's value; its overhead is ~40 us, a stream calls this each frame)
+        med = 0.5 * float(d[(d.size - 1) // 2] + d[d.size // 2])
+        off = med - default[key]
         j = idx[k]
         lo, hi = model.lower[j], model.upper[j]
         if not lo <= off <= hi:
-            notes.append(f"{key} length {np.median(d):.4f} m is outside the model's range "
+            notes.append(f"{key} length {med:.4f} m is outside the model's range "
                          f"[{default[key] + lo:.4f}, {default[key] + hi:.4f}] m; clipped")
             off = float(np.clip(off, lo, hi))
         base[k] = off

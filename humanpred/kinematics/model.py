@@ -174,10 +174,14 @@ class HumanModel:
         return [self.joint_index(n) for n in LENGTH_JOINTS]
 
     def default_segment_lengths(self) -> dict[str, float]:
-        """Segment lengths (m) at zero length offset: shoulder-elbow and elbow-wrist distances."""
-        q = self.neutral()
-        s, e, w = (self.frame_position(f, q) for f in ARM_FRAMES)
-        return {"upper_arm": float(np.linalg.norm(e - s)), "forearm": float(np.linalg.norm(w - e))}
+        """Segment lengths (m) at zero length offset: shoulder-elbow and elbow-wrist distances (computed once:
+        they are fixed by the URDF; the IK of a stream asks for them at every calibration frame)."""
+        if getattr(self, "_default_lengths", None) is None:
+            q = self.neutral()
+            s, e, w = (self.frame_position(f, q) for f in ARM_FRAMES)
+            self._default_lengths = (float(np.linalg.norm(e - s)), float(np.linalg.norm(w - e)))
+        upper, fore = self._default_lengths
+        return {"upper_arm": upper, "forearm": fore}
 
     def segment_lengths(self, q: np.ndarray) -> dict[str, float]:
         """Segment lengths (m) at configuration q (default length + offset)."""

@@ -10,6 +10,16 @@
   elbow-wrist distances, :func:`~humanpred.kinematics.ik.fit_segment_lengths`) or from a given calibration
   clip, and then held. Until then the running median of the frames so far is used and ``calibrated`` is
   False, so that a consumer can tell provisional joint angles from final ones.
+
+  Each warm-started frame has a budget of ``max_nfev`` model evaluations (default
+  :data:`STREAM_IK_EVALUATIONS`, 10): a real-time loop needs a bounded cost per frame. The first frame after a
+  reset starts cold from the neutral pose and gets fit_ik's 100 (about 20 are used). A frame that has not met the stopping test by then keeps its
+  best point (``converged`` 0 in the info) and the next frame, warm-started from it, carries on. Measured on
+  six HDM05 grabHighR test clips at 120 Hz (``benchmarks/online_latency.py``): 4 % of the frames reach the
+  budget; the shoulder, elbow and wrist differ from those of the unbudgeted IK (100 evaluations) by 0.1 mm on
+  average and 1.0 mm at the 99th percentile, the landmark residual not at all (its 99th percentile 56.3 mm,
+  the model's fit to the markers, in both); the IK's 99th-percentile time falls from 2.3 to 1.8 ms.
+  The offline :func:`~humanpred.kinematics.ik.fit_ik` keeps its 100 evaluations.
 """
 
 from __future__ import annotations
@@ -29,6 +39,10 @@ from humanpred.kinematics.model import HumanModel
 IK_LANDMARKS = ("pelvis", "thorax", "shoulder", "elbow", "wrist")
 #: Landmarks used for the reach frame's heading when present.
 HEADING_LANDMARKS = ("lhip", "rhip", "lshoulder")
+#: Model evaluations a warm-started stream frame may spend in the IK (see the module docstring).
+STREAM_IK_EVALUATIONS = 10
+#: ... and the first frame after a reset, which starts from the neutral pose (fit_ik's limit).
+COLD_START_EVALUATIONS = 100
 
 
 class ReachFrame:
@@ -95,12 +109,15 @@ class StreamIK:
         calibration_s: seconds of the stream whose median segment lengths are then held.
         calibration: optional {landmark: (n, 3)} positions (reach frame) to calibrate from up front.
         posture_weight: metres per radian, as in :func:`humanpred.kinematics.ik.fit_ik` (default 1e-3).
-        max_nfev: Levenberg-Marquardt evaluations per frame.
+        max_nfev: Levenberg-Marquardt model evaluations per frame, the real-time budget (see the module
+            docstring); 100 makes it :func:`~humanpred.kinematics.ik.fit_ik`'s limit.
     """
 
     def __init__(self, model: HumanModel | None = None, fps: float = 120.0, calibration_s: float = 1.0,
                  calibration: Mapping[str, np.ndarray] | None = None, posture_weight: float = 1e-3,
-                 max_nfev: int = 100) -> None:
+                 max_nfev: int = STREAM_IK_EVALUATIONS) -> None:
+        if int(max_nfev) < 2:
+            raise InputError(f"max_nfev must be >= 2 (one evaluation at the warm start, one step), got {max_nfev}")
         self.model = model if model is not None else HumanModel.load()
         self.n_calib = max(1, int(round(calibration_s * fps)))
         self.posture_weight, self.max_nfev = float(posture_weight), int(max_nfev)
@@ -117,7 +134,8 @@ class StreamIK:
     def reset(self) -> None:
         self.q_prev: np.ndarray | None = None
         self._mu = 1e-6
-        self.seen: list[np.ndarray] = []  # (5, 3) frames for the calibration
+        self._seen = np.empty((self.n_calib, len(IK_LANDMARKS), 3))  # the calibration frames so far
+        self._n_seen = 0
         self.calibrated = False
         self.q_ref = self.model.neutral()
         self.note = ""
@@ -130,13 +148,14 @@ class StreamIK:
         return self.model.segment_lengths(self.q_ref)
 
     def _calibrate(self, targets: np.ndarray) -> None:
-        self.seen.append(targets)
-        arr = np.stack(self.seen)
+        self._seen[self._n_seen] = targets
+        self._n_seen += 1
+        arr = self._seen[: self._n_seen]
         lengths, self.note = fit_segment_lengths(
             self.model, {f: arr[:, i] for i, f in enumerate(IK_LANDMARKS)})
         self.q_ref[self.model.length_indices] = lengths
-        if len(self.seen) >= self.n_calib:
-            self.calibrated, self.seen = True, []
+        if self._n_seen >= self.n_calib:
+            self.calibrated = True
 
     def solve(self, frame: Mapping[str, np.ndarray]) -> tuple[np.ndarray | None, dict[str, float]]:
         """Joint angles (nq,) for one frame of landmarks (reach frame, metres), or None when no IK
@@ -152,7 +171,9 @@ class StreamIK:
         if not self.calibrated:
             self._calibrate(T)
         m = self.model
+        budget = self.max_nfev
         if self.q_prev is None:  # first frame: the pelvis translation starts at the pelvis target
+            budget = max(budget, COLD_START_EVALUATIONS)
             q_prev = self.q_ref.copy()
             tr = [m.joint_index(j) for j in PELVIS_TRANSLATION]
             a = next(i for i in range(len(IK_LANDMARKS)) if mask[i])
@@ -163,7 +184,7 @@ class StreamIK:
             q_prev[m.length_indices] = self.q_ref[m.length_indices]
         self.problem.set_frame(q_prev, T, mask, self.q_ref, q_prev)
         x, converged, nfev = self.problem.solve_lm(np.clip(q_prev[self.free], self.lb, self.ub), self.lb,
-                                                   self.ub, self.max_nfev, mu0=self._mu)
+                                                   self.ub, budget, mu0=self._mu)
         self._mu = min(max(self.problem.mu_, 1e-6), 1e2)  # the next frame starts from this frame's damping
         q = q_prev.copy()
         q[self.free] = x

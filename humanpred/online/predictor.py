@@ -31,7 +31,7 @@ import numpy as np
 
 from humanpred.errors import InputError
 from humanpred.online.buffer import ResampledBuffer
-from humanpred.online.calibration import IK_LANDMARKS, ReachFrame, StreamIK
+from humanpred.online.calibration import IK_LANDMARKS, STREAM_IK_EVALUATIONS, ReachFrame, StreamIK
 from humanpred.online.endpoint import resolve_endpoint_model
 from humanpred.online.goals import (
     DEFAULT_GOAL_HORIZON,
@@ -141,6 +141,7 @@ class OnlinePredictor:
         goal_every: frames between in-line refreshes (threaded=False).
         calibration: {landmark: (n, 3)} positions (reach frame) to calibrate the segment lengths from, else the
             stream's first ``calibration_s`` seconds.
+        ik_evaluations: the joint-angle IK's budget of model evaluations per frame (StreamIK's ``max_nfev``).
         max_gap_s: longest sampling gap bridged by interpolation (default 4 model frames).
         human_model: the HumanModel (default the bundled one).
     """
@@ -151,7 +152,8 @@ class OnlinePredictor:
                  tau: float = DEFAULT_TAU, goal_method: str = "linearized", onset_normalization: bool = False,
                  threaded: bool = True, goal_every: int = 12, calibration: Mapping[str, np.ndarray] | None = None,
                  calibration_s: float = 1.0, max_gap_s: float | None = None, human_model: Any = None,
-                 goal_likelihood: str = "auto", endpoint_model: Any = None, endpoint_tau: float = 1.0) -> None:
+                 goal_likelihood: str = "auto", endpoint_model: Any = None, endpoint_tau: float = 1.0,
+                 ik_evaluations: int = STREAM_IK_EVALUATIONS) -> None:
         self.dynamics, self.representation, self.fps = _load_model(model, fps)
         self.endpoint = resolve_endpoint_model(endpoint_model, self.dynamics, self.fps, goal_likelihood)
         if goal_likelihood == "auto":
@@ -178,7 +180,8 @@ class OnlinePredictor:
             from humanpred.representation import default_model
 
             self.human_model = human_model or default_model()
-            self.ik = StreamIK(self.human_model, fps=self.fps, calibration_s=calibration_s, calibration=calibration)
+            self.ik = StreamIK(self.human_model, fps=self.fps, calibration_s=calibration_s, calibration=calibration,
+                               max_nfev=ik_evaluations)
         self.goal_costs = None
         if self._goals_raw is not None:
             self.goal_costs = GoalCosts(self.dynamics, self.representation, horizon=goal_horizon,

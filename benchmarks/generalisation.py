@@ -270,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="GPDynamics(calibrate=True): residual weight, variance scale and ridge penalty by "
                          "leave-training-classes-out cross-validation (the training classes are the groups)")
     ap.add_argument("--calibration-folds", type=int, default=5, help="folds of --calibrate (classes held out together)")
-    ap.add_argument("--calibration-objective", default="mean", choices=["mean", "worst"],
+    ap.add_argument("--calibration-objective", default="mean", choices=["mean", "worst", "guarded"],
                     help="--calibrate's objective over the held-out folds: mean or worst ratio to vel_pred")
     ap.add_argument("--seed", type=int, default=0)
     add_scheduler_options(ap, work="the folds")

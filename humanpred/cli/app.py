@@ -21,6 +21,7 @@ from humanpred.cli.options import add_scheduler_options
 from humanpred.cli.sources import add_source_arguments, input_paths
 from humanpred.cli.sources import sources as cli_sources
 from humanpred.data.sources import describe_sources
+from humanpred.dynamics.calibration import OBJECTIVES as CALIBRATION_OBJECTIVES
 from humanpred.errors import HumanPredError, InputError
 
 DEFAULT_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep"
@@ -277,9 +278,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--calibrate", action="store_true",
                    help="choose the GP residual's weight, the variance scale and the linear prior's ridge penalty by "
                    "cross-validation over held-out motion classes of the data (one class: held-out trajectories)")
-    p.add_argument("--calibration-objective", default="worst", choices=["mean", "worst"],
+    p.add_argument("--calibration-objective", default="worst", choices=list(CALIBRATION_OBJECTIVES),
                    help="--calibrate's objective over held-out folds: the worst (default) or the mean ratio of the "
-                   "D = 30 rollout error to constant velocity")
+                   "D = 30 rollout error to constant velocity, or 'guarded': the mean among the choices whose "
+                   "worst fold is no worse than constant velocity")
     p.add_argument("--optimizer", default="cg", choices=["cg", "lbfgsb"], help="hyperparameter optimiser")
     p.add_argument("--max-iter", type=int, default=200, help="optimiser iterations (default 200)")
     p.add_argument("--allow-few-windows", action="store_true",

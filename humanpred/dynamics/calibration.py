@@ -5,9 +5,9 @@ when a person does something new: the training trajectories are split into folds
 motion class; without groups, by trajectory), and for each fold a model fitted on the other folds rolls out
 D steps (eq. 4) on windows of the held-out fold. Three numbers are chosen from these held-out rollouts:
 
-1. the linear prior's ridge penalty g (``mean="linear"`` only): the g of
-   :data:`~humanpred.dynamics.means.RIDGE_GRID` whose prior-only D-step rollouts have the lowest held-out
-   error. The window-level leave-one-out of the prior's own fit picks a small penalty, because neighbouring
+1. the linear prior's ridge penalty g (``mean="linear"`` only): the g of :data:`CALIBRATION_RIDGE_GRID`
+   (1e-8 to 1e6, the top practically constant velocity) whose prior-only D-step rollouts have the lowest
+   held-out error. The window-level leave-one-out of the prior's own fit picks a small penalty, because neighbouring
    windows of one trajectory are almost the same; a held-out group tells how far the AR coefficients carry to
    other motions;
 2. the residual weight s in [0, 1] (grid :data:`RESIDUAL_GRID`): the mean becomes m0 + r + s * GP residual
@@ -26,9 +26,10 @@ D steps (eq. 4) on windows of the held-out fold. Three numbers are chosen from t
 
 The errors are the mean Euclidean distance over the D steps in state units, divided per fold by the
 constant-velocity extrapolation's (so that fast motions do not outweigh slow ones). The objective over folds
-(``objective``) is their mean ratio to vel_pred (``"mean"``) or the worst fold's (``"worst"``: the choice
+(``objective``) is their mean ratio to vel_pred (``"mean"``), the worst fold's (``"worst"``: the choice
 that is safest for the group the model fits worst, as the target "no unseen class worse than constant
-velocity" asks). Fold models reuse the full fit's GP hyperparameters (and inducing
+velocity" asks), or the mean among the choices whose worst fold is no worse than constant velocity
+(``"guarded"``, falling back to ``"worst"`` when none is). Fold models reuse the full fit's GP hyperparameters (and inducing
 windows), so each costs one posterior solve, not a hyperparameter search.
 """
 
@@ -40,11 +41,18 @@ from typing import Any
 import numpy as np
 
 from humanpred.data.windows import make_windows
+from humanpred.dynamics.means import RIDGE_GRID
 from humanpred.errors import InputError, ModelFileError, UnknownNameError
 
 #: Residual weights s tried (prediction = prior + s * GP residual).
 RESIDUAL_GRID = np.linspace(0.0, 1.0, 11)
-OBJECTIVES = ("mean", "worst")
+OBJECTIVES = ("mean", "worst", "guarded")
+#: The ``"guarded"`` objective's bound on the worst held-out fold's ratio to constant velocity.
+GUARD = 1.0
+#: Relative ridge penalties of the linear prior tried on the held-out folds: the leave-one-out grid
+#: (:data:`~humanpred.dynamics.means.RIDGE_GRID`, up to 100) and on to 1e6, where the prior is constant
+#: velocity to within 1e-4 of its coefficients (on the HDM05 classes the worst fold kept improving at 100).
+CALIBRATION_RIDGE_GRID = np.concatenate([RIDGE_GRID, np.logspace(2.5, 6.0, 8)])
 Z90 = 1.6448536269514722  # the standard normal's 95 % quantile: a central 90 % interval is mean +- Z90 std
 N_SAMPLES = 30  # sampled rollouts per held-out window for the variance scale
 SPEED_POWERS = np.array([0.0, 0.5, 1.0, 1.5, 2.0])  # p tried in the speed-dependent variance scale
@@ -123,11 +131,18 @@ class HeldOut:
             self.vel_error = max(mean_error(velocity_rollout(self.past, horizon), self.future), 1e-12)
 
 
-def _aggregate(ratios: np.ndarray, objective: str) -> np.ndarray:
-    """(folds, grid) held-out ratios -> (grid,) objective: their mean, or their maximum (the worst fold)."""
+def _best(ratios: np.ndarray, objective: str) -> int:
+    """(folds, grid) held-out ratios -> the chosen grid index: the lowest mean over the folds (``"mean"``), the
+    lowest worst fold (``"worst"``), or the lowest mean among the choices whose worst fold is at most
+    :data:`GUARD` (``"guarded"``; the ``"worst"`` choice when there is none)."""
     if objective not in OBJECTIVES:
         raise InputError(f"calibration objective must be one of {', '.join(OBJECTIVES)}, not {objective!r}")
-    return ratios.max(axis=0) if objective == "worst" else ratios.mean(axis=0)
+    mean, worst = ratios.mean(axis=0), ratios.max(axis=0)
+    if objective == "mean":
+        return int(np.argmin(mean))
+    if objective == "guarded" and np.any(worst <= GUARD):
+        return int(np.argmin(np.where(worst <= GUARD, mean, np.inf)))
+    return int(np.argmin(worst))
 
 
 def choose_ridge(folds: list[HeldOut], history: int, grid: np.ndarray, objective: str = "mean"
@@ -141,7 +156,7 @@ def choose_ridge(folds: list[HeldOut], history: int, grid: np.ndarray, objective
         priors = linear_autoregressive_path(win.past, win.future[:, 0, :], grid)
         D = f.future.shape[1]
         ratios[i] = [mean_error(affine_rollout(p, f.past, D), f.future) / f.vel_error for p in priors]
-    best = int(np.argmin(_aggregate(ratios, objective)))
+    best = _best(ratios, objective)
     return float(grid[best]), {"ridge_grid": np.asarray(grid).tolist(), "ridge_ratio": ratios.mean(0).tolist(),
                                "ridge_ratio_worst": ratios.max(0).tolist(), "ridge_lambda_relative": float(grid[best])}
 
@@ -155,7 +170,7 @@ def choose_residual_weight(models: list[Any], folds: list[HeldOut], grid: np.nda
             m.residual_weight_ = float(s)
             pred, _ = m.rollout_batch(f.past, f.future.shape[1], return_var=False)
             ratios[i, j] = mean_error(pred, f.future) / f.vel_error
-    best = int(np.argmin(_aggregate(ratios, objective)))
+    best = _best(ratios, objective)
     return float(grid[best]), {"residual_grid": np.asarray(grid).tolist(), "residual_ratio": ratios.mean(0).tolist(),
                                "residual_ratio_worst": ratios.max(0).tolist(),
                                "residual_ratio_per_fold": ratios[:, best].tolist()}
@@ -250,8 +265,6 @@ def fold_model(model: Any, train: list[np.ndarray], penalty: float | None) -> An
 
 def calibrate(model: Any, trajs: list[np.ndarray], groups: Sequence[Any] | None) -> None:
     """GPDynamics.fit with ``calibrate``: the ridge penalty, then the fit, then s and c (see the module)."""
-    from humanpred.dynamics.means import RIDGE_GRID
-
     held = group_folds(len(trajs), groups, model.calibration_folds, model.seed)
     folds = [HeldOut(trajs, h, model.history, model.calibration_horizon, model.calibration_windows, model.seed + k)
              for k, h in enumerate(held)]
@@ -265,7 +278,7 @@ def calibrate(model: Any, trajs: list[np.ndarray], groups: Sequence[Any] | None)
                             "held_out_groups": [sorted({str(groups[i]) for i in h}) for h in held] if groups else None}
     penalty = None
     if model.mean == "linear":
-        penalty, info_r = choose_ridge(folds, model.history, RIDGE_GRID, model.calibration_objective)
+        penalty, info_r = choose_ridge(folds, model.history, CALIBRATION_RIDGE_GRID, model.calibration_objective)
         info.update(info_r)
     model._fit_core(trajs, penalty=penalty)
     models = [fold_model(model, f.train, penalty) for f in folds]

@@ -86,8 +86,9 @@ class GPDynamics:
         calibrate: choose the residual weight, the variance scale and (``mean="linear"``) the prior's ridge
             penalty by held-out-group cross-validation (:mod:`humanpred.dynamics.calibration`); False: s = c = 1.
         calibration_folds: folds of that cross-validation (groups or trajectories held out together).
-        calibration_objective: ``"mean"`` (mean held-out ratio to constant velocity) or ``"worst"`` (the
-            worst held-out fold's), see :mod:`humanpred.dynamics.calibration`.
+        calibration_objective: ``"mean"`` (mean held-out ratio to constant velocity), ``"worst"`` (the
+            worst held-out fold's) or ``"guarded"`` (the mean, among the choices whose worst fold is <= 1), see
+            :mod:`humanpred.dynamics.calibration`.
         calibration_horizon: D of its held-out rollouts (steps).
         calibration_windows: held-out windows per fold for the mean (half of them, at most 30, for the variance).
 

@@ -182,3 +182,36 @@ def test_the_worst_objective_protects_the_worst_fold():
     assert s_worst == cal.RESIDUAL_GRID[int(np.argmin(worst))]
     with pytest.raises(UnknownNameError, match="worst"):
         GPDynamics(calibration_objective="median")
+
+
+def test_the_guarded_objective_takes_the_best_mean_whose_worst_fold_is_at_most_one():
+    # three choices over two folds: the best mean breaks the guard, the best worst has a poor mean
+    ratios = np.array([[0.50, 0.80, 0.95],
+                       [1.20, 0.99, 0.97]])
+    assert cal._best(ratios, "mean") == 0
+    assert cal._best(ratios, "worst") == 2
+    assert cal._best(ratios, "guarded") == 1  # mean 0.895 beside 0.96, worst 0.99 <= 1
+    # no choice within the guard: the worst-fold rule
+    assert cal._best(ratios + 0.5, "guarded") == 2
+    # the held-out folds of the rule above, through choose_residual_weight (one fold wants s = 1)
+    rng = np.random.default_rng(2)
+    past = rng.normal(size=(30, 4, 3))
+    A, B = rng.normal(size=(30, 6, 3)), rng.normal(size=(30, 6, 3))
+    folds = [_fold(0.1 * A + 0.9 * B, past), _fold(0.1 * A + 0.9 * B, past), _fold(A, past)]
+    stubs = [_Stub(A, B, 1.0) for _ in folds]
+    s, info = cal.choose_residual_weight(stubs, folds, objective="guarded")
+    mean, worst = np.array(info["residual_ratio"]), np.array(info["residual_ratio_worst"])
+    ok = worst <= cal.GUARD
+    expected = cal.RESIDUAL_GRID[int(np.argmin(np.where(ok, mean, np.inf)))] if ok.any() \
+        else cal.RESIDUAL_GRID[int(np.argmin(worst))]
+    assert s == expected
+
+
+def test_the_calibration_ridge_grid_reaches_constant_velocity():
+    from humanpred.dynamics.means import constant_velocity, linear_autoregressive
+
+    rng = np.random.default_rng(0)
+    X = np.cumsum(rng.normal(size=(200, 12, 2)), axis=1)
+    top = linear_autoregressive(X[:, :10], X[:, 10], penalty=float(cal.CALIBRATION_RIDGE_GRID[-1]))
+    np.testing.assert_allclose(top.A, constant_velocity(10, 2).A, atol=1e-4)
+    assert cal.CALIBRATION_RIDGE_GRID[-1] >= 1e6 and np.all(np.diff(cal.CALIBRATION_RIDGE_GRID) > 0)

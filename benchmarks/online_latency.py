@@ -12,8 +12,9 @@
 2. The exact alternative: the full SLSQP eq. (5) solve per goal (GoalCosts method="trajopt", warm-started
    from the previous refresh), a few refreshes.
 3. Real time (``--realtime-s`` seconds): frames pushed at 120 Hz wall-clock pace, goal inference in the
-   worker thread; how often the posterior is refreshed, its age at each prediction, and how many frames
-   were pushed late (the 8.3 ms budget of a frame exceeded).
+   worker thread, then again in a worker process (``goal_worker="process"``); how often the posterior is
+   refreshed, its age at each prediction, and how many frames were pushed late (the 8.3 ms budget of a frame
+   exceeded).
 
     python benchmarks/online_latency.py [--quick]
 """
@@ -45,6 +46,37 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 def pct(v: list[float]) -> dict[str, float]:
     return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)), "n": len(v)}
+
+
+def realtime(model: Any, endpoint: Any, clip: Any, goals: np.ndarray, worker: str, seconds: float) -> dict[str, Any]:
+    """Frames pushed at the clip's rate by the wall clock for ``seconds``, goal inference in a ``worker``."""
+    frames = list(clip_frames(clip))
+    online = OnlinePredictor(model, goals=goals, fps=clip.fps, every=4, threaded=True, endpoint_model=endpoint,
+                             goal_worker=worker)
+    late, ages, n = 0, [], 0
+    t_start = time.perf_counter()
+    period = 1.0 / clip.fps
+    while time.perf_counter() - t_start < seconds:
+        online.reset()
+        for f, _ in frames:
+            due = t_start + n * period
+            now = time.perf_counter()
+            if now < due:
+                time.sleep(due - now)
+            elif now - due > period:
+                late += 1
+            p = online.push(f, n * period)
+            n += 1
+            if p is not None and p.goal_posterior is not None:
+                ages.append(1e3 * p.posterior_age_s)
+            if time.perf_counter() - t_start >= seconds:
+                break
+    online.stop()
+    wall = time.perf_counter() - t_start
+    refreshes = online.stage_ms.get("goal_inference", [])
+    return {"goal_worker": worker, "seconds": wall, "frames": n, "frames_late_over_one_period": late,
+            "posterior_refresh_hz": len(refreshes) / wall, "posterior_age_ms": pct(ages) if ages else None,
+            "stages_ms": online.latency_summary()}
 
 
 def main() -> None:
@@ -152,35 +184,10 @@ def main() -> None:
         ts.append(1e3 * (time.perf_counter() - t0))
     out["trajopt_refresh_ms"] = pct(ts)
 
-    # 3. real time with the worker thread
-    clip = clips[0]
-    frames = list(clip_frames(clip))
-    goals = last_windows[0][1]
-    online = OnlinePredictor(model, goals=goals, fps=clip.fps, every=4, threaded=True, endpoint_model=endpoint)
-    late, ages, n = 0, [], 0
-    t_start = time.perf_counter()
-    period = 1.0 / clip.fps
-    while time.perf_counter() - t_start < args.realtime_s:
-        online.reset()
-        for f, _ in frames:
-            due = t_start + n * period
-            now = time.perf_counter()
-            if now < due:
-                time.sleep(due - now)
-            elif now - due > period:
-                late += 1
-            p = online.push(f, n * period)
-            n += 1
-            if p is not None and p.goal_posterior is not None:
-                ages.append(1e3 * p.posterior_age_s)
-            if time.perf_counter() - t_start >= args.realtime_s:
-                break
-    online.stop()
-    wall = time.perf_counter() - t_start
-    refreshes = online.stage_ms.get("goal_inference", [])
-    out["realtime"] = {"seconds": wall, "frames": n, "frames_late_over_one_period": late,
-                       "posterior_refresh_hz": len(refreshes) / wall, "posterior_age_ms": pct(ages) if ages else None,
-                       "stages_ms": online.latency_summary()}
+    # 3. real time, goal inference in the worker: a thread (the default), then a forked process
+    for kind in ("thread", "process"):
+        key = "realtime" if kind == "thread" else "realtime_process_worker"
+        out[key] = realtime(model, endpoint, clips[0], last_windows[0][1], kind, args.realtime_s)
     print(f"{'stage (replay)':>16} {'p50 ms':>8} {'p99 ms':>8} {'n':>6}")
     for k, v in out["replay_ms"].items():
         print(f"{k:>16} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")
@@ -195,12 +202,13 @@ def main() -> None:
           f"shoulder/elbow/wrist vs unbudgeted: mean {g['mean']:.2f} mm, p99 {g['p99']:.2f} mm, max {g['max']:.1f} mm")
     v = out["trajopt_refresh_ms"]
     print(f"{'goal (trajopt)':>16} {v['p50']:8.1f} {v['p99']:8.1f} {v['n']:6d}")
-    r = out["realtime"]
-    print(f"real time: {r['frames']} frames in {r['seconds']:.1f} s, {r['frames_late_over_one_period']} late; "
-          f"posterior refreshed at {r['posterior_refresh_hz']:.1f} Hz, age p50 "
-          f"{(r['posterior_age_ms'] or {}).get('p50', float('nan')):.0f} ms")
-    for k, v in r["stages_ms"].items():
-        print(f"{'rt ' + k:>16} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")
+    for key, tag in (("realtime", "rt"), ("realtime_process_worker", "rt/p")):
+        r = out[key]
+        print(f"real time, goal worker a {r['goal_worker']}: {r['frames']} frames in {r['seconds']:.1f} s, "
+              f"{r['frames_late_over_one_period']} late; posterior refreshed at {r['posterior_refresh_hz']:.1f} Hz, "
+              f"age p50 {(r['posterior_age_ms'] or {}).get('p50', float('nan')):.0f} ms")
+        for k, v in r["stages_ms"].items():
+            print(f"{tag + ' ' + k:>18} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(out, indent=1) + "\n")

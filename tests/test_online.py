@@ -312,6 +312,35 @@ def test_online_goal_posterior_in_a_worker_thread_finds_the_true_goal(fitted):
     np.testing.assert_allclose(final.mixture, np.einsum("k,khd->hd", final.goal_posterior, final.goal_trajectories))
 
 
+@pytest.mark.parametrize("worker", ["thread", "process"])
+def test_goal_worker_thread_and_process_give_the_in_line_posteriors(fitted, worker):
+    """Waiting for the worker after each prediction makes it deterministic: each refresh is then the in-line
+    refresh of the same window (threaded=False, goal_every = every)."""
+    import os
+
+    pred, data = fitted["wrist"]
+    traj, goal = data.trajectories[8], data.goals[8]
+    goals = distractor_goals(goal, 4, np.random.default_rng(5))
+    frames = list(state_frames("wrist", traj, data.fps))
+    online = OnlinePredictor(pred, goals=goals, fps=data.fps, reach_frame=IDENTITY, every=4, goal_worker=worker)
+    got = []
+    for f, t in frames:
+        r = online.push(f, t)
+        if r is not None and r.ok:
+            assert online.wait_for_posterior(20.0)
+            got.append(online._post["posterior"])
+            if worker == "process":
+                assert online._worker._proc.pid != os.getpid() and online._worker._proc.is_alive()
+    online.stop()
+    sync = OnlinePredictor(pred, goals=goals, fps=data.fps, reach_frame=IDENTITY, every=4, threaded=False,
+                           goal_every=4)
+    want = [r.goal_posterior for r in _replay(sync, frames) if r.ok]
+    assert len(got) == len(want) > 10
+    np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-12, atol=1e-15)
+    with pytest.raises(InputError, match="goal_worker"):
+        OnlinePredictor(pred, goals=goals, fps=data.fps, goal_worker="gpu")
+
+
 # ---- protocol --------------------------------------------------------------------------------------------
 def test_protocol_round_trip_versions_and_loopback_only():
     line = frame_message(0.5, {"wrist": np.array([0.1, np.nan, 0.3])})

@@ -64,6 +64,17 @@ def test_replay_writes_summary_json_and_predictions_npz(wrist_model, tmp_path, c
     assert header["representation"] == "wrist"
 
 
+def test_replay_with_the_goal_worker_in_a_process(wrist_model, tmp_path):
+    model, data = wrist_model
+    js = tmp_path / "p.json"
+    assert cli_main(["stream", "--model", str(model), "--data", "synthetic-reaches", "--trajectory", "50",
+                     "--distractors", "4", "--goal-worker", "process", "--json", str(js), "--quiet"]) == 0
+    summary = json.loads(js.read_text())
+    posts = [p["goal_posterior"] for p in summary["predictions"] if p.get("goal_posterior") is not None]
+    assert posts and all(len(p) == 5 and abs(sum(p) - 1) < 1e-9 for p in posts)
+    assert "goal_inference" in summary["latency_ms"]
+
+
 def test_a_client_sends_a_clip_through_listen_and_receives_predictions(wrist_model, tmp_path):
     model, data = wrist_model
     goals = tmp_path / "goals.csv"

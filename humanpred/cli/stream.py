@@ -52,7 +52,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="goal likelihood: the model file's learned endpoint model, Dragan & Srinivasa's over eq. (5) "
                    "costs, or both; auto (default) = endpoint when the model file has one (fitted on reaching data)")
     p.add_argument("--sync-goals", action="store_true", help="goal inference in line every 12 frames instead of "
-                   "in a worker thread (deterministic)")
+                   "in a worker (deterministic)")
+    p.add_argument("--goal-worker", default="thread", choices=["thread", "process"],
+                   help="the goal-inference worker: a thread (default) or a forked process, which does not share "
+                   "Python's interpreter lock with the frames' IK (Linux)")
     p.add_argument("--realtime", action="store_true", help="replay at the clip's real rate")
     p.add_argument("--serve", action="store_true", help="live meshcat viewer on 127.0.0.1 while streaming")
     p.add_argument("--publish", metavar="HOST:PORT", default=None, help="send each prediction as a JSON line "
@@ -174,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
     goals = _goals(args, src)
     online = OnlinePredictor(dyn, goals=goals, every=args.every, reach_frame=src["reach_frame"], horizon=args.horizon,
                              fps=fps, tau=args.tau or DEFAULT_TAU, threaded=not args.sync_goals,
-                             goal_likelihood=args.goal_likelihood)
+                             goal_likelihood=args.goal_likelihood, goal_worker=args.goal_worker)
     if goals is not None:
         print(f"goal inference over {len(goals)} goals: {online.goal_likelihood} likelihood")
     publisher = Publisher(args.publish) if args.publish else None

@@ -12,13 +12,14 @@
   False, so that a consumer can tell provisional joint angles from final ones.
 
   Each warm-started frame has a budget of ``max_nfev`` model evaluations (default
-  :data:`STREAM_IK_EVALUATIONS`, 10): a real-time loop needs a bounded cost per frame. The first frame after a
-  reset starts cold from the neutral pose and gets fit_ik's 100 (about 20 are used). A frame that has not met the stopping test by then keeps its
-  best point (``converged`` 0 in the info) and the next frame, warm-started from it, carries on. Measured on
-  six HDM05 grabHighR test clips at 120 Hz (``benchmarks/online_latency.py``): 4 % of the frames reach the
-  budget; the shoulder, elbow and wrist differ from those of the unbudgeted IK (100 evaluations) by 0.1 mm on
-  average and 1.0 mm at the 99th percentile, the landmark residual not at all (its 99th percentile 56.3 mm,
-  the model's fit to the markers, in both); the IK's 99th-percentile time falls from 2.3 to 1.8 ms.
+  :data:`STREAM_IK_EVALUATIONS`, 10): a real-time loop needs a bounded cost per frame. The first frame after
+  a reset starts cold from the neutral pose and gets fit_ik's 100 (about 20 are used). A frame that has not
+  met the stopping test by then keeps its best point (``converged`` 0 in the info) and the next frame,
+  warm-started from it, carries on. Measured on six HDM05 grabHighR test clips at 120 Hz
+  (``benchmarks/online_latency.py``): 4 % of the frames reach the budget; the shoulder, elbow and wrist
+  differ from those of the unbudgeted IK (100 evaluations) by 0.09 mm on average and 0.87 mm at the 99th
+  percentile, the landmark residual not at all (its 99th percentile 56.3 mm, the model's fit to the
+  markers, in both); the IK's 99th-percentile time falls from 2.3 to 1.8 ms.
   The offline :func:`~humanpred.kinematics.ik.fit_ik` keeps its 100 evaluations.
 """
 

@@ -13,8 +13,9 @@ the reach frame for wrist/arm models; warm-started IK, :class:`~humanpred.online
 joint-angle models, or a given joint-angle vector), and the resampling ring buffer
 (:class:`~humanpred.online.buffer.ResampledBuffer`). Every ``every`` frames: the GP rollout (eq. 4) of the
 newest window, D steps with variance, the joint positions by FK, and the newest goal posterior
-(:mod:`humanpred.online.goals`) with its age. Goal inference runs in a worker thread at its own rate
-(``threaded=True``, the default) so that a slow posterior never delays a motion prediction, or in line
+(:mod:`humanpred.online.goals`) with its age. Goal inference runs in a worker at its own rate
+(``threaded=True``, the default; a thread, or with ``goal_worker="process"`` a forked process,
+:mod:`humanpred.online.worker`) so that a slow posterior never delays a motion prediction, or in line
 every ``goal_every`` frames (``threaded=False``: deterministic, for replays and benchmarks).
 """
 
@@ -41,6 +42,7 @@ from humanpred.online.goals import (
     check_prior,
     posterior,
 )
+from humanpred.online.worker import GOAL_WORKERS, ProcessWorker, ThreadWorker, make_worker, wait_idle
 from humanpred.representation import ARM_JOINTS, joint_positions
 
 #: Wrist speed (m/s) below which the arm counts as at rest: the segmenter's onset rule
@@ -137,7 +139,10 @@ class OnlinePredictor:
             "trajopt" (V_g, and the trajectory towards each goal that every likelihood reports).
         onset_normalization: divide by exp(-V_g(S)/tau) as in Dragan & Srinivasa (True), or leave V_g(S) out
             (False, default: measured better with fixed-horizon costs; docs/notes/online.md).
-        threaded: goal inference in a worker thread (True) or in line every ``goal_every`` frames.
+        threaded: goal inference in a worker (True) or in line every ``goal_every`` frames.
+        goal_worker: that worker: ``"thread"`` (default) or ``"process"``, a forked child process that does not
+            share the interpreter lock with ``push`` (:mod:`humanpred.online.worker`; needs the "fork" start
+            method: Linux, not Windows).
         goal_every: frames between in-line refreshes (threaded=False).
         calibration: {landmark: (n, 3)} positions (reach frame) to calibrate the segment lengths from, else the
             stream's first ``calibration_s`` seconds.
@@ -153,7 +158,7 @@ class OnlinePredictor:
                  threaded: bool = True, goal_every: int = 12, calibration: Mapping[str, np.ndarray] | None = None,
                  calibration_s: float = 1.0, max_gap_s: float | None = None, human_model: Any = None,
                  goal_likelihood: str = "auto", endpoint_model: Any = None, endpoint_tau: float = 1.0,
-                 ik_evaluations: int = STREAM_IK_EVALUATIONS) -> None:
+                 ik_evaluations: int = STREAM_IK_EVALUATIONS, goal_worker: str = "thread") -> None:
         self.dynamics, self.representation, self.fps = _load_model(model, fps)
         self.endpoint = resolve_endpoint_model(endpoint_model, self.dynamics, self.fps, goal_likelihood)
         if goal_likelihood == "auto":
@@ -174,6 +179,9 @@ class OnlinePredictor:
         self.goals_in = goals_in
         self.prior = None if goals is None else check_prior(goal_prior, len(self._goals_raw))
         self.tau, self.onset_normalization, self.threaded = float(tau), bool(onset_normalization), bool(threaded)
+        if goal_worker not in GOAL_WORKERS:
+            raise InputError(f"goal_worker must be one of {', '.join(GOAL_WORKERS)}, got {goal_worker!r}")
+        self.goal_worker = goal_worker
         self.frame_tf = ReachFrame() if reach_frame is None else ReachFrame(*reach_frame)
         self.human_model = human_model
         if self.representation == "joint_angles":
@@ -190,9 +198,7 @@ class OnlinePredictor:
         self.stage_ms: dict[str, list[float]] = {}
         self._lock = threading.Lock()
         self._latest: Prediction | None = None
-        self._worker: threading.Thread | None = None
-        self._job = threading.Condition(self._lock)
-        self._stop = False
+        self._worker: ThreadWorker | ProcessWorker | None = None
         self.reset()
 
     # ---- state -------------------------------------------------------------------------------------
@@ -207,21 +213,16 @@ class OnlinePredictor:
         self.goals: np.ndarray | None = None
         self._post: dict[str, Any] | None = None  # the newest posterior and what came with it
         self._v_s: np.ndarray | None = None  # V_g(S), the onset window's goal costs
-        self._pending: tuple[np.ndarray, float, int] | None = None
         self._last_goal_grid = -(10**9)
         if self.goal_costs is not None:
             self.goal_costs.reset()
         with self._lock:
             self._latest = None
-        self._stop = False
 
     def stop(self) -> None:
         """Stop the goal-inference worker (it restarts with the next push)."""
         if self._worker is not None:
-            with self._lock:
-                self._stop = True
-                self._job.notify_all()
-            self._worker.join(timeout=5.0)
+            self._worker.stop()
             self._worker = None
 
     def latest(self) -> Prediction | None:
@@ -355,41 +356,27 @@ class OnlinePredictor:
                 self._post = self._refresh(window, t, grid)
                 self._record("goal_inference", self._post["ms"])
             return
-        with self._lock:
-            self._pending = (window.copy(), t, grid)
-            self._job.notify()
-        if self._worker is None:
-            self._stop = False
-            self._worker = threading.Thread(target=self._work, name="humanpred-goal-inference", daemon=True)
-            self._worker.start()
+        if self._worker is None:  # started here, after the goals are known (a forked process copies them)
+            self._worker = make_worker(self.goal_worker, self._refresh)
+        self._worker.submit((window.copy(), t, grid))
 
-    def _work(self) -> None:
-        while True:
-            with self._lock:
-                while self._pending is None and not self._stop:
-                    self._job.wait()
-                if self._stop:
-                    return
-                job, self._pending = self._pending, None
-            assert job is not None
-            post = self._refresh(*job)
-            with self._lock:
-                self._post = post
-                self._record("goal_inference", post["ms"])
+    def _collect(self) -> None:
+        """Take the worker's newest posterior, if it has one."""
+        post = None if self._worker is None else self._worker.poll()
+        if post is not None:
+            self._post = post
+            self._record("goal_inference", post["ms"])
 
     def wait_for_posterior(self, timeout_s: float = 10.0) -> bool:
         """Block until the worker has no job pending and a posterior exists (tests, end of a replay)."""
-        t_end = time.perf_counter() + timeout_s
-        while time.perf_counter() < t_end:
-            with self._lock:
-                if self._pending is None and self._post is not None:
-                    return True
-            time.sleep(0.002)
-        return False
+        if self._worker is not None and not wait_idle(self._worker, timeout_s):
+            return False
+        self._collect()
+        return self._post is not None
 
     def _attach_posterior(self, pred: Prediction, lat: dict[str, float]) -> None:
-        with self._lock:
-            post = self._post
+        self._collect()
+        post = self._post
         if post is None:
             return
         pred.goal_posterior = post["posterior"]

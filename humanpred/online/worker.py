@@ -1,0 +1,157 @@
+"""The goal-inference worker of :class:`humanpred.online.OnlinePredictor`: a thread or a forked process.
+
+Both run one ``refresh(job) -> result`` at a time on the newest submitted job (a job submitted while another
+is pending replaces it: the posterior is for the newest window, never a backlog) and hand back the newest
+result through :meth:`poll`, which never blocks.
+
+- :class:`ThreadWorker` (the default): a daemon thread. It shares Python's interpreter lock with the thread
+  that pushes frames, so a refresh (about 20-30 ms of numpy glue) can hold a frame's IK up by a few
+  milliseconds.
+- :class:`ProcessWorker`: a child process forked from the caller (``multiprocessing``'s "fork" start method,
+  so the fitted model is inherited, not serialised), jobs and results over a pipe. The pushing thread then
+  keeps its own interpreter; the refresh's state (the warm starts of the goal costs) lives in the child from
+  the fork on. Where "fork" is not available (Windows, and macOS by default) it raises
+  :class:`~humanpred.errors.InputError`; use the thread.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from humanpred.errors import InputError
+
+__all__ = ["GOAL_WORKERS", "ProcessWorker", "ThreadWorker", "make_worker"]
+
+GOAL_WORKERS = ("thread", "process")
+
+Refresh = Callable[..., dict[str, Any]]
+
+
+class ThreadWorker:
+    """``refresh(*job)`` in a daemon thread, newest job first (see the module docstring)."""
+
+    def __init__(self, refresh: Refresh) -> None:
+        self._refresh = refresh
+        self._cv = threading.Condition()
+        self._job: tuple | None = None
+        self._result: dict[str, Any] | None = None
+        self._busy = self._stop = False
+        self._thread = threading.Thread(target=self._run, name="humanpred-goal-inference", daemon=True)
+        self._thread.start()
+
+    def submit(self, job: tuple) -> None:
+        with self._cv:
+            self._job = job
+            self._cv.notify()
+
+    def poll(self) -> dict[str, Any] | None:
+        """The newest result not yet polled, or None."""
+        with self._cv:
+            out, self._result = self._result, None
+        return out
+
+    def idle(self) -> bool:
+        """No job pending or running."""
+        with self._cv:
+            return self._job is None and not self._busy
+
+    def stop(self) -> None:
+        with self._cv:
+            self._stop = True
+            self._cv.notify_all()
+        self._thread.join(timeout=5.0)
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while self._job is None and not self._stop:
+                    self._cv.wait()
+                if self._stop:
+                    return
+                job, self._job, self._busy = self._job, None, True
+            result = self._refresh(*job)
+            with self._cv:
+                self._result, self._busy = result, False
+
+
+def _child(conn: Any, refresh: Refresh) -> None:  # the forked process: newest job first, until None
+    while True:
+        job = conn.recv()
+        taken = 1
+        while job is not None and conn.poll():  # a backlog: only the newest job is worth computing
+            job = conn.recv()
+            taken += 1
+        if job is None:
+            return
+        conn.send((taken, refresh(*job)))
+
+
+class ProcessWorker:
+    """``refresh(*job)`` in a forked child process (see the module docstring)."""
+
+    def __init__(self, refresh: Refresh) -> None:
+        if "fork" not in mp.get_all_start_methods():
+            raise InputError("goal_worker='process' needs the 'fork' start method, which this platform lacks; "
+                             "use goal_worker='thread'")
+        ctx = mp.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_child, args=(child, refresh), name="humanpred-goal-inference",
+                                 daemon=True)
+        self._proc.start()
+        child.close()
+        self._sent = self._done = 0
+        self._result: dict[str, Any] | None = None
+
+    def submit(self, job: tuple) -> None:
+        self._conn.send(job)
+        self._sent += 1
+
+    def _drain(self) -> None:
+        while self._conn.poll():
+            taken, self._result = self._conn.recv()
+            self._done += taken
+
+    def poll(self) -> dict[str, Any] | None:
+        """The newest result not yet polled, or None."""
+        self._drain()
+        out, self._result = self._result, None
+        return out
+
+    def idle(self) -> bool:
+        """No job pending or running (results stay for :meth:`poll`)."""
+        self._drain()
+        return self._done >= self._sent
+
+    def stop(self) -> None:
+        try:
+            self._conn.send(None)
+        except (BrokenPipeError, OSError):
+            pass
+        self._proc.join(timeout=5.0)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join(timeout=1.0)
+        self._conn.close()
+
+
+def make_worker(kind: str, refresh: Refresh) -> ThreadWorker | ProcessWorker:
+    """A started worker of ``kind`` (one of :data:`GOAL_WORKERS`)."""
+    if kind == "thread":
+        return ThreadWorker(refresh)
+    if kind == "process":
+        return ProcessWorker(refresh)
+    raise InputError(f"goal_worker must be one of {', '.join(GOAL_WORKERS)}, got {kind!r}")
+
+
+def wait_idle(worker: ThreadWorker | ProcessWorker, timeout_s: float) -> bool:
+    """Poll until ``worker`` has nothing pending or running (True) or ``timeout_s`` passed (False)."""
+    t_end = time.perf_counter() + timeout_s
+    while time.perf_counter() < t_end:
+        if worker.idle():
+            return True
+        time.sleep(0.002)
+    return False

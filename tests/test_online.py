@@ -9,7 +9,7 @@ import pytest
 
 from humanpred import predictors
 from humanpred.data.sources import open_dataset
-from humanpred.errors import InputError
+from humanpred.errors import InputError, NumericalError
 from humanpred.kinematics.ik import fit_ik
 from humanpred.online import OnlinePredictor, ResampledBuffer, calibrate_tau, posterior
 from humanpred.online.calibration import IK_LANDMARKS, ReachFrame, StreamIK
@@ -339,6 +339,24 @@ def test_goal_worker_thread_and_process_give_the_in_line_posteriors(fitted, work
     np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-12, atol=1e-15)
     with pytest.raises(InputError, match="goal_worker"):
         OnlinePredictor(pred, goals=goals, fps=data.fps, goal_worker="gpu")
+
+
+@pytest.mark.parametrize("worker", ["thread", "process"])
+def test_a_failing_refresh_in_the_worker_is_reported_not_raised(fitted, worker):
+    pred, data = fitted["wrist"]
+    traj, goal = data.trajectories[8], data.goals[8]
+    online = OnlinePredictor(pred, goals=distractor_goals(goal, 4, np.random.default_rng(5)), fps=data.fps,
+                             reach_frame=IDENTITY, every=4, goal_worker=worker)
+
+    def broken(*args, **kwargs):
+        raise NumericalError("the kernel matrix is not positive definite")
+
+    online.goal_costs = broken  # what _refresh calls (inherited by the forked process)
+    out = _replay(online, state_frames("wrist", traj, data.fps))
+    assert online.wait_for_posterior(20.0) is False  # no posterior ever came
+    assert "NumericalError" in online.goal_error and "positive definite" in online.goal_error
+    assert all(r.goal_posterior is None for r in out) and sum(r.ok for r in out) > 10
+    online.stop()
 
 
 # ---- protocol --------------------------------------------------------------------------------------------

@@ -241,6 +241,8 @@ def run(args: argparse.Namespace) -> int:
     n_ok = sum(p.ok for p in preds)
     print(f"{src['name']}: {online.n_frames} frames, {len(preds)} predictions ({n_ok} with enough history) "
           f"in {wall:.2f} s")
+    if online.goal_error is not None:
+        print(f"warning: {online.goal_error}; the goal posterior kept its last good refresh", file=sys.stderr)
     print(f"{'stage':>15} {'p50 ms':>8} {'p99 ms':>8} {'n':>6}")
     for k, v in lat.items():
         print(f"{k:>15} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")

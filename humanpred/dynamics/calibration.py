@@ -29,8 +29,8 @@ constant-velocity extrapolation's (so that fast motions do not outweigh slow one
 (``objective``) is their mean ratio to vel_pred (``"mean"``), the worst fold's (``"worst"``: the choice
 that is safest for the group the model fits worst, as the target "no unseen class worse than constant
 velocity" asks), or the mean among the choices whose worst fold is no worse than constant velocity
-(``"guarded"``, falling back to ``"worst"`` when none is). Fold models reuse the full fit's GP hyperparameters (and inducing
-windows), so each costs one posterior solve, not a hyperparameter search.
+(``"guarded"``, falling back to ``"worst"`` when none is). Fold models reuse the full fit's GP
+hyperparameters (and inducing windows), so each costs one posterior solve, not a hyperparameter search.
 """
 
 from __future__ import annotations

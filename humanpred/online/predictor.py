@@ -149,6 +149,10 @@ class OnlinePredictor:
         ik_evaluations: the joint-angle IK's budget of model evaluations per frame (StreamIK's ``max_nfev``).
         max_gap_s: longest sampling gap bridged by interpolation (default 4 model frames).
         human_model: the HumanModel (default the bundled one).
+
+    Attributes:
+        goal_error: None, or the message of the worker's last failed refresh (the posterior then stays the
+            last good one, and its age grows).
     """
 
     def __init__(self, model: Any, goals: Any = None, goal_prior: Any = None, every: int = 4,
@@ -212,6 +216,7 @@ class OnlinePredictor:
         self.n_frames = 0
         self.goals: np.ndarray | None = None
         self._post: dict[str, Any] | None = None  # the newest posterior and what came with it
+        self.goal_error: str | None = None  # the last failed refresh of the worker, if any
         self._v_s: np.ndarray | None = None  # V_g(S), the onset window's goal costs
         self._last_goal_grid = -(10**9)
         if self.goal_costs is not None:
@@ -363,7 +368,9 @@ class OnlinePredictor:
     def _collect(self) -> None:
         """Take the worker's newest posterior, if it has one."""
         post = None if self._worker is None else self._worker.poll()
-        if post is not None:
+        if post is not None and "error" in post:
+            self.goal_error = post["error"]  # the posterior stays the last good one (its age says so)
+        elif post is not None:
             self._post = post
             self._record("goal_inference", post["ms"])
 

@@ -2,7 +2,8 @@
 
 Both run one ``refresh(job) -> result`` at a time on the newest submitted job (a job submitted while another
 is pending replaces it: the posterior is for the newest window, never a backlog) and hand back the newest
-result through :meth:`poll`, which never blocks.
+result through :meth:`poll`, which never blocks. A refresh that raises gives the result ``{"error": text}``
+instead (and a process that died, one such result); the caller keeps its last posterior.
 
 - :class:`ThreadWorker` (the default): a daemon thread. It shares Python's interpreter lock with the thread
   that pushes frames, so a refresh (about 20-30 ms of numpy glue) can hold a frame's IK up by a few
@@ -73,9 +74,16 @@ class ThreadWorker:
                 if self._stop:
                     return
                 job, self._job, self._busy = self._job, None, True
-            result = self._refresh(*job)
+            result = _guarded(self._refresh, job)
             with self._cv:
                 self._result, self._busy = result, False
+
+
+def _guarded(refresh: Refresh, job: tuple) -> dict[str, Any]:
+    try:
+        return refresh(*job)
+    except Exception as e:  # noqa: BLE001 - reported to the caller, which keeps its last posterior
+        return {"error": f"goal inference failed: {type(e).__name__}: {e}"}
 
 
 def _child(conn: Any, refresh: Refresh) -> None:  # the forked process: newest job first, until None
@@ -87,7 +95,7 @@ def _child(conn: Any, refresh: Refresh) -> None:  # the forked process: newest j
             taken += 1
         if job is None:
             return
-        conn.send((taken, refresh(*job)))
+        conn.send((taken, _guarded(refresh, job)))
 
 
 class ProcessWorker:
@@ -105,15 +113,31 @@ class ProcessWorker:
         child.close()
         self._sent = self._done = 0
         self._result: dict[str, Any] | None = None
+        self._dead = False
 
     def submit(self, job: tuple) -> None:
-        self._conn.send(job)
-        self._sent += 1
+        if self._dead:
+            return
+        try:
+            self._conn.send(job)
+            self._sent += 1
+        except (BrokenPipeError, OSError):
+            self._died()
+
+    def _died(self) -> None:
+        self._dead = True
+        self._done = self._sent
+        self._result = {"error": f"the goal-inference process exited (exit code {self._proc.exitcode})"}
 
     def _drain(self) -> None:
-        while self._conn.poll():
-            taken, self._result = self._conn.recv()
-            self._done += taken
+        if self._dead:
+            return
+        try:
+            while self._conn.poll():
+                taken, self._result = self._conn.recv()
+                self._done += taken
+        except (EOFError, OSError):
+            self._died()
 
     def poll(self) -> dict[str, Any] | None:
         """The newest result not yet polled, or None."""

@@ -215,3 +215,28 @@ def test_the_calibration_ridge_grid_reaches_constant_velocity():
     top = linear_autoregressive(X[:, :10], X[:, 10], penalty=float(cal.CALIBRATION_RIDGE_GRID[-1]))
     np.testing.assert_allclose(top.A, constant_velocity(10, 2).A, atol=1e-4)
     assert cal.CALIBRATION_RIDGE_GRID[-1] >= 1e6 and np.all(np.diff(cal.CALIBRATION_RIDGE_GRID) > 0)
+
+
+def test_goal_informed_view_has_the_full_residual_and_trajopt_uses_it():
+    from humanpred.dynamics import goal_informed
+    from humanpred.predictors import from_dynamics
+
+    rng = np.random.default_rng(4)
+    trajs = [np.cumsum(rng.normal(scale=0.01, size=(40, 3)), axis=0) for _ in range(6)]
+    dyn = GPDynamics(history=4, window_encoding="relative", mean="linear", max_windows=120, optimize=False)
+    dyn.fit(trajs)
+    assert goal_informed(dyn) is dyn  # s = 1 already
+    dyn.residual_weight_ = 0.3
+    view = goal_informed(dyn)
+    assert view is not dyn and view.residual_weight_ == 1.0 and dyn.residual_weight_ == 0.3
+    assert view.gp_ is dyn.gp_  # shared, not refitted
+    w = trajs[0][None, :4]
+    full = GPDynamics.__new__(GPDynamics)
+    full.__dict__.update(dyn.__dict__, residual_weight_=1.0)
+    np.testing.assert_array_equal(view.predict_next(w)[0], full.predict_next(w)[0])
+    assert not np.allclose(view.predict_next(w)[0], dyn.predict_next(w)[0])
+    # gp_trajopt's problem is built on the view: its solution is the one of the s = 1 model
+    goal = trajs[0][4 + 9]
+    a = from_dynamics("gp_trajopt", dyn, representation="wrist").predict(trajs[0][:4], 10, goal)
+    b = from_dynamics("gp_trajopt", full, representation="wrist").predict(trajs[0][:4], 10, goal)
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)

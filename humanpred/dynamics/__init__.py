@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from humanpred.dynamics.base import DifferentiableDynamics, Dynamics  # noqa: F401
+from humanpred.dynamics.base import DifferentiableDynamics, Dynamics, goal_informed  # noqa: F401
 from humanpred.dynamics.encoding import WINDOW_ENCODINGS, WindowEncoding, resolve_window_encoding  # noqa: F401
 from humanpred.dynamics.gp import (  # noqa: F401
     DYNAMICS_FORMAT,
@@ -31,6 +31,7 @@ __all__ = [
     "PRIOR_MEANS",
     "WINDOW_ENCODINGS",
     "WindowEncoding",
+    "goal_informed",
     "resolve_window_encoding",
     "LSTM_FORMAT",
     "LSTM_FORMAT_VERSION",

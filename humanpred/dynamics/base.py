@@ -7,6 +7,8 @@ optimisation may rely on, so that a new model (another GP, a network) plugs in w
 - :class:`DifferentiableDynamics`: adds what trajectory optimisation (eq. 5) needs: the output scale of the
   residual metric, the mean and variance with their gradients w.r.t. the window, and sampled rollouts.
   Implemented by GPDynamics (with either GP).
+- :func:`goal_informed`: the dynamics a goal-informed prediction uses (eq. 5's mean; the goal posterior's
+  costs): the model's own ``goal_informed()`` where it has one, else the model itself.
 
 Shapes: windows (B, T, d), trajectories (n_frames, d), states in state units (metres, radians).
 """
@@ -79,3 +81,11 @@ class DifferentiableDynamics(Dynamics, Protocol):
     def sample(self, past: np.ndarray, steps: int, n: int, seed: int = 0) -> np.ndarray:
         """n sampled rollouts (eq. 4 with each next state drawn from its predictive): (n, steps, d)."""
         ...
+
+
+def goal_informed(dynamics: Dynamics) -> Dynamics:
+    """The dynamics whose mean eq. (5) should follow: ``dynamics.goal_informed()`` where the model defines it
+    (a calibrated :class:`~humanpred.dynamics.GPDynamics` gives a view with its full GP residual, see
+    :meth:`~humanpred.dynamics.GPDynamics.goal_informed`), else ``dynamics`` unchanged."""
+    view = getattr(dynamics, "goal_informed", None)
+    return view() if callable(view) else dynamics

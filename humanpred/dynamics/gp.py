@@ -21,6 +21,7 @@ exactly (the prior's constant gradient added to the GP's).
 
 from __future__ import annotations
 
+import copy
 import inspect
 import json
 import os
@@ -293,6 +294,22 @@ class GPDynamics:
             if self.window_encoding == "relative":
                 dmean[:, :, -1, :] -= np.eye(self.dim_)[None]
         return self._decode(w, y), v, dmean, self.encoding_.input_gradient(dv)
+
+    def goal_informed(self) -> GPDynamics:
+        """The model eq. (5) and goal inference use: this one with the full GP residual (s = 1).
+
+        Calibration's residual weight s protects the goal-free rollout (eq. 4), whose errors grow over the
+        horizon; with a goal the trajectory is pinned at both ends and the GP's learned shape of the motion
+        helps: on HDM05 left-out classes (arm, sparse GP, benchmarks/generalisation.py) gp_trajopt / lin_pred
+        was below 1 on all 9 classes uncalibrated (mean 0.43), while calibrated to s = 0 the hop class rose to
+        1.13 (1.03 on 16 windows with the constant-velocity prior; 0.61 at s = 1). A shallow copy sharing the
+        fitted GP; ``self`` when s is already 1.
+        """
+        if self.residual_weight_ == 1.0:
+            return self
+        view = copy.copy(self)
+        view.residual_weight_ = 1.0
+        return view
 
     def rollout(self, past: np.ndarray, steps: int, return_var: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """Multistep prediction with the mean (eq. 4): each predicted state joins the window.

@@ -75,20 +75,25 @@ def test_fit_with_a_sparse_gp_and_a_prior_mean(tmp_path, capsys):
 
     model = tmp_path / "s.npz"
     assert main(["fit", "--data", "synthetic-reaches", "--representation", "wrist", "--gp", "sparse",
-                 "--n-inducing", "30", "--max-iter", "5", "--out", str(model), "--quiet"]) == 0
+                 "--n-inducing", "30", "--max-iter", "5", "--no-calibrate", "--out", str(model), "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "sparse GP, M=30, prior mean linear" in out  # auto: the linear prior for the wrist
     assert "evidence lower bound" in out and "nan" not in out.split("evidence lower bound")[1].split("(")[0]
     dyn = GPDynamics.load(model)
     assert isinstance(dyn.gp_, SparseTrajectoryGP) and dyn.gp_.inducing_.shape[0] == 30 and dyn.mean == "linear"
+    assert not dyn.calibrate
     assert main(["fit", "--data", "synthetic", "--mean", "constant_velocity", "--max-windows", "60", "--max-iter",
                  "5", "--out", str(tmp_path / "c.npz"), "--quiet"]) == 0
-    assert GPDynamics.load(tmp_path / "c.npz").mean == "constant_velocity"
-    assert main(["fit", "--data", "synthetic-reaches", "--representation", "wrist", "--gp", "sparse", "--n-inducing",
-                 "30", "--max-iter", "5", "--calibrate", "--out", str(tmp_path / "k.npz"), "--quiet"]) == 0
+    c = GPDynamics.load(tmp_path / "c.npz")
+    assert c.mean == "constant_velocity" and c.gp == "exact" and not c.calibrate  # 1-D data: the paper's GP
+    # the mocap defaults (--gp auto, --calibrate auto): wrist data with more windows than --max-windows
+    assert main(["fit", "--data", "synthetic-reaches", "--representation", "wrist", "--n-inducing", "30",
+                 "--max-windows", "300", "--max-iter", "5", "--out", str(tmp_path / "k.npz"), "--quiet"]) == 0
     assert "calibrated on" in capsys.readouterr().out
     k = GPDynamics.load(tmp_path / "k.npz")
+    assert isinstance(k.gp_, SparseTrajectoryGP) and k.n_windows_ > 300
     assert k.calibrate and k.calibration_["n_folds"] >= 2 and 0 <= k.residual_weight_ <= 1
+    assert k.calibration_["objective"] == "guarded"
     assert main(["fit", "--data", "synthetic", "--n-inducing", "0", "--out", str(tmp_path / "z.npz")]) == 2
     assert "--n-inducing must be >= 1" in capsys.readouterr().err
 

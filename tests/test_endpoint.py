@@ -128,7 +128,7 @@ def test_online_likelihood_choice_is_checked(wrist_reaches):
 def test_fit_stores_an_endpoint_model_for_reaching_data_and_stream_uses_it(tmp_path, capsys):
     model = tmp_path / "wrist.npz"
     assert cli_main(["fit", "--data", "synthetic-reaches", "--representation", "wrist", "--max-windows", "150",
-                     "--max-iter", "3", "--out", str(model), "--quiet"]) == 0
+                     "--max-iter", "3", "--gp", "exact", "--no-calibrate", "--out", str(model), "--quiet"]) == 0
     assert "endpoint model for goal inference" in capsys.readouterr().out
     stored = GPDynamics.load(model).extra_[ENDPOINT_KEY]
     end = EndpointModel.from_dict(stored)

@@ -131,7 +131,7 @@ def test_cli_evaluate_and_fit_with_several_sources(hdm05_dir: Path, hdm05_more_d
     # fit on whole clips alone; no source at all is refused with a message
     model = tmp_path / "m.npz"
     assert main(["fit", "--clips", str(hdm05_more_dir / ROTATE), "--representation", "wrist", "--out", str(model),
-                 "--max-windows", "60", "--max-iter", "3", "--quiet"]) == 0
+                 "--max-windows", "60", "--max-iter", "3", "--gp", "exact", "--no-calibrate", "--quiet"]) == 0
     assert model.is_file()
     assert main(["fit", "--representation", "wrist", "--out", str(model)]) == 2
     assert "--clips PATH" in capsys.readouterr().err

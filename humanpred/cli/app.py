@@ -22,6 +22,7 @@ from humanpred.cli.sources import add_source_arguments, input_paths
 from humanpred.cli.sources import sources as cli_sources
 from humanpred.data.sources import describe_sources
 from humanpred.dynamics.calibration import OBJECTIVES as CALIBRATION_OBJECTIVES
+from humanpred.dynamics.defaults import DEFAULT_CALIBRATION_OBJECTIVE
 from humanpred.errors import HumanPredError, InputError
 
 DEFAULT_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep"
@@ -118,6 +119,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from humanpred._io import check_outputs
     from humanpred.cli._safety import available_windows, check_counts, check_enough_windows, check_seed
     from humanpred.data.sources import open_dataset
+    from humanpred.dynamics.defaults import resolve_calibrate, resolve_gp
     from humanpred.dynamics.encoding import resolve_window_encoding
     from humanpred.dynamics.gp import GPDynamics
     from humanpred.dynamics.means import resolve_prior_mean
@@ -139,10 +141,13 @@ def cmd_fit(args: argparse.Namespace) -> int:
         args.window_encoding = args.old_window_encoding
     gp_rep = resolve_window_encoding(args.window_encoding, data.representation)
     mean = resolve_prior_mean(args.mean, data.representation, args.history)
+    available = available_windows(data.trajectories, args.history)
+    args.gp = resolve_gp(args.gp, data.representation, available, args.max_windows)
+    calibrate = resolve_calibrate(args.calibrate, data.representation)
     dyn = GPDynamics(history=args.history, window_encoding=gp_rep, max_windows=args.max_windows, seed=args.seed,
                      gp_options=gp_options, mean=mean, gp=args.gp, n_inducing=args.n_inducing,
-                     calibrate=args.calibrate, calibration_objective=args.calibration_objective)
-    n_windows = min(available_windows(data.trajectories, args.history), args.max_windows)
+                     calibrate=calibrate, calibration_objective=args.calibration_objective)
+    n_windows = available if args.gp == "sparse" else min(available, args.max_windows)
     check_enough_windows(n_windows, args.history, data.dim, allow_few=args.allow_few_windows)
     t0 = time.perf_counter()
     dyn.fit(data.trajectories, groups=data.classes)  # groups: used by --calibrate only
@@ -272,16 +277,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mean", default="auto", choices=["auto", *PRIOR_MEANS],
                    help="prior mean the GP models the residual of; auto (default): linear for the wrist and arm "
                    "representations, zero (the paper) otherwise")
-    p.add_argument("--gp", default="exact", choices=["exact", "sparse"],
-                   help="exact (default) or sparse (variational inducing points, for many windows)")
+    p.add_argument("--gp", default="auto", choices=["auto", "exact", "sparse"],
+                   help="exact or sparse (variational inducing points, on all windows); auto (default): sparse for "
+                   "wrist and arm data with more windows than --max-windows, exact otherwise")
     p.add_argument("--n-inducing", type=int, default=500, help="inducing windows of --gp sparse (default 500)")
-    p.add_argument("--calibrate", action="store_true",
+    p.add_argument("--calibrate", dest="calibrate", action="store_const", const=True, default="auto",
                    help="choose the GP residual's weight, the variance scale and the linear prior's ridge penalty by "
-                   "cross-validation over held-out motion classes of the data (one class: held-out trajectories)")
-    p.add_argument("--calibration-objective", default="worst", choices=list(CALIBRATION_OBJECTIVES),
-                   help="--calibrate's objective over held-out folds: the worst (default) or the mean ratio of the "
-                   "D = 30 rollout error to constant velocity, or 'guarded': the mean among the choices whose "
-                   "worst fold is no worse than constant velocity")
+                   "cross-validation over held-out motion classes of the data (one class: held-out trajectories); "
+                   "default: on for wrist and arm data, off otherwise")
+    p.add_argument("--no-calibrate", dest="calibrate", action="store_const", const=False,
+                   help="do not calibrate (the paper's GP)")
+    p.add_argument("--calibration-objective", default=DEFAULT_CALIBRATION_OBJECTIVE,
+                   choices=list(CALIBRATION_OBJECTIVES),
+                   help="--calibrate's objective over held-out folds: 'guarded' (default): the mean ratio of the "
+                   "D = 30 rollout error to constant velocity among the choices whose worst fold is no worse than "
+                   "constant velocity; 'worst' or 'mean' alone")
     p.add_argument("--optimizer", default="cg", choices=["cg", "lbfgsb"], help="hyperparameter optimiser")
     p.add_argument("--max-iter", type=int, default=200, help="optimiser iterations (default 200)")
     p.add_argument("--allow-few-windows", action="store_true",

@@ -289,9 +289,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="do not calibrate (the paper's GP)")
     p.add_argument("--calibration-objective", default=DEFAULT_CALIBRATION_OBJECTIVE,
                    choices=list(CALIBRATION_OBJECTIVES),
-                   help="--calibrate's objective over held-out folds: 'guarded' (default): the mean ratio of the "
-                   "D = 30 rollout error to constant velocity among the choices whose worst fold is no worse than "
-                   "constant velocity; 'worst' or 'mean' alone")
+                   help="--calibrate's objective over held-out folds, on the ratio of the D = 30 rollout error to "
+                   "constant velocity: 'worst' (default) the worst fold's, 'mean' the mean, 'guarded' the mean among "
+                   "the choices whose worst fold is no worse than constant velocity")
     p.add_argument("--optimizer", default="cg", choices=["cg", "lbfgsb"], help="hyperparameter optimiser")
     p.add_argument("--max-iter", type=int, default=200, help="optimiser iterations (default 200)")
     p.add_argument("--allow-few-windows", action="store_true",

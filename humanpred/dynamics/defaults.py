@@ -5,8 +5,9 @@
 the model file a user streams from, resolves ``--gp auto`` and ``--calibrate auto`` (its defaults) here,
 from benchmarks/generalisation.py (HDM05, 9 motion classes, leave one class out, D = 30; the README's
 tables): for the wrist and arm representations the sparse GP on all windows with the linear prior, calibrated
-on held-out training classes (objective ``"guarded"``), was no worse than constant velocity on every unseen
-class, as good in distribution, and its 90 % intervals were calibrated; the exact GP on a 400-window subset
+on held-out training classes (objective ``"worst"``), was no worse than constant velocity on every unseen
+class, as good in distribution, and its 90 % intervals were calibrated (``"guarded"`` had the lower mean but
+left one class, jog on the wrist, at 1.015); the exact GP on a 400-window subset
 was worse than constant velocity on 6 of 9 unseen classes. The 1-D ``state`` data and joint angles are not
 covered by that benchmark and keep the paper's settings.
 """
@@ -20,7 +21,7 @@ __all__ = ["MOCAP_REPRESENTATIONS", "DEFAULT_CALIBRATION_OBJECTIVE", "resolve_ca
 #: Representations the mocap rules apply to (positions of HDM05-like skeletons).
 MOCAP_REPRESENTATIONS = ("wrist", "arm")
 #: The calibration objective ``humanpred fit`` uses by default.
-DEFAULT_CALIBRATION_OBJECTIVE = "guarded"
+DEFAULT_CALIBRATION_OBJECTIVE = "worst"
 
 
 def resolve_gp(gp: str, representation: str, n_windows: int, max_windows: int) -> str:

@@ -301,9 +301,10 @@ class GPDynamics:
         Calibration's residual weight s protects the goal-free rollout (eq. 4), whose errors grow over the
         horizon; with a goal the trajectory is pinned at both ends and the GP's learned shape of the motion
         helps: on HDM05 left-out classes (arm, sparse GP, benchmarks/generalisation.py) gp_trajopt / lin_pred
-        was below 1 on all 9 classes uncalibrated (mean 0.43), while calibrated to s = 0 the hop class rose to
-        1.13 (1.03 on 16 windows with the constant-velocity prior; 0.61 at s = 1). A shallow copy sharing the
-        fitted GP; ``self`` when s is already 1.
+        was below 1 on all 9 classes uncalibrated (mean 0.43), while with eq. (5) on the calibrated s = 0 the
+        hop class rose to 1.13 (6 windows; 1.03 on 16 with the constant-velocity prior), and 0.65 with this
+        view (benchmarks/results/generalisation_sparse_arm_guarded.json). A shallow copy sharing the fitted
+        GP; ``self`` when s is already 1.
         """
         if self.residual_weight_ == 1.0:
             return self

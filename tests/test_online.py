@@ -323,20 +323,31 @@ def test_goal_worker_thread_and_process_give_the_in_line_posteriors(fitted, work
     goals = distractor_goals(goal, 4, np.random.default_rng(5))
     frames = list(state_frames("wrist", traj, data.fps))
     online = OnlinePredictor(pred, goals=goals, fps=data.fps, reach_frame=IDENTITY, every=4, goal_worker=worker)
-    got = []
-    for f, t in frames:
-        r = online.push(f, t)
-        if r is not None and r.ok:
-            assert online.wait_for_posterior(20.0)
-            got.append(online._post["posterior"])
-            if worker == "process":
-                assert online._worker._proc.pid != os.getpid() and online._worker._proc.is_alive()
+
+    def run() -> list[np.ndarray]:
+        got = []
+        for f, t in frames:
+            r = online.push(f, t)
+            if r is not None and r.ok:
+                assert online.wait_for_posterior(20.0)
+                got.append(online._post["posterior"])
+                if worker == "process":
+                    assert online._worker._proc.pid != os.getpid() and online._worker._proc.is_alive()
+        return got
+
+    got = run()
+    pid = online._worker._proc.pid if worker == "process" else None
+    online.reset()  # a process worker stays, and starts its goal state over at the next job
+    again = run()
+    if worker == "process":
+        assert online._worker._proc.pid == pid
     online.stop()
     sync = OnlinePredictor(pred, goals=goals, fps=data.fps, reach_frame=IDENTITY, every=4, threaded=False,
                            goal_every=4)
     want = [r.goal_posterior for r in _replay(sync, frames) if r.ok]
     assert len(got) == len(want) > 10
     np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.array(again), np.array(want), rtol=1e-12, atol=1e-15)
     with pytest.raises(InputError, match="goal_worker"):
         OnlinePredictor(pred, goals=goals, fps=data.fps, goal_worker="gpu")
 

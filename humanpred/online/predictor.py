@@ -207,8 +207,12 @@ class OnlinePredictor:
 
     # ---- state -------------------------------------------------------------------------------------
     def reset(self) -> None:
-        """Start over: a new reach frame (unless given), new calibration, empty buffer, prior posterior."""
-        self.stop()
+        """Start over: a new reach frame (unless given), new calibration, empty buffer, prior posterior.
+        A worker process stays (forking again would cost a late frame): it resets its goal state at its next
+        job, whose epoch differs, and results of the old epoch are dropped."""
+        if not isinstance(self._worker, ProcessWorker):
+            self.stop()
+        self._epoch = getattr(self, "_epoch", 0) + 1
         self.frame_tf.reset()
         if self.representation == "joint_angles":
             self.ik.reset()
@@ -362,12 +366,25 @@ class OnlinePredictor:
                 self._record("goal_inference", self._post["ms"])
             return
         if self._worker is None:  # started here, after the goals are known (a forked process copies them)
-            self._worker = make_worker(self.goal_worker, self._refresh)
-        self._worker.submit((window.copy(), t, grid))
+            self._worker = make_worker(self.goal_worker, self._refresh_job)
+        self._worker.submit((window.copy(), t, grid, self.goals, self._epoch))
+
+    def _refresh_job(self, window: np.ndarray, t: float, grid: int, goals: np.ndarray, epoch: int
+                     ) -> dict[str, Any]:
+        """The worker's refresh: the goal state starts over when the job is of a new epoch (a reset)."""
+        if getattr(self, "_job_epoch", None) != epoch:
+            self._job_epoch = epoch
+            self._v_s, self._last_goal_grid = None, -(10**9)
+            if self.goal_costs is not None:
+                self.goal_costs.reset()
+        self.goals = goals
+        return {**self._refresh(window, t, grid), "epoch": epoch}
 
     def _collect(self) -> None:
         """Take the worker's newest posterior, if it has one."""
         post = None if self._worker is None else self._worker.poll()
+        if post is not None and post.get("epoch", self._epoch) != self._epoch:
+            return  # computed before the last reset
         if post is not None and "error" in post:
             self.goal_error = post["error"]  # the posterior stays the last good one (its age says so)
         elif post is not None:

@@ -5,10 +5,11 @@
 the model file a user streams from, resolves ``--gp auto`` and ``--calibrate auto`` (its defaults) here,
 from benchmarks/generalisation.py (HDM05, 9 motion classes, leave one class out, D = 30; the README's
 tables): for the wrist and arm representations the sparse GP on all windows with the linear prior, calibrated
-on held-out training classes (objective ``"worst"``), was no worse than constant velocity on every unseen
-class, as good in distribution, and its 90 % intervals were calibrated (``"guarded"`` had the lower mean but
-left one class, jog on the wrist, at 1.015); the exact GP on a 400-window subset
-was worse than constant velocity on 6 of 9 unseen classes. The 1-D ``state`` data and joint angles are not
+on held-out training classes (objective ``"worst"``), was no worse than constant velocity on any of the 9
+unseen classes (worst 0.985 wrist, 1.000 arm), as good in distribution (grabHighR 0.35 / 0.15 wrist), and its
+90 % intervals covered 89 % on average (``"guarded"`` had the lower mean but left one class per representation
+above 1: wrist jog 1.015, arm squat 1.013); the exact GP on a 400-window subset was worse than constant
+velocity on 6 of 9 unseen classes. The 1-D ``state`` data and joint angles are not
 covered by that benchmark and keep the paper's settings.
 """
 

@@ -12,8 +12,8 @@ instead (and a process that died, one such result); the caller keeps its last po
   so the fitted model is inherited, not serialised), jobs and results over a pipe. The pushing thread then
   keeps its own interpreter; the refresh's state (the warm starts of the goal costs) lives in the child from
   the fork on, and OnlinePredictor keeps the process across resets (a job of a new epoch starts that state
-  over): forking again at every reset made frames late. Where "fork" is not available (Windows, and macOS by default) it raises
-  :class:`~humanpred.errors.InputError`; use the thread.
+  over): forking again at every reset made frames late. Where "fork" is not available (Windows, and macOS
+  by default) it raises :class:`~humanpred.errors.InputError`; use the thread.
 """
 
 from __future__ import annotations

@@ -348,8 +348,27 @@ def test_goal_worker_thread_and_process_give_the_in_line_posteriors(fitted, work
     assert len(got) == len(want) > 10
     np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(np.array(again), np.array(want), rtol=1e-12, atol=1e-15)
+    assert online.goal_worker_kind == worker
     with pytest.raises(InputError, match="goal_worker"):
         OnlinePredictor(pred, goals=goals, fps=data.fps, goal_worker="gpu")
+
+
+def test_the_auto_worker_forks_only_a_single_threaded_process(monkeypatch):
+    import threading as th
+
+    from humanpred.online import worker as wk
+
+    monkeypatch.setattr(wk.mp, "get_all_start_methods", lambda: ["fork", "spawn"])
+    monkeypatch.setattr(th, "active_count", lambda: 1)
+    assert wk.resolve_worker("auto") == "process"
+    monkeypatch.setattr(th, "active_count", lambda: 2)  # e.g. stream --publish's thread
+    assert wk.resolve_worker("auto") == "thread"
+    monkeypatch.setattr(th, "active_count", lambda: 1)
+    monkeypatch.setattr(wk.mp, "get_all_start_methods", lambda: ["spawn"])  # Windows
+    assert wk.resolve_worker("auto") == "thread"
+    assert wk.resolve_worker("process") == "process" and wk.resolve_worker("thread") == "thread"
+    with pytest.raises(InputError, match="fork"):
+        wk.ProcessWorker(lambda: {})
 
 
 @pytest.mark.parametrize("worker", ["thread", "process"])

@@ -54,9 +54,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "costs, or both; auto (default) = endpoint when the model file has one (fitted on reaching data)")
     p.add_argument("--sync-goals", action="store_true", help="goal inference in line every 12 frames instead of "
                    "in a worker (deterministic)")
-    p.add_argument("--goal-worker", default="thread", choices=["thread", "process"],
-                   help="the goal-inference worker: a thread (default) or a forked process, which does not share "
-                   "Python's interpreter lock with the frames' IK (Linux)")
+    p.add_argument("--goal-worker", default="auto", choices=["auto", "thread", "process"],
+                   help="the goal-inference worker: a thread, or a forked process, which does not share Python's "
+                   "interpreter lock with the frames' IK (Linux); auto (default): the process unless another "
+                   "thread runs (e.g. --publish's), then the thread")
     p.add_argument("--realtime", action="store_true", help="replay at the clip's real rate")
     p.add_argument("--serve", action="store_true", help="live meshcat viewer on 127.0.0.1 while streaming")
     p.add_argument("--publish", metavar="HOST:PORT", default=None, help="send each prediction as a JSON line "
@@ -242,6 +243,8 @@ def run(args: argparse.Namespace) -> int:
     n_ok = sum(p.ok for p in preds)
     print(f"{src['name']}: {online.n_frames} frames, {len(preds)} predictions ({n_ok} with enough history) "
           f"in {wall:.2f} s")
+    if online.goal_worker_kind is not None:
+        print(f"goal inference in a worker {online.goal_worker_kind}")
     if online.goal_error is not None:
         print(f"warning: {online.goal_error}; the goal posterior kept its last good refresh", file=sys.stderr)
     print(f"{'stage':>15} {'p50 ms':>8} {'p99 ms':>8} {'n':>6}")

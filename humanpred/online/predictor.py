@@ -14,7 +14,7 @@ joint-angle models, or a given joint-angle vector), and the resampling ring buff
 (:class:`~humanpred.online.buffer.ResampledBuffer`). Every ``every`` frames: the GP rollout (eq. 4) of the
 newest window, D steps with variance, the joint positions by FK, and the newest goal posterior
 (:mod:`humanpred.online.goals`) with its age. Goal inference runs in a worker at its own rate
-(``threaded=True``, the default; a thread, or with ``goal_worker="process"`` a forked process,
+(``threaded=True``, the default; a forked process where that is safe, else a thread:
 :mod:`humanpred.online.worker`) so that a slow posterior never delays a motion prediction, or in line
 every ``goal_every`` frames (``threaded=False``: deterministic, for replays and benchmarks).
 """
@@ -42,7 +42,14 @@ from humanpred.online.goals import (
     check_prior,
     posterior,
 )
-from humanpred.online.worker import GOAL_WORKERS, ProcessWorker, ThreadWorker, make_worker, wait_idle
+from humanpred.online.worker import (
+    GOAL_WORKERS,
+    ProcessWorker,
+    ThreadWorker,
+    make_worker,
+    resolve_worker,
+    wait_idle,
+)
 from humanpred.representation import ARM_JOINTS, joint_positions
 
 #: Wrist speed (m/s) below which the arm counts as at rest: the segmenter's onset rule
@@ -140,9 +147,10 @@ class OnlinePredictor:
         onset_normalization: divide by exp(-V_g(S)/tau) as in Dragan & Srinivasa (True), or leave V_g(S) out
             (False, default: measured better with fixed-horizon costs; docs/notes/online.md).
         threaded: goal inference in a worker (True) or in line every ``goal_every`` frames.
-        goal_worker: that worker: ``"thread"`` (default) or ``"process"``, a forked child process that does not
-            share the interpreter lock with ``push`` (:mod:`humanpred.online.worker`; needs the "fork" start
-            method: Linux, not Windows).
+        goal_worker: that worker: ``"thread"``, or ``"process"``, a forked child process that does not share
+            the interpreter lock with ``push`` (:mod:`humanpred.online.worker`; needs the "fork" start method:
+            Linux, not Windows); ``"auto"`` (default): the process where the fork is safe (Linux, and no other
+            thread running when the worker starts), else the thread. Both give the same posteriors.
         goal_every: frames between in-line refreshes (threaded=False).
         calibration: {landmark: (n, 3)} positions (reach frame) to calibrate the segment lengths from, else the
             stream's first ``calibration_s`` seconds.
@@ -153,6 +161,7 @@ class OnlinePredictor:
     Attributes:
         goal_error: None, or the message of the worker's last failed refresh (the posterior then stays the
             last good one, and its age grows).
+        goal_worker_kind: the worker that ran (``"thread"`` or ``"process"``), None before the first one.
     """
 
     def __init__(self, model: Any, goals: Any = None, goal_prior: Any = None, every: int = 4,
@@ -162,7 +171,7 @@ class OnlinePredictor:
                  threaded: bool = True, goal_every: int = 12, calibration: Mapping[str, np.ndarray] | None = None,
                  calibration_s: float = 1.0, max_gap_s: float | None = None, human_model: Any = None,
                  goal_likelihood: str = "auto", endpoint_model: Any = None, endpoint_tau: float = 1.0,
-                 ik_evaluations: int = STREAM_IK_EVALUATIONS, goal_worker: str = "thread") -> None:
+                 ik_evaluations: int = STREAM_IK_EVALUATIONS, goal_worker: str = "auto") -> None:
         self.dynamics, self.representation, self.fps = _load_model(model, fps)
         self.endpoint = resolve_endpoint_model(endpoint_model, self.dynamics, self.fps, goal_likelihood)
         if goal_likelihood == "auto":
@@ -186,6 +195,7 @@ class OnlinePredictor:
         if goal_worker not in GOAL_WORKERS:
             raise InputError(f"goal_worker must be one of {', '.join(GOAL_WORKERS)}, got {goal_worker!r}")
         self.goal_worker = goal_worker
+        self.goal_worker_kind: str | None = None  # "thread" or "process" once the worker has started
         self.frame_tf = ReachFrame() if reach_frame is None else ReachFrame(*reach_frame)
         self.human_model = human_model
         if self.representation == "joint_angles":
@@ -366,7 +376,8 @@ class OnlinePredictor:
                 self._record("goal_inference", self._post["ms"])
             return
         if self._worker is None:  # started here, after the goals are known (a forked process copies them)
-            self._worker = make_worker(self.goal_worker, self._refresh_job)
+            self.goal_worker_kind = resolve_worker(self.goal_worker)
+            self._worker = make_worker(self.goal_worker_kind, self._refresh_job)
         self._worker.submit((window.copy(), t, grid, self.goals, self._epoch))
 
     def _refresh_job(self, window: np.ndarray, t: float, grid: int, goals: np.ndarray, epoch: int

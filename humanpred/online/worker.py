@@ -5,7 +5,10 @@ is pending replaces it: the posterior is for the newest window, never a backlog)
 result through :meth:`poll`, which never blocks. A refresh that raises gives the result ``{"error": text}``
 instead (and a process that died, one such result); the caller keeps its last posterior.
 
-- :class:`ThreadWorker` (the default): a daemon thread. It shares Python's interpreter lock with the thread
+``"auto"`` (OnlinePredictor's default) takes the process where that is safe (Linux, no other thread running
+when the worker starts), else the thread.
+
+- :class:`ThreadWorker`: a daemon thread. It shares Python's interpreter lock with the thread
   that pushes frames, so a refresh (about 20-30 ms of numpy glue) can hold a frame's IK up by a few
   milliseconds.
 - :class:`ProcessWorker`: a child process forked from the caller (``multiprocessing``'s "fork" start method,
@@ -26,9 +29,9 @@ from typing import Any
 
 from humanpred.errors import InputError
 
-__all__ = ["GOAL_WORKERS", "ProcessWorker", "ThreadWorker", "make_worker"]
+__all__ = ["GOAL_WORKERS", "ProcessWorker", "ThreadWorker", "make_worker", "resolve_worker", "wait_idle"]
 
-GOAL_WORKERS = ("thread", "process")
+GOAL_WORKERS = ("auto", "thread", "process")
 
 Refresh = Callable[..., dict[str, Any]]
 
@@ -163,8 +166,19 @@ class ProcessWorker:
         self._conn.close()
 
 
+def resolve_worker(kind: str) -> str:
+    """``"auto"``: ``"process"`` where the "fork" start method exists and the calling process runs no other
+    thread (a fork then copies a consistent process: no lock can be held by a thread that the child lacks),
+    else ``"thread"``. Other kinds are returned as they are."""
+    if kind == "auto":
+        single = threading.active_count() == 1
+        return "process" if single and "fork" in mp.get_all_start_methods() else "thread"
+    return kind
+
+
 def make_worker(kind: str, refresh: Refresh) -> ThreadWorker | ProcessWorker:
-    """A started worker of ``kind`` (one of :data:`GOAL_WORKERS`)."""
+    """A started worker of ``kind`` (one of :data:`GOAL_WORKERS`; "auto": :func:`resolve_worker`)."""
+    kind = resolve_worker(kind)
     if kind == "thread":
         return ThreadWorker(refresh)
     if kind == "process":

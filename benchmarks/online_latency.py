@@ -12,7 +12,7 @@
 2. The exact alternative: the full SLSQP eq. (5) solve per goal (GoalCosts method="trajopt", warm-started
    from the previous refresh), a few refreshes.
 3. Real time (``--realtime-s`` seconds): frames pushed at 120 Hz wall-clock pace, goal inference in the
-   worker thread, then again in a worker process (``goal_worker="process"``); how often the posterior is
+   worker thread, in a worker process, and with the default ``goal_worker="auto"``; how often the posterior is
    refreshed, its age at each prediction, and how many frames were pushed late (the 8.3 ms budget of a frame
    exceeded).
 
@@ -42,6 +42,8 @@ from humanpred.online.replay import clip_frames
 from humanpred.representation import joint_positions
 
 RESULTS = Path(__file__).resolve().parent / "results"
+#: (goal_worker, JSON key) of the real-time runs: each worker forced, then the default ("auto")
+REALTIME_RUNS = (("thread", "realtime"), ("process", "realtime_process_worker"), ("auto", "realtime_default_worker"))
 
 
 def pct(v: list[float]) -> dict[str, float]:
@@ -74,9 +76,9 @@ def realtime(model: Any, endpoint: Any, clip: Any, goals: np.ndarray, worker: st
     online.stop()
     wall = time.perf_counter() - t_start
     refreshes = online.stage_ms.get("goal_inference", [])
-    return {"goal_worker": worker, "seconds": wall, "frames": n, "frames_late_over_one_period": late,
-            "posterior_refresh_hz": len(refreshes) / wall, "posterior_age_ms": pct(ages) if ages else None,
-            "stages_ms": online.latency_summary()}
+    return {"goal_worker": worker, "goal_worker_kind": online.goal_worker_kind, "seconds": wall, "frames": n,
+            "frames_late_over_one_period": late, "posterior_refresh_hz": len(refreshes) / wall,
+            "posterior_age_ms": pct(ages) if ages else None, "stages_ms": online.latency_summary()}
 
 
 def main() -> None:
@@ -185,8 +187,7 @@ def main() -> None:
     out["trajopt_refresh_ms"] = pct(ts)
 
     # 3. real time, goal inference in the worker: a thread (the default), then a forked process
-    for kind in ("thread", "process"):
-        key = "realtime" if kind == "thread" else "realtime_process_worker"
+    for kind, key in REALTIME_RUNS:
         out[key] = realtime(model, endpoint, clips[0], last_windows[0][1], kind, args.realtime_s)
     print(f"{'stage (replay)':>16} {'p50 ms':>8} {'p99 ms':>8} {'n':>6}")
     for k, v in out["replay_ms"].items():
@@ -202,9 +203,10 @@ def main() -> None:
           f"shoulder/elbow/wrist vs unbudgeted: mean {g['mean']:.2f} mm, p99 {g['p99']:.2f} mm, max {g['max']:.1f} mm")
     v = out["trajopt_refresh_ms"]
     print(f"{'goal (trajopt)':>16} {v['p50']:8.1f} {v['p99']:8.1f} {v['n']:6d}")
-    for key, tag in (("realtime", "rt"), ("realtime_process_worker", "rt/p")):
+    for (_, key), tag in zip(REALTIME_RUNS, ("rt", "rt/p", "rt/a"), strict=True):
         r = out[key]
-        print(f"real time, goal worker a {r['goal_worker']}: {r['frames']} frames in {r['seconds']:.1f} s, "
+        print(f"real time, goal_worker={r['goal_worker']!r} (ran: {r['goal_worker_kind']}): {r['frames']} frames in "
+              f"{r['seconds']:.1f} s, "
               f"{r['frames_late_over_one_period']} late; posterior refreshed at {r['posterior_refresh_hz']:.1f} Hz, "
               f"age p50 {(r['posterior_age_ms'] or {}).get('p50', float('nan')):.0f} ms")
         for k, v in r["stages_ms"].items():

@@ -14,9 +14,9 @@ joint-angle models, or a given joint-angle vector), and the resampling ring buff
 (:class:`~humanpred.online.buffer.ResampledBuffer`). Every ``every`` frames: the GP rollout (eq. 4) of the
 newest window, D steps with variance, the joint positions by FK, and the newest goal posterior
 (:mod:`humanpred.online.goals`) with its age. Goal inference runs in a worker at its own rate
-(``threaded=True``, the default; a forked process where that is safe, else a thread:
-:mod:`humanpred.online.worker`) so that a slow posterior never delays a motion prediction, or in line
-every ``goal_every`` frames (``threaded=False``: deterministic, for replays and benchmarks).
+(``threaded=True``, the default; a thread, or a forked process: :mod:`humanpred.online.worker`) so that a
+slow posterior never delays a motion prediction, or in line every ``goal_every`` frames (``threaded=False``:
+deterministic, for replays and benchmarks).
 """
 
 from __future__ import annotations
@@ -147,10 +147,10 @@ class OnlinePredictor:
         onset_normalization: divide by exp(-V_g(S)/tau) as in Dragan & Srinivasa (True), or leave V_g(S) out
             (False, default: measured better with fixed-horizon costs; docs/notes/online.md).
         threaded: goal inference in a worker (True) or in line every ``goal_every`` frames.
-        goal_worker: that worker: ``"thread"``, or ``"process"``, a forked child process that does not share
-            the interpreter lock with ``push`` (:mod:`humanpred.online.worker`; needs the "fork" start method:
-            Linux, not Windows); ``"auto"`` (default): the process where the fork is safe (Linux, and no other
-            thread running when the worker starts), else the thread. Both give the same posteriors.
+        goal_worker: that worker: ``"thread"`` (default), or ``"process"``, a forked child process that does
+            not share the interpreter lock with ``push`` (:mod:`humanpred.online.worker`; needs the "fork" start
+            method: Linux, not Windows), or ``"auto"``: the process where the fork is safe (Linux, and no other
+            thread running when the worker starts), else the thread. All give the same posteriors.
         goal_every: frames between in-line refreshes (threaded=False).
         calibration: {landmark: (n, 3)} positions (reach frame) to calibrate the segment lengths from, else the
             stream's first ``calibration_s`` seconds.
@@ -171,7 +171,7 @@ class OnlinePredictor:
                  threaded: bool = True, goal_every: int = 12, calibration: Mapping[str, np.ndarray] | None = None,
                  calibration_s: float = 1.0, max_gap_s: float | None = None, human_model: Any = None,
                  goal_likelihood: str = "auto", endpoint_model: Any = None, endpoint_tau: float = 1.0,
-                 ik_evaluations: int = STREAM_IK_EVALUATIONS, goal_worker: str = "auto") -> None:
+                 ik_evaluations: int = STREAM_IK_EVALUATIONS, goal_worker: str = "thread") -> None:
         self.dynamics, self.representation, self.fps = _load_model(model, fps)
         self.endpoint = resolve_endpoint_model(endpoint_model, self.dynamics, self.fps, goal_likelihood)
         if goal_likelihood == "auto":

@@ -353,6 +353,31 @@ def test_goal_worker_thread_and_process_give_the_in_line_posteriors(fitted, work
         OnlinePredictor(pred, goals=goals, fps=data.fps, goal_worker="gpu")
 
 
+def _slow_refresh(x: np.ndarray, i: int) -> dict:
+    import time as _time
+
+    _time.sleep(0.3)
+    return {"i": i, "n": int(x.size)}
+
+
+@pytest.mark.parametrize("kind", ["thread", "process"])
+def test_a_slow_worker_never_blocks_submit_and_computes_the_newest_job(kind):
+    import time as _time
+
+    from humanpred.online.worker import make_worker, wait_idle
+
+    w = make_worker(kind, _slow_refresh)
+    big = np.zeros(20_000)  # 160 kB a job: 400 of them would fill any pipe many times over
+    t0 = _time.perf_counter()
+    for i in range(400):
+        w.submit((big, i))
+    assert _time.perf_counter() - t0 < 0.5  # a pipe that filled up would block here for minutes
+    assert wait_idle(w, 5.0)
+    out = w.poll()
+    w.stop()
+    assert out == {"i": 399, "n": 20_000}  # the first job, then only the newest: never a backlog
+
+
 def test_the_auto_worker_forks_only_a_single_threaded_process(monkeypatch):
     import threading as th
 

@@ -92,16 +92,12 @@ def _guarded(refresh: Refresh, job: tuple) -> dict[str, Any]:
         return {"error": f"goal inference failed: {type(e).__name__}: {e}"}
 
 
-def _child(conn: Any, refresh: Refresh) -> None:  # the forked process: newest job first, until None
+def _child(conn: Any, refresh: Refresh) -> None:  # the forked process: one job at a time, until None
     while True:
         job = conn.recv()
-        taken = 1
-        while job is not None and conn.poll():  # a backlog: only the newest job is worth computing
-            job = conn.recv()
-            taken += 1
         if job is None:
             return
-        conn.send((taken, _guarded(refresh, job)))
+        conn.send((1, _guarded(refresh, job)))
 
 
 class ProcessWorker:
@@ -119,20 +115,29 @@ class ProcessWorker:
         child.close()
         self._sent = self._done = 0
         self._result: dict[str, Any] | None = None
+        self._next: tuple | None = None  # the newest job not yet sent
         self._dead = False
 
     def submit(self, job: tuple) -> None:
-        if self._dead:
+        """Queue ``job``, replacing one not yet sent; at most one job is in the child at a time, so that a slow
+        refresh can never fill the pipe and block the caller."""
+        self._next = job
+        self._pump()
+
+    def _pump(self) -> None:
+        self._drain()
+        if self._dead or self._next is None or self._done < self._sent:
             return
         try:
-            self._conn.send(job)
+            self._conn.send(self._next)
             self._sent += 1
+            self._next = None
         except (BrokenPipeError, OSError):
             self._died()
 
     def _died(self) -> None:
         self._dead = True
-        self._done = self._sent
+        self._done, self._next = self._sent, None
         self._result = {"error": f"the goal-inference process exited (exit code {self._proc.exitcode})"}
 
     def _drain(self) -> None:
@@ -146,15 +151,15 @@ class ProcessWorker:
             self._died()
 
     def poll(self) -> dict[str, Any] | None:
-        """The newest result not yet polled, or None."""
-        self._drain()
+        """The newest result not yet polled, or None (and the queued job goes out if the child is free)."""
+        self._pump()
         out, self._result = self._result, None
         return out
 
     def idle(self) -> bool:
         """No job pending or running (results stay for :meth:`poll`)."""
-        self._drain()
-        return self._done >= self._sent
+        self._pump()
+        return self._done >= self._sent and self._next is None
 
     def stop(self) -> None:
         try:

@@ -185,7 +185,8 @@ def test_static_page_renders_human_and_predictions_in_chromium(reaches, tmp_path
     # pixels instead of thousands, on a fully loaded 2-core machine): up to three fresh captures, same checks
     for attempt in range(3):
         img = _screenshot(page, tmp_path / f"capture{attempt}")
-        if _grey_pixels(img) > 500 and _hue_pixels(img, PREDICTION_COLORS[0]) > 100:
+        if (_grey_pixels(img) > 500 and _hue_pixels(img, PREDICTION_COLORS[0]) > 100
+                and _hue_pixels(img, PREDICTION_COLORS[1]) > 50):
             break
     assert img.shape[:2] == (600, 800)
     assert img.std() > 0.05 and len(np.unique((img * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 200

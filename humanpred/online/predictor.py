@@ -174,6 +174,8 @@ class OnlinePredictor:
         self._lock = threading.Lock()
         self._latest: Prediction | None = None
         self._worker: ThreadWorker | ProcessWorker | None = None
+        self._epoch = 0  # counts resets; a worker's job carries it (see _refresh_job)
+        self._job_epoch: int | None = None  # the epoch of the worker's last job (in the worker's copy)
         self.reset()
 
     # ---- state -------------------------------------------------------------------------------------
@@ -183,7 +185,7 @@ class OnlinePredictor:
         job, whose epoch differs, and results of the old epoch are dropped."""
         if not isinstance(self._worker, ProcessWorker):
             self.stop()
-        self._epoch = getattr(self, "_epoch", 0) + 1
+        self._epoch += 1
         self.frame_tf.reset()
         if self.representation == "joint_angles":
             self.ik.reset()
@@ -192,12 +194,16 @@ class OnlinePredictor:
         self.goals: np.ndarray | None = None
         self._post: dict[str, Any] | None = None  # the newest posterior and what came with it
         self.goal_error: str | None = None  # the last failed refresh of the worker, if any
+        self._reset_goal_state()
+        with self._lock:
+            self._latest = None
+
+    def _reset_goal_state(self) -> None:
+        """What a refresh carries from one to the next: V_g(S), the last refresh's grid frame, the warm starts."""
         self._v_s: np.ndarray | None = None  # V_g(S), the onset window's goal costs
         self._last_goal_grid = -(10**9)
         if self.goal_costs is not None:
             self.goal_costs.reset()
-        with self._lock:
-            self._latest = None
 
     def stop(self) -> None:
         """Stop the goal-inference worker (it restarts with the next push)."""
@@ -344,11 +350,9 @@ class OnlinePredictor:
     def _refresh_job(self, window: np.ndarray, t: float, grid: int, goals: np.ndarray, epoch: int
                      ) -> dict[str, Any]:
         """The worker's refresh: the goal state starts over when the job is of a new epoch (a reset)."""
-        if getattr(self, "_job_epoch", None) != epoch:
+        if self._job_epoch != epoch:
             self._job_epoch = epoch
-            self._v_s, self._last_goal_grid = None, -(10**9)
-            if self.goal_costs is not None:
-                self.goal_costs.reset()
+            self._reset_goal_state()
         self.goals = goals
         return {**self._refresh(window, t, grid), "epoch": epoch}
 

@@ -97,7 +97,7 @@ def _child(conn: Any, refresh: Refresh) -> None:  # the forked process: one job 
         job = conn.recv()
         if job is None:
             return
-        conn.send((1, _guarded(refresh, job)))
+        conn.send(_guarded(refresh, job))
 
 
 class ProcessWorker:
@@ -113,7 +113,7 @@ class ProcessWorker:
                                  daemon=True)
         self._proc.start()
         child.close()
-        self._sent = self._done = 0
+        self._busy = False  # a job is in the child
         self._result: dict[str, Any] | None = None
         self._next: tuple | None = None  # the newest job not yet sent
         self._dead = False
@@ -126,18 +126,16 @@ class ProcessWorker:
 
     def _pump(self) -> None:
         self._drain()
-        if self._dead or self._next is None or self._done < self._sent:
+        if self._dead or self._next is None or self._busy:
             return
         try:
             self._conn.send(self._next)
-            self._sent += 1
-            self._next = None
+            self._busy, self._next = True, None
         except (BrokenPipeError, OSError):
             self._died()
 
     def _died(self) -> None:
-        self._dead = True
-        self._done, self._next = self._sent, None
+        self._dead, self._busy, self._next = True, False, None
         self._result = {"error": f"the goal-inference process exited (exit code {self._proc.exitcode})"}
 
     def _drain(self) -> None:
@@ -145,8 +143,7 @@ class ProcessWorker:
             return
         try:
             while self._conn.poll():
-                taken, self._result = self._conn.recv()
-                self._done += taken
+                self._result, self._busy = self._conn.recv(), False
         except (EOFError, OSError):
             self._died()
 
@@ -159,7 +156,7 @@ class ProcessWorker:
     def idle(self) -> bool:
         """No job pending or running (results stay for :meth:`poll`)."""
         self._pump()
-        return self._done >= self._sent and self._next is None
+        return not self._busy and self._next is None
 
     def stop(self) -> None:
         try:

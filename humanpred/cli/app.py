@@ -142,12 +142,12 @@ def cmd_fit(args: argparse.Namespace) -> int:
     gp_rep = resolve_window_encoding(args.window_encoding, data.representation)
     mean = resolve_prior_mean(args.mean, data.representation, args.history)
     available = available_windows(data.trajectories, args.history)
-    args.gp = resolve_gp(args.gp, data.representation, available, args.max_windows)
+    gp_kind = resolve_gp(args.gp, data.representation, available, args.max_windows)
     calibrate = resolve_calibrate(args.calibrate, data.representation)
     dyn = GPDynamics(history=args.history, window_encoding=gp_rep, max_windows=args.max_windows, seed=args.seed,
-                     gp_options=gp_options, mean=mean, gp=args.gp, n_inducing=args.n_inducing,
+                     gp_options=gp_options, mean=mean, gp=gp_kind, n_inducing=args.n_inducing,
                      calibrate=calibrate, calibration_objective=args.calibration_objective)
-    n_windows = available if args.gp == "sparse" else min(available, args.max_windows)
+    n_windows = available if gp_kind == "sparse" else min(available, args.max_windows)
     check_enough_windows(n_windows, args.history, data.dim, allow_few=args.allow_few_windows)
     t0 = time.perf_counter()
     dyn.fit(data.trajectories, groups=data.classes)  # groups: used by --calibrate only
@@ -168,12 +168,12 @@ def cmd_fit(args: argparse.Namespace) -> int:
     info = getattr(gp, "fit_info_", {}) or {}
     theta = np.asarray(gp.theta)
     top = np.argsort((theta[:-1] if dyn.window_encoding == "relative" else theta).sum(axis=0))[::-1][:5]
-    kind = f"sparse GP, M={args.n_inducing}" if args.gp == "sparse" else "exact GP"
+    kind = f"sparse GP, M={args.n_inducing}" if gp_kind == "sparse" else "exact GP"
     print(f"fitted GP dynamics on {dyn.n_windows_} windows (T={dyn.history}, d={dyn.dim_}, "
           f"{data.representation}, {dyn.window_encoding}, {kind}, prior mean {mean}) in {fit_s:.1f} s")
     if info:
-        what = "evidence lower bound" if args.gp == "sparse" else "log marginal likelihood"
-        key = "bound" if args.gp == "sparse" else "lml"
+        what = "evidence lower bound" if gp_kind == "sparse" else "log marginal likelihood"
+        key = "bound" if gp_kind == "sparse" else "lml"
         print(f"{what} {info.get(key + '_initial', float('nan')):.1f} -> "
               f"{info.get(key + '_final', float('nan')):.1f} ({info.get('n_iter', '?')} iterations, "
               f"success={info.get('success')})")
@@ -195,14 +195,14 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 def _fit_endpoint_model(data: Any) -> Any:
     """The goal-inference endpoint model (humanpred.online.endpoint) on reaching data with goals, else None."""
-    from humanpred.online.endpoint import EndpointModel
+    from humanpred.online.endpoint import MIN_TRAINING_FRAMES, EndpointModel
     from humanpred.representation import joint_positions
 
     if data.goals is None or data.representation not in ("wrist", "arm", "joint_angles"):
         return None
     model = EndpointModel()
     tracks = [joint_positions(data.representation, Q)["wrist"] for Q in data.trajectories]
-    if sum(max(0, len(w) - model.window + 1) for w in tracks) < 7:
+    if model.n_training_frames(tracks) < MIN_TRAINING_FRAMES:  # too short: fit would refuse; skip quietly
         return None
     return model.fit(tracks, data.goals, data.fps)
 

@@ -38,6 +38,8 @@ ENDPOINT_FORMAT, ENDPOINT_FORMAT_VERSION = "humanpred.endpoint_model", 1
 GOAL_LIKELIHOODS = ("auto", "cost", "endpoint", "endpoint+cost")
 #: Where ``humanpred fit`` stores the endpoint model in a model file's header (``extra``).
 ENDPOINT_KEY = "goal_endpoint_model"
+#: Training frames the fit needs: one more than the 6 features.
+MIN_TRAINING_FRAMES = 7
 
 
 @lru_cache(maxsize=16)
@@ -82,6 +84,10 @@ class EndpointModel:
         va = np.einsum("rl,...lc->...rc", _derivative_rows(self.window, fps), w[..., -self.window :, :])
         return va.reshape(*va.shape[:-2], 6)
 
+    def n_training_frames(self, tracks: Sequence[np.ndarray]) -> int:
+        """The frames of ``tracks`` (n_i, 3) that :meth:`fit` can use: those with ``window`` positions up to them."""
+        return int(sum(max(0, len(w) - self.window + 1) for w in tracks))
+
     def fit(self, tracks: Sequence[np.ndarray], goals: Sequence[np.ndarray], fps: float) -> EndpointModel:
         """Fit A and Sigma on reaches: ``tracks`` their wrist positions (n_i, 3), ``goals`` their goals (3,)."""
         if not fps > 0:
@@ -105,8 +111,8 @@ class EndpointModel:
         Xa, Ya = np.concatenate(X), np.concatenate(Y)
         if not (np.all(np.isfinite(Xa)) and np.all(np.isfinite(Ya))):
             raise InputError("the tracks or goals contain NaN or inf")
-        if len(Xa) < 7:
-            raise InputError(f"{len(Xa)} training frames; the endpoint model needs at least 7")
+        if len(Xa) < MIN_TRAINING_FRAMES:
+            raise InputError(f"{len(Xa)} training frames; the endpoint model needs at least {MIN_TRAINING_FRAMES}")
         s = np.sqrt(np.mean(Xa * Xa, axis=0)) + 1e-12  # standardise so that one ridge weight fits v and a
         Z = Xa / s
         coef = np.linalg.solve(Z.T @ Z + self.ridge * len(Z) * np.eye(6), Z.T @ Ya) / s[:, None]

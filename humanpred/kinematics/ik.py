@@ -49,9 +49,11 @@ from humanpred.kinematics.model import LENGTH_JOINTS, HumanModel
 from humanpred.kinematics.tracking import track_frame  # noqa: F401  (its earlier home; the tracker lives there)
 
 __all__ = ["IKResult", "FrameProblem", "choose_free_joints", "fit_ik", "fit_segment_lengths", "track_frame",
-           "TRUNK_JOINTS", "PELVIS_TRANSLATION"]
+           "TRUNK_JOINTS", "PELVIS_TRANSLATION", "FIT_IK_EVALUATIONS"]
 
 PELVIS_TRANSLATION = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
+#: :func:`fit_ik`'s default limit of model evaluations per frame.
+FIT_IK_EVALUATIONS = 100
 #: Joints held at q0 for arm-only data without a thorax target.
 TRUNK_JOINTS = ("pelvis_yaw", "torso_flexion", "torso_lateral_bending", "torso_axial_rotation",
                 "clavicle_elevation_r", "clavicle_protraction_r")
@@ -292,7 +294,7 @@ def fit_ik(
     frames_for_lengths: Sequence[int] | np.ndarray | None = None,
     weights: Mapping[str, float] | None = None,
     smooth_weight: float = 0.0,
-    max_nfev: int = 100,
+    max_nfev: int = FIT_IK_EVALUATIONS,
     solver: str = "lm",
     progress: bool = False,
 ) -> IKResult:

@@ -33,7 +33,13 @@ import numpy as np
 from humanpred.data.clip import Clip
 from humanpred.data.mocap import reach_frame, to_reach_frame
 from humanpred.errors import InputError
-from humanpred.kinematics.ik import PELVIS_TRANSLATION, FrameProblem, choose_free_joints, fit_segment_lengths
+from humanpred.kinematics.ik import (
+    FIT_IK_EVALUATIONS,
+    PELVIS_TRANSLATION,
+    FrameProblem,
+    choose_free_joints,
+    fit_segment_lengths,
+)
 from humanpred.kinematics.model import HumanModel
 
 #: Landmarks the joint-angle IK fits (the dataset builder's set).
@@ -43,7 +49,7 @@ HEADING_LANDMARKS = ("lhip", "rhip", "lshoulder")
 #: Model evaluations a warm-started stream frame may spend in the IK (see the module docstring).
 STREAM_IK_EVALUATIONS = 10
 #: ... and the first frame after a reset, which starts from the neutral pose (fit_ik's limit).
-COLD_START_EVALUATIONS = 100
+COLD_START_EVALUATIONS = FIT_IK_EVALUATIONS
 
 
 class ReachFrame:

@@ -42,7 +42,7 @@ from humanpred import predictors
 from humanpred.data.dataset import atomic_write_text
 from humanpred.data.sources import open_dataset
 from humanpred.evaluation.runner import standard_split
-from humanpred.online.endpoint import EndpointModel
+from humanpred.online.endpoint import EndpointModel, fit_on_reaches
 from humanpred.online.goals import (
     GoalCosts,
     calibrate_tau,
@@ -254,8 +254,7 @@ def main() -> None:
                               gp_options={"max_iter": args.max_iter})
         pred.fit(train.trajectories)
         dyn = pred.dynamics
-        endpoint = EndpointModel().fit([joint_positions("joint_angles", Q)["wrist"] for Q in train.trajectories],
-                                       train.goals, data.fps)
+        endpoint = fit_on_reaches(train)
         test_trajs, test_goals = list(test.trajectories), list(test.goals)
         if args.quick:
             test_trajs, test_goals = test_trajs[:5], test_goals[:5]

@@ -12,7 +12,7 @@
 2. The exact alternative: the full SLSQP eq. (5) solve per goal (GoalCosts method="trajopt", warm-started
    from the previous refresh), a few refreshes.
 3. Real time (``--realtime-s`` seconds): frames pushed at 120 Hz wall-clock pace, goal inference in the
-   worker thread, in a worker process, and with the default ``goal_worker="auto"``; how often the posterior is
+   worker thread (the default), in a worker process, and with ``goal_worker="auto"``; how often the posterior is
    refreshed, its age at each prediction, and how many frames were pushed late (the 8.3 ms budget of a frame
    exceeded).
 
@@ -36,13 +36,13 @@ from humanpred.data.dataset import atomic_write_text
 from humanpred.data.mocap import load_clips
 from humanpred.data.sources import open_dataset
 from humanpred.evaluation.runner import standard_split
-from humanpred.online import EndpointModel, OnlinePredictor
+from humanpred.online import OnlinePredictor
+from humanpred.online.endpoint import fit_on_reaches
 from humanpred.online.goals import GoalCosts, distractor_goals
 from humanpred.online.replay import clip_frames
-from humanpred.representation import joint_positions
 
 RESULTS = Path(__file__).resolve().parent / "results"
-#: (goal_worker, JSON key) of the real-time runs: each worker forced, then the default ("auto")
+#: (goal_worker, JSON key) of the real-time runs: the default thread, the forked process, then "auto"
 REALTIME_RUNS = (("thread", "realtime"), ("process", "realtime_process_worker"), ("auto", "realtime_default_worker"))
 
 
@@ -98,8 +98,7 @@ def main() -> None:
     model = predictors.get("ja_multistep", max_windows=args.train_windows, gp_options={"max_iter": 50})
     model.fit(train.trajectories)
     # the goal likelihood the library defaults to with a model file fitted on reaches (humanpred fit stores it)
-    endpoint = EndpointModel().fit([joint_positions("joint_angles", Q)["wrist"] for Q in train.trajectories],
-                                   train.goals, data.fps)
+    endpoint = fit_on_reaches(train)
     amcs = sorted(p for a in ("mm", "tr") for p in (root / "hdm05_reach" / "grabHighR").glob(f"HDM_{a}_*.amc"))
     clips = [load_clips(p)[0] for p in amcs[: args.clips]]
     rng = np.random.default_rng(0)
@@ -186,7 +185,7 @@ def main() -> None:
         ts.append(1e3 * (time.perf_counter() - t0))
     out["trajopt_refresh_ms"] = pct(ts)
 
-    # 3. real time, goal inference in the worker: a thread (the default), then a forked process
+    # 3. real time, goal inference in the worker: a thread (the default), a forked process, "auto"
     for kind, key in REALTIME_RUNS:
         out[key] = realtime(model, endpoint, clips[0], last_windows[0][1], kind, args.realtime_s)
     print(f"{'stage (replay)':>16} {'p50 ms':>8} {'p99 ms':>8} {'n':>6}")

@@ -11,7 +11,6 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -123,6 +122,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from humanpred.dynamics.encoding import resolve_window_encoding
     from humanpred.dynamics.gp import GPDynamics
     from humanpred.dynamics.means import resolve_prior_mean
+    from humanpred.online.endpoint import fit_on_reaches
 
     check_seed(args.seed)
     check_counts(history=args.history, max_windows=args.max_windows, max_iter=args.max_iter,
@@ -160,7 +160,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
         "n_trajectories": len(data),
         "fit_time_s": fit_s,
     }
-    endpoint = _fit_endpoint_model(data)
+    endpoint = fit_on_reaches(data)  # for goal inference by humanpred stream; None unless reaches with goals
     if endpoint is not None:
         extra["goal_endpoint_model"] = endpoint.to_dict()
     dyn.save(args.out, extra=extra)
@@ -191,20 +191,6 @@ def cmd_fit(args: argparse.Namespace) -> int:
               f"{len(data)} reaches, residual {endpoint.rms_m_:.3f} m RMS")
     print(f"wrote {args.out}")
     return 0
-
-
-def _fit_endpoint_model(data: Any) -> Any:
-    """The goal-inference endpoint model (humanpred.online.endpoint) on reaching data with goals, else None."""
-    from humanpred.online.endpoint import MIN_TRAINING_FRAMES, EndpointModel
-    from humanpred.representation import joint_positions
-
-    if data.goals is None or data.representation not in ("wrist", "arm", "joint_angles"):
-        return None
-    model = EndpointModel()
-    tracks = [joint_positions(data.representation, Q)["wrist"] for Q in data.trajectories]
-    if model.n_training_frames(tracks) < MIN_TRAINING_FRAMES:  # too short: fit would refuse; skip quietly
-        return None
-    return model.fit(tracks, data.goals, data.fps)
 
 
 # ---- parser -------------------------------------------------------------------------------------

@@ -171,6 +171,21 @@ class EndpointModel:
         return self
 
 
+def fit_on_reaches(data: Any, window: int = 10, ridge: float = 1e-4) -> EndpointModel | None:
+    """An endpoint model fitted on a Dataset of reaches with goals (its wrist tracks, by FK for joint angles),
+    or None when the data has no goals, is not a wrist / arm / joint-angle dataset, or has fewer than
+    :data:`MIN_TRAINING_FRAMES` usable frames (what ``humanpred fit`` stores in the model file)."""
+    from humanpred.representation import joint_positions
+
+    if data.goals is None or data.representation not in ("wrist", "arm", "joint_angles"):
+        return None
+    model = EndpointModel(window, ridge)
+    tracks = [joint_positions(data.representation, Q)["wrist"] for Q in data.trajectories]
+    if model.n_training_frames(tracks) < MIN_TRAINING_FRAMES:
+        return None
+    return model.fit(tracks, data.goals, data.fps)
+
+
 def resolve_endpoint_model(given: Any, dyn: Any, fps: float, likelihood: str) -> EndpointModel | None:
     """The endpoint model an OnlinePredictor uses: ``given`` (an EndpointModel or its to_dict()), else the one
     stored in the dynamics' model file (``extra_[ENDPOINT_KEY]``), else None; checked against the frame rate

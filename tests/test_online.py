@@ -403,10 +403,14 @@ def test_a_failing_refresh_in_the_worker_is_reported_not_raised(fitted, worker):
     online = OnlinePredictor(pred, goals=distractor_goals(goal, 4, np.random.default_rng(5)), fps=data.fps,
                              reach_frame=IDENTITY, every=4, goal_worker=worker)
 
-    def broken(*args, **kwargs):
-        raise NumericalError("the kernel matrix is not positive definite")
+    class Broken:  # GoalCosts whose every refresh fails (inherited by the forked process)
+        def reset(self) -> None:
+            pass
 
-    online.goal_costs = broken  # what _refresh calls (inherited by the forked process)
+        def __call__(self, *args, **kwargs):
+            raise NumericalError("the kernel matrix is not positive definite")
+
+    online.goal_costs = Broken()
     out = _replay(online, state_frames("wrist", traj, data.fps))
     assert online.wait_for_posterior(20.0) is False  # no posterior ever came
     assert "NumericalError" in online.goal_error and "positive definite" in online.goal_error

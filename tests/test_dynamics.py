@@ -309,3 +309,34 @@ def test_the_prior_mean_auto_rule():
     assert predictors.get("gp_multistep", representation="state").dynamics.mean == "zero"
     with pytest.raises(InputError, match="history >= 3"):
         GPDynamics(history=2, mean="linear").fit(_smooth_trajs())
+
+
+# ---------------------------------------------------------------- the mean's VJP (eq. 5's gradient, issue 12)
+@pytest.mark.parametrize("gp", ["exact", "sparse"])
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+@pytest.mark.parametrize("mean", ["zero", "linear"])
+def test_vjp_is_the_jacobian_contracted_with_a_prediction_dependent_cotangent(gp, rep, mean):
+    T = 4
+    opts = {"alpha1": 0.8, "alpha2": 0.7, "theta": np.full((T, 3), 0.2), "beta": 1e3}
+    extra = {"n_inducing": 25} if gp == "sparse" else {}
+    dyn = GPDynamics(history=T, window_encoding=rep, mean=mean, gp=gp, max_windows=60, optimize=False,
+                     gp_options=opts, **extra).fit(_smooth_trajs())
+    W = np.stack([_smooth_trajs(1, 30, seed=s)[0][10:14] + 0.05 for s in (5, 6, 7)])
+    m, v, dmean, dvar = dyn.predict_next_with_gradients(W)
+    gp_part = dmean - (dyn.prior_.gradient(3) if dyn.prior_ is not None else 0.0)
+    assert np.abs(gp_part).max() > 1e-5  # the GP's own gradient is exercised (small beside a linear prior)
+    target = np.array([0.3, -0.2, 0.5])
+    seen = {}
+
+    def cotangent(mean_, var_):  # eq. (5)'s kind: a residual of the prediction, weighted by its variance
+        seen["mean"], seen["var"] = mean_, var_
+        return (mean_ - target) * (1.0 + var_[:, None])
+
+    m2, v2, g, dv2 = dyn.predict_next_vjp(W, cotangent)
+    np.testing.assert_allclose(seen["mean"], m, rtol=1e-12)
+    np.testing.assert_allclose(seen["var"], v, rtol=1e-12)
+    np.testing.assert_allclose(m2, m, rtol=1e-12)
+    np.testing.assert_allclose(v2, v, rtol=1e-12)
+    np.testing.assert_allclose(dv2, dvar, rtol=1e-12, atol=1e-15)
+    rho = (m - target) * (1.0 + v[:, None])
+    np.testing.assert_allclose(g, np.einsum("bi,biuj->buj", rho, dmean), rtol=1e-10, atol=1e-12)

@@ -26,7 +26,7 @@ import inspect
 import json
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -294,6 +294,47 @@ class GPDynamics:
             if self.window_encoding == "relative":
                 dmean[:, :, -1, :] -= np.eye(self.dim_)[None]
         return self._decode(w, y), v, dmean, self.encoding_.input_gradient(dv)
+
+    def predict_next_vjp(self, windows: np.ndarray, cotangent: Callable[[np.ndarray, np.ndarray], np.ndarray]
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`predict_next_with_gradients` with the mean's gradient contracted: mean (B, d), var (B,),
+        sum_i rho[b, i] dmean[b, i] (B, T, d) and dvar (B, T, d), where rho = cotangent(mean, var) (B, d) may
+        depend on the prediction (eq. (5)'s residuals). Without the (B, d, T, d) Jacobian: O(B N (d + T d))
+        instead of O(B N d T d) for N training (or inducing) windows."""
+        w = self._check(windows)
+        out: dict[str, np.ndarray] = {}
+        s_out = self.residual_weight_ * self.encoding_.out_scale_
+
+        def rho_gp(y: np.ndarray, v: np.ndarray) -> np.ndarray:  # the cotangent of the GP's normalised mean
+            out["mean"] = self._decode(w, y)
+            out["rho"] = np.asarray(cotangent(out["mean"], v), dtype=np.float64)
+            return out["rho"] * s_out
+
+        _, v, gy, dv = self.gp_.predict_with_vjp(self._encode(w), rho_gp)
+        g = self.encoding_.input_gradient(gy)
+        rho, relative = out["rho"], self.window_encoding == "relative"
+        if self.prior_ is not None:  # as predict_next_with_gradients: the prior's A, and r's term cancelled
+            g += np.einsum("bi,iuj->buj", rho, self.prior_.A)
+        elif relative:  # decode adds r(w) = w[-1]
+            g[:, -1, :] += rho
+        return out["mean"], v, g, self.encoding_.input_gradient(dv)
+
+    def variance_curvature(self, var: np.ndarray) -> np.ndarray:
+        """A PSD model of the latent variance's curvature in the window, per coordinate: (B, d, T, T) in
+        state units, from the variances var (B,) the windows were predicted with.
+
+        d^2 var / dx^2 = 2 diag(w) k*^T C^-1 k* - 2 sum_i P_i (w d_i)(w d_i)^T - 2 dk*^T C^-1 dk*  (x the
+        normalised window, d_i = x - x_i, P = (C^-1 k*) k*); this is its first term, 2 w_f (a1 - var), the
+        diagonal the kernel's own curvature gives (the others are O(N^2 T d) a window and largely cancel it:
+        measured 0.28x of it on the diagonal on HDM05 eq. (5) windows, with min / max eigenvalue -0.01), chained
+        through the encoding: E^T diag(h_j) E / in_scale_j^2 for coordinate j."""
+        if self.gp_ is None:
+            raise NotFittedError("this GPDynamics is not fitted yet; call fit(trajectories) first")
+        T, d = self.history, self.dim_
+        h = 2.0 * self.gp_.ard_weights().reshape(T, d)[None] * np.maximum(self.gp_.alpha1 - var, 0.0)[:, None, None]
+        h = h / self.encoding_.in_scale_**2  # (B, T, d)
+        E = self.encoding_.time_matrix(T)
+        return np.einsum("tu,btj,tv->bjuv", E, h, E)
 
     def goal_informed(self) -> GPDynamics:
         """The model eq. (5) and goal inference use: this one with the full GP residual (s = 1).

@@ -14,6 +14,7 @@ The numerical core (trace-form LML gradient, input gradients) is in :mod:`humanp
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -341,6 +342,23 @@ class TrajectoryGP:
         mean, var, dmean, dvar = gk.predictive_gradients(Xs, self._Xc, self.L_, self.alpha_, a1, w,
                                                          self._alphaX)
         return mean, var, dmean.reshape(M, k, T, d), dvar.reshape(M, T, d)
+
+    def ard_weights(self) -> np.ndarray:
+        """The kernel's inverse squared lengthscales w_f = alpha2 theta_f of eq. (1), over the flattened window
+        (T d,) (normalised input units)."""
+        return self.alpha2 * self._theta_or_ones().ravel()
+
+    def predict_with_vjp(self, X: np.ndarray, cotangent: Callable[[np.ndarray, np.ndarray], np.ndarray]
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Mean (M, k), var (M,), sum_c rho[m, c] dmean[m, c] (M, T, d) and dvar (M, T, d) for windows X
+        (M, T, d), rho = cotangent(mean, var) (M, k): :meth:`predict_with_gradients` contracted with rho, without
+        the (M, k, T, d) Jacobian (a gradient of a function of the mean, for a tenth of the work)."""
+        self._require_fit()
+        Xs = self._flat(X)
+        M, T, d = len(Xs), self.history, self.dim
+        w = self.alpha2 * self._theta_or_ones().ravel()
+        mean, var, g, dvar = gk.predictive_vjp(Xs, self._Xc, self.L_, self.alpha_, self.alpha1, w, cotangent)
+        return mean, var, g.reshape(M, T, d), dvar.reshape(M, T, d)
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 
 import numpy as np
 from scipy.linalg import LinAlgError, cho_solve, cholesky, lapack, solve_triangular
@@ -153,6 +154,37 @@ def predictive_gradients(
     """
     N, k = alpha.shape
     Ms, F = Xs.shape
+    Ks, mean, var, dvar = _mean_var_dvar(Xs, X, L, alpha, a1, w)
+    if alphaX is not None:
+        KaX = (Ks @ alphaX).reshape(Ms, k, F)
+    else:
+        KaX = np.stack([(Ks * alpha[:, c]) @ X for c in range(k)], axis=1)
+    dmean = -w * (Xs[:, None, :] * mean[:, :, None] - KaX)
+    return mean, var, dmean, dvar
+
+
+def predictive_vjp(
+    Xs: np.ndarray, X: np.ndarray, L: np.ndarray, alpha: np.ndarray, a1: float, w: np.ndarray,
+    cotangent: Callable[[np.ndarray, np.ndarray], np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """As :func:`predictive_gradients`, but the mean's gradient contracted with a cotangent: returns mean
+    (M, k), var (M,), sum_c rho_mc dmean_mc (M, F) and dvar (M, F), rho = cotangent(mean, var) (M, k) (it
+    may depend on the prediction, e.g. a residual). O(M N (k + F)) instead of the Jacobian's O(M N k F)."""
+    Ks, mean, var, dvar = _mean_var_dvar(Xs, X, L, alpha, a1, w)
+    rho = cotangent(mean, var)
+    return mean, var, mean_vjp(Xs, Ks, X, alpha, mean, w, rho), dvar
+
+
+def mean_vjp(Xs: np.ndarray, Ks: np.ndarray, X: np.ndarray, alpha: np.ndarray, mean: np.ndarray, w: np.ndarray,
+             rho: np.ndarray) -> np.ndarray:
+    """sum_c rho_mc dm_c/dx*_m (M, F) of the mean m = Ks alpha (M, k) at test windows Xs (M, F), Ks = c(Xs, X)
+    (M, N) on the windows X (N, F) (training or inducing): -w (x* (rho . m) - (Ks * rho alpha^T) X)."""
+    return -w * (Xs * np.einsum("mc,mc->m", rho, mean)[:, None] - (Ks * (rho @ alpha.T)) @ X)
+
+
+def _mean_var_dvar(Xs: np.ndarray, X: np.ndarray, L: np.ndarray, alpha: np.ndarray, a1: float, w: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Ks (M, N), mean (M, k), var (M,) and dvar (M, F) of :func:`predictive_gradients`."""
     Ks = kernel_matrix(Xs, X, a1, w)  # (M, N)
     mean = Ks @ alpha  # eq. (2)
     V = solve_triangular(L, Ks.T, lower=True, check_finite=False)  # (N, M)
@@ -160,9 +192,4 @@ def predictive_gradients(
     U = solve_triangular(L, V, lower=True, trans="T", check_finite=False).T  # (M, N) = (C^-1 k*)^T
     P = U * Ks
     dvar = 2.0 * w * (Xs * P.sum(axis=1)[:, None] - P @ X)
-    if alphaX is not None:
-        KaX = (Ks @ alphaX).reshape(Ms, k, F)
-    else:
-        KaX = np.stack([(Ks * alpha[:, c]) @ X for c in range(k)], axis=1)
-    dmean = -w * (Xs[:, None, :] * mean[:, :, None] - KaX)
-    return mean, var, dmean, dvar
+    return Ks, mean, var, dvar

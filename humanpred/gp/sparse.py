@@ -11,10 +11,12 @@ inducing windows in :mod:`humanpred.gp.inducing`.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+import humanpred.gp.kernel as gk
 import humanpred.gp.sparse_bound as sb
 from humanpred.errors import InputError, ModelFileError, NotFittedError
 from humanpred.gp.boxmin import METHODS, at_bounds, minimize_in_box
@@ -315,6 +317,25 @@ class SparseTrajectoryGP:
         mean, var, dmean, dvar = sb.predictive_gradients(Xs, Ks, self._Z, self.gamma_, self.Cv_, self._a1,
                                                          self._sqrt_w**2, self._gammaZ)
         return mean, var, dmean.reshape(M, k, T, d), dvar.reshape(M, T, d)
+
+    def ard_weights(self) -> np.ndarray:
+        """The kernel's inverse squared lengthscales w_f = alpha2 theta_f of eq. (1), over the flattened window
+        (T d,) (normalised input units)."""
+        self._require_fit()
+        return self._sqrt_w**2
+
+    def predict_with_vjp(self, X: np.ndarray, cotangent: Callable[[np.ndarray, np.ndarray], np.ndarray]
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Mean (M, k), var (M,), sum_c rho[m, c] dmean[m, c] (M, T, d) and dvar (M, T, d), rho =
+        cotangent(mean, var) (M, k): :meth:`predict_with_gradients` contracted with rho, without the Jacobian."""
+        self._require_fit()
+        Xs = self._flat(X)
+        M, T, d = len(Xs), self.history, self.dim
+        Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)
+        mean, var, dvar = sb.predictive_mean_var(Xs, Ks, self._Z, self.gamma_, self.Cv_, self._a1, self._sqrt_w**2)
+        rho = cotangent(mean, var)
+        g = gk.mean_vjp(Xs, Ks, self._Z, self.gamma_, mean, self._sqrt_w**2, rho)
+        return mean, var, g.reshape(M, T, d), dvar.reshape(M, T, d)
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:

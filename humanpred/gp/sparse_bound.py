@@ -185,9 +185,16 @@ def predictive_gradients(
     Returns mean (Ms, k), var (Ms,), dmean (Ms, k, F), dvar (Ms, F)."""
     Ms, F = Xs.shape
     k = gamma.shape[1]
+    mean, var, dvar = predictive_mean_var(Xs, Ks, Z, gamma, Cv, a1, w)
+    dmean = -w * (Xs[:, None, :] * mean[:, :, None] - (Ks @ gammaZ).reshape(Ms, k, F))
+    return mean, var, dmean, dvar
+
+
+def predictive_mean_var(Xs: np.ndarray, Ks: np.ndarray, Z: np.ndarray, gamma: np.ndarray, Cv: np.ndarray, a1: float,
+                        w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """mean (Ms, k), var (Ms,) and dvar (Ms, F) of :func:`predictive_gradients` (no mean gradient)."""
     mean = Ks @ gamma
     P = (Ks @ Cv) * Ks
     var = np.maximum(a1 - P.sum(axis=1), 0.0)
     dvar = 2.0 * w * (Xs * P.sum(axis=1)[:, None] - P @ Z)
-    dmean = -w * (Xs[:, None, :] * mean[:, :, None] - (Ks @ gammaZ).reshape(Ms, k, F))
-    return mean, var, dmean, dvar
+    return mean, var, dvar

@@ -278,3 +278,104 @@ def test_symmetric_band_storage_matches_the_dense_matrix():
     np.testing.assert_array_equal(S.fixed(W).dense(), F)
     B = band_blocks(np.stack([M, 2 * M]))
     assert B.shape == (2, 4, 4) and B[1, 1, 2] == 2 * M[3, 2] and B[0, 2, 2] == 0.0
+
+
+# ---------------------------------------------------------------- cheaper iterations (issue 12, third pass)
+def test_coordinate_blocks_enter_the_band_as_the_dense_hessian():
+    rng = np.random.default_rng(7)
+    n_past, D, d, w = 3, 6, 4, 3
+    free = np.array([True, False, True, True])
+    scale = np.array([0.5, 2.0, 1.5, 0.8])
+    start = np.arange(D + n_past - w + 1)  # some groups start in the observed past
+    A = rng.normal(size=(len(start), d, w, w))
+    blocks = np.einsum("gjab,gjcb->gjac", A, A)  # PSD per coordinate
+    S = n_past + D
+    full = np.zeros((S, d, S, d))  # the Hessian over the whole sequence, state units
+    for g, s0 in enumerate(start):
+        for j in range(d):
+            full[s0 : s0 + w, j, s0 : s0 + w, j] += blocks[g, j]
+    f = np.flatnonzero(free)
+    ref = full[n_past:][:, f][:, :, n_past:][:, :, :, f] * np.multiply.outer(scale[f], scale[f])[None, :, None, :]
+    ref = ref.reshape(D * f.size, D * f.size)
+    H = SymBand.zeros(D * f.size, w * f.size - 1)
+    H.add_diagonal(0.0)
+    from humanpred.trajopt.band import add_coordinate_blocks
+
+    add_coordinate_blocks(H, start, blocks, n_past, free, scale)
+    np.testing.assert_allclose(H.dense(), ref, rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+def test_variance_curvature_is_the_kernels_own_term_through_the_encoding(reaches, rep):
+    dyn = _dyn(rep, reaches.trajectories[:5], T=6)
+    W = np.stack([reaches.trajectories[5][30:36], reaches.trajectories[4][20:26]])
+    _, var = dyn.predict_next(W)
+    Hc = dyn.variance_curvature(var)  # (B, d, T, T)
+    T, d = 6, W.shape[2]
+    enc = lambda x: dyn._encode(x.reshape(1, T, d)).reshape(-1)  # noqa: E731 (normalised input, linear)
+    E = numerical_jacobian(enc, W[0].reshape(-1))  # (T d, T d)
+    for b in range(len(W)):
+        h = 2.0 * dyn.gp_.ard_weights() * (dyn.gp_.alpha1 - var[b])  # diagonal in the normalised input
+        ref = (E.T * h) @ E  # in the window, state units
+        got = np.zeros((T * d, T * d))
+        for j in range(d):
+            got[np.ix_(np.arange(T) * d + j, np.arange(T) * d + j)] = Hc[b, j]
+        np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
+        assert np.linalg.eigvalsh(got).min() > -1e-9 * np.abs(got).max()
+
+
+def test_the_cheap_paths_change_the_iterations_not_the_optimum(reaches):
+    # gamma = 10: the variance term matters, the first full step overshoots and the variance curvature joins
+    pb = dataclasses.replace(_reach_problem(reaches, "relative", D=20), gamma=10.0)
+    X0 = pb.initial_states()
+    run = {}
+    for name, kw in {"plain": {"reuse_step": 0.0, "variance_curvature": 0.0},
+                     "default": {}, "aggressive": {"reuse_step": 10.0, "variance_curvature": 1.0}}.items():
+        run[name] = solve_sqp(pb, X0, max_iter=100, constraint_tol=1e-9, kkt_rtol=1e-9, clock=PhaseClock(),
+                              t_start=time.perf_counter(), initial_cost=pb.cost(X0), **kw)
+        assert run[name].success and run[name].message.startswith("converged"), (name, run[name].message)
+    for name in ("default", "aggressive"):
+        assert abs(run[name].cost - run["plain"].cost) <= 1e-8 * abs(run["plain"].cost)
+        np.testing.assert_allclose(run[name].states, run["plain"].states, atol=1e-6)
+    assert run["plain"].n_models == run["plain"].n_iter  # a model at every iterate
+    assert run["default"].n_models < run["default"].n_iter  # models kept across short steps
+    assert run["default"].n_iter < run["plain"].n_iter  # measured 15 against 20
+
+
+def test_variance_curvature_makes_a_variance_dominated_solve_converge(reaches):
+    pb = dataclasses.replace(_reach_problem(reaches, "relative"), gamma=100.0)
+    X0 = pb.initial_states()
+    kw = dict(max_iter=100, constraint_tol=1e-9, kkt_rtol=1e-9, initial_cost=pb.cost(X0))
+    plain = solve_sqp(pb, X0, clock=PhaseClock(), t_start=time.perf_counter(), variance_curvature=0.0, **kw)
+    with_it = solve_sqp(pb, X0, clock=PhaseClock(), t_start=time.perf_counter(), **kw)
+    assert not plain.success and "did not converge in 100 iterations" in plain.message  # backtracks to 1/4 on
+    assert with_it.success and with_it.message.startswith("converged") and with_it.n_iter < 60  # measured 37
+    assert with_it.cost <= plain.cost
+
+
+def test_gradient_without_the_jacobian_equals_the_gauss_newton_one(reaches):
+    pb = _reach_problem(reaches, "absolute", D=8)
+    X = pb.initial_states() + 0.01 * np.random.default_rng(3).normal(size=pb.rollout.shape) * pb.free
+    f1, G1 = pb.cost_and_grad(X)  # the GP mean's vector-Jacobian product
+    f2, G2, _ = pb.gauss_newton(X)  # its full Jacobian
+    assert f1 == pytest.approx(f2, rel=1e-13)
+    np.testing.assert_allclose(G1, G2, rtol=1e-10, atol=1e-12 * np.abs(G2).max())
+    assert_jacobian(pb.cost, X, G1, rtol=1e-5, atol=1e-7)
+
+
+def test_band_factor_is_kept_until_the_matrix_changes():
+    rng = np.random.default_rng(2)
+    H, u, *_ = _random_band_qp(rng)
+    S = SymBand.from_dense(H, u)
+    W = np.zeros(H.shape[0], bool)
+    W[[3, 10]] = True
+    a, b = S.cholesky(), S.cholesky(W)
+    assert S.cholesky() is a and S.cholesky(W) is b and S.cholesky(np.zeros_like(W)) is a
+    S.add_diagonal(1.0)
+    c = S.cholesky()
+    assert c is not a and not np.allclose(c, a)
+    from scipy.linalg import cholesky_banded
+
+    np.testing.assert_allclose(c, cholesky_banded(S.ab, lower=True))
+    S.add_block(0, np.eye(3))
+    assert S.cholesky() is not c

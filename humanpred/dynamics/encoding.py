@@ -72,6 +72,14 @@ class WindowEncoding:
             return windows[:, -1, :]
         return np.zeros((windows.shape[0], windows.shape[2]))
 
+    def time_matrix(self, T: int) -> np.ndarray:
+        """E (T, T) with relative_windows(w)[t] = sum_u E[t, u] w[u] for each coordinate: the identity for
+        absolute windows; I - 1 e_{T-1}^T for relative ones (their last row is zero)."""
+        E = np.eye(T)
+        if self.kind == "relative":
+            E[:, -1] -= 1.0
+        return E
+
     def relative_windows(self, windows: np.ndarray) -> np.ndarray:
         """Windows minus their reference state (before normalisation): (B, T, d)."""
         if self.kind == "relative":

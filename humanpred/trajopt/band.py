@@ -7,14 +7,15 @@ scipy.linalg.cholesky_banded(lower=True) factorises and BLAS dsbmv multiplies.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
+from scipy.linalg import cholesky_banded
 from scipy.linalg.blas import dsbmv
 
-__all__ = ["SymBand", "band_blocks", "sum_window_blocks"]
+__all__ = ["SymBand", "band_blocks", "sum_window_blocks", "add_coordinate_blocks"]
 
 
 @dataclass
@@ -22,6 +23,8 @@ class SymBand:
     """A symmetric (n, n) matrix of bandwidth u, stored as ``ab`` (u + 1, n) (see the module docstring)."""
 
     ab: np.ndarray
+    #: banded Cholesky factors by fixed set (see :meth:`cholesky`); cleared by every in-place change
+    _factors: dict[bytes | None, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def u(self) -> int:
@@ -70,12 +73,25 @@ class SymBand:
     def add_diagonal(self, v: float | np.ndarray) -> SymBand:
         """In place: H += diag(v) (v scalar or (n,)); returns self."""
         self.ab[0] += v
+        self._factors.clear()
         return self
+
+    def cholesky(self, fixed: np.ndarray | None = None) -> np.ndarray:
+        """The lower banded Cholesky factor (scipy.linalg.cholesky_banded) of this matrix, or of
+        :meth:`fixed` (``fixed``) when any variable is fixed; kept, so that the SQP's QPs that share a
+        Hessian and a working set factorise it once. Raises scipy.linalg.LinAlgError if not positive definite."""
+        key = fixed.tobytes() if fixed is not None and fixed.any() else None
+        cb = self._factors.get(key)
+        if cb is None:
+            cb = cholesky_banded(self.ab if key is None else self.fixed(fixed).ab, lower=True)
+            self._factors[key] = cb
+        return cb
 
     def add_block(self, a: int, M: np.ndarray) -> SymBand:
         """In place: H[a : a + m, a : a + m] += M for a symmetric M (m, m), m - 1 <= u; returns self."""
         m = M.shape[0]
         self.ab[:m, a : a + m] += band_blocks(M[None])[0]
+        self._factors.clear()
         return self
 
     def fixed(self, fixed: np.ndarray) -> SymBand:
@@ -145,3 +161,27 @@ def _band_gather(n_states: int, nf: int, w: int, n_past: int) -> np.ndarray:
     idx = np.where((i < n) & (od < w), idx, w * S * nf * nf)
     idx.flags.writeable = False
     return idx
+
+
+def add_coordinate_blocks(H: SymBand, start: np.ndarray, blocks: np.ndarray, n_past: int, free: np.ndarray,
+                          scale: np.ndarray) -> SymBand:
+    """In place: H += the curvature of coordinate-wise time blocks (trajopt's ``CoordinateBlocks``) in the
+    scaled free states Y = (X[:, free] - ref) / scale: blocks (G, d, w, w) over the states start[g] .. start[g]
+    + w - 1 of a sequence whose first ``n_past`` states are not variables (their rows are dropped), coordinate j
+    scaled by scale[j]^2 and dropped unless free[j]. H is over the variables' (state, free coordinate) pairs,
+    state-major. Returns H."""
+    G, d, w, _ = blocks.shape
+    fpos = np.cumsum(free) - 1  # position of each free coordinate among the free ones
+    nf = int(free.sum())
+    t1, t2 = np.tril_indices(w)  # lower triangle: the later state is the row
+    p1 = np.asarray(start)[:, None] + t1[None] - n_past  # (G, e) variable states
+    p2 = np.asarray(start)[:, None] + t2[None] - n_past
+    jj = np.flatnonzero(free)
+    vals = blocks[:, jj][:, :, t1, t2] * (scale[jj] ** 2)[None, :, None]  # (G, nf, e)
+    rows = p1[:, None, :] * nf + fpos[jj][None, :, None]
+    cols = p2[:, None, :] * nf + fpos[jj][None, :, None]
+    keep = (np.broadcast_to(p2[:, None, :], rows.shape) >= 0) & ((rows - cols) <= H.u)
+    flat = (rows - cols)[keep] * H.n + cols[keep]  # into ab (u + 1, n): ab[o, j] = H[j + o, j]
+    H.ab += np.bincount(flat, weights=vals[keep], minlength=H.ab.size).reshape(H.ab.shape)
+    H._factors.clear()
+    return H

@@ -35,6 +35,7 @@ from humanpred.errors import InputError, NotFittedError, UnknownNameError
 from humanpred.trajopt.result import PhaseClock
 from humanpred.trajopt.terms.base import (
     ConstraintTerm,
+    CoordinateBlocks,
     CostTerm,
     CurvatureBlocks,
     EqualityConstraint,
@@ -271,35 +272,46 @@ class TrajOptProblem:
         val, G, _ = self._evaluate(X, clock, curvature=False)
         return val, G
 
-    def gauss_newton(self, X: np.ndarray, clock: PhaseClock = _NO_CLOCK
-                     ) -> tuple[float, np.ndarray, list[CurvatureBlocks]]:
+    def gauss_newton(self, X: np.ndarray, clock: PhaseClock = _NO_CLOCK, variance_curvature: float = 0.0
+                     ) -> tuple[float, np.ndarray, list[CurvatureBlocks | CoordinateBlocks]]:
         """V(X), dV/dX (D, d) and PSD curvature blocks (of S rows): the mean residuals' Gauss-Newton blocks
         (each over T + 1 states), the regularization's (exact), and the extra cost terms'. The variance term
-        adds none (its curvature is not PSD in general; zero is)."""
-        return self._evaluate(X, clock, curvature=True)
+        adds ``variance_curvature`` times its dynamics' PSD curvature model (``variance_curvature(var)``,
+        e.g. :meth:`humanpred.dynamics.GPDynamics.variance_curvature`) where it has one, else none (its exact
+        curvature is not PSD in general; zero is)."""
+        return self._evaluate(X, clock, curvature=True, variance_curvature=variance_curvature)
 
-    def _evaluate(self, X: np.ndarray, clock: PhaseClock, curvature: bool
-                  ) -> tuple[float, np.ndarray, list[CurvatureBlocks]]:
+    def _evaluate(self, X: np.ndarray, clock: PhaseClock, curvature: bool, variance_curvature: float = 0.0
+                  ) -> tuple[float, np.ndarray, list[CurvatureBlocks | CoordinateBlocks]]:
         X = np.asarray(X, dtype=np.float64)
         S, W = self._sequence(X)
-        with clock.phase("gp"):
-            mean, var, dmean, dvar = self.dynamics.predict_next_with_gradients(W)
-        clock.n_jev += 1
         T, D, d = self.T, self.horizon, self.dim
+        vjp = None if curvature else getattr(self.dynamics, "predict_next_vjp", None)
+        with clock.phase("gp"):
+            if vjp is not None:  # the gradient alone: the mean's Jacobian contracted with -2 R / u^2
+                mean, var, GWm, dvar = vjp(W, lambda m, v: -2.0 * (X - m) / self.scale**2)
+            else:
+                mean, var, dmean, dvar = self.dynamics.predict_next_with_gradients(W)
+        clock.n_jev += 1
         R = (X - mean) / self.scale  # (D, d)
         val = float(np.sum(R * R) + self.gamma * var.sum())
         Rs = R / self.scale
         gS = np.zeros_like(S)
         gS[T:] = 2.0 * Rs  # d/ds_{t+k+1} of its own residual
-        GW = -2.0 * np.einsum("ki,kitj->ktj", Rs, dmean) + self.gamma * dvar  # d/dw_k (D, T, d)
+        if vjp is None:
+            GWm = -2.0 * np.einsum("ki,kitj->ktj", Rs, dmean)
+        GW = GWm + self.gamma * dvar  # d/dw_k (D, T, d)
         for t in range(T):  # w_k[t] = S[k + t]
             gS[t : t + D] += GW[:, t]
-        blocks: list[CurvatureBlocks] = []
+        blocks: list[CurvatureBlocks | CoordinateBlocks] = []
         if curvature:  # residual k = (S[T + k] - m(S[k : k + T])) / u over S[k : k + T + 1]
             Jm = np.empty((D, d, T + 1, d))
             Jm[:, :, :T, :] = -dmean / self.scale[None, :, None, None]
             Jm[:, :, T, :] = np.eye(d) / self.scale[:, None]
             blocks.append(CurvatureBlocks(np.arange(D), Jm))
+            vc = getattr(self.dynamics, "variance_curvature", None)
+            if vc is not None and self.gamma > 0 and variance_curvature > 0:  # window k: S[k : k + T]
+                blocks.append(CoordinateBlocks(np.arange(D), variance_curvature * self.gamma * vc(var)))
         for term in self.cost_terms_extra():
             v, g = term.value_and_grad(S, T, self.scale)
             val += v

@@ -22,7 +22,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
+from scipy.linalg import LinAlgError, cho_solve_banded
 
 from humanpred.trajopt.band import SymBand
 
@@ -73,7 +73,7 @@ def _eqp(H: SymBand, g: np.ndarray, A: np.ndarray, b: np.ndarray, W: np.ndarray,
     Am[:, W] = 0.0
     bm = b - A[:, W] @ vW[W]
     try:
-        cb = cholesky_banded(H.fixed(W).ab if W.any() else H.ab, lower=True)
+        cb = H.cholesky(W)
     except LinAlgError as err:
         return f"banded Cholesky failed: {err}"
     cols = [rhs[:, None], Am.T]

@@ -50,6 +50,8 @@ class TrajOptResult:
             the cost's noise (0: not measured); a solve whose KKT residual is within twice of it is reported
             as converged, and ``message`` says that the strict test was unmet.
         n_qp_fallback: SQP only: QPs the banded solver handed to OSQP.
+        n_models: SQP only: Gauss-Newton models built (assembled and factorised); fewer than the iterations
+            where the model was kept across short steps near the optimum (``sqp.REUSE_STEP``).
     """
 
     states: np.ndarray
@@ -75,4 +77,5 @@ class TrajOptResult:
     qp_time_s: float = 0.0
     n_qp_fallback: int = 0
     gradient_noise: float = 0.0
+    n_models: int = 0
     times: dict[str, float] = field(default_factory=dict)

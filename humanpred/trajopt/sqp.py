@@ -20,6 +20,13 @@ variance term's) is as large as what it keeps along eq. (5)'s nearly flat direct
 Gauss-Newton converges only linearly. Near the goal (violation <= ``SECANT_VIOLATION``) the last ``memory``
 accepted steps give secant pairs of the Lagrangian's gradient, and the model is their BFGS update: banded
 plus a rank-2-per-pair term, which every QP takes by the Woodbury identity (:func:`secant_correction`).
+Once a step needs backtracking, a PSD model of the variance term's curvature joins the banded part
+(:data:`VARIANCE_CURVATURE`).
+
+Cost per iteration: trial points get the cost, its gradient (the GP mean's vector-Jacobian product, not its
+Jacobian) and the constraints; the Gauss-Newton model (the GP's Jacobian, the band's assembly and its
+Cholesky factor) is built at an accepted point unless the step there was short (:data:`REUSE_STEP`), when
+the last model and its factorisation are kept.
 
 Stopping test (issue 12): ``||grad_Y L||_inf <= kkt_rtol * max(1, ||grad_Y V(X0)||_inf)`` (least-squares
 multipliers, :func:`humanpred.trajopt.optimality.kkt_residual`) and constraint violation <= constraint_tol.
@@ -31,12 +38,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from humanpred.trajopt.band import SymBand, sum_window_blocks
+from humanpred.trajopt.band import SymBand, add_coordinate_blocks, sum_window_blocks
 from humanpred.trajopt.optimality import kkt_residual, make_result, scaled_gradient, scaled_jacobian
 from humanpred.trajopt.problem import TrajOptProblem
 from humanpred.trajopt.qp import LowRank, QPSolution, solve_banded_qp, solve_osqp
 from humanpred.trajopt.result import PhaseClock, TrajOptResult
-from humanpred.trajopt.terms.base import CurvatureBlocks
+from humanpred.trajopt.terms.base import CoordinateBlocks, CurvatureBlocks
 from humanpred.trajopt.terms.goals import GoalConstraint, StateGoal
 
 __all__ = ["solve_sqp", "assemble_hessian"]
@@ -51,6 +58,22 @@ NOISE = 1e-9
 #: 24 windows at D = 30 / 5 at D = 120, mean SQP iterations: no pairs 8.8 / 30.4, pairs from every step
 #: 7.3 / -, from steps within 1e-2: 6.8 / 25.2, within 1e-3: 6.7 / 19.2)
 SECANT_VIOLATION = 1e-3
+#: the longest step (scaled units, inf-norm) after which the SQP keeps the Gauss-Newton model: near the optimum
+#: the model barely changes between iterates, and the exact gradient (the GP mean's vector-Jacobian product,
+#: no Jacobian) and the secant pairs carry the change. The model's assembly and factorisation and the GP's
+#: Jacobian were two thirds of an iteration (measured, HDM05 ja_trajopt D = 30, 20 windows, median time per
+#: solve, one other job running: a new model every iterate 0.286 s, kept after steps <= 1e-2: 0.215 s,
+#: <= 1e-1: 0.195 s; iterations unchanged to within one)
+REUSE_STEP = 1e-1
+#: the weight of the variance term's curvature model in the SQP's Hessian, a fraction of the kernel's own
+#: curvature 2 w (a1 - var) (:meth:`humanpred.dynamics.GPDynamics.variance_curvature`; the exact Hessian's
+#: other terms cancel it to ~0.3x on its diagonal). Without it the Gauss-Newton model underestimates the
+#: curvature and full steps overshoot. It joins the model at the first step the merit does not accept in
+#: full. Measured on 20 windows at D = 30, mean SQP iterations (median): HDM05 ja_trajopt absolute windows,
+#: weight 0: 19.6 (15), always 0.1: 15.3 (13.5), from the first backtrack: 14.4 (12.5); relative windows
+#: 27.5 (20) / 17.2 (17.5) / 18.1 (16.5); the synthetic reaches 5.5 / 8.5 / 5.5. Always on, 0.03 gave 19.4
+#: (relative), 0.5 23.9 and 1 31.9 (absolute)
+VARIANCE_CURVATURE = 0.1
 FD_STEP = 1e-6  # finite-difference step of the goal's Lagrangian curvature (state units)
 
 
@@ -62,7 +85,7 @@ class _Point:
     X: np.ndarray  # (D, d)
     f: float
     g: np.ndarray  # (n,)
-    blocks: list[CurvatureBlocks]
+    blocks: list[CurvatureBlocks | CoordinateBlocks] | None  # None: no Gauss-Newton model here (REUSE_STEP)
     c_eq: np.ndarray
     A: np.ndarray  # (m, n)
     c_in: np.ndarray
@@ -72,17 +95,24 @@ class _Point:
         return float(np.abs(self.c_eq).sum() + np.maximum(-self.c_in, 0.0).sum())
 
 
-def assemble_hessian(problem: TrajOptProblem, blocks: list[CurvatureBlocks]) -> SymBand:
+def assemble_hessian(problem: TrajOptProblem, blocks: list[CurvatureBlocks | CoordinateBlocks]) -> SymBand:
     """sum 2 J^T J of the curvature blocks in the scaled free states Y, straight into band storage
-    (:func:`humanpred.trajopt.band.sum_window_blocks`; rows of the observed past are dropped)."""
+    (:func:`humanpred.trajopt.band.sum_window_blocks`; rows of the observed past are dropped), plus the
+    coordinate-wise blocks (:func:`humanpred.trajopt.band.add_coordinate_blocks`)."""
     free = np.flatnonzero(problem.free)
     parts = []
     for blk in blocks:
+        if isinstance(blk, CoordinateBlocks):
+            continue
         J = np.take(blk.jacobian * problem.scale, free, axis=3)  # (G, r, w, nf), w.r.t. Y
         G, r, w, nf = J.shape
         Jg = J.reshape(G, r, w * nf)
         parts.append((2.0 * np.matmul(Jg.transpose(0, 2, 1), Jg), blk.start))  # batched BLAS
-    return sum_window_blocks(parts, problem.T, problem.horizon, problem.n_free)
+    H = sum_window_blocks(parts, problem.T, problem.horizon, problem.n_free)
+    for blk in blocks:
+        if isinstance(blk, CoordinateBlocks):
+            add_coordinate_blocks(H, blk.start, blk.blocks, problem.T, problem.free, problem.scale)
+    return H
 
 
 def _goal_curvature(problem: TrajOptProblem, x: np.ndarray, lam: np.ndarray) -> np.ndarray | None:
@@ -128,9 +158,15 @@ def secant_correction(H: np.ndarray | SymBand, pairs: list[tuple[np.ndarray, np.
     return LowRank(np.column_stack(cols), np.asarray(coef)) if cols else None
 
 
-def _evaluate(problem: TrajOptProblem, Y: np.ndarray, clock: PhaseClock) -> _Point:
+def _evaluate(problem: TrajOptProblem, Y: np.ndarray, clock: PhaseClock, curvature: bool = True,
+              variance_curvature: float = VARIANCE_CURVATURE) -> _Point:
+    """The iterate at Y: cost, gradient and constraints, and with ``curvature`` the Gauss-Newton blocks (the
+    GP mean's full Jacobian; without, its vector-Jacobian product: a fraction of the work)."""
     X = problem.from_scaled(Y)
-    f, G, blocks = problem.gauss_newton(X, clock)
+    if curvature:
+        f, G, blocks = problem.gauss_newton(X, clock, variance_curvature)
+    else:
+        (f, G), blocks = problem.cost_and_grad(X, clock), None
     eq, ineq = problem.equalities(), problem.inequalities()
     return _Point(Y, X, f, scaled_gradient(problem, G), blocks,
                   problem.residuals(X, eq, clock), scaled_jacobian(problem, problem.jacobians(X, eq, clock)),
@@ -150,8 +186,8 @@ def gradient_noise(problem: TrajOptProblem, pt: _Point, clock: PhaseClock, delta
     ``delta`` (scaled units), whose true effect (~ H delta) is negligible. An ill-conditioned GP (e.g.
     alpha1 ~ 1e4, beta ~ 1e8 after the hyperparameter fit) measured ~4e-6 on a D = 30 reach."""
     rng = np.random.default_rng(0)
-    return max(float(np.abs(_evaluate(problem, pt.Y + delta * rng.standard_normal(pt.Y.size), clock).g - pt.g).max())
-               for _ in range(2))
+    return max(float(np.abs(_evaluate(problem, pt.Y + delta * rng.standard_normal(pt.Y.size), clock, False).g
+                            - pt.g).max()) for _ in range(2))
 
 
 def _qp_step(problem: TrajOptProblem, pt: _Point, H: SymBand, dlo: np.ndarray, dhi: np.ndarray,
@@ -174,13 +210,20 @@ def _qp_step(problem: TrajOptProblem, pt: _Point, H: SymBand, dlo: np.ndarray, d
 
 def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constraint_tol: float, kkt_rtol: float,
               clock: PhaseClock, t_start: float, initial_cost: float, goal_curvature: bool = True,
-              qp: str = "auto", memory: int = 2, log: list[dict[str, float]] | None = None) -> TrajOptResult:
+              qp: str = "auto", memory: int = 2, reuse_step: float = REUSE_STEP,
+              variance_curvature: float = VARIANCE_CURVATURE,
+              log: list[dict[str, float]] | None = None) -> TrajOptResult:
     """SQP from in-bounds states X0 (D, d); see :func:`humanpred.trajopt.solve.solve`.
 
     Args:
         qp: "auto" (banded, OSQP as fallback), "banded" (no fallback) or "osqp" (every QP by OSQP).
         memory: secant pairs of the last accepted steps that correct the Gauss-Newton model
             (:func:`secant_correction`); 0: plain Gauss-Newton.
+        reuse_step: the next iterate keeps the Gauss-Newton model (and its banded factorisation) of this one
+            when the full QP step was taken undamped within ``SECANT_VIOLATION`` of the goal and moved no
+            scaled coordinate by more than this; 0: a new model at every iterate (see :data:`REUSE_STEP`).
+        variance_curvature: the weight of the variance term's PSD curvature model (see
+            :data:`VARIANCE_CURVATURE`); 0: none (plain Gauss-Newton).
         log: if given, one dict per iteration is appended (cost, violation, KKT residual, step, damping).
 
     A step the merit rejects is shortened (backtracking to 1/16) and then retried with Levenberg-Marquardt
@@ -190,9 +233,11 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
     D, nf = problem.horizon, problem.n_free
     lo_y = np.tile((problem.lower[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free], D)
     hi_y = np.tile((problem.upper[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free], D)
-    pt = _evaluate(problem, problem.to_scaled(X0).ravel(), clock)
+    vcur = 0.0  # the variance term's curvature model joins at the first step the merit does not accept in full
+    pt = _evaluate(problem, problem.to_scaled(X0).ravel(), clock, True, vcur)
     kkt_tol = kkt_rtol * max(1.0, float(np.abs(pt.g).max(initial=0.0)))
-    mu, nu, n_fallback = 0.0, 0.0, 0
+    mu, nu, n_fallback, n_models = 0.0, 0.0, 0, 0
+    H0: SymBand | None = None
     warm: tuple[np.ndarray, np.ndarray] | None = None
     pairs: list[tuple[np.ndarray, np.ndarray]] = []
     msg, ok, it, noise, history = "", False, 0, 0.0, []
@@ -219,12 +264,17 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
                    f"violation {viol:.2e} > {constraint_tol:g})")
             break
         with clock.phase("qp"):
-            H0 = assemble_hessian(problem, pt.blocks)
-            if goal_curvature:
-                Hc = _goal_curvature(problem, pt.X[-1], lam_ls)
-                if Hc is not None:
-                    H0.add_block(H0.n - nf, Hc)
-            H0.add_diagonal(1e-12 * max(1.0, float(np.abs(H0.diagonal()).max())))
+            if pt.blocks is not None or H0 is None:  # else: the last iterate's model (and its factorisation)
+                if pt.blocks is None:
+                    pt = _evaluate(problem, pt.Y, clock, True, vcur)
+                assert pt.blocks is not None
+                H0 = assemble_hessian(problem, pt.blocks)
+                if goal_curvature:
+                    Hc = _goal_curvature(problem, pt.X[-1], lam_ls)
+                    if Hc is not None:
+                        H0.add_block(H0.n - nf, Hc)
+                H0.add_diagonal(1e-12 * max(1.0, float(np.abs(H0.diagonal()).max())))
+                n_models += 1
             low = secant_correction(H0, pairs) if memory > 0 else None
         dlo, dhi = lo_y - pt.Y, hi_y - pt.Y
         new: _Point | None = None
@@ -244,7 +294,7 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
             phi0 = pt.f + mu * infeas
             dphi = float(pt.g @ dy) - mu * theta * infeas
             slack = NOISE * max(1.0, abs(phi0)) if -dphi <= NOISE * max(1.0, abs(phi0)) else 0.0
-            trial = _evaluate(problem, np.clip(pt.Y + dy, lo_y, hi_y), clock)
+            trial = _evaluate(problem, np.clip(pt.Y + dy, lo_y, hi_y), clock, False)
             if trial.f + mu * trial.infeasibility() <= phi0 + ARMIJO * dphi + slack:
                 new = trial
             elif theta == 1.0 and qp != "osqp" and not pt.C.shape[0] and trial.c_eq.size:  # second-order corr.
@@ -254,13 +304,15 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
                 if soc.ok:
                     Ys = np.clip(pt.Y + dy + soc.dx, lo_y, hi_y)
                     if _merit_value(problem, Ys, mu, clock)[0] <= phi0 + ARMIJO * dphi:
-                        new = _evaluate(problem, Ys, clock)
+                        new = _evaluate(problem, Ys, clock, False)
             alpha = 1.0
             while new is None and alpha > 1.0 / 16:
                 alpha *= 0.5
                 if _merit_value(problem, pt.Y + alpha * dy, mu, clock)[0] <= phi0 + ARMIJO * alpha * dphi:
-                    new = _evaluate(problem, pt.Y + alpha * dy, clock)
+                    new = _evaluate(problem, pt.Y + alpha * dy, clock, False)
             if new is not None:
+                if log is not None:  # how the step was taken: its length, the bounds the QP held, retries
+                    log[-1].update(alpha=alpha, active=float((sol.at_lo | sol.at_hi).sum()), theta=theta)
                 warm = (sol.at_lo, sol.at_hi)
                 if memory > 0 and viol <= SECANT_VIOLATION:  # secant pair of grad L, at the QP's multipliers
                     lam = sol.lam[: pt.A.shape[0]]
@@ -268,6 +320,14 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
                     pairs = (pairs + [(new.Y - pt.Y, yv)])[-memory:]
                 nu = nu / 4 if alpha == 1.0 else nu
                 nu = 0.0 if nu < 1e-8 else nu
+                # a new Gauss-Newton model unless the full step was short and taken near the goal with the
+                # undamped model, where the model barely changes (and the secant pairs follow the change)
+                if new is not trial and vcur != variance_curvature:  # the model overestimated the decrease
+                    vcur = variance_curvature
+                    new = _evaluate(problem, new.Y, clock, True, vcur)
+                elif not (new is trial and nu == 0.0 and viol <= SECANT_VIOLATION
+                          and float(np.abs(dy).max(initial=0.0)) <= reuse_step):
+                    new = _evaluate(problem, new.Y, clock, True, vcur)
                 break
             nu = max(10 * nu, 1e-3)
         if new is None:
@@ -278,5 +338,5 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
     kkt = kkt_residual(problem, pt.X, pt.g, pt.A, pt.C, pt.c_in)[0]
     res = make_result(problem, pt.X, X0, initial_cost, ok, msg, it, clock, t_start, constraint_tol, "sqp", kkt,
                       kkt_tol, n_fallback=n_fallback)
-    res.gradient_noise = noise
+    res.gradient_noise, res.n_models = noise, n_models
     return res

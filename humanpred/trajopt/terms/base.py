@@ -23,7 +23,8 @@ from humanpred.errors import InputError
 if TYPE_CHECKING:
     from humanpred.kinematics.model import HumanModel
 
-__all__ = ["CostTerm", "ConstraintTerm", "EqualityConstraint", "InequalityConstraint", "CurvatureBlocks"]
+__all__ = ["CostTerm", "ConstraintTerm", "EqualityConstraint", "InequalityConstraint", "CurvatureBlocks",
+           "CoordinateBlocks"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,20 @@ class CurvatureBlocks:
 
     start: np.ndarray
     jacobian: np.ndarray
+
+
+@dataclass(frozen=True)
+class CoordinateBlocks:
+    """A PSD curvature that couples states in time but not coordinates: for each group g and coordinate j,
+    H[(start_g + t1, j), (start_g + t2, j)] += blocks[g, j, t1, t2] (the Hessian itself, state units).
+
+    Attributes:
+        start: (G,) row of S of the first state each group touches.
+        blocks: (G, d, width, width) symmetric PSD blocks.
+    """
+
+    start: np.ndarray
+    blocks: np.ndarray
 
 
 def finite_vector(name: str, value: Any, size: int | None = None) -> np.ndarray:

@@ -28,7 +28,7 @@ import pinocchio as pin
 from humanpred._validation import as_float_array
 from humanpred.errors import InputError, ModelFileError, ModelStructureError, ParseError, UnknownNameError
 
-__all__ = ["HumanModel", "REQUIRED_FRAMES", "ARM_FRAMES", "EXPECTED_NQ", "default_urdf_path"]
+__all__ = ["HumanModel", "FrameKinematics", "REQUIRED_FRAMES", "ARM_FRAMES", "EXPECTED_NQ", "default_urdf_path"]
 
 #: Frames other code relies on (DESIGN.md) plus the thorax IK target.
 REQUIRED_FRAMES = ("pelvis", "thorax", "shoulder", "elbow", "wrist")
@@ -104,6 +104,7 @@ class HumanModel:
         self.lower = np.array(model.lowerPositionLimit, dtype=np.float64)
         self.upper = np.array(model.upperPositionLimit, dtype=np.float64)
         self._pelvis_id = self._frame_ids.get("pelvis")
+        self._kinematics: dict[tuple[tuple[int, ...], tuple[int, ...] | None], FrameKinematics] = {}
 
     # ---- construction -----------------------------------------------------------------------
     @classmethod
@@ -244,27 +245,31 @@ class HumanModel:
         """q as a finite float64 (nq,) vector, else InputError."""
         return self._check_q(q)
 
+    def frame_kinematics(self, ids: Sequence[int], columns: Sequence[int] | None = None) -> FrameKinematics:
+        """A :class:`FrameKinematics` for frame ids (from :meth:`frame_ids`) and Jacobian ``columns`` (indices
+        in q; default all): the preallocated inner-loop evaluator behind :meth:`positions_and_jacobians_at_ids`
+        and :meth:`positions_at_ids`. Kept per (ids, columns) on this model, so asking again is cheap."""
+        key = (tuple(ids), None if columns is None else tuple(columns))
+        fk = self._kinematics.get(key)
+        if fk is None:
+            if len(self._kinematics) >= 256:  # bounded: ids subsets (NaN masks) and column sets are few in practice
+                self._kinematics.clear()
+            fk = self._kinematics[key] = FrameKinematics(self, ids, columns)
+        return fk
+
     def positions_and_jacobians_at_ids(self, ids: Sequence[int], q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (k, 3) and position Jacobians (k, 3, nq) (LOCAL_WORLD_ALIGNED) of frame ids at q.
 
         No input checks: for IK and tracking inner loops; ``ids`` from :meth:`frame_ids`, q a finite (nq,)
-        float64 vector (e.g. from :meth:`check_q`). Use :meth:`positions_and_jacobians` otherwise.
+        float64 vector (e.g. from :meth:`check_q`). Use :meth:`positions_and_jacobians` otherwise. Returns new
+        arrays; :meth:`frame_kinematics` evaluates into reused buffers, and for a subset of the columns.
         """
-        model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
-        P = np.empty((len(ids), 3))
-        J = np.empty((len(ids), 3, self.nq))
-        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        for k, fid in enumerate(ids):
-            P[k] = pin.updateFramePlacement(model, data, fid).translation
-            J[k] = pin.getFrameJacobian(model, data, fid, lwa)[:3]
-        return P, J
+        P, J = self.frame_kinematics(ids).positions_and_jacobians(q)
+        return P.copy(), J.reshape(len(P), 3, -1).copy()
 
     def positions_at_ids(self, ids: Sequence[int], q: np.ndarray) -> np.ndarray:
         """Positions (k, 3) of frame ids at q; no input checks (see :meth:`positions_and_jacobians_at_ids`)."""
-        model, data = self.model, self.data
-        pin.forwardKinematics(model, data, q)
-        return np.array([pin.updateFramePlacement(model, data, fid).translation for fid in ids])
+        return self.frame_kinematics(ids).positions(q).copy()
 
     # the former private names, for code written against them
     _pos_jac_ids = positions_and_jacobians_at_ids
@@ -301,3 +306,77 @@ class HumanModel:
     def __repr__(self) -> str:
         return f"HumanModel({self.urdf_path.name!r}, nq={self.nq})"
 
+
+class FrameKinematics:
+    """World positions (k, 3) and position Jacobians (3k, len(columns)) of k fixed frames: the inner-loop
+    evaluator of IK and tracking (get one from :meth:`HumanModel.frame_kinematics`).
+
+    Everything per call is precomputed here: the frames' position rows are live views into the Pinocchio
+    ``data.oMf`` placements, and ``data.J`` (the world-frame joint Jacobians of ``computeJointJacobians``,
+    also a live view) holds per column the spatial velocity (v, w) at the world origin, so that frame k's
+    position moves with ``v - p_k x w`` (computed in Pinocchio's operation order: bit for bit its
+    ``getFrameJacobian(LOCAL_WORLD_ALIGNED)`` linear rows), masked by the joints that support the frame. The
+    views stay valid because this object keeps the model's ``pinocchio.Data`` (whose sizes a fixed model
+    never changes) and evaluates with it.
+
+    The returned arrays are buffers of this object, overwritten by its next call: copy what you keep. No
+    input checks (q a finite (nq,) float64 vector, as for :meth:`HumanModel.positions_and_jacobians_at_ids`).
+    """
+
+    def __init__(self, model: HumanModel, ids: Sequence[int], columns: Sequence[int] | None = None) -> None:
+        pm, self._model, self._data = model.model, model.model, model.data
+        self.ids = [int(i) for i in ids]
+        k = len(self.ids)
+        self.columns = np.arange(model.nq) if columns is None else np.asarray(columns, dtype=np.intp)
+        # the views; updateFramePlacements refreshes data.oMf in place, computeJointJacobians data.J
+        oMf = self._data.oMf
+        self._views = [oMf[i].translation for i in self.ids]
+        self._J_world = self._data.J
+        support = np.zeros((k, model.nq))
+        for r, fid in enumerate(self.ids):
+            for j in pm.supports[pm.frames[fid].parentJoint]:
+                if j > 0:
+                    joint = pm.joints[j]
+                    support[r, joint.idx_v: joint.idx_v + joint.nv] = 1.0
+        nc = self.columns.size
+        # v - p x w per frame and column (v, w: the rows of data.J), in Pinocchio's own operation order, so
+        # that the result is bit for bit its getFrameJacobian(LOCAL_WORLD_ALIGNED). Worked on transposed,
+        # (nc, 3k) blocks, each contiguous (numpy's broadcasting and strided loops cost microseconds at this
+        # size): W = [w_z,w_x,w_y | w_y,w_z,w_x | v] and Pe = [p_y,p_z,p_x | p_z,p_x,p_y] per frame row.
+        self._J_flat = self._J_world.T.reshape(-1)  # a view: data.J is column-major (6, nv)
+        rows = np.stack([np.tile(r, k) for r in ([5, 3, 4], [4, 5, 3], [0, 1, 2])])  # (3, 3k)
+        self._w_idx = 6 * self.columns[None, :, None] + rows[:, None, :]  # (3, nc, 3k) into _J_flat
+        comp = np.stack([(3 * np.arange(k)[:, None] + np.array(c)).reshape(-1) for c in ([1, 2, 0], [2, 0, 1])])
+        self._p_idx = np.ascontiguousarray(np.broadcast_to(comp[:, None, :], (2, nc, 3 * k)))  # into positions
+        self._support_T = np.ascontiguousarray(np.repeat(support[:, self.columns], 3, axis=0).T)  # (nc, 3k)
+        # the Jacobian is handed out as (3k, nc) in column-major order: the layout of the former
+        # J[:, :, columns] fancy index, on which numpy's BLAS calls round exactly as before
+        self._J_T = np.empty((nc, 3 * k))
+        self._P = np.empty((k, 3))
+        self._P_flat = self._P.reshape(-1)
+        self._J = np.empty((3 * k, self.columns.size))
+
+    def _read_positions(self) -> np.ndarray:
+        np.concatenate(self._views, out=self._P_flat)
+        return self._P
+
+    def positions(self, q: np.ndarray) -> np.ndarray:
+        """(k, 3) frame positions at q (a buffer: see the class docstring)."""
+        pin.framesForwardKinematics(self._model, self._data, q)
+        return self._read_positions()
+
+    def positions_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (k, 3) and the Jacobian (3k, len(columns)) of the flattened positions at q: rows 3r..3r+2
+        are frame r's x, y, z; columns are ``columns`` (buffers: see the class docstring)."""
+        model, data = self._model, self._data
+        pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
+        pin.updateFramePlacements(model, data)
+        P = self._read_positions()
+        JT = self._J_T
+        W = self._J_flat.take(self._w_idx)  # (take(out=) is slower at this size than a new array)
+        Pe = self._P_flat.take(self._p_idx)
+        np.multiply(W[:2], Pe, out=Pe)
+        np.subtract(Pe[0], Pe[1], out=JT)  # p x w
+        np.subtract(W[2], JT, out=JT)
+        np.multiply(JT, self._support_T, out=JT)
+        return P, JT.T

@@ -40,10 +40,10 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.linalg.lapack import dposv
 from scipy.optimize import least_squares
 
 from humanpred.errors import InputError, UnknownNameError
+from humanpred.kinematics.frame_problem import FrameProblem
 from humanpred.kinematics.ik_result import IKResult
 from humanpred.kinematics.model import LENGTH_JOINTS, HumanModel
 from humanpred.kinematics.tracking import track_frame  # noqa: F401  (its earlier home; the tracker lives there)
@@ -144,144 +144,6 @@ def choose_free_joints(model: HumanModel, names: list[str]) -> list[int]:
         moving |= np.abs(J).max(axis=(0, 1)) > 1e-9
     free = [i for i, jn in enumerate(model.joint_names) if jn not in fixed and moving[i]]
     return sorted(free)
-
-
-class FrameProblem:
-    """One frame's IK least-squares problem (weighted target positions, posture and smoothness rows) and its
-    bounded Levenberg-Marquardt solver :meth:`solve_lm`; set a frame with :meth:`set_frame`. Shared by
-    :func:`fit_ik` (offline) and :class:`humanpred.online.calibration.StreamIK` (warm-started per frame)."""
-
-    def __init__(self, model: HumanModel, ids: list[int], weights: np.ndarray, free: np.ndarray,
-                 posture_rows: np.ndarray, posture_weight: float, smooth_weight: float) -> None:
-        self.model, self.ids, self.w, self.free = model, ids, weights, free
-        self.posture_rows = posture_rows  # positions within `free` of the regularised joints
-        self.pw, self.sw = posture_weight, smooth_weight
-        self.q = np.zeros(model.nq)
-        self._x: np.ndarray | None = None
-
-    def set_frame(self, q_base: np.ndarray, target: np.ndarray, mask: np.ndarray,
-                  q_ref: np.ndarray, q_prev: np.ndarray) -> None:
-        self.q = q_base.copy()
-        self.target, self.mask = target, mask
-        self.ref = q_ref[self.free][self.posture_rows]
-        self.prev = q_prev[self.free]
-        self._x = None
-
-    def _eval(self, x: np.ndarray) -> None:
-        if self._x is not None and np.array_equal(x, self._x):
-            return
-        self.q[self.free] = x
-        P, J = self.model.positions_and_jacobians_at_ids(self.ids, self.q)
-        m = self.mask
-        w = self.w[m][:, None]
-        r = [((P[m] - self.target[m]) * w).reshape(-1)]
-        jac = [(J[m][:, :, self.free] * w[:, :, None]).reshape(-1, self.free.size)]
-        nf = self.free.size
-        if self.pw > 0 and self.posture_rows.size:
-            r.append(self.pw * (x[self.posture_rows] - self.ref))
-            jac.append(self.pw * np.eye(nf)[self.posture_rows])
-        if self.sw > 0:
-            r.append(self.sw * (x - self.prev))
-            jac.append(self.sw * np.eye(nf))
-        self._r, self._J = np.concatenate(r), np.vstack(jac)
-        self._x = x.copy()
-
-    def fun(self, x: np.ndarray) -> np.ndarray:
-        self._eval(x)
-        return self._r
-
-    def jac(self, x: np.ndarray) -> np.ndarray:
-        self._eval(x)
-        return self._J
-
-    def solve_lm(self, x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, max_nfev: int,
-                 xtol: float = 1e-7, ftol: float = 1e-4, ftol_abs: float = 1e-11, mu0: float = 1e-6,
-                 ) -> tuple[np.ndarray, bool, int]:
-        """Bounded Levenberg-Marquardt on the normal equations: returns (x, converged, nfev).
-
-        Variables at a bound whose gradient pushes outward are held there for the step; the others take
-        the damped Gauss-Newton step, clipped into the bounds. Stops when the step is below ``xtol``
-        (rad or m) or an accepted step lowers the cost (sum of squared residual rows, m^2) by less than
-        ``ftol * cost + ftol_abs``: the near-redundant trunk directions need not converge further, since
-        they barely change the positions, and the next frame's warm start carries on from there. ``mu0``: the
-        starting damping; the final one is left in ``self.mu_`` (a stream starts each frame from the last).
-        """
-        model, ids, free = self.model, self.ids, self.free
-        m = self.mask
-        tgt = self.target[m]
-        idm = [i for i, k in zip(ids, m, strict=True) if k]
-        pw2, sw2, rows, nf = self.pw**2, self.sw**2, self.posture_rows, free.size
-        reg = np.full(nf, sw2)
-        reg[rows] += pw2
-        wref = sw2 * self.prev
-        wref[rows] += pw2 * self.ref
-        q = self.q
-        x = np.clip(x0, lb, ub)
-        w2r = np.repeat(self.w[m] ** 2, 3)  # (3k,) weights of the flattened position residuals
-
-        def cost_of(x: np.ndarray, P: np.ndarray) -> float:  # dot products: this runs ~5 times a frame
-            e = (P - tgt).ravel()
-            dp, dx = x[rows] - self.ref, x - self.prev
-            return float(e @ (w2r * e)) + pw2 * float(dp @ dp) + sw2 * float(dx @ dx)
-
-        q[free] = x
-        P, J = model.positions_and_jacobians_at_ids(idm, q)
-        cost = cost_of(x, P)
-        self.mu_, nfev, fresh = float(mu0), 1, True  # the damping lives on self: a stream starts from it
-        while nfev < max_nfev:
-            if fresh:  # the Gauss-Newton model at x: rebuilt after an accepted step only, not after a rejected one
-                Jr = J[:, :, free].reshape(-1, nf)  # (3k, nf)
-                WJ = w2r[:, None] * Jr
-                g = WJ.T @ (P - tgt).ravel() + reg * x - wref
-                H = WJ.T @ Jr
-                H.flat[:: nf + 1] += reg
-                f = ~(((x <= lb) & (g > 0)) | ((x >= ub) & (g < 0)))  # not held at a bound
-                if not f.any():
-                    return x, True, nfev
-                all_free = bool(f.all())
-                H_gn, gf = (H, g) if all_free else (H[np.ix_(f, f)], g[f])
-                d_gn = np.diag(H_gn).copy()
-                fresh = False
-            Hf = H_gn.copy()
-            Hf.flat[:: Hf.shape[0] + 1] += self.mu_ * (1.0 + d_gn)
-            _, sf, info = dposv(Hf, gf)  # LAPACK Cholesky solve (np.linalg.solve took 16 us of ~60 here)
-            if info != 0:
-                sf = np.linalg.lstsq(Hf, gf, rcond=None)[0]
-            sf = -sf
-            if all_free:
-                step = sf
-            else:
-                step = np.zeros_like(x)
-                step[f] = sf
-            # the Gauss-Newton model's decrease (x2: the cost has no 1/2): below the tolerance this step is
-            # the last one, taken if it does not raise the cost (instead of the ~5 rejected evaluations a
-            # frame that raising the damping at a minimum cost, measured on the HDM05 stream)
-            last = -(2.0 * float(gf @ sf) + float(sf @ H_gn @ sf)) < ftol * cost + ftol_abs
-            x_new = np.minimum(np.maximum(x + step, lb), ub)
-            q[free] = x_new
-            P_new = model.positions_at_ids(idm, q)
-            nfev += 1
-            cost_new = cost_of(x_new, P_new)
-            if last:
-                if cost_new <= cost:
-                    return x_new, True, nfev
-                q[free] = x
-                return x, True, nfev
-            if cost_new <= cost:
-                moved = float(np.abs(x_new - x).max())
-                done = moved < xtol or cost - cost_new < ftol * cost + ftol_abs
-                x, cost = x_new, cost_new
-                self.mu_ = max(self.mu_ / 4.0, 1e-9)
-                if done:
-                    return x, True, nfev
-                P, J = model.positions_and_jacobians_at_ids(idm, q)
-                fresh = True
-            else:
-                q[free] = x
-                self.mu_ *= 8.0
-                if self.mu_ > 1e6:
-                    return x, True, nfev  # no decrease possible: at a (bounded) minimum
-        return x, False, nfev
 
 
 def fit_ik(

@@ -120,13 +120,15 @@ class FrameProblem:
 
         def cost_of(x: np.ndarray, e: np.ndarray) -> float:  # e: the flattened position errors
             dp = x[rows] - ref
-            c = float(e @ e) if w2r is None else float(e @ (w2r * e))
-            c += pw2 * float(dp @ dp)
+            c = float(e.dot(e)) if w2r is None else float(e.dot(w2r * e))
+            c += pw2 * float(dp.dot(dp))
             if sw2:
                 dx = x - prev
-                c += sw2 * float(dx @ dx)
+                c += sw2 * float(dx.dot(dx))
             return c
 
+        # (ndarray.dot rather than @, and np.count_nonzero rather than any/all/max: the same numbers, at
+        # half the call overhead on these 13-element arrays)
         q[free] = x
         P, J = kin.positions_and_jacobians(q)
         e = P.reshape(-1) - tgt
@@ -137,23 +139,26 @@ class FrameProblem:
                 # J: (3k, nf), the free columns; WJ a new array also for unit weights, since numpy's WJ.T @ J
                 # of one buffer takes BLAS syrk, whose rounding differs from the weighted case's gemm
                 WJ = J.copy(order="F") if w2r is None else w2r[:, None] * J
-                g = WJ.T @ e + reg * x - wref
-                H = WJ.T @ J
+                g = WJ.T.dot(e) + reg * x - wref
+                H = WJ.T.dot(J)
                 H.reshape(-1)[:: nf + 1] += reg
                 at_lb, at_ub = x <= lb, x >= ub
-                if at_lb.any() or at_ub.any():
+                if np.count_nonzero(at_lb) or np.count_nonzero(at_ub):
                     f = ~((at_lb & (g > 0)) | (at_ub & (g < 0)))  # not held at a bound
-                    if not f.any():
+                    n_f = np.count_nonzero(f)
+                    if not n_f:
                         converged = True
                         break
-                    all_free = bool(f.all())
+                    all_free = n_f == nf
                 else:
                     all_free = True
                 H_gn, gf = (H, g) if all_free else (H[np.ix_(f, f)], g[f])
                 damp = 1.0 + H_gn.diagonal()  # (H_gn is not written to: the damped copy is)
+                Hf = np.empty(H_gn.shape, order="F")  # LAPACK's layout: dposv works on it in place
+                Hf_diag = Hf.T.reshape(-1)[:: Hf.shape[0] + 1]  # a view
                 fresh = False
-            Hf = H_gn.copy(order="F")  # LAPACK's layout: dposv then works on it in place
-            Hf.T.reshape(-1)[:: Hf.shape[0] + 1] += mu * damp
+            np.copyto(Hf, H_gn)
+            Hf_diag += mu * damp
             _, sf, info = dposv(Hf, gf, overwrite_a=1)  # Cholesky solve (np.linalg.solve took 16 us of ~60 here)
             if info != 0:
                 sf = np.linalg.lstsq(H_gn + np.diag(mu * damp), gf, rcond=None)[0]
@@ -166,7 +171,7 @@ class FrameProblem:
             # the Gauss-Newton model's decrease (x2: the cost has no 1/2): below the tolerance this step is
             # the last one, taken if it does not raise the cost (instead of the ~5 rejected evaluations a
             # frame that raising the damping at a minimum cost, measured on the HDM05 stream)
-            last = -(2.0 * float(gf @ sf) + float(sf @ H_gn @ sf)) < ftol * cost + ftol_abs
+            last = -(2.0 * float(gf.dot(sf)) + float(sf.dot(H_gn).dot(sf))) < ftol * cost + ftol_abs
             x_new = np.minimum(np.maximum(x + step, lb), ub)
             q[free] = x_new
             e_new = kin.positions(q).reshape(-1) - tgt
@@ -178,8 +183,9 @@ class FrameProblem:
                     x, e = x_new, e_new
                 break
             if cost_new <= cost:
-                moved = float(np.abs(x_new - x).max())
-                done = moved < xtol or cost - cost_new < ftol * cost + ftol_abs
+                # the step is below xtol when every |component| is (max(|step|) < xtol, NaN-safe)
+                done = (cost - cost_new < ftol * cost + ftol_abs
+                        or np.count_nonzero(np.abs(x_new - x) < xtol) == nf)
                 x, cost, e = x_new, cost_new, e_new
                 mu = max(mu / 4.0, 1e-9)
                 if done:
@@ -188,7 +194,6 @@ class FrameProblem:
                 P, J = kin.positions_and_jacobians(q)
                 fresh = True
             else:
-                q[free] = x
                 mu *= 8.0
                 if mu > 1e6:
                     converged = True  # no decrease possible: at a (bounded) minimum

@@ -49,7 +49,7 @@ from humanpred.kinematics.model import LENGTH_JOINTS, HumanModel
 from humanpred.kinematics.tracking import track_frame  # noqa: F401  (its earlier home; the tracker lives there)
 
 __all__ = ["IKResult", "FrameProblem", "choose_free_joints", "fit_ik", "fit_segment_lengths", "track_frame",
-           "TRUNK_JOINTS", "PELVIS_TRANSLATION", "FIT_IK_EVALUATIONS"]
+           "segment_lengths_from_distances", "SEGMENTS", "TRUNK_JOINTS", "PELVIS_TRANSLATION", "FIT_IK_EVALUATIONS"]
 
 PELVIS_TRANSLATION = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 #: :func:`fit_ik`'s default limit of model evaluations per frame.
@@ -87,6 +87,10 @@ def _check_targets(model: HumanModel, targets: Mapping[str, np.ndarray]) -> tupl
     return names, np.stack(arrays, axis=1)  # (n, k, 3)
 
 
+#: The two fitted segments: (proximal frame, distal frame, segment name), in the order of the length joints.
+SEGMENTS = (("shoulder", "elbow", "upper_arm"), ("elbow", "wrist", "forearm"))
+
+
 def fit_segment_lengths(
     model: HumanModel,
     targets: Mapping[str, np.ndarray],
@@ -98,17 +102,29 @@ def fit_segment_lengths(
     A length whose two targets are missing keeps its value in ``q0`` (default 0). Values are clipped into
     the joint limits; the returned note says so. ``frames_for_lengths`` selects frames (indices or mask).
     """
+    distances = {}
+    for a, b, key in SEGMENTS:
+        if a in targets and b in targets:
+            d = np.linalg.norm(np.asarray(targets[b], float) - np.asarray(targets[a], float), axis=-1).reshape(-1)
+            distances[key] = d if frames_for_lengths is None else d[np.asarray(frames_for_lengths)]
+    return segment_lengths_from_distances(model, distances, q0)
+
+
+def segment_lengths_from_distances(
+    model: HumanModel, distances: Mapping[str, np.ndarray], q0: np.ndarray | None = None,
+) -> tuple[np.ndarray, str]:
+    """:func:`fit_segment_lengths` from the per-frame distances: ``distances`` maps "upper_arm" and "forearm"
+    to (n,) shoulder-elbow and elbow-wrist distances (NaN where a target is missing); a segment left out has
+    no targets. For a stream, which keeps the distances of its calibration frames as they come."""
     idx = model.length_indices
     base = np.zeros(2) if q0 is None else np.asarray(q0, dtype=np.float64)[idx].copy()
     default = model.default_segment_lengths()
     notes = []
-    for k, (a, b, key) in enumerate((("shoulder", "elbow", "upper_arm"), ("elbow", "wrist", "forearm"))):
-        if a not in targets or b not in targets:
+    for k, (a, b, key) in enumerate(SEGMENTS):
+        if key not in distances:
             notes.append(f"{key} length not fitted (needs {a!r} and {b!r} targets)")
             continue
-        d = np.linalg.norm(np.asarray(targets[b], float) - np.asarray(targets[a], float), axis=-1).reshape(-1)
-        if frames_for_lengths is not None:
-            d = d[np.asarray(frames_for_lengths)]
+        d = np.asarray(distances[key], dtype=np.float64)
         d = d[np.isfinite(d)]
         if d.size == 0:
             notes.append(f"{key} length not fitted (no frame with finite {a!r} and {b!r})")

@@ -42,6 +42,7 @@ class FrameProblem:
         # the solver's per-problem constants
         nf = free.size
         self._rows = _slice_if_contiguous(np.asarray(posture_rows, dtype=np.intp))
+        self._free_posture = free[posture_rows]  # indices in q of the regularised joints
         self._pw2, self._sw2 = float(posture_weight) ** 2, float(smooth_weight) ** 2
         self._reg = np.full(nf, self._sw2)  # the diagonal of the posture and smoothness rows' J^T J
         self._reg[posture_rows] += self._pw2
@@ -51,7 +52,7 @@ class FrameProblem:
                   q_ref: np.ndarray, q_prev: np.ndarray) -> None:
         self.q = q_base.copy()
         self.target, self.mask = target, mask
-        self.ref = q_ref[self.free][self.posture_rows]
+        self.ref = q_ref[self._free_posture]
         self.prev = q_prev[self.free]
         self._x = None
 
@@ -105,8 +106,8 @@ class FrameProblem:
         ``ftol * cost + ftol_abs``: the near-redundant trunk directions need not converge further, since
         they barely change the positions, and the next frame's warm start carries on from there. ``mu0``: the
         starting damping; the final one is left in ``self.mu_`` (a stream starts each frame from the last),
-        and the unweighted target-position errors (finite targets, (k, 3), m) at the returned x in
-        ``self.errors_``.
+        the unweighted target-position errors (finite targets, (k, 3), m) at the returned x in
+        ``self.errors_``, and the configuration (the frame's ``q_base`` with x in the free joints) in ``self.q``.
         """
         kin, w2r = self._for_mask(self.mask)
         free, rows, reg = self.free, self._rows, self._reg

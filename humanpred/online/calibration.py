@@ -36,9 +36,11 @@ from humanpred.errors import InputError
 from humanpred.kinematics.ik import (
     FIT_IK_EVALUATIONS,
     PELVIS_TRANSLATION,
+    SEGMENTS,
     FrameProblem,
     choose_free_joints,
     fit_segment_lengths,
+    segment_lengths_from_distances,
 )
 from humanpred.kinematics.model import HumanModel
 
@@ -46,6 +48,8 @@ from humanpred.kinematics.model import HumanModel
 IK_LANDMARKS = ("pelvis", "thorax", "shoulder", "elbow", "wrist")
 #: Landmarks used for the reach frame's heading when present.
 HEADING_LANDMARKS = ("lhip", "rhip", "lshoulder")
+_PROXIMAL = [IK_LANDMARKS.index(a) for a, _, _ in SEGMENTS]  # rows of the segments' ends in a frame
+_DISTAL = [IK_LANDMARKS.index(b) for _, b, _ in SEGMENTS]
 #: Model evaluations a warm-started stream frame may spend in the IK (see the module docstring).
 STREAM_IK_EVALUATIONS = 10
 #: ... and the first frame after a reset, which starts from the neutral pose (fit_ik's limit).
@@ -135,13 +139,14 @@ class StreamIK:
         self.problem = FrameProblem(m, ids, np.ones(len(IK_LANDMARKS)), self.free, np.flatnonzero(is_rev),
                                      self.posture_weight, 0.0)
         self.lb, self.ub = m.lower[self.free], m.upper[self.free]
+        self._length_idx = np.array(m.length_indices)
         self._given = None if calibration is None else {k: np.asarray(v, float) for k, v in calibration.items()}
         self.reset()
 
     def reset(self) -> None:
         self.q_prev: np.ndarray | None = None
         self._mu = 1e-6
-        self._seen = np.empty((self.n_calib, len(IK_LANDMARKS), 3))  # the calibration frames so far
+        self._distances = np.empty((2, self.n_calib))  # upper-arm and forearm lengths of the calibration frames
         self._n_seen = 0
         self.calibrated = False
         self.q_ref = self.model.neutral()
@@ -155,12 +160,12 @@ class StreamIK:
         return self.model.segment_lengths(self.q_ref)
 
     def _calibrate(self, targets: np.ndarray) -> None:
-        self._seen[self._n_seen] = targets
+        # this frame's shoulder-elbow and elbow-wrist distances (the values fit_segment_lengths computes for it)
+        self._distances[:, self._n_seen] = np.linalg.norm(targets[_DISTAL] - targets[_PROXIMAL], axis=-1)
         self._n_seen += 1
-        arr = self._seen[: self._n_seen]
-        lengths, self.note = fit_segment_lengths(
-            self.model, {f: arr[:, i] for i, f in enumerate(IK_LANDMARKS)})
-        self.q_ref[self.model.length_indices] = lengths
+        d = self._distances[:, : self._n_seen]
+        lengths, self.note = segment_lengths_from_distances(self.model, {"upper_arm": d[0], "forearm": d[1]})
+        self.q_ref[self._length_idx] = lengths
         if self._n_seen >= self.n_calib:
             self.calibrated = True
 
@@ -168,12 +173,18 @@ class StreamIK:
         """Joint angles (nq,) for one frame of landmarks (reach frame, metres), or None when no IK
         landmark is finite; info: residual (m, max over the landmarks), evaluations, time (s), converged."""
         t0 = time.perf_counter()
-        T = np.full((len(IK_LANDMARKS), 3), np.nan)
+        T = np.empty((len(IK_LANDMARKS), 3))
         for i, f in enumerate(IK_LANDMARKS):
-            if f in frame:
-                T[i] = np.asarray(frame[f], float).reshape(3)
-        mask = np.isfinite(T).all(axis=1)
-        if not mask.any():
+            if f not in frame:
+                T[i] = np.nan
+                continue
+            v = frame[f]
+            if type(v) is np.ndarray and v.shape == (3,):
+                T[i] = v
+            else:
+                T[i] = np.asarray(v, float).reshape(3)
+        mask = np.logical_and.reduce(np.isfinite(T), axis=1)
+        if not np.count_nonzero(mask):
             return None, {"time_s": time.perf_counter() - t0, "converged": 0.0}
         if not self.calibrated:
             self._calibrate(T)
@@ -188,17 +199,17 @@ class StreamIK:
             q_prev[tr] = np.clip(q_prev[tr] + T[a] - p_model, m.lower[tr], m.upper[tr])
         else:
             q_prev = self.q_prev.copy()
-            q_prev[m.length_indices] = self.q_ref[m.length_indices]
-        self.problem.set_frame(q_prev, T, mask, self.q_ref, q_prev)
-        x, converged, nfev = self.problem.solve_lm(np.clip(q_prev[self.free], self.lb, self.ub), self.lb,
-                                                   self.ub, budget, mu0=self._mu)
-        self._mu = min(max(self.problem.mu_, 1e-6), 1e2)  # the next frame starts from this frame's damping
-        q = q_prev.copy()
-        q[self.free] = x
-        if not np.all(np.isfinite(q)):
+            q_prev[self._length_idx] = self.q_ref[self._length_idx]
+        problem = self.problem
+        problem.set_frame(q_prev, T, mask, self.q_ref, q_prev)
+        # (solve_lm clips the start into the bounds)
+        x, converged, nfev = problem.solve_lm(q_prev[self.free], self.lb, self.ub, budget, mu0=self._mu)
+        self._mu = min(max(problem.mu_, 1e-6), 1e2)  # the next frame starts from this frame's damping
+        q = problem.q.copy()  # q_prev with x in the free joints
+        if np.count_nonzero(np.isfinite(q)) < q.size:
             return None, {"time_s": time.perf_counter() - t0, "converged": 0.0}
         self.q_prev = q
-        P = m.positions_at_ids([i for i, k in zip(self.problem.ids, mask, strict=True) if k], q)  # q is finite
-        res = float(np.linalg.norm(P - T[mask], axis=1).max())
+        E = problem.errors_  # P(q) - T of the finite landmarks
+        res = float(np.sqrt(np.maximum.reduce(np.add.reduce(E * E, axis=1))))  # the largest distance
         return q, {"time_s": time.perf_counter() - t0, "residual_m": res, "nfev": float(nfev),
                    "converged": float(converged)}

@@ -47,6 +47,20 @@ class FrameProblem:
         self._reg = np.full(nf, self._sw2)  # the diagonal of the posture and smoothness rows' J^T J
         self._reg[posture_rows] += self._pw2
         self._per_mask: dict[bytes, tuple[FrameKinematics, np.ndarray | None]] = {}
+        self._gram_buffer = self._square_buffer(nf, "C")  # J^T W J + the regularisation, and its diagonal
+        self._damped: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    @staticmethod
+    def _square_buffer(n: int, order: str) -> tuple[np.ndarray, np.ndarray]:
+        A = np.empty((n, n), order=order)  # type: ignore[call-overload]
+        return A, A.reshape(-1, order=order)[:: n + 1]  # (the diagonal: a view, the same in either order)
+
+    def _damped_buffer(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """An (n, n) column-major buffer (LAPACK's layout: dposv works on it in place) and its diagonal."""
+        got = self._damped.get(n)
+        if got is None:
+            got = self._damped[n] = self._square_buffer(n, "F")
+        return got
 
     def set_frame(self, q_base: np.ndarray, target: np.ndarray, mask: np.ndarray,
                   q_ref: np.ndarray, q_prev: np.ndarray) -> None:
@@ -130,6 +144,7 @@ class FrameProblem:
 
         # (ndarray.dot rather than @, and np.count_nonzero rather than any/all/max: the same numbers, at
         # half the call overhead on these 13-element arrays)
+        H, H_diag = self._gram_buffer
         q[free] = x
         P, J = kin.positions_and_jacobians(q)
         e = P.reshape(-1) - tgt
@@ -141,8 +156,8 @@ class FrameProblem:
                 # of one buffer takes BLAS syrk, whose rounding differs from the weighted case's gemm
                 WJ = J.copy(order="F") if w2r is None else w2r[:, None] * J
                 g = WJ.T.dot(e) + reg * x - wref
-                H = WJ.T.dot(J)
-                H.reshape(-1)[:: nf + 1] += reg
+                WJ.T.dot(J, out=H)
+                H_diag += reg
                 at_lb, at_ub = x <= lb, x >= ub
                 if np.count_nonzero(at_lb) or np.count_nonzero(at_ub):
                     f = ~((at_lb & (g > 0)) | (at_ub & (g < 0)))  # not held at a bound
@@ -153,17 +168,20 @@ class FrameProblem:
                     all_free = n_f == nf
                 else:
                     all_free = True
-                H_gn, gf = (H, g) if all_free else (H[np.ix_(f, f)], g[f])
+                if all_free:
+                    H_gn, gf = H, g
+                else:
+                    fi = np.flatnonzero(f)
+                    H_gn, gf = H[fi[:, None], fi], g[fi]
                 damp = 1.0 + H_gn.diagonal()  # (H_gn is not written to: the damped copy is)
-                Hf = np.empty(H_gn.shape, order="F")  # LAPACK's layout: dposv works on it in place
-                Hf_diag = Hf.T.reshape(-1)[:: Hf.shape[0] + 1]  # a view
+                Hf, Hf_diag = self._damped_buffer(H_gn.shape[0])
+                neg_gf = -gf  # solving with -g gives -(H^-1 g) exactly: negation commutes with rounding
                 fresh = False
             np.copyto(Hf, H_gn)
             Hf_diag += mu * damp
-            _, sf, info = dposv(Hf, gf, overwrite_a=1)  # Cholesky solve (np.linalg.solve took 16 us of ~60 here)
+            _, sf, info = dposv(Hf, neg_gf, overwrite_a=1)  # Cholesky solve (np.linalg.solve took 16 us of ~60)
             if info != 0:
-                sf = np.linalg.lstsq(H_gn + np.diag(mu * damp), gf, rcond=None)[0]
-            sf = -sf
+                sf = -np.linalg.lstsq(H_gn + np.diag(mu * damp), gf, rcond=None)[0]
             if all_free:
                 step = sf
             else:

@@ -8,6 +8,9 @@ facing +x.
 
 This module is a leaf: it imports nothing of humanpred but :mod:`humanpred.errors` and :mod:`humanpred._validation`.
 
+:class:`FrameKinematics` (from :meth:`HumanModel.frame_kinematics`) evaluates a fixed set of frames'
+positions and position Jacobians (optionally of some columns only) for the IK's inner loop.
+
 Example:
     >>> m = HumanModel.load()
     >>> q = m.neutral()

@@ -145,6 +145,7 @@ class FrameProblem:
         # (ndarray.dot rather than @, and np.count_nonzero rather than any/all/max: the same numbers, at
         # half the call overhead on these 13-element arrays)
         H, H_diag = self._gram_buffer
+        damped_full = self._damped_buffer(nf)
         q[free] = x
         P, J = kin.positions_and_jacobians(q)
         e = P.reshape(-1) - tgt
@@ -170,11 +171,13 @@ class FrameProblem:
                     all_free = True
                 if all_free:
                     H_gn, gf = H, g
+                    damp = 1.0 + H_diag  # (H_gn is not written to: the damped copy is)
+                    Hf, Hf_diag = damped_full
                 else:
                     fi = np.flatnonzero(f)
                     H_gn, gf = H[fi[:, None], fi], g[fi]
-                damp = 1.0 + H_gn.diagonal()  # (H_gn is not written to: the damped copy is)
-                Hf, Hf_diag = self._damped_buffer(H_gn.shape[0])
+                    damp = 1.0 + H_gn.diagonal()
+                    Hf, Hf_diag = self._damped_buffer(fi.size)
                 neg_gf = -gf  # solving with -g gives -(H^-1 g) exactly: negation commutes with rounding
                 fresh = False
             np.copyto(Hf, H_gn)

@@ -366,7 +366,8 @@ class FrameKinematics:
     def positions(self, q: np.ndarray) -> np.ndarray:
         """(k, 3) frame positions at q (a buffer: see the class docstring)."""
         pin.framesForwardKinematics(self._model, self._data, q)
-        return self._read_positions()
+        np.concatenate(self._views, out=self._P_flat)
+        return self._P
 
     def positions_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (k, 3) and the Jacobian (3k, len(columns)) of the flattened positions at q: rows 3r..3r+2

@@ -188,6 +188,10 @@ def test_joint_angle_replay_matches_offline_within_tolerance(fitted):
         off = joint_positions("joint_angles", pred.predict(Q[r.frame - 9 : r.frame + 1], 30))["wrist"]
         worst = max(worst, float(np.abs(off - r.joints["wrist"]).max()))
     assert worst < 5e-3, worst
+    # goal inference (maybe in a worker thread) evaluates kinematics in buffers of its own, not the IK's
+    with_goals = OnlinePredictor(pred, goals=[[0.4, -0.2, 0.3]], fps=data.fps, every=4)
+    assert with_goals.goal_costs.model.data is not with_goals.ik.model.data
+    assert with_goals.goal_costs.model.model is with_goals.ik.model.model  # the same (read-only) URDF model
     # a joint-angle vector stream is the offline predictor exactly
     online = OnlinePredictor(pred, fps=data.fps, every=4)
     for r in [r for r in _replay(online, ((q, i / data.fps) for i, q in enumerate(Q))) if r.ok]:

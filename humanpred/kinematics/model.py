@@ -109,6 +109,12 @@ class HumanModel:
         self._pelvis_id = self._frame_ids.get("pelvis")
         self._kinematics: dict[tuple[tuple[int, ...], tuple[int, ...] | None], FrameKinematics] = {}
 
+    def copy(self) -> HumanModel:
+        """A model sharing this one's (read-only) Pinocchio model with its own ``pinocchio.Data``, i.e. its own
+        kinematics buffers: what a second thread evaluating kinematics at the same time needs (Pinocchio's
+        functions write into the Data they are given)."""
+        return HumanModel(self.model, self.urdf_path, check=False)
+
     # ---- construction -----------------------------------------------------------------------
     @classmethod
     def load(cls, urdf_path: str | os.PathLike[str] | None = None) -> HumanModel:

@@ -167,8 +167,9 @@ class OnlinePredictor:
                                max_nfev=ik_evaluations)
         self.goal_costs = None
         if self._goals_raw is not None:
-            self.goal_costs = GoalCosts(self.dynamics, self.representation, horizon=goal_horizon,
-                                        method=goal_method, model=self.human_model)
+            # its own kinematics buffers: a worker thread's refresh must not write into the stream IK's
+            self.goal_costs = GoalCosts(self.dynamics, self.representation, horizon=goal_horizon, method=goal_method,
+                                        model=None if self.human_model is None else self.human_model.copy())
         self.buffer = ResampledBuffer(self.fps, self.dim, capacity=max(4 * self.T, 64), max_gap_s=max_gap_s)
         self.stage_ms: dict[str, list[float]] = {}
         self._lock = threading.Lock()

@@ -9,10 +9,10 @@
    (fitted on the same training reaches), the library's default for a model file fitted on reaches; the
    refresh also computes the linearised eq. (5) trajectory towards each goal. The stream IK is timed once
    more on its own, its calibration frames (the first second of each clip) apart from the rest.
-2. The exact alternative: the full SLSQP eq. (5) solve per goal (GoalCosts method="trajopt", warm-started
-   from the previous refresh), a few refreshes.
-3. Real time (``--realtime-s`` seconds): frames pushed at 120 Hz wall-clock pace, goal inference in the
-   worker thread (the default), in a worker process, and with ``goal_worker="auto"``; how often the posterior is
+2. The exact alternative: the full eq. (5) solve per goal (GoalCosts method="trajopt", the default SQP,
+   warm-started from the previous refresh), a few refreshes.
+3. Real time (``--realtime-s`` seconds): frames pushed at 120 Hz wall-clock pace, goal inference in a
+   worker thread, a worker process, and with ``goal_worker="auto"`` (the default); how often the posterior is
    refreshed, its age at each prediction, and how many frames were pushed late (the 8.3 ms budget of a frame
    exceeded).
 
@@ -42,7 +42,7 @@ from humanpred.online.goals import GoalCosts, distractor_goals
 from humanpred.online.replay import clip_frames
 
 RESULTS = Path(__file__).resolve().parent / "results"
-#: (goal_worker, JSON key) of the real-time runs: the default thread, the forked process, then "auto"
+#: (goal_worker, JSON key) of the real-time runs: the thread, the forked process, then "auto" (the default)
 REALTIME_RUNS = (("thread", "realtime"), ("process", "realtime_process_worker"), ("auto", "realtime_default_worker"))
 
 

@@ -54,10 +54,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "costs, or both; auto (default) = endpoint when the model file has one (fitted on reaching data)")
     p.add_argument("--sync-goals", action="store_true", help="goal inference in line every 12 frames instead of "
                    "in a worker (deterministic)")
-    p.add_argument("--goal-worker", default="thread", choices=["thread", "process", "auto"],
-                   help="the goal-inference worker: a thread (default), or a forked process, which does not share "
-                   "Python's interpreter lock with the frames' IK (Linux); auto: the process unless another "
-                   "thread runs (e.g. --publish's), then the thread")
+    p.add_argument("--goal-worker", default="auto", choices=["thread", "process", "auto"],
+                   help="the goal-inference worker: auto (default): a forked process, which does not share "
+                   "Python's interpreter lock with the frames' IK (Linux), unless another thread runs (e.g. "
+                   "--publish's or --serve's), then a thread; or process, or thread")
     p.add_argument("--realtime", action="store_true", help="replay at the clip's real rate")
     p.add_argument("--serve", action="store_true", help="live meshcat viewer on 127.0.0.1 while streaming")
     p.add_argument("--publish", metavar="HOST:PORT", default=None, help="send each prediction as a JSON line "

@@ -135,15 +135,18 @@ class FrameProblem:
 
         def cost_of(x: np.ndarray, e: np.ndarray) -> float:  # e: the flattened position errors
             dp = x[rows] - ref
-            c = float(e.dot(e)) if w2r is None else float(e.dot(w2r * e))
-            c += pw2 * float(dp.dot(dp))
+            c = float(e @ e) if w2r is None else float(e @ (w2r * e))
+            c += pw2 * float(dp @ dp)
             if sw2:
                 dx = x - prev
-                c += sw2 * float(dx.dot(dx))
+                c += sw2 * float(dx @ dx)
             return c
 
-        # (ndarray.dot rather than @, and np.count_nonzero rather than any/all/max: the same numbers, at
-        # half the call overhead on these 13-element arrays)
+        # (np.count_nonzero rather than any/all/max: the same numbers at half the call overhead on these
+        # 13-element arrays. Products by @, not ndarray.dot / np.dot: those release the interpreter lock
+        # around BLAS, and with a goal-inference thread running each release cost the frame up to the 5 ms
+        # switch interval, measured: IK p99 in the real-time stream 3.8-8.1 ms with .dot, see
+        # docs/notes/online.md)
         H, H_diag = self._gram_buffer
         damped_full = self._damped_buffer(nf)
         q[free] = x
@@ -156,8 +159,8 @@ class FrameProblem:
                 # J: (3k, nf), the free columns; WJ a new array also for unit weights, since numpy's WJ.T @ J
                 # of one buffer takes BLAS syrk, whose rounding differs from the weighted case's gemm
                 WJ = J.copy(order="F") if w2r is None else w2r[:, None] * J
-                g = WJ.T.dot(e) + reg * x - wref
-                WJ.T.dot(J, out=H)
+                g = WJ.T @ e + reg * x - wref
+                np.matmul(WJ.T, J, out=H)
                 H_diag += reg
                 at_lb, at_ub = x <= lb, x >= ub
                 if np.count_nonzero(at_lb) or np.count_nonzero(at_ub):
@@ -193,7 +196,7 @@ class FrameProblem:
             # the Gauss-Newton model's decrease (x2: the cost has no 1/2): below the tolerance this step is
             # the last one, taken if it does not raise the cost (instead of the ~5 rejected evaluations a
             # frame that raising the damping at a minimum cost, measured on the HDM05 stream)
-            last = -(2.0 * float(gf.dot(sf)) + float(sf.dot(H_gn).dot(sf))) < ftol * cost + ftol_abs
+            last = -(2.0 * float(gf @ sf) + float(sf @ H_gn @ sf)) < ftol * cost + ftol_abs
             x_new = np.minimum(np.maximum(x + step, lb), ub)
             q[free] = x_new
             e_new = kin.positions(q).reshape(-1) - tgt

@@ -21,7 +21,7 @@ Two ways to get V_g (``method``):
   solved in closed form. The quadratic part is shared by all goals: one Cholesky factor, then a 3 x 3
   Schur complement per goal, so K goals cost hardly more than one. Exact for linear dynamics; joint limits
   are not enforced here. The trajectory of each goal comes with it.
-- ``"trajopt"``: the full SLSQP solve of :func:`humanpred.trajopt.solve` for each goal, warm-started from
+- ``"trajopt"``: the full solve of :func:`humanpred.trajopt.solve` (its default solver) for each goal, warm-started from
   the previous refresh's trajectory for that goal (far slower; benchmarks/goal_inference.py compares them).
 
 Baselines: :func:`nearest_goal` (the goal nearest the wrist) and :func:`velocity_ray_goal` (the goal nearest
@@ -162,7 +162,7 @@ class GoalCosts:
         regularization: rho of :class:`~humanpred.trajopt.TrajOptProblem` (the pull of the scaled
             increments towards the rollout's, which keeps the problem well posed).
         model: HumanModel for joint angles (default the bundled one).
-        max_iter: SLSQP iterations per goal for ``"trajopt"``.
+        max_iter: solver iterations per goal for ``"trajopt"``.
     """
 
     def __init__(self, dynamics: Any, representation: str, horizon: int = DEFAULT_GOAL_HORIZON,

@@ -108,10 +108,12 @@ class OnlinePredictor:
         onset_normalization: divide by exp(-V_g(S)/tau) as in Dragan & Srinivasa (True), or leave V_g(S) out
             (False, default: measured better with fixed-horizon costs; docs/notes/online.md).
         threaded: goal inference in a worker (True) or in line every ``goal_every`` frames.
-        goal_worker: that worker: ``"thread"`` (default), or ``"process"``, a forked child process that does
-            not share the interpreter lock with ``push`` (:mod:`humanpred.online.worker`; needs the "fork" start
-            method: Linux, not Windows), or ``"auto"``: the process where the fork is safe (Linux, and no other
-            thread running when the worker starts), else the thread. All give the same posteriors.
+        goal_worker: that worker: ``"auto"`` (default): the process where the fork is safe (Linux, and no
+            other thread running when the worker starts), else the thread; ``"process"``, a forked child
+            process that does not share the interpreter lock with ``push`` (:mod:`humanpred.online.worker`;
+            needs the "fork" start method: Linux, not Windows); or ``"thread"``. All give the same posteriors.
+            With the thread, every frame's IK waits whenever the refresh holds the lock (measured: IK p99
+            2.2-2.4 ms in real time against 1.1-1.5 ms with the process; docs/notes/online.md).
         goal_every: frames between in-line refreshes (threaded=False).
         calibration: {landmark: (n, 3)} positions (reach frame) to calibrate the segment lengths from, else the
             stream's first ``calibration_s`` seconds.
@@ -132,7 +134,7 @@ class OnlinePredictor:
                  threaded: bool = True, goal_every: int = 12, calibration: Mapping[str, np.ndarray] | None = None,
                  calibration_s: float = 1.0, max_gap_s: float | None = None, human_model: Any = None,
                  goal_likelihood: str = "auto", endpoint_model: Any = None, endpoint_tau: float = 1.0,
-                 ik_evaluations: int = STREAM_IK_EVALUATIONS, goal_worker: str = "thread") -> None:
+                 ik_evaluations: int = STREAM_IK_EVALUATIONS, goal_worker: str = "auto") -> None:
         self.dynamics, self.representation, self.fps = _load_model(model, fps)
         self.endpoint = resolve_endpoint_model(endpoint_model, self.dynamics, self.fps, goal_likelihood)
         if goal_likelihood == "auto":

@@ -46,7 +46,7 @@ from humanpred.trajopt.result import PhaseClock, TrajOptResult
 from humanpred.trajopt.terms.base import CoordinateBlocks, CurvatureBlocks
 from humanpred.trajopt.terms.goals import GoalConstraint, StateGoal
 
-__all__ = ["solve_sqp", "assemble_hessian"]
+__all__ = ["solve_sqp", "assemble_hessian", "default_variance_curvature"]
 
 ARMIJO = 1e-4
 #: near the optimum the GP mean is noisier than the decrease a step predicts (an ill-conditioned kernel
@@ -74,6 +74,17 @@ REUSE_STEP = 1e-1
 #: 27.5 (20) / 17.2 (17.5) / 18.1 (16.5); the synthetic reaches 5.5 / 8.5 / 5.5. Always on, 0.03 gave 19.4
 #: (relative), 0.5 23.9 and 1 31.9 (absolute)
 VARIANCE_CURVATURE = 0.1
+#: the longest horizon (steps) for which :func:`default_variance_curvature` turns the variance curvature on.
+#: Measured at D = 120 on the 1 s study's 30 windows, from the first backtrack against none: HDM05 73 % / 77 %
+#: converged, median 78 / 74 iterations; the synthetic reaches 57 % / 60 %, median 84 / 29 iterations
+VARIANCE_CURVATURE_MAX_HORIZON = 30
+
+
+def default_variance_curvature(horizon: int) -> float:
+    """The default weight of the variance curvature model for a horizon of ``horizon`` steps:
+    :data:`VARIANCE_CURVATURE` up to :data:`VARIANCE_CURVATURE_MAX_HORIZON` (0.25 s at 120 Hz, where it was
+    measured to help), 0 (plain Gauss-Newton) beyond (at D = 120 it was measured to slow the solves)."""
+    return VARIANCE_CURVATURE if int(horizon) <= VARIANCE_CURVATURE_MAX_HORIZON else 0.0
 FD_STEP = 1e-6  # finite-difference step of the goal's Lagrangian curvature (state units)
 
 

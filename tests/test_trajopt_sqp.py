@@ -379,3 +379,10 @@ def test_band_factor_is_kept_until_the_matrix_changes():
     np.testing.assert_allclose(c, cholesky_banded(S.ab, lower=True))
     S.add_block(0, np.eye(3))
     assert S.cholesky() is not c
+
+
+def test_the_variance_curvature_default_depends_on_the_horizon():
+    from humanpred.trajopt.sqp import VARIANCE_CURVATURE, default_variance_curvature
+
+    assert default_variance_curvature(30) == VARIANCE_CURVATURE > 0
+    assert default_variance_curvature(31) == default_variance_curvature(120) == 0.0

@@ -340,7 +340,7 @@ class TrajectoryGP:
         if self._alphaX is None and self._Xc.size * k <= 2e7:  # cache alpha (x) X for the mean gradient
             self._alphaX = (self.alpha_[:, :, None] * self._Xc[:, None, :]).reshape(len(self._Xc), -1)
         mean, var, dmean, dvar = gk.predictive_gradients(Xs, self._Xc, self.L_, self.alpha_, a1, w,
-                                                         self._alphaX, self._kstar(Xs))
+                                                         self._alphaX)
         return mean, var, dmean.reshape(M, k, T, d), dvar.reshape(M, T, d)
 
     def ard_weights(self) -> np.ndarray:
@@ -357,8 +357,7 @@ class TrajectoryGP:
         Xs = self._flat(X)
         M, T, d = len(Xs), self.history, self.dim
         w = self.alpha2 * self._theta_or_ones().ravel()
-        mean, var, g, dvar = gk.predictive_vjp(Xs, self._Xc, self.L_, self.alpha_, self.alpha1, w, cotangent,
-                                               self._kstar(Xs))
+        mean, var, g, dvar = gk.predictive_vjp(Xs, self._Xc, self.L_, self.alpha_, self.alpha1, w, cotangent)
         return mean, var, g.reshape(M, T, d), dvar.reshape(M, T, d)
 
     # ------------------------------------------------------------------ persistence

@@ -142,20 +142,19 @@ def lml_and_grad(
 
 def predictive_gradients(
     Xs: np.ndarray, X: np.ndarray, L: np.ndarray, alpha: np.ndarray, a1: float, w: np.ndarray,
-    alphaX: np.ndarray | None = None, Ks: np.ndarray | None = None,
+    alphaX: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Mean, variance and their gradients w.r.t. the centred flattened test windows Xs (M, F).
 
     With k_i = c(x*, x_i): dk_i/dx*_f = -k_i w_f (x*_f - x_if), so
     dm_c/dx*_f = -w_f (x*_f m_c - sum_i k_i alpha_ic x_if)                    (from eq. 2)
     dv/dx*_f  = -2 sum_i u_i dk_i/dx*_f = 2 w_f (x*_f sum_i P_i - (P X)_f)     (from eq. 3)
-    with u = C^-1 k*, P = u * k*. alphaX (N, k*F), if given, is alpha[:, :, None] * X[:, None, :] reshaped;
-    Ks (M, N), if given, the kernel c(Xs, X) (e.g. from a cached fast path).
+    with u = C^-1 k*, P = u * k*. alphaX (N, k*F), if given, is alpha[:, :, None] * X[:, None, :] reshaped.
     Returns mean (M, k), var (M,), dmean (M, k, F), dvar (M, F).
     """
     N, k = alpha.shape
     Ms, F = Xs.shape
-    Ks, mean, var, dvar = _mean_var_dvar(Xs, X, L, alpha, a1, w, Ks)
+    Ks, mean, var, dvar = _mean_var_dvar(Xs, X, L, alpha, a1, w)
     if alphaX is not None:
         KaX = (Ks @ alphaX).reshape(Ms, k, F)
     else:
@@ -166,12 +165,12 @@ def predictive_gradients(
 
 def predictive_vjp(
     Xs: np.ndarray, X: np.ndarray, L: np.ndarray, alpha: np.ndarray, a1: float, w: np.ndarray,
-    cotangent: Callable[[np.ndarray, np.ndarray], np.ndarray], Ks: np.ndarray | None = None,
+    cotangent: Callable[[np.ndarray, np.ndarray], np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """As :func:`predictive_gradients`, but the mean's gradient contracted with a cotangent: returns mean
     (M, k), var (M,), sum_c rho_mc dmean_mc (M, F) and dvar (M, F), rho = cotangent(mean, var) (M, k) (it
     may depend on the prediction, e.g. a residual). O(M N (k + F)) instead of the Jacobian's O(M N k F)."""
-    Ks, mean, var, dvar = _mean_var_dvar(Xs, X, L, alpha, a1, w, Ks)
+    Ks, mean, var, dvar = _mean_var_dvar(Xs, X, L, alpha, a1, w)
     rho = cotangent(mean, var)
     return mean, var, mean_vjp(Xs, Ks, X, alpha, mean, w, rho), dvar
 
@@ -183,11 +182,10 @@ def mean_vjp(Xs: np.ndarray, Ks: np.ndarray, X: np.ndarray, alpha: np.ndarray, m
     return -w * (Xs * np.einsum("mc,mc->m", rho, mean)[:, None] - (Ks * (rho @ alpha.T)) @ X)
 
 
-def _mean_var_dvar(Xs: np.ndarray, X: np.ndarray, L: np.ndarray, alpha: np.ndarray, a1: float, w: np.ndarray,
-                   Ks: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _mean_var_dvar(Xs: np.ndarray, X: np.ndarray, L: np.ndarray, alpha: np.ndarray, a1: float, w: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Ks (M, N), mean (M, k), var (M,) and dvar (M, F) of :func:`predictive_gradients`."""
-    if Ks is None:
-        Ks = kernel_matrix(Xs, X, a1, w)  # (M, N)
+    Ks = kernel_matrix(Xs, X, a1, w)  # (M, N)
     mean = Ks @ alpha  # eq. (2)
     V = solve_triangular(L, Ks.T, lower=True, check_finite=False)  # (N, M)
     var = np.maximum(a1 - np.einsum("nm,nm->m", V, V), 0.0)  # eq. (3)

@@ -381,8 +381,8 @@ def test_band_factor_is_kept_until_the_matrix_changes():
     assert S.cholesky() is not c
 
 
-def test_the_variance_curvature_default_depends_on_the_horizon():
-    from humanpred.trajopt.sqp import VARIANCE_CURVATURE, default_variance_curvature
+def test_the_cheap_paths_are_the_default_up_to_30_steps():
+    from humanpred.trajopt.sqp import REUSE_STEP, VARIANCE_CURVATURE, short_horizon_defaults
 
-    assert default_variance_curvature(30) == VARIANCE_CURVATURE > 0
-    assert default_variance_curvature(31) == default_variance_curvature(120) == 0.0
+    assert short_horizon_defaults(30) == (REUSE_STEP, VARIANCE_CURVATURE) and REUSE_STEP > 0 < VARIANCE_CURVATURE
+    assert short_horizon_defaults(31) == short_horizon_defaults(120) == (0.0, 0.0)

@@ -22,7 +22,7 @@ from humanpred.trajopt.optimality import make_result, scaled_gradient
 from humanpred.trajopt.problem import TrajOptProblem
 from humanpred.trajopt.result import PhaseClock, TrajOptResult
 from humanpred.trajopt.slsqp import solve_slsqp
-from humanpred.trajopt.sqp import REUSE_STEP, default_variance_curvature, solve_sqp
+from humanpred.trajopt.sqp import short_horizon_defaults, solve_sqp
 from humanpred.trajopt.terms.goals import StateGoal
 
 __all__ = ["solve", "blend_to_goal", "SOLVERS"]
@@ -42,7 +42,7 @@ def solve(
     kkt_rtol: float = 1e-6,
     qp: str = "auto",
     memory: int = 2,
-    reuse_step: float = REUSE_STEP,
+    reuse_step: float | None = None,
     variance_curvature: float | None = None,
 ) -> TrajOptResult:
     """Minimise eq. (5) subject to the problem's constraints.
@@ -67,8 +67,9 @@ def solve(
         reuse_step: SQP only: keep the Gauss-Newton model across full steps no longer than this near the
             goal (scaled units; 0: a new model at every iterate; see :data:`humanpred.trajopt.sqp.REUSE_STEP`).
         variance_curvature: SQP only: weight of the variance term's curvature model in the Hessian (0: plain
-            Gauss-Newton; None: :func:`humanpred.trajopt.sqp.default_variance_curvature` of the horizon, 0.1 up
-            to 30 steps, else 0; see :data:`humanpred.trajopt.sqp.VARIANCE_CURVATURE`).
+            Gauss-Newton; see :data:`humanpred.trajopt.sqp.VARIANCE_CURVATURE`).
+            For both, None: :func:`humanpred.trajopt.sqp.short_horizon_defaults` of the horizon (0.1 and 0.1 up to
+            30 steps, else 0 and 0: measured to help at D = 30, not at D = 120).
 
     BLAS runs single-threaded inside the solve: SLSQP makes thousands of small matrix calls, and a second
     BLAS thread spinning on each made ``humanpred demo`` 6x slower here (247 s vs 40 s on 2 cores).
@@ -91,12 +92,12 @@ def solve(
             return make_result(problem, X0, X0, initial_cost, False, reason, 0, clock, t_start, constraint_tol,
                                solver, float("nan"), kkt_tol)
         if solver == "sqp":
+            reuse, vc = short_horizon_defaults(problem.horizon)
             return solve_sqp(problem, X0, max_iter=100 if max_iter is None else int(max_iter),
                              constraint_tol=constraint_tol, kkt_rtol=kkt_rtol, clock=clock, t_start=t_start,
                              initial_cost=initial_cost, qp=qp, memory=int(memory),
-                             reuse_step=float(reuse_step), variance_curvature=(
-                                 default_variance_curvature(problem.horizon) if variance_curvature is None
-                                 else float(variance_curvature)))
+                             reuse_step=reuse if reuse_step is None else float(reuse_step),
+                             variance_curvature=vc if variance_curvature is None else float(variance_curvature))
         _, G = problem.cost_and_grad(X0)
         kkt_tol = kkt_rtol * max(1.0, float(np.abs(scaled_gradient(problem, G)).max(initial=0.0)))
         return solve_slsqp(problem, X0, max_iter=200 if max_iter is None else int(max_iter), tol=tol,

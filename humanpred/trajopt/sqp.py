@@ -46,7 +46,7 @@ from humanpred.trajopt.result import PhaseClock, TrajOptResult
 from humanpred.trajopt.terms.base import CoordinateBlocks, CurvatureBlocks
 from humanpred.trajopt.terms.goals import GoalConstraint, StateGoal
 
-__all__ = ["solve_sqp", "assemble_hessian", "default_variance_curvature"]
+__all__ = ["solve_sqp", "assemble_hessian", "short_horizon_defaults"]
 
 ARMIJO = 1e-4
 #: near the optimum the GP mean is noisier than the decrease a step predicts (an ill-conditioned kernel
@@ -58,6 +58,7 @@ NOISE = 1e-9
 #: 24 windows at D = 30 / 5 at D = 120, mean SQP iterations: no pairs 8.8 / 30.4, pairs from every step
 #: 7.3 / -, from steps within 1e-2: 6.8 / 25.2, within 1e-3: 6.7 / 19.2)
 SECANT_VIOLATION = 1e-3
+FD_STEP = 1e-6  # finite-difference step of the goal's Lagrangian curvature (state units)
 #: the longest step (scaled units, inf-norm) after which the SQP keeps the Gauss-Newton model: near the optimum
 #: the model barely changes between iterates, and the exact gradient (the GP mean's vector-Jacobian product,
 #: no Jacobian) and the secant pairs carry the change. The model's assembly and factorisation and the GP's
@@ -74,18 +75,22 @@ REUSE_STEP = 1e-1
 #: 27.5 (20) / 17.2 (17.5) / 18.1 (16.5); the synthetic reaches 5.5 / 8.5 / 5.5. Always on, 0.03 gave 19.4
 #: (relative), 0.5 23.9 and 1 31.9 (absolute)
 VARIANCE_CURVATURE = 0.1
-#: the longest horizon (steps) for which :func:`default_variance_curvature` turns the variance curvature on.
-#: Measured at D = 120 on the 1 s study's 30 windows, from the first backtrack against none: HDM05 73 % / 77 %
-#: converged, median 78 / 74 iterations; the synthetic reaches 57 % / 60 %, median 84 / 29 iterations
-VARIANCE_CURVATURE_MAX_HORIZON = 30
+#: the longest horizon (steps) for which :func:`short_horizon_defaults` keeps the Gauss-Newton model across short
+#: steps and turns the variance curvature on. Both were measured to help at D = 30 and not at D = 120, on the 1 s
+#: study's 30 windows (converged, median iterations): HDM05, a new model every iterate and no variance curvature
+#: 80 %, 79; models kept after steps <= 1e-2: 77 %, 78.5; <= 1e-1: 73 %, 78.5 (no faster); with the variance
+#: curvature from the first backtrack as well: 73 %, 78. The synthetic reaches: variance curvature off 60 %, 29;
+#: on 57 %, 84
+SHORT_HORIZON = 30
 
 
-def default_variance_curvature(horizon: int) -> float:
-    """The default weight of the variance curvature model for a horizon of ``horizon`` steps:
-    :data:`VARIANCE_CURVATURE` up to :data:`VARIANCE_CURVATURE_MAX_HORIZON` (0.25 s at 120 Hz, where it was
-    measured to help), 0 (plain Gauss-Newton) beyond (at D = 120 it was measured to slow the solves)."""
-    return VARIANCE_CURVATURE if int(horizon) <= VARIANCE_CURVATURE_MAX_HORIZON else 0.0
-FD_STEP = 1e-6  # finite-difference step of the goal's Lagrangian curvature (state units)
+def short_horizon_defaults(horizon: int) -> tuple[float, float]:
+    """The defaults (reuse_step, variance_curvature) for a horizon of ``horizon`` steps: (:data:`REUSE_STEP`,
+    :data:`VARIANCE_CURVATURE`) up to :data:`SHORT_HORIZON` steps (0.25 s at 120 Hz), where they were measured to
+    help; (0, 0), a new plain Gauss-Newton model at every iterate, beyond."""
+    if int(horizon) <= SHORT_HORIZON:
+        return REUSE_STEP, VARIANCE_CURVATURE
+    return 0.0, 0.0
 
 
 @dataclass
@@ -331,13 +336,14 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
                     pairs = (pairs + [(new.Y - pt.Y, yv)])[-memory:]
                 nu = nu / 4 if alpha == 1.0 else nu
                 nu = 0.0 if nu < 1e-8 else nu
-                # a new Gauss-Newton model unless the full step was short and taken near the goal with the
-                # undamped model, where the model barely changes (and the secant pairs follow the change)
-                if new is not trial and vcur != variance_curvature:  # the model overestimated the decrease
+                if new is not trial and vcur != variance_curvature:
+                    # the model overestimated the decrease: from here on it has the variance curvature
                     vcur = variance_curvature
                     new = _evaluate(problem, new.Y, clock, True, vcur)
                 elif not (new is trial and nu == 0.0 and viol <= SECANT_VIOLATION
                           and float(np.abs(dy).max(initial=0.0)) <= reuse_step):
+                    # a new Gauss-Newton model, unless the full step was short and taken near the goal with
+                    # the undamped model: then the model barely changes (and the secant pairs follow it)
                     new = _evaluate(problem, new.Y, clock, True, vcur)
                 break
             nu = max(10 * nu, 1e-3)

@@ -326,7 +326,7 @@ class GPDynamics:
         d^2 var / dx^2 = 2 diag(w) k*^T C^-1 k* - 2 sum_i P_i (w d_i)(w d_i)^T - 2 dk*^T C^-1 dk*  (x the
         normalised window, d_i = x - x_i, P = (C^-1 k*) k*); this is its first term, 2 w_f (a1 - var), the
         diagonal the kernel's own curvature gives (the others are O(N^2 T d) a window and largely cancel it:
-        measured 0.28x of it on the diagonal on HDM05 eq. (5) windows, with min / max eigenvalue -0.01), chained
+        measured 0.28x of it on the diagonal on HDM05 eq. (5) windows, min / max eigenvalue ratio ~ -0.02), chained
         through the encoding: E^T diag(h_j) E / in_scale_j^2 for coordinate j."""
         if self.gp_ is None:
             raise NotFittedError("this GPDynamics is not fitted yet; call fit(trajectories) first")

@@ -11,11 +11,12 @@ one-step change for the relative representation, of the state for the absolute o
 in the GP's normalised output units like the variance (also dimensionless, eq. 3), and joint angles and
 metres mix without an arbitrary exchange rate. ``metric="state"`` uses u = 1 (plain state units).
 
-The gradient of every window (predict_next_with_gradients, through the representation and the
-normalisation) is scattered onto the up to T states the window contains; all D windows go to the GP in one
-batched call per evaluation. :meth:`TrajOptProblem.gauss_newton` gives the same gradient with the
-Gauss-Newton curvature blocks of the mean residuals (each touches T + 1 consecutive states), which the SQP
-solver assembles into a block-banded Hessian.
+The gradient of every window (the mean's vector-Jacobian product ``predict_next_vjp`` where the dynamics
+have one, else ``predict_next_with_gradients``; through the representation and the normalisation) is scattered
+onto the up to T states the window contains; all D windows go to the GP in one batched call per evaluation.
+:meth:`TrajOptProblem.gauss_newton` gives the same gradient (from the full Jacobian) with the Gauss-Newton
+curvature blocks of the mean residuals (each touches T + 1 consecutive states), which the SQP solver assembles
+into a block-banded Hessian.
 
 Decision coordinates: coordinates that are constant in the GP's training data (output SD below
 ``CONSTANT_SD``, e.g. the pelvis of the synthetic reaches) and, whenever a term uses the human model, the

@@ -352,7 +352,7 @@ class TrajectoryGP:
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Mean (M, k), var (M,), sum_c rho[m, c] dmean[m, c] (M, T, d) and dvar (M, T, d) for windows X
         (M, T, d), rho = cotangent(mean, var) (M, k): :meth:`predict_with_gradients` contracted with rho, without
-        the (M, k, T, d) Jacobian (a gradient of a function of the mean, for a tenth of the work)."""
+        the (M, k, T, d) Jacobian (the mean's part in ~1/k of its flops; a whole evaluation measured ~1/3)."""
         self._require_fit()
         Xs = self._flat(X)
         M, T, d = len(Xs), self.history, self.dim

@@ -15,6 +15,7 @@ from humanpred.trajopt.solve import SOLVERS, blend_to_goal, solve  # noqa: F401
 from humanpred.trajopt.terms import (  # noqa: F401
     REACH_MARGIN_M,
     ConstraintTerm,
+    CoordinateBlocks,
     CostTerm,
     CurvatureBlocks,
     EqualityConstraint,
@@ -31,6 +32,7 @@ from humanpred.trajopt.terms import (  # noqa: F401
 __all__ = [
     "CONSTANT_SD",
     "ConstraintTerm",
+    "CoordinateBlocks",
     "CostTerm",
     "CurvatureBlocks",
     "DEFAULT_GAMMA",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from humanpred.trajopt.terms.base import (
     ConstraintTerm,
+    CoordinateBlocks,
     CostTerm,
     CurvatureBlocks,
     EqualityConstraint,
@@ -15,7 +16,7 @@ from humanpred.trajopt.terms.jerk import Jerk
 from humanpred.trajopt.terms.obstacles import SphereObstacles
 
 __all__ = [
-    "ConstraintTerm", "CostTerm", "CurvatureBlocks", "EqualityConstraint", "FramePositions", "GoalConstraint",
-    "InequalityConstraint", "Jerk", "REACH_MARGIN_M", "SphereObstacles", "StateGoal", "WristGoal",
+    "ConstraintTerm", "CoordinateBlocks", "CostTerm", "CurvatureBlocks", "EqualityConstraint", "FramePositions",
+    "GoalConstraint", "InequalityConstraint", "Jerk", "REACH_MARGIN_M", "SphereObstacles", "StateGoal", "WristGoal",
     "frame_coords", "state_goal",
 ]

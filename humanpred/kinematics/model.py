@@ -363,7 +363,6 @@ class FrameKinematics:
         self._J_T = np.empty((nc, 3 * k))
         self._P = np.empty((k, 3))
         self._P_flat = self._P.reshape(-1)
-        self._J = np.empty((3 * k, self.columns.size))
 
     def _read_positions(self) -> np.ndarray:
         np.concatenate(self._views, out=self._P_flat)
@@ -372,8 +371,7 @@ class FrameKinematics:
     def positions(self, q: np.ndarray) -> np.ndarray:
         """(k, 3) frame positions at q (a buffer: see the class docstring)."""
         pin.framesForwardKinematics(self._model, self._data, q)
-        np.concatenate(self._views, out=self._P_flat)
-        return self._P
+        return self._read_positions()
 
     def positions_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (k, 3) and the Jacobian (3k, len(columns)) of the flattened positions at q: rows 3r..3r+2

@@ -5,10 +5,9 @@ is pending replaces it: the posterior is for the newest window, never a backlog)
 result through :meth:`poll`, which never blocks. A refresh that raises gives the result ``{"error": text}``
 instead (and a process that died, one such result); the caller keeps its last posterior.
 
-``"auto"`` takes the process where that is safe (Linux, no other thread running when the worker starts),
-else the thread. OnlinePredictor's default is the thread: in three paired real-time runs on the 2-core
-development machine (benchmarks/online_latency.py and a shorter script) the process's IK p99 was 1.90-2.52 ms
-against the thread's 2.00-2.20, not a clear gain for a fork; its rollout p99 was lower (5.2 against 5.9 ms).
+``"auto"`` (OnlinePredictor's default) takes the process where that is safe (Linux, no other thread running
+when the worker starts), else the thread: in two real-time runs of benchmarks/online_latency.py on the 2-core
+development machine the stream IK's p99 was 1.30-1.52 ms with the process against 2.22-2.43 ms with the thread.
 
 - :class:`ThreadWorker`: a daemon thread. It shares Python's interpreter lock with the thread
   that pushes frames, so a refresh (about 20-30 ms of numpy glue) can hold a frame's IK up by a few

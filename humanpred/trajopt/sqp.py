@@ -34,7 +34,7 @@ multipliers, :func:`humanpred.trajopt.optimality.kkt_residual`) and constraint v
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -189,6 +189,13 @@ def _evaluate(problem: TrajOptProblem, Y: np.ndarray, clock: PhaseClock, curvatu
                   problem.residuals(X, ineq, clock), scaled_jacobian(problem, problem.jacobians(X, ineq, clock)))
 
 
+def _with_model(problem: TrajOptProblem, pt: _Point, clock: PhaseClock, variance_curvature: float) -> _Point:
+    """pt with the Gauss-Newton blocks (and the cost and gradient they come with); its constraint values and
+    Jacobians are those of the same states, kept."""
+    f, G, blocks = problem.gauss_newton(pt.X, clock, variance_curvature)
+    return replace(pt, f=f, g=scaled_gradient(problem, G), blocks=blocks)
+
+
 def _merit_value(problem: TrajOptProblem, Y: np.ndarray, mu: float, clock: PhaseClock) -> tuple[float, float]:
     X = problem.from_scaled(Y)
     f = problem.cost(X, clock)
@@ -282,7 +289,7 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
         with clock.phase("qp"):
             if pt.blocks is not None or H0 is None:  # else: the last iterate's model (and its factorisation)
                 if pt.blocks is None:
-                    pt = _evaluate(problem, pt.Y, clock, True, vcur)
+                    pt = _with_model(problem, pt, clock, vcur)
                 assert pt.blocks is not None
                 H0 = assemble_hessian(problem, pt.blocks)
                 if goal_curvature:
@@ -339,12 +346,12 @@ def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constra
                 if new is not trial and vcur != variance_curvature:
                     # the model overestimated the decrease: from here on it has the variance curvature
                     vcur = variance_curvature
-                    new = _evaluate(problem, new.Y, clock, True, vcur)
+                    new = _with_model(problem, new, clock, vcur)
                 elif not (new is trial and nu == 0.0 and viol <= SECANT_VIOLATION
                           and float(np.abs(dy).max(initial=0.0)) <= reuse_step):
                     # a new Gauss-Newton model, unless the full step was short and taken near the goal with
                     # the undamped model: then the model barely changes (and the secant pairs follow it)
-                    new = _evaluate(problem, new.Y, clock, True, vcur)
+                    new = _with_model(problem, new, clock, vcur)
                 break
             nu = max(10 * nu, 1e-3)
         if new is None:

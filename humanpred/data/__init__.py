@@ -7,6 +7,8 @@ optional dependency (bvhio, h5py, ezc3d) is only needed when that loader is call
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 from typing import Any
 
 # public name -> submodule of humanpred.data that defines it
@@ -58,3 +60,19 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return __all__
+
+
+class _Package(types.ModuleType):
+    """This package's module type: importing the deprecated module alias ``humanpred.data.synthetic_reaches``
+    (the old path of :mod:`humanpred.data.synthetic.reaches`) must not replace the exported function of the same
+    name. The import system sets a submodule as an attribute of its package; here that one assignment is
+    dropped, so ``from humanpred.data import synthetic_reaches`` stays the function (the alias stays importable:
+    ``from humanpred.data.synthetic_reaches import rest_posture`` reads it from ``sys.modules``)."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if isinstance(value, types.ModuleType) and _EXPORTS.get(name, name) != name:
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

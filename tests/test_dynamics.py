@@ -340,3 +340,23 @@ def test_vjp_is_the_jacobian_contracted_with_a_prediction_dependent_cotangent(gp
     np.testing.assert_allclose(dv2, dvar, rtol=1e-12, atol=1e-15)
     rho = (m - target) * (1.0 + v[:, None])
     np.testing.assert_allclose(g, np.einsum("bi,biuj->buj", rho, dmean), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("gp", ["exact", "sparse"])
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+@pytest.mark.parametrize("mean", ["zero", "linear"])
+def test_mean_jacobian_alone_matches_the_full_gradients(gp, rep, mean):
+    T = 4
+    opts = {"alpha1": 0.8, "alpha2": 0.7, "theta": np.full((T, 3), 0.2), "beta": 1e3}
+    extra = {"n_inducing": 25} if gp == "sparse" else {}
+    dyn = GPDynamics(history=T, window_encoding=rep, mean=mean, gp=gp, max_windows=60, optimize=False,
+                     gp_options=opts, **extra).fit(_smooth_trajs())
+    W = np.stack([_smooth_trajs(1, 30, seed=s)[0][10:14] + 0.05 for s in (5, 6, 7)])
+    m, _, dmean, _ = dyn.predict_next_with_gradients(W)
+    m64, d64 = dyn.predict_next_mean_jacobian(W, np.float64)
+    np.testing.assert_allclose(m64, m, rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(d64, dmean, rtol=1e-9, atol=1e-12)
+    m32, d32 = dyn.predict_next_mean_jacobian(W)  # float32's product: within its precision of the GP's part
+    np.testing.assert_allclose(m32, m, rtol=1e-10, atol=1e-13)
+    gp_part = np.abs(dmean - (dyn.prior_.gradient(3) if dyn.prior_ is not None else 0.0)).max()
+    assert np.abs(d32 - dmean).max() <= 1e-5 * gp_part

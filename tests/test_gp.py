@@ -120,13 +120,20 @@ def test_predict_gradients_finite_differences():
                     rtol=1e-5, atol=1e-8)
     assert_jacobian(lambda x: gp.predict(x, True)[1], Xs, np.einsum("mtj,mn->mntj", dvar, eye),
                     rtol=1e-5, atol=1e-8)
-    gp._alphaX = None  # the uncached path (loop over output columns) gives the same
     from humanpred.gp import kernel as gp_kernel
 
-    w = gp.alpha2 * gp.theta.ravel()
+    w = gp.alpha2 * gp.theta.ravel()  # the uncached path (loop over output columns) gives the same
     _, _, dm2, _ = gp_kernel.predictive_gradients(Xs.reshape(3, -1) - gp._mu, gp._Xc, gp.L_, gp.alpha_,
                                                   gp.alpha1, w)
     np.testing.assert_allclose(dm2.reshape(dmean.shape), dmean, rtol=1e-12, atol=1e-14)
+    # the mean and its Jacobian alone: float64 as above; float32's product within its precision
+    m64, dm64 = gp.predict_mean_jacobian(Xs, np.float64)
+    np.testing.assert_allclose(m64, mean, rtol=1e-10)
+    np.testing.assert_allclose(dm64, dmean, rtol=1e-9, atol=1e-12 * np.abs(dmean).max())
+    m32, dm32 = gp.predict_mean_jacobian(Xs)
+    assert m32.dtype == dm32.dtype == np.float64 and dm32.shape == dmean.shape
+    err = np.abs(dm32 - dmean).max() / np.abs(dmean).max()
+    assert 0 < err < 1e-5, err  # float32's rounding, not float64's (> 0) and not a wrong Jacobian
 
 
 # ---------------------------------------------------------------- fitting

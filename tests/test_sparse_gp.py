@@ -139,6 +139,11 @@ def test_predictive_gradients_fd_and_layout():
     for i in range(len(Xs)):
         assert_jacobian(lambda x: gp.predict(x[None])[0], Xs[i], dmean[i], rtol=1e-5, atol=1e-8)
         assert_jacobian(lambda x: gp.predict(x[None], return_var=True)[1][0], Xs[i], dvar[i], rtol=1e-5, atol=1e-8)
+    m64, dm64 = gp.predict_mean_jacobian(Xs, np.float64)  # the mean and its Jacobian alone
+    np.testing.assert_allclose(m64, mean, rtol=1e-12)
+    np.testing.assert_allclose(dm64, dmean, rtol=1e-12, atol=1e-14)
+    err = np.abs(gp.predict_mean_jacobian(Xs)[1] - dmean).max() / np.abs(dmean).max()  # float32's product
+    assert 0 < err < 1e-5, err
 
 
 # ---------------------------------------------------------------- convergence to the exact GP as M -> N

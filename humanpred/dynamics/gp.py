@@ -288,12 +288,25 @@ class GPDynamics:
         """
         w = self._check(windows)
         y, v, dy, dv = self.gp_.predict_with_gradients(self._encode(w))
+        return self._decode(w, y), v, self._mean_gradient(dy), self.encoding_.input_gradient(dv)
+
+    def predict_next_mean_jacobian(self, windows: np.ndarray, dtype: type = np.float32
+                                   ) -> tuple[np.ndarray, np.ndarray]:
+        """The next-state mean (B, d) and dmean (B, d, T, d) of :meth:`predict_next_with_gradients` alone, for
+        a solver's curvature model: no variance, and the GP's O(B N d T d) product in ``dtype`` (float32 by
+        default: about half the time, ~1e-7 relative precision; np.float64: the same values)."""
+        w = self._check(windows)
+        y, dy = self.gp_.predict_mean_jacobian(self._encode(w), dtype)
+        return self._decode(w, y), self._mean_gradient(dy)
+
+    def _mean_gradient(self, dy: np.ndarray) -> np.ndarray:
+        """d mean / d window (B, d, T, d) in state units from the GP's d y / d x (B, d, T, d)."""
         dmean = self.encoding_.output_gradient(self.residual_weight_ * dy)  # through x(w) and r(w); s of _decode
         if self.prior_ is not None:  # d(m0 - r)/dw: r's term cancels the one output_gradient added
-            dmean += self.prior_.gradient(len(w))
+            dmean += self.prior_.gradient(len(dy))
             if self.window_encoding == "relative":
                 dmean[:, :, -1, :] -= np.eye(self.dim_)[None]
-        return self._decode(w, y), v, dmean, self.encoding_.input_gradient(dv)
+        return dmean
 
     def predict_next_vjp(self, windows: np.ndarray, cotangent: Callable[[np.ndarray, np.ndarray], np.ndarray]
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -334,7 +347,8 @@ class GPDynamics:
         h = 2.0 * self.gp_.ard_weights().reshape(T, d)[None] * np.maximum(self.gp_.alpha1 - var, 0.0)[:, None, None]
         h = h / self.encoding_.in_scale_**2  # (B, T, d)
         E = self.encoding_.time_matrix(T)
-        return np.einsum("tu,btj,tv->bjuv", E, h, E)
+        EE = (E[:, :, None] * E[:, None, :]).reshape(T, T * T)  # EE[t, (u, v)] = E[t, u] E[t, v]
+        return (h.transpose(0, 2, 1) @ EE).reshape(len(h), d, T, T)  # one BLAS product, not a 3-operand einsum
 
     def goal_informed(self) -> GPDynamics:
         """The model eq. (5) and goal inference use: this one with the full GP residual (s = 1).

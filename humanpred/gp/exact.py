@@ -190,7 +190,7 @@ class TrajectoryGP:
         Xf = X.reshape(N, T * d)
         self._mu = Xf.mean(axis=0)
         self._Xc = Xf - self._mu
-        self.is_fitted, self._alphaX, self.fit_info_ = True, None, {}
+        self.is_fitted, self._alphaX_by_dtype, self.fit_info_ = True, {}, {}
         try:
             if optimize:
                 self._optimize()
@@ -258,7 +258,7 @@ class TrajectoryGP:
         self._Zs = self._Xc * self._sqrt_w
         self._log_a1 = float(np.log(a1))
         self._k_offset = self._log_a1 - 0.5 * np.einsum("nf,nf->n", self._Zs, self._Zs)
-        self._alphaX = None
+        self._alphaX_by_dtype: dict[np.dtype, np.ndarray] = {}
         self._factor_key = self._key()
 
     def _require_fit(self) -> None:
@@ -337,11 +337,31 @@ class TrajectoryGP:
         Xs = self._flat(X)
         M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs
         a1, w = self.alpha1, self.alpha2 * self._theta_or_ones().ravel()
-        if self._alphaX is None and self._Xc.size * k <= 2e7:  # cache alpha (x) X for the mean gradient
-            self._alphaX = (self.alpha_[:, :, None] * self._Xc[:, None, :]).reshape(len(self._Xc), -1)
         mean, var, dmean, dvar = gk.predictive_gradients(Xs, self._Xc, self.L_, self.alpha_, a1, w,
-                                                         self._alphaX)
+                                                         self._alpha_x(np.dtype(np.float64)))
         return mean, var, dmean.reshape(M, k, T, d), dvar.reshape(M, T, d)
+
+    def predict_mean_jacobian(self, X: np.ndarray, dtype: type = np.float32) -> tuple[np.ndarray, np.ndarray]:
+        """Mean (M, k) and dmean (M, k, T, d) of :meth:`predict_with_gradients` alone (no variance): what a
+        solver's curvature model needs. The Jacobian's O(M N k T d) product is made in ``dtype``: float32 (the
+        default) takes about half the time and keeps ~1e-7 relative precision; np.float64 gives the values of
+        :meth:`predict_with_gradients`. The mean is float64 either way."""
+        self._require_fit()
+        Xs = self._flat(X)
+        M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs
+        Ks = self._kstar(Xs)
+        mean = Ks @ self.alpha_
+        aX = self._alpha_x(np.dtype(dtype))
+        return mean, gk.mean_jacobian(Xs, Ks, self._Xc, self.alpha_, mean, self.ard_weights(), aX).reshape(M, k, T, d)
+
+    def _alpha_x(self, dtype: np.dtype) -> np.ndarray | None:
+        """alpha (x) X (N, k F) for the mean's Jacobian, cached per dtype (None when it would exceed 2e7 entries)."""
+        if self._Xc.size * self.n_outputs > 2e7:
+            return None
+        cache = self._alphaX_by_dtype
+        if dtype not in cache:
+            cache[dtype] = (self.alpha_[:, :, None] * self._Xc[:, None, :]).reshape(len(self._Xc), -1).astype(dtype)
+        return cache[dtype]
 
     def ard_weights(self) -> np.ndarray:
         """The kernel's inverse squared lengthscales w_f = alpha2 theta_f of eq. (1), over the flattened window

@@ -155,12 +155,21 @@ def predictive_gradients(
     N, k = alpha.shape
     Ms, F = Xs.shape
     Ks, mean, var, dvar = _mean_var_dvar(Xs, X, L, alpha, a1, w)
+    return mean, var, mean_jacobian(Xs, Ks, X, alpha, mean, w, alphaX), dvar
+
+
+def mean_jacobian(Xs: np.ndarray, Ks: np.ndarray, X: np.ndarray, alpha: np.ndarray, mean: np.ndarray, w: np.ndarray,
+                  alphaX: np.ndarray | None = None) -> np.ndarray:
+    """dm_c/dx*_f (M, k, F) = -w_f (x*_f m_c - sum_i k_i alpha_ic x_if) of the mean m = Ks alpha (M, k) at test
+    windows Xs (M, F), Ks = c(Xs, X) (M, N) on the windows X (N, F) (training or inducing). alphaX (N, k F), if
+    given, is alpha[:, :, None] * X[:, None, :] reshaped; the product Ks alphaX (the O(M N k F) part) is made in
+    alphaX's precision (float32: about half the time, ~1e-7 relative error), the result is float64."""
+    (Ms, F), k = Xs.shape, alpha.shape[1]
     if alphaX is not None:
-        KaX = (Ks @ alphaX).reshape(Ms, k, F)
+        KaX = (Ks.astype(alphaX.dtype, copy=False) @ alphaX).reshape(Ms, k, F)
     else:
         KaX = np.stack([(Ks * alpha[:, c]) @ X for c in range(k)], axis=1)
-    dmean = -w * (Xs[:, None, :] * mean[:, :, None] - KaX)
-    return mean, var, dmean, dvar
+    return -w * (Xs[:, None, :] * mean[:, :, None] - KaX)
 
 
 def predictive_vjp(

@@ -160,7 +160,7 @@ class SparseTrajectoryGP:
             Z, how = kmeans_pp(self._Xc, self.n_inducing, self.seed, self.kmeans_iter), "k-means++"
         self._Z = Z
         t_ind = time.perf_counter() - t0
-        self.is_fitted, self._gammaZ, self.fit_info_ = True, None, {}
+        self.is_fitted, self._gammaZ_by_dtype, self.fit_info_ = True, {}, {}
         try:
             if optimize:
                 self._optimize()
@@ -259,7 +259,7 @@ class SparseTrajectoryGP:
         self._a1, self._sqrt_w = a1, np.sqrt(a2 * theta.ravel())  # the prediction fast path: scaled windows
         self._Zs = self._Z * self._sqrt_w
         self._zz = np.einsum("mf,mf->m", self._Zs, self._Zs)
-        self._gammaZ = None
+        self._gammaZ_by_dtype: dict[np.dtype, np.ndarray] = {}
         self._factor_key = self._key()
 
     def _require_fit(self) -> None:
@@ -311,12 +311,28 @@ class SparseTrajectoryGP:
         self._require_fit()
         Xs = self._flat(X)
         M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs
-        if self._gammaZ is None:
-            self._gammaZ = (self.gamma_[:, :, None] * self._Z[:, None, :]).reshape(len(self._Z), -1)
         Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)
         mean, var, dmean, dvar = sb.predictive_gradients(Xs, Ks, self._Z, self.gamma_, self.Cv_, self._a1,
-                                                         self._sqrt_w**2, self._gammaZ)
+                                                         self._sqrt_w**2, self._gamma_z(np.dtype(np.float64)))
         return mean, var, dmean.reshape(M, k, T, d), dvar.reshape(M, T, d)
+
+    def predict_mean_jacobian(self, X: np.ndarray, dtype: type = np.float32) -> tuple[np.ndarray, np.ndarray]:
+        """Mean (M, k) and dmean (M, k, T, d) alone, the Jacobian's O(M M_ind k T d) product in ``dtype`` (see
+        :meth:`humanpred.gp.TrajectoryGP.predict_mean_jacobian`)."""
+        self._require_fit()
+        Xs = self._flat(X)
+        M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs
+        Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)
+        mean = Ks @ self.gamma_
+        dmean = gk.mean_jacobian(Xs, Ks, self._Z, self.gamma_, mean, self._sqrt_w**2, self._gamma_z(np.dtype(dtype)))
+        return mean, dmean.reshape(M, k, T, d)
+
+    def _gamma_z(self, dtype: np.dtype) -> np.ndarray:
+        """gamma (x) Z (M_ind, k F) for the mean's Jacobian, cached per dtype."""
+        if dtype not in self._gammaZ_by_dtype:
+            gz = (self.gamma_[:, :, None] * self._Z[:, None, :]).reshape(len(self._Z), -1)
+            self._gammaZ_by_dtype[dtype] = gz.astype(dtype)
+        return self._gammaZ_by_dtype[dtype]
 
     def ard_weights(self) -> np.ndarray:
         """The kernel's inverse squared lengthscales w_f = alpha2 theta_f of eq. (1), over the flattened window

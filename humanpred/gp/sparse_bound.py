@@ -29,7 +29,7 @@ import numpy as np
 from scipy.linalg import LinAlgError, cho_solve, cholesky, solve_triangular
 
 from humanpred.errors import NumericalError
-from humanpred.gp.kernel import LOG_2PI, cholesky_jitter, kernel_matrix, train_kernel
+from humanpred.gp.kernel import LOG_2PI, cholesky_jitter, kernel_matrix, mean_jacobian, train_kernel
 
 
 @dataclass
@@ -183,11 +183,8 @@ def predictive_gradients(
     dm_c/dx*_f = -w_f (x*_f m_c - sum_b k_b gamma_bc z_bf),  dv/dx*_f = 2 w_f (x*_f sum_b P_b - (P Z)_f),
     P = (K*m Cv) * K*m; gammaZ (M, k*F) is gamma[:, :, None] * Z[:, None, :] reshaped.
     Returns mean (Ms, k), var (Ms,), dmean (Ms, k, F), dvar (Ms, F)."""
-    Ms, F = Xs.shape
-    k = gamma.shape[1]
     mean, var, dvar = predictive_mean_var(Xs, Ks, Z, gamma, Cv, a1, w)
-    dmean = -w * (Xs[:, None, :] * mean[:, :, None] - (Ks @ gammaZ).reshape(Ms, k, F))
-    return mean, var, dmean, dvar
+    return mean, var, mean_jacobian(Xs, Ks, Z, gamma, mean, w, gammaZ), dvar
 
 
 def predictive_mean_var(Xs: np.ndarray, Ks: np.ndarray, Z: np.ndarray, gamma: np.ndarray, Cv: np.ndarray, a1: float,

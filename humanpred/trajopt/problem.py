@@ -270,8 +270,14 @@ class TrajOptProblem:
 
     def cost_and_grad(self, X: np.ndarray, clock: PhaseClock = _NO_CLOCK) -> tuple[float, np.ndarray]:
         """V(X) and dV/dX (D, d) in state units (analytic, through every window a state appears in)."""
-        val, G, _ = self._evaluate(X, clock, curvature=False)
+        val, G, _ = self.cost_grad_variance(X, clock)
         return val, G
+
+    def cost_grad_variance(self, X: np.ndarray, clock: PhaseClock = _NO_CLOCK) -> tuple[float, np.ndarray, np.ndarray]:
+        """:meth:`cost_and_grad` and the GP variances of the D windows (D,) it predicted with (normalised units),
+        which :meth:`curvature_blocks` takes."""
+        val, G, _, var = self._evaluate(np.asarray(X, dtype=np.float64), clock, curvature=False)
+        return val, G, var
 
     def gauss_newton(self, X: np.ndarray, clock: PhaseClock = _NO_CLOCK, variance_curvature: float = 0.0
                      ) -> tuple[float, np.ndarray, list[CurvatureBlocks | CoordinateBlocks]]:
@@ -279,14 +285,28 @@ class TrajOptProblem:
         (each over T + 1 states), the regularization's (exact), and the extra cost terms'. The variance term
         adds ``variance_curvature`` times its dynamics' PSD curvature model (``variance_curvature(var)``,
         e.g. :meth:`humanpred.dynamics.GPDynamics.variance_curvature`) where it has one, else none (its exact
-        curvature is not PSD in general; zero is)."""
-        return self._evaluate(X, clock, curvature=True, variance_curvature=variance_curvature)
+        curvature is not PSD in general; zero is). The GP mean's Jacobian is exact (float64) here."""
+        val, G, blocks, _ = self._evaluate(np.asarray(X, dtype=np.float64), clock, True, variance_curvature)
+        return val, G, blocks
 
-    def _evaluate(self, X: np.ndarray, clock: PhaseClock, curvature: bool, variance_curvature: float = 0.0
-                  ) -> tuple[float, np.ndarray, list[CurvatureBlocks | CoordinateBlocks]]:
+    def curvature_blocks(self, X: np.ndarray, var: np.ndarray, clock: PhaseClock = _NO_CLOCK,
+                         variance_curvature: float = 0.0) -> list[CurvatureBlocks | CoordinateBlocks]:
+        """The curvature blocks of :meth:`gauss_newton` alone, for a solver that has the cost and gradient at X
+        already (:meth:`cost_grad_variance`, whose variances ``var`` (D,) it takes). The GP mean's Jacobian comes
+        from the dynamics' ``predict_next_mean_jacobian`` where it has one (a float32 product, ~1e-7 relative:
+        a model needs no more, and the gradient stays exact), else from ``predict_next_with_gradients``."""
         X = np.asarray(X, dtype=np.float64)
         S, W = self._sequence(X)
-        T, D, d = self.T, self.horizon, self.dim
+        jac = getattr(self.dynamics, "predict_next_mean_jacobian", None)
+        with clock.phase("gp"):
+            dmean = jac(W)[1] if jac is not None else self.dynamics.predict_next_with_gradients(W)[2]
+        clock.n_jev += 1
+        return self._blocks(S, dmean, var, variance_curvature)
+
+    def _evaluate(self, X: np.ndarray, clock: PhaseClock, curvature: bool, variance_curvature: float = 0.0
+                  ) -> tuple[float, np.ndarray, list[CurvatureBlocks | CoordinateBlocks], np.ndarray]:
+        S, W = self._sequence(X)
+        T, D = self.T, self.horizon
         vjp = None if curvature else getattr(self.dynamics, "predict_next_vjp", None)
         with clock.phase("gp"):
             if vjp is not None:  # the gradient alone: the mean's Jacobian contracted with -2 R / u^2
@@ -304,34 +324,42 @@ class TrajOptProblem:
         GW = GWm + self.gamma * dvar  # d/dw_k (D, T, d)
         for t in range(T):  # w_k[t] = S[k + t]
             gS[t : t + D] += GW[:, t]
-        blocks: list[CurvatureBlocks | CoordinateBlocks] = []
-        if curvature:  # residual k = (S[T + k] - m(S[k : k + T])) / u over S[k : k + T + 1]
-            Jm = np.empty((D, d, T + 1, d))
-            Jm[:, :, :T, :] = -dmean / self.scale[None, :, None, None]
-            Jm[:, :, T, :] = np.eye(d) / self.scale[:, None]
-            blocks.append(CurvatureBlocks(np.arange(D), Jm))
-            vc = getattr(self.dynamics, "variance_curvature", None)
-            if vc is not None and self.gamma > 0 and variance_curvature > 0:  # window k: S[k : k + T]
-                blocks.append(CoordinateBlocks(np.arange(D), variance_curvature * self.gamma * vc(var)))
         for term in self.cost_terms_extra():
             v, g = term.value_and_grad(S, T, self.scale)
             val += v
             gS += g
-            c = term.curvature(S, T, self.scale) if curvature else None
-            if c is not None:
-                blocks.append(c)
         G = gS[T:]
         if self.regularization > 0:
             v, g = self._regularization(X)
             val += v
             G = G + g
-            if curvature:  # residual k = sqrt(rho) (Y_k - Y_{k-1} - z0_k) over S[T + k - 1 : T + k + 1]
-                Jr = np.zeros((D, d, 2, d))
-                u = np.where(self.free, np.sqrt(self.regularization) / self.scale, 0.0)
-                Jr[:, np.arange(d), 1, np.arange(d)] = u
-                Jr[:, np.arange(d), 0, np.arange(d)] = -u
-                blocks.append(CurvatureBlocks(np.arange(T - 1, T - 1 + D), Jr))
-        return val, G, blocks
+        blocks = self._blocks(S, dmean, var, variance_curvature) if curvature else []
+        return val, G, blocks, var
+
+    def _blocks(self, S: np.ndarray, dmean: np.ndarray, var: np.ndarray, variance_curvature: float
+                ) -> list[CurvatureBlocks | CoordinateBlocks]:
+        """The curvature blocks of states S (T + D, d) from the GP mean's Jacobian dmean (D, d, T, d) and the
+        variances var (D,) of its D windows (see :meth:`gauss_newton`)."""
+        T, D, d = self.T, self.horizon, self.dim
+        # residual k = (S[T + k] - m(S[k : k + T])) / u over S[k : k + T + 1]
+        Jm = np.empty((D, d, T + 1, d))
+        Jm[:, :, :T, :] = -dmean / self.scale[None, :, None, None]
+        Jm[:, :, T, :] = np.eye(d) / self.scale[:, None]
+        blocks: list[CurvatureBlocks | CoordinateBlocks] = [CurvatureBlocks(np.arange(D), Jm)]
+        vc = getattr(self.dynamics, "variance_curvature", None)
+        if vc is not None and self.gamma > 0 and variance_curvature > 0:  # window k: S[k : k + T]
+            blocks.append(CoordinateBlocks(np.arange(D), variance_curvature * self.gamma * vc(var)))
+        for term in self.cost_terms_extra():
+            c = term.curvature(S, T, self.scale)
+            if c is not None:
+                blocks.append(c)
+        if self.regularization > 0:  # residual k = sqrt(rho) (Y_k - Y_{k-1} - z0_k) over S[T + k - 1 : T + k + 1]
+            Jr = np.zeros((D, d, 2, d))
+            u = np.where(self.free, np.sqrt(self.regularization) / self.scale, 0.0)
+            Jr[:, np.arange(d), 1, np.arange(d)] = u
+            Jr[:, np.arange(d), 0, np.arange(d)] = -u
+            blocks.append(CurvatureBlocks(np.arange(T - 1, T - 1 + D), Jr))
+        return blocks
 
     # ---- constraints -----------------------------------------------------------------------------------
     def residuals(self, X: np.ndarray, terms: Sequence[ConstraintTerm], clock: PhaseClock = _NO_CLOCK) -> np.ndarray:

@@ -101,6 +101,7 @@ class _Point:
     X: np.ndarray  # (D, d)
     f: float
     g: np.ndarray  # (n,)
+    var: np.ndarray  # (D,) the GP variances of the D windows
     blocks: list[CurvatureBlocks | CoordinateBlocks] | None  # None: no Gauss-Newton model here (REUSE_STEP)
     c_eq: np.ndarray
     A: np.ndarray  # (m, n)
@@ -120,10 +121,10 @@ def assemble_hessian(problem: TrajOptProblem, blocks: list[CurvatureBlocks | Coo
     for blk in blocks:
         if isinstance(blk, CoordinateBlocks):
             continue
-        J = np.take(blk.jacobian * problem.scale, free, axis=3)  # (G, r, w, nf), w.r.t. Y
+        J = np.take(blk.jacobian * (np.sqrt(2.0) * problem.scale), free, axis=3)  # (G, r, w, nf), w.r.t. Y; 2 J^T J
         G, r, w, nf = J.shape
         Jg = J.reshape(G, r, w * nf)
-        parts.append((2.0 * np.matmul(Jg.transpose(0, 2, 1), Jg), blk.start))  # batched BLAS
+        parts.append((np.matmul(Jg.transpose(0, 2, 1), Jg), blk.start))  # batched BLAS
     H = sum_window_blocks(parts, problem.T, problem.horizon, problem.n_free)
     for blk in blocks:
         if isinstance(blk, CoordinateBlocks):
@@ -176,24 +177,21 @@ def secant_correction(H: np.ndarray | SymBand, pairs: list[tuple[np.ndarray, np.
 
 def _evaluate(problem: TrajOptProblem, Y: np.ndarray, clock: PhaseClock, curvature: bool = True,
               variance_curvature: float = VARIANCE_CURVATURE) -> _Point:
-    """The iterate at Y: cost, gradient and constraints, and with ``curvature`` the Gauss-Newton blocks (the
-    GP mean's full Jacobian; without, its vector-Jacobian product: a fraction of the work)."""
+    """The iterate at Y: cost, gradient (the GP mean's vector-Jacobian product) and constraints, and with
+    ``curvature`` the Gauss-Newton blocks (:func:`_with_model`)."""
     X = problem.from_scaled(Y)
-    if curvature:
-        f, G, blocks = problem.gauss_newton(X, clock, variance_curvature)
-    else:
-        (f, G), blocks = problem.cost_and_grad(X, clock), None
+    f, G, var = problem.cost_grad_variance(X, clock)
     eq, ineq = problem.equalities(), problem.inequalities()
-    return _Point(Y, X, f, scaled_gradient(problem, G), blocks,
-                  problem.residuals(X, eq, clock), scaled_jacobian(problem, problem.jacobians(X, eq, clock)),
-                  problem.residuals(X, ineq, clock), scaled_jacobian(problem, problem.jacobians(X, ineq, clock)))
+    pt = _Point(Y, X, f, scaled_gradient(problem, G), var, None,
+                problem.residuals(X, eq, clock), scaled_jacobian(problem, problem.jacobians(X, eq, clock)),
+                problem.residuals(X, ineq, clock), scaled_jacobian(problem, problem.jacobians(X, ineq, clock)))
+    return _with_model(problem, pt, clock, variance_curvature) if curvature else pt
 
 
 def _with_model(problem: TrajOptProblem, pt: _Point, clock: PhaseClock, variance_curvature: float) -> _Point:
-    """pt with the Gauss-Newton blocks (and the cost and gradient they come with); its constraint values and
-    Jacobians are those of the same states, kept."""
-    f, G, blocks = problem.gauss_newton(pt.X, clock, variance_curvature)
-    return replace(pt, f=f, g=scaled_gradient(problem, G), blocks=blocks)
+    """pt with the Gauss-Newton blocks (:meth:`TrajOptProblem.curvature_blocks`: the GP mean's Jacobian in a
+    float32 product, enough for a model); its cost, gradient and constraints are kept."""
+    return replace(pt, blocks=problem.curvature_blocks(pt.X, pt.var, clock, variance_curvature))
 
 
 def _merit_value(problem: TrajOptProblem, Y: np.ndarray, mu: float, clock: PhaseClock) -> tuple[float, float]:

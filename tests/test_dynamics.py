@@ -356,7 +356,7 @@ def test_mean_jacobian_alone_matches_the_full_gradients(gp, rep, mean):
     m64, d64 = dyn.predict_next_mean_jacobian(W, np.float64)
     np.testing.assert_allclose(m64, m, rtol=1e-10, atol=1e-13)
     np.testing.assert_allclose(d64, dmean, rtol=1e-9, atol=1e-12)
-    m32, d32 = dyn.predict_next_mean_jacobian(W)  # float32's product: within its precision of the GP's part
+    m32, d32 = dyn.predict_next_mean_jacobian(W, np.float32)  # float32's product: within its precision of the GP's part
     np.testing.assert_allclose(m32, m, rtol=1e-10, atol=1e-13)
     gp_part = np.abs(dmean - (dyn.prior_.gradient(3) if dyn.prior_ is not None else 0.0)).max()
     assert np.abs(d32 - dmean).max() <= 1e-5 * gp_part

@@ -130,10 +130,24 @@ def test_predict_gradients_finite_differences():
     m64, dm64 = gp.predict_mean_jacobian(Xs, np.float64)
     np.testing.assert_allclose(m64, mean, rtol=1e-10)
     np.testing.assert_allclose(dm64, dmean, rtol=1e-9, atol=1e-12 * np.abs(dmean).max())
-    m32, dm32 = gp.predict_mean_jacobian(Xs)
+    m32, dm32 = gp.predict_mean_jacobian(Xs, np.float32)
     assert m32.dtype == dm32.dtype == np.float64 and dm32.shape == dmean.shape
     err = np.abs(dm32 - dmean).max() / np.abs(dmean).max()
     assert 0 < err < 1e-5, err  # float32's rounding, not float64's (> 0) and not a wrong Jacobian
+    # "auto": float32 for these small weights; float64 once the weights are large enough to cancel
+    assert np.abs(gp.alpha_).max() < 100
+    np.testing.assert_array_equal(gp.predict_mean_jacobian(Xs)[1], dm32)
+    from humanpred.gp.kernel import F32_JACOBIAN_TOL, jacobian_dtype
+
+    big = 1.01 * F32_JACOBIAN_TOL / (2 * np.finfo(np.float32).eps)
+    assert jacobian_dtype("auto", np.array([0.99 * big])) == np.float32
+    assert jacobian_dtype("auto", np.array([-big])) == np.float64 and jacobian_dtype(np.float64, 0.0) == np.float64
+    with pytest.raises(ValueError, match="'auto'"):
+        jacobian_dtype("half", np.zeros(1))
+    noisy = TrajectoryGP(**{**h, "beta": 1e12}).fit(np.concatenate([X, X + 1e-6]), np.concatenate([Y, Y + 0.1]),
+                                                    optimize=False)  # near-duplicate windows: alpha ~ 1e5
+    assert jacobian_dtype("auto", noisy.alpha_) == np.float64
+    np.testing.assert_array_equal(noisy.predict_mean_jacobian(Xs)[1], noisy.predict_mean_jacobian(Xs, np.float64)[1])
 
 
 # ---------------------------------------------------------------- fitting

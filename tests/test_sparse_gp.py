@@ -142,7 +142,7 @@ def test_predictive_gradients_fd_and_layout():
     m64, dm64 = gp.predict_mean_jacobian(Xs, np.float64)  # the mean and its Jacobian alone
     np.testing.assert_allclose(m64, mean, rtol=1e-12)
     np.testing.assert_allclose(dm64, dmean, rtol=1e-12, atol=1e-14)
-    err = np.abs(gp.predict_mean_jacobian(Xs)[1] - dmean).max() / np.abs(dmean).max()  # float32's product
+    err = np.abs(gp.predict_mean_jacobian(Xs, np.float32)[1] - dmean).max() / np.abs(dmean).max()  # float32's product
     assert 0 < err < 1e-5, err
 
 

@@ -290,11 +290,12 @@ class GPDynamics:
         y, v, dy, dv = self.gp_.predict_with_gradients(self._encode(w))
         return self._decode(w, y), v, self._mean_gradient(dy), self.encoding_.input_gradient(dv)
 
-    def predict_next_mean_jacobian(self, windows: np.ndarray, dtype: type = np.float32
+    def predict_next_mean_jacobian(self, windows: np.ndarray, dtype: type | str = "auto"
                                    ) -> tuple[np.ndarray, np.ndarray]:
         """The next-state mean (B, d) and dmean (B, d, T, d) of :meth:`predict_next_with_gradients` alone, for
-        a solver's curvature model: no variance, and the GP's O(B N d T d) product in ``dtype`` (float32 by
-        default: about half the time, ~1e-7 relative precision; np.float64: the same values)."""
+        a solver's curvature model: no variance, and the GP's O(B N d T d) product in ``dtype`` (np.float32:
+        about half the time; np.float64: the same values; "auto": float32 where the GP's weights keep its
+        rounding <= 1e-4 relative, see :meth:`humanpred.gp.TrajectoryGP.predict_mean_jacobian`)."""
         w = self._check(windows)
         y, dy = self.gp_.predict_mean_jacobian(self._encode(w), dtype)
         return self._decode(w, y), self._mean_gradient(dy)

@@ -341,17 +341,18 @@ class TrajectoryGP:
                                                          self._alpha_x(np.dtype(np.float64)))
         return mean, var, dmean.reshape(M, k, T, d), dvar.reshape(M, T, d)
 
-    def predict_mean_jacobian(self, X: np.ndarray, dtype: type = np.float32) -> tuple[np.ndarray, np.ndarray]:
+    def predict_mean_jacobian(self, X: np.ndarray, dtype: type | str = "auto") -> tuple[np.ndarray, np.ndarray]:
         """Mean (M, k) and dmean (M, k, T, d) of :meth:`predict_with_gradients` alone (no variance): what a
-        solver's curvature model needs. The Jacobian's O(M N k T d) product is made in ``dtype``: float32 (the
-        default) takes about half the time and keeps ~1e-7 relative precision; np.float64 gives the values of
-        :meth:`predict_with_gradients`. The mean is float64 either way."""
+        solver's curvature model needs. The Jacobian's O(M N k T d) product is made in ``dtype``: np.float32
+        takes about half the time, with a relative rounding of ~2 eps32 max|alpha_| (the weights cancel in the
+        sum); np.float64 gives the values of :meth:`predict_with_gradients`; "auto" (the default) takes float32
+        where that rounding is at most :data:`humanpred.gp.kernel.F32_JACOBIAN_TOL`. The mean is float64."""
         self._require_fit()
         Xs = self._flat(X)
         M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs
         Ks = self._kstar(Xs)
         mean = Ks @ self.alpha_
-        aX = self._alpha_x(np.dtype(dtype))
+        aX = self._alpha_x(gk.jacobian_dtype(dtype, self.alpha_))
         return mean, gk.mean_jacobian(Xs, Ks, self._Xc, self.alpha_, mean, self.ard_weights(), aX).reshape(M, k, T, d)
 
     def _alpha_x(self, dtype: np.dtype) -> np.ndarray | None:

@@ -158,6 +158,24 @@ def predictive_gradients(
     return mean, var, mean_jacobian(Xs, Ks, X, alpha, mean, w, alphaX), dvar
 
 
+#: the largest relative rounding of the mean Jacobian's float32 product that ``jacobian_dtype("auto")`` accepts
+#: (a solver's curvature model; the gradient is exact). That rounding grows with the weights: measured
+#: ~1.7 eps32 max|alpha| (relative to max|dmean|) on four fitted GPs, max|alpha| 40 .. 5.3e4 (eps32 = 1.2e-7)
+F32_JACOBIAN_TOL = 1e-4
+
+
+def jacobian_dtype(dtype: type | str, weights: np.ndarray) -> np.dtype:
+    """The dtype of the mean Jacobian's product: ``dtype`` itself, or for ``"auto"`` float32 when its estimated
+    relative rounding 2 eps32 max|weights| (weights: the GP's alpha or the sparse GP's gamma) is at most
+    :data:`F32_JACOBIAN_TOL`, else float64 (an ill-conditioned GP's large weights cancel in the sum)."""
+    if isinstance(dtype, str):
+        if dtype != "auto":
+            raise ValueError(f"dtype must be a numpy float type or 'auto', got {dtype!r}")
+        eps32 = float(np.finfo(np.float32).eps)
+        return np.dtype(np.float32 if 2.0 * eps32 * float(np.abs(weights).max()) <= F32_JACOBIAN_TOL else np.float64)
+    return np.dtype(dtype)
+
+
 def mean_jacobian(Xs: np.ndarray, Ks: np.ndarray, X: np.ndarray, alpha: np.ndarray, mean: np.ndarray, w: np.ndarray,
                   alphaX: np.ndarray | None = None) -> np.ndarray:
     """dm_c/dx*_f (M, k, F) = -w_f (x*_f m_c - sum_i k_i alpha_ic x_if) of the mean m = Ks alpha (M, k) at test

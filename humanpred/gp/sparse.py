@@ -316,7 +316,7 @@ class SparseTrajectoryGP:
                                                          self._sqrt_w**2, self._gamma_z(np.dtype(np.float64)))
         return mean, var, dmean.reshape(M, k, T, d), dvar.reshape(M, T, d)
 
-    def predict_mean_jacobian(self, X: np.ndarray, dtype: type = np.float32) -> tuple[np.ndarray, np.ndarray]:
+    def predict_mean_jacobian(self, X: np.ndarray, dtype: type | str = "auto") -> tuple[np.ndarray, np.ndarray]:
         """Mean (M, k) and dmean (M, k, T, d) alone, the Jacobian's O(M M_ind k T d) product in ``dtype`` (see
         :meth:`humanpred.gp.TrajectoryGP.predict_mean_jacobian`)."""
         self._require_fit()
@@ -324,7 +324,8 @@ class SparseTrajectoryGP:
         M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs
         Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)
         mean = Ks @ self.gamma_
-        dmean = gk.mean_jacobian(Xs, Ks, self._Z, self.gamma_, mean, self._sqrt_w**2, self._gamma_z(np.dtype(dtype)))
+        gz = self._gamma_z(gk.jacobian_dtype(dtype, self.gamma_))
+        dmean = gk.mean_jacobian(Xs, Ks, self._Z, self.gamma_, mean, self._sqrt_w**2, gz)
         return mean, dmean.reshape(M, k, T, d)
 
     def _gamma_z(self, dtype: np.dtype) -> np.ndarray:

@@ -293,8 +293,9 @@ class TrajOptProblem:
                          variance_curvature: float = 0.0) -> list[CurvatureBlocks | CoordinateBlocks]:
         """The curvature blocks of :meth:`gauss_newton` alone, for a solver that has the cost and gradient at X
         already (:meth:`cost_grad_variance`, whose variances ``var`` (D,) it takes). The GP mean's Jacobian comes
-        from the dynamics' ``predict_next_mean_jacobian`` where it has one (a float32 product, ~1e-7 relative:
-        a model needs no more, and the gradient stays exact), else from ``predict_next_with_gradients``."""
+        from the dynamics' ``predict_next_mean_jacobian`` where it has one (a float32 product where the GP's
+        weights keep its rounding <= 1e-4 relative: a model needs no more, and the gradient stays exact), else
+        from ``predict_next_with_gradients``."""
         X = np.asarray(X, dtype=np.float64)
         S, W = self._sequence(X)
         jac = getattr(self.dynamics, "predict_next_mean_jacobian", None)

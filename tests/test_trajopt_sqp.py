@@ -210,6 +210,27 @@ def test_curvature_blocks_match_finite_differences(reaches):
     assert_jacobian(resid, S[k : k + pb0.T + 1], J[k], rtol=1e-5, atol=1e-7)
 
 
+def test_assembled_hessian_is_the_dense_sum_of_the_blocks(reaches):
+    from humanpred.trajopt.band import sum_gram_blocks
+
+    pb = _reach_problem(reaches, "relative", D=7)
+    X = pb.initial_states() + 0.01 * np.random.default_rng(5).normal(size=pb.rollout.shape) * pb.free
+    _, _, blocks = pb.gauss_newton(X, PhaseClock())
+    free, nf, T = np.flatnonzero(pb.free), pb.n_free, pb.T
+    dense = np.zeros(((T + pb.horizon) * nf,) * 2)  # over the whole sequence, then the past dropped
+    for blk in blocks:
+        J = blk.jacobian[..., free] * pb.scale[free]
+        for k, s in enumerate(blk.start):
+            Jk = J[k].reshape(J.shape[1], -1)
+            dense[s * nf : s * nf + Jk.shape[1], s * nf : s * nf + Jk.shape[1]] += 2.0 * Jk.T @ Jk
+    H = assemble_hessian(pb, blocks).dense()
+    np.testing.assert_allclose(H, dense[T * nf :, T * nf :], rtol=1e-12, atol=1e-12 * np.abs(dense).max())
+    parts = [(blk.jacobian[..., free], blk.start) for blk in blocks]
+    shuffled = [(J[::-1], s[::-1]) for J, s in parts]  # starts need not be consecutive
+    np.testing.assert_allclose(sum_gram_blocks(shuffled, T, pb.horizon, nf).ab,
+                               sum_gram_blocks(parts, T, pb.horizon, nf).ab, rtol=1e-12, atol=1e-12)
+
+
 def test_jerk_and_regularization_curvature_is_their_exact_hessian():
     pb = _spline_problem("relative")
     pb = dataclasses.replace(pb, gamma=0.0)

@@ -15,7 +15,7 @@ from numpy.lib.stride_tricks import as_strided
 from scipy.linalg import cholesky_banded
 from scipy.linalg.blas import dsbmv
 
-__all__ = ["SymBand", "band_blocks", "sum_window_blocks", "add_coordinate_blocks"]
+__all__ = ["SymBand", "band_blocks", "sum_gram_blocks", "add_coordinate_blocks"]
 
 
 @dataclass
@@ -117,39 +117,41 @@ def band_blocks(M: np.ndarray) -> np.ndarray:
     return B * (np.add.outer(np.arange(m), np.arange(m)) < m)
 
 
-def sum_window_blocks(blocks: list[tuple[np.ndarray, np.ndarray]], n_past: int, n_states: int, nf: int) -> SymBand:
-    """sum_k of symmetric window blocks as one SymBand over the last ``n_states`` of a sequence of
-    ``n_past + n_states`` states of ``nf`` coordinates each (the first ``n_past`` are dropped).
+def sum_gram_blocks(parts: list[tuple[np.ndarray, np.ndarray]], n_past: int, n_states: int, nf: int) -> SymBand:
+    """sum_k J_k^T J_k of window residual Jacobians as one SymBand over the last ``n_states`` of a sequence of
+    ``n_past + n_states`` states of ``nf`` coordinates each (the first ``n_past`` are dropped): what
+    with every J_k^T J_k summed in, without forming them (they would hold the upper block triangle too).
 
     Args:
-        blocks: (M, starts) pairs: M (G, w nf, w nf) the blocks, each over the w consecutive states
-            starts[k] .. starts[k] + w - 1 of the sequence; starts (G,) distinct within a pair.
+        parts: (J, starts) pairs: J (G, r, w, nf) the Jacobians of G windows' r residuals w.r.t. the w
+            consecutive states starts[k] .. starts[k] + w - 1 of the sequence; starts (G,) distinct within a pair.
 
-    The blocks are summed into state-block band storage (offset, state, nf, nf) by w (w + 1) / 2 batched
-    additions, then gathered into LAPACK's scalar band storage by one precomputed index; no (n, n) array.
+    Only the lower block triangle is computed: for each state offset o, one batched product of the blocks
+    J[:, :, t + o]^T J[:, :, t] over all windows and t, added into state-block storage by w - o contiguous slice
+    additions (measured at D = 30 / 120, w = 11, nf = 15: 3.7 / 15 ms against 4.6 / 20 ms for the full
+    J^T J blocks summed in the same storage).
     """
-    if not blocks:
+    if not parts:
         return SymBand.zeros(n_states * nf, nf - 1)
-    w_max = max(M.shape[1] // nf for M, _ in blocks)
-    S = n_past + n_states
-    Hb = np.zeros((w_max, S, nf, nf))
-    for M, starts in blocks:
-        G, m, _ = M.shape
-        w = m // nf
-        M5 = M.reshape(G, w, nf, w, nf)
+    w_max = max(J.shape[2] for J, _ in parts)
+    Hb = np.zeros((w_max, n_past + n_states, nf, nf))
+    for J, starts in parts:
+        G, _, w, _ = J.shape
+        Jt = np.ascontiguousarray(J.transpose(2, 0, 3, 1))  # (w, G, nf, r)
         st = np.asarray(starts, dtype=int)
         run = G > 0 and bool(np.all(np.diff(st) == 1))  # consecutive windows: slices, not fancy indexing
-        for t2 in range(w):
-            rows = slice(st[0] + t2, st[0] + t2 + G) if run else st + t2
-            for t1 in range(t2, w):  # block (row state s + t1, column state s + t2), lower triangle
-                Hb[t1 - t2, rows] += M5[:, t1, :, t2, :]
+        for o in range(w):
+            R = np.matmul(Jt[o:], Jt[: w - o].swapaxes(-1, -2))  # (w - o, G, nf, nf): block (t + o, t) of each
+            for t in range(w - o):
+                rows = slice(st[0] + t, st[0] + t + G) if run else st + t
+                Hb[o, rows] += R[t]
     idx = _band_gather(n_states, nf, w_max, n_past)
     return SymBand(np.append(Hb.ravel(), 0.0)[idx])
 
 
 @lru_cache(maxsize=32)
 def _band_gather(n_states: int, nf: int, w: int, n_past: int) -> np.ndarray:
-    """Flat indices into the state-block storage of :func:`sum_window_blocks` (its last element: a zero)
+    """Flat indices into the state-block storage of :func:`sum_gram_blocks` (its last element: a zero)
     for every entry of the scalar lower band storage (u + 1, n), u = w nf - 1."""
     n, S = n_states * nf, n_past + n_states
     u = min(w * nf - 1, n - 1)

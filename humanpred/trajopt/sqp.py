@@ -38,7 +38,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from humanpred.trajopt.band import SymBand, add_coordinate_blocks, sum_window_blocks
+from humanpred.trajopt.band import SymBand, add_coordinate_blocks, sum_gram_blocks
 from humanpred.trajopt.optimality import kkt_residual, make_result, scaled_gradient, scaled_jacobian
 from humanpred.trajopt.problem import TrajOptProblem
 from humanpred.trajopt.qp import LowRank, QPSolution, solve_banded_qp, solve_osqp
@@ -114,18 +114,12 @@ class _Point:
 
 def assemble_hessian(problem: TrajOptProblem, blocks: list[CurvatureBlocks | CoordinateBlocks]) -> SymBand:
     """sum 2 J^T J of the curvature blocks in the scaled free states Y, straight into band storage
-    (:func:`humanpred.trajopt.band.sum_window_blocks`; rows of the observed past are dropped), plus the
+    (:func:`humanpred.trajopt.band.sum_gram_blocks`; rows of the observed past are dropped), plus the
     coordinate-wise blocks (:func:`humanpred.trajopt.band.add_coordinate_blocks`)."""
     free = np.flatnonzero(problem.free)
-    parts = []
-    for blk in blocks:
-        if isinstance(blk, CoordinateBlocks):
-            continue
-        J = np.take(blk.jacobian * (np.sqrt(2.0) * problem.scale), free, axis=3)  # (G, r, w, nf), w.r.t. Y; 2 J^T J
-        G, r, w, nf = J.shape
-        Jg = J.reshape(G, r, w * nf)
-        parts.append((np.matmul(Jg.transpose(0, 2, 1), Jg), blk.start))  # batched BLAS
-    H = sum_window_blocks(parts, problem.T, problem.horizon, problem.n_free)
+    parts = [(np.take(blk.jacobian * (np.sqrt(2.0) * problem.scale), free, axis=3), blk.start)  # w.r.t. Y
+             for blk in blocks if not isinstance(blk, CoordinateBlocks)]
+    H = sum_gram_blocks(parts, problem.T, problem.horizon, problem.n_free)
     for blk in blocks:
         if isinstance(blk, CoordinateBlocks):
             add_coordinate_blocks(H, blk.start, blk.blocks, problem.T, problem.free, problem.scale)

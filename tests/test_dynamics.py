@@ -312,16 +312,21 @@ def test_the_prior_mean_auto_rule():
 
 
 # ---------------------------------------------------------------- the mean's VJP (eq. 5's gradient, issue 12)
-@pytest.mark.parametrize("gp", ["exact", "sparse"])
-@pytest.mark.parametrize("rep", ["absolute", "relative"])
-@pytest.mark.parametrize("mean", ["zero", "linear"])
-def test_vjp_is_the_jacobian_contracted_with_a_prediction_dependent_cotangent(gp, rep, mean):
+def _small_gp(gp: str, rep: str, mean: str) -> tuple[GPDynamics, np.ndarray]:
+    """A GPDynamics with fixed hyperparameters (T = 4, d = 3) and 3 test windows (3, 4, 3)."""
     T = 4
     opts = {"alpha1": 0.8, "alpha2": 0.7, "theta": np.full((T, 3), 0.2), "beta": 1e3}
     extra = {"n_inducing": 25} if gp == "sparse" else {}
     dyn = GPDynamics(history=T, window_encoding=rep, mean=mean, gp=gp, max_windows=60, optimize=False,
                      gp_options=opts, **extra).fit(_smooth_trajs())
-    W = np.stack([_smooth_trajs(1, 30, seed=s)[0][10:14] + 0.05 for s in (5, 6, 7)])
+    return dyn, np.stack([_smooth_trajs(1, 30, seed=s)[0][10:14] + 0.05 for s in (5, 6, 7)])
+
+
+@pytest.mark.parametrize("gp", ["exact", "sparse"])
+@pytest.mark.parametrize("rep", ["absolute", "relative"])
+@pytest.mark.parametrize("mean", ["zero", "linear"])
+def test_vjp_is_the_jacobian_contracted_with_a_prediction_dependent_cotangent(gp, rep, mean):
+    dyn, W = _small_gp(gp, rep, mean)
     m, v, dmean, dvar = dyn.predict_next_with_gradients(W)
     gp_part = dmean - (dyn.prior_.gradient(3) if dyn.prior_ is not None else 0.0)
     assert np.abs(gp_part).max() > 1e-5  # the GP's own gradient is exercised (small beside a linear prior)
@@ -346,12 +351,7 @@ def test_vjp_is_the_jacobian_contracted_with_a_prediction_dependent_cotangent(gp
 @pytest.mark.parametrize("rep", ["absolute", "relative"])
 @pytest.mark.parametrize("mean", ["zero", "linear"])
 def test_mean_jacobian_alone_matches_the_full_gradients(gp, rep, mean):
-    T = 4
-    opts = {"alpha1": 0.8, "alpha2": 0.7, "theta": np.full((T, 3), 0.2), "beta": 1e3}
-    extra = {"n_inducing": 25} if gp == "sparse" else {}
-    dyn = GPDynamics(history=T, window_encoding=rep, mean=mean, gp=gp, max_windows=60, optimize=False,
-                     gp_options=opts, **extra).fit(_smooth_trajs())
-    W = np.stack([_smooth_trajs(1, 30, seed=s)[0][10:14] + 0.05 for s in (5, 6, 7)])
+    dyn, W = _small_gp(gp, rep, mean)
     m, _, dmean, _ = dyn.predict_next_with_gradients(W)
     m64, d64 = dyn.predict_next_mean_jacobian(W, np.float64)
     np.testing.assert_allclose(m64, m, rtol=1e-10, atol=1e-13)

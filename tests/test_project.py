@@ -87,19 +87,25 @@ def test_main_api_is_lazy_and_complete():
             "import humanpred.gp, humanpred.dynamics, humanpred.kinematics, humanpred.data; "
             "assert TrajectoryGP is humanpred.gp.TrajectoryGP and GPDynamics is humanpred.dynamics.GPDynamics; "
             "assert HumanModel is humanpred.kinematics.HumanModel and callable(predictors.get); print('ok')")
+    assert _python(code) == "ok"
+
+
+def _python(code: str) -> str:
+    """The stripped standard output of ``python -c code`` in a fresh interpreter (asserting it succeeded)."""
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout.strip()
 
 
 def test_an_old_module_path_does_not_shadow_the_function_of_the_same_name():
     """humanpred.data.synthetic_reaches is both the deprecated module path and the exported function; importing
     the module (as the API reference's walker does) used to make ``from humanpred.data import synthetic_reaches``
     give the module ('module' object is not callable)."""
-    code = ("import warnings, humanpred.data.synthetic_reaches as old, humanpred.data as data; "
+    code = ("import sys, warnings, humanpred.data.synthetic_reaches, humanpred.data as data; "
+            "assert 'humanpred.data.synthetic_reaches' in sys.modules; "
             "from humanpred.data import synthetic_reaches; "
             "from humanpred.data.synthetic.reaches import synthetic_reaches as new; "
             "assert synthetic_reaches is new and data.synthetic_reaches is new, synthetic_reaches; "
             "warnings.simplefilter('ignore'); from humanpred.data.synthetic_reaches import rest_posture; "
             "assert callable(rest_posture); print(len(synthetic_reaches(n_reaches=2, representation='wrist')))")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0 and out.stdout.strip() == "2", out.stderr[-2000:]
+    assert _python(code) == "2"

@@ -66,8 +66,9 @@ class _Package(types.ModuleType):
     """This package's module type: importing the deprecated module alias ``humanpred.data.synthetic_reaches``
     (the old path of :mod:`humanpred.data.synthetic.reaches`) must not replace the exported function of the same
     name. The import system sets a submodule as an attribute of its package; here that one assignment is
-    dropped, so ``from humanpred.data import synthetic_reaches`` stays the function (the alias stays importable:
-    ``from humanpred.data.synthetic_reaches import rest_posture`` reads it from ``sys.modules``)."""
+    dropped, so ``from humanpred.data import synthetic_reaches`` stays the function. The alias stays importable by
+    ``from humanpred.data.synthetic_reaches import rest_posture`` (read from ``sys.modules``); only
+    ``import humanpred.data.synthetic_reaches as m`` now binds the function, not the old module."""
 
     def __setattr__(self, name: str, value: Any) -> None:
         if isinstance(value, types.ModuleType) and _EXPORTS.get(name, name) != name:

@@ -14,7 +14,7 @@ default: one after another in this process). Parallel solves share the machine, 
 a solve alone: time per window is meant to be measured without them.
 
     python benchmarks/trajopt_speed.py [--data synthetic-reaches --data PATH] [--sizes 300,1000]
-        [--horizons 30,120] [--sqp-windows 50] [--slsqp-windows 10] [--long-windows]
+        [--gp exact|sparse] [--horizons 30,120] [--sqp-windows 50] [--slsqp-windows 10] [--long-windows]
         [--jobs N] [--scheduler ADDRESS|local]
         [--out benchmarks/results/trajopt_speed.json]
 """
@@ -105,7 +105,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", action="append", help="synthetic-reaches or a reach folder (repeat)")
     ap.add_argument("--methods", default="ja_trajopt,gp_trajopt")
-    ap.add_argument("--sizes", default="300", help="GP training windows N (comma-separated)")
+    ap.add_argument("--sizes", default="300", help="GP training windows N (comma-separated); with --gp sparse the "
+                    "inducing windows M (the sparse GP trains on every window)")
+    ap.add_argument("--gp", default="exact", choices=["exact", "sparse"], help="the paper's exact GP or the sparse "
+                    "GP (humanpred.gp.SparseTrajectoryGP)")
     ap.add_argument("--horizons", default="30,120")
     ap.add_argument("--sqp-windows", type=int, default=50)
     ap.add_argument("--slsqp-windows", type=int, default=10)
@@ -137,9 +140,11 @@ def _sweep(args: argparse.Namespace, where: dict[str, Any]) -> None:
             train, test, _ = standard_split(reaches[METHODS[method]], args.seed)
             for size in (int(s) for s in args.sizes.split(",")):
                 t0 = time.perf_counter()
-                dyn = GPDynamics(history=HISTORY, max_windows=size, seed=args.seed,
+                sizing = {"gp": "sparse", "n_inducing": size} if args.gp == "sparse" else {"max_windows": size}
+                dyn = GPDynamics(history=HISTORY, seed=args.seed, **sizing,
                                  window_encoding=resolve_window_encoding(args.window_encoding, METHODS[method]),
                                  gp_options={"max_iter": args.gp_iter}).fit(train.trajectories)
+                gp_label = f"sparse M={size}" if args.gp == "sparse" else "exact"
                 fit_s = time.perf_counter() - t0
                 for D in (int(h) for h in args.horizons.split(",")):
                     n_sqp = args.sqp_windows if D <= 30 or args.sqp_windows_120 is None else args.sqp_windows_120
@@ -157,7 +162,8 @@ def _sweep(args: argparse.Namespace, where: dict[str, Any]) -> None:
                            if s["success"]]
                     rel_l = [(a["cost"] - s["lagrangian"]) / abs(s["lagrangian"])
                              for a, s in zip(sqp, sl, strict=False) if s["success"]]
-                    entry = {"data": label, "method": method, "N": dyn.n_windows_, "D": D, "fit_s": fit_s,
+                    entry = {"data": label, "method": method, "gp": gp_label, "N": dyn.n_windows_, "D": D,
+                             "fit_s": fit_s,
                              "n_var": D * _problem(dyn, method, wins.past[0], wins.future[0]).n_free,
                              "sqp": _summary(sqp), "slsqp": _summary(sl) if sl else None,
                              "cost_rel_diff_where_slsqp_converged": rel,
@@ -168,7 +174,8 @@ def _sweep(args: argparse.Namespace, where: dict[str, Any]) -> None:
                              "solves": {"sqp": sqp, "slsqp": sl}}
                     results.append(entry)
                     s = entry["sqp"]
-                    print(f"{label} {method} N={size} D={D}: SQP {s['n']} windows, converged {s['converged']:.0%} "
+                    print(f"{label} {method} ({gp_label}) N={dyn.n_windows_} D={D}: SQP {s['n']} windows, "
+                          f"converged {s['converged']:.0%} "
                           f"(strict {s['strict']:.0%}), median {s['time_median_s']:.3f} s, p95 {s['time_p95_s']:.3f} s"
                           + (f"; SLSQP {entry['slsqp']['n']}: converged {entry['slsqp']['converged']:.0%}, median "
                              f"{entry['slsqp']['time_median_s']:.2f} s" if sl else ""), flush=True)
@@ -194,7 +201,8 @@ def _write(args: argparse.Namespace, results: list[dict[str, Any]]) -> None:
                 cmp = (f"{e['cost_within_1e-6_or_lower']:.0%} within 1e-6 or lower (max {r.max():+.1e}, n={r.size}); "
                        f"vs its Lagrangian {e['lagrangian_within_1e-6_or_lower']:.0%} (max {rl.max():+.1e})")
             strict = f" ({s['strict']:.0%})" if solver == "sqp" else ""
-            lines.append(f"| {e['data']} | {e['method']} | {e['N']} | {e['D']} | {solver} | {s['n']} | "
+            method = e["method"] + (f" ({e['gp']})" if e.get("gp", "exact") != "exact" else "")
+            lines.append(f"| {e['data']} | {method} | {e['N']} | {e['D']} | {solver} | {s['n']} | "
                          f"{s['converged']:.0%}{strict} | {s['iter_median']:.0f} | {s['time_median_s']:.3f} | "
                          f"{s['time_p95_s']:.3f} | {ph['gp']:.3f} / {ph['kinematics']:.3f} / {ph['qp']:.3f} | "
                          f"{s['violation_max']:.1e} | {cmp} |")
@@ -205,7 +213,7 @@ def _write(args: argparse.Namespace, results: list[dict[str, Any]]) -> None:
                       "sqp_windows": args.sqp_windows, "slsqp_windows": args.slsqp_windows,
                       "sqp_windows_120": args.sqp_windows_120, "slsqp_windows_120": args.slsqp_windows_120,
                       "gp_iter": args.gp_iter, "long_windows": args.long_windows,
-                      "window_encoding": args.window_encoding, "seed": args.seed,
+                      "window_encoding": args.window_encoding, "gp": args.gp, "seed": args.seed,
                       "machine": platform.platform(),
                       "cpu_count": os.cpu_count(), "scheduler": args.where},
            "results": results, "markdown": table}

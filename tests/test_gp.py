@@ -15,7 +15,14 @@ from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d
 
 from humanpred.data.dataset import atomic_savez
-from humanpred.errors import HumanPredError, InputError, ModelFileError, NotFittedError, NumericalError
+from humanpred.errors import (
+    HumanPredError,
+    InputError,
+    ModelFileError,
+    NotFittedError,
+    NumericalError,
+    UnknownNameError,
+)
 from humanpred.gp.exact import TrajectoryGP
 
 
@@ -142,7 +149,7 @@ def test_predict_gradients_finite_differences():
     big = 1.01 * F32_JACOBIAN_TOL / (2 * np.finfo(np.float32).eps)
     assert jacobian_dtype("auto", np.array([0.99 * big])) == np.float32
     assert jacobian_dtype("auto", np.array([-big])) == np.float64 and jacobian_dtype(np.float64, 0.0) == np.float64
-    with pytest.raises(ValueError, match="'auto'"):
+    with pytest.raises(UnknownNameError, match="auto"):
         jacobian_dtype("half", np.zeros(1))
     noisy = TrajectoryGP(**{**h, "beta": 1e12}).fit(np.concatenate([X, X + 1e-6]), np.concatenate([Y, Y + 0.1]),
                                                     optimize=False)  # near-duplicate windows: alpha ~ 1e5

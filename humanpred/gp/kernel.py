@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.linalg import LinAlgError, cho_solve, cholesky, lapack, solve_triangular
 
-from humanpred.errors import NumericalError
+from humanpred.errors import NumericalError, UnknownNameError
 
 LOG_2PI = math.log(2.0 * math.pi)
 
@@ -170,7 +170,7 @@ def jacobian_dtype(dtype: type | str, weights: np.ndarray) -> np.dtype:
     :data:`F32_JACOBIAN_TOL`, else float64 (an ill-conditioned GP's large weights cancel in the sum)."""
     if isinstance(dtype, str):
         if dtype != "auto":
-            raise ValueError(f"dtype must be a numpy float type or 'auto', got {dtype!r}")
+            raise UnknownNameError("Jacobian dtype", dtype, ("auto", "a numpy float type: np.float32, np.float64"))
         eps32 = float(np.finfo(np.float32).eps)
         return np.dtype(np.float32 if 2.0 * eps32 * float(np.abs(weights).max()) <= F32_JACOBIAN_TOL else np.float64)
     return np.dtype(dtype)

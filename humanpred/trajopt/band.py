@@ -119,8 +119,8 @@ def band_blocks(M: np.ndarray) -> np.ndarray:
 
 def sum_gram_blocks(parts: list[tuple[np.ndarray, np.ndarray]], n_past: int, n_states: int, nf: int) -> SymBand:
     """sum_k J_k^T J_k of window residual Jacobians as one SymBand over the last ``n_states`` of a sequence of
-    ``n_past + n_states`` states of ``nf`` coordinates each (the first ``n_past`` are dropped): what
-    with every J_k^T J_k summed in, without forming them (they would hold the upper block triangle too).
+    ``n_past + n_states`` states of ``nf`` coordinates each (the first ``n_past`` are dropped), without forming
+    the J_k^T J_k (they would hold the upper block triangle too).
 
     Args:
         parts: (J, starts) pairs: J (G, r, w, nf) the Jacobians of G windows' r residuals w.r.t. the w

@@ -23,10 +23,11 @@ plus a rank-2-per-pair term, which every QP takes by the Woodbury identity (:fun
 Once a step needs backtracking, a PSD model of the variance term's curvature joins the banded part
 (:data:`VARIANCE_CURVATURE`).
 
-Cost per iteration: trial points get the cost, its gradient (the GP mean's vector-Jacobian product, not its
-Jacobian) and the constraints; the Gauss-Newton model (the GP's Jacobian, the band's assembly and its
-Cholesky factor) is built at an accepted point unless the step there was short (:data:`REUSE_STEP`), when
-the last model and its factorisation are kept.
+Cost per iteration: every iterate gets the cost, its gradient (the GP mean's vector-Jacobian product, not its
+Jacobian) and the constraints; the Gauss-Newton model (the GP mean's Jacobian, in a float32 product where the
+GP's weights allow it: :meth:`TrajOptProblem.curvature_blocks`; the band's assembly and its Cholesky factor) is
+built at an accepted point unless the step there was short (:data:`REUSE_STEP`), when the last model and its
+factorisation are kept.
 
 Stopping test (issue 12): ``||grad_Y L||_inf <= kkt_rtol * max(1, ||grad_Y V(X0)||_inf)`` (least-squares
 multipliers, :func:`humanpred.trajopt.optimality.kkt_residual`) and constraint violation <= constraint_tol.

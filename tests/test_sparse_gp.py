@@ -161,6 +161,28 @@ def test_predictions_converge_to_exact_gp():
     assert errs[0].min() > 0.1  # M = 5 is a real approximation (the test could not fail otherwise)
 
 
+def test_variance_keeps_its_digits_for_a_confident_gp():
+    """With a large signal (a1), a large noise precision (beta) and long lengthscales, k*^T Cv k* cancels against
+    a1: Cv's entries reach 1e5 while the variance is 1e-7. The sparse GP computes it in a stable form; with M = N
+    (every training window an inducing one) it must equal the exact GP's (triangular-solve) variance."""
+    from humanpred.gp import sparse_bound as sb
+
+    X, Y, h, rng = random_problem(11, N=60, k=2)
+    h = {**h, "alpha1": 200.0, "beta": 1e7, "alpha2": 0.01 * h["alpha2"]}
+    Xs = X[:20] + 1e-3 * rng.normal(size=(20, 3, 2))  # near the data
+    _, v_ex, _, dv_ex = TrajectoryGP(**h).fit(X, Y, optimize=False).predict_with_gradients(Xs)
+    gp = SparseTrajectoryGP(n_inducing=60, **h).fit(X, Y, optimize=False)
+    _, v_sp = gp.predict(Xs, return_var=True)
+    assert 0 < v_ex.min() and v_ex.max() < 1e-6 and np.abs(gp.Cv_).max() > 1e4
+    np.testing.assert_allclose(v_sp, v_ex, rtol=1e-3, atol=1e-4 * v_ex.max())
+    _, v2, _, dv = gp.predict_with_gradients(Xs)  # the same variance on the gradient path; its gradient the
+    np.testing.assert_allclose(v2, v_sp, rtol=1e-12)  # exact GP's (itself checked by finite differences)
+    np.testing.assert_allclose(dv, dv_ex, rtol=1e-3, atol=1e-4 * np.abs(dv_ex).max())
+    Ks = sb.scaled_cross_kernel(gp._flat(Xs) * gp._sqrt_w, gp._Zs, gp._zz, gp._a1)
+    old = gp._a1 - np.einsum("mb,mb->m", Ks @ gp.Cv_, Ks)  # the form it replaced: errors above the variance
+    assert np.abs(old - v_ex).max() > v_ex.max()
+
+
 # ---------------------------------------------------------------- fitting
 @pytest.mark.parametrize("optimizer", ["lbfgsb", "cg"])
 def test_fit_raises_the_bound(optimizer):

@@ -256,7 +256,7 @@ class SparseTrajectoryGP:
         fac = sb.factorize(self._Xc, self.Y_train_, self._Z, a1, a2 * theta.ravel(), beta, self.jitter,
                            self.max_jitter, self.chunk_size, warn=warn)
         self.gamma_, self.Cv_, self.bound_, self.jitter_ = fac.gamma, fac.Cv, fac.bound, fac.eps
-        self._Li, self._Bi = fac.Li, fac.Bi  # the variance's stable form (sparse_bound.predictive_variance)
+        self._G = fac.G  # the variance's stable form (sparse_bound.predictive_variance)
         self._a1, self._sqrt_w = a1, np.sqrt(a2 * theta.ravel())  # the prediction fast path: scaled windows
         self._Zs = self._Z * self._sqrt_w
         self._zz = np.einsum("mf,mf->m", self._Zs, self._Zs)
@@ -304,7 +304,7 @@ class SparseTrajectoryGP:
         mean = Ks @ self.gamma_
         if not return_var:
             return mean
-        return mean, sb.predictive_variance(Ks, self._Li, self._Bi, self._a1)[0]
+        return mean, sb.predictive_variance(Ks, self._G, self._a1)[0]
 
     def predict_with_gradients(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Mean (M, k), var (M,), dmean (M, k, T, d) = d mean[m, c] / d X[m] and dvar (M, T, d) = d var[m] / d X[m]
@@ -313,7 +313,7 @@ class SparseTrajectoryGP:
         Xs = self._flat(X)
         M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs
         Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)
-        mean, var, dmean, dvar = sb.predictive_gradients(Xs, Ks, self._Z, self.gamma_, self._Li, self._Bi, self._a1,
+        mean, var, dmean, dvar = sb.predictive_gradients(Xs, Ks, self._Z, self.gamma_, self._G, self._a1,
                                                          self._sqrt_w**2, self._gamma_z(np.dtype(np.float64)))
         return mean, var, dmean.reshape(M, k, T, d), dvar.reshape(M, T, d)
 
@@ -350,8 +350,7 @@ class SparseTrajectoryGP:
         Xs = self._flat(X)
         M, T, d = len(Xs), self.history, self.dim
         Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)
-        mean, var, dvar = sb.predictive_mean_var(Xs, Ks, self._Z, self.gamma_, self._Li, self._Bi, self._a1,
-                                                 self._sqrt_w**2)
+        mean, var, dvar = sb.predictive_mean_var(Xs, Ks, self._Z, self.gamma_, self._G, self._a1, self._sqrt_w**2)
         rho = cotangent(mean, var)
         g = gk.mean_vjp(Xs, Ks, self._Z, self.gamma_, mean, self._sqrt_w**2, rho)
         return mean, var, g.reshape(M, T, d), dvar.reshape(M, T, d)

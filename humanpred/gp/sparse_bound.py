@@ -45,8 +45,7 @@ class SparseFactor:
     gamma: np.ndarray  # (M, k) predictive weights
     Cv: np.ndarray  # (M, M) Lm^-T (I - B^-1) Lm^-1 (predictive variance: a1 - k*^T Cv k*)
     bound: float  # the collapsed bound summed over the k columns
-    Li: np.ndarray  # (M, M) Lm^-1 (the variance's stable form, see predictive_mean_var)
-    Bi: np.ndarray  # (M, M) B^-1, symmetric, eigenvalues in (0, 1]
+    G: np.ndarray  # (M, M) with G^T G = Cv (the variance's stable form, see predictive_variance)
 
 
 def chunks(n: int, size: int) -> Iterator[slice]:
@@ -105,16 +104,17 @@ def factorize(
     c = solve_triangular(LB, v, lower=True, check_finite=False)
     gamma = beta * solve_triangular(Lm, solve_triangular(LB, c, lower=True, trans="T", check_finite=False),
                                     lower=True, trans="T", check_finite=False)
-    Bi = cho_solve((LB, True), np.eye(M), check_finite=False)
-    Bi = 0.5 * (Bi + Bi.T)
-    E = -Bi
-    E[np.diag_indices_from(E)] += 1.0  # I - B^-1
+    E = -cho_solve((LB, True), np.eye(M), check_finite=False)
+    E[np.diag_indices_from(E)] += 1.0  # I - B^-1, eigenvalues in [0, 1)
+    E = 0.5 * (E + E.T)
     Cv = _sandwich(Lm, E)
+    lam, V = np.linalg.eigh(E)
+    G = (V * np.sqrt(np.maximum(lam, 0.0))).T @ Li  # G^T G = Lm^-T (I - B^-1) Lm^-1 = Cv
     yy = float(np.einsum("nk,nk->", Y, Y))
     bound = (-0.5 * N * k * LOG_2PI + 0.5 * N * k * np.log(beta) - k * np.log(np.diag(LB)).sum()
              - 0.5 * (beta * yy - beta**2 * float(np.einsum("mk,mk->", c, c)))  # data fit, log N(y | 0, Sigma)
              - 0.5 * k * beta * (N * a1 - np.trace(At)))  # trace term -tr(Knn - Qnn) / (2 s2)
-    return SparseFactor(Lm, Kmm, eps, At, LB, v, gamma, Cv, float(bound), Li, Bi)
+    return SparseFactor(Lm, Kmm, eps, At, LB, v, gamma, Cv, float(bound), G)
 
 
 def bound_gradient(
@@ -178,37 +178,37 @@ def scaled_cross_kernel(Xs: np.ndarray, Zs: np.ndarray, zz: np.ndarray, a1: floa
 
 
 def predictive_gradients(
-    Xs: np.ndarray, Ks: np.ndarray, Z: np.ndarray, gamma: np.ndarray, Li: np.ndarray, Bi: np.ndarray, a1: float,
-    w: np.ndarray, gammaZ: np.ndarray,
+    Xs: np.ndarray, Ks: np.ndarray, Z: np.ndarray, gamma: np.ndarray, G: np.ndarray, a1: float, w: np.ndarray,
+    gammaZ: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Sparse predictive mean m = K*m gamma (Ms, k), latent variance v = a1 - k*^T Cv k* (Ms,) and their
     gradients w.r.t. the centred flattened test windows Xs (Ms, F), given Ks = c(Xs, Z) (Ms, M): with
     dk_b/dx*_f = -k_b w_f (x*_f - z_bf),
     dm_c/dx*_f = -w_f (x*_f m_c - sum_b k_b gamma_bc z_bf),  dv/dx*_f = 2 w_f (x*_f sum_b P_b - (P Z)_f),
-    P = (K*m Cv) * K*m; gammaZ (M, k*F) is gamma[:, :, None] * Z[:, None, :] reshaped; Li, Bi as in
-    :func:`predictive_mean_var`. Returns mean (Ms, k), var (Ms,), dmean (Ms, k, F), dvar (Ms, F)."""
-    mean, var, dvar = predictive_mean_var(Xs, Ks, Z, gamma, Li, Bi, a1, w)
+    P = (K*m Cv) * K*m; gammaZ (M, k*F) is gamma[:, :, None] * Z[:, None, :] reshaped; G as in
+    :func:`predictive_variance`. Returns mean (Ms, k), var (Ms,), dmean (Ms, k, F), dvar (Ms, F)."""
+    mean, var, dvar = predictive_mean_var(Xs, Ks, Z, gamma, G, a1, w)
     return mean, var, mean_jacobian(Xs, Ks, Z, gamma, mean, w, gammaZ), dvar
 
 
-def predictive_variance(Ks: np.ndarray, Li: np.ndarray, Bi: np.ndarray, a1: float) -> tuple[np.ndarray, np.ndarray]:
-    """The latent variance a1 - k*^T Cv k* (Ms,) of Ks = c(Xs, Z) (Ms, M), and U = Ks Cv (Ms, M), in a form that
-    keeps its digits: with q = Lm^-1 k*, var = a1 - q^T (I - B^-1) q (the Nystrom residual a1 - |q|^2 >= 0 plus
-    q^T B^-1 q >= 0, rounding ~ eps a1), U = Lm^-T (I - B^-1) q. Li = Lm^-1, Bi = B^-1 (SparseFactor).
-    k*^T Cv k* itself does not: Cv's entries grow with beta (up to 1e8 on HDM05 arm windows, a1 = 236, beta =
-    2.5e5), and its rounding there was ~0.1, more than the variances near the data (measured: all clipped to 0,
-    and eq. (5)'s SQP saw a noisy cost and stalled)."""
-    q = Ks @ Li.T
-    r = q - q @ Bi  # (I - B^-1) q, row by row
-    return np.maximum(a1 - np.einsum("mb,mb->m", q, r), 0.0), r @ Li
+def predictive_variance(Ks: np.ndarray, G: np.ndarray, a1: float, with_u: bool = False
+                        ) -> tuple[np.ndarray, np.ndarray | None]:
+    """The latent variance a1 - k*^T Cv k* (Ms,) of Ks = c(Xs, Z) (Ms, M) as a1 - |G k*|^2, G^T G = Cv
+    (SparseFactor.G: (I - B^-1)^(1/2) Lm^-1), and with ``with_u`` U = Ks Cv = (Ks G^T) G (Ms, M) for its gradient.
+    k*^T (Cv k*) itself loses the variance near the data: Cv's entries grow with beta (up to 1e8 on HDM05 arm
+    windows, a1 = 236, beta = 2.5e5), and that form's rounding there was ~0.1, more than the variances, which all
+    came out clipped to 0 (eq. (5)'s SQP then stalled on the noisy cost). G's entries are their square roots."""
+    p = Ks @ G.T
+    var = np.maximum(a1 - np.einsum("mb,mb->m", p, p), 0.0)
+    return var, (p @ G if with_u else None)
 
 
-def predictive_mean_var(Xs: np.ndarray, Ks: np.ndarray, Z: np.ndarray, gamma: np.ndarray, Li: np.ndarray,
-                        Bi: np.ndarray, a1: float, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def predictive_mean_var(Xs: np.ndarray, Ks: np.ndarray, Z: np.ndarray, gamma: np.ndarray, G: np.ndarray, a1: float,
+                        w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """mean (Ms, k), var (Ms,) and dvar (Ms, F) of :func:`predictive_gradients` (no mean gradient), the variance
     by :func:`predictive_variance`."""
     mean = Ks @ gamma
-    var, U = predictive_variance(Ks, Li, Bi, a1)
+    var, U = predictive_variance(Ks, G, a1, with_u=True)
     P = U * Ks
     dvar = 2.0 * w * (Xs * P.sum(axis=1)[:, None] - P @ Z)
     return mean, var, dvar

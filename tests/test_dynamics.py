@@ -1,3 +1,4 @@
+import itertools
 import json
 import warnings
 from pathlib import Path
@@ -312,6 +313,11 @@ def test_the_prior_mean_auto_rule():
 
 
 # ---------------------------------------------------------------- the mean's VJP (eq. 5's gradient, issue 12)
+#: both GPs, both window encodings, both priors (the small GPs of :func:`_small_gp`)
+_EVERY_SMALL_GP = pytest.mark.parametrize("gp,rep,mean", list(itertools.product(
+    ["exact", "sparse"], ["absolute", "relative"], ["zero", "linear"])))
+
+
 def _small_gp(gp: str, rep: str, mean: str) -> tuple[GPDynamics, np.ndarray]:
     """A GPDynamics with fixed hyperparameters (T = 4, d = 3) and 3 test windows (3, 4, 3)."""
     T = 4
@@ -322,9 +328,7 @@ def _small_gp(gp: str, rep: str, mean: str) -> tuple[GPDynamics, np.ndarray]:
     return dyn, np.stack([_smooth_trajs(1, 30, seed=s)[0][10:14] + 0.05 for s in (5, 6, 7)])
 
 
-@pytest.mark.parametrize("gp", ["exact", "sparse"])
-@pytest.mark.parametrize("rep", ["absolute", "relative"])
-@pytest.mark.parametrize("mean", ["zero", "linear"])
+@_EVERY_SMALL_GP
 def test_vjp_is_the_jacobian_contracted_with_a_prediction_dependent_cotangent(gp, rep, mean):
     dyn, W = _small_gp(gp, rep, mean)
     m, v, dmean, dvar = dyn.predict_next_with_gradients(W)
@@ -347,9 +351,7 @@ def test_vjp_is_the_jacobian_contracted_with_a_prediction_dependent_cotangent(gp
     np.testing.assert_allclose(g, np.einsum("bi,biuj->buj", rho, dmean), rtol=1e-10, atol=1e-12)
 
 
-@pytest.mark.parametrize("gp", ["exact", "sparse"])
-@pytest.mark.parametrize("rep", ["absolute", "relative"])
-@pytest.mark.parametrize("mean", ["zero", "linear"])
+@_EVERY_SMALL_GP
 def test_mean_jacobian_alone_matches_the_full_gradients(gp, rep, mean):
     dyn, W = _small_gp(gp, rep, mean)
     m, _, dmean, _ = dyn.predict_next_with_gradients(W)

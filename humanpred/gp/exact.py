@@ -345,9 +345,9 @@ class TrajectoryGP:
         """Mean (M, k) and dmean (M, k, T, d) of :meth:`predict_with_gradients` alone (no variance): what a
         solver's curvature model needs. The Jacobian's O(M N k T d) product is made in ``dtype``: np.float32
         takes about half the time, with a relative rounding of ~2 eps32 max|alpha_| (the weights cancel in the
-        sum); np.float64 gives the values of :meth:`predict_with_gradients` (to ~1e-12: the kernel rows come from the
-        expanded fast path of :meth:`predict`); "auto" (the default) takes float32
-        where that rounding is at most :data:`humanpred.gp.kernel.F32_JACOBIAN_TOL`. The mean is float64."""
+        sum); np.float64 gives the values of :meth:`predict_with_gradients` (to ~1e-12: the kernel rows come
+        from the expanded fast path of :meth:`predict`); "auto" (the default) takes float32 where that
+        rounding is at most :data:`humanpred.gp.kernel.F32_JACOBIAN_TOL`. The mean is float64."""
         self._require_fit()
         Xs = self._flat(X)
         M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs

@@ -152,8 +152,6 @@ def predictive_gradients(
     with u = C^-1 k*, P = u * k*. alphaX (N, k*F), if given, is alpha[:, :, None] * X[:, None, :] reshaped.
     Returns mean (M, k), var (M,), dmean (M, k, F), dvar (M, F).
     """
-    N, k = alpha.shape
-    Ms, F = Xs.shape
     Ks, mean, var, dvar = _mean_var_dvar(Xs, X, L, alpha, a1, w)
     return mean, var, mean_jacobian(Xs, Ks, X, alpha, mean, w, alphaX), dvar
 

@@ -300,7 +300,7 @@ class SparseTrajectoryGP:
         eq. (3); add 1/beta for the noisy-observation variance)."""
         self._require_fit()
         Xs = self._flat(X)
-        Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)  # k*m (M, M_ind)
+        Ks = self._kstar(Xs)  # k*m (M, M_ind)
         mean = Ks @ self.gamma_
         if not return_var:
             return mean
@@ -312,7 +312,7 @@ class SparseTrajectoryGP:
         self._require_fit()
         Xs = self._flat(X)
         M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs
-        Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)
+        Ks = self._kstar(Xs)
         mean, var, dmean, dvar = sb.predictive_gradients(Xs, Ks, self._Z, self.gamma_, self._G, self._a1,
                                                          self._sqrt_w**2, self._gamma_z(np.dtype(np.float64)))
         return mean, var, dmean.reshape(M, k, T, d), dvar.reshape(M, T, d)
@@ -323,11 +323,15 @@ class SparseTrajectoryGP:
         self._require_fit()
         Xs = self._flat(X)
         M, T, d, k = len(Xs), self.history, self.dim, self.n_outputs
-        Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)
+        Ks = self._kstar(Xs)
         mean = Ks @ self.gamma_
         gz = self._gamma_z(gk.jacobian_dtype(dtype, self.gamma_))
         dmean = gk.mean_jacobian(Xs, Ks, self._Z, self.gamma_, mean, self._sqrt_w**2, gz)
         return mean, dmean.reshape(M, k, T, d)
+
+    def _kstar(self, Xs: np.ndarray) -> np.ndarray:
+        """k*m rows (M, M_ind) of centred flattened windows Xs (M, F) on the cached scaled inducing windows."""
+        return sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)
 
     def _gamma_z(self, dtype: np.dtype) -> np.ndarray:
         """gamma (x) Z (M_ind, k F) for the mean's Jacobian, cached per dtype."""
@@ -349,7 +353,7 @@ class SparseTrajectoryGP:
         self._require_fit()
         Xs = self._flat(X)
         M, T, d = len(Xs), self.history, self.dim
-        Ks = sb.scaled_cross_kernel(Xs * self._sqrt_w, self._Zs, self._zz, self._a1)
+        Ks = self._kstar(Xs)
         mean, var, dvar = sb.predictive_mean_var(Xs, Ks, self._Z, self.gamma_, self._G, self._a1, self._sqrt_w**2)
         rho = cotangent(mean, var)
         g = gk.mean_vjp(Xs, Ks, self._Z, self.gamma_, mean, self._sqrt_w**2, rho)

@@ -184,8 +184,8 @@ def _evaluate(problem: TrajOptProblem, Y: np.ndarray, clock: PhaseClock, curvatu
 
 
 def _with_model(problem: TrajOptProblem, pt: _Point, clock: PhaseClock, variance_curvature: float) -> _Point:
-    """pt with the Gauss-Newton blocks (:meth:`TrajOptProblem.curvature_blocks`: the GP mean's Jacobian in a
-    float32 product, enough for a model); its cost, gradient and constraints are kept."""
+    """pt with the Gauss-Newton blocks (:meth:`TrajOptProblem.curvature_blocks`: the GP mean's Jacobian, in a
+    float32 product where the GP's weights allow it); its cost, gradient and constraints are kept."""
     return replace(pt, blocks=problem.curvature_blocks(pt.X, pt.var, clock, variance_curvature))
 
 

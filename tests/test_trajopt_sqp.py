@@ -231,6 +231,25 @@ def test_assembled_hessian_is_the_dense_sum_of_the_blocks(reaches):
                                sum_gram_blocks(parts, T, pb.horizon, nf).ab, rtol=1e-12, atol=1e-12)
 
 
+def test_sum_gram_blocks_equals_the_dense_sum_for_mixed_widths_and_starts():
+    # two parts of different widths, windows starting in the observed past, unordered starts with gaps, and a
+    # sequence shorter than the widest window's offsets
+    from humanpred.trajopt.band import sum_gram_blocks
+
+    rng = np.random.default_rng(3)
+    n_past, n_states, nf = 4, 6, 2
+    parts = [(rng.normal(size=(5, 3, 4, nf)), np.array([5, 0, 2, 6, 3])),
+             (rng.normal(size=(3, 2, 2, nf)), np.array([8, 1, 4]))]
+    dense = np.zeros(((n_past + n_states) * nf,) * 2)
+    for J, starts in parts:
+        for Jk, s in zip(J, starts):
+            Jf = Jk.reshape(Jk.shape[0], -1)
+            dense[s * nf : s * nf + Jf.shape[1], s * nf : s * nf + Jf.shape[1]] += Jf.T @ Jf
+    H = sum_gram_blocks(parts, n_past, n_states, nf)
+    assert H.u == 4 * nf - 1
+    np.testing.assert_allclose(H.dense(), dense[n_past * nf :, n_past * nf :], rtol=1e-13, atol=1e-13)
+
+
 def test_jerk_and_regularization_curvature_is_their_exact_hessian():
     pb = _spline_problem("relative")
     pb = dataclasses.replace(pb, gamma=0.0)

@@ -126,25 +126,29 @@ def sum_gram_blocks(parts: list[tuple[np.ndarray, np.ndarray]], n_past: int, n_s
         parts: (J, starts) pairs: J (G, r, w, nf) the Jacobians of G windows' r residuals w.r.t. the w
             consecutive states starts[k] .. starts[k] + w - 1 of the sequence; starts (G,) distinct within a pair.
 
-    Only the lower block triangle is computed: for each state offset o, one batched product of the blocks
-    J[:, :, t + o]^T J[:, :, t] over all windows and t, added into state-block storage by w - o contiguous slice
-    additions (measured at D = 30 / 120, w = 11, nf = 15: 3.7 / 15 ms against 4.6 / 20 ms for the full
-    J^T J blocks summed in the same storage).
+    By block diagonals: with Q[s, t] = J_k[:, t] for the window k whose t-th state is s (zero where there is
+    none), the block (s + o, s) of the sum is sum_t Q[s + o, t + o]^T Q[s, t], i.e. for each offset o one batched
+    product over the states s of contraction length (w - o) r, written straight into state-block storage (no
+    scatter of per-window blocks) and only for the variables' states s >= n_past. Measured at D = 30 / 120,
+    w = 11, nf = r = 15: 1.9-2.2 / 8.6-9.7 ms against 3.1-3.2 / 12.4-13.2 ms for the per-window blocks summed
+    by slices.
     """
     if not parts:
         return SymBand.zeros(n_states * nf, nf - 1)
     w_max = max(J.shape[2] for J, _ in parts)
-    Hb = np.zeros((w_max, n_past + n_states, nf, nf))
+    S = n_past + n_states
+    Hb = np.zeros((w_max, S, nf, nf))
     for J, starts in parts:
-        G, _, w, _ = J.shape
-        Jt = np.ascontiguousarray(J.transpose(2, 0, 3, 1))  # (w, G, nf, r)
+        G, r, w, _ = J.shape
         st = np.asarray(starts, dtype=int)
-        run = G > 0 and bool(np.all(np.diff(st) == 1))  # consecutive windows: slices, not fancy indexing
-        for o in range(w):
-            R = np.matmul(Jt[o:], Jt[: w - o].swapaxes(-1, -2))  # (w - o, G, nf, nf): block (t + o, t) of each
-            for t in range(w - o):
-                rows = slice(st[0] + t, st[0] + t + G) if run else st + t
-                Hb[o, rows] += R[t]
+        Q = np.zeros((S, w, r, nf))  # Q[s, t] = J[k, :, t] for the window k with st[k] + t = s
+        for t in range(w):
+            Q[st + t, t] = J[:, :, t]
+        for o in range(min(w, n_states)):
+            m = n_states - o  # the variables' states s = n_past .. S - o - 1 as columns of the block (s + o, s)
+            A = Q[n_past + o :, o:].reshape(m, (w - o) * r, nf)
+            B = Q[n_past : S - o, : w - o].reshape(m, (w - o) * r, nf)
+            Hb[o, n_past : S - o] += np.matmul(A.transpose(0, 2, 1), B)
     idx = _band_gather(n_states, nf, w_max, n_past)
     return SymBand(np.append(Hb.ravel(), 0.0)[idx])
 

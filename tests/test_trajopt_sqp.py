@@ -232,8 +232,7 @@ def test_assembled_hessian_is_the_dense_sum_of_the_blocks(reaches):
 
 
 def test_sum_gram_blocks_equals_the_dense_sum_for_mixed_widths_and_starts():
-    # two parts of different widths, windows starting in the observed past, unordered starts with gaps, and a
-    # sequence shorter than the widest window's offsets
+    # two parts of different widths, windows starting in the observed past, unordered starts with gaps
     from humanpred.trajopt.band import sum_gram_blocks
 
     rng = np.random.default_rng(3)

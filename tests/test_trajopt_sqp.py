@@ -241,7 +241,7 @@ def test_sum_gram_blocks_equals_the_dense_sum_for_mixed_widths_and_starts():
              (rng.normal(size=(3, 2, 2, nf)), np.array([8, 1, 4]))]
     dense = np.zeros(((n_past + n_states) * nf,) * 2)
     for J, starts in parts:
-        for Jk, s in zip(J, starts):
+        for Jk, s in zip(J, starts, strict=True):
             Jf = Jk.reshape(Jk.shape[0], -1)
             dense[s * nf : s * nf + Jf.shape[1], s * nf : s * nf + Jf.shape[1]] += Jf.T @ Jf
     H = sum_gram_blocks(parts, n_past, n_states, nf)

@@ -165,8 +165,6 @@ def test_variance_keeps_its_digits_for_a_confident_gp():
     """With a large signal (a1), a large noise precision (beta) and long lengthscales, k*^T Cv k* cancels against
     a1: Cv's entries reach 1e5 while the variance is 1e-7. The sparse GP computes it in a stable form; with M = N
     (every training window an inducing one) it must equal the exact GP's (triangular-solve) variance."""
-    from humanpred.gp import sparse_bound as sb
-
     X, Y, h, rng = random_problem(11, N=60, k=2)
     h = {**h, "alpha1": 200.0, "beta": 1e7, "alpha2": 0.01 * h["alpha2"]}
     Xs = X[:20] + 1e-3 * rng.normal(size=(20, 3, 2))  # near the data
@@ -178,7 +176,7 @@ def test_variance_keeps_its_digits_for_a_confident_gp():
     _, v2, _, dv = gp.predict_with_gradients(Xs)  # the same variance on the gradient path; its gradient the
     np.testing.assert_allclose(v2, v_sp, rtol=1e-12)  # exact GP's (itself checked by finite differences)
     np.testing.assert_allclose(dv, dv_ex, rtol=1e-3, atol=1e-4 * np.abs(dv_ex).max())
-    Ks = sb.scaled_cross_kernel(gp._flat(Xs) * gp._sqrt_w, gp._Zs, gp._zz, gp._a1)
+    Ks = gp._kstar(gp._flat(Xs))
     old = gp._a1 - np.einsum("mb,mb->m", Ks @ gp.Cv_, Ks)  # the form it replaced: errors above the variance
     assert np.abs(old - v_ex).max() > v_ex.max()
 

@@ -210,6 +210,17 @@ def test_curvature_blocks_match_finite_differences(reaches):
     assert_jacobian(resid, S[k : k + pb0.T + 1], J[k], rtol=1e-5, atol=1e-7)
 
 
+def _dense_gram_sum(parts: list[tuple[np.ndarray, np.ndarray]], n_seq: int, nf: int) -> np.ndarray:
+    """The reference for the banded assembly: sum_k J_k^T J_k as a dense (n_seq nf, n_seq nf) array over the whole
+    sequence, window by window; parts as in :func:`humanpred.trajopt.band.sum_gram_blocks`."""
+    dense = np.zeros((n_seq * nf,) * 2)
+    for J, starts in parts:
+        for Jk, s in zip(J, starts, strict=True):
+            Jf = Jk.reshape(Jk.shape[0], -1)
+            dense[s * nf : s * nf + Jf.shape[1], s * nf : s * nf + Jf.shape[1]] += Jf.T @ Jf
+    return dense
+
+
 def test_assembled_hessian_is_the_dense_sum_of_the_blocks(reaches):
     from humanpred.trajopt.band import sum_gram_blocks
 
@@ -217,12 +228,8 @@ def test_assembled_hessian_is_the_dense_sum_of_the_blocks(reaches):
     X = pb.initial_states() + 0.01 * np.random.default_rng(5).normal(size=pb.rollout.shape) * pb.free
     _, _, blocks = pb.gauss_newton(X, PhaseClock())
     free, nf, T = np.flatnonzero(pb.free), pb.n_free, pb.T
-    dense = np.zeros(((T + pb.horizon) * nf,) * 2)  # over the whole sequence, then the past dropped
-    for blk in blocks:
-        J = blk.jacobian[..., free] * pb.scale[free]
-        for k, s in enumerate(blk.start):
-            Jk = J[k].reshape(J.shape[1], -1)
-            dense[s * nf : s * nf + Jk.shape[1], s * nf : s * nf + Jk.shape[1]] += 2.0 * Jk.T @ Jk
+    dense = _dense_gram_sum([(np.sqrt(2.0) * blk.jacobian[..., free] * pb.scale[free], blk.start)
+                             for blk in blocks], T + pb.horizon, nf)  # 2 J^T J in Y; the past dropped below
     H = assemble_hessian(pb, blocks).dense()
     np.testing.assert_allclose(H, dense[T * nf :, T * nf :], rtol=1e-12, atol=1e-12 * np.abs(dense).max())
     parts = [(blk.jacobian[..., free], blk.start) for blk in blocks]
@@ -239,11 +246,7 @@ def test_sum_gram_blocks_equals_the_dense_sum_for_mixed_widths_and_starts():
     n_past, n_states, nf = 4, 6, 2
     parts = [(rng.normal(size=(5, 3, 4, nf)), np.array([5, 0, 2, 6, 3])),
              (rng.normal(size=(3, 2, 2, nf)), np.array([8, 1, 4]))]
-    dense = np.zeros(((n_past + n_states) * nf,) * 2)
-    for J, starts in parts:
-        for Jk, s in zip(J, starts, strict=True):
-            Jf = Jk.reshape(Jk.shape[0], -1)
-            dense[s * nf : s * nf + Jf.shape[1], s * nf : s * nf + Jf.shape[1]] += Jf.T @ Jf
+    dense = _dense_gram_sum(parts, n_past + n_states, nf)
     H = sum_gram_blocks(parts, n_past, n_states, nf)
     assert H.u == 4 * nf - 1
     np.testing.assert_allclose(H.dense(), dense[n_past * nf :, n_past * nf :], rtol=1e-13, atol=1e-13)

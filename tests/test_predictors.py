@@ -4,6 +4,7 @@ import pytest
 from humanpred import predictors
 from humanpred.data import synthetic_splines
 from humanpred.errors import InputError, NotFittedError, UnknownNameError
+from humanpred.trajopt import SQP
 
 
 def test_registry_lists_the_methods():
@@ -83,7 +84,7 @@ def test_get_checks_options_against_the_class_and_what_it_forwards_to():
         predictors.get("vel_pred", max_windows=10)
     # gp_trajopt: its own options, gp_multistep's, and GPDynamics' (its **options reach GPDynamics)
     valid = predictors.get_class("gp_trajopt").option_names()
-    assert {"gamma", "obstacles", "gp_representation", "max_windows", "normalize", "gp_options"} <= valid
+    assert {"gamma", "obstacles", "solver", "max_windows", "normalize", "gp_options"} <= valid
     with pytest.raises(InputError, match="takes no option 'gama'.*gamma") as err:
         predictors.get("gp_trajopt", gama=1.0)
     assert "max_windows" in str(err.value) and "normalize" in str(err.value)
@@ -118,13 +119,11 @@ def test_predict_result_gives_states_variance_and_timings():
     assert base.variance is None and base.solver is None
 
 
-def test_trajopt_predict_result_holds_the_solver_result_and_last_result_is_deprecated():
+def test_trajopt_predict_result_holds_the_solver_result():
     trajs = synthetic_splines(10, seed=1)
-    opt = predictors.get("gp_trajopt", history=10, max_windows=60, max_iter=20).fit(trajs)
+    opt = predictors.get("gp_trajopt", history=10, max_windows=60, solver=SQP(max_iter=20)).fit(trajs)
     goal = trajs[0][24]
     res = opt.predict_result(trajs[0][:10], 15, goal)
     np.testing.assert_array_equal(res.states, res.solver.states)
     assert res.solver.success and abs(res.states[-1, 0] - goal[0]) < 1e-5
     assert res.timings["solve_s"] == res.solver.time_s and res.timings["predict_s"] >= res.timings["solve_s"]
-    with pytest.warns(DeprecationWarning, match="predict_result"):
-        assert opt.last_result_ is res.solver

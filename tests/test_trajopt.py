@@ -8,6 +8,7 @@ from humanpred.dynamics.gp import GPDynamics
 from humanpred.errors import InputError, NotFittedError
 from humanpred.representation import default_model, goal_of
 from humanpred.trajopt import (
+    SQP,
     Jerk,
     SphereObstacles,
     TrajOptProblem,
@@ -96,7 +97,7 @@ def test_reach_meets_goal_and_beats_a_feasible_initialisation(reaches):
     past, future = traj[30:36], traj[36:48]
     target = goal_of("joint_angles", future[-1])
     pb = TrajOptProblem(dyn, past, 12, gamma=0.1, goal=WristGoal(target))
-    res = solve(pb, max_iter=300)
+    res = solve(pb, SQP(max_iter=300))
     assert res.success, res.message
     assert np.linalg.norm(default_model().frame_position("wrist", res.states[-1]) - target) < 1e-6
     assert res.constraint_violation["equality"] < 1e-6
@@ -118,7 +119,7 @@ def test_unconstrained_gamma_zero_gives_the_mean_rollout(rep):
     pb = TrajOptProblem(dyn, past, 6, gamma=0.0)
     rollout = dyn.rollout(past, 6)[0]
     x0 = rollout + 0.05 * np.random.default_rng(3).normal(size=rollout.shape)
-    res = solve(pb, x0=x0, tol=1e-14, max_iter=500)
+    res = solve(pb, SQP(max_iter=500), x0=x0)
     assert res.initial_cost > 1e-3
     np.testing.assert_allclose(res.states, rollout, atol=1e-5)
     assert res.cost < 1e-9

@@ -14,11 +14,12 @@ from humanpred.data.synthetic.splines import synthetic_splines
 from humanpred.dynamics.gp import GPDynamics
 from humanpred.errors import UnknownNameError
 from humanpred.representation import default_model, goal_of
-from humanpred.trajopt import Jerk, TrajOptProblem, WristGoal, solve, state_goal
+from humanpred.trajopt import SLSQP, SQP, Jerk, TrajOptProblem, WristGoal, solve, state_goal
 from humanpred.trajopt.band import SymBand, band_blocks
 from humanpred.trajopt.qp import solve_banded_qp, solve_osqp
 from humanpred.trajopt.result import PhaseClock
 from humanpred.trajopt.sqp import _goal_curvature, assemble_hessian, secant_correction, solve_sqp
+from humanpred.trajopt.terms.dynamics import windows_of
 
 
 def _dyn(rep, trajs, T=4, **gp):
@@ -48,9 +49,9 @@ def _reach_problem(reaches, rep, D=12):
 
 
 def _assert_same_optimum(pb):
-    ref = solve(pb, solver="slsqp", max_iter=2000, tol=1e-15)
+    ref = solve(pb, SLSQP(max_iter=2000, tol=1e-15))
     assert ref.success, ref.message
-    sqp = solve(pb, solver="sqp", kkt_rtol=1e-10)
+    sqp = solve(pb, SQP(kkt_rtol=1e-10))
     assert sqp.success and sqp.message == "converged", sqp.message
     assert sqp.solver == "sqp" and sqp.kkt_residual <= sqp.kkt_tolerance
     assert sqp.constraint_violation["max"] < 1e-9
@@ -75,7 +76,7 @@ def test_sqp_matches_converged_slsqp_on_synthetic_reaches(reaches, rep):
     assert np.linalg.norm(default_model().frame_position("wrist", sqp.states[-1]) - target) < 1e-9
     assert np.all(sqp.states >= pb.lower - 1e-12) and np.all(sqp.states <= pb.upper + 1e-12)
     # the problem is immutable: solving again from the same start gives the same result
-    again = solve(pb, solver="sqp", kkt_rtol=1e-10)
+    again = solve(pb, SQP(kkt_rtol=1e-10))
     np.testing.assert_array_equal(again.states, sqp.states)
     with pytest.raises(dataclasses.FrozenInstanceError):
         pb.horizon = 3
@@ -85,8 +86,8 @@ def test_sqp_matches_converged_slsqp_on_synthetic_reaches(reaches, rep):
 
 def test_every_qp_by_osqp_gives_the_same_optimum(reaches):
     pb = _reach_problem(reaches, "relative", D=8)
-    banded = solve(pb, solver="sqp", kkt_rtol=1e-9)
-    osqp = solve(pb, solver="sqp", kkt_rtol=1e-9, qp="osqp")
+    banded = solve(pb, SQP(kkt_rtol=1e-9))
+    osqp = solve(pb, SQP(kkt_rtol=1e-9, qp="osqp"))
     assert banded.success and osqp.success, (banded.message, osqp.message)
     np.testing.assert_allclose(osqp.states, banded.states, atol=1e-5)
     assert abs(osqp.cost - banded.cost) <= 1e-6 * banded.cost
@@ -94,7 +95,7 @@ def test_every_qp_by_osqp_gives_the_same_optimum(reaches):
 
 def test_a_failing_solve_says_so(reaches):
     pb = _reach_problem(reaches, "relative")
-    res = solve(pb, solver="sqp", max_iter=1)
+    res = solve(pb, SQP(max_iter=1))
     assert not res.success and "did not converge in 1 iterations" in res.message
     assert res.kkt_residual > res.kkt_tolerance
     far = WristGoal(default_model().frame_position("pelvis", pb.ref) + [10.0, 0, 0])
@@ -177,8 +178,8 @@ def test_secant_pairs_change_the_path_not_the_optimum(reaches):
     X0 = pb.initial_states()
     res = {}
     for memory in (0, 2):
-        res[memory] = solve_sqp(pb, X0, max_iter=100, constraint_tol=1e-9, kkt_rtol=1e-9, clock=PhaseClock(),
-                                t_start=time.perf_counter(), initial_cost=pb.cost(X0), memory=memory)
+        opts = SQP(max_iter=100, constraint_tol=1e-9, kkt_rtol=1e-9, memory=memory)
+        res[memory] = solve_sqp(pb, X0, opts, clock=PhaseClock(), t_start=time.perf_counter(), initial_cost=pb.cost(X0))
         assert res[memory].success, res[memory].message
     assert abs(res[0].cost - res[2].cost) <= 1e-8 * abs(res[0].cost)
     np.testing.assert_allclose(res[0].states, res[2].states, atol=1e-6)
@@ -190,7 +191,8 @@ def test_curvature_blocks_match_finite_differences(reaches):
     pb0 = dataclasses.replace(pb, gamma=0.0, regularization=0.0)
     X = pb.initial_states() + 0.01 * np.random.default_rng(4).normal(size=pb.rollout.shape) * pb.free
     val, G, blocks = pb0.gauss_newton(X, PhaseClock())
-    S, W = pb0._sequence(X)
+    S = pb0._sequence(X)
+    W = windows_of(S, pb0.T)
     mean, _ = pb0.dynamics.predict_next(W)
     R = (X - mean) / pb0.scale  # residual k over S[k : k + T + 1]
     gS = np.zeros_like(S)
@@ -290,7 +292,9 @@ def test_predictors_choose_the_solver(reaches):
         out[solver] = res.states
         assert res.solver.success and res.solver.solver == solver, res.solver.message
     np.testing.assert_allclose(out["sqp"], out["slsqp"], atol=1e-3)
-    assert predictors.get("ja_trajopt").solver == "sqp"
+    assert predictors.get("ja_trajopt").solver == SQP()
+    assert predictors.get("ja_trajopt", solver="slsqp").solver == SLSQP()
+    assert predictors.get("ja_trajopt", solver=SQP(memory=0)).solver.memory == 0
     with pytest.raises(UnknownNameError):
         predictors.get("gp_trajopt", representation="wrist", solver="ipopt")
 
@@ -373,25 +377,26 @@ def test_the_cheap_paths_change_the_iterations_not_the_optimum(reaches):
     run = {}
     for name, kw in {"plain": {"reuse_step": 0.0, "variance_curvature": 0.0},
                      "default": {}, "aggressive": {"reuse_step": 10.0, "variance_curvature": 1.0}}.items():
-        run[name] = solve_sqp(pb, X0, max_iter=100, constraint_tol=1e-9, kkt_rtol=1e-9, clock=PhaseClock(),
-                              t_start=time.perf_counter(), initial_cost=pb.cost(X0), **kw)
+        opts = SQP(max_iter=100, constraint_tol=1e-9, kkt_rtol=1e-9, **kw)
+        run[name] = solve_sqp(pb, X0, opts, clock=PhaseClock(), t_start=time.perf_counter(), initial_cost=pb.cost(X0))
         assert run[name].success and run[name].message.startswith("converged"), (name, run[name].message)
     for name in ("default", "aggressive"):
         assert abs(run[name].cost - run["plain"].cost) <= 1e-8 * abs(run["plain"].cost)
         np.testing.assert_allclose(run[name].states, run["plain"].states, atol=1e-6)
     assert run["plain"].n_models == run["plain"].n_iter  # a model at every iterate
     assert run["default"].n_models < run["default"].n_iter  # models kept across short steps
-    assert run["default"].n_iter < run["plain"].n_iter  # measured 15 against 20
+    assert run["default"].n_iter < run["plain"].n_iter
 
 
 def test_variance_curvature_makes_a_variance_dominated_solve_converge(reaches):
     pb = dataclasses.replace(_reach_problem(reaches, "relative"), gamma=100.0)
     X0 = pb.initial_states()
-    kw = dict(max_iter=100, constraint_tol=1e-9, kkt_rtol=1e-9, initial_cost=pb.cost(X0))
-    plain = solve_sqp(pb, X0, clock=PhaseClock(), t_start=time.perf_counter(), variance_curvature=0.0, **kw)
-    with_it = solve_sqp(pb, X0, clock=PhaseClock(), t_start=time.perf_counter(), **kw)
+    kw = dict(max_iter=100, constraint_tol=1e-9, kkt_rtol=1e-9)
+    plain = solve_sqp(pb, X0, SQP(variance_curvature=0.0, **kw), clock=PhaseClock(), t_start=time.perf_counter(),
+                      initial_cost=pb.cost(X0))
+    with_it = solve_sqp(pb, X0, SQP(**kw), clock=PhaseClock(), t_start=time.perf_counter(), initial_cost=pb.cost(X0))
     assert not plain.success and "did not converge in 100 iterations" in plain.message  # backtracks to 1/4 on
-    assert with_it.success and with_it.message.startswith("converged") and with_it.n_iter < 60  # measured 37
+    assert with_it.success and with_it.message.startswith("converged") and with_it.n_iter < 60
     assert with_it.cost <= plain.cost
 
 

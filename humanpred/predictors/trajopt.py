@@ -1,17 +1,19 @@
 """gp_trajopt and ja_trajopt: eq. (5) solved from the gp_multistep rollout (structured SQP by default,
-``solver="slsqp"`` for the paper's SLSQP)."""
+``solver="slsqp"`` or ``solver=SLSQP(...)`` for the paper's SLSQP)."""
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 import numpy as np
 
-from humanpred.errors import InputError, NotFittedError, UnknownNameError
+from humanpred.errors import InputError, NotFittedError
 from humanpred.predictors.base import PredictionResult, Predictor, register
 from humanpred.predictors.gp import GPMultistep
 from humanpred.representation import default_model, goal_slice
+from humanpred.trajopt.options import SolverOptions, solver_options
+from humanpred.trajopt.problem import DEFAULT_GAMMA, check_metric
+from humanpred.trajopt.terms.dynamics import check_gamma
 
 
 class _TrajOptMixin:
@@ -19,42 +21,16 @@ class _TrajOptMixin:
 
     uses_goal = True
     solves_per_window = True
-    _last_solver: Any = None
 
-    @property
-    def last_result_(self) -> Any:
-        """Deprecated: the TrajOptResult of the last call; use ``predict_result(...).solver``."""
-        warnings.warn("last_result_ is deprecated; use predict_result(past, steps, goal).solver",
-                      DeprecationWarning, stacklevel=2)
-        return self._last_solver
-
-    def _trajopt_init(
-        self,
-        gamma: float | None,
-        max_iter: int | None,
-        tol: float,
-        constraint_tol: float,
-        metric: str,
-        jerk_weight: float,
-        obstacles: dict[str, Any] | None,
-        solver: str,
-    ) -> None:
-        from humanpred.trajopt.problem import DEFAULT_GAMMA, METRICS
-        from humanpred.trajopt.solve import SOLVERS
-
-        if metric not in METRICS:
-            raise UnknownNameError("metric", metric, METRICS)
-        if solver not in SOLVERS:
-            raise UnknownNameError("solver", solver, SOLVERS)
-        self.solver = solver
-        self.gamma = DEFAULT_GAMMA if gamma is None else float(gamma)
-        if not (np.isfinite(self.gamma) and self.gamma >= 0):
-            raise InputError(f"gamma must be finite and >= 0, got {gamma}")
-        self.max_iter = None if max_iter is None else int(max_iter)
-        self.tol, self.constraint_tol = float(tol), float(constraint_tol)
-        self.metric, self.jerk_weight = metric, float(jerk_weight)
+    def _trajopt_init(self, gamma: float | None, solver: str | SolverOptions, metric: str, jerk_weight: float,
+                      obstacles: dict[str, Any] | None) -> None:
+        """Check and store the options once: ``gamma`` (None: DEFAULT_GAMMA), ``solver`` (an options object
+        after this), ``metric``, the extra terms' settings."""
+        self.gamma = check_gamma(DEFAULT_GAMMA if gamma is None else gamma)
+        self.solver = solver_options(solver)
+        self.metric = check_metric(metric)
+        self.jerk_weight = float(jerk_weight)
         self.obstacles = dict(obstacles) if obstacles else None
-        self._last_solver = None
 
     def _terms(self, model: Any) -> list[Any]:
         from humanpred.trajopt.terms import Jerk, SphereObstacles, frame_coords
@@ -74,17 +50,14 @@ class _TrajOptMixin:
         return terms
 
     def _solve(self, past: np.ndarray, steps: int, goal_term: Any, model: Any) -> PredictionResult:
-        from humanpred.dynamics.base import goal_informed
         from humanpred.trajopt.problem import TrajOptProblem
         from humanpred.trajopt.solve import solve
 
         problem = TrajOptProblem(
-            goal_informed(self.dynamics), past, steps, gamma=self.gamma, goal=goal_term, terms=self._terms(model),
+            self.dynamics.goal_informed(), past, steps, gamma=self.gamma, goal=goal_term, terms=self._terms(model),
             metric=self.metric,
         )
-        res = solve(problem, solver=self.solver, max_iter=self.max_iter, tol=self.tol,
-                    constraint_tol=self.constraint_tol)
-        self._last_solver = res
+        res = solve(problem, self.solver)
         return PredictionResult(states=res.states, solver=res, timings={
             "solve_s": res.time_s, "gp_s": res.gp_time_s, "kinematics_s": res.kinematics_time_s,
             "qp_s": res.qp_time_s})
@@ -105,9 +78,9 @@ class GPTrajOpt(_TrajOptMixin, GPMultistep):
 
     Args:
         gamma: variance weight of eq. (5) (default :data:`humanpred.trajopt.DEFAULT_GAMMA`).
-        solver: "sqp" (default, the structured SQP) or "slsqp" (the paper's SLSQP).
-        max_iter, tol, constraint_tol: solver iterations (None: the solver's default, 100 SQP / 200 SLSQP),
-            SLSQP's ftol, the accepted constraint violation.
+        solver: the solver and its options: :class:`humanpred.trajopt.SQP` (default ``SQP()``, the structured
+            SQP) or :class:`humanpred.trajopt.SLSQP` (the paper's SLSQP), or ``"sqp"`` / ``"slsqp"`` for their
+            defaults; stored as the options object (``.solver``).
         metric: ``"normalized"`` (residuals in the GP's output units) or ``"state"``.
         jerk_weight: weight of the optional squared-jerk term (0: off).
         obstacles: optional {"centers": (n, 3), "radii": (n,), "frames": (...)} spheres the wrist and elbow
@@ -122,19 +95,16 @@ class GPTrajOpt(_TrajOptMixin, GPMultistep):
         representation: str = "state",
         history: int = 10,
         gamma: float | None = None,
-        max_iter: int | None = None,
-        tol: float = 1e-6,
-        constraint_tol: float = 1e-6,
+        solver: str | SolverOptions = "sqp",
         metric: str = "normalized",
         jerk_weight: float = 0.0,
         obstacles: dict[str, Any] | None = None,
-        solver: str = "sqp",
         **options: Any,
     ) -> None:
         if representation == "joint_angles":
             raise InputError("gp_trajopt works in state space; use ja_trajopt for joint_angles data")
         super().__init__(representation, history, **options)
-        self._trajopt_init(gamma, max_iter, tol, constraint_tol, metric, jerk_weight, obstacles, solver)
+        self._trajopt_init(gamma, solver, metric, jerk_weight, obstacles)
 
     def _predict_result(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> PredictionResult:
         from humanpred.trajopt.terms import state_goal
@@ -160,20 +130,17 @@ class JointAngleTrajOpt(_TrajOptMixin, GPMultistep):
         representation: str = "joint_angles",
         history: int = 10,
         gamma: float | None = None,
-        max_iter: int | None = None,
-        tol: float = 1e-6,
-        constraint_tol: float = 1e-6,
+        solver: str | SolverOptions = "sqp",
         metric: str = "normalized",
         jerk_weight: float = 0.0,
         obstacles: dict[str, Any] | None = None,
         model: Any = None,
-        solver: str = "sqp",
         **options: Any,
     ) -> None:
         if representation != "joint_angles":
             raise InputError(f"ja_trajopt works on joint_angles data, not {representation!r}; use gp_trajopt")
         super().__init__(representation, history, **options)
-        self._trajopt_init(gamma, max_iter, tol, constraint_tol, metric, jerk_weight, obstacles, solver)
+        self._trajopt_init(gamma, solver, metric, jerk_weight, obstacles)
         self.model = model
 
     def _predict_result(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> PredictionResult:

@@ -1,8 +1,9 @@
 """Trajectory optimisation of eq. (5): the problem (immutable), its cost and constraint terms, the solvers
-(structured SQP by default, SLSQP as in the paper)."""
+(structured SQP by default, SLSQP as in the paper) and their options (:class:`SQP`, :class:`SLSQP`)."""
 
 from __future__ import annotations
 
+from humanpred.trajopt.options import SLSQP, SQP, SolverOptions  # noqa: F401
 from humanpred.trajopt.problem import (  # noqa: F401
     CONSTANT_SD,
     DEFAULT_GAMMA,
@@ -18,8 +19,11 @@ from humanpred.trajopt.terms import (  # noqa: F401
     CoordinateBlocks,
     CostTerm,
     CurvatureBlocks,
+    DynamicsTerm,
     EqualityConstraint,
     GoalConstraint,
+    GPMean,
+    GPVariance,
     InequalityConstraint,
     Jerk,
     SphereObstacles,
@@ -37,13 +41,19 @@ __all__ = [
     "CurvatureBlocks",
     "DEFAULT_GAMMA",
     "DEFAULT_REGULARIZATION",
+    "DynamicsTerm",
     "EqualityConstraint",
+    "GPMean",
+    "GPVariance",
     "GoalConstraint",
     "InequalityConstraint",
     "Jerk",
     "METRICS",
     "REACH_MARGIN_M",
+    "SLSQP",
     "SOLVERS",
+    "SQP",
+    "SolverOptions",
     "SphereObstacles",
     "StateGoal",
     "TrajOptProblem",

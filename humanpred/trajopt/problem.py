@@ -11,12 +11,13 @@ one-step change for the relative representation, of the state for the absolute o
 in the GP's normalised output units like the variance (also dimensionless, eq. 3), and joint angles and
 metres mix without an arbitrary exchange rate. ``metric="state"`` uses u = 1 (plain state units).
 
-The gradient of every window (the mean's vector-Jacobian product ``predict_next_vjp`` where the dynamics
-have one, else ``predict_next_with_gradients``; through the representation and the normalisation) is scattered
-onto the up to T states the window contains; all D windows go to the GP in one batched call per evaluation.
-:meth:`TrajOptProblem.gauss_newton` gives the same gradient (from the full Jacobian) with the Gauss-Newton
-curvature blocks of the mean residuals (each touches T + 1 consecutive states), which the SQP solver assembles
-into a block-banded Hessian.
+The mean and the variance are :class:`~humanpred.trajopt.terms.dynamics.GPMean` and
+:class:`~humanpred.trajopt.terms.dynamics.GPVariance`, cost terms like the jerk: the problem composes them with
+the extra terms. Their gradient (the mean's vector-Jacobian product, through the representation and the
+normalisation) is scattered onto the up to T states each window contains; all D windows go to the dynamics in
+one batched call per evaluation. :meth:`TrajOptProblem.gauss_newton` gives the same gradient (from the full
+Jacobian) with the Gauss-Newton curvature blocks of the mean residuals (each touches T + 1 consecutive
+states), which the SQP solver assembles into a block-banded Hessian.
 
 Decision coordinates: coordinates that are constant in the GP's training data (output SD below
 ``CONSTANT_SD``, e.g. the pelvis of the synthetic reaches) and, whenever a term uses the human model, the
@@ -28,10 +29,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from humanpred.dynamics.base import DifferentiableDynamics
 from humanpred.errors import InputError, NotFittedError, UnknownNameError
 from humanpred.trajopt.result import PhaseClock
 from humanpred.trajopt.terms.base import (
@@ -42,19 +44,25 @@ from humanpred.trajopt.terms.base import (
     EqualityConstraint,
     InequalityConstraint,
 )
+from humanpred.trajopt.terms.dynamics import (
+    DynamicsTerm,
+    GPMean,
+    GPVariance,
+    check_gamma,
+    dynamics_curvature,
+    dynamics_value_and_grad,
+    windows_of,
+)
 from humanpred.trajopt.terms.goals import REACH_MARGIN_M, GoalConstraint
 
 if TYPE_CHECKING:
-    from humanpred.dynamics.base import DifferentiableDynamics
     from humanpred.kinematics.model import HumanModel
 
-__all__ = ["TrajOptProblem", "DEFAULT_GAMMA", "METRICS", "DEFAULT_REGULARIZATION", "CONSTANT_SD"]
+__all__ = ["TrajOptProblem", "DEFAULT_GAMMA", "METRICS", "DEFAULT_REGULARIZATION", "CONSTANT_SD", "check_gamma",
+           "check_metric", "check_differentiable"]
 
-#: Default variance weight gamma of eq. (5). Measured (issue 4, horizon 30, GP on 300 windows): the mean error
-#: hardly depends on it - 1-D synthetic data 0.00945 / 0.00944 / 0.00943 / 0.00935 and synthetic wrist reaches
-#: 0.00613 / 0.00613 / 0.00615 / 0.00641 m for gamma = 0 / 0.1 / 1 / 10 - because the latent variance (normalised
-#: units, small near the training data) is small beside the mean term, while gamma = 10 needs up to 4x more
-#: SLSQP iterations on the reaches. 0.1 keeps a weak preference for well-supported windows at no cost in accuracy.
+#: Default variance weight gamma of eq. (5): a weak preference for windows the GP knows, small beside the mean
+#: term (normalised units), so that the errors hardly depend on it while larger weights cost solver iterations.
 DEFAULT_GAMMA = 0.1
 METRICS = ("normalized", "state")
 #: Weight of the weak pull of the scaled increments towards the rollout's (see TrajOptProblem).
@@ -63,6 +71,31 @@ DEFAULT_REGULARIZATION = 1e-3
 CONSTANT_SD = 1e-6
 
 _NO_CLOCK = PhaseClock()  # for calls from outside a solve (timings discarded)
+
+
+def check_metric(metric: str) -> str:
+    """``metric`` if it is one of :data:`METRICS`, else UnknownNameError."""
+    if metric not in METRICS:
+        raise UnknownNameError("metric", metric, METRICS)
+    return metric
+
+
+def _protocol_members(protocol: type) -> list[str]:
+    """The public members (methods, properties, attributes) a Protocol class and its parent protocols declare."""
+    names: set[str] = set()
+    for klass in protocol.__mro__[: protocol.__mro__.index(Protocol)]:
+        names |= {n for n in (*vars(klass), *vars(klass).get("__annotations__", {})) if not n.startswith("_")}
+    return sorted(names)
+
+
+def check_differentiable(dynamics: object) -> None:
+    """InputError naming what is missing unless ``dynamics`` is a :class:`DifferentiableDynamics` (eq. 5 needs
+    the mean and variance with their derivatives; the LSTM has none)."""
+    if isinstance(dynamics, DifferentiableDynamics):
+        return
+    missing = [n for n in _protocol_members(DifferentiableDynamics) if not hasattr(dynamics, n)]
+    raise InputError(f"trajectory optimisation needs a DifferentiableDynamics (e.g. GPDynamics); "
+                     f"{type(dynamics).__name__} lacks {', '.join(missing)}")
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -97,7 +130,8 @@ class TrajOptProblem:
             Its minimum is the rollout, so with gamma = 0 and no constraint the optimum is still the rollout.
 
     Derived attributes (read-only): ``T``, ``dim``, ``window`` (T, d), ``free`` (d,) bool, ``scale`` (d,),
-    ``ref`` (d,) the last observed state, ``model``, ``lower``, ``upper``, ``rollout`` (D, d).
+    ``ref`` (d,) the last observed state, ``model``, ``lower``, ``upper``, ``rollout`` (D, d),
+    ``dynamics_terms`` (:class:`GPMean`, :class:`GPVariance` of ``gamma``).
     """
 
     dynamics: DifferentiableDynamics
@@ -121,11 +155,13 @@ class TrajOptProblem:
     lower: np.ndarray = field(init=False, repr=False)
     upper: np.ndarray = field(init=False, repr=False)
     rollout: np.ndarray = field(init=False, repr=False)
+    dynamics_terms: tuple[DynamicsTerm, ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731  (frozen: derived fields, once)
         dyn = self.dynamics
-        if not getattr(dyn, "is_fitted", False):
+        check_differentiable(dyn)
+        if not dyn.is_fitted:
             raise NotFittedError("the dynamics are not fitted; call fit(trajectories) first")
         T, d = int(dyn.history), int(dyn.dim_)
         past = np.asarray(self.past, dtype=np.float64)
@@ -135,10 +171,8 @@ class TrajOptProblem:
             raise InputError("past states contain NaN or inf")
         if int(self.horizon) != self.horizon or self.horizon < 1:
             raise InputError(f"horizon must be a positive integer, got {self.horizon!r}")
-        if not (np.isfinite(self.gamma) and self.gamma >= 0):
-            raise InputError(f"gamma must be finite and >= 0, got {self.gamma}")
-        if self.metric not in METRICS:
-            raise UnknownNameError("metric", self.metric, METRICS)
+        put("gamma", check_gamma(self.gamma))
+        check_metric(self.metric)
         if not (np.isfinite(self.regularization) and self.regularization >= 0):
             raise InputError(f"regularization must be finite and >= 0, got {self.regularization}")
         if self.goal is not None and not isinstance(self.goal, GoalConstraint):
@@ -150,6 +184,7 @@ class TrajOptProblem:
         put("dim", d)
         put("horizon", int(self.horizon))
         put("terms", tuple(self.terms))
+        put("dynamics_terms", (GPMean(dyn), GPVariance(dyn, self.gamma)))
         put("window", _readonly(past[-T:]))
         for t in self.constraints():
             t.validate(d)
@@ -236,10 +271,8 @@ class TrajOptProblem:
         return self.rollout.copy()
 
     # ---- cost, eq. (5) -----------------------------------------------------------------------------
-    def _sequence(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        S = np.vstack([self.window, X])  # (T + D, d)
-        idx = np.arange(self.horizon)[:, None] + np.arange(self.T)[None, :]
-        return S, S[idx]  # windows (D, T, d): w_k = S[k : k + T] predicts S[T + k] = X[k]
+    def _sequence(self, X: np.ndarray) -> np.ndarray:
+        return np.vstack([self.window, X])  # (T + D, d): the windows w_k = S[k : k + T] predict S[T + k] = X[k]
 
     def _regularization(self, X: np.ndarray) -> tuple[float, np.ndarray]:
         """rho * ||z - z_rollout||^2 and its gradient w.r.t. X (D, d); z_k = Y_k - Y_{k-1}, Y_{-1} = 0."""
@@ -253,12 +286,11 @@ class TrajOptProblem:
     def cost_terms(self, X: np.ndarray, clock: PhaseClock = _NO_CLOCK) -> dict[str, float]:
         """{"mean", "variance", extra term names..., "regularization"} of states X (D, d); one GP call."""
         X = np.asarray(X, dtype=np.float64)
-        S, W = self._sequence(X)
+        S = self._sequence(X)
         with clock.phase("gp"):
-            mean, var = self.dynamics.predict_next(W)
+            mean, var = self.dynamics.predict_next(windows_of(S, self.T))
         clock.n_fev += 1
-        R = (X - mean) / self.scale
-        out = {"mean": float(np.sum(R * R)), "variance": float(self.gamma * var.sum())}
+        out = {t.name: t.value(X, mean, var, self.scale) for t in self.dynamics_terms}
         for t in self.cost_terms_extra():
             out[t.name] = out.get(t.name, 0.0) + t.value_and_grad(S, self.T, self.scale)[0]
         if self.regularization > 0:
@@ -283,9 +315,9 @@ class TrajOptProblem:
                      ) -> tuple[float, np.ndarray, list[CurvatureBlocks | CoordinateBlocks]]:
         """V(X), dV/dX (D, d) and PSD curvature blocks (of S rows): the mean residuals' Gauss-Newton blocks
         (each over T + 1 states), the regularization's (exact), and the extra cost terms'. The variance term
-        adds ``variance_curvature`` times its dynamics' PSD curvature model (``variance_curvature(var)``,
-        e.g. :meth:`humanpred.dynamics.GPDynamics.variance_curvature`) where it has one, else none (its exact
-        curvature is not PSD in general; zero is). The GP mean's Jacobian is exact (float64) here."""
+        adds ``variance_curvature`` times its dynamics' PSD curvature model
+        (:meth:`humanpred.dynamics.GPDynamics.variance_curvature`; its exact curvature is not PSD in general).
+        The GP mean's Jacobian is exact (float64) here."""
         val, G, blocks, _ = self._evaluate(np.asarray(X, dtype=np.float64), clock, True, variance_curvature)
         return val, G, blocks
 
@@ -293,38 +325,22 @@ class TrajOptProblem:
                          variance_curvature: float = 0.0) -> list[CurvatureBlocks | CoordinateBlocks]:
         """The curvature blocks of :meth:`gauss_newton` alone, for a solver that has the cost and gradient at X
         already (:meth:`cost_grad_variance`, whose variances ``var`` (D,) it takes). The GP mean's Jacobian comes
-        from the dynamics' ``predict_next_mean_jacobian`` where it has one (a float32 product where the GP's
-        weights keep its rounding <= 1e-4 relative: a model needs no more, and the gradient stays exact), else
-        from ``predict_next_with_gradients``."""
-        X = np.asarray(X, dtype=np.float64)
-        S, W = self._sequence(X)
-        jac = getattr(self.dynamics, "predict_next_mean_jacobian", None)
+        from the dynamics' ``predict_next_mean_jacobian`` (a float32 product where the GP's weights keep its
+        rounding <= 1e-4 relative: a model needs no more, and the gradient stays exact)."""
+        S = self._sequence(np.asarray(X, dtype=np.float64))
         with clock.phase("gp"):
-            dmean = jac(W)[1] if jac is not None else self.dynamics.predict_next_with_gradients(W)[2]
+            dmean = self.dynamics.predict_next_mean_jacobian(windows_of(S, self.T))[1]
         clock.n_jev += 1
         return self._blocks(S, dmean, var, variance_curvature)
 
     def _evaluate(self, X: np.ndarray, clock: PhaseClock, curvature: bool, variance_curvature: float = 0.0
                   ) -> tuple[float, np.ndarray, list[CurvatureBlocks | CoordinateBlocks], np.ndarray]:
-        S, W = self._sequence(X)
-        T, D = self.T, self.horizon
-        vjp = None if curvature else getattr(self.dynamics, "predict_next_vjp", None)
+        S = self._sequence(X)
+        T = self.T
         with clock.phase("gp"):
-            if vjp is not None:  # the gradient alone: the mean's Jacobian contracted with -2 R / u^2
-                mean, var, GWm, dvar = vjp(W, lambda m, v: -2.0 * (X - m) / self.scale**2)
-            else:
-                mean, var, dmean, dvar = self.dynamics.predict_next_with_gradients(W)
+            val, gS, var, dmean = dynamics_value_and_grad(self.dynamics_terms, self.dynamics, S, T, self.scale,
+                                                          jacobian=curvature)
         clock.n_jev += 1
-        R = (X - mean) / self.scale  # (D, d)
-        val = float(np.sum(R * R) + self.gamma * var.sum())
-        Rs = R / self.scale
-        gS = np.zeros_like(S)
-        gS[T:] = 2.0 * Rs  # d/ds_{t+k+1} of its own residual
-        if vjp is None:
-            GWm = -2.0 * np.einsum("ki,kitj->ktj", Rs, dmean)
-        GW = GWm + self.gamma * dvar  # d/dw_k (D, T, d)
-        for t in range(T):  # w_k[t] = S[k + t]
-            gS[t : t + D] += GW[:, t]
         for term in self.cost_terms_extra():
             v, g = term.value_and_grad(S, T, self.scale)
             val += v
@@ -334,7 +350,7 @@ class TrajOptProblem:
             v, g = self._regularization(X)
             val += v
             G = G + g
-        blocks = self._blocks(S, dmean, var, variance_curvature) if curvature else []
+        blocks = self._blocks(S, dmean, var, variance_curvature) if dmean is not None else []
         return val, G, blocks, var
 
     def _blocks(self, S: np.ndarray, dmean: np.ndarray, var: np.ndarray, variance_curvature: float
@@ -342,14 +358,7 @@ class TrajOptProblem:
         """The curvature blocks of states S (T + D, d) from the GP mean's Jacobian dmean (D, d, T, d) and the
         variances var (D,) of its D windows (see :meth:`gauss_newton`)."""
         T, D, d = self.T, self.horizon, self.dim
-        # residual k = (S[T + k] - m(S[k : k + T])) / u over S[k : k + T + 1]
-        Jm = np.empty((D, d, T + 1, d))
-        Jm[:, :, :T, :] = -dmean / self.scale[None, :, None, None]
-        Jm[:, :, T, :] = np.eye(d) / self.scale[:, None]
-        blocks: list[CurvatureBlocks | CoordinateBlocks] = [CurvatureBlocks(np.arange(D), Jm)]
-        vc = getattr(self.dynamics, "variance_curvature", None)
-        if vc is not None and self.gamma > 0 and variance_curvature > 0:  # window k: S[k : k + T]
-            blocks.append(CoordinateBlocks(np.arange(D), variance_curvature * self.gamma * vc(var)))
+        blocks = dynamics_curvature(self.dynamics_terms, dmean, var, T, self.scale, variance_curvature)
         for term in self.cost_terms_extra():
             c = term.curvature(S, T, self.scale)
             if c is not None:
@@ -392,9 +401,7 @@ class TrajOptProblem:
     def unreachable(self) -> str | None:
         """Why the goal cannot be met (the goal's up-front reach check), or None. The check is made from the
         last observed state and, where that refuses, from the last state of the GP rollout: the dynamics
-        carry the body towards the goal within the horizon (measured on HDM05 grabHighR, ``arm``, D = 30:
-        the true wrist 0.25 s ahead lay up to 0.25 m beyond the reach from the last observed shoulder, which
-        refused 22 of 40 true goals; from the rollout's shoulder, none)."""
+        carry the body (the shoulder) towards the goal within the horizon."""
         if self.goal is None:
             return None
         reason = self.goal.unreachable(self.ref, self.reach_margin, self.free)

@@ -45,7 +45,7 @@ class TrajOptResult:
             multipliers of the wrong sign count), and kkt_tolerance the stopping test's bound on it.
         time_s: wall time; gp_time_s (dynamics), kinematics_time_s (constraints: FK, Jacobians), qp_time_s
             (the solver's own work: SLSQP's internals, or the SQP's banded QPs) split it; solver_time_s is
-            everything but GP and kinematics (kept for earlier callers); times holds the same by phase.
+            everything but GP and kinematics; times holds the same by phase.
         gradient_noise: SQP only: the measured rounding noise of the cost gradient where the steps fell below
             the cost's noise (0: not measured); a solve whose KKT residual is within twice of it is reported
             as converged, and ``message`` says that the strict test was unmet.

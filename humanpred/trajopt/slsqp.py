@@ -17,6 +17,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from humanpred.trajopt.optimality import kkt_residual, make_result, scaled_gradient, scaled_jacobian
+from humanpred.trajopt.options import SLSQP
 from humanpred.trajopt.problem import TrajOptProblem
 from humanpred.trajopt.result import PhaseClock, TrajOptResult
 from humanpred.trajopt.terms.base import ConstraintTerm
@@ -119,21 +120,22 @@ def final_kkt(problem: TrajOptProblem, X: np.ndarray, clock: PhaseClock) -> floa
     return kkt_residual(problem, X, scaled_gradient(problem, G), A, C, problem.residuals(X, ineq, clock))[0]
 
 
-def solve_slsqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, tol: float, constraint_tol: float,
-                analytic: bool, limit_margin: float, kkt_tol: float, clock: PhaseClock, t_start: float,
-                initial_cost: float) -> TrajOptResult:
-    """SLSQP from feasible-in-bounds states X0 (D, d); see :func:`humanpred.trajopt.solve.solve`."""
+def solve_slsqp(problem: TrajOptProblem, X0: np.ndarray, options: SLSQP, *, kkt_tol: float, clock: PhaseClock,
+                t_start: float, initial_cost: float) -> TrajOptResult:
+    """SLSQP from feasible-in-bounds states X0 (D, d) with ``options``; see :func:`humanpred.trajopt.solve.solve`.
+    ``kkt_tol`` is the reported KKT tolerance (SLSQP stops by ``options.tol``)."""
+    max_iter, constraint_tol, analytic = options.max_iter, options.constraint_tol, options.analytic
     ev = SLSQPEvaluator(problem, clock)
     # joint limits: linear inequalities for the coordinates that come near a bound; a coordinate that
     # ends up beyond its bound joins them and SLSQP runs again from where it stopped
-    limit_joints = problem.near_limits(X0, limit_margin)
+    limit_joints = problem.near_limits(X0, options.limit_margin)
     z = ev.variables(X0)
     n_iter, res = 0, None
     for _ in range(3):
         fun, jac = (ev.fun, ev.grad) if analytic else (ev.fun, None)
         res = minimize(
             fun, z, jac=jac, method="SLSQP", constraints=ev.scipy_constraints(analytic, limit_joints),
-            options={"maxiter": max(int(max_iter) - n_iter, 1), "ftol": tol},
+            options={"maxiter": max(int(max_iter) - n_iter, 1), "ftol": options.tol},
         )
         n_iter += int(res.nit)
         if not np.all(np.isfinite(res.x)):

@@ -1,9 +1,11 @@
-"""``solve(problem, solver="sqp"|"slsqp")``: minimise eq. (5) subject to the problem's constraints.
+"""``solve(problem, solver)``: minimise eq. (5) subject to the problem's constraints.
 
 Build the problem as data, then solve it::
 
     problem = TrajOptProblem(dynamics, past, horizon=30, gamma=0.1, goal=WristGoal(target))
-    result = solve(problem)          # TrajOptResult: states (D, d), success, message, costs, violation, times
+    result = solve(problem)                      # SQP(): TrajOptResult with states (D, d), success, costs, ...
+    result = solve(problem, SQP(memory=0))       # options as a value (humanpred.trajopt.options)
+    result = solve(problem, "slsqp")             # a solver's name: its default options
 
 Each call owns its caches and clocks; the problem is never modified, so one problem may be solved by both
 solvers (or from several starts) and the results compared.
@@ -16,93 +18,64 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from humanpred.errors import InputError, UnknownNameError
+from humanpred.errors import InputError
 from humanpred.kinematics.tracking import track_positions
 from humanpred.trajopt.optimality import make_result, scaled_gradient
+from humanpred.trajopt.options import SOLVERS, SQP, SolverOptions, solver_options
 from humanpred.trajopt.problem import TrajOptProblem
 from humanpred.trajopt.result import PhaseClock, TrajOptResult
 from humanpred.trajopt.slsqp import solve_slsqp
-from humanpred.trajopt.sqp import short_horizon_defaults, solve_sqp
+from humanpred.trajopt.sqp import solve_sqp
 from humanpred.trajopt.terms.goals import StateGoal
 
 __all__ = ["solve", "blend_to_goal", "SOLVERS"]
 
-SOLVERS = ("sqp", "slsqp")
 
-
-def solve(
-    problem: TrajOptProblem,
-    solver: str = "sqp",
-    x0: np.ndarray | None = None,
-    max_iter: int | None = None,
-    tol: float = 1e-6,
-    constraint_tol: float = 1e-6,
-    analytic: bool = True,
-    limit_margin: float = 0.1,
-    kkt_rtol: float = 1e-6,
-    qp: str = "auto",
-    memory: int = 2,
-    reuse_step: float | None = None,
-    variance_curvature: float | None = None,
-) -> TrajOptResult:
+def solve(problem: TrajOptProblem, solver: str | SolverOptions = "sqp", x0: np.ndarray | None = None
+          ) -> TrajOptResult:
     """Minimise eq. (5) subject to the problem's constraints.
 
     Args:
         problem: the :class:`TrajOptProblem`.
-        solver: ``"sqp"`` (default: the structured SQP of :mod:`humanpred.trajopt.sqp`) or ``"slsqp"``
-            (scipy's SLSQP, the paper's).
+        solver: the solver and its options: :class:`~humanpred.trajopt.options.SQP` (the structured SQP of
+            :mod:`humanpred.trajopt.sqp`) or :class:`~humanpred.trajopt.options.SLSQP` (scipy's SLSQP, the
+            paper's), or ``"sqp"`` (default) / ``"slsqp"`` for their default options. An SQP's
+            ``reuse_step`` / ``variance_curvature`` left None take
+            :func:`humanpred.trajopt.sqp.short_horizon_defaults` of the horizon.
         x0: initial states (D, d); default the gp_multistep rollout (:meth:`TrajOptProblem.initial_states`).
-        max_iter: iterations (default 100 for SQP, 200 for SLSQP).
-        tol: SLSQP's ``ftol`` (cost is dimensionless with the default metric).
-        constraint_tol: largest accepted constraint violation (metres, state units) for success.
-        analytic: SLSQP only: analytic gradients and constraint Jacobians; False lets SLSQP use finite
-            differences (for the speed benchmark).
-        limit_margin: SLSQP only: coordinates of the initialisation closer than this (state units: rad, m)
-            to a bound get their limits as constraints from the start; others join if the solution passes one.
-        kkt_rtol: SQP's stopping test ||grad L||_inf <= kkt_rtol * max(1, ||grad V(X0)||_inf) (scaled
-            states); reported (``kkt_residual``, ``kkt_tolerance``) for SLSQP too.
-        qp: SQP only: "auto", "banded" or "osqp" (see :func:`humanpred.trajopt.sqp.solve_sqp`).
-        memory: SQP only: secant pairs that correct the Gauss-Newton model (0: plain Gauss-Newton; see
-            :func:`humanpred.trajopt.sqp.secant_correction`).
-        reuse_step: SQP only: keep the Gauss-Newton model across full steps no longer than this near the
-            goal (scaled units; 0: a new model at every iterate; see :data:`humanpred.trajopt.sqp.REUSE_STEP`).
-        variance_curvature: SQP only: weight of the variance term's curvature model in the Hessian (0: plain
-            Gauss-Newton; see :data:`humanpred.trajopt.sqp.VARIANCE_CURVATURE`).
-            For both, None: :func:`humanpred.trajopt.sqp.short_horizon_defaults` of the horizon (0.1 and 0.1 up to
-            30 steps, else 0 and 0: measured to help at D = 30, not at D = 120).
 
     BLAS runs single-threaded inside the solve: SLSQP makes thousands of small matrix calls, and a second
-    BLAS thread spinning on each made ``humanpred demo`` 6x slower here (247 s vs 40 s on 2 cores).
+    BLAS thread spinning on each slows them several times over on a shared machine.
     """
-    if solver not in SOLVERS:
-        raise UnknownNameError("solver", solver, SOLVERS)
+    opts = solver_options(solver)
     with threadpool_limits(limits=1, user_api="blas"):
         t_start = time.perf_counter()
         clock = PhaseClock()
-        X0 = problem.initial_states() if x0 is None else np.asarray(x0, dtype=np.float64).copy()
-        if X0.shape != (problem.horizon, problem.dim) or not np.all(np.isfinite(X0)):
-            raise InputError(f"x0 must be finite ({problem.horizon}, {problem.dim}), got {X0.shape}")
-        X0[:, ~problem.free] = problem.ref[~problem.free]
-        X0 = np.clip(X0, problem.lower, problem.upper)
+        X0 = _start(problem, x0)
         initial_cost = problem.cost(X0, clock)
         reason = problem.unreachable()
         if reason is not None:
-            _, G = problem.cost_and_grad(X0)
-            kkt_tol = kkt_rtol * max(1.0, float(np.abs(scaled_gradient(problem, G)).max(initial=0.0)))
-            return make_result(problem, X0, X0, initial_cost, False, reason, 0, clock, t_start, constraint_tol,
-                               solver, float("nan"), kkt_tol)
-        if solver == "sqp":
-            reuse, vc = short_horizon_defaults(problem.horizon)
-            return solve_sqp(problem, X0, max_iter=100 if max_iter is None else int(max_iter),
-                             constraint_tol=constraint_tol, kkt_rtol=kkt_rtol, clock=clock, t_start=t_start,
-                             initial_cost=initial_cost, qp=qp, memory=int(memory),
-                             reuse_step=reuse if reuse_step is None else float(reuse_step),
-                             variance_curvature=vc if variance_curvature is None else float(variance_curvature))
-        _, G = problem.cost_and_grad(X0)
-        kkt_tol = kkt_rtol * max(1.0, float(np.abs(scaled_gradient(problem, G)).max(initial=0.0)))
-        return solve_slsqp(problem, X0, max_iter=200 if max_iter is None else int(max_iter), tol=tol,
-                           constraint_tol=constraint_tol, analytic=analytic, limit_margin=limit_margin,
-                           kkt_tol=kkt_tol, clock=clock, t_start=t_start, initial_cost=initial_cost)
+            return make_result(problem, X0, X0, initial_cost, False, reason, 0, clock, t_start, opts.constraint_tol,
+                               opts.name, float("nan"), _kkt_tolerance(problem, X0, opts.kkt_rtol))
+        if isinstance(opts, SQP):
+            return solve_sqp(problem, X0, opts, clock=clock, t_start=t_start, initial_cost=initial_cost)
+        return solve_slsqp(problem, X0, opts, kkt_tol=_kkt_tolerance(problem, X0, opts.kkt_rtol), clock=clock,
+                           t_start=t_start, initial_cost=initial_cost)
+
+
+def _kkt_tolerance(problem: TrajOptProblem, X0: np.ndarray, kkt_rtol: float) -> float:
+    """The stopping test's bound kkt_rtol * max(1, ||grad_Y V(X0)||_inf) (scaled states)."""
+    _, G = problem.cost_and_grad(X0)
+    return kkt_rtol * max(1.0, float(np.abs(scaled_gradient(problem, G)).max(initial=0.0)))
+
+
+def _start(problem: TrajOptProblem, x0: np.ndarray | None) -> np.ndarray:
+    """The initial states (D, d): x0 or the rollout, fixed coordinates held, clipped into the bounds."""
+    X0 = problem.initial_states() if x0 is None else np.asarray(x0, dtype=np.float64).copy()
+    if X0.shape != (problem.horizon, problem.dim) or not np.all(np.isfinite(X0)):
+        raise InputError(f"x0 must be finite ({problem.horizon}, {problem.dim}), got {X0.shape}")
+    X0[:, ~problem.free] = problem.ref[~problem.free]
+    return np.clip(X0, problem.lower, problem.upper)
 
 
 def blend_to_goal(problem: TrajOptProblem, X: np.ndarray, iterations: int = 50) -> np.ndarray:

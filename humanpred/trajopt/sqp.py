@@ -29,66 +29,53 @@ GP's weights allow it: :meth:`TrajOptProblem.curvature_blocks`; the band's assem
 built at an accepted point unless the step there was short (:data:`REUSE_STEP`), when the last model and its
 factorisation are kept.
 
-Stopping test (issue 12): ``||grad_Y L||_inf <= kkt_rtol * max(1, ||grad_Y V(X0)||_inf)`` (least-squares
+Stopping test: ``||grad_Y L||_inf <= kkt_rtol * max(1, ||grad_Y V(X0)||_inf)`` (least-squares
 multipliers, :func:`humanpred.trajopt.optimality.kkt_residual`) and constraint violation <= constraint_tol.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from humanpred.trajopt.band import SymBand, add_coordinate_blocks, sum_gram_blocks
 from humanpred.trajopt.optimality import kkt_residual, make_result, scaled_gradient, scaled_jacobian
+from humanpred.trajopt.options import SQP
 from humanpred.trajopt.problem import TrajOptProblem
 from humanpred.trajopt.qp import LowRank, QPSolution, solve_banded_qp, solve_osqp
 from humanpred.trajopt.result import PhaseClock, TrajOptResult
 from humanpred.trajopt.terms.base import CoordinateBlocks, CurvatureBlocks
 from humanpred.trajopt.terms.goals import GoalConstraint, StateGoal
 
-__all__ = ["solve_sqp", "assemble_hessian", "short_horizon_defaults"]
+__all__ = ["solve_sqp", "assemble_hessian", "short_horizon_defaults", "with_horizon_defaults", "secant_correction"]
 
-ARMIJO = 1e-4
-#: near the optimum the GP mean is noisier than the decrease a step predicts (an ill-conditioned kernel
-#: matrix: measured ~1e-10 in the cost of a D = 30 reach); a step predicting less than this (relative to
-#: max(1, merit)) is accepted if the merit grows by no more than the same (the gradients stay accurate)
+ARMIJO = 1e-4  # sufficient-decrease fraction of the l1 merit's predicted change (Nocedal & Wright, 18.3)
+#: a step predicting less decrease than this (relative to max(1, merit)) is accepted if the merit grows by no
+#: more: near the optimum the GP mean's rounding (an ill-conditioned kernel matrix) exceeds the decrease
 NOISE = 1e-9
-#: secant pairs are taken only from steps that start this close to the goal (m, state units): further out the
-#: FK's curvature and the joint limits entering the active set make them mislead (measured, HDM05 wrist goal,
-#: 24 windows at D = 30 / 5 at D = 120, mean SQP iterations: no pairs 8.8 / 30.4, pairs from every step
-#: 7.3 / -, from steps within 1e-2: 6.8 / 25.2, within 1e-3: 6.7 / 19.2)
+#: secant pairs come only from steps that start this close to the goal (m, state units), where the FK's
+#: curvature and the joint limits no longer mislead them; chosen by benchmarks/trajopt_speed.py
+#: (results/trajopt_speed.json, trajopt_speed_d120.json)
 SECANT_VIOLATION = 1e-3
 FD_STEP = 1e-6  # finite-difference step of the goal's Lagrangian curvature (state units)
-#: the longest step (scaled units, inf-norm) after which the SQP keeps the Gauss-Newton model: near the optimum
-#: the model barely changes between iterates, and the exact gradient (the GP mean's vector-Jacobian product,
-#: no Jacobian) and the secant pairs carry the change. The model's assembly and factorisation and the GP's
-#: Jacobian were two thirds of an iteration (measured, HDM05 ja_trajopt D = 30, 20 windows, median time per
-#: solve, one other job running: a new model every iterate 0.286 s, kept after steps <= 1e-2: 0.215 s,
-#: <= 1e-1: 0.195 s; iterations unchanged to within one)
+#: the longest step (scaled units, inf-norm) after which the Gauss-Newton model is kept: near the optimum it
+#: barely changes, and the exact gradient and the secant pairs carry the change; chosen by
+#: benchmarks/trajopt_speed.py (results/trajopt_speed.json)
 REUSE_STEP = 1e-1
-#: the weight of the variance term's curvature model in the SQP's Hessian, a fraction of the kernel's own
-#: curvature 2 w (a1 - var) (:meth:`humanpred.dynamics.GPDynamics.variance_curvature`; the exact Hessian's
-#: other terms cancel it to ~0.3x on its diagonal). Without it the Gauss-Newton model underestimates the
-#: curvature and full steps overshoot. It joins the model at the first step the merit does not accept in
-#: full. Measured on 20 windows at D = 30, mean SQP iterations (median): HDM05 ja_trajopt absolute windows,
-#: weight 0: 19.6 (15), always 0.1: 15.3 (13.5), from the first backtrack: 14.4 (12.5); relative windows
-#: 27.5 (20) / 17.2 (17.5) / 18.1 (16.5); the synthetic reaches 5.5 / 8.5 / 5.5. Always on, 0.03 gave 19.4
-#: (relative), 0.5 23.9 and 1 31.9 (absolute)
+#: weight of the variance term's PSD curvature model (:meth:`humanpred.dynamics.GPDynamics.variance_curvature`)
+#: in the Hessian, from the first step the merit does not accept in full: without it full steps overshoot;
+#: chosen by benchmarks/trajopt_speed.py (results/trajopt_speed.json, trajopt_speed_relative.json)
 VARIANCE_CURVATURE = 0.1
-#: the longest horizon (steps) for which :func:`short_horizon_defaults` keeps the Gauss-Newton model across short
-#: steps and turns the variance curvature on. Both were measured to help at D = 30 and not at D = 120, on the 1 s
-#: study's 30 windows (converged, median iterations): HDM05, a new model every iterate and no variance curvature
-#: 80 %, 79; models kept after steps <= 1e-2: 77 %, 78.5; <= 1e-1: 73 %, 78.5 (no faster); with the variance
-#: curvature from the first backtrack as well: 73 %, 78. The synthetic reaches: variance curvature off 60 %, 29;
-#: on 57 %, 84
+#: the longest horizon (steps) that gets :data:`REUSE_STEP` and :data:`VARIANCE_CURVATURE` by default (they help
+#: at D = 30, not at D = 120); chosen by benchmarks/trajopt_speed.py (results/trajopt_speed_d120.json)
 SHORT_HORIZON = 30
 
 
 def short_horizon_defaults(horizon: int) -> tuple[float, float]:
     """The defaults (reuse_step, variance_curvature) for a horizon of ``horizon`` steps: (:data:`REUSE_STEP`,
-    :data:`VARIANCE_CURVATURE`) up to :data:`SHORT_HORIZON` steps (0.25 s at 120 Hz), where they were measured to
-    help; (0, 0), a new plain Gauss-Newton model at every iterate, beyond."""
+    :data:`VARIANCE_CURVATURE`) up to :data:`SHORT_HORIZON` steps (0.25 s at 120 Hz); (0, 0), a new plain
+    Gauss-Newton model at every iterate, beyond."""
     if int(horizon) <= SHORT_HORIZON:
         return REUSE_STEP, VARIANCE_CURVATURE
     return 0.0, 0.0
@@ -151,8 +138,7 @@ def secant_correction(H: np.ndarray | SymBand, pairs: list[tuple[np.ndarray, np.
     y^T s is small; Nocedal & Wright, Procedure 18.2). H: the Gauss-Newton model (n, n) at the current
     iterate, PD; the pairs correct the curvature it leaves out (the GP mean's second derivatives times the
     residuals, the variance term's), which along eq. (5)'s nearly flat directions is of the same size as
-    what it keeps: without them the SQP converges only linearly there (measured: rate ~0.6 per iteration on
-    the HDM05 wrist goal)."""
+    what it keeps: without them the SQP converges only linearly there."""
     cols: list[np.ndarray] = []
     coef: list[float] = []
     for sv, yv in pairs:
@@ -199,8 +185,8 @@ def _merit_value(problem: TrajOptProblem, Y: np.ndarray, mu: float, clock: Phase
 
 def gradient_noise(problem: TrajOptProblem, pt: _Point, clock: PhaseClock, delta: float = 1e-9) -> float:
     """The rounding noise of dV/dY at pt: the change of the gradient under two random perturbations of size
-    ``delta`` (scaled units), whose true effect (~ H delta) is negligible. An ill-conditioned GP (e.g.
-    alpha1 ~ 1e4, beta ~ 1e8 after the hyperparameter fit) measured ~4e-6 on a D = 30 reach."""
+    ``delta`` (scaled units), whose true effect (~ H delta) is negligible; large for an ill-conditioned GP
+    (e.g. alpha1 ~ 1e4, beta ~ 1e8 after the hyperparameter fit)."""
     rng = np.random.default_rng(0)
     return max(float(np.abs(_evaluate(problem, pt.Y + delta * rng.standard_normal(pt.Y.size), clock, False).g
                             - pt.g).max()) for _ in range(2))
@@ -224,136 +210,195 @@ def _qp_step(problem: TrajOptProblem, pt: _Point, H: SymBand, dlo: np.ndarray, d
     return solve_osqp(Hd, pt.g, pt.A, -theta * pt.c_eq, dlo, dhi, pt.C, -c_in), sol is not None
 
 
-def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, *, max_iter: int, constraint_tol: float, kkt_rtol: float,
-              clock: PhaseClock, t_start: float, initial_cost: float, goal_curvature: bool = True,
-              qp: str = "auto", memory: int = 2, reuse_step: float = REUSE_STEP,
-              variance_curvature: float = VARIANCE_CURVATURE,
-              log: list[dict[str, float]] | None = None) -> TrajOptResult:
-    """SQP from in-bounds states X0 (D, d); see :func:`humanpred.trajopt.solve.solve`.
+@dataclass
+class _State:
+    """What the SQP carries from one iteration to the next."""
 
-    Args:
-        qp: "auto" (banded, OSQP as fallback), "banded" (no fallback) or "osqp" (every QP by OSQP).
-        memory: secant pairs of the last accepted steps that correct the Gauss-Newton model
-            (:func:`secant_correction`); 0: plain Gauss-Newton.
-        reuse_step: the next iterate keeps the Gauss-Newton model (and its banded factorisation) of this one
-            when the full QP step was taken undamped within ``SECANT_VIOLATION`` of the goal and moved no
-            scaled coordinate by more than this; 0: a new model at every iterate (see :data:`REUSE_STEP`).
-        variance_curvature: the weight of the variance term's PSD curvature model (see
-            :data:`VARIANCE_CURVATURE`); 0: none (plain Gauss-Newton).
-        log: if given, one dict per iteration is appended (cost, violation, KKT residual, step, damping).
+    pt: _Point
+    lo_y: np.ndarray  # (n,) bounds on the scaled states Y
+    hi_y: np.ndarray
+    vcur: float = 0.0  # the variance curvature's weight in the model: joins at the first backtracked step
+    mu: float = 0.0  # the l1 merit's penalty
+    nu: float = 0.0  # Levenberg-Marquardt damping
+    H0: SymBand | None = None  # the Gauss-Newton model (kept across short steps: REUSE_STEP)
+    warm: tuple[np.ndarray, np.ndarray] | None = None  # the last QP's active bounds
+    pairs: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # secant pairs, oldest first
+    history: list[float] = field(default_factory=list)  # KKT residuals of the feasible iterates
+    noise: float = 0.0  # the gradient's rounding noise, once measured (gradient_noise)
+    n_fallback: int = 0
+    n_models: int = 0
 
-    A step the merit rejects is shortened (backtracking to 1/16) and then retried with Levenberg-Marquardt
-    damping nu I added to the Hessian (nu x10 per retry; /4 after each full step), which keeps the
-    linearised goal from pulling the trajectory far along directions eq. (5) is flat in.
+
+def with_horizon_defaults(options: SQP, horizon: int) -> SQP:
+    """``options`` with ``reuse_step`` / ``variance_curvature`` left None set by :func:`short_horizon_defaults`."""
+    reuse, vc = short_horizon_defaults(horizon)
+    return replace(options, reuse_step=reuse if options.reuse_step is None else options.reuse_step,
+                   variance_curvature=vc if options.variance_curvature is None else options.variance_curvature)
+
+
+def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, options: SQP, *, clock: PhaseClock, t_start: float,
+              initial_cost: float, log: list[dict[str, float]] | None = None) -> TrajOptResult:
+    """SQP from in-bounds states X0 (D, d) with ``options`` (:class:`~humanpred.trajopt.options.SQP`; None
+    fields by :func:`with_horizon_defaults`); see :func:`humanpred.trajopt.solve.solve`. ``log``, if given,
+    gets one dict per iteration (cost, violation, KKT residual, step, damping).
+
+    Each iteration: the stopping test (:func:`_stop`), the model (:func:`_build_model`), a step
+    (:func:`_find_step`: a step the merit rejects is shortened, backtracking to 1/16, and then retried with
+    Levenberg-Marquardt damping nu I added to the Hessian, nu x10 per retry and /4 after each full step, which
+    keeps the linearised goal from pulling the trajectory far along directions eq. (5) is flat in).
     """
-    D, nf = problem.horizon, problem.n_free
-    lo_y = np.tile((problem.lower[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free], D)
-    hi_y = np.tile((problem.upper[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free], D)
-    vcur = 0.0  # the variance term's curvature model joins at the first step the merit does not accept in full
-    pt = _evaluate(problem, problem.to_scaled(X0).ravel(), clock, True, vcur)
-    kkt_tol = kkt_rtol * max(1.0, float(np.abs(pt.g).max(initial=0.0)))
-    mu, nu, n_fallback, n_models = 0.0, 0.0, 0, 0
-    H0: SymBand | None = None
-    warm: tuple[np.ndarray, np.ndarray] | None = None
-    pairs: list[tuple[np.ndarray, np.ndarray]] = []
-    msg, ok, it, noise, history = "", False, 0, 0.0, []
-    for it in range(max_iter + 1):
+    opts = with_horizon_defaults(options, problem.horizon)
+    lo_y = np.tile((problem.lower[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free],
+                   problem.horizon)
+    hi_y = np.tile((problem.upper[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free],
+                   problem.horizon)
+    st = _State(_evaluate(problem, problem.to_scaled(X0).ravel(), clock, True, 0.0), lo_y, hi_y)
+    kkt_tol = opts.kkt_rtol * max(1.0, float(np.abs(st.pt.g).max(initial=0.0)))
+    msg, ok, it = "", False, 0
+    for it in range(opts.max_iter + 1):
+        pt = st.pt
         kkt, lam_ls = kkt_residual(problem, pt.X, pt.g, pt.A, pt.C, pt.c_in)
         viol = max(float(np.abs(pt.c_eq).max(initial=0.0)), float(np.maximum(-pt.c_in, 0).max(initial=0.0)))
-        if viol <= constraint_tol:
-            history.append(kkt)
-        # stagnation: over the feasible iterates, the KKT residual fell by less than half in three iterations
-        stalled = len(history) > 3 and min(history[-3:]) > 0.5 * history[-4]
-        if log is not None:
-            log.append({"cost": pt.f, "violation": viol, "kkt": kkt, "nu": nu, "mu": mu, "noise": noise})
-        if viol <= constraint_tol and kkt <= kkt_tol:
-            ok, msg = True, "converged"
+        stop = _stop(problem, st, kkt, viol, kkt_tol, opts, it, clock, log)
+        if stop is not None:
+            ok, msg = stop
             break
-        if viol <= constraint_tol and stalled and not noise:  # measure the floor the gradient can reach
-            noise = gradient_noise(problem, pt, clock)
-        if viol <= constraint_tol and kkt <= max(kkt_tol, 2.0 * noise):
-            ok, msg = True, (f"converged to the noise floor of the dynamics' gradient: KKT residual {kkt:.2e} "
-                             f"<= 2 x noise {noise:.2e} (strict test {kkt_tol:.1e} unmet)")
-            break
-        if it == max_iter:
-            msg = (f"SQP did not converge in {max_iter} iterations (KKT residual {kkt:.2e} > {kkt_tol:.1e} or "
-                   f"violation {viol:.2e} > {constraint_tol:g})")
-            break
-        with clock.phase("qp"):
-            if pt.blocks is not None or H0 is None:  # else: the last iterate's model (and its factorisation)
-                if pt.blocks is None:
-                    pt = _with_model(problem, pt, clock, vcur)
-                assert pt.blocks is not None
-                H0 = assemble_hessian(problem, pt.blocks)
-                if goal_curvature:
-                    Hc = _goal_curvature(problem, pt.X[-1], lam_ls)
-                    if Hc is not None:
-                        H0.add_block(H0.n - nf, Hc)
-                H0.add_diagonal(1e-12 * max(1.0, float(np.abs(H0.diagonal()).max())))
-                n_models += 1
-            low = secant_correction(H0, pairs) if memory > 0 else None
-        dlo, dhi = lo_y - pt.Y, hi_y - pt.Y
-        new: _Point | None = None
-        theta = 1.0  # constraint relaxation: the QP asks for theta of the linearised goal correction
-        for _ in range(12):  # relaxation and damping retries
-            with clock.phase("qp"):
-                H = H0.copy().add_diagonal(nu) if nu > 0 else H0
-                sol, fell_back = _qp_step(problem, pt, H, dlo, dhi, qp, warm, theta, low)
-            n_fallback += fell_back
-            if not sol.ok:  # too many bounds in the way, or the goal out of reach: a shorter step, less goal
-                theta *= 0.5
-                nu = max(10 * nu, 1e-1)
-                continue
-            dy = sol.dx
-            mu = max(mu, 1.5 * float(np.abs(np.concatenate([sol.lam, sol.nu])).max(initial=0.0)) + 1e-8)
-            infeas = pt.infeasibility()
-            phi0 = pt.f + mu * infeas
-            dphi = float(pt.g @ dy) - mu * theta * infeas
-            slack = NOISE * max(1.0, abs(phi0)) if -dphi <= NOISE * max(1.0, abs(phi0)) else 0.0
-            trial = _evaluate(problem, np.clip(pt.Y + dy, lo_y, hi_y), clock, False)
-            if trial.f + mu * trial.infeasibility() <= phi0 + ARMIJO * dphi + slack:
-                new = trial
-            elif theta == 1.0 and qp != "osqp" and not pt.C.shape[0] and trial.c_eq.size:  # second-order corr.
-                with clock.phase("qp"):
-                    soc = solve_banded_qp(H, H.u, np.zeros_like(pt.g), pt.A, -trial.c_eq, dlo - dy, dhi - dy,
-                                          at_lo=sol.at_lo, at_hi=sol.at_hi, low_rank=low)
-                if soc.ok:
-                    Ys = np.clip(pt.Y + dy + soc.dx, lo_y, hi_y)
-                    if _merit_value(problem, Ys, mu, clock)[0] <= phi0 + ARMIJO * dphi:
-                        new = _evaluate(problem, Ys, clock, False)
-            alpha = 1.0
-            while new is None and alpha > 1.0 / 16:
-                alpha *= 0.5
-                if _merit_value(problem, pt.Y + alpha * dy, mu, clock)[0] <= phi0 + ARMIJO * alpha * dphi:
-                    new = _evaluate(problem, pt.Y + alpha * dy, clock, False)
-            if new is not None:
-                if log is not None:  # how the step was taken: its length, the bounds the QP held, retries
-                    log[-1].update(alpha=alpha, active=float((sol.at_lo | sol.at_hi).sum()), theta=theta)
-                warm = (sol.at_lo, sol.at_hi)
-                if memory > 0 and viol <= SECANT_VIOLATION:  # secant pair of grad L, at the QP's multipliers
-                    lam = sol.lam[: pt.A.shape[0]]
-                    yv = new.g - pt.g + (new.A - pt.A).T @ lam if lam.size else new.g - pt.g
-                    pairs = (pairs + [(new.Y - pt.Y, yv)])[-memory:]
-                nu = nu / 4 if alpha == 1.0 else nu
-                nu = 0.0 if nu < 1e-8 else nu
-                if new is not trial and vcur != variance_curvature:
-                    # the model overestimated the decrease: from here on it has the variance curvature
-                    vcur = variance_curvature
-                    new = _with_model(problem, new, clock, vcur)
-                elif not (new is trial and nu == 0.0 and viol <= SECANT_VIOLATION
-                          and float(np.abs(dy).max(initial=0.0)) <= reuse_step):
-                    # a new Gauss-Newton model, unless the full step was short and taken near the goal with
-                    # the undamped model: then the model barely changes (and the secant pairs follow it)
-                    new = _with_model(problem, new, clock, vcur)
-                break
-            nu = max(10 * nu, 1e-3)
+        low = _build_model(problem, st, lam_ls, opts, clock)
+        new, sol = _find_step(problem, st, low, viol, opts, clock, log)
         if new is None:
             msg = (f"QP failed: {sol.message}" if not sol.ok else
                    f"line search failed at iteration {it + 1} (KKT residual {kkt:.2e}, violation {viol:.2e})")
             break
-        pt = new
+        st.pt = new
+    pt = st.pt
     kkt = kkt_residual(problem, pt.X, pt.g, pt.A, pt.C, pt.c_in)[0]
-    res = make_result(problem, pt.X, X0, initial_cost, ok, msg, it, clock, t_start, constraint_tol, "sqp", kkt,
-                      kkt_tol, n_fallback=n_fallback)
-    res.gradient_noise, res.n_models = noise, n_models
+    res = make_result(problem, pt.X, X0, initial_cost, ok, msg, it, clock, t_start, opts.constraint_tol, "sqp", kkt,
+                      kkt_tol, n_fallback=st.n_fallback)
+    res.gradient_noise, res.n_models = st.noise, st.n_models
     return res
+
+
+def _stop(problem: TrajOptProblem, st: _State, kkt: float, viol: float, kkt_tol: float, opts: SQP, it: int,
+          clock: PhaseClock, log: list[dict[str, float]] | None) -> tuple[bool, str] | None:
+    """(success, message) when the SQP stops at this iterate, else None. Converged: feasible and the KKT
+    residual within kkt_tol, or, once the residual stalls (fell by less than half in three feasible
+    iterations), within twice the gradient's measured rounding noise. Not converged: ``max_iter`` reached."""
+    feasible = viol <= opts.constraint_tol
+    if feasible:
+        st.history.append(kkt)
+    h = st.history
+    stalled = len(h) > 3 and min(h[-3:]) > 0.5 * h[-4]
+    if log is not None:
+        log.append({"cost": st.pt.f, "violation": viol, "kkt": kkt, "nu": st.nu, "mu": st.mu, "noise": st.noise})
+    if feasible and kkt <= kkt_tol:
+        return True, "converged"
+    if feasible and stalled and not st.noise:  # measure the floor the gradient can reach
+        st.noise = gradient_noise(problem, st.pt, clock)
+    if feasible and kkt <= max(kkt_tol, 2.0 * st.noise):
+        return True, (f"converged to the noise floor of the dynamics' gradient: KKT residual {kkt:.2e} "
+                      f"<= 2 x noise {st.noise:.2e} (strict test {kkt_tol:.1e} unmet)")
+    if it == opts.max_iter:
+        return False, (f"SQP did not converge in {opts.max_iter} iterations (KKT residual {kkt:.2e} > "
+                       f"{kkt_tol:.1e} or violation {viol:.2e} > {opts.constraint_tol:g})")
+    return None
+
+
+def _build_model(problem: TrajOptProblem, st: _State, lam_ls: np.ndarray, opts: SQP, clock: PhaseClock
+                 ) -> LowRank | None:
+    """The banded Gauss-Newton model st.H0 at st.pt (unless the last one is kept: st.pt has no blocks), with
+    the goal's Lagrangian curvature; returns the secant correction of the pairs (or None)."""
+    with clock.phase("qp"):
+        if st.pt.blocks is not None or st.H0 is None:
+            if st.pt.blocks is None:
+                st.pt = _with_model(problem, st.pt, clock, st.vcur)
+            assert st.pt.blocks is not None
+            H0 = assemble_hessian(problem, st.pt.blocks)
+            if opts.goal_curvature:
+                Hc = _goal_curvature(problem, st.pt.X[-1], lam_ls)
+                if Hc is not None:
+                    H0.add_block(H0.n - problem.n_free, Hc)
+            st.H0 = H0.add_diagonal(1e-12 * max(1.0, float(np.abs(H0.diagonal()).max())))
+            st.n_models += 1
+        return secant_correction(st.H0, st.pairs) if opts.memory > 0 else None
+
+
+def _find_step(problem: TrajOptProblem, st: _State, low: LowRank | None, viol: float, opts: SQP,
+               clock: PhaseClock, log: list[dict[str, float]] | None) -> tuple[_Point | None, QPSolution]:
+    """The next iterate (None if every retry failed) and the last QP solution. Up to 12 tries: a QP that fails
+    halves theta (the fraction of the linearised constraint correction asked for) and raises the damping; a
+    step the line search rejects raises the damping."""
+    pt, H0 = st.pt, st.H0
+    assert H0 is not None
+    dlo, dhi = st.lo_y - pt.Y, st.hi_y - pt.Y
+    theta = 1.0
+    for _ in range(12):
+        with clock.phase("qp"):
+            H = H0.copy().add_diagonal(st.nu) if st.nu > 0 else H0
+            sol, fell_back = _qp_step(problem, pt, H, dlo, dhi, opts.qp, st.warm, theta, low)
+        st.n_fallback += fell_back
+        if not sol.ok:  # too many bounds in the way, or the goal out of reach: a shorter step, less goal
+            theta *= 0.5
+            st.nu = max(10 * st.nu, 1e-1)
+            continue
+        st.mu = max(st.mu, 1.5 * float(np.abs(np.concatenate([sol.lam, sol.nu])).max(initial=0.0)) + 1e-8)
+        new, trial, alpha = _line_search(problem, st, sol, H, low, theta, opts, clock)
+        if new is not None:
+            if log is not None:  # how the step was taken: its length, the bounds the QP held, retries
+                log[-1].update(alpha=alpha, active=float((sol.at_lo | sol.at_hi).sum()), theta=theta)
+            return _accept(problem, st, new, trial, sol, alpha, viol, opts, clock), sol
+        st.nu = max(10 * st.nu, 1e-3)
+    return None, sol
+
+
+def _line_search(problem: TrajOptProblem, st: _State, sol: QPSolution, H: SymBand, low: LowRank | None,
+                 theta: float, opts: SQP, clock: PhaseClock) -> tuple[_Point | None, _Point, float]:
+    """(accepted point or None, the full step's trial point, step length) on the l1 merit
+    ``V + mu (|c_eq|_1 + |max(0, -c_in)|_1)``: the full step, one second-order correction of a rejected full
+    step (against the Maratos effect of the curved wrist goal), then backtracking to 1/16."""
+    pt, dy, mu = st.pt, sol.dx, st.mu
+    infeas = pt.infeasibility()
+    phi0 = pt.f + mu * infeas
+    dphi = float(pt.g @ dy) - mu * theta * infeas
+    slack = NOISE * max(1.0, abs(phi0)) if -dphi <= NOISE * max(1.0, abs(phi0)) else 0.0
+    trial = _evaluate(problem, np.clip(pt.Y + dy, st.lo_y, st.hi_y), clock, False)
+    new: _Point | None = None
+    if trial.f + mu * trial.infeasibility() <= phi0 + ARMIJO * dphi + slack:
+        new = trial
+    elif theta == 1.0 and opts.qp != "osqp" and not pt.C.shape[0] and trial.c_eq.size:  # second-order corr.
+        dlo, dhi = st.lo_y - pt.Y, st.hi_y - pt.Y
+        with clock.phase("qp"):
+            soc = solve_banded_qp(H, H.u, np.zeros_like(pt.g), pt.A, -trial.c_eq, dlo - dy, dhi - dy,
+                                  at_lo=sol.at_lo, at_hi=sol.at_hi, low_rank=low)
+        if soc.ok:
+            Ys = np.clip(pt.Y + dy + soc.dx, st.lo_y, st.hi_y)
+            if _merit_value(problem, Ys, mu, clock)[0] <= phi0 + ARMIJO * dphi:
+                new = _evaluate(problem, Ys, clock, False)
+    alpha = 1.0
+    while new is None and alpha > 1.0 / 16:
+        alpha *= 0.5
+        if _merit_value(problem, pt.Y + alpha * dy, mu, clock)[0] <= phi0 + ARMIJO * alpha * dphi:
+            new = _evaluate(problem, pt.Y + alpha * dy, clock, False)
+    return new, trial, alpha
+
+
+def _accept(problem: TrajOptProblem, st: _State, new: _Point, trial: _Point, sol: QPSolution, alpha: float,
+            viol: float, opts: SQP, clock: PhaseClock) -> _Point:
+    """Book-keeping of an accepted step: warm start, secant pair, damping; returns ``new`` with a new
+    Gauss-Newton model unless the last one is kept."""
+    pt, dy = st.pt, sol.dx
+    st.warm = (sol.at_lo, sol.at_hi)
+    if opts.memory > 0 and viol <= SECANT_VIOLATION:  # secant pair of grad L, at the QP's multipliers
+        lam = sol.lam[: pt.A.shape[0]]
+        yv = new.g - pt.g + (new.A - pt.A).T @ lam if lam.size else new.g - pt.g
+        st.pairs = (st.pairs + [(new.Y - pt.Y, yv)])[-opts.memory :]
+    st.nu = st.nu / 4 if alpha == 1.0 else st.nu
+    st.nu = 0.0 if st.nu < 1e-8 else st.nu
+    assert opts.variance_curvature is not None and opts.reuse_step is not None
+    if new is not trial and st.vcur != opts.variance_curvature:
+        # the model overestimated the decrease: from here on it has the variance curvature
+        st.vcur = opts.variance_curvature
+        return _with_model(problem, new, clock, st.vcur)
+    if new is trial and st.nu == 0.0 and viol <= SECANT_VIOLATION and float(np.abs(dy).max(initial=0.0)) <= \
+            opts.reuse_step:
+        return new  # a short full step near the goal with the undamped model: the model barely changes
+    return _with_model(problem, new, clock, st.vcur)

@@ -5,7 +5,8 @@ Every term works on the decision states X (D, d) (the predicted states s_{t+1..t
 full sequence S (T + D, d) = (observed past window, X):
 
 - :class:`CostTerm`: a value and its gradient w.r.t. S, and optionally its Gauss-Newton curvature as
-  :class:`CurvatureBlocks` (what the structured SQP solver assembles into its banded Hessian).
+  :class:`CurvatureBlocks` (what the structured SQP solver assembles into its banded Hessian). The GP mean
+  and variance of eq. (5) are cost terms too (:mod:`humanpred.trajopt.terms.dynamics`).
 - :class:`ConstraintTerm`: a residual c(X) and its Jacobian (m, D, d); :class:`EqualityConstraint`
   (c = 0) and :class:`InequalityConstraint` (c >= 0) tell the solvers which kind it is.
 """
@@ -102,13 +103,6 @@ class ConstraintTerm(ABC):
 
     def validate(self, d: int) -> None:  # noqa: B027 (optional hook: most terms work on any d)
         """Raise InputError if the term cannot work on d-dimensional states."""
-
-    # the names of the earlier interface (SLSQP's fun / jac)
-    def fun(self, X: np.ndarray) -> np.ndarray:
-        return self.residual(X)
-
-    def jac(self, X: np.ndarray) -> np.ndarray:
-        return self.jacobian(X)
 
 
 class EqualityConstraint(ConstraintTerm):

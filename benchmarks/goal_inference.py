@@ -52,6 +52,7 @@ from humanpred.online.goals import (
     velocity_ray_goal,
 )
 from humanpred.representation import joint_positions
+from humanpred.trajopt import SQP
 
 FRACTIONS = np.round(np.arange(0.1, 0.91, 0.1), 2)
 METHODS = ("endpoint", "endpoint+cost", "posterior", "dragan", "nearest", "ray")
@@ -160,7 +161,7 @@ def wrist_errors(dyn: Any, test_trajs: list, cases: list[dict], taus: dict, n_tr
     posterior) / the true goal; gp_multistep; ja_trajopt (towards the endpoint likelihood's MAP goal)."""
     err = {"map_goal": [], "map_goal_cost_posterior": [], "true_goal": [], "gp_multistep": []}
     top = {"ja_trajopt_map_goal": [], "ja_trajopt_true_goal": []}
-    ja = predictors.from_dynamics("ja_trajopt", dyn, representation="joint_angles", max_iter=100)
+    ja = predictors.from_dynamics("ja_trajopt", dyn, representation="joint_angles", solver=SQP(max_iter=100))
     for c in [c for c in cases if c["fraction"] == 0.5]:
         Q = test_trajs[c["reach"]]
         q = c["q"]

@@ -29,6 +29,7 @@ from humanpred.data.sources import open_dataset
 from humanpred.evaluation.parallel import Executor
 from humanpred.evaluation.report import without_timings
 from humanpred.evaluation.runner import fit_methods, score_predictors, standard_split
+from humanpred.trajopt import SQP
 
 METHODS = ["lin_pred", "gp_multistep", "ja_trajopt"]
 
@@ -37,7 +38,7 @@ def _warm(ex: Executor) -> None:
     """Import the solver's modules on every worker (seconds: Pinocchio, scipy), so that the timed part is the work."""
     if ex.client is not None:
         ex.client.run(importlib.import_module, "humanpred.predictors.trajopt")
-        ex.client.run(importlib.import_module, "humanpred.trajopt.core")
+        ex.client.run(importlib.import_module, "humanpred.trajopt")
 
 
 def _cpu_s() -> float:
@@ -62,7 +63,7 @@ def main() -> None:
     data = open_dataset("synthetic-reaches", "joint_angles", seed=0)
     train, test, _ = standard_split(data, 0)
     t0 = time.perf_counter()
-    fitted = fit_methods(train, METHODS, 10, 200, 0, {"ja_trajopt": {"max_iter": max_iter}})
+    fitted = fit_methods(train, METHODS, 10, 200, 0, {"ja_trajopt": {"solver": SQP(max_iter=max_iter)}})
     fit_s = time.perf_counter() - t0
     runs = [("local, 1 process", 1, None), ("Dask LocalCluster, 1 worker", 1, "local"),
             ("Dask LocalCluster, 2 workers", 2, "local")]

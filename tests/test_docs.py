@@ -91,7 +91,7 @@ def test_every_public_module_has_a_page_and_an_entry(site):
     entries, moved = humanpred_api.walk()
     inv = _inventory(site)
     names = {e.name for e in entries}
-    assert {"humanpred.gp", "humanpred.gp.kernel", "humanpred.trajopt.core", "humanpred.cli.app"} <= names
+    assert {"humanpred.gp", "humanpred.gp.kernel", "humanpred.trajopt.problem", "humanpred.cli.app"} <= names
     assert "humanpred.ik" not in names and ("humanpred.ik", "humanpred.kinematics.ik") in moved  # an alias
     for e in entries:
         assert inv.get(e.name) == "py:module", e.name

@@ -17,6 +17,7 @@ from humanpred.evaluation.runner import (
     training_size_sweep,
 )
 from humanpred.predictors.base import Predictor
+from humanpred.trajopt import SQP
 
 
 def test_metric_and_sem():
@@ -77,9 +78,10 @@ def test_training_size_sweep_improves():
 def test_equal_gp_settings_share_one_fit_and_options_reach_the_methods():
     data = synthetic_dataset(20, seed=0)
     names = ["vel_pred", "gp_multistep", "gp_trajopt"]
-    fitted = fit_methods(data, names, 10, 40, 3, {"gp_trajopt": {"max_iter": 7}})
+    fitted = fit_methods(data, names, 10, 40, 3, {"gp_trajopt": {"solver": SQP(max_iter=7)}})
     assert fitted["gp_trajopt"].dynamics is fitted["gp_multistep"].dynamics  # one GP fit for both
-    assert fitted["gp_trajopt"].max_iter == 7 and fitted["gp_trajopt"].fit_time_s_ == fitted["gp_multistep"].fit_time_s_
+    assert fitted["gp_trajopt"].solver.max_iter == 7
+    assert fitted["gp_trajopt"].fit_time_s_ == fitted["gp_multistep"].fit_time_s_
     dyn = fitted["gp_multistep"].dynamics
     assert (dyn.max_windows, dyn.seed, dyn.n_windows_) == (40, 3, 40)
     other = fit_methods(data, names, 10, 40, 3, {"gp_trajopt": {"gp_options": {"max_iter": 2}}})
@@ -91,7 +93,7 @@ def test_equal_gp_settings_share_one_fit_and_options_reach_the_methods():
 def test_run_experiment_with_worker_processes_gives_the_same_results():
     data = synthetic_dataset(20, seed=2)
     cfg = ExperimentConfig(horizon=12, n_test_windows=4, max_train_windows=40,
-                           method_options={"gp_trajopt": {"max_iter": 15}})
+                           method_options={"gp_trajopt": {"solver": SQP(max_iter=15)}})
     one = run_experiment(data, ["lin_pred", "gp_trajopt"], cfg, progress=False)
     two = run_experiment(data, ["lin_pred", "gp_trajopt"], ExperimentConfig(**{**cfg.__dict__, "jobs": 2}),
                          progress=False)

@@ -9,6 +9,8 @@ from humanpred.errors import InputError, NotFittedError
 from humanpred.representation import default_model, goal_of
 from humanpred.trajopt import (
     SQP,
+    GPMean,
+    GPVariance,
     Jerk,
     SphereObstacles,
     TrajOptProblem,
@@ -41,6 +43,24 @@ def reaches():
 @pytest.fixture(scope="module", params=["absolute", "relative"])
 def ja_dyn(request, reaches):
     return _dyn(request.param, reaches.trajectories[:5])
+
+
+def test_the_gp_mean_and_variance_are_cost_terms_of_the_problem():
+    dyn = _dyn("relative", _smooth())
+    past = _smooth(1, 30, seed=5)[0][:6]
+    pb = TrajOptProblem(dyn, past, 7, gamma=0.7, regularization=0.0)
+    X = pb.initial_states() + 0.02 * np.random.default_rng(1).normal(size=(7, 3))
+    S = np.vstack([pb.window, X])
+    mean, variance = pb.dynamics_terms
+    assert isinstance(mean, GPMean) and isinstance(variance, GPVariance) and variance.gamma == 0.7
+    (vm, gm), (vv, gv) = (t.value_and_grad(S, pb.T, pb.scale) for t in pb.dynamics_terms)
+    assert pb.cost_terms(X) == pytest.approx({"mean": vm, "variance": vv})
+    np.testing.assert_allclose((gm + gv)[pb.T :], pb.cost_and_grad(X)[1], rtol=1e-12, atol=1e-14)
+    assert_jacobian(lambda s: np.array(variance.value_and_grad(s, pb.T, pb.scale)[0]), S, gv, rtol=1e-5, atol=1e-7)
+    blocks = pb.gauss_newton(X)[2]
+    J = blocks[0].jacobian  # float64; the term's own curvature takes the mean Jacobian in float32 where it may
+    np.testing.assert_allclose(mean.curvature(S, pb.T, pb.scale).jacobian, J, rtol=0, atol=1e-4 * np.abs(J).max())
+    assert variance.curvature(S, pb.T, pb.scale).blocks.shape == (7, 3, pb.T, pb.T)
 
 
 @pytest.mark.parametrize("rep", ["absolute", "relative"])
@@ -153,6 +173,15 @@ def test_bad_input_and_unreachable_goal(reaches):
         TrajOptProblem(dyn, past[:, :5], 5)
     with pytest.raises(NotFittedError):
         TrajOptProblem(GPDynamics(history=4), past, 5)
+
+    class NextStateOnly:  # a Dynamics without derivatives, as the LSTM
+        history, dim_, is_fitted = 4, past.shape[1], True
+
+        def predict_next(self, windows):
+            return windows[:, -1], None
+
+    with pytest.raises(InputError, match="needs a DifferentiableDynamics.*NextStateOnly lacks.*out_scale_"):
+        TrajOptProblem(NextStateOnly(), past, 5)
     # arm representation: the goal is checked against the last state's segment lengths
     arm = np.tile(np.r_[0, 0, 0, 0, 0, -0.3, 0, 0, -0.55], (4, 1)).astype(float)
     adyn = _dyn("relative", [a + 0.01 * t for t in _smooth(4, 40, 9) for a in [arm[:1]]])

@@ -12,7 +12,7 @@ from humanpred import predictors
 from humanpred.data.synthetic.reaches import synthetic_reaches
 from humanpred.data.synthetic.splines import synthetic_splines
 from humanpred.dynamics.gp import GPDynamics
-from humanpred.errors import UnknownNameError
+from humanpred.errors import InputError, UnknownNameError
 from humanpred.representation import default_model, goal_of
 from humanpred.trajopt import SLSQP, SQP, Jerk, TrajOptProblem, WristGoal, solve, state_goal
 from humanpred.trajopt.band import SymBand, band_blocks
@@ -103,6 +103,29 @@ def test_a_failing_solve_says_so(reaches):
     assert not bad.success and "unreachable" in bad.message
     with pytest.raises(UnknownNameError, match="sqp"):
         solve(pb, solver="newton")
+
+
+def test_solver_options_are_checked_values(reaches):
+    pb = _reach_problem(reaches, "relative", D=6)
+    np.testing.assert_array_equal(solve(pb).states, solve(pb, SQP()).states)  # the default
+    np.testing.assert_array_equal(solve(pb, "slsqp").states, solve(pb, SLSQP()).states)  # a name: its defaults
+    assert solve(pb, SQP(memory=0, max_iter=3)).n_iter <= 3
+    with pytest.raises(InputError, match="SQP max_iter must be an integer >= 1"):
+        SQP(max_iter=0)
+    with pytest.raises(UnknownNameError, match="banded"):
+        SQP(qp="dense")
+    with pytest.raises(InputError, match="SQP reuse_step"):
+        SQP(reuse_step=-1.0)
+    with pytest.raises(InputError, match="SLSQP tol must be"):
+        SLSQP(tol=float("nan"))
+    with pytest.raises(InputError, match="solver must be 'sqp', 'slsqp', SQP"):
+        solve(pb, 3)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        SQP().memory = 3
+    with pytest.raises(InputError, match="gamma"):
+        predictors.get("ja_trajopt", gamma=-1.0)
+    with pytest.raises(UnknownNameError, match="metric"):
+        predictors.get("ja_trajopt", metric="euclidean")
 
 
 def _random_band_qp(rng, n=60, u=7, m=3):

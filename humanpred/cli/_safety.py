@@ -21,7 +21,7 @@ import numpy as np
 from humanpred.errors import InputError, UnknownNameError
 
 #: Largest --horizon by method family. Trajectory optimisation holds dense (D, D, d) Jacobian blocks per
-#: joint (humanpred.trajopt.core), so D = 500 already needs ~100 MB; a rollout is D GP predictions of
+#: joint (humanpred.trajopt.problem), so D = 500 already needs ~100 MB; a rollout is D GP predictions of
 #: linear cost, so 10,000 steps take seconds to minutes.
 MAX_HORIZON = {"trajopt": 500, "rollout": 10_000}
 MAX_PAST_MB = 64.0

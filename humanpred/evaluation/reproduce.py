@@ -51,6 +51,7 @@ from humanpred.evaluation.runner import (  # noqa: F401  (matched_windows: its o
 from humanpred.evaluation.runner import predict_windows as runner_predict_windows
 from humanpred.representation import MOCAP_REPRESENTATIONS as REACH_REPRESENTATIONS
 from humanpred.representation import goal_of, joint_positions
+from humanpred.trajopt import SQP
 
 #: the paper's 1 s study (Humanoids 2018, Sec. V): wrist error mean and SD in metres
 PAPER_1S = {"ja_trajopt": {"mean": 0.078, "sd": 0.061}, "lin_pred": {"mean": 0.087, "sd": 0.045}}
@@ -69,7 +70,7 @@ class ReproduceConfig:
             then hold only 12 windows, so benchmarks/reach_1s.py takes --stride for more).
         n_examples: Fig. 7-style example plots.
         gp_max_iter: marginal-likelihood optimiser iterations of each GP fit.
-        trajopt_max_iter, long_trajopt_max_iter: SLSQP iterations per window (D = horizon, long_horizon).
+        trajopt_max_iter, long_trajopt_max_iter: SQP iterations per window (D = horizon, long_horizon).
         lstm: options of :class:`humanpred.dynamics.LSTMDynamics`.
         seed: seed of the data generator, the split, the window draws, the GP and LSTM training windows.
         jobs: worker processes for the trajectory optimisation (1: in this process), or the LocalCluster's
@@ -172,7 +173,7 @@ def fit_gp_methods(train: Dataset, size: int, cfg: ReproduceConfig, long: bool =
                                                                                            "gp_trajopt"]
     gp = {"gp_options": {"max_iter": cfg.gp_max_iter}}
     max_iter = cfg.long_trajopt_max_iter if long else cfg.trajopt_max_iter
-    options = {names[0]: gp, names[1]: {**gp, "max_iter": max_iter}}
+    options = {names[0]: gp, names[1]: {**gp, "solver": SQP(max_iter=max_iter)}}
     return fit_methods(train, names, cfg.history, size, cfg.seed, options)
 
 
@@ -266,7 +267,7 @@ def long_reach_experiment(ja: Mapping[str, Any], tests: Mapping[str, Dataset], c
         keep = np.unique(np.linspace(0, len(wins["arm"]) - 1, cfg.n_long_windows).round().astype(int))
         wins = {r: Windows(w.past[keep], w.future[keep], w.trajectory[keep], w.start[keep]) for r, w in wins.items()}
     opt = predictors.from_dynamics("ja_trajopt", ja["ja_multistep"].dynamics, representation="joint_angles",
-                                   max_iter=cfg.long_trajopt_max_iter)
+                                   solver=SQP(max_iter=cfg.long_trajopt_max_iter))
     opt.fit_time_s_ = ja["ja_multistep"].fit_time_s_
     simple = fit_simple(tests["joint_angles"], ["vel_pred", "lin_pred"], cfg)  # analytic: nothing learned
     methods = {"lin_pred": simple["lin_pred"], "vel_pred": simple["vel_pred"], "ja_multistep": ja["ja_multistep"],

@@ -41,7 +41,7 @@ from scipy.special import logsumexp
 from humanpred.dynamics.base import goal_informed
 from humanpred.errors import InputError, UnknownNameError
 from humanpred.representation import check_representation, default_model
-from humanpred.trajopt import DEFAULT_GAMMA, DEFAULT_REGULARIZATION, TrajOptProblem, WristGoal, solve, state_goal
+from humanpred.trajopt import DEFAULT_GAMMA, DEFAULT_REGULARIZATION, SQP, TrajOptProblem, WristGoal, solve, state_goal
 
 METHODS = ("linearized", "trajopt")
 #: Default temperature, calibrated on the training reaches of the synthetic-reaches data (joint angles,
@@ -261,7 +261,7 @@ class GoalCosts:
             x0 = self._warm.get(i)
             if x0 is not None and shift > 0:
                 x0 = np.vstack([x0[min(shift, H - 1):], np.repeat(x0[-1:], min(shift, H - 1), axis=0)])
-            res = solve(prob, x0=x0, max_iter=self.max_iter)
+            res = solve(prob, SQP(max_iter=self.max_iter), x0=x0)
             cost[i], succ[i], trajs[i] = res.cost, res.success, res.states
             self._warm[i] = res.states
         return {"cost": cost, "trajectories": trajs, "success": succ}

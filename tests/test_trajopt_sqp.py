@@ -349,7 +349,7 @@ def test_symmetric_band_storage_matches_the_dense_matrix():
     assert B.shape == (2, 4, 4) and B[1, 1, 2] == 2 * M[3, 2] and B[0, 2, 2] == 0.0
 
 
-# ---------------------------------------------------------------- cheaper iterations (issue 12, third pass)
+# ---------------------------------------------------------------- cheaper iterations: kept models, variance curvature
 def test_coordinate_blocks_enter_the_band_as_the_dense_hessian():
     rng = np.random.default_rng(7)
     n_past, D, d, w = 3, 6, 4, 3

@@ -1,5 +1,5 @@
 """Symmetric banded matrices in LAPACK's lower band storage: the SQP's Gauss-Newton Hessian without the
-n x n zeros (at D = 120 on HDM05, n = 1,800 and bandwidth u = 142: 0.26 M stored entries instead of 3.2 M).
+n x n zeros ((u + 1) n entries for bandwidth u: with n = 1,800 and u = 142, 0.26 M instead of 3.2 M).
 
 Storage: ``ab`` (u + 1, n) with ``ab[o, j] = H[j + o, j]`` (entries past the matrix end are zero), what
 scipy.linalg.cholesky_banded(lower=True) factorises and BLAS dsbmv multiplies.
@@ -129,9 +129,8 @@ def sum_gram_blocks(parts: list[tuple[np.ndarray, np.ndarray]], n_past: int, n_s
     By block diagonals: with Q[s, t] = J_k[:, t] for the window k whose t-th state is s (zero where there is
     none), the block (s + o, s) of the sum is sum_t Q[s + o, t + o]^T Q[s, t], i.e. for each offset o one batched
     product over the states s of contraction length (w - o) r, written straight into state-block storage (no
-    scatter of per-window blocks) and only for the variables' states s >= n_past. Measured at D = 30 / 120,
-    w = 11, nf = r = 15: 1.9-2.2 / 8.6-9.7 ms against 3.1-3.2 / 12.4-13.2 ms for the per-window blocks summed
-    by slices.
+    scatter of per-window blocks) and only for the variables' states s >= n_past: fewer, larger BLAS products
+    than summing per-window blocks by slices.
     """
     if not parts:
         return SymBand.zeros(n_states * nf, nf - 1)

@@ -11,9 +11,9 @@ from humanpred.errors import InputError, NotFittedError
 from humanpred.predictors.base import PredictionResult, Predictor, register
 from humanpred.predictors.gp import GPMultistep
 from humanpred.representation import default_model, goal_slice
+from humanpred.trajopt.checks import check_gamma, check_metric
 from humanpred.trajopt.options import SolverOptions, solver_options
-from humanpred.trajopt.problem import DEFAULT_GAMMA, check_metric
-from humanpred.trajopt.terms.dynamics import check_gamma
+from humanpred.trajopt.problem import DEFAULT_GAMMA
 
 
 class _TrajOptMixin:

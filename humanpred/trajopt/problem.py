@@ -29,12 +29,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from humanpred.dynamics.base import DifferentiableDynamics
-from humanpred.errors import InputError, NotFittedError, UnknownNameError
+from humanpred.errors import InputError, NotFittedError
+from humanpred.trajopt.checks import METRICS, check_differentiable, check_gamma, check_metric
 from humanpred.trajopt.result import PhaseClock
 from humanpred.trajopt.terms.base import (
     ConstraintTerm,
@@ -48,7 +48,6 @@ from humanpred.trajopt.terms.dynamics import (
     DynamicsTerm,
     GPMean,
     GPVariance,
-    check_gamma,
     dynamics_curvature,
     dynamics_value_and_grad,
     windows_of,
@@ -56,46 +55,20 @@ from humanpred.trajopt.terms.dynamics import (
 from humanpred.trajopt.terms.goals import REACH_MARGIN_M, GoalConstraint
 
 if TYPE_CHECKING:
+    from humanpred.dynamics.base import DifferentiableDynamics
     from humanpred.kinematics.model import HumanModel
 
-__all__ = ["TrajOptProblem", "DEFAULT_GAMMA", "METRICS", "DEFAULT_REGULARIZATION", "CONSTANT_SD", "check_gamma",
-           "check_metric", "check_differentiable"]
+__all__ = ["TrajOptProblem", "DEFAULT_GAMMA", "METRICS", "DEFAULT_REGULARIZATION", "CONSTANT_SD"]
 
 #: Default variance weight gamma of eq. (5): a weak preference for windows the GP knows, small beside the mean
 #: term (normalised units), so that the errors hardly depend on it while larger weights cost solver iterations.
 DEFAULT_GAMMA = 0.1
-METRICS = ("normalized", "state")
 #: Weight of the weak pull of the scaled increments towards the rollout's (see TrajOptProblem).
 DEFAULT_REGULARIZATION = 1e-3
 #: A coordinate whose GP training outputs vary less than this (state units) is held fixed.
 CONSTANT_SD = 1e-6
 
 _NO_CLOCK = PhaseClock()  # for calls from outside a solve (timings discarded)
-
-
-def check_metric(metric: str) -> str:
-    """``metric`` if it is one of :data:`METRICS`, else UnknownNameError."""
-    if metric not in METRICS:
-        raise UnknownNameError("metric", metric, METRICS)
-    return metric
-
-
-def _protocol_members(protocol: type) -> list[str]:
-    """The public members (methods, properties, attributes) a Protocol class and its parent protocols declare."""
-    names: set[str] = set()
-    for klass in protocol.__mro__[: protocol.__mro__.index(Protocol)]:
-        names |= {n for n in (*vars(klass), *vars(klass).get("__annotations__", {})) if not n.startswith("_")}
-    return sorted(names)
-
-
-def check_differentiable(dynamics: object) -> None:
-    """InputError naming what is missing unless ``dynamics`` is a :class:`DifferentiableDynamics` (eq. 5 needs
-    the mean and variance with their derivatives; the LSTM has none)."""
-    if isinstance(dynamics, DifferentiableDynamics):
-        return
-    missing = [n for n in _protocol_members(DifferentiableDynamics) if not hasattr(dynamics, n)]
-    raise InputError(f"trajectory optimisation needs a DifferentiableDynamics (e.g. GPDynamics); "
-                     f"{type(dynamics).__name__} lacks {', '.join(missing)}")
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

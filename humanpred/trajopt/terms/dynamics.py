@@ -15,14 +15,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from humanpred.errors import InputError
+from humanpred.trajopt.checks import check_gamma
 from humanpred.trajopt.terms.base import CoordinateBlocks, CostTerm, CurvatureBlocks
 
 if TYPE_CHECKING:
     from humanpred.dynamics.base import DifferentiableDynamics
 
-__all__ = ["DynamicsTerm", "GPMean", "GPVariance", "windows_of", "dynamics_value_and_grad", "dynamics_curvature",
-           "check_gamma"]
+__all__ = ["DynamicsTerm", "GPMean", "GPVariance", "windows_of", "dynamics_value_and_grad", "dynamics_curvature"]
 
 
 def windows_of(S: np.ndarray, T: int) -> np.ndarray:
@@ -121,17 +120,6 @@ class GPVariance(DynamicsTerm):
         if not (self.gamma > 0 and weight > 0):
             return None
         return CoordinateBlocks(np.arange(len(var)), weight * self.gamma * self.dynamics.variance_curvature(var))
-
-
-def check_gamma(gamma: float) -> float:
-    """gamma as a float; InputError unless finite and >= 0."""
-    try:
-        g = float(gamma)
-    except (TypeError, ValueError):
-        raise InputError(f"gamma must be a number >= 0, got {gamma!r}") from None
-    if not (np.isfinite(g) and g >= 0):
-        raise InputError(f"gamma must be finite and >= 0, got {gamma}")
-    return g
 
 
 def dynamics_value_and_grad(terms: Sequence[DynamicsTerm], dynamics: DifferentiableDynamics, S: np.ndarray,

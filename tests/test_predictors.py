@@ -119,6 +119,18 @@ def test_predict_result_gives_states_variance_and_timings():
     assert base.variance is None and base.solver is None
 
 
+def test_trajopt_refuses_a_dynamics_without_derivatives():
+    class NextStateOnly:  # a Dynamics without derivatives, as the LSTM
+        history, dim_, is_fitted = 4, 3, True
+
+        def predict_next(self, windows):
+            return windows[:, -1], None
+
+    p = predictors.from_dynamics("gp_trajopt", NextStateOnly(), representation="wrist")
+    with pytest.raises(InputError, match="needs a DifferentiableDynamics.*lacks.*predict_next_with_gradients"):
+        p.predict(np.zeros((4, 3)), 5, np.zeros(3))
+
+
 def test_trajopt_predict_result_holds_the_solver_result():
     trajs = synthetic_splines(10, seed=1)
     opt = predictors.get("gp_trajopt", history=10, max_windows=60, solver=SQP(max_iter=20)).fit(trajs)

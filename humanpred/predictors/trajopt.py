@@ -11,7 +11,7 @@ from humanpred.errors import InputError, NotFittedError
 from humanpred.predictors.base import PredictionResult, Predictor, register
 from humanpred.predictors.gp import GPMultistep
 from humanpred.representation import default_model, goal_slice
-from humanpred.trajopt.checks import check_gamma, check_metric
+from humanpred.trajopt.checks import check_differentiable, check_gamma, check_metric
 from humanpred.trajopt.options import SolverOptions, solver_options
 from humanpred.trajopt.problem import DEFAULT_GAMMA
 
@@ -53,6 +53,7 @@ class _TrajOptMixin:
         from humanpred.trajopt.problem import TrajOptProblem
         from humanpred.trajopt.solve import solve
 
+        check_differentiable(self.dynamics)  # before its goal-informed view: the LSTM has none
         problem = TrajOptProblem(
             self.dynamics.goal_informed(), past, steps, gamma=self.gamma, goal=goal_term, terms=self._terms(model),
             metric=self.metric,

@@ -13,7 +13,9 @@ from humanpred.predictors.gp import GPMultistep
 from humanpred.representation import default_model, goal_slice
 from humanpred.trajopt.checks import check_differentiable, check_gamma, check_metric
 from humanpred.trajopt.options import SolverOptions, solver_options
-from humanpred.trajopt.problem import DEFAULT_GAMMA
+from humanpred.trajopt.problem import DEFAULT_GAMMA, TrajOptProblem
+from humanpred.trajopt.solve import solve
+from humanpred.trajopt.terms import Jerk, SphereObstacles, WristGoal, frame_coords, state_goal
 
 
 class _TrajOptMixin:
@@ -33,8 +35,6 @@ class _TrajOptMixin:
         self.obstacles = dict(obstacles) if obstacles else None
 
     def _terms(self, model: Any) -> list[Any]:
-        from humanpred.trajopt.terms import Jerk, SphereObstacles, frame_coords
-
         terms: list[Any] = []
         if self.jerk_weight > 0:
             terms.append(Jerk(self.jerk_weight))
@@ -50,9 +50,6 @@ class _TrajOptMixin:
         return terms
 
     def _solve(self, past: np.ndarray, steps: int, goal_term: Any, model: Any) -> PredictionResult:
-        from humanpred.trajopt.problem import TrajOptProblem
-        from humanpred.trajopt.solve import solve
-
         check_differentiable(self.dynamics)  # before its goal-informed view: the LSTM has none
         problem = TrajOptProblem(
             self.dynamics.goal_informed(), past, steps, gamma=self.gamma, goal=goal_term, terms=self._terms(model),
@@ -108,8 +105,6 @@ class GPTrajOpt(_TrajOptMixin, GPMultistep):
         self._trajopt_init(gamma, solver, metric, jerk_weight, obstacles)
 
     def _predict_result(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> PredictionResult:
-        from humanpred.trajopt.terms import state_goal
-
         sl = goal_slice(self.representation, past.shape[1])
         assert goal is not None and sl is not None
         if goal.size != sl.stop - sl.start:
@@ -145,8 +140,6 @@ class JointAngleTrajOpt(_TrajOptMixin, GPMultistep):
         self.model = model
 
     def _predict_result(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> PredictionResult:
-        from humanpred.trajopt.terms import WristGoal
-
         assert goal is not None
         if goal.size != 3:
             raise InputError(f"a joint-angle goal is a wrist position (3,), got {goal.size} values")

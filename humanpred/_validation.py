@@ -124,3 +124,23 @@ def check_windows(
     if (history is not None and w.shape[1] != history) or (dim is not None and w.shape[2] != dim):
         raise InputError(f"{name} has shape {w.shape}; expected {want}")
     return w
+
+
+__all__ += ["check_integer", "check_positive_number"]
+
+
+def check_positive_number(name: str, value: Any) -> float:
+    """``value`` as a finite float > 0 (a real scalar), else InputError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise InputError(f"{name} = {value!r} must be a finite number > 0")
+    v = float(value)
+    if not (np.isfinite(v) and v > 0):
+        raise InputError(f"{name} = {value!r} must be a finite number > 0")
+    return v
+
+
+def check_integer(name: str, value: Any, minimum: int) -> int:
+    """``value`` as an int >= ``minimum`` (booleans and floats refused), else InputError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise InputError(f"{name} = {value!r} must be an integer >= {minimum}")
+    return int(value)

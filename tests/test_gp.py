@@ -1,4 +1,4 @@
-"""TrajectoryGP (humanpred/gp.py): equations (1)-(3) and (6) against scikit-learn, every analytic gradient
+"""TrajectoryGP (humanpred/gp/exact.py): equations (1)-(3) and (6) against scikit-learn, every analytic gradient
 against finite differences, fitting, save/load, and the error classes of bad input."""
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ def test_theta_none_means_ones_and_y_vector():
     X, Y, _, _ = random_problem(k=1)
     a = TrajectoryGP(beta=30.0).fit(X, Y[:, 0], optimize=False)
     b = TrajectoryGP(theta=np.ones(X.shape[1:]), beta=30.0).fit(X, Y, optimize=False)
-    assert a.n_outputs == 1 and a.theta is None
+    assert a.n_outputs_ == 1 and a.theta is None
     np.testing.assert_array_equal(a.predict(X[:4]), b.predict(X[:4]))
 
 
@@ -107,8 +107,8 @@ def test_set_log_hyperparameters_roundtrip():
     gp = TrajectoryGP(**h).fit(X, Y, optimize=False)
     v = gp.log_hyperparameters
     gp.set_log_hyperparameters(v + 0.1)
-    np.testing.assert_allclose(gp.alpha1, h["alpha1"] * np.exp(0.1))
-    np.testing.assert_allclose(gp.theta, h["theta"] * np.exp(0.1))
+    np.testing.assert_allclose(gp.alpha1_, h["alpha1"] * np.exp(0.1))
+    np.testing.assert_allclose(gp.theta_, h["theta"] * np.exp(0.1))
     ref = TrajectoryGP(**{key: val * np.exp(0.1) for key, val in h.items()}).fit(X, Y, optimize=False)
     np.testing.assert_allclose(gp.log_marginal_likelihood(), ref.log_marginal_likelihood(), rtol=1e-10)
 
@@ -129,9 +129,9 @@ def test_predict_gradients_finite_differences():
                     rtol=1e-5, atol=1e-8)
     from humanpred.gp import kernel as gp_kernel
 
-    w = gp.alpha2 * gp.theta.ravel()  # the uncached path (loop over output columns) gives the same
+    w = gp.alpha2_ * gp.theta_.ravel()  # the uncached path (loop over output columns) gives the same
     _, _, dm2, _ = gp_kernel.predictive_gradients(Xs.reshape(3, -1) - gp._mu, gp._Xc, gp.L_, gp.alpha_,
-                                                  gp.alpha1, w)
+                                                  gp.alpha1_, w)
     np.testing.assert_allclose(dm2.reshape(dmean.shape), dmean, rtol=1e-12, atol=1e-14)
     # the mean and its Jacobian alone: float64 as above; float32's product within its precision
     m64, dm64 = gp.predict_mean_jacobian(Xs, np.float64)
@@ -164,11 +164,12 @@ def test_fit_increases_lml(optimizer, data):
     X, Y = spline_windows() if data == "spline_1d" else joint_angle_windows()
     gp = TrajectoryGP(optimizer=optimizer, max_iter=30).fit(X, Y)
     info = gp.fit_info_
-    assert set(info) >= {"success", "message", "n_iter", "n_eval", "lml_initial", "lml_final", "time_s", "at_bounds"}
-    assert info["lml_final"] > info["lml_initial"] + 1.0
-    np.testing.assert_allclose(gp.log_marginal_likelihood(), info["lml_final"], rtol=1e-8)
+    assert set(info) >= {"success", "message", "n_iter", "n_eval", "initial_value", "final_value", "time_s",
+                         "at_bounds"}
+    assert info["final_value"] > info["initial_value"] + 1.0
+    np.testing.assert_allclose(gp.log_marginal_likelihood(), info["final_value"], rtol=1e-8)
     lo, hi = gp.bounds_["beta"]
-    assert lo <= gp.beta <= hi * (1 + 1e-9)
+    assert lo <= gp.beta_ <= hi * (1 + 1e-9)
     # one-step predictions beat "the state stays where it is"
     Xt, Yt = (spline_windows(seed=1, n=30) if data == "spline_1d" else joint_angle_windows(seed=0, n=90))
     err = np.abs(gp.predict(Xt[-30:]) - Yt[-30:]).mean()
@@ -179,7 +180,7 @@ def test_cg_respects_bounds():
     X, Y = spline_windows(n=40)
     bounds = {"beta": (1.0, 50.0), "alpha1": (0.01, 0.2)}
     gp = TrajectoryGP(optimizer="cg", max_iter=20, bounds=bounds).fit(X, Y)
-    assert 1.0 <= gp.beta <= 50.0 * (1 + 1e-12) and 0.01 <= gp.alpha1 <= 0.2 * (1 + 1e-12)
+    assert 1.0 <= gp.beta_ <= 50.0 * (1 + 1e-12) and 0.01 <= gp.alpha1_ <= 0.2 * (1 + 1e-12)
 
 
 def test_verbose_progress_and_given_init(capsys):
@@ -189,8 +190,8 @@ def test_verbose_progress_and_given_init(capsys):
     assert info["n_iter"] <= 3
     # "given": the optimiser starts from the given values (LML there), and improves on them
     start = TrajectoryGP(alpha1=0.1, beta=100.0).fit(X, Y, optimize=False).log_marginal_likelihood()
-    assert info["lml_initial"] == pytest.approx(start, rel=1e-10)
-    assert info["lml_final"] == pytest.approx(gp.log_marginal_likelihood(), rel=1e-10) and info["lml_final"] > start
+    assert info["initial_value"] == pytest.approx(start, rel=1e-10)
+    assert info["final_value"] == pytest.approx(gp.log_marginal_likelihood(), rel=1e-10) and info["final_value"] > start
     assert "TrajectoryGP" in capsys.readouterr().err  # verbose: a progress bar
 
 
@@ -218,7 +219,8 @@ def test_save_load_roundtrip(tmp_path):
     for a, b in zip(gp.predict(Xs, return_var=True), gp2.predict(Xs, return_var=True), strict=True):
         assert np.array_equal(a, b)
     assert gp2.fit_info_ == json.loads(json.dumps(gp.fit_info_))
-    assert (gp2.alpha1, gp2.alpha2, gp2.beta, gp2.optimizer) == (gp.alpha1, gp.alpha2, gp.beta, "lbfgsb")
+    assert (gp2.alpha1_, gp2.alpha2_, gp2.beta_, gp2.optimizer) == (gp.alpha1_, gp.alpha2_, gp.beta_, "lbfgsb")
+    assert (gp2.alpha1, gp2.theta) == (None, None)  # the settings as given
     header, arrays = gp.state_dict()
     gp3 = TrajectoryGP.from_state_dict(json.loads(json.dumps(header)), arrays)
     assert np.array_equal(gp3.predict(Xs), gp.predict(Xs))
@@ -294,13 +296,17 @@ def test_bad_predict_input_and_hand_set_hyperparameters():
         TrajectoryGP(theta=np.ones((4, 4))).fit(X, Y, optimize=False)
     with pytest.raises(InputError):
         gp.set_log_hyperparameters(np.zeros(3))
+    gp.theta = -gp.theta  # a setting changed by hand is checked by the next fit
+    with pytest.raises(InputError, match="theta"):
+        gp.fit(X, Y, optimize=False)
+    assert gp.is_fitted  # a refused fit leaves the fitted model as it was
     gp.theta = -gp.theta
-    with pytest.raises(InputError):
-        gp.predict(X[:2])
-    gp.theta = -gp.theta
-    gp.alpha1 *= 2  # set by hand: the Cholesky is recomputed before the next prediction
+    gp.alpha1 *= 2  # and takes effect there
+    gp.fit(X, Y, optimize=False)
     ref = TrajectoryGP(**{**h, "alpha1": 2 * h["alpha1"]}).fit(X, Y, optimize=False)
     np.testing.assert_allclose(gp.predict(X[:3]), ref.predict(X[:3]), rtol=1e-12)
+    with pytest.raises(AttributeError):  # the learned values change only through set_log_hyperparameters
+        gp.alpha1_ = 1.0
     with pytest.raises(HumanPredError, match="theta"):  # what callers catch; the message names the setting
         TrajectoryGP(theta=-np.ones(X.shape[1:])).fit(X, Y, optimize=False)
 
@@ -328,8 +334,9 @@ def test_none_defaults_and_documented_values_without_optimisation():
     gp = TrajectoryGP()
     assert (gp.alpha1, gp.alpha2, gp.theta, gp.beta) == (None, None, None, None)
     gp.fit(X, Y, optimize=False)
-    assert (gp.alpha1, gp.alpha2, gp.beta) == (1.0, 1.0, 1e4)
-    np.testing.assert_array_equal(gp._theta_or_ones(), np.ones(X.shape[1:]))
+    assert (gp.alpha1_, gp.alpha2_, gp.beta_) == (1.0, 1.0, 1e4)
+    np.testing.assert_array_equal(gp.theta_, np.ones(X.shape[1:]))
+    assert (gp.alpha1, gp.alpha2, gp.theta, gp.beta) == (None, None, None, None)  # the settings stay as given
     ref = TrajectoryGP(alpha1=1.0, alpha2=1.0, theta=np.ones(X.shape[1:]), beta=1e4).fit(X, Y, optimize=False)
     np.testing.assert_allclose(gp.predict(X), ref.predict(X), rtol=1e-12)
 
@@ -343,9 +350,9 @@ def test_explicit_alpha1_equal_to_the_old_default_is_honoured():
     assert given.fit_info_["start"]["alpha1"] == 1.0
     np.testing.assert_allclose(auto.fit_info_["start"]["alpha1"], v, rtol=1e-12)
     np.testing.assert_allclose(auto.fit_info_["start"]["beta"], 100.0 / v, rtol=1e-12)
-    # after fit the attributes hold the fitted values, the start is kept apart
-    assert auto.alpha1 != auto.fit_info_["start"]["alpha1"]
-    np.testing.assert_allclose(auto.log_hyperparameters[0], np.log(auto.alpha1))
+    # after fit the learned attributes hold the fitted values, the start is kept apart
+    assert auto.alpha1_ != auto.fit_info_["start"]["alpha1"]
+    np.testing.assert_allclose(auto.log_hyperparameters[0], np.log(auto.alpha1_))
 
 
 def test_fitting_the_same_data_twice_gives_the_same_model():
@@ -354,11 +361,11 @@ def test_fitting_the_same_data_twice_gives_the_same_model():
     first, lml1, info1 = gp.log_hyperparameters.copy(), gp.log_marginal_likelihood(), dict(gp.fit_info_)
     gp.fit(X, Y)
     np.testing.assert_array_equal(gp.log_hyperparameters, first)
-    assert gp.log_marginal_likelihood() == lml1 and gp.fit_info_["lml_initial"] == info1["lml_initial"]
-    # hand-set values after a fit are the next fit's start
+    assert gp.log_marginal_likelihood() == lml1 and gp.fit_info_["initial_value"] == info1["initial_value"]
+    # a setting changed by hand after a fit is the next fit's start
     gp.alpha1 = 2.5
     gp.fit(X, Y, optimize=False)
-    assert gp.alpha1 == 2.5
+    assert gp.alpha1_ == 2.5
     # and the constructor's values survive a save/load round trip
     back = TrajectoryGP.from_state_dict(*TrajectoryGP(max_iter=15).fit(X, Y).state_dict())
     back.fit(X, Y)

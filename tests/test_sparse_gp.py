@@ -14,7 +14,7 @@ from test_gp import random_problem  # random windows, outputs and hyperparameter
 
 from humanpred.data.dataset import atomic_savez
 from humanpred.errors import HumanPredError, InputError, ModelFileError, NotFittedError, NumericalError
-from humanpred.gp import SparseTrajectoryGP, TrajectoryGP
+from humanpred.gp import FIT_INFO_KEYS, SparseTrajectoryGP, TrajectoryGP
 from humanpred.gp.inducing import kmeans_pp
 
 
@@ -177,8 +177,8 @@ def test_variance_keeps_its_digits_for_a_confident_gp():
     np.testing.assert_allclose(v2, v_sp, rtol=1e-12)  # exact GP's (itself checked by finite differences)
     np.testing.assert_allclose(dv, dv_ex, rtol=1e-3, atol=1e-4 * np.abs(dv_ex).max())
     Ks = gp._kstar(gp._flat(Xs))
-    old = gp._a1 - np.einsum("mb,mb->m", Ks @ gp.Cv_, Ks)  # the form it replaced: errors above the variance
-    assert np.abs(old - v_ex).max() > v_ex.max()
+    direct = gp._a1 - np.einsum("mb,mb->m", Ks @ gp.Cv_, Ks)  # the direct form: errors above the variance
+    assert np.abs(direct - v_ex).max() > v_ex.max()
 
 
 # ---------------------------------------------------------------- fitting
@@ -187,10 +187,10 @@ def test_fit_raises_the_bound(optimizer):
     X, Y, _, _ = random_problem(8, N=80)
     gp = SparseTrajectoryGP(n_inducing=15, optimizer=optimizer, max_iter=40).fit(X, Y)
     info = gp.fit_info_
-    assert info["bound_final"] > info["bound_initial"]
-    assert info["n_eval"] >= 2 and info["inducing"] == "k-means++" and info["n_inducing"] == 15
-    assert gp.theta.shape == (3, 2) and gp.alpha1 > 0 and gp.beta > 0
-    assert np.isclose(gp.fit_info_["bound"], gp.log_marginal_likelihood())
+    assert info["final_value"] > info["initial_value"]
+    assert info["n_eval"] >= 2 and gp.inducing_source_ == "k-means++" and len(gp.inducing_) == 15
+    assert gp.theta_.shape == (3, 2) and gp.alpha1_ > 0 and gp.beta_ > 0
+    assert np.isclose(gp.fit_info_["value"], gp.log_marginal_likelihood())
 
 
 def test_subset_and_inducing_optimisation():
@@ -207,14 +207,14 @@ def test_subset_and_inducing_optimisation():
 def test_bounds_are_honoured_and_reported(optimizer):
     X, Y, _, _ = random_problem(16, N=60)  # noise SD 0.1, and 8 inducing windows explain less: beta < 100
     gp = SparseTrajectoryGP(n_inducing=8, max_iter=20, optimizer=optimizer, bounds={"beta": (1e3, 2e3)}).fit(X, Y)
-    assert 1e3 * (1 - 1e-12) <= gp.beta <= 2e3 and "beta:lower" in gp.fit_info_["at_bounds"]
+    assert 1e3 * (1 - 1e-12) <= gp.beta_ <= 2e3 and "beta:lower" in gp.fit_info_["at_bounds"]
 
 
 def test_unset_hyperparameters_without_optimisation():
     X, Y, _, _ = random_problem(10)
     gp = SparseTrajectoryGP(n_inducing=5).fit(X, Y, optimize=False)
-    assert (gp.alpha1, gp.alpha2, gp.beta) == (1.0, 1.0, 1e4)
-    np.testing.assert_array_equal(gp.theta, np.ones((3, 2)))
+    assert (gp.alpha1_, gp.alpha2_, gp.beta_) == (1.0, 1.0, 1e4)
+    np.testing.assert_array_equal(gp.theta_, np.ones((3, 2)))
 
 
 def test_kmeans_pp_is_seeded_and_spreads():
@@ -282,10 +282,10 @@ def test_save_load_round_trip(tmp_path):
     Xs = rng.normal(size=(5, 3, 2))
     for a, b in zip(back.predict_with_gradients(Xs), gp.predict_with_gradients(Xs), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-14)  # inducing windows stored uncentred: round-off
-    assert back.fit_info_["bound_final"] == gp.fit_info_["bound_final"] and back.n_subset == 30
+    assert back.fit_info_["final_value"] == gp.fit_info_["final_value"] and back.n_subset == 30
     np.testing.assert_allclose(back.inducing_, gp.inducing_, rtol=1e-14, atol=1e-15)
-    assert back.alpha1 == gp.alpha1 and back.beta == gp.beta
-    np.testing.assert_array_equal(back.theta, gp.theta)
+    assert back.alpha1_ == gp.alpha1_ and back.beta_ == gp.beta_
+    np.testing.assert_array_equal(back.theta_, gp.theta_)
     SparseTrajectoryGP.load(SparseTrajectoryGP(theta=np.ones((3, 2))).save(tmp_path / "unfitted.npz"))
 
 
@@ -312,3 +312,41 @@ def test_load_errors(tmp_path):
     atomic_savez(tmp_path / "nan.npz", {"header": np.array(json.dumps(header)), **arrays})
     with pytest.raises(ModelFileError, match="NaN"):
         SparseTrajectoryGP.load(tmp_path / "nan.npz")
+
+
+# ---------------------------------------------------------------- one estimator contract for both GPs
+@pytest.mark.parametrize("optimize", [True, False])
+def test_both_gps_report_one_fit_info_layout(optimize):
+    X, Y, _, _ = random_problem(17, N=40)
+    exact = TrajectoryGP(max_iter=3).fit(X, Y, optimize=optimize)
+    sparse = SparseTrajectoryGP(n_inducing=10, max_iter=3).fit(X, Y, optimize=optimize)
+    assert tuple(exact.fit_info_) == tuple(sparse.fit_info_) == FIT_INFO_KEYS
+    assert (exact.fit_info_["objective"], sparse.fit_info_["objective"]) == ("log_marginal_likelihood",
+                                                                           "evidence_lower_bound")
+    for gp in (exact, sparse):
+        info = gp.fit_info_
+        assert info["optimized"] is optimize and info["n_train"] == 40 and info["value"] == gp.log_marginal_likelihood()
+        assert (info["final_value"] is None) is (not optimize) and info["time_s"] >= info["time_posterior_s"] >= 0
+        assert gp.n_features_in_ == 6 and gp.window_shape_ == (3, 2) and gp.n_outputs_ == 2
+        assert (gp.alpha1, gp.alpha2, gp.theta, gp.beta) == (None, None, None, None)  # the settings stay as given
+        json.dumps(info)
+
+
+def test_sparse_refit_gives_the_same_model():
+    X, Y, _, _ = random_problem(18, N=60)
+    gp = SparseTrajectoryGP(n_inducing=8, max_iter=10, optimize_inducing=True).fit(X, Y)
+    first, Z, info = gp.log_hyperparameters.copy(), gp.inducing_.copy(), dict(gp.fit_info_)
+    gp.fit(X, Y)
+    np.testing.assert_array_equal(gp.log_hyperparameters, first)
+    np.testing.assert_array_equal(gp.inducing_, Z)
+    assert gp.fit_info_["initial_value"] == info["initial_value"] and gp.fit_info_["value"] == info["value"]
+
+
+@pytest.mark.parametrize("cls", [TrajectoryGP, SparseTrajectoryGP])
+def test_a_file_of_another_format_version_must_be_refitted(tmp_path, cls):
+    X, Y, h, _ = random_problem(19)
+    header, arrays = cls(**h).fit(X, Y, optimize=False).state_dict()
+    assert header["format_version"] == 2
+    atomic_savez(tmp_path / "v1.npz", {"header": np.array(json.dumps(dict(header, format_version=1))), **arrays})
+    with pytest.raises(ModelFileError, match="v1.npz.*version 1.*refit"):
+        cls.load(tmp_path / "v1.npz")

@@ -150,7 +150,7 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
             "gp_multistep": wrist_error(rep, pm, truth),
             "gp_trajopt": wrist_error(rep, po, truth[opt_idx]),
             "fit_s": fit_s, "trajopt_s_per_window": trajopt_s, "gp_windows": dyn.n_windows_,
-            "alpha1": gp.alpha1, "alpha2": gp.alpha2, "beta": gp.beta, "at_bounds": gp.fit_info_.get("at_bounds"),
+            "alpha1": gp.alpha1_, "alpha2": gp.alpha2_, "beta": gp.beta_, "at_bounds": gp.fit_info_["at_bounds"],
             "calibration": calibration(dyn, pasts[cal_idx], truth[cal_idx], args.samples, rng_seed),
         }
         if dyn.prior_ is not None:  # the prior mean alone, rolled out with eq. (4) (no GP)

@@ -7,8 +7,8 @@
    scikit-learn is skipped where its tensor copies would pass --sklearn-max-gb.
 2. Rollout time for D = 30 steps, d = 17: GPDynamics.rollout with the mean only (return_var=False) and with
    the variance (the D windows' variances in one batched solve after the mean rollout), against a direct
-   eq. (4) loop over TrajectoryGP.predict(return_var=True) (one triangular solve per step: the old path).
-   Targets (issue 11): N = 2000, mean only <= 5 ms, with variance <= 50 ms.
+   eq. (4) loop over TrajectoryGP.predict(return_var=True) (one triangular solve per step).
+   Targets: N = 2000, mean only <= 5 ms, with variance <= 50 ms.
 
     python benchmarks/gp_speed.py [--quick] [--out benchmarks/results/gp_speed.json]
 """
@@ -75,8 +75,8 @@ def sklearn_gpr(X: np.ndarray, Y: np.ndarray, gp: TrajectoryGP):
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
-    ls = 1.0 / np.sqrt(gp.alpha2 * gp.theta.ravel())
-    kernel = ConstantKernel(gp.alpha1) * RBF(ls) + WhiteKernel(1.0 / gp.beta)
+    ls = 1.0 / np.sqrt(gp.alpha2_ * gp.theta_.ravel())
+    kernel = ConstantKernel(gp.alpha1_) * RBF(ls) + WhiteKernel(1.0 / gp.beta_)
     return GaussianProcessRegressor(kernel, optimizer=None, alpha=1e-12, normalize_y=False).fit(
         X.reshape(len(X), -1), Y)
 

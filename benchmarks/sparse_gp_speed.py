@@ -85,11 +85,11 @@ def bench_fit(X: np.ndarray, Y: np.ndarray, Xte: np.ndarray, Yte: np.ndarray, n_
     cv = Xte[:, -1] - Xte[:, -2]  # constant velocity: the last increment again
     rmse_cv = float(np.sqrt(np.mean(np.sum((cv - Yte) ** 2, axis=1))))
     row = {"N": len(X), "M": M_INDUCING, "n_subset": n_subset, "fit_s": fit_s, "fit_cpu_s": fit_cpu,
-           "bound_grad_all_cpu_s": grad_cpu, "alpha1": gp.alpha1, "alpha2": gp.alpha2, "beta": gp.beta,
-           "time_inducing_s": info["time_inducing_s"], "time_optimize_s": info["time_optimize_s"],
+           "bound_grad_all_cpu_s": grad_cpu, "alpha1": gp.alpha1_, "alpha2": gp.alpha2_, "beta": gp.beta_,
+           "time_inducing_s": info["time_prepare_s"], "time_optimize_s": info["time_optimize_s"],
            "time_posterior_s": info["time_posterior_s"], "optimizer_success": info["success"],
            "optimizer_message": info["message"], "n_iter": info["n_iter"], "n_eval": info["n_eval"],
-           "bound_subset_initial": info["bound_initial"], "bound_subset_final": info["bound_final"],
+           "bound_subset_initial": info["initial_value"], "bound_subset_final": info["final_value"],
            "bound_all_per_value": bound / Y.size, "at_bounds": info["at_bounds"],
            "bound_grad_all_s": grad_s, "grad_norm": float(np.linalg.norm(grad)),
            "test_rmse": rmse, "test_rmse_constant_velocity": rmse_cv, "n_test": len(Xte)}
@@ -106,16 +106,16 @@ def gpytorch_loss(X: np.ndarray, Y: np.ndarray, gp: SparseTrajectoryGP) -> Calla
     F = T_HISTORY * DIM
     Xt = torch.as_tensor(X.reshape(len(X), F))
     Yt = torch.as_tensor(np.ascontiguousarray(Y.T))
-    floor = gpytorch.constraints.GreaterThan(min(1e-12, 1e-3 / gp.beta))  # below 1/beta: the default 1e-4 clips
+    floor = gpytorch.constraints.GreaterThan(min(1e-12, 1e-3 / gp.beta_))  # below 1/beta: the default 1e-4 clips
     lik = gpytorch.likelihoods.GaussianLikelihood(noise_constraint=floor).double()
-    lik.noise = 1.0 / gp.beta
+    lik.noise = 1.0 / gp.beta_
 
     class SGPR(gpytorch.models.ExactGP):
         def __init__(self) -> None:
             super().__init__(Xt, Yt, lik)
             base = gpytorch.kernels.ScaleKernel(gpytorch.kernels.RBFKernel(ard_num_dims=F)).double()
-            base.outputscale = gp.alpha1
-            base.base_kernel.lengthscale = torch.as_tensor(1.0 / np.sqrt(gp.alpha2 * gp.theta.ravel()))[None]
+            base.outputscale = gp.alpha1_
+            base.base_kernel.lengthscale = torch.as_tensor(1.0 / np.sqrt(gp.alpha2_ * gp.theta_.ravel()))[None]
             Z = torch.as_tensor(gp.inducing_.reshape(-1, F).copy())
             self.covar_module = gpytorch.kernels.InducingPointKernel(base, Z, lik)
 
@@ -140,8 +140,8 @@ def bench_vs_gpytorch(X: np.ndarray, Y: np.ndarray, gp_fit: SparseTrajectoryGP, 
     import torch
 
     torch.set_num_threads(1)
-    gp = SparseTrajectoryGP(n_inducing=M_INDUCING, alpha1=gp_fit.alpha1, alpha2=gp_fit.alpha2, theta=gp_fit.theta,
-                            beta=gp_fit.beta).fit(X, Y, optimize=False, inducing=gp_fit.inducing_)
+    gp = SparseTrajectoryGP(n_inducing=M_INDUCING, alpha1=gp_fit.alpha1_, alpha2=gp_fit.alpha2_,
+                            theta=gp_fit.theta_, beta=gp_fit.beta_).fit(X, Y, optimize=False, inducing=gp_fit.inducing_)
     ours = gp.log_marginal_likelihood()
     run = gpytorch_loss(X, Y, gp)
     theirs = run()

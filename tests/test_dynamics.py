@@ -70,7 +70,7 @@ def test_relative_is_translation_invariant_and_absolute_is_not():
 def test_fit_learns_the_synthetic_data():
     trajs = synthetic_splines(30, seed=1)
     dyn = GPDynamics(history=10, max_windows=200, seed=0).fit(trajs[:25])
-    assert dyn.gp_.fit_info_["lml_final"] > dyn.gp_.fit_info_["lml_initial"]
+    assert dyn.gp_.fit_info_["final_value"] > dyn.gp_.fit_info_["initial_value"]
     test = synthetic_splines(5, seed=2)
     errs_gp, errs_vel = [], []
     for t in test:
@@ -124,7 +124,7 @@ def test_bad_input():
 def test_relative_last_step_weight_is_not_blown_up():
     """The last row of a relative window is always 0: its Theta must not start at 1/0 (the upper bound)."""
     dyn = GPDynamics(history=4, max_windows=60, gp_options={"max_iter": 5}).fit(_smooth_trajs())
-    theta = dyn.gp_.theta
+    theta = dyn.gp_.theta_
     assert np.all(theta[-1] < 1e3 * np.median(theta[:-1]))
 
 
@@ -268,7 +268,7 @@ def test_prior_mean_save_load_round_trip_and_bad_names(tmp_path):
     past = _smooth_trajs(1, 20, seed=9)[0][:4]
     np.testing.assert_array_equal(back.rollout(past, 5)[0], dyn.rollout(past, 5)[0])
     assert back.mean == "linear" and back.prior_.name == "linear"
-    assert dyn.gp_.alpha1 <= 10.0 * (1 + 1e-9)  # the capped amplitude (ALPHA1_MAX)
+    assert dyn.gp_.alpha1_ <= 10.0 * (1 + 1e-9)  # the capped amplitude (ALPHA1_MAX)
     with pytest.raises(UnknownNameError, match="constant_velocity"):
         GPDynamics(mean="ridge")
     with pytest.raises(UnknownNameError, match="exact, sparse"):

@@ -357,7 +357,7 @@ def test_variance_curvature_is_the_kernels_own_term_through_the_encoding(reaches
     enc = lambda x: dyn._encode(x.reshape(1, T, d)).reshape(-1)  # noqa: E731 (normalised input, linear)
     E = numerical_jacobian(enc, W[0].reshape(-1))  # (T d, T d)
     for b in range(len(W)):
-        h = 2.0 * dyn.gp_.ard_weights() * (dyn.gp_.alpha1 - var[b])  # diagonal in the normalised input
+        h = 2.0 * dyn.gp_.ard_weights() * (dyn.gp_.alpha1_ - var[b])  # diagonal in the normalised input
         ref = (E.T * h) @ E  # in the window, state units
         got = np.zeros((T * d, T * d))
         for j in range(d):

@@ -165,19 +165,16 @@ def cmd_fit(args: argparse.Namespace) -> int:
         extra["goal_endpoint_model"] = endpoint.to_dict()
     dyn.save(args.out, extra=extra)
     gp = dyn.gp_
-    info = getattr(gp, "fit_info_", {}) or {}
-    theta = np.asarray(gp.theta)
+    info = gp.fit_info_
+    theta = gp.theta_
     top = np.argsort((theta[:-1] if dyn.window_encoding == "relative" else theta).sum(axis=0))[::-1][:5]
     kind = f"sparse GP, M={args.n_inducing}" if gp_kind == "sparse" else "exact GP"
     print(f"fitted GP dynamics on {dyn.n_windows_} windows (T={dyn.history}, d={dyn.dim_}, "
           f"{data.representation}, {dyn.window_encoding}, {kind}, prior mean {mean}) in {fit_s:.1f} s")
-    if info:
-        what = "evidence lower bound" if gp_kind == "sparse" else "log marginal likelihood"
-        key = "bound" if gp_kind == "sparse" else "lml"
-        print(f"{what} {info.get(key + '_initial', float('nan')):.1f} -> "
-              f"{info.get(key + '_final', float('nan')):.1f} ({info.get('n_iter', '?')} iterations, "
-              f"success={info.get('success')})")
-    print(f"alpha1={gp.alpha1:.4g} alpha2={gp.alpha2:.4g} beta={gp.beta:.4g}")
+    if info["optimized"]:
+        print(f"{info['objective'].replace('_', ' ')} {info['initial_value']:.1f} -> {info['final_value']:.1f} "
+              f"({info['n_iter']} iterations, success={info['success']})")
+    print(f"alpha1={gp.alpha1_:.4g} alpha2={gp.alpha2_:.4g} beta={gp.beta_:.4g}")
     if dyn.calibrate:
         print(f"calibrated on {dyn.calibration_['n_folds']} held-out folds ({args.calibration_objective}): residual "
               f"weight {dyn.residual_weight_:.2f}, variance scale {dyn.variance_scale_:.3g} x (speed / "

@@ -254,8 +254,7 @@ def fold_model(model: Any, train: list[np.ndarray], penalty: float | None) -> An
     """A GPDynamics of ``model``'s settings on ``train`` with its GP hyperparameters (and inducing windows):
     one posterior solve, no hyperparameter search."""
     g = model.gp_
-    hyper = {"alpha1": float(g.alpha1), "alpha2": float(g.alpha2), "theta": np.array(g.theta, float),
-             "beta": float(g.beta)}
+    hyper = {"alpha1": g.alpha1_, "alpha2": g.alpha2_, "theta": np.array(g.theta_), "beta": g.beta_}
     inducing = None
     if model.gp == "sparse":  # normalised -> relative state units, re-normalised by the fold's encoding
         inducing = g.inducing_ * model.in_scale_ + model.in_mean_

@@ -345,7 +345,7 @@ class GPDynamics:
         if self.gp_ is None:
             raise NotFittedError("this GPDynamics is not fitted yet; call fit(trajectories) first")
         T, d = self.history, self.dim_
-        h = 2.0 * self.gp_.ard_weights().reshape(T, d)[None] * np.maximum(self.gp_.alpha1 - var, 0.0)[:, None, None]
+        h = 2.0 * self.gp_.ard_weights().reshape(T, d)[None] * np.maximum(self.gp_.alpha1_ - var, 0.0)[:, None, None]
         h = h / self.encoding_.in_scale_**2  # (B, T, d)
         E = self.encoding_.time_matrix(T)
         EE = (E[:, :, None] * E[:, None, :]).reshape(T, T * T)  # EE[t, (u, v)] = E[t, u] E[t, v]
@@ -426,7 +426,7 @@ class GPDynamics:
             raise InputError(f"n must be >= 1, got {n}")
         rng = np.random.default_rng(seed)
         w = np.repeat(self._check(past), n, axis=0)
-        extra = 1.0 / float(self.gp_.beta) if noise else 0.0
+        extra = 1.0 / self.gp_.beta_ if noise else 0.0
         c = cal.rollout_scale(self, w)  # the variance scale, set by each rollout's observed window
         out = []
         for _ in range(int(steps)):

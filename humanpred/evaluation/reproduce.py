@@ -335,7 +335,7 @@ def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "re
     meas = joint_positions("arm", arm["tests"]["arm"].trajectories[0])
     fk_residual = {j: float(np.linalg.norm(fk[j] - meas[j], axis=-1).mean()) for j in fk}
 
-    theta = np.asarray(arm["ja"]["ja_multistep"].dynamics.gp_.theta)
+    theta = np.asarray(arm["ja"]["ja_multistep"].dynamics.gp_.theta_)
     q_data = reaches["joint_angles"]
     results: dict[str, Any] = {
         "fig4_theta": {f"{label} (joint_angles)": {

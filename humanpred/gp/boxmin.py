@@ -2,7 +2,7 @@
 log-hyperparameters with scipy's L-BFGS-B (bounds) or CG (no bounds: the objective is evaluated at the point
 clipped into the box, with zero gradient in clipped coordinates), keeping the best point evaluated.
 
-A generic helper: :class:`humanpred.gp.SparseTrajectoryGP` uses it; TrajectoryGP's loop is the same algorithm.
+Both GPs' fits reach it through :func:`humanpred.gp.optimize.maximize`.
 """
 
 from __future__ import annotations

@@ -157,8 +157,8 @@ def predictive_gradients(
 
 
 #: the largest relative rounding of the mean Jacobian's float32 product that ``jacobian_dtype("auto")`` accepts
-#: (a solver's curvature model; the gradient is exact). That rounding grows with the weights: measured
-#: ~1.7 eps32 max|alpha| (relative to max|dmean|) on four fitted GPs, max|alpha| 40 .. 5.3e4 (eps32 = 1.2e-7)
+#: (a solver's curvature model; the gradient is exact). That rounding grows as ~2 eps32 max|alpha| relative to
+#: max|dmean| (the weights cancel in the sum; eps32 = 1.2e-7)
 F32_JACOBIAN_TOL = 1e-4
 
 

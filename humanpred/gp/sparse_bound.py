@@ -195,10 +195,10 @@ def predictive_variance(Ks: np.ndarray, G: np.ndarray, a1: float, with_u: bool =
                         ) -> tuple[np.ndarray, np.ndarray | None]:
     """The latent variance ``a1 - k*^T Cv k*`` (Ms,) of Ks = c(Xs, Z) (Ms, M) as ``a1 - ||G k*||^2`` with
     ``G^T G = Cv`` (SparseFactor.G: ``(I - B^-1)^(1/2) Lm^-1``), and with ``with_u`` ``U = Ks Cv = (Ks G^T) G``
-    (Ms, M) for its gradient. ``k*^T (Cv k*)`` itself loses the variance near the data: Cv's entries grow with
-    beta (up to 1e8 on HDM05 arm windows, a1 = 236, beta = 2.5e5), and that form's rounding there was ~0.1, more
-    than the variances, which all came out clipped to 0 (eq. (5)'s SQP then stalled on the noisy cost). G's
-    entries are their square roots."""
+    (Ms, M) for its gradient. ``k*^T (Cv k*)`` itself loses the variance near the data of a confident GP: Cv's
+    entries grow with beta, and that form's rounding exceeds the variance (which then clips to 0 and leaves eq.
+    (5)'s variance term noisy); G's entries are their square roots (tests/test_sparse_gp.py,
+    test_variance_keeps_its_digits_for_a_confident_gp)."""
     p = Ks @ G.T
     var = np.maximum(a1 - np.einsum("mb,mb->m", p, p), 0.0)
     return var, (p @ G if with_u else None)

@@ -370,3 +370,32 @@ def test_fitting_the_same_data_twice_gives_the_same_model():
     back = TrajectoryGP.from_state_dict(*TrajectoryGP(max_iter=15).fit(X, Y).state_dict())
     back.fit(X, Y)
     np.testing.assert_array_equal(back.log_hyperparameters, first)
+
+
+def test_hyperparameters_object():
+    from dataclasses import FrozenInstanceError
+
+    from humanpred.gp import Hyperparameters
+
+    h = Hyperparameters(2.0, 0.5, np.array([[1.0, 0.0], [3.0, 4.0]]), 50.0)
+    back = Hyperparameters.from_log_vector(h.log_vector(), (2, 2))
+    np.testing.assert_allclose(back.theta, h.theta, rtol=1e-15)
+    assert back.theta[0, 1] == 0.0 and back.alpha1 == pytest.approx(2.0, rel=1e-15)  # log 0 = -inf: off
+    np.testing.assert_array_equal(h.ard_weights(), [0.5, 0.0, 1.5, 2.0])
+    header, arrays = h.to_state("theta")
+    again = Hyperparameters.from_state(json.loads(json.dumps(header)), arrays, "theta")
+    assert (again.alpha1, again.alpha2, again.beta) == (2.0, 0.5, 50.0)
+    np.testing.assert_array_equal(again.theta, h.theta)
+    with pytest.raises(FrozenInstanceError):
+        h.alpha1 = 3.0
+    with pytest.raises(ValueError):  # theta is a read-only copy
+        h.theta[0, 0] = 2.0
+    unset = Hyperparameters(beta=10.0)
+    assert not unset.is_complete and unset.resolved((2, 1)).is_complete
+    assert (unset.resolved((2, 1)).alpha1, unset.resolved((2, 1)).beta) == (1.0, 10.0)
+    for bad in (dict(alpha1=0.0), dict(alpha2=np.inf), dict(beta=True), dict(beta="1"), dict(theta=[[-1.0]]),
+                dict(theta=np.ones(3))):
+        with pytest.raises(InputError):
+            Hyperparameters(**bad)
+    with pytest.raises(InputError, match="theta has shape"):
+        Hyperparameters(theta=np.ones((2, 2))).resolved((3, 2))

@@ -108,8 +108,8 @@ class TrajectoryGP(WindowGP):
                 start.log_vector(), *log_box(self.bounds_, self.n_features_in_), n_hyper=self.n_features_in_ + 3,
                 n_values=Y.size, optimizer=self.optimizer, max_iter=self.max_iter, verbose=self.verbose,
                 desc=f"TrajectoryGP {self.optimizer}")
-            hyper, start = Hyperparameters.from_log_vector(best, shape), Hyperparameters.from_log_vector(
-                search.pop("start"), shape)
+            hyper = Hyperparameters.from_log_vector(best, shape)
+            start = Hyperparameters.from_log_vector(search.pop("start"), shape)  # clipped into the box
         else:
             hyper = start = given.resolved(shape)
             search = no_search()

@@ -121,9 +121,13 @@ class Hyperparameters:
 
     @classmethod
     def from_log_vector(cls, vec: Any, shape: tuple[int, int]) -> Hyperparameters:
-        """The complete set of a log vector (T*d + 3,) (the layout of :meth:`log_vector`)."""
+        """The complete set of a log vector (T*d + 3,) (the layout of :meth:`log_vector`; -inf is log 0, a
+        switched-off theta weight)."""
         T, d = shape
-        vec = as_float_array("log-hyperparameter vector", vec, 1, f"({T * d + 3},)")
+        raw = np.asarray(vec)
+        finite = np.where(np.isneginf(raw), 0.0, raw) if raw.dtype.kind == "f" else raw
+        as_float_array("log-hyperparameter vector", finite, 1, f"({T * d + 3},)")
+        vec = raw.astype(np.float64)
         if vec.size != T * d + 3:
             raise InputError(f"log-hyperparameter vector has {vec.size} entries; expected T*d + 3 = {T * d + 3}")
         e = np.exp(vec)

@@ -126,16 +126,18 @@ def check_windows(
     return w
 
 
-__all__ += ["check_integer", "check_positive_number"]
+__all__ += ["check_integer", "check_positive"]
 
 
-def check_positive_number(name: str, value: Any) -> float:
-    """``value`` as a finite float > 0 (a real scalar), else InputError naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise InputError(f"{name} = {value!r} must be a finite number > 0")
-    v = float(value)
-    if not (np.isfinite(v) and v > 0):
-        raise InputError(f"{name} = {value!r} must be a finite number > 0")
+def check_positive(name: str, value: Any, unit: str = "") -> float:
+    """``value`` as a finite float > 0 (a frame rate, a length), else InputError naming it and its unit."""
+    of = f" of {unit}" if unit else ""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a positive number{of}, got {value!r}") from None
+    if isinstance(value, bool) or not (np.isfinite(v) and v > 0):
+        raise InputError(f"{name} must be a positive number{of}, got {value!r}")
     return v
 
 

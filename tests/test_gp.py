@@ -393,7 +393,7 @@ def test_hyperparameters_object():
     unset = Hyperparameters(beta=10.0)
     assert not unset.is_complete and unset.resolved((2, 1)).is_complete
     assert (unset.resolved((2, 1)).alpha1, unset.resolved((2, 1)).beta) == (1.0, 10.0)
-    for bad in (dict(alpha1=0.0), dict(alpha2=np.inf), dict(beta=True), dict(beta="1"), dict(theta=[[-1.0]]),
+    for bad in (dict(alpha1=0.0), dict(alpha2=np.inf), dict(beta=True), dict(beta=[1.0]), dict(theta=[[-1.0]]),
                 dict(theta=np.ones(3))):
         with pytest.raises(InputError):
             Hyperparameters(**bad)

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from humanpred._validation import as_float_array, check_positive_number
+from humanpred._validation import as_float_array, check_positive
 from humanpred.errors import InputError
 
 #: the value of a scalar hyperparameter left unset (None) when a GP is used without optimisation; theta: ones
@@ -67,7 +67,7 @@ class Hyperparameters:
     def __post_init__(self) -> None:
         for name in _SCALARS:
             if getattr(self, name) is not None:
-                object.__setattr__(self, name, check_positive_number(name, getattr(self, name)))
+                object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         if self.theta is not None:
             theta = as_float_array("theta", self.theta, 2, "(T, d): one weight per time step and dimension").copy()
             if np.any(theta < 0):

@@ -22,7 +22,7 @@ from humanpred._validation import check_integer
 from humanpred.errors import InputError, NotFittedError
 from humanpred.gp.base import WindowGP
 from humanpred.gp.boxmin import METHODS
-from humanpred.gp.checks import check_inducing
+from humanpred.gp.checks import check_inducing, check_training_data
 from humanpred.gp.hyperparameters import Hyperparameters, resolve_bounds, split_log_vector
 from humanpred.gp.inducing import kmeans_pp
 from humanpred.gp.optimize import fit_report, log_box, maximize, no_search
@@ -94,10 +94,12 @@ class SparseTrajectoryGP(WindowGP):
         inducing (M, T, d) fixes the inducing windows (else k-means++, see the class docstring); optimize=False
         uses the hyperparameters as they are (unset -> 1, 1, ones, 1e4); no normalisation is done here."""
         t0 = time.perf_counter()
+        X, Y = check_training_data(X, Y)
+        inducing = None if inducing is None else check_inducing(inducing, X.shape[1:])  # before the state changes
         X, Y = self._set_training_data(X, Y)
-        shape, given = self.window_shape_, self._given()
+        given = self._given()
         if inducing is not None:
-            Z, how = check_inducing(inducing, shape).reshape(len(inducing), -1) - self._mu, "given"
+            Z, how = inducing.reshape(len(inducing), -1) - self._mu, "given"
         elif len(X) <= self.n_inducing:
             Z, how = self._Xc.copy(), "all training windows"
         else:
@@ -107,7 +109,7 @@ class SparseTrajectoryGP(WindowGP):
         if optimize:
             hyper, search, start = self._search(given)
         else:
-            hyper = start = given.resolved(shape)
+            hyper = start = given.resolved(self.window_shape_)
             search = no_search()
             self.bounds_ = resolve_bounds(self.bounds, Y)
         t_post = time.perf_counter()

@@ -124,3 +124,25 @@ def check_windows(
     if (history is not None and w.shape[1] != history) or (dim is not None and w.shape[2] != dim):
         raise InputError(f"{name} has shape {w.shape}; expected {want}")
     return w
+
+
+__all__ += ["check_integer", "check_positive"]
+
+
+def check_positive(name: str, value: Any, unit: str = "") -> float:
+    """``value`` as a finite float > 0 (a frame rate, a length), else InputError naming it and its unit."""
+    of = f" of {unit}" if unit else ""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a positive number{of}, got {value!r}") from None
+    if isinstance(value, bool) or not (np.isfinite(v) and v > 0):
+        raise InputError(f"{name} must be a positive number{of}, got {value!r}")
+    return v
+
+
+def check_integer(name: str, value: Any, minimum: int) -> int:
+    """``value`` as an int >= ``minimum`` (booleans and floats refused), else InputError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise InputError(f"{name} = {value!r} must be an integer >= {minimum}")
+    return int(value)

@@ -1,4 +1,4 @@
-"""Does calibration (GPDynamics(calibrate=True), issue 11) slow the rollout? The same fitted model, side by side.
+"""Does calibration (GPDynamics(calibrate=True)) slow the rollout? The same fitted model, side by side.
 
 A linear-prior sparse GP (M = 500) is fitted on synthetic smooth 3-D trajectories (4 x 2,000 frames, T = 10,
 relative windows, 8,000 windows); then a D = 30 rollout with variance (GPDynamics.rollout) is timed with the
@@ -20,12 +20,11 @@ import time
 import numpy as np
 
 from humanpred.data.dataset import atomic_write_text
+from humanpred.dynamics.calibration_value import Calibration
 from humanpred.dynamics.gp import GPDynamics
 
-UNCALIBRATED = {"residual_weight_": 1.0, "variance_scale_": 1.0, "variance_speed_power_": 0.0,
-                "variance_accel_power_": 0.0}
-CALIBRATED = {"residual_weight_": 0.5, "variance_scale_": 2.0, "variance_speed_power_": 0.5,
-              "variance_accel_power_": 1.5}
+UNCALIBRATED = Calibration()
+CALIBRATED = Calibration(residual_weight=0.5, variance_scale=2.0, variance_speed_power=0.5, variance_accel_power=1.5)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,9 +41,8 @@ def main(argv: list[str] | None = None) -> int:
                      gp_options={"max_iter": 5}).fit(trajs)
     past = trajs[0][:10]
 
-    def bench(state: dict[str, float]) -> float:
-        for k, v in state.items():
-            setattr(dyn, k, v)
+    def bench(calibration: Calibration) -> float:
+        dyn.calibration_ = calibration
         ts = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()

@@ -162,7 +162,7 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
             entry["prior_only/vel_pred"] = entry["prior_only"] / out["vel_pred"]
             entry["ridge_lambda_relative"] = dyn.prior_.info.get("ridge_lambda_relative")
         if dyn.calibrate:  # chosen on the training classes only (humanpred.dynamics.calibration)
-            entry["calibrated"] = {k: dyn.calibration_.get(k) for k in (
+            entry["calibrated"] = {k: dyn.calibration_.info.get(k) for k in (
                 "residual_weight", "variance_scale", "ridge_lambda_relative", "n_folds", "residual_ratio",
                 "residual_ratio_worst", "ridge_ratio", "ridge_ratio_worst", "variance_passes", "objective")}
         entry["gp_multistep/vel_pred"] = entry["gp_multistep"] / out["vel_pred"]

@@ -1,12 +1,14 @@
-"""Held-out-group calibration of GPDynamics (issue 11): residual weight s, variance scale c, ridge penalty."""
+"""Held-out-group calibration of GPDynamics: residual weight s, variance scale c, ridge penalty."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from fdcheck import assert_jacobian
 
 from humanpred.dynamics import calibration as cal
+from humanpred.dynamics.calibration_value import SPEED_FLOOR, Calibration, window_accel, window_speed
 from humanpred.dynamics.gp import GPDynamics
 from humanpred.errors import InputError, ModelFileError, UnknownNameError
 
@@ -26,7 +28,7 @@ def _model(mean="linear", rep="relative", **kw):
 @pytest.mark.parametrize("mean", ["zero", "linear"])
 def test_weighted_residual_gradients_match_finite_differences(rep, mean):
     dyn = _model(mean, rep).fit(_trajs())
-    dyn.residual_weight_ = 0.37
+    dyn.calibration_ = Calibration(residual_weight=0.37)
     w = _trajs(1, 30, seed=5)[0][10:14] + 0.05
     m, v, dmean, dvar = dyn.predict_next_with_gradients(w[None])
     np.testing.assert_allclose(m, dyn.predict_next(w[None])[0], rtol=1e-12)
@@ -38,9 +40,9 @@ def test_residual_weight_interpolates_between_the_prior_and_the_gp():
     dyn = _model("linear").fit(_trajs())
     W = np.stack([_trajs(1, 30, seed=5)[0][i:i + 4] for i in range(5)])
     full = dyn.predict_next(W)[0]
-    dyn.residual_weight_ = 0.0
+    dyn.calibration_ = Calibration(residual_weight=0.0)
     np.testing.assert_allclose(dyn.predict_next(W)[0], dyn.prior_(W), atol=1e-12)  # s = 0: the prior alone
-    dyn.residual_weight_ = 0.25
+    dyn.calibration_ = Calibration(residual_weight=0.25)
     np.testing.assert_allclose(dyn.predict_next(W)[0], dyn.prior_(W) + 0.25 * (full - dyn.prior_(W)), atol=1e-12)
 
 
@@ -50,7 +52,7 @@ def test_variance_scale_scales_rollout_variance_and_sample_spread():
     mean, var = dyn.rollout(past, 5)
     s1 = dyn.sample(past, 1, n=50, seed=3, noise=True)
     speed = np.linalg.norm(past[-1] - past[-2])  # c(w) = c0 (speed / ref)^p = 4 here
-    dyn.variance_scale_, dyn.variance_speed_power_, dyn.variance_speed_ref_ = 1.0, 2.0, speed / 2.0
+    dyn.calibration_ = Calibration(variance_scale=1.0, variance_speed_power=2.0, variance_speed_ref=speed / 2.0)
     mean4, var4 = dyn.rollout(past, 5)
     np.testing.assert_allclose(mean4, mean, rtol=1e-12)  # the mean does not depend on c
     np.testing.assert_allclose(var4, 4.0 * var, rtol=1e-12)
@@ -77,16 +79,16 @@ class _Stub:
 
     def __init__(self, A, B, sd):
         self.A, self.B, self.sd = A, B, sd
-        cal.reset(self)
+        self.calibration_ = Calibration()
 
     def rollout_batch(self, past, steps, return_var=True):
-        s = self.residual_weight_
+        s = self.calibration_.residual_weight
         return s * self.A + (1 - s) * self.B, None
 
     def sample(self, past, steps, n, seed=0, noise=False):
         rng = np.random.default_rng(seed)
         B, d = len(past), self.A.shape[2]
-        c = np.repeat(cal.rollout_scale(self, past), n)[:, None, None]
+        c = np.repeat(self.calibration_.rollout_scale(past), n)[:, None, None]
         return np.sqrt(c) * self.sd * rng.standard_normal((B * n, steps, d))
 
 
@@ -114,23 +116,22 @@ def test_residual_weight_and_variance_scale_are_recovered_on_a_known_case():
 def test_the_variance_scale_grows_with_speed_when_the_errors_do():
     rng = np.random.default_rng(4)
     past = rng.normal(size=(60, 4, 3))
-    speed = cal.window_speed(past)  # errors with sd 0.8 * speed / v_ref: variance ~ speed^2, p = 2
+    speed = window_speed(past)  # errors with sd 0.8 * speed / v_ref: variance ~ speed^2, p = 2
     ref = float(np.median(speed))
     truth = 0.8 * (speed / ref)[:, None, None] * rng.standard_normal((60, 6, 3))
     A = np.zeros((60, 6, 3))
     c, p, q, info = cal.choose_variance_scale([_Stub(A, A, 0.2)], [_fold(truth, past)], 60, seed=1, refs=(ref, 1.0))
     assert (p, q) == (2.0, 0.0) and c == pytest.approx(16.0, rel=0.25)  # c0 = (0.8 / 0.2)^2
     assert info["variance_powers"][int(np.argmin(info["variance_power_nll"]))] == (2.0, 0.0)
-    accel = cal.window_accel(past)  # now errors that grow with the acceleration (variance ~ a^1)
+    accel = window_accel(past)  # now errors that grow with the acceleration (variance ~ a^1)
     aref = float(np.median(accel))
     truth = 0.8 * np.sqrt(accel / aref)[:, None, None] * rng.standard_normal((60, 6, 3))
     c, p, q, _ = cal.choose_variance_scale([_Stub(A, A, 0.2)], [_fold(truth, past)], 60, seed=1, refs=(ref, aref))
     assert (p, q) == (0.0, 1.0) and c == pytest.approx(16.0, rel=0.25)
-    m = _Stub(A, A, 1.0)
-    m.variance_scale_, m.variance_speed_power_, m.variance_speed_ref_ = 3.0, 2.0, ref
+    c = Calibration(variance_scale=3.0, variance_speed_power=2.0, variance_speed_ref=ref)
     still = np.zeros((1, 4, 3))  # at rest the factor is floored, not zero
-    np.testing.assert_allclose(cal.rollout_scale(m, np.concatenate([past[:2], still])),
-                               [3.0 * (speed[0] / ref) ** 2, 3.0 * (speed[1] / ref) ** 2, 3.0 * cal.SPEED_FLOOR**2])
+    np.testing.assert_allclose(c.rollout_scale(np.concatenate([past[:2], still])),
+                               [3.0 * (speed[0] / ref) ** 2, 3.0 * (speed[1] / ref) ** 2, 3.0 * SPEED_FLOOR**2])
 
 
 def test_calibrated_fit_is_chosen_on_held_out_groups_and_saved(tmp_path):
@@ -138,30 +139,43 @@ def test_calibrated_fit_is_chosen_on_held_out_groups_and_saved(tmp_path):
     groups = ["slow"] * 3 + ["mid"] * 3 + ["fast"] * 3
     dyn = _model("linear", calibrate=True, calibration_folds=3, calibration_horizon=10,
                  calibration_windows=8).fit(trajs, groups=groups)
-    info = dyn.calibration_
-    assert info["n_folds"] == 3 and info["grouped"]
-    assert 0.0 <= dyn.residual_weight_ <= 1.0 and dyn.residual_weight_ in cal.RESIDUAL_GRID
-    assert dyn.residual_weight_ == cal.RESIDUAL_GRID[int(np.argmin(info["residual_ratio"]))]
-    assert dyn.variance_scale_ > 0 and np.isfinite(dyn.variance_scale_)
+    c = dyn.calibration_
+    info = c.info
+    assert c.calibrated and info["n_folds"] == 3 and info["grouped"]
+    assert 0.0 <= c.residual_weight <= 1.0 and c.residual_weight in cal.RESIDUAL_GRID
+    assert c.residual_weight == cal.RESIDUAL_GRID[int(np.argmin(info["residual_ratio"]))]
+    assert c.variance_scale > 0 and np.isfinite(c.variance_scale)
     assert dyn.prior_.info["ridge_lambda_relative"] == info["ridge_lambda_relative"]  # the chosen penalty
-    json.dumps(info)  # stored in the JSON header
+    json.dumps(c.to_dict())  # stored in the JSON header
     back = GPDynamics.load(dyn.save(tmp_path / "c.npz"))
-    for k in cal.STATE:
-        assert getattr(back, k + "_") == getattr(dyn, k + "_")
-    assert dyn.variance_speed_ref_ > 0 and dyn.variance_speed_power_ in cal.SPEED_POWERS
+    assert back.calibration_ == c and back.calibration_.to_dict() == json.loads(json.dumps(c.to_dict()))
+    assert c.variance_speed_ref > 0 and c.variance_speed_power in cal.SPEED_POWERS
+    with pytest.raises(AttributeError):  # a value: changed only by replacing it
+        c.residual_weight = 0.5
     past = trajs[0][:4]
     np.testing.assert_array_equal(back.rollout(past, 5)[1], dyn.rollout(past, 5)[1])
     np.testing.assert_array_equal(back.rollout(past, 5)[0], dyn.rollout(past, 5)[0])
     plain = _model("linear").fit(trajs)
-    assert {k: getattr(plain, k + "_") for k in cal.STATE} == cal.STATE and plain.calibration_ == {}
+    assert plain.calibration_ == Calibration() and not plain.calibration_.calibrated
+    assert Calibration().to_dict() == {"residual_weight": 1.0, "variance_scale": 1.0, "variance_speed_power": 0.0,
+                                       "variance_speed_ref": 1.0, "variance_accel_power": 0.0,
+                                       "variance_accel_ref": 1.0, "info": {}}
 
 
 def test_bad_calibration_in_a_file_is_refused(tmp_path):
     dyn = _model("constant_velocity").fit(_trajs())
-    dyn.residual_weight_ = 1.5
-    path = dyn.save(tmp_path / "bad.npz")
-    with pytest.raises(ModelFileError, match="residual_weight"):
-        GPDynamics.load(path)
+    path = dyn.save(tmp_path / "good.npz")
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(str(arrays["header"][()]))
+    for field, value in (("residual_weight", 1.5), ("variance_scale", 0.0), ("variance_accel_power", -1.0)):
+        bad = dict(header, calibration={**header["calibration"], field: value})
+        np.savez(tmp_path / "bad.npz", **dict(arrays, header=np.array(json.dumps(bad))))
+        with pytest.raises(ModelFileError, match=f"bad.npz: header\\['calibration'\\]\\['{field}'\\]"):
+            GPDynamics.load(tmp_path / "bad.npz")
+    for field, value in (("residual_weight", -0.1), ("variance_speed_ref", 0.0), ("variance_scale", np.inf)):
+        with pytest.raises(InputError, match=f"Calibration.{field}"):
+            Calibration(**{field: value})
     with pytest.raises(InputError, match="calibration_folds"):
         GPDynamics(calibrate=True, calibration_folds=1)
     with pytest.raises(InputError, match="at least 4 \\+ 500 frames"):
@@ -218,21 +232,20 @@ def test_the_calibration_ridge_grid_reaches_constant_velocity():
 
 
 def test_goal_informed_view_has_the_full_residual_and_trajopt_uses_it():
-    from humanpred.dynamics import goal_informed
     from humanpred.predictors import from_dynamics
 
     rng = np.random.default_rng(4)
     trajs = [np.cumsum(rng.normal(scale=0.01, size=(40, 3)), axis=0) for _ in range(6)]
     dyn = GPDynamics(history=4, window_encoding="relative", mean="linear", max_windows=120, optimize=False)
     dyn.fit(trajs)
-    assert goal_informed(dyn) is dyn  # s = 1 already
-    dyn.residual_weight_ = 0.3
-    view = goal_informed(dyn)
-    assert view is not dyn and view.residual_weight_ == 1.0 and dyn.residual_weight_ == 0.3
+    assert dyn.goal_informed() is dyn  # s = 1 already
+    dyn.calibration_ = replace(dyn.calibration_, residual_weight=0.3)
+    view = dyn.goal_informed()
+    assert view is not dyn and view.calibration_.residual_weight == 1.0 and dyn.calibration_.residual_weight == 0.3
     assert view.gp_ is dyn.gp_  # shared, not refitted
     w = trajs[0][None, :4]
     full = GPDynamics.__new__(GPDynamics)
-    full.__dict__.update(dyn.__dict__, residual_weight_=1.0)
+    full.__dict__.update(dyn.__dict__, calibration_=Calibration())
     np.testing.assert_array_equal(view.predict_next(w)[0], full.predict_next(w)[0])
     assert not np.allclose(view.predict_next(w)[0], dyn.predict_next(w)[0])
     # gp_trajopt's problem is built on the view: its solution is the one of the s = 1 model

@@ -92,8 +92,8 @@ def test_fit_with_a_sparse_gp_and_a_prior_mean(tmp_path, capsys):
     assert "calibrated on" in capsys.readouterr().out
     k = GPDynamics.load(tmp_path / "k.npz")
     assert isinstance(k.gp_, SparseTrajectoryGP) and k.n_windows_ > 300
-    assert k.calibrate and k.calibration_["n_folds"] >= 2 and 0 <= k.residual_weight_ <= 1
-    assert k.calibration_["objective"] == "worst"
+    assert k.calibrate and k.calibration_.info["n_folds"] >= 2 and 0 <= k.calibration_.residual_weight <= 1
+    assert k.calibration_.info["objective"] == "worst"
     assert main(["fit", "--data", "synthetic", "--n-inducing", "0", "--out", str(tmp_path / "z.npz")]) == 2
     assert "--n-inducing must be >= 1" in capsys.readouterr().err
 

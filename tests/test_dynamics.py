@@ -1,6 +1,5 @@
 import itertools
 import json
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +11,7 @@ from humanpred.data import synthetic_splines
 from humanpred.dynamics.base import DifferentiableDynamics, Dynamics
 from humanpred.dynamics.encoding import resolve_window_encoding
 from humanpred.dynamics.gp import GPDynamics
-from humanpred.errors import HumanPredDeprecationWarning, InputError, ModelFileError, NotFittedError, UnknownNameError
+from humanpred.errors import InputError, ModelFileError, NotFittedError, UnknownNameError
 
 
 def _smooth_trajs(n=6, length=80, d=3, seed=0):
@@ -128,47 +127,54 @@ def test_relative_last_step_weight_is_not_blown_up():
     assert np.all(theta[-1] < 1e3 * np.median(theta[:-1]))
 
 
-# ---------------------------------------------------------------- the Dynamics protocol, the window_encoding rename
+# ---------------------------------------------------------------- the Dynamics protocols, the file format
+# a GPDynamics file of format version 1 (no prior mean, no calibration)
 FIXTURE = Path(__file__).parent / "data" / "gp_dynamics_v1_pre_rename.npz"
-# the rollout of FIXTURE's past, computed by the code that wrote it (before the rename)
-FIXTURE_MEAN = [[0.7169048529239598, 0.4462141877381754], [0.8439773246159921, 0.5406422286606275],
-                [0.960770031563529, 0.6103680097360328], [1.0840917824968026, 0.6240851153536944]]
-FIXTURE_VAR = [0.003672812980182405, 0.000617187888139803, 0.002875980347404772, 0.01596831869869919]
 
 
 def test_gp_dynamics_implements_the_protocols_before_and_after_fit():
     dyn = GPDynamics(history=4)
     assert isinstance(dyn, Dynamics) and isinstance(dyn, DifferentiableDynamics)
-    assert dyn.dim_ is None and not dyn.is_fitted
+    assert dyn.dim_ is None and not dyn.is_fitted and dyn.extra_ == {}
     assert isinstance(_fixed("relative").fit(_smooth_trajs()), DifferentiableDynamics)
 
 
-def test_model_file_saved_before_the_rename_loads_without_a_warning():
-    rng = np.random.default_rng(0)
-    t = np.linspace(0, 2 * np.pi, 40)[:, None]
-    past = np.sin(t * rng.uniform(0.5, 1.5, 2) + rng.uniform(0, 6, 2))[:3]  # the first trajectory's start
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        dyn = GPDynamics.load(FIXTURE)
-    assert dyn.window_encoding == "relative" and dyn.mean == "zero"
-    mean, var = dyn.rollout(past, 4)
-    np.testing.assert_allclose(mean, FIXTURE_MEAN, rtol=1e-10)
-    np.testing.assert_allclose(var, FIXTURE_VAR, rtol=1e-8)
+def test_every_protocol_member_is_a_documented_member_of_gp_dynamics():
+    import inspect
+
+    for proto in (Dynamics, DifferentiableDynamics):
+        for name in (n for n in vars(proto) if not n.startswith("_")):
+            member = getattr(proto, name)
+            if callable(member) or isinstance(member, property):
+                assert member.__doc__, f"{proto.__name__}.{name} has no docstring"
+                own = getattr(GPDynamics, name)
+                assert callable(own) or isinstance(own, property)
+                if callable(member):  # the protocol's parameters, in order, are the model's first ones
+                    want = list(inspect.signature(member).parameters)
+                    assert list(inspect.signature(own).parameters)[: len(want)] == want, name
+    assert {"predict_next_vjp", "predict_next_mean_jacobian", "variance_curvature", "goal_informed",
+            "in_scale_", "extra_"} <= set(DifferentiableDynamics.__annotations__) | set(vars(DifferentiableDynamics))
 
 
-def test_old_names_are_deprecated_aliases(tmp_path):
-    with pytest.warns(HumanPredDeprecationWarning, match="window_encoding"):
-        dyn = GPDynamics(history=4, representation="relative")
-    assert dyn.window_encoding == "relative"
-    with pytest.warns(HumanPredDeprecationWarning):
-        assert dyn.representation == "relative"
-    with pytest.warns(HumanPredDeprecationWarning, match="window_encoding"):
-        pred = predictors.get("gp_multistep", representation="wrist", gp_representation="absolute")
-    assert pred.dynamics.window_encoding == "absolute"
+def test_model_files_of_older_format_versions_are_refused(tmp_path):
+    with pytest.raises(ModelFileError, match="format version 1; .*reads version 3 only: refit the model"):
+        GPDynamics.load(FIXTURE)
     dyn = _fixed("relative").fit(_smooth_trajs())
-    with np.load(dyn.save(tmp_path / "new.npz")) as z:
-        config = json.loads(str(z["header"]))["config"]
-    assert config["window_encoding"] == "relative" and "representation" not in config
+    with np.load(dyn.save(tmp_path / "new.npz"), allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(str(arrays["header"][()]))
+    assert header["config"]["window_encoding"] == "relative" and "representation" not in header["config"]
+    np.savez(tmp_path / "v2.npz", **dict(arrays, header=np.array(json.dumps(dict(header, format_version=2)))))
+    with pytest.raises(ModelFileError, match="v2.npz: a GPDynamics file of format version 2; .*refit"):
+        GPDynamics.load(tmp_path / "v2.npz")
+
+
+def test_the_old_keywords_are_gone():
+    with pytest.raises(TypeError):
+        GPDynamics(history=4, representation="relative")
+    assert not hasattr(GPDynamics(history=4), "representation")
+    with pytest.raises(InputError, match="gp_representation"):
+        predictors.get("gp_multistep", representation="wrist", gp_representation="absolute")
 
 
 def test_the_auto_rule_lives_in_one_place():

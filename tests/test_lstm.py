@@ -103,10 +103,10 @@ def test_fit_leaves_global_torch_rng_alone() -> None:
     assert torch.equal(torch.rand(3), expected)
 
 
-@pytest.mark.parametrize("representation", ["relative", "absolute"])
-def test_save_load_round_trip_is_exact(tmp_path, representation: str) -> None:
+@pytest.mark.parametrize("encoding", ["relative", "absolute"])
+def test_save_load_round_trip_is_exact(tmp_path, encoding: str) -> None:
     data = sinusoids(3, seed=5, length=40)
-    m = LSTMDynamics(**dict(SMALL, epochs=2, window_encoding=representation)).fit(data)
+    m = LSTMDynamics(**dict(SMALL, epochs=2, window_encoding=encoding)).fit(data)
     path = m.save(tmp_path / "lstm.npz")
     m2 = LSTMDynamics.load(path)
     assert m2.get_config() == m.get_config()
@@ -188,7 +188,7 @@ def test_bad_inputs_raise_clear_errors(fitted: LSTMDynamics, tmp_path) -> None:
     ]:
         with pytest.raises(InputError):
             LSTMDynamics(**kwargs)
-    with pytest.raises(UnknownNameError, match="relative, absolute"):
+    with pytest.raises(UnknownNameError, match="absolute, relative"):
         LSTMDynamics(window_encoding="delta")
 
 
@@ -238,13 +238,8 @@ def test_import_without_torch_and_clear_error_on_fit(monkeypatch) -> None:
     assert isinstance(info.value, HumanPredError) and isinstance(info.value, ImportError)
 
 
-def test_lstm_is_a_dynamics_without_variance_and_old_names_are_aliases(fitted: LSTMDynamics, tmp_path) -> None:
-    import json
-    import warnings
-
-    from humanpred.data.dataset import atomic_savez
+def test_lstm_is_a_dynamics_without_variance(fitted: LSTMDynamics) -> None:
     from humanpred.dynamics.base import DifferentiableDynamics, Dynamics
-    from humanpred.errors import HumanPredDeprecationWarning
 
     fresh = LSTMDynamics(history=T)
     assert isinstance(fresh, Dynamics) and not isinstance(fresh, DifferentiableDynamics)
@@ -252,19 +247,5 @@ def test_lstm_is_a_dynamics_without_variance_and_old_names_are_aliases(fitted: L
     mean, var = fitted.predict_next(np.zeros((3, T, 2)))
     assert mean.shape == (3, 2) and var is None
     assert fitted.rollout(np.zeros((T, 2)), 4)[1] is None
-    with pytest.warns(HumanPredDeprecationWarning, match="window_encoding"):
-        assert LSTMDynamics(representation="absolute").window_encoding == "absolute"
-    # a file written before the rename (config key "representation") loads without a warning
-    path = fitted.save(tmp_path / "new.npz")
-    with np.load(path, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
-    header = json.loads(str(arrays["header"][()]))
-    config = dict(header["config"])
-    config["representation"] = config.pop("window_encoding")
-    atomic_savez(tmp_path / "old.npz", dict(arrays, header=np.array(json.dumps(dict(header, config=config)))))
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        old = LSTMDynamics.load(tmp_path / "old.npz")
-    assert old.window_encoding == fitted.window_encoding
-    W, _ = windows_of(sinusoids(2, seed=3))
-    np.testing.assert_array_equal(old.predict_next(W)[0], fitted.predict_next(W)[0])
+    with pytest.raises(TypeError):  # the window encoding has one name
+        LSTMDynamics(representation="absolute")

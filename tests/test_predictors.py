@@ -83,7 +83,7 @@ def test_get_checks_options_against_the_class_and_what_it_forwards_to():
         predictors.get("vel_pred", max_windows=10)
     # gp_trajopt: its own options, gp_multistep's, and GPDynamics' (its **options reach GPDynamics)
     valid = predictors.get_class("gp_trajopt").option_names()
-    assert {"gamma", "obstacles", "gp_representation", "max_windows", "normalize", "gp_options"} <= valid
+    assert {"gamma", "obstacles", "window_encoding", "max_windows", "normalize", "gp_options"} <= valid
     with pytest.raises(InputError, match="takes no option 'gama'.*gamma") as err:
         predictors.get("gp_trajopt", gama=1.0)
     assert "max_windows" in str(err.value) and "normalize" in str(err.value)

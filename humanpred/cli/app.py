@@ -179,9 +179,10 @@ def cmd_fit(args: argparse.Namespace) -> int:
               f"success={info.get('success')})")
     print(f"alpha1={gp.alpha1:.4g} alpha2={gp.alpha2:.4g} beta={gp.beta:.4g}")
     if dyn.calibrate:
-        print(f"calibrated on {dyn.calibration_['n_folds']} held-out folds ({args.calibration_objective}): residual "
-              f"weight {dyn.residual_weight_:.2f}, variance scale {dyn.variance_scale_:.3g} x (speed / "
-              f"{dyn.variance_speed_ref_:.3g})^{dyn.variance_speed_power_:g}")
+        c = dyn.calibration_
+        print(f"calibrated on {c.info['n_folds']} held-out folds ({args.calibration_objective}): residual "
+              f"weight {c.residual_weight:.2f}, variance scale {c.variance_scale:.3g} x (speed / "
+              f"{c.variance_speed_ref:.3g})^{c.variance_speed_power:g}")
     rows = theta[:-1] if dyn.window_encoding == "relative" else theta  # relative: the newest row is always 0
     print("Theta: largest total weight on " + ", ".join(f"{data.state_names[j]} ({rows[:, j].sum():.3g})" for j in top)
           + f"; the newest {'informative ' if dyn.window_encoding == 'relative' else ''}frame holds "

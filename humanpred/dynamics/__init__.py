@@ -2,25 +2,16 @@
 
 from __future__ import annotations
 
-from humanpred.dynamics.base import DifferentiableDynamics, Dynamics, goal_informed  # noqa: F401
-from humanpred.dynamics.encoding import WINDOW_ENCODINGS, WindowEncoding, resolve_window_encoding  # noqa: F401
-from humanpred.dynamics.gp import (  # noqa: F401
-    DYNAMICS_FORMAT,
-    DYNAMICS_FORMAT_VERSION,
-    GP_KINDS,
-    STATE_REPRESENTATIONS,
-    GPDynamics,
-)
-from humanpred.dynamics.lstm import (  # noqa: F401
-    LSTM_FORMAT,
-    LSTM_FORMAT_VERSION,
-    LSTM_REPRESENTATIONS,
-    STD_FLOOR,
-    LSTMDynamics,
-)
-from humanpred.dynamics.means import PRIOR_MEANS  # noqa: F401
+from humanpred.dynamics.base import DifferentiableDynamics, Dynamics
+from humanpred.dynamics.calibration_value import Calibration
+from humanpred.dynamics.encoding import WINDOW_ENCODINGS, WindowEncoding, resolve_window_encoding
+from humanpred.dynamics.gp import GP_KINDS, GPDynamics
+from humanpred.dynamics.gp_file import DYNAMICS_FORMAT, DYNAMICS_FORMAT_VERSION
+from humanpred.dynamics.lstm import LSTM_FORMAT, LSTM_FORMAT_VERSION, STD_FLOOR, LSTMDynamics
+from humanpred.dynamics.means import PRIOR_MEANS
 
 __all__ = [
+    "Calibration",
     "DifferentiableDynamics",
     "Dynamics",
     "DYNAMICS_FORMAT",
@@ -28,14 +19,11 @@ __all__ = [
     "GPDynamics",
     "GP_KINDS",
     "LSTMDynamics",
-    "PRIOR_MEANS",
-    "WINDOW_ENCODINGS",
-    "WindowEncoding",
-    "goal_informed",
-    "resolve_window_encoding",
     "LSTM_FORMAT",
     "LSTM_FORMAT_VERSION",
-    "LSTM_REPRESENTATIONS",
-    "STATE_REPRESENTATIONS",
+    "PRIOR_MEANS",
     "STD_FLOOR",
+    "WINDOW_ENCODINGS",
+    "WindowEncoding",
+    "resolve_window_encoding",
 ]

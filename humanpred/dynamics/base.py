@@ -4,11 +4,10 @@ optimisation may rely on, so that a new model (another GP, a network) plugs in w
 - :class:`Dynamics`: a next-state model over windows of the last T states, rolled out with eq. (4).
   Implemented by :class:`~humanpred.dynamics.GPDynamics` and :class:`~humanpred.dynamics.LSTMDynamics`
   (which has no variance: ``None``).
-- :class:`DifferentiableDynamics`: adds what trajectory optimisation (eq. 5) needs: the output scale of the
-  residual metric, the mean and variance with their gradients w.r.t. the window, and sampled rollouts.
-  Implemented by GPDynamics (with either GP).
-- :func:`goal_informed`: the dynamics a goal-informed prediction uses (eq. 5's mean; the goal posterior's
-  costs): the model's own ``goal_informed()`` where it has one, else the model itself.
+- :class:`DifferentiableDynamics`: adds everything trajectory optimisation (eq. 5) and online goal inference
+  call: the input and output scales, the mean and variance with their gradients w.r.t. the window (in full,
+  the mean's Jacobian alone, or contracted with a cotangent), a model of the variance's curvature, the
+  goal-informed view of the model, and sampled rollouts. Implemented by GPDynamics (with either GP).
 
 Shapes: windows (B, T, d), trajectories (n_frames, d), states in state units (metres, radians).
 """
@@ -16,9 +15,9 @@ Shapes: windows (B, T, d), trajectories (n_frames, d), states in state units (me
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -63,29 +62,53 @@ class Dynamics(Protocol):
 
 @runtime_checkable
 class DifferentiableDynamics(Dynamics, Protocol):
-    """A Dynamics whose mean and variance are differentiable in the window (what eq. (5) needs).
+    """A Dynamics whose mean and variance are differentiable in the window: everything trajectory optimisation
+    (eq. 5) and online goal inference call on a model.
 
     Attributes:
         out_scale_: (d,) output scale in state units per normalised unit: the residual metric of eq. (5)
             divides by it, and a variance v (normalised units) is ``v * out_scale_**2`` in state units.
+        in_scale_: (d,) input scale in state units per normalised unit; a coordinate whose ``in_scale_`` or
+            ``out_scale_`` is at the normalisation floor was constant in the training data (eq. 5 holds it).
+        extra_: the metadata a model file carries (e.g. ``"representation"``, ``"fps"``); {} for a model fitted
+            in memory.
     """
 
     out_scale_: np.ndarray
+    in_scale_: np.ndarray
+    extra_: dict[str, Any]
 
     def predict_next_with_gradients(
         self, windows: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """windows (B, T, d) -> mean (B, d), var (B,), dmean (B, d, T, d), dvar (B, T, d)."""
+        """windows (B, T, d) -> mean (B, d), var (B,), dmean (B, d, T, d) with
+        dmean[b, i, t, j] = d mean_i / d window[t, j], and dvar (B, T, d); state units, var normalised."""
         ...
 
-    def sample(self, past: np.ndarray, steps: int, n: int, seed: int = 0) -> np.ndarray:
-        """n sampled rollouts (eq. 4 with each next state drawn from its predictive): (n, steps, d)."""
+    def predict_next_mean_jacobian(self, windows: np.ndarray, dtype: type | str = "auto"
+                                   ) -> tuple[np.ndarray, np.ndarray]:
+        """windows (B, T, d) -> mean (B, d) and dmean (B, d, T, d) of :meth:`predict_next_with_gradients`
+        alone (no variance), for a solver's curvature model; ``dtype`` (np.float32, np.float64 or "auto") is
+        the precision of the Jacobian's product."""
         ...
 
+    def predict_next_vjp(self, windows: np.ndarray, cotangent: Callable[[np.ndarray, np.ndarray], np.ndarray]
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """windows (B, T, d) -> mean (B, d), var (B,), sum_i rho[b, i] dmean[b, i] (B, T, d) and dvar (B, T, d),
+        with rho = cotangent(mean, var) (B, d): the mean's gradient contracted without forming dmean."""
+        ...
 
-def goal_informed(dynamics: Dynamics) -> Dynamics:
-    """The dynamics whose mean eq. (5) should follow: ``dynamics.goal_informed()`` where the model defines it
-    (a calibrated :class:`~humanpred.dynamics.GPDynamics` gives a view with its full GP residual, see
-    :meth:`~humanpred.dynamics.GPDynamics.goal_informed`), else ``dynamics`` unchanged."""
-    view = getattr(dynamics, "goal_informed", None)
-    return view() if callable(view) else dynamics
+    def variance_curvature(self, var: np.ndarray) -> np.ndarray:
+        """A PSD model of d^2 var / d window^2 per state coordinate, (B, d, T, T) in state units, from the
+        variances var (B,) that :meth:`predict_next` gave for the B windows."""
+        ...
+
+    def goal_informed(self) -> DifferentiableDynamics:
+        """The model whose mean eq. (5) and goal inference follow (a calibrated GPDynamics: its full GP
+        residual); the model itself where the two are the same."""
+        ...
+
+    def sample(self, past: np.ndarray, steps: int, n: int, seed: int = 0, noise: bool = False) -> np.ndarray:
+        """n sampled rollouts of past (T', d) (eq. 4 with each next state drawn from its predictive, plus the
+        observation noise with ``noise``): (n, steps, d); past (B, T', d) gives (B * n, steps, d)."""
+        ...

@@ -36,13 +36,15 @@ hyperparameters (and inducing windows), so each costs one posterior solve, not a
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from humanpred.data.windows import make_windows
+from humanpred.dynamics.calibration_value import Calibration, speed_factor, window_accel, window_speed
 from humanpred.dynamics.means import RIDGE_GRID
-from humanpred.errors import InputError, ModelFileError, UnknownNameError
+from humanpred.errors import InputError, UnknownNameError
 
 #: Residual weights s tried (prediction = prior + s * GP residual).
 RESIDUAL_GRID = np.linspace(0.0, 1.0, 11)
@@ -56,10 +58,6 @@ CALIBRATION_RIDGE_GRID = np.concatenate([RIDGE_GRID, np.logspace(2.5, 6.0, 8)])
 Z90 = 1.6448536269514722  # the standard normal's 95 % quantile: a central 90 % interval is mean +- Z90 std
 N_SAMPLES = 30  # sampled rollouts per held-out window for the variance scale
 SPEED_POWERS = np.array([0.0, 0.5, 1.0, 1.5, 2.0])  # p tried in the speed-dependent variance scale
-SPEED_FLOOR = 0.1  # v / v_ref is floored here, so that a window at rest keeps some variance
-#: The learned calibration state of a GPDynamics (attribute name + "_") and its value without calibration.
-STATE = {"residual_weight": 1.0, "variance_scale": 1.0, "variance_speed_power": 0.0, "variance_speed_ref": 1.0,
-         "variance_accel_power": 0.0, "variance_accel_ref": 1.0}
 
 
 def check_settings(folds: int, horizon: int, windows: int, objective: str) -> None:
@@ -167,41 +165,13 @@ def choose_residual_weight(models: list[Any], folds: list[HeldOut], grid: np.nda
     ratios = np.zeros((len(folds), len(grid)))
     for i, (m, f) in enumerate(zip(models, folds, strict=True)):
         for j, s in enumerate(grid):
-            m.residual_weight_ = float(s)
+            m.calibration_ = replace(m.calibration_, residual_weight=float(s))
             pred, _ = m.rollout_batch(f.past, f.future.shape[1], return_var=False)
             ratios[i, j] = mean_error(pred, f.future) / f.vel_error
     best = _best(ratios, objective)
     return float(grid[best]), {"residual_grid": np.asarray(grid).tolist(), "residual_ratio": ratios.mean(0).tolist(),
                                "residual_ratio_worst": ratios.max(0).tolist(),
                                "residual_ratio_per_fold": ratios[:, best].tolist()}
-
-
-def window_speed(windows: np.ndarray) -> np.ndarray:
-    """norm(s_t - s_{t-1}) of windows (B, T, d), state units per frame: (B,) (ones for T = 1)."""
-    if windows.shape[1] < 2:
-        return np.ones(len(windows))
-    return np.linalg.norm(windows[:, -1] - windows[:, -2], axis=-1)
-
-
-def window_accel(windows: np.ndarray) -> np.ndarray:
-    """Mean norm(s_u - 2 s_{u-1} + s_{u-2}) over windows (B, T, d), state units per frame^2: (B,) (ones for T < 3)."""
-    if windows.shape[1] < 3:
-        return np.ones(len(windows))
-    return np.linalg.norm(np.diff(windows, n=2, axis=1), axis=-1).mean(axis=1)
-
-
-def speed_factor(speed: np.ndarray, ref: float, power: float) -> np.ndarray:
-    """g = max(speed / ref, SPEED_FLOOR)^power, (B,)."""
-    if power == 0.0:
-        return np.ones(len(speed))
-    return np.maximum(speed / max(ref, 1e-300), SPEED_FLOOR) ** power
-
-
-def rollout_scale(model: Any, windows: np.ndarray) -> np.ndarray:
-    """The variance scale c(w) (B,) of rollouts that start from windows (B, T, d) (see the module)."""
-    g = speed_factor(window_speed(windows), model.variance_speed_ref_, model.variance_speed_power_)
-    g = g * speed_factor(window_accel(windows), model.variance_accel_ref_, model.variance_accel_power_)
-    return model.variance_scale_ * g
 
 
 def _held_out_z(models: list[Any], folds: list[HeldOut], n_windows: int, seed: int
@@ -226,8 +196,8 @@ def choose_variance_scale(models: list[Any], folds: list[HeldOut], n_windows: in
                           accel_powers: np.ndarray = SPEED_POWERS) -> tuple[float, float, float, dict[str, Any]]:
     """(c0, p, q, info): the variance scale c0 g_v^p g_a^q whose 90 % intervals cover 90 % of held-out truth."""
     for m in models:
-        m.variance_scale_, m.variance_speed_power_, m.variance_accel_power_ = 1.0, 0.0, 0.0
-        m.variance_speed_ref_, m.variance_accel_ref_ = refs
+        m.calibration_ = replace(m.calibration_, variance_scale=1.0, variance_speed_power=0.0, variance_accel_power=0.0,
+                                 variance_speed_ref=refs[0], variance_accel_ref=refs[1])
     z, sd, speed, accel = _held_out_z(models, folds, n_windows, seed)
     grid = [(float(p), float(q)) for p in powers for q in accel_powers]
     nll, c0s = [], []
@@ -241,7 +211,7 @@ def choose_variance_scale(models: list[Any], folds: list[HeldOut], n_windows: in
     passes = [{"variance_scale": 1.0, "variance_speed_power": 0.0, "variance_accel_power": 0.0,
                "coverage_90": float(np.mean(z <= Z90))}]
     for m in models:
-        m.variance_scale_, m.variance_speed_power_, m.variance_accel_power_ = c0, p, q
+        m.calibration_ = replace(m.calibration_, variance_scale=c0, variance_speed_power=p, variance_accel_power=q)
     z2 = _held_out_z(models, folds, n_windows, seed)[0]
     passes.append({"variance_scale": c0, "variance_speed_power": p, "variance_accel_power": q,
                    "coverage_90": float(np.mean(z2 <= Z90))})
@@ -284,41 +254,13 @@ def calibrate(model: Any, trajs: list[np.ndarray], groups: Sequence[Any] | None)
     models = [fold_model(model, f.train, penalty) for f in folds]
     s, info_s = choose_residual_weight(models, folds, objective=model.calibration_objective)
     for m in models:
-        m.residual_weight_ = s
+        m.calibration_ = replace(m.calibration_, residual_weight=s)
     windows = make_windows(trajs, model.history, 1, n_windows=None, seed=0).past
     refs = (max(float(np.median(window_speed(windows))), 1e-12), max(float(np.median(window_accel(windows))), 1e-12))
     c, p, q, info_c = choose_variance_scale(
         models, folds, min(30, max(2, model.calibration_windows // 2)), model.seed, refs,
         SPEED_POWERS if model.history >= 2 else np.zeros(1), SPEED_POWERS if model.history >= 3 else np.zeros(1))
     info.update(info_s, **info_c, residual_weight=s, variance_scale=c, variance_speed_power=p, variance_accel_power=q)
-    model.residual_weight_, model.variance_scale_, model.calibration_ = s, c, info
-    model.variance_speed_power_, model.variance_accel_power_ = p, q
-    model.variance_speed_ref_, model.variance_accel_ref_ = refs
-
-
-def reset(model: Any) -> None:
-    """The state of an uncalibrated model: s = c0 = 1, p = 0 (see :data:`STATE`)."""
-    for k, v in STATE.items():
-        setattr(model, k + "_", v)
-    model.calibration_ = {}
-
-
-def to_header(model: Any) -> dict[str, Any]:
-    """The JSON of the learned calibration state (header["calibration"] of a saved model)."""
-    return {**{k: float(getattr(model, k + "_")) for k in STATE}, "info": model.calibration_}
-
-
-def from_header(model: Any, calib: dict[str, Any] | None, path: Any) -> None:
-    """Set the calibration state from a saved header["calibration"] (None, before format 3: :func:`reset`),
-    checked: ModelFileError naming the file and the field."""
-    reset(model)
-    calib = calib or {}
-    vals = {k: float(calib.get(k, v)) for k, v in STATE.items()}
-    for k, v in vals.items():  # the weight in [0, 1], the powers >= 0, the scale and the refs > 0
-        ok = 0.0 <= v <= 1.0 if k == "residual_weight" else v >= 0 if k.endswith("power") else v > 0
-        if not (ok and np.isfinite(v)):
-            raise ModelFileError(f"{path}: header['calibration']['{k}'] = {v} is out of range (residual_weight in "
-                                 "[0, 1], variance_scale and the refs > 0, the powers >= 0); "
-                                 "re-fit it with `humanpred fit`")
-        setattr(model, k + "_", v)
-    model.calibration_ = dict(calib.get("info", {}))
+    model.calibration_ = Calibration(residual_weight=s, variance_scale=c, variance_speed_power=p,
+                                     variance_speed_ref=refs[0], variance_accel_power=q, variance_accel_ref=refs[1],
+                                     info=info)

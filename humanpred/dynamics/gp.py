@@ -12,68 +12,54 @@ A window of the last T states is mapped to the next state:
 - f: a :class:`~humanpred.gp.exact.TrajectoryGP` (``gp="exact"``) or the inducing-point
   ``SparseTrajectoryGP`` (``gp="sparse"``) on the residual;
 - with ``calibrate=True`` (:mod:`humanpred.dynamics.calibration`) the residual is weighted,
-  m0 + r + s (out_mean + out_scale f), and the rollout and sampling variances are scaled by c, s and c (and the
-  linear prior's ridge penalty) chosen by held-out-group cross-validation on the training trajectories.
+  m0 + r + s (out_mean + out_scale f), and the rollout and sampling variances are scaled by c
+  (:class:`~humanpred.dynamics.calibration_value.Calibration`, and the linear prior's ridge penalty), chosen
+  by held-out-group cross-validation on the training trajectories.
 
-All maps are affine in the window, so the gradients that trajectory optimisation needs pass through them
-exactly (the prior's constant gradient added to the GP's).
+The one-step map and its derivatives are :class:`~humanpred.dynamics.gp_next.GPNextState`, the base class;
+the model file is :mod:`humanpred.dynamics.gp_file`. This module holds the settings, the fit, the rollouts
+(eq. 4) and sampling.
 """
 
 from __future__ import annotations
 
 import copy
 import inspect
-import json
 import os
-import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import humanpred.dynamics.calibration as cal
-from humanpred._io import NPZ_READ_ERRORS, atomic_savez, check_format, read_npz_header
 from humanpred.data.windows import check_trajectories, make_windows
-from humanpred.dynamics.encoding import WINDOW_ENCODINGS, WindowEncoding, check_window_encoding
+from humanpred.dynamics.calibration_value import Calibration
+from humanpred.dynamics.encoding import WindowEncoding, check_window_encoding
+from humanpred.dynamics.gp_file import read_dynamics, sparse_gp_class, write_dynamics
+from humanpred.dynamics.gp_next import GPNextState
 from humanpred.dynamics.means import PRIOR_MEANS, AffineMean, fit_prior_mean
-from humanpred.errors import (
-    HumanPredDeprecationWarning,
-    HumanPredError,
-    InputError,
-    MissingDependencyError,
-    ModelFileError,
-    NotFittedError,
-    UnknownNameError,
-)
-from humanpred.gp.exact import GP_FORMAT, GP_FORMAT_VERSION, TrajectoryGP
+from humanpred.errors import InputError, UnknownNameError
+from humanpred.gp.exact import TrajectoryGP
 
-STATE_REPRESENTATIONS = WINDOW_ENCODINGS  # deprecated name of the window encodings (kept for one release)
+__all__ = ["ALPHA1_MAX", "GPDynamics", "GP_KINDS"]
+
 GP_KINDS = ("exact", "sparse")
-DYNAMICS_FORMAT = "humanpred.gp_dynamics"
-DYNAMICS_FORMAT_VERSION = 3  # 3: calibration; 2: prior mean, GP kind; older files load (s = c = 1, no prior)
-#: Upper bound of alpha1 (normalised output units: the targets have unit RMS). The default TrajectoryGP bound
-#: (1e4 x the target variance) let alpha1 run to it, a high-amplitude regressor that extrapolates instead of
-#: reverting to the prior; 10 keeps the GP's prior variance within an order of magnitude of the data's.
+#: Upper bound of alpha1 (normalised output units: the targets have unit RMS) with a prior mean: the default
+#: TrajectoryGP bound (1e4 x the target variance) lets alpha1 reach a high-amplitude regressor that extrapolates
+#: instead of reverting to the prior; 10 keeps the GP's prior variance within an order of magnitude of the data's.
 ALPHA1_MAX = 10.0
 
 
-def _sparse_gp_class() -> Any:
-    try:
-        from humanpred.gp.sparse import SparseTrajectoryGP
-    except ImportError as exc:
-        raise MissingDependencyError(f"gp='sparse' needs humanpred.gp.sparse.SparseTrajectoryGP ({exc})") from exc
-    return SparseTrajectoryGP
-
-
-class GPDynamics:
+class GPDynamics(GPNextState):
     """Next-state model s_{t+1} = f(s_{t-T+1..t}) learned by a trajectory GP (see the module docstring).
 
     Args:
         history: T, the number of past states in a window.
-        window_encoding: ``"absolute"`` (default, as in the paper) or ``"relative"``. On the paper's synthetic
-            data absolute wins at every training size (benchmarks/representation_choice.py): relative
-            rollouts drift, they cannot know the level.
+        window_encoding: ``"absolute"`` (default, as in the paper) or ``"relative"`` (on the paper's synthetic
+            data relative rollouts drift, they cannot know the level: benchmarks/representation_choice.py,
+            results/representation_choice.json).
         normalize: per-dimension standardisation of GP inputs and outputs.
         max_windows: exact-GP training windows drawn (seeded, at random start indices); the exact GP costs
             max_windows^3. The sparse GP and the ``"linear"`` prior mean are fitted on all windows.
@@ -83,7 +69,6 @@ class GPDynamics:
         mean: prior mean, one of ``"zero"`` (the paper), ``"constant_velocity"``, ``"linear"``.
         gp: ``"exact"`` (TrajectoryGP) or ``"sparse"`` (SparseTrajectoryGP with ``n_inducing`` windows).
         n_inducing: M, inducing windows of the sparse GP.
-        representation: deprecated alias of ``window_encoding``.
         calibrate: choose the residual weight, the variance scale and (``mean="linear"``) the prior's ridge
             penalty by held-out-group cross-validation (:mod:`humanpred.dynamics.calibration`); False: s = c = 1.
         calibration_folds: folds of that cross-validation (groups or trajectories held out together).
@@ -94,10 +79,10 @@ class GPDynamics:
         calibration_windows: held-out windows per fold for the mean (half of them, at most 30, for the variance).
 
     Learned (after fit): ``dim_`` (d), ``gp_``, ``encoding_``, ``prior_`` (AffineMean or None), ``in_mean_``,
-    ``in_scale_``, ``out_mean_``, ``out_scale_`` (d,), ``n_windows_``, ``residual_weight_`` (s),
-    ``variance_scale_`` (c0), ``variance_speed_power_`` (p), ``variance_speed_ref_`` (v_ref, state units per
-    frame), ``variance_accel_power_`` (q), ``variance_accel_ref_`` (a_ref, per frame^2), ``calibration_`` (how
-    they were chosen, a JSON-serialisable dict; {} without).
+    ``in_scale_``, ``out_mean_``, ``out_scale_`` (d,), ``n_windows_``, ``calibration_`` (a
+    :class:`~humanpred.dynamics.calibration_value.Calibration`: the residual weight s, the variance scale c0,
+    its speed and acceleration powers and references, and how they were chosen; ``Calibration()`` without
+    calibration), ``extra_`` (a loaded file's metadata; {} after fit).
     """
 
     def __init__(
@@ -112,17 +97,12 @@ class GPDynamics:
         mean: str = "zero",
         gp: str = "exact",
         n_inducing: int = 500,
-        representation: str | None = None,
         calibrate: bool = False,
         calibration_folds: int = 5,
         calibration_horizon: int = 30,
         calibration_windows: int = 60,
         calibration_objective: str = "mean",
     ) -> None:
-        if representation is not None:
-            warnings.warn("GPDynamics(representation=) is now GPDynamics(window_encoding=); the old name goes "
-                          "in the next release", HumanPredDeprecationWarning, stacklevel=2)
-            window_encoding = representation
         check_window_encoding(window_encoding)
         if mean not in PRIOR_MEANS:
             raise UnknownNameError("prior mean", str(mean), PRIOR_MEANS)
@@ -146,42 +126,17 @@ class GPDynamics:
         self.calibrate, self.calibration_folds = bool(calibrate), int(calibration_folds)
         self.calibration_horizon, self.calibration_windows = int(calibration_horizon), int(calibration_windows)
         self.calibration_objective = calibration_objective
-        cal.reset(self)  # the calibration state (cal.STATE) and calibration_
+        self.calibration_ = Calibration()
         self.gp_: Any = None
         self.dim_: int | None = None
         self.prior_: AffineMean | None = None
         self.encoding_: WindowEncoding | None = None
-
-    @property
-    def representation(self) -> str:
-        """Deprecated alias of ``window_encoding``."""
-        warnings.warn("GPDynamics.representation is now GPDynamics.window_encoding", HumanPredDeprecationWarning,
-                      stacklevel=2)
-        return self.window_encoding
-
-    # ---- the affine maps (encoding + prior) --------------------------------------------------------
-    def _offset(self, windows: np.ndarray) -> np.ndarray:
-        """The prior relative to the encoding's reference, m0(w) - r(w): (B, d) (0 for mean="zero")."""
-        if self.prior_ is None:
-            return np.zeros((windows.shape[0], windows.shape[2]))
-        return self.prior_(windows) - self.encoding_.reference(windows)
-
-    def _encode(self, windows: np.ndarray) -> np.ndarray:
-        return self.encoding_.encode(windows)
-
-    def _decode(self, windows: np.ndarray, y: np.ndarray) -> np.ndarray:
-        out = self.encoding_.decode(windows, self.residual_weight_ * y)  # s weights the GP residual
-        return out if self.prior_ is None else out + self._offset(windows)
-
-    # normalisation arrays (d,) in state units, None before fit (read by trajopt, the viewer and tests)
-    in_mean_ = property(lambda self: None if self.encoding_ is None else self.encoding_.in_mean_)
-    in_scale_ = property(lambda self: None if self.encoding_ is None else self.encoding_.in_scale_)
-    out_mean_ = property(lambda self: None if self.encoding_ is None else self.encoding_.out_mean_)
-    out_scale_ = property(lambda self: None if self.encoding_ is None else self.encoding_.out_scale_)
+        self.n_windows_: int | None = None
+        self.extra_: dict[str, Any] = {}
 
     def _new_gp(self) -> Any:
         opts = dict(self.gp_options)
-        cls = _sparse_gp_class() if self.gp == "sparse" else TrajectoryGP
+        cls = sparse_gp_class() if self.gp == "sparse" else TrajectoryGP
         takes_bounds = "bounds" in inspect.signature(cls).parameters
         if self.mean != "zero" and self.optimize and takes_bounds:  # see ALPHA1_MAX
             bounds = dict(opts.get("bounds") or {})
@@ -198,7 +153,7 @@ class GPDynamics:
         groups: one label per trajectory (e.g. its motion class), used only with ``calibrate``: the
         cross-validation holds out whole groups (without groups, or with one, whole trajectories)."""
         trajs = check_trajectories(trajectories, min_length=self.history + 1)
-        cal.reset(self)
+        self.calibration_ = Calibration()
         if not self.calibrate:
             return self._fit_core(trajs)
         cal.calibrate(self, trajs, groups)  # fits self (with the chosen ridge penalty), then s and c
@@ -241,131 +196,18 @@ class GPDynamics:
         self.n_windows_ = len(win)
         return self
 
-    @property
-    def is_fitted(self) -> bool:
-        return self.gp_ is not None
-
-    def _check(self, windows: np.ndarray) -> np.ndarray:
-        if self.gp_ is None:
-            raise NotFittedError("this GPDynamics is not fitted yet; call fit(trajectories) first")
-        try:
-            w = np.asarray(windows, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise InputError("past states must be numeric") from None
-        if w.ndim == 2:
-            w = w[None]
-        if w.ndim != 3 or w.shape[2] != self.dim_ or w.shape[1] < self.history:
-            raise InputError(
-                f"past states have shape {np.shape(windows)}; expected (T, d) or (B, T, d) with "
-                f"T >= {self.history} and d = {self.dim_}"
-            )
-        if not np.all(np.isfinite(w)):
-            raise InputError("past states contain NaN or inf")
-        return w[:, -self.history :, :]
-
-    # ---- prediction ------------------------------------------------------------------------------
-    def predict_next(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One step: windows (B, T, d) -> next-state mean (B, d) (eq. 2) and GP variance (B,) (eq. 3).
-
-        The variance is the GP's latent variance in normalised output units (dimensionless, as in
-        eq. 3); multiply by ``out_scale_**2`` for a per-dimension variance in state units.
-        """
-        w = self._check(windows)
-        y, v = self.gp_.predict(self._encode(w), return_var=True)
-        return self._decode(w, y), v
-
-    def predict_next_with_gradients(
-        self, windows: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Next-state mean and variance with their gradients w.r.t. the window.
-
-        Args:
-            windows: (B, T, d) in state units.
-
-        Returns:
-            mean (B, d); var (B,); dmean (B, d, T, d) with dmean[b, i, t, j] = d mean_i / d window[t, j];
-            dvar (B, T, d).
-        """
-        w = self._check(windows)
-        y, v, dy, dv = self.gp_.predict_with_gradients(self._encode(w))
-        return self._decode(w, y), v, self._mean_gradient(dy), self.encoding_.input_gradient(dv)
-
-    def predict_next_mean_jacobian(self, windows: np.ndarray, dtype: type | str = "auto"
-                                   ) -> tuple[np.ndarray, np.ndarray]:
-        """The next-state mean (B, d) and dmean (B, d, T, d) of :meth:`predict_next_with_gradients` alone, for
-        a solver's curvature model: no variance, and the GP's O(B N d T d) product in ``dtype`` (np.float32:
-        about half the time; np.float64: the same values; "auto": float32 where the GP's weights keep its
-        rounding <= 1e-4 relative, see :meth:`humanpred.gp.TrajectoryGP.predict_mean_jacobian`)."""
-        w = self._check(windows)
-        y, dy = self.gp_.predict_mean_jacobian(self._encode(w), dtype)
-        return self._decode(w, y), self._mean_gradient(dy)
-
-    def _mean_gradient(self, dy: np.ndarray) -> np.ndarray:
-        """d mean / d window (B, d, T, d) in state units from the GP's d y / d x (B, d, T, d)."""
-        dmean = self.encoding_.output_gradient(self.residual_weight_ * dy)  # through x(w) and r(w); s of _decode
-        if self.prior_ is not None:  # d(m0 - r)/dw: r's term cancels the one output_gradient added
-            dmean += self.prior_.gradient(len(dy))
-            if self.window_encoding == "relative":
-                dmean[:, :, -1, :] -= np.eye(self.dim_)[None]
-        return dmean
-
-    def predict_next_vjp(self, windows: np.ndarray, cotangent: Callable[[np.ndarray, np.ndarray], np.ndarray]
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`predict_next_with_gradients` with the mean's gradient contracted: mean (B, d), var (B,),
-        sum_i rho[b, i] dmean[b, i] (B, T, d) and dvar (B, T, d), where rho = cotangent(mean, var) (B, d) may
-        depend on the prediction (eq. (5)'s residuals). Without the (B, d, T, d) Jacobian: O(B N (d + T d))
-        instead of O(B N d T d) for N training (or inducing) windows."""
-        w = self._check(windows)
-        out: dict[str, np.ndarray] = {}
-        s_out = self.residual_weight_ * self.encoding_.out_scale_
-
-        def rho_gp(y: np.ndarray, v: np.ndarray) -> np.ndarray:  # the cotangent of the GP's normalised mean
-            out["mean"] = self._decode(w, y)
-            out["rho"] = np.asarray(cotangent(out["mean"], v), dtype=np.float64)
-            return out["rho"] * s_out
-
-        _, v, gy, dv = self.gp_.predict_with_vjp(self._encode(w), rho_gp)
-        g = self.encoding_.input_gradient(gy)
-        rho, relative = out["rho"], self.window_encoding == "relative"
-        if self.prior_ is not None:  # as predict_next_with_gradients: the prior's A, and r's term cancelled
-            g += np.einsum("bi,iuj->buj", rho, self.prior_.A)
-        elif relative:  # decode adds r(w) = w[-1]
-            g[:, -1, :] += rho
-        return out["mean"], v, g, self.encoding_.input_gradient(dv)
-
-    def variance_curvature(self, var: np.ndarray) -> np.ndarray:
-        """A PSD model of the latent variance's curvature in the window, per coordinate: (B, d, T, T) in
-        state units, from the variances var (B,) the windows were predicted with.
-
-        d^2 var / dx^2 = 2 diag(w) k*^T C^-1 k* - 2 sum_i P_i (w d_i)(w d_i)^T - 2 dk*^T C^-1 dk*  (x the
-        normalised window, d_i = x - x_i, P = (C^-1 k*) k*); this is its first term, 2 w_f (a1 - var), the
-        diagonal the kernel's own curvature gives (the others are O(N^2 T d) a window and largely cancel it:
-        measured 0.28x of it on the diagonal on HDM05 eq. (5) windows, min / max eigenvalue ratio ~ -0.02), chained
-        through the encoding: E^T diag(h_j) E / in_scale_j^2 for coordinate j."""
-        if self.gp_ is None:
-            raise NotFittedError("this GPDynamics is not fitted yet; call fit(trajectories) first")
-        T, d = self.history, self.dim_
-        h = 2.0 * self.gp_.ard_weights().reshape(T, d)[None] * np.maximum(self.gp_.alpha1 - var, 0.0)[:, None, None]
-        h = h / self.encoding_.in_scale_**2  # (B, T, d)
-        E = self.encoding_.time_matrix(T)
-        EE = (E[:, :, None] * E[:, None, :]).reshape(T, T * T)  # EE[t, (u, v)] = E[t, u] E[t, v]
-        return (h.transpose(0, 2, 1) @ EE).reshape(len(h), d, T, T)  # one BLAS product, not a 3-operand einsum
-
     def goal_informed(self) -> GPDynamics:
         """The model eq. (5) and goal inference use: this one with the full GP residual (s = 1).
 
         Calibration's residual weight s protects the goal-free rollout (eq. 4), whose errors grow over the
         horizon; with a goal the trajectory is pinned at both ends and the GP's learned shape of the motion
-        helps: on HDM05 left-out classes (arm, sparse GP, benchmarks/generalisation.py) gp_trajopt / lin_pred
-        was below 1 on all 9 classes uncalibrated (mean 0.43), while with eq. (5) on the calibrated s = 0 the
-        hop class rose to 1.13 (6 windows; 1.03 on 16 with the constant-velocity prior), and 0.65 with this
-        view (benchmarks/results/generalisation_sparse_arm_guarded.json). A shallow copy sharing the fitted
-        GP; ``self`` when s is already 1.
+        helps (benchmarks/generalisation.py, results/generalisation_sparse_arm_guarded.json). A shallow copy
+        sharing the fitted GP; ``self`` when s is already 1.
         """
-        if self.residual_weight_ == 1.0:
+        if self.calibration_.residual_weight == 1.0:
             return self
         view = copy.copy(self)
-        view.residual_weight_ = 1.0
+        view.calibration_ = replace(self.calibration_, residual_weight=1.0)
         return view
 
     def rollout(self, past: np.ndarray, steps: int, return_var: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
@@ -374,7 +216,7 @@ class GPDynamics:
         Args:
             past: (T', d) observed states, T' >= T (the last T are used).
             steps: D, number of states to predict.
-            return_var: also the variance (False skips it: the mean-only path is about 10x faster).
+            return_var: also the variance (False skips it, and the GP's triangular solves with it).
 
         Returns:
             mean (D, d) in state units; var (D,) the GP variance of each step's window (eq. 3) times the
@@ -410,7 +252,7 @@ class GPDynamics:
         if inputs is None:
             return means, None
         _, var = self.gp_.predict(inputs.reshape(-1, T, d), return_var=True)
-        return means, cal.rollout_scale(self, pasts_w)[:, None] * var.reshape(int(steps), B).T
+        return means, self.calibration_.rollout_scale(pasts_w)[:, None] * var.reshape(int(steps), B).T
 
     def sample(self, past: np.ndarray, steps: int, n: int, seed: int = 0, noise: bool = False) -> np.ndarray:
         """n stochastic rollouts: each next state drawn from N(mean, c var out_scale^2) (eq. 4 sampled).
@@ -427,7 +269,7 @@ class GPDynamics:
         rng = np.random.default_rng(seed)
         w = np.repeat(self._check(past), n, axis=0)
         extra = 1.0 / float(self.gp_.beta) if noise else 0.0
-        c = cal.rollout_scale(self, w)  # the variance scale, set by each rollout's observed window
+        c = self.calibration_.rollout_scale(w)  # the variance scale, set by each rollout's observed window
         out = []
         for _ in range(int(steps)):
             mean, v = self.predict_next(w)
@@ -437,73 +279,20 @@ class GPDynamics:
             w = np.concatenate([w[:, 1:], nxt[:, None]], axis=1)
         return np.stack(out, axis=1)
 
-    # ---- persistence ---------------------------------------------------------------------------
+    # ---- persistence (humanpred.dynamics.gp_file) ----------------------------------------------------
     def save(self, path: str | os.PathLike[str], extra: dict[str, Any] | None = None) -> Path:
         """Write npz + JSON header (no pickle). ``extra`` is stored as JSON metadata (e.g. fps)."""
-        if self.gp_ is None:
-            raise NotFittedError("nothing to save: call fit first")
-        gp_json, gp_arrays = self.gp_.state_dict()
-        header = {
-            "format": DYNAMICS_FORMAT,
-            "format_version": DYNAMICS_FORMAT_VERSION,
-            "config": self.get_config(),
-            "dim": self.dim_,
-            "n_windows": self.n_windows_,
-            "gp": gp_json,
-            "prior": None if self.prior_ is None else {"name": self.prior_.name, "info": self.prior_.info},
-            "calibration": cal.to_header(self),
-            "extra": extra or {},
-        }
-        arrays = {f"gp__{k}": v for k, v in gp_arrays.items()}
-        arrays.update(in_mean=self.in_mean_, in_scale=self.in_scale_, out_mean=self.out_mean_,
-                      out_scale=self.out_scale_)
-        if self.prior_ is not None:
-            arrays.update(prior_A=self.prior_.A, prior_b=self.prior_.b)
-        arrays["header"] = np.array(json.dumps(header))
-        atomic_savez(Path(path), arrays)
-        return Path(path)
+        return write_dynamics(self, path, extra)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> GPDynamics:
-        """Read a file written by :meth:`save` (also version-1 files, written before the prior means and the
-        ``window_encoding`` name). ``.extra_`` holds its metadata."""
-        header, z = read_npz_header(Path(path), DYNAMICS_FORMAT, DYNAMICS_FORMAT_VERSION)
-        try:
-            with z:
-                config = dict(header["config"])
-                if "representation" in config:  # a file saved before the rename: no warning to the user
-                    config["window_encoding"] = config.pop("representation")
-                self = cls(**config)
-                if self.gp == "sparse":
-                    from humanpred.gp.sparse import SPARSE_GP_FORMAT, SPARSE_GP_FORMAT_VERSION
-
-                    check_format(header["gp"], SPARSE_GP_FORMAT, SPARSE_GP_FORMAT_VERSION, f"{path}: header['gp']")
-                else:
-                    check_format(header["gp"], GP_FORMAT, GP_FORMAT_VERSION, f"{path}: header['gp']")
-                gp_arrays = {k[4:]: z[k] for k in z.files if k.startswith("gp__")}
-                gp_cls = _sparse_gp_class() if self.gp == "sparse" else TrajectoryGP
-                self.gp_ = gp_cls.from_state_dict(header["gp"], gp_arrays)
-                self.encoding_ = WindowEncoding(self.window_encoding, self.normalize,
-                                                center_outputs=header.get("prior") is None)
-                self.encoding_.set_state(z["in_mean"], z["in_scale"], z["out_mean"], z["out_scale"])
-                prior = header.get("prior")
-                if prior is not None:
-                    self.prior_ = AffineMean(prior["name"], z["prior_A"], z["prior_b"], prior.get("info"))
-                cal.from_header(self, header.get("calibration"), path)  # none before version 3: uncalibrated
-                self.dim_ = int(header["dim"])
-                self.n_windows_ = int(header["n_windows"])
-                self.extra_ = dict(header.get("extra", {}))
-        except ModelFileError:
-            raise
-        except HumanPredError as exc:
-            raise ModelFileError(f"{path}: inconsistent GPDynamics file ({exc}); "
-                                 "re-fit it with `humanpred fit`") from None
-        except (KeyError, TypeError, ValueError, AttributeError, OverflowError, *NPZ_READ_ERRORS) as exc:
-            raise ModelFileError(f"{path}: damaged or inconsistent GPDynamics file ({type(exc).__name__}: {exc}); "
-                                 "re-fit it with `humanpred fit`") from None
-        return self
+        """Read a file written by :meth:`save` (format version :data:`~humanpred.dynamics.gp_file.
+        DYNAMICS_FORMAT_VERSION`); ``.extra_`` holds its metadata. ModelFileError for a missing, damaged or
+        inconsistent file, or one of another format version (refit it)."""
+        return read_dynamics(cls, path)
 
     def get_config(self) -> dict[str, Any]:
+        """The ``__init__`` settings as a JSON-serialisable dict (a model file's ``config``)."""
         return {
             "history": self.history,
             "window_encoding": self.window_encoding,

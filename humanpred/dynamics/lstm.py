@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import os
 import time
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -31,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from humanpred.data.dataset import atomic_savez, read_npz_header
-from humanpred.dynamics.encoding import STD_FLOOR, WINDOW_ENCODINGS, WindowEncoding
+from humanpred.dynamics.encoding import STD_FLOOR, WindowEncoding, check_window_encoding
 from humanpred.dynamics.lstm_train import (
     PREDICT_BATCH,
     build_net,
@@ -41,18 +40,11 @@ from humanpred.dynamics.lstm_train import (
     train_network,
     validation_split,
 )
-from humanpred.errors import (
-    HumanPredDeprecationWarning,
-    InputError,
-    ModelFileError,
-    NotFittedError,
-    UnknownNameError,
-)
+from humanpred.errors import InputError, ModelFileError, NotFittedError, UnknownNameError
 
 LSTM_FORMAT = "humanpred.lstm_dynamics"
 LSTM_FORMAT_VERSION = 1
-LSTM_REPRESENTATIONS = tuple(reversed(WINDOW_ENCODINGS))  # ("relative", "absolute"); deprecated name
-__all__ = ["LSTMDynamics", "LSTM_FORMAT", "LSTM_FORMAT_VERSION", "LSTM_REPRESENTATIONS", "STD_FLOOR"]
+__all__ = ["LSTMDynamics", "LSTM_FORMAT", "LSTM_FORMAT_VERSION", "STD_FLOOR"]
 _CONFIG_KEYS = (
     "history",
     "hidden_size",
@@ -93,7 +85,6 @@ class LSTMDynamics:
         window_encoding: ``"relative"`` (inputs relative to the last observed state, target = the change
             of state) or ``"absolute"``.
         verbose: show a tqdm progress bar over the epochs.
-        representation: deprecated alias of ``window_encoding``.
 
     Learned attributes (after :meth:`fit`): ``dim_`` (d), ``in_mean_``, ``in_std_``, ``out_mean_``,
     ``out_std_`` (d,) normalisation arrays, ``net_`` (the torch module), ``history_`` (dict:
@@ -114,12 +105,7 @@ class LSTMDynamics:
         seed: int = 0,
         window_encoding: str = "relative",
         verbose: bool = False,
-        representation: str | None = None,
     ) -> None:
-        if representation is not None:
-            warnings.warn("LSTMDynamics(representation=) is now LSTMDynamics(window_encoding=); the old name "
-                          "goes in the next release", HumanPredDeprecationWarning, stacklevel=2)
-            window_encoding = representation
         self.history = _check_int("history", history, 1)
         self.hidden_size = _check_int("hidden_size", hidden_size, 1)
         self.epochs = _check_int("epochs", epochs, 1)
@@ -133,19 +119,10 @@ class LSTMDynamics:
         self.patience = _check_int("patience", patience, 1)
         self.max_windows = _check_int("max_windows", max_windows, 1)
         self.seed = _check_int("seed", seed, 0)
-        if window_encoding not in LSTM_REPRESENTATIONS:
-            raise UnknownNameError("window encoding", str(window_encoding), LSTM_REPRESENTATIONS)
-        self.window_encoding = window_encoding
+        self.window_encoding = check_window_encoding(window_encoding)
         self.verbose = bool(verbose)
         self.net_: Any = None
         self.dim_: int | None = None
-
-    @property
-    def representation(self) -> str:
-        """Deprecated alias of ``window_encoding``."""
-        warnings.warn("LSTMDynamics.representation is now LSTMDynamics.window_encoding",
-                      HumanPredDeprecationWarning, stacklevel=2)
-        return self.window_encoding
 
     # ---- configuration ------------------------------------------------------------------------
     def get_config(self) -> dict[str, Any]:
@@ -158,6 +135,7 @@ class LSTMDynamics:
 
     @property
     def is_fitted(self) -> bool:
+        """True once :meth:`fit` has run (or the model was loaded)."""
         return self.net_ is not None
 
     def _check_fitted(self) -> None:
@@ -352,9 +330,6 @@ class LSTMDynamics:
             if not (isinstance(keys, list) and all(isinstance(k, str) for k in keys)):
                 raise ModelFileError(f"{path}: header 'state_keys' must be a list of names, got {keys!r}")
             try:
-                config = dict(config)
-                if "representation" in config:  # a file saved before the rename: no warning to the user
-                    config["window_encoding"] = config.pop("representation")
                 model = cls(**config)
                 state_np = {k: z[f"param__{k}"] for k in keys}
                 norms = {

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 import numpy as np
 
-from humanpred.errors import HumanPredDeprecationWarning, InputError, NotFittedError
+from humanpred.errors import InputError, NotFittedError
 from humanpred.predictors.base import PredictionResult, Predictor, get, register
 
 
@@ -18,17 +17,14 @@ class GPMultistep(Predictor):
     Args:
         window_encoding: ``"absolute"`` (the paper), ``"relative"`` (see GPDynamics) or ``"auto"``
             (default): absolute for the 1-D ``state`` data, relative for mocap representations
-            (:func:`humanpred.dynamics.encoding.resolve_window_encoding`; benchmarks/representation_choice.py:
-            on reaches relative wins in 5 of 6 cases, HDM05 joint angles: wrist 0.079 vs 0.186 m; the
-            exception, synthetic-reaches wrist, 0.027 vs 0.023 m).
+            (:func:`humanpred.dynamics.encoding.resolve_window_encoding`, chosen by
+            benchmarks/representation_choice.py, results/representation_choice.json).
         max_windows: training windows drawn from the trajectories.
         seed: window draw seed.
         mean: the GP's prior mean (``"zero"``, ``"constant_velocity"``, ``"linear"``) or ``"auto"`` (default):
             linear for the wrist and arm representations, zero (the paper) for the 1-D ``state`` data and joint
-            angles
-            (:func:`humanpred.dynamics.means.resolve_prior_mean`, chosen by benchmarks/generalisation.py).
+            angles (:func:`humanpred.dynamics.means.resolve_prior_mean`, chosen by benchmarks/generalisation.py).
             Other keyword arguments go to :class:`GPDynamics` (e.g. ``gp``, ``n_inducing``).
-        gp_representation: deprecated alias of ``window_encoding``.
     """
 
     needs_fit = True
@@ -43,7 +39,6 @@ class GPMultistep(Predictor):
         max_windows: int = 1000,
         seed: int = 0,
         mean: str = "auto",
-        gp_representation: str | None = None,
         **dynamics_options: Any,
     ) -> None:
         super().__init__(representation, history)
@@ -51,10 +46,6 @@ class GPMultistep(Predictor):
         from humanpred.dynamics.gp import GPDynamics
         from humanpred.dynamics.means import resolve_prior_mean
 
-        if gp_representation is not None:
-            warnings.warn("gp_representation= is now window_encoding=; the old name goes in the next release",
-                          HumanPredDeprecationWarning, stacklevel=2)
-            window_encoding = gp_representation
         self.dynamics = GPDynamics(
             history=history,
             window_encoding=resolve_window_encoding(window_encoding, representation),
@@ -96,7 +87,7 @@ def from_dynamics(name: str, dynamics: Any, representation: str = "state", **opt
     Analytic baselines ignore ``dynamics`` apart from its dimension and history.
     """
     pred = get(name, representation=representation, history=dynamics.history, **options)
-    if hasattr(pred, "dynamics"):
+    if pred.uses_gp:  # the GP predictors (gp_multistep, the trajopt ones) hold their dynamics as .dynamics
         pred.dynamics = dynamics
     pred.dim_ = dynamics.dim_
     return pred

@@ -53,7 +53,7 @@ OBJECTIVES = ("mean", "worst", "guarded")
 GUARD = 1.0
 #: Relative ridge penalties of the linear prior tried on the held-out folds: the leave-one-out grid
 #: (:data:`~humanpred.dynamics.means.RIDGE_GRID`, up to 100) and on to 1e6, where the prior is constant
-#: velocity to within 1e-4 of its coefficients (on the HDM05 classes the worst fold kept improving at 100).
+#: velocity to within 1e-4 of its coefficients, so that the search can end at constant velocity.
 CALIBRATION_RIDGE_GRID = np.concatenate([RIDGE_GRID, np.logspace(2.5, 6.0, 8)])
 Z90 = 1.6448536269514722  # the standard normal's 95 % quantile: a central 90 % interval is mean +- Z90 std
 N_SAMPLES = 30  # sampled rollouts per held-out window for the variance scale

@@ -27,9 +27,9 @@ STD_FLOOR = 1e-8  # normalisation floor for constant dimensions (e.g. segment le
 def resolve_window_encoding(window_encoding: str, representation: str) -> str:
     """The one "auto" rule: absolute for the 1-D synthetic ``state`` data, relative for mocap.
 
-    benchmarks/representation_choice.py: on the paper's synthetic data relative rollouts drift (they cannot
-    know the level the splines live at); on reaches relative wins, since relative windows generalise across
-    where the arm is. Any other value is checked and returned as it is.
+    Chosen by benchmarks/representation_choice.py (results/representation_choice.json): on the paper's
+    synthetic data relative rollouts drift (they cannot know the level the splines live at); on reaches
+    relative windows generalise across where the arm is. Any other value is checked and returned as it is.
     """
     if window_encoding == "auto":
         return "absolute" if representation == "state" else "relative"

@@ -10,8 +10,8 @@ s_{t+1} - m0(window) and reverts to m0 instead (GPDynamics(mean=...)):
   form, its regularisation chosen by exact leave-one-out cross-validation (from one SVD):
   s_{t+1} = 2 s_t - s_{t-1} + sum_{u < T-1} C_u (s_u - s_t), the ridge shrinking C towards 0, i.e. the model
   towards constant velocity (not towards "no motion"), and no intercept, so that it adds no average drift of
-  the training motions. Translation invariant, like the relative encoding. (benchmarks/generalisation.py: on
-  left-out HDM05 classes the intercept and shrinkage towards zero increments cost up to 13 % in error.)
+  the training motions. Translation invariant, like the relative encoding. (Both choices by
+  benchmarks/generalisation.py, on left-out HDM05 classes.)
 
 Each is affine in the window: m0(w) = sum_{u,j} A[i, u, j] w[u, j] + b[i], so its gradient w.r.t. the window
 is the constant A (d, T, d), which trajectory optimisation adds to the GP's.
@@ -58,10 +58,9 @@ def resolve_prior_mean(mean: str, representation: str, history: int) -> str:
     which the benchmark below does not cover: there the linear prior's much smaller residual scale makes
     eq. (5)'s mean term so stiff that SLSQP misses the goal, e.g. the README's ja_trajopt walkthrough).
 
-    benchmarks/generalisation.py (HDM05, leave one class out, wrist, D = 30): the linear prior has the lowest
-    gp_multistep error averaged over the left-out classes and the best calibrated intervals, and in
-    distribution (grabHighR) it lowers gp_multistep / vel_pred from 0.50 to 0.35 (docs/notes/dynamics.md).
-    Any other value is checked and returned as it is.
+    Chosen by benchmarks/generalisation.py (HDM05, leave one class out, wrist, D = 30;
+    results/generalisation.json): the linear prior has the lowest gp_multistep error averaged over
+    the left-out classes and the best calibrated intervals. Any other value is checked and returned as it is.
     """
     if mean == "auto":
         return "linear" if representation in ("wrist", "arm") and history >= 3 else "zero"

@@ -232,6 +232,7 @@ def test_the_calibration_ridge_grid_reaches_constant_velocity():
 
 
 def test_goal_informed_view_has_the_full_residual_and_trajopt_uses_it():
+    from humanpred.dynamics import goal_informed
     from humanpred.predictors import from_dynamics
 
     rng = np.random.default_rng(4)
@@ -241,6 +242,7 @@ def test_goal_informed_view_has_the_full_residual_and_trajopt_uses_it():
     assert dyn.goal_informed() is dyn  # s = 1 already
     dyn.calibration_ = replace(dyn.calibration_, residual_weight=0.3)
     view = dyn.goal_informed()
+    assert goal_informed(dyn).calibration_ == view.calibration_ and goal_informed(view) is view
     assert view is not dyn and view.calibration_.residual_weight == 1.0 and dyn.calibration_.residual_weight == 0.3
     assert view.gp_ is dyn.gp_  # shared, not refitted
     w = trajs[0][None, :4]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from humanpred.dynamics.base import DifferentiableDynamics, Dynamics
+from humanpred.dynamics.base import DifferentiableDynamics, Dynamics, goal_informed
 from humanpred.dynamics.calibration_value import Calibration
 from humanpred.dynamics.encoding import WINDOW_ENCODINGS, WindowEncoding, resolve_window_encoding
 from humanpred.dynamics.gp import GP_KINDS, GPDynamics
@@ -25,5 +25,6 @@ __all__ = [
     "STD_FLOOR",
     "WINDOW_ENCODINGS",
     "WindowEncoding",
+    "goal_informed",
     "resolve_window_encoding",
 ]

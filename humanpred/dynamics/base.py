@@ -8,6 +8,7 @@ optimisation may rely on, so that a new model (another GP, a network) plugs in w
   call: the input and output scales, the mean and variance with their gradients w.r.t. the window (in full,
   the mean's Jacobian alone, or contracted with a cotangent), a model of the variance's curvature, the
   goal-informed view of the model, and sampled rollouts. Implemented by GPDynamics (with either GP).
+- :func:`goal_informed`: ``dynamics.goal_informed()``, the model eq. (5) and goal inference follow.
 
 Shapes: windows (B, T, d), trajectories (n_frames, d), states in state units (metres, radians).
 """
@@ -112,3 +113,10 @@ class DifferentiableDynamics(Dynamics, Protocol):
         """n sampled rollouts of past (T', d) (eq. 4 with each next state drawn from its predictive, plus the
         observation noise with ``noise``): (n, steps, d); past (B, T', d) gives (B * n, steps, d)."""
         ...
+
+
+def goal_informed(dynamics: DifferentiableDynamics) -> DifferentiableDynamics:
+    """The dynamics whose mean eq. (5) and goal inference follow: ``dynamics.goal_informed()`` (see
+    :meth:`DifferentiableDynamics.goal_informed`; a calibrated GPDynamics gives a view with its full GP
+    residual)."""
+    return dynamics.goal_informed()

@@ -38,6 +38,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from scipy.special import logsumexp
 
+from humanpred.dynamics.base import goal_informed
 from humanpred.errors import InputError, UnknownNameError
 from humanpred.representation import check_representation, default_model
 from humanpred.trajopt import DEFAULT_GAMMA, DEFAULT_REGULARIZATION, TrajOptProblem, WristGoal, solve, state_goal
@@ -175,7 +176,7 @@ class GoalCosts:
         if int(horizon) < 1:
             raise InputError(f"horizon must be >= 1 step, got {horizon}")
         # eq. (5) towards each goal follows the goal-informed model (a calibrated GP: its full residual)
-        self.dynamics, self.horizon, self.gamma = dynamics.goal_informed(), int(horizon), float(gamma)
+        self.dynamics, self.horizon, self.gamma = goal_informed(dynamics), int(horizon), float(gamma)
         self.method, self.regularization, self.max_iter = method, float(regularization), int(max_iter)
         self.model = (model or default_model()) if representation == "joint_angles" else None
         self._warm: dict[int, np.ndarray] = {}

@@ -74,11 +74,12 @@ class _TrajOptMixin:
         return terms
 
     def _solve(self, past: np.ndarray, steps: int, goal_term: Any, model: Any) -> PredictionResult:
+        from humanpred.dynamics.base import goal_informed
         from humanpred.trajopt.problem import TrajOptProblem
         from humanpred.trajopt.solve import solve
 
         problem = TrajOptProblem(
-            self.dynamics.goal_informed(), past, steps, gamma=self.gamma, goal=goal_term, terms=self._terms(model),
+            goal_informed(self.dynamics), past, steps, gamma=self.gamma, goal=goal_term, terms=self._terms(model),
             metric=self.metric,
         )
         res = solve(problem, solver=self.solver, max_iter=self.max_iter, tol=self.tol,

@@ -141,7 +141,7 @@ def test_calibrated_fit_is_chosen_on_held_out_groups_and_saved(tmp_path):
                  calibration_windows=8).fit(trajs, groups=groups)
     c = dyn.calibration_
     info = c.info
-    assert c.calibrated and info["n_folds"] == 3 and info["grouped"]
+    assert info["n_folds"] == 3 and info["grouped"]
     assert 0.0 <= c.residual_weight <= 1.0 and c.residual_weight in cal.RESIDUAL_GRID
     assert c.residual_weight == cal.RESIDUAL_GRID[int(np.argmin(info["residual_ratio"]))]
     assert c.variance_scale > 0 and np.isfinite(c.variance_scale)
@@ -156,7 +156,7 @@ def test_calibrated_fit_is_chosen_on_held_out_groups_and_saved(tmp_path):
     np.testing.assert_array_equal(back.rollout(past, 5)[1], dyn.rollout(past, 5)[1])
     np.testing.assert_array_equal(back.rollout(past, 5)[0], dyn.rollout(past, 5)[0])
     plain = _model("linear").fit(trajs)
-    assert plain.calibration_ == Calibration() and not plain.calibration_.calibrated
+    assert plain.calibration_ == Calibration() and plain.calibration_.info == {}
     assert Calibration().to_dict() == {"residual_weight": 1.0, "variance_scale": 1.0, "variance_speed_power": 0.0,
                                        "variance_speed_ref": 1.0, "variance_accel_power": 0.0,
                                        "variance_accel_ref": 1.0, "info": {}}

@@ -14,9 +14,7 @@ p = q = 0. A GPDynamics stores one as ``calibration_``, and its model file store
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -93,17 +91,12 @@ class Calibration:
     variance_speed_ref: float = 1.0
     variance_accel_power: float = 0.0
     variance_accel_ref: float = 1.0
-    info: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    info: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for name in _NUMBERS:
             object.__setattr__(self, name, _checked(name, getattr(self, name)))
-        object.__setattr__(self, "info", MappingProxyType(dict(self.info)))
-
-    @property
-    def calibrated(self) -> bool:
-        """True when a calibration step wrote this value (its ``info`` is not empty)."""
-        return bool(self.info)
+        object.__setattr__(self, "info", dict(self.info))  # a copy: the caller's dict stays the caller's
 
     def rollout_scale(self, windows: np.ndarray) -> np.ndarray:
         """The variance scale c(w) (B,) of rollouts that start from the observed windows (B, T, d)."""

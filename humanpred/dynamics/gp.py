@@ -153,7 +153,7 @@ class GPDynamics(GPNextState):
         groups: one label per trajectory (e.g. its motion class), used only with ``calibrate``: the
         cross-validation holds out whole groups (without groups, or with one, whole trajectories)."""
         trajs = check_trajectories(trajectories, min_length=self.history + 1)
-        self.calibration_ = Calibration()
+        self.calibration_, self.extra_ = Calibration(), {}
         if not self.calibrate:
             return self._fit_core(trajs)
         cal.calibrate(self, trajs, groups)  # fits self (with the chosen ridge penalty), then s and c
@@ -286,9 +286,9 @@ class GPDynamics(GPNextState):
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> GPDynamics:
-        """Read a file written by :meth:`save` (format version :data:`~humanpred.dynamics.gp_file.
-        DYNAMICS_FORMAT_VERSION`); ``.extra_`` holds its metadata. ModelFileError for a missing, damaged or
-        inconsistent file, or one of another format version (refit it)."""
+        """Read a file written by :meth:`save`; ``.extra_`` holds its metadata. ModelFileError for a missing,
+        damaged or inconsistent file, or one of another format version than
+        :data:`~humanpred.dynamics.gp_file.DYNAMICS_FORMAT_VERSION` (refit it)."""
         return read_dynamics(cls, path)
 
     def get_config(self) -> dict[str, Any]:

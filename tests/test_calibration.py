@@ -270,3 +270,15 @@ def test_the_mocap_defaults_of_humanpred_fit():
         resolve_gp("dense", "wrist", 1, 1)
     with pytest.raises(InputError, match="calibrate must be"):
         resolve_calibrate("yes", "wrist")
+
+
+def test_calibration_of_a_gp_with_unset_lengthscales_and_a_pickled_calibrated_model():
+    import pickle
+
+    trajs = _trajs(8, 90)  # optimize=False without theta: the GP's theta stays None (ones), the folds reuse it
+    dyn = GPDynamics(history=4, window_encoding="relative", mean="linear", max_windows=60, optimize=False,
+                     calibrate=True, calibration_folds=3, calibration_horizon=10, calibration_windows=8).fit(trajs)
+    assert dyn.gp_.theta is None and dyn.calibration_.info["n_folds"] == 3
+    back = pickle.loads(pickle.dumps(dyn))  # what joblib and Dask workers do with fitted predictors
+    assert back.calibration_ == dyn.calibration_
+    np.testing.assert_array_equal(back.rollout(trajs[0][:5], 5)[1], dyn.rollout(trajs[0][:5], 5)[1])

@@ -224,7 +224,8 @@ def fold_model(model: Any, train: list[np.ndarray], penalty: float | None) -> An
     """A GPDynamics of ``model``'s settings on ``train`` with its GP hyperparameters (and inducing windows):
     one posterior solve, no hyperparameter search."""
     g = model.gp_
-    hyper = {"alpha1": float(g.alpha1), "alpha2": float(g.alpha2), "theta": np.array(g.theta, float),
+    hyper = {"alpha1": float(g.alpha1), "alpha2": float(g.alpha2),
+             "theta": None if g.theta is None else np.array(g.theta, float),  # None: the GP's ones
              "beta": float(g.beta)}
     inducing = None
     if model.gp == "sparse":  # normalised -> relative state units, re-normalised by the fold's encoding

@@ -125,6 +125,25 @@ def test_mini_skeleton_parses_and_fk_is_consistent(tmp_path: Path):
     seg = np.linalg.norm(c.positions[:, 1] - c.positions[:, 0], axis=1)
     np.testing.assert_allclose(seg, 2.0 * scale, rtol=1e-12)
     np.testing.assert_allclose(c.positions[0, 0], ASF_TO_WORLD @ (np.array([1, 2, 3]) * scale))
+    for units, metres in (("cm", 0.01), (0.5, 0.5)):  # overrides the ASF's own ``:units length``
+        c2 = load_asf_amc(a, m, units=units)
+        np.testing.assert_allclose(c2.positions, c.positions * (metres / scale), rtol=1e-12)
+
+
+def test_asf_modules_import_one_way():
+    """The ASF/AMC modules form a chain (asf < amc < asf_fk < asf_amc), with no import back up, not even one
+    for type checking only."""
+    import ast
+
+    import humanpred.data.loaders as loaders
+
+    folder = Path(loaders.__file__).parent
+    order = ["asf", "amc", "asf_fk", "asf_amc"]
+    for k, mod in enumerate(order):
+        tree = ast.parse((folder / f"{mod}.py").read_text())
+        imported = {n.module.rsplit(".", 1)[-1] for n in ast.walk(tree)
+                    if isinstance(n, ast.ImportFrom) and n.module and n.module.startswith("humanpred.data.loaders.")}
+        assert not imported & set(order[k:]), f"{mod}.py imports {sorted(imported & set(order[k:]))}"
 
 
 @pytest.mark.parametrize(

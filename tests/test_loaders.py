@@ -54,6 +54,10 @@ def test_csv_with_header_and_errors(tmp_path: Path):
     assert clip.joint_names == ["RShoulder", "RElbow", "RWrist"]
     np.testing.assert_allclose(clip.joint("RWrist"), data[:, 6:9], atol=1e-6)  # header files: world axes
     assert set(clip.landmarks) == {"shoulder", "elbow", "wrist"}
+    np.testing.assert_allclose(load_joint_text(p, fps=50, units="mm").joint("RWrist"), data[:, 6:9] * 1e-3, atol=1e-9)
+    np.testing.assert_allclose(load_clips(p, fps=50, units=0.01)[0].joint("RWrist"), data[:, 6:9] * 0.01, atol=1e-8)
+    with pytest.raises(InputError, match=r"units='feet' is not a unit; give one of m, cm, mm, inch, cmu"):
+        load_clips(p, fps=50, units="feet")
 
     bad = tmp_path / "bad.csv"
     lines = p.read_text().splitlines()
@@ -98,7 +102,7 @@ def _write_bvh_with_bvhio(path: Path, n_frames: int = 6):
 def test_bvh_round_trip_via_bvhio(tmp_path: Path):
     p = tmp_path / "arm.bvh"
     hier = _write_bvh_with_bvhio(p)
-    clip = load_bvh(p, scale=1.0, axes="z_up")
+    clip = load_bvh(p, units="m", axes="z_up")
     assert clip.fps == pytest.approx(120.0)
     assert clip.joint_names[:5] == ["Hips", "Spine", "RightShoulder", "RightElbow", "RightWrist"]
     worst = 0.0
@@ -185,6 +189,8 @@ def test_c3d_markers(tmp_path: Path):
     np.testing.assert_allclose(clip.joint("RELB"), pts[:3, 2].T * 0.001, atol=1e-6)  # mm -> m
     np.testing.assert_allclose(clip.joint("RWrist"), 0.5 * (pts[:3, 0] + pts[:3, 1]).T * 0.001, atol=1e-6)
     assert clip.landmarks["wrist"] == "RWrist"
+    in_cm = load_c3d(tmp_path / "t.c3d", units="cm")  # overrides POINT:UNITS
+    np.testing.assert_allclose(in_cm.joint("RELB"), pts[:3, 2].T * 0.01, atol=1e-6)
     (tmp_path / "junk.c3d").write_bytes(b"not a c3d file at all")
     with pytest.raises(ParseError):
         load_c3d(tmp_path / "junk.c3d")

@@ -25,17 +25,20 @@ from __future__ import annotations
 import os
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from humanpred.data.clip import Clip, motion_class_from_name, source_class
+from humanpred.data.clip_files import load_clips
 from humanpred.data.dataset import Dataset
 from humanpred.data.gaps import DEFAULT_MAX_GAP_FRAMES, fill_nan_gaps
+from humanpred.data.loaders.units import Units
 from humanpred.data.segmentation import Reach, segment_reaches
-from humanpred.errors import InputError, ParseError, UnknownNameError
-from humanpred.representation import MOCAP_REPRESENTATIONS, get_representation
+from humanpred.errors import InputError, UnknownNameError
+from humanpred.representation import MOCAP_REPRESENTATIONS, Representation, get_representation
 
 HDM05_TEST_ACTORS = ["mm", "tr"]
 HDM05_LICENCE = (
@@ -43,94 +46,6 @@ HDM05_LICENCE = (
     "Documentation Mocap Database HDM05, Tech. Rep. CG-2007-2, Universitaet Bonn, 2007)."
 )
 ICL_LICENCE = "MIT, Copyright (c) 2020 Intelligent Control Lab (Human_Assembly_Data)"
-_FILE_SUFFIXES = (".amc", ".bvh", ".c3d", ".hdf5", ".h5", ".txt", ".csv")
-_KIND_PRIORITY = ((".amc",), (".bvh",), (".c3d",), (".hdf5", ".h5"), (".txt", ".csv"))
-_NOT_MOTION = ("README", "MANIFEST", "LICENSE", "LICENCE", "CLIPS_SUMMARY")
-
-
-# ---- load_clips ---------------------------------------------------------------------------------
-def _asf_for(amc: Path, asf_files: list[Path]) -> Path:
-    from humanpred.data.loaders.asf_amc import actor_from_name
-
-    if len(asf_files) == 1:
-        return asf_files[0]
-    actor = actor_from_name(amc.stem)
-    for a in asf_files:
-        if actor and (a.stem.lower() == f"hdm_{actor}" or a.stem.lower() == actor):
-            return a
-    for a in asf_files:  # CMU: 01.asf beside 01_01.amc
-        if amc.stem.split("_")[0] == a.stem:
-            return a
-    raise ParseError(amc, f"no ASF skeleton found for this AMC among {[a.name for a in asf_files]}")
-
-
-def load_clips(path: str | os.PathLike[str], fps: float | None = None) -> list[Clip]:
-    """All clips at ``path``.
-
-    ``path`` may be: an HDM05-style folder (``asf/*.asf`` plus AMC files in subfolders, or ASF and
-    AMC files side by side, or one class folder whose skeletons sit in ``../asf``); a single ``.amc``
-    (its ASF is looked up beside it or in ``../asf``), ``.bvh``, ``.c3d``, ``.hdf5`` (humoro layout),
-    ``.txt`` / ``.csv`` (joint positions; ``fps`` required) file; or a folder of such files (searched
-    recursively, sorted by path). A folder gives one kind of file, the first present in the order amc,
-    bvh, c3d, hdf5, txt/csv, and README/MANIFEST/LICENSE files are ignored.
-    ``fps`` overrides the frame rate of sources that store one.
-    """
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: no such file or folder")
-    if path.is_file():
-        return _load_file(path, fps, asf_files=None)
-    # ASF skeletons inside the folder; with none there, each AMC looks beside itself and in ../asf
-    # (the HDM05 layout <root>/asf/*.asf + <root>/<class>/*.amc, loaded by class folder)
-    asf_files: list[Path] | None = sorted(path.rglob("*.asf")) or None
-    files = sorted(p for p in path.rglob("*") if p.is_file() and p.suffix.lower() in _FILE_SUFFIXES)
-    # humoro's segment files are read with their mocap file
-    files = [p for p in files if not (p.suffix.lower() in (".hdf5", ".h5") and p.stem.startswith("segment"))]
-    files = [p for p in files if not p.stem.upper().startswith(_NOT_MOTION)]
-    # one kind per folder: the first of _FILE_SUFFIXES present (an HDM05 folder's .csv/.txt are notes)
-    for kind in _KIND_PRIORITY:
-        chosen = [p for p in files if p.suffix.lower() in kind]
-        if chosen:
-            files = chosen
-            break
-    if not files:
-        raise InputError(f"{path}: no motion files ({', '.join(_FILE_SUFFIXES)}) found")
-    clips: list[Clip] = []
-    for f in files:
-        clips.extend(_load_file(f, fps, asf_files=asf_files))
-    return clips
-
-
-def _load_file(path: Path, fps: float | None, asf_files: list[Path] | None) -> list[Clip]:
-    suffix = path.suffix.lower()
-    if suffix == ".amc":
-        from humanpred.data.loaders.asf_amc import load_asf_amc
-
-        if not asf_files:
-            asf_files = sorted(path.parent.glob("*.asf")) or sorted((path.parent.parent / "asf").glob("*.asf"))
-        if not asf_files:
-            raise ParseError(path, "no ASF skeleton beside this AMC file (or in ../asf)")
-        return [load_asf_amc(_asf_for(path, asf_files), path, fps=fps)]
-    if suffix == ".bvh":
-        from humanpred.data.loaders.bvh import load_bvh
-
-        return [load_bvh(path, fps=fps)]
-    if suffix == ".c3d":
-        from humanpred.data.loaders.c3d import load_c3d
-
-        clip = load_c3d(path)
-        if fps is not None:
-            clip.fps = float(fps)
-        return [clip]
-    if suffix in (".hdf5", ".h5"):
-        from humanpred.data.loaders.humoro import load_humoro_hdf5
-
-        return [load_humoro_hdf5(path, fps=fps or 120.0)]
-    if suffix in (".txt", ".csv"):
-        from humanpred.data.loaders.text import load_joint_text
-
-        return [load_joint_text(path, fps=fps)]
-    raise InputError(f"{path}: unsupported file type {suffix!r}; supported: {', '.join(_FILE_SUFFIXES)}")
 
 
 # ---- reach frame --------------------------------------------------------------------------------
@@ -209,6 +124,25 @@ def _windows(clip: Clip, reaches: bool, max_reaches: int | None, margin: int, se
     return [(max(0, r.start - margin), min(clip.n_frames, r.end + 1 + margin), r) for r in found]
 
 
+@dataclass
+class _Collected:
+    """The trajectories build_dataset has made so far, with their labels and what was skipped."""
+
+    trajs: list[np.ndarray] = field(default_factory=list)
+    goals: list[np.ndarray] = field(default_factory=list)
+    actors: list[str] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+    classes: list[str] = field(default_factory=list)
+    info: list[dict[str, Any]] = field(default_factory=list)
+    skipped: list[dict[str, str]] = field(default_factory=list)
+    frames_how: set[str] = field(default_factory=set)
+    ik_res: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    ik_info: list[dict[str, Any]] = field(default_factory=list)
+
+    def skip(self, clip: str, reason: str) -> None:
+        self.skipped.append({"clip": clip, "reason": reason})
+
+
 def build_dataset(
     clips: Sequence[Clip],
     representation: str,
@@ -243,120 +177,121 @@ def build_dataset(
     ``meta`` has source, licence, test_actors (HDM05), per-trajectory clip frames and reach data,
     skipped clips with the reason, and for joint angles the IK residuals (median mm per joint).
     """
-    if representation not in MOCAP_REPRESENTATIONS:
-        raise UnknownNameError("representation", representation, MOCAP_REPRESENTATIONS)
     clips = list(clips)
-    if not clips:
-        raise InputError("build_dataset needs at least one clip")
-    fps_set = {c.fps for c in clips}
-    if len(fps_set) > 1:
-        raise InputError(f"clips have different frame rates {sorted(fps_set)}; resample or load them separately")
-    fps = clips[0].fps
+    fps = _common_fps(clips, representation)
     rep = get_representation(representation)
-    needed = rep.landmarks
-    seg_kw = dict(segmentation or {})
-    trajs: list[np.ndarray] = []
-    goals: list[np.ndarray] = []
-    actors: list[str] = []
-    names: list[str] = []
-    classes: list[str] = []
-    info: list[dict[str, Any]] = []
-    skipped: list[dict[str, str]] = []
-    frames_how = set()
     ik_model = None
-    ik_res: dict[str, list[np.ndarray]] = {}
-    ik_info: list[dict[str, Any]] = []
-    if representation == "joint_angles":
-        from humanpred.kinematics.ik import fit_ik
+    if rep.needs_fk:
         from humanpred.kinematics.model import HumanModel
 
         ik_model = model if model is not None else HumanModel.load()
-
+    out = _Collected()
+    seg_kw = dict(segmentation or {})
     for clip in clips:
-        missing = [k for k in needed if k not in clip.landmarks]
+        missing = [k for k in rep.landmarks if k not in clip.landmarks]
         if missing:
-            skipped.append({"clip": clip.name, "reason": f"no landmark(s) {', '.join(missing)}"})
+            out.skip(clip.name, f"no landmark(s) {', '.join(missing)}")
             continue
-        pieces = fill_nan_gaps(clip, max_gap_frames, joints=[clip.landmarks[k] for k in needed])
+        pieces = fill_nan_gaps(clip, max_gap_frames, joints=[clip.landmarks[k] for k in rep.landmarks])
         if not pieces:
-            skipped.append({"clip": clip.name, "reason": f"no finite {'/'.join(needed)} frames after gap filling"})
+            out.skip(clip.name, f"no finite {'/'.join(rep.landmarks)} frames after gap filling")
             continue
         found_any = False
         for piece in pieces:
             windows = _windows(piece, reaches, max_reaches, margin_frames, seg_kw)
             for k, (a, b, reach) in enumerate(windows):
-                if b - a < min_frames:
-                    continue
-                sub = piece.slice(a, b)
-                origin, R, how = reach_frame(sub, 0)
-                frames_how.add(how)
-                pts = {key: to_reach_frame(sub.landmark(key), origin, R) for key in needed}
-                if not rep.needs_fk:  # the joints' xyz side by side, in the registry's order
-                    X = np.concatenate([pts[j] for j in rep.joints], axis=1)
-                else:
-                    res = fit_ik(ik_model, pts, fit_lengths=True, progress=progress)
-                    X = res.q
-                    for jn, r in res.residual_mm.items():
-                        ik_res.setdefault(jn, []).append(np.asarray(r))
-                    ik_info.append({"name": sub.name, **res.to_json()})
-                if not np.all(np.isfinite(X)):
-                    skipped.append({"clip": sub.name, "reason": "non-finite values after conversion"})
-                    continue
-                trajs.append(np.asarray(X, dtype=np.float64))
-                goals.append(pts["wrist"][-1].copy())
-                actors.append(clip.actor)
-                classes.append(motion_class_from_name(clip.name))
-                nm = sub.name if len(windows) == 1 else f"{sub.name}_reach{k}"
-                names.append(nm)
-                entry: dict[str, Any] = {
-                    "name": nm,
-                    "clip": clip.name,
-                    "start": int(sub.start_frame),
-                    "stop": int(sub.start_frame + sub.n_frames),
-                }
-                if reach is not None:
-                    entry.update(
-                        peak=int(piece.start_frame + reach.peak),
-                        plateau=bool(reach.plateau),
-                        peak_speed_mps=float(reach.peak_speed),
-                    )
-                info.append(entry)
-                found_any = True
+                if b - a >= min_frames:
+                    nm = None if len(windows) == 1 else f"_reach{k}"
+                    found_any |= _add_trajectory(out, clip, piece, piece.slice(a, b), reach, nm, rep, ik_model,
+                                                 progress)
         if not found_any:
-            skipped.append({"clip": clip.name, "reason": "no reach found" if reaches else "too short"})
-    if not trajs:
+            out.skip(clip.name, "no reach found" if reaches else "too short")
+    if not out.trajs:
         raise InputError(
             f"no trajectories from {len(clips)} clip(s); skipped: "
-            + "; ".join(f"{s['clip']}: {s['reason']}" for s in skipped[:5])
+            + "; ".join(f"{s['clip']}: {s['reason']}" for s in out.skipped[:5])
         )
-    if skipped:
-        warnings.warn(f"build_dataset skipped {len(skipped)} clip(s)/piece(s): {skipped[:3]}", stacklevel=2)
+    if out.skipped:
+        warnings.warn(f"build_dataset skipped {len(out.skipped)} clip(s)/piece(s): {out.skipped[:3]}", stacklevel=2)
     state_names = list(rep.state_names) if rep.state_names is not None else list(ik_model.joint_names)
+    return Dataset(
+        representation=representation,
+        trajectories=out.trajs,
+        fps=fps,
+        state_names=state_names,
+        goals=out.goals,
+        actors=out.actors,
+        names=out.names,
+        classes=out.classes,
+        meta=_dataset_meta(clips, out, reaches, ik=rep.needs_fk),
+    )
+
+
+def _common_fps(clips: Sequence[Clip], representation: str) -> float:
+    """The one frame rate of ``clips``; InputError for an unknown representation, no clips or mixed rates."""
+    if representation not in MOCAP_REPRESENTATIONS:
+        raise UnknownNameError("representation", representation, MOCAP_REPRESENTATIONS)
+    if not clips:
+        raise InputError("build_dataset needs at least one clip")
+    fps_set = {c.fps for c in clips}
+    if len(fps_set) > 1:
+        raise InputError(f"clips have different frame rates {sorted(fps_set)}; resample or load them separately")
+    return clips[0].fps
+
+
+def _add_trajectory(out: _Collected, clip: Clip, piece: Clip, sub: Clip, reach: Reach | None, suffix: str | None,
+                    rep: Representation, ik_model: Any, progress: bool) -> bool:
+    """Append ``sub`` (a slice of ``piece``, a gap-free part of ``clip``) in its reach frame and in ``rep``'s
+    coordinates to ``out``; False (and a skipped entry) when the conversion gives non-finite values."""
+    origin, R, how = reach_frame(sub, 0)
+    out.frames_how.add(how)
+    pts = {key: to_reach_frame(sub.landmark(key), origin, R) for key in rep.landmarks}
+    if not rep.needs_fk:  # the joints' xyz side by side, in the registry's order
+        X = np.concatenate([pts[j] for j in rep.joints], axis=1)
+    else:
+        from humanpred.kinematics.ik import fit_ik
+
+        res = fit_ik(ik_model, pts, fit_lengths=True, progress=progress)
+        X = res.q
+        for jn, r in res.residual_mm.items():
+            out.ik_res.setdefault(jn, []).append(np.asarray(r))
+        out.ik_info.append({"name": sub.name, **res.to_json()})
+    if not np.all(np.isfinite(X)):
+        out.skip(sub.name, "non-finite values after conversion")
+        return False
+    nm = sub.name if suffix is None else sub.name + suffix
+    out.trajs.append(np.asarray(X, dtype=np.float64))
+    out.goals.append(pts["wrist"][-1].copy())
+    out.actors.append(clip.actor)
+    out.classes.append(motion_class_from_name(clip.name))
+    out.names.append(nm)
+    entry: dict[str, Any] = {"name": nm, "clip": clip.name, "start": int(sub.start_frame),
+                             "stop": int(sub.start_frame + sub.n_frames)}
+    if reach is not None:
+        entry.update(peak=int(piece.start_frame + reach.peak), plateau=bool(reach.plateau),
+                     peak_speed_mps=float(reach.peak_speed))
+    out.info.append(entry)
+    return True
+
+
+def _dataset_meta(clips: Sequence[Clip], out: _Collected, reaches: bool, ik: bool) -> dict[str, Any]:
+    """The Dataset's ``meta``: the source's (licence, split), the frames used, what was skipped, IK residuals."""
     meta = _source_meta(clips)
     meta.update(
         {
-            "frame": "reach frame: " + "; ".join(sorted(frames_how)),
+            "frame": "reach frame: " + "; ".join(sorted(out.frames_how)),
             "reaches": bool(reaches),
-            "trajectories": info,
-            "skipped": skipped,
+            "trajectories": out.info,
+            "skipped": out.skipped,
         }
     )
-    if representation == "joint_angles":
+    if ik:
         meta["ik_median_residual_mm"] = {
-            k: float(np.nanmedian(np.concatenate(v))) for k, v in ik_res.items() if np.isfinite(np.concatenate(v)).any()
+            k: float(np.nanmedian(np.concatenate(v))) for k, v in out.ik_res.items()
+            if np.isfinite(np.concatenate(v)).any()
         }
-        meta["ik"] = ik_info
-    return Dataset(
-        representation=representation,
-        trajectories=trajs,
-        fps=fps,
-        state_names=state_names,
-        goals=goals,
-        actors=actors,
-        names=names,
-        classes=classes,
-        meta=meta,
-    )
+        meta["ik"] = out.ik_info
+    return meta
 
 
 def load_dataset(
@@ -364,6 +299,7 @@ def load_dataset(
     representation: str | None = None,
     fps: float | None = None,
     *,
+    units: Units = None,
     cache: bool = True,
     **build_kwargs,
 ) -> Dataset:
@@ -374,7 +310,8 @@ def load_dataset(
     in the data folder, which may be read-only): the IK of joint angles and the parsing of many clips
     (all of hdm05_more: minutes) are the slow parts. The key is the source path, its files' names, sizes
     and mtimes, the options, and the text of the code that builds datasets (humanpred/data, kinematics),
-    so an edited file or a changed loader rebuilds; ``cache=False`` rebuilds always.
+    so an edited file or a changed loader rebuilds; ``cache=False`` rebuilds always. ``units`` overrides the
+    files' length unit (:func:`~humanpred.data.clip_files.load_clips`).
     """
     path = Path(path)
     if path.is_file() and path.suffix.lower() == ".npz":
@@ -389,7 +326,7 @@ def load_dataset(
     if representation not in MOCAP_REPRESENTATIONS:
         raise UnknownNameError("representation", representation, MOCAP_REPRESENTATIONS)
     slow = representation == "joint_angles" or path.is_dir()  # a single clip in wrist/arm loads in a blink
-    cache_file = _cache_path(path, representation, fps, build_kwargs) if cache and slow else None
+    cache_file = _cache_path(path, representation, fps, units, build_kwargs) if cache and slow else None
     ds = None
     if cache_file is not None and cache_file.is_file():
         try:
@@ -397,7 +334,7 @@ def load_dataset(
         except Exception:  # noqa: BLE001 - a stale or broken cache is rebuilt
             ds = None
     if ds is None:
-        ds = build_dataset(load_clips(path, fps=fps), representation, **build_kwargs)
+        ds = build_dataset(load_clips(path, fps=fps, units=units), representation, **build_kwargs)
         if cache_file is not None:
             try:
                 ds.save(cache_file)
@@ -408,7 +345,9 @@ def load_dataset(
     return ds
 
 
-def _cache_path(path: Path, representation: str, fps, build_kwargs) -> Path | None:
+def _cache_path(path: Path, representation: str, fps: float | None, units: Units,
+                build_kwargs: dict[str, Any]) -> Path | None:
+    """The cache file of a dataset built from ``path`` with these options (None: not cacheable)."""
     import hashlib
     import json
 
@@ -418,7 +357,8 @@ def _cache_path(path: Path, representation: str, fps, build_kwargs) -> Path | No
     h = hashlib.sha256()
     h.update(
         json.dumps(
-            [str(path.resolve()), representation, fps, sorted((k, repr(v)) for k, v in build_kwargs.items())]
+            [str(path.resolve()), representation, fps, repr(units),
+             sorted((k, repr(v)) for k, v in build_kwargs.items())]
         ).encode()
     )
     for f in files:
@@ -431,4 +371,4 @@ def _cache_path(path: Path, representation: str, fps, build_kwargs) -> Path | No
     return root / f"dataset_{representation}_{h.hexdigest()[:16]}.npz"
 
 
-__all__ = ["Reach", "build_dataset", "load_clips", "load_dataset", "reach_frame", "to_reach_frame"]
+__all__ = ["build_dataset", "load_dataset", "reach_frame", "to_reach_frame"]

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from humanpred.data.dataset import Dataset, concatenate_datasets
+from humanpred.data.loaders.units import Units
 from humanpred.errors import InputError
 
 BUILTIN = ("synthetic", "synthetic-reaches")
@@ -87,6 +88,8 @@ def open_dataset(
     fps: float | None = None,
     seed: int = 0,
     n_trajectories: int | None = None,
+    *,
+    units: Units = None,
     **build_kwargs: object,
 ) -> Dataset:
     """The dataset named by ``spec``: one source, or a list of sources concatenated.
@@ -101,6 +104,8 @@ def open_dataset(
         fps: frame rate, for sources that do not carry one (text files).
         seed: seed of the built-in generators (and of the 70/30 split of a source without a standard one).
         n_trajectories: trajectories of the built-in generators (their defaults when None).
+        units: the length unit of every mocap file, a name or metres per unit (:mod:`humanpred.data.loaders.units`);
+            None: each loader detects it.
         build_kwargs: options of :func:`humanpred.data.mocap.build_dataset` for clip sources (e.g.
             ``reaches=False`` for whole clips; a whole-clips :class:`Source` sets it itself).
 
@@ -108,6 +113,8 @@ def open_dataset(
         InputError: a path does not exist, or the sources differ in frame rate or representation.
     """
     sources = _as_sources(spec)
+    if units is not None:
+        build_kwargs["units"] = units
     datasets = [_open_one(s, representation, fps, seed, n_trajectories, dict(build_kwargs)) for s in sources]
     if len(datasets) == 1:
         return datasets[0]

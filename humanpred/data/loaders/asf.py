@@ -13,8 +13,9 @@ import numpy as np
 
 from humanpred.errors import ParseError
 
-_ROT_DOFS = ("rx", "ry", "rz")
-_TRANS_DOFS = ("tx", "ty", "tz")
+#: the dofs of the AMC channels: rotations (bones and root) and translations (root only)
+ROT_DOFS = ("rx", "ry", "rz")
+TRANS_DOFS = ("tx", "ty", "tz")
 
 
 @dataclass
@@ -66,7 +67,8 @@ class Skeleton:
 
 
 # ---- parsing -------------------------------------------------------------------------------------
-def _read_lines(path: Path) -> list[str]:
+def read_text_lines(path: Path) -> list[str]:
+    """The lines of an ASF/AMC file (latin-1, as HDM05 writes them); ParseError if missing, unreadable or empty."""
     if not path.is_file():
         raise ParseError(path, "no such file")
     try:
@@ -78,7 +80,8 @@ def _read_lines(path: Path) -> list[str]:
     return text.splitlines()
 
 
-def _floats(path: Path, lineno: int, tokens: list[str], n: int | None, what: str) -> np.ndarray:
+def parse_floats(path: Path, lineno: int, tokens: list[str], n: int | None, what: str) -> np.ndarray:
+    """``tokens`` as (n,) finite float64 numbers; ParseError naming ``what`` and the line otherwise."""
     if n is not None and len(tokens) != n:
         raise ParseError(path, f"{what}: expected {n} numbers, got {len(tokens)} ({' '.join(tokens)!r})", lineno)
     try:
@@ -97,157 +100,172 @@ def _axis_order(path: Path, lineno: int, token: str) -> str:
     return order
 
 
+@dataclass
+class _AsfState:
+    """What parse_asf has read so far; each section's lines update it."""
+
+    path: Path
+    name: str
+    length_unit: float = 1.0
+    angle_unit: str = "deg"
+    root_order: list[str] = field(default_factory=lambda: ["tx", "ty", "tz", "rx", "ry", "rz"])
+    root_axis_order: str = "XYZ"
+    root_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    root_orientation: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    bones: dict[str, Bone] = field(default_factory=dict)
+    children: dict[str, list[str]] = field(default_factory=dict)
+    bone: dict | None = None  # the open begin/end block of :bonedata
+    in_limits: bool = False
+    sections: set[str] = field(default_factory=set)
+
+
 def parse_asf(path: str | os.PathLike[str]) -> Skeleton:
     """Parse an ASF skeleton file. Raises ParseError (file and line) on malformed input."""
     path = Path(path)
-    lines = _read_lines(path)
-    name = path.stem
-    length_unit, angle_unit = 1.0, "deg"
-    root_order = ["tx", "ty", "tz", "rx", "ry", "rz"]
-    root_axis_order = "XYZ"
-    root_pos = np.zeros(3)
-    root_ori = np.zeros(3)
-    bones: dict[str, Bone] = {}
-    children: dict[str, list[str]] = {}
+    lines = read_text_lines(path)
+    st = _AsfState(path=path, name=path.stem)
     section = ""
-    bone: dict | None = None
-    seen_bonedata = seen_hierarchy = False
-    in_limits = False
-
+    readers = {"units": _units_line, "root": _root_line, "bonedata": _bonedata_line, "hierarchy": _hierarchy_line}
     for lineno, raw in enumerate(lines, start=1):
         line = raw.split("#", 1)[0].strip()
         if not line:
             continue
-        if line.startswith(":"):
-            if bone is not None:
-                raise ParseError(
-                    path, f"section {line.split()[0]!r} starts inside a bone block (missing 'end')", lineno
-                )
-            tokens = line.split()
-            section = tokens[0][1:].lower()
-            if section == "name" and len(tokens) > 1:
-                name = tokens[1]
-            elif section == "bonedata":
-                seen_bonedata = True
-            elif section == "hierarchy":
-                seen_hierarchy = True
-            continue
         tokens = line.split()
-        key = tokens[0].lower()
-        if section == "units":
-            if key == "length":
-                length_unit = float(_floats(path, lineno, tokens[1:], 1, "units length")[0])
-                if length_unit <= 0:
-                    raise ParseError(path, "units length must be positive", lineno)
-            elif key == "angle":
-                if len(tokens) != 2 or tokens[1].lower() not in ("deg", "rad"):
-                    raise ParseError(path, f"units angle must be 'deg' or 'rad', got {line!r}", lineno)
-                angle_unit = tokens[1].lower()
-        elif section == "root":
-            if key == "order":
-                root_order = [t.lower() for t in tokens[1:]]
-                bad = [t for t in root_order if t not in _ROT_DOFS + _TRANS_DOFS]
-                if bad or len(set(root_order)) != len(root_order):
-                    raise ParseError(
-                        path, f"root order {' '.join(tokens[1:])!r} is not a set of TX TY TZ RX RY RZ", lineno
-                    )
-            elif key == "axis":
-                if len(tokens) != 2:
-                    raise ParseError(path, f"root axis: expected one token like XYZ, got {line!r}", lineno)
-                root_axis_order = _axis_order(path, lineno, tokens[1])
-            elif key == "position":
-                root_pos = _floats(path, lineno, tokens[1:], 3, "root position")
-            elif key == "orientation":
-                root_ori = _floats(path, lineno, tokens[1:], 3, "root orientation")
-        elif section == "bonedata":
-            if key == "begin":
-                if bone is not None:
-                    raise ParseError(path, "'begin' inside a bone block (missing 'end')", lineno)
-                bone = {"line": lineno, "dofs": []}
-                in_limits = False
-                continue
-            if bone is None:
-                raise ParseError(path, f"{tokens[0]!r} outside a begin/end bone block", lineno)
-            if key == "end":
-                bones_add = _finish_bone(path, bone)
-                if bones_add.name in bones or bones_add.name == "root":
-                    raise ParseError(path, f"bone {bones_add.name!r} defined twice", bone["line"])
-                bones[bones_add.name] = bones_add
-                bone = None
-                continue
-            if key == "limits":
-                in_limits = True
-            elif in_limits and tokens[0].startswith("("):
-                pass  # continuation of limits
-            else:
-                in_limits = False
-                if key == "name":
-                    if len(tokens) != 2:
-                        raise ParseError(path, f"bone name: expected one token, got {line!r}", lineno)
-                    bone["name"] = tokens[1]
-                elif key == "direction":
-                    bone["direction"] = _floats(path, lineno, tokens[1:], 3, "bone direction")
-                elif key == "length":
-                    bone["length"] = float(_floats(path, lineno, tokens[1:], 1, "bone length")[0])
-                    bone["length_line"] = lineno
-                elif key == "axis":
-                    if len(tokens) != 5:
-                        raise ParseError(path, f"bone axis: expected 3 angles and an order, got {line!r}", lineno)
-                    bone["axis"] = _floats(path, lineno, tokens[1:4], 3, "bone axis")
-                    bone["axis_order"] = _axis_order(path, lineno, tokens[4])
-                elif key == "dof":
-                    dofs = [t.lower() for t in tokens[1:]]
-                    bad = [t for t in dofs if t not in _ROT_DOFS]
-                    if bad or len(set(dofs)) != len(dofs) or not dofs:
-                        raise ParseError(
-                            path,
-                            f"dof {' '.join(tokens[1:])!r}: only distinct rx ry rz are supported for bones",
-                            lineno,
-                        )
-                    bone["dofs"] = dofs
-                # id, bodymass, cofmass, ...: ignored
-        elif section == "hierarchy":
-            if key in ("begin", "end"):
-                continue
-            parent, kids = tokens[0], tokens[1:]
-            if parent != "root" and parent not in bones:
-                raise ParseError(path, f"hierarchy names unknown bone {parent!r}", lineno)
-            for k in kids:
-                if k not in bones:
-                    raise ParseError(path, f"hierarchy names unknown bone {k!r}", lineno)
-            children.setdefault(parent, []).extend(kids)
-    if bone is not None:
-        raise ParseError(path, "file ends inside a bone block (truncated?)", bone["line"])
-    if not seen_bonedata or not bones:
-        raise ParseError(path, "no :bonedata section with bones; not an ASF file?", len(lines))
-    if not seen_hierarchy or "root" not in children:
-        raise ParseError(path, "no :hierarchy section starting at root (truncated?)", len(lines))
-    # every bone reachable exactly once
+        if line.startswith(":"):
+            if st.bone is not None:
+                raise ParseError(path, f"section {tokens[0]!r} starts inside a bone block (missing 'end')", lineno)
+            section = tokens[0][1:].lower()
+            st.sections.add(section)
+            if section == "name" and len(tokens) > 1:
+                st.name = tokens[1]
+            continue
+        if section in readers:
+            readers[section](st, tokens, line, lineno)
+    _check_complete(st, len(lines))
+    return Skeleton(
+        name=st.name,
+        bones=st.bones,
+        children=st.children,
+        root_order=st.root_order,
+        root_axis_order=st.root_axis_order,
+        root_position=st.root_position,
+        root_orientation=st.root_orientation,
+        length_unit=st.length_unit,
+        angle_unit=st.angle_unit,
+        path=str(path),
+    )
+
+
+def _units_line(st: _AsfState, tokens: list[str], line: str, lineno: int) -> None:
+    """``:units``: ``length L`` (file value / L = inches) and ``angle deg|rad``."""
+    key = tokens[0].lower()
+    if key == "length":
+        st.length_unit = float(parse_floats(st.path, lineno, tokens[1:], 1, "units length")[0])
+        if st.length_unit <= 0:
+            raise ParseError(st.path, "units length must be positive", lineno)
+    elif key == "angle":
+        if len(tokens) != 2 or tokens[1].lower() not in ("deg", "rad"):
+            raise ParseError(st.path, f"units angle must be 'deg' or 'rad', got {line!r}", lineno)
+        st.angle_unit = tokens[1].lower()
+
+
+def _root_line(st: _AsfState, tokens: list[str], line: str, lineno: int) -> None:
+    """``:root``: the AMC order of its dofs, its axis order, rest position and orientation."""
+    key, path = tokens[0].lower(), st.path
+    if key == "order":
+        st.root_order = [t.lower() for t in tokens[1:]]
+        bad = [t for t in st.root_order if t not in ROT_DOFS + TRANS_DOFS]
+        if bad or len(set(st.root_order)) != len(st.root_order):
+            raise ParseError(path, f"root order {' '.join(tokens[1:])!r} is not a set of TX TY TZ RX RY RZ", lineno)
+    elif key == "axis":
+        if len(tokens) != 2:
+            raise ParseError(path, f"root axis: expected one token like XYZ, got {line!r}", lineno)
+        st.root_axis_order = _axis_order(path, lineno, tokens[1])
+    elif key == "position":
+        st.root_position = parse_floats(path, lineno, tokens[1:], 3, "root position")
+    elif key == "orientation":
+        st.root_orientation = parse_floats(path, lineno, tokens[1:], 3, "root orientation")
+
+
+def _bonedata_line(st: _AsfState, tokens: list[str], line: str, lineno: int) -> None:
+    """``:bonedata``: ``begin`` ... ``end`` blocks of one bone each; ``limits`` (and its continuation lines),
+    ``id``, ``bodymass`` and the like are skipped."""
+    key, path = tokens[0].lower(), st.path
+    if key == "begin":
+        if st.bone is not None:
+            raise ParseError(path, "'begin' inside a bone block (missing 'end')", lineno)
+        st.bone, st.in_limits = {"line": lineno, "dofs": []}, False
+        return
+    bone = st.bone
+    if bone is None:
+        raise ParseError(path, f"{tokens[0]!r} outside a begin/end bone block", lineno)
+    if key == "end":
+        finished = _finish_bone(path, bone)
+        if finished.name in st.bones or finished.name == "root":
+            raise ParseError(path, f"bone {finished.name!r} defined twice", bone["line"])
+        st.bones[finished.name] = finished
+        st.bone = None
+        return
+    if key == "limits" or (st.in_limits and tokens[0].startswith("(")):
+        st.in_limits = True
+        return
+    st.in_limits = False
+    if key == "name":
+        if len(tokens) != 2:
+            raise ParseError(path, f"bone name: expected one token, got {line!r}", lineno)
+        bone["name"] = tokens[1]
+    elif key == "direction":
+        bone["direction"] = parse_floats(path, lineno, tokens[1:], 3, "bone direction")
+    elif key == "length":
+        bone["length"] = float(parse_floats(path, lineno, tokens[1:], 1, "bone length")[0])
+        bone["length_line"] = lineno
+    elif key == "axis":
+        if len(tokens) != 5:
+            raise ParseError(path, f"bone axis: expected 3 angles and an order, got {line!r}", lineno)
+        bone["axis"] = parse_floats(path, lineno, tokens[1:4], 3, "bone axis")
+        bone["axis_order"] = _axis_order(path, lineno, tokens[4])
+    elif key == "dof":
+        dofs = [t.lower() for t in tokens[1:]]
+        if not dofs or any(t not in ROT_DOFS for t in dofs) or len(set(dofs)) != len(dofs):
+            raise ParseError(path, f"dof {' '.join(tokens[1:])!r}: only distinct rx ry rz are supported for bones",
+                             lineno)
+        bone["dofs"] = dofs
+
+
+def _hierarchy_line(st: _AsfState, tokens: list[str], line: str, lineno: int) -> None:
+    """``:hierarchy``: ``parent child child ...`` lines between ``begin`` and ``end``."""
+    if tokens[0].lower() in ("begin", "end"):
+        return
+    parent, kids = tokens[0], tokens[1:]
+    for b in ([] if parent == "root" else [parent]) + kids:
+        if b not in st.bones:
+            raise ParseError(st.path, f"hierarchy names unknown bone {b!r}", lineno)
+    st.children.setdefault(parent, []).extend(kids)
+
+
+def _check_complete(st: _AsfState, n_lines: int) -> None:
+    """ParseError unless the file closed its last bone block, has bones and a hierarchy from the root, and
+    the hierarchy reaches every bone exactly once."""
+    path = st.path
+    if st.bone is not None:
+        raise ParseError(path, "file ends inside a bone block (truncated?)", st.bone["line"])
+    if "bonedata" not in st.sections or not st.bones:
+        raise ParseError(path, "no :bonedata section with bones; not an ASF file?", n_lines)
+    if "hierarchy" not in st.sections or "root" not in st.children:
+        raise ParseError(path, "no :hierarchy section starting at root (truncated?)", n_lines)
     reached: list[str] = []
-    stack = list(children.get("root", []))
+    stack = list(st.children.get("root", []))
     while stack:
         b = stack.pop()
         reached.append(b)
-        if len(reached) > len(bones):
-            raise ParseError(path, "the hierarchy has a cycle or a bone with two parents", len(lines))
-        stack.extend(children.get(b, []))
+        if len(reached) > len(st.bones):
+            raise ParseError(path, "the hierarchy has a cycle or a bone with two parents", n_lines)
+        stack.extend(st.children.get(b, []))
     if len(set(reached)) != len(reached):
-        raise ParseError(path, "the hierarchy lists a bone under two parents", len(lines))
-    missing = sorted(set(bones) - set(reached))
+        raise ParseError(path, "the hierarchy lists a bone under two parents", n_lines)
+    missing = sorted(set(st.bones) - set(reached))
     if missing:
-        raise ParseError(path, f"bones not in the hierarchy: {', '.join(missing)}", len(lines))
-    return Skeleton(
-        name=name,
-        bones=bones,
-        children=children,
-        root_order=root_order,
-        root_axis_order=root_axis_order,
-        root_position=root_pos,
-        root_orientation=root_ori,
-        length_unit=length_unit,
-        angle_unit=angle_unit,
-        path=str(path),
-    )
+        raise ParseError(path, f"bones not in the hierarchy: {', '.join(missing)}", n_lines)
 
 
 def _finish_bone(path: Path, b: dict) -> Bone:

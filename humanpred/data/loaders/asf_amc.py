@@ -12,8 +12,8 @@ Joint names follow the HDM05 MATLAB parser, so the 31 joints compare one to one 
 ``"<parent>_@_<bone>"`` (e.g. the wrist centre, tip of bone ``rwrist``, is ``"rradius_@_rwrist"``).
 
 Units and axes: ASF ``:units length L`` means file values / L are inches (the Acclaim / HDM05 / CMU
-convention), so metres = value / L * 0.0254 (override with ``length_to_m``). ASF skeletons are Y up,
-facing +Z, with +X to the actor's left; the clip's world (z up, x forward, y left) is
+convention), so metres = value / L * 0.0254 (override with ``units``, :mod:`humanpred.data.loaders.units`).
+ASF skeletons are Y up, facing +Z, with +X to the actor's left; the clip's world (z up, x forward, y left) is
 ``world = (asf_z, asf_x, asf_y)``, a cyclic permutation (a proper rotation, handedness kept).
 """
 
@@ -21,19 +21,19 @@ from __future__ import annotations
 
 import os
 import re
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from humanpred.data.clip import Y_UP_TO_WORLD, Clip
-from humanpred.data.loaders.asf import Bone, Skeleton, _floats, _read_lines, parse_asf  # noqa: F401  (their earlier home)
-from humanpred.data.loaders.asf_fk import _TRANS_DOFS, forward_kinematics  # noqa: F401  (forward_kinematics: its earlier home)
+from humanpred.data.loaders.amc import parse_amc
+from humanpred.data.loaders.asf import parse_asf
+from humanpred.data.loaders.asf_fk import forward_kinematics
+from humanpred.data.loaders.units import Units, metres_per_unit
 from humanpred.errors import ParseError
 
 INCH_M = 0.0254
 DEFAULT_FPS = 120.0
-_ROT_DOFS = ("rx", "ry", "rz")
 
 # ASF (x, y, z) -> world (x forward, y left, z up) = (asf_z, asf_x, asf_y)
 ASF_TO_WORLD = Y_UP_TO_WORLD
@@ -49,85 +49,6 @@ HDM05_LANDMARKS = {
     "rhip": "root_@_rhipjoint",
     "lshoulder": "thorax_@_lclavicle",
 }
-
-
-@dataclass
-class Motion:
-    """A parsed AMC file: per segment, (n_frames, n_dofs) values as in the file (degrees or radians)."""
-
-    values: dict[str, np.ndarray]
-    n_frames: int
-    angle_unit: str
-    path: str = ""
-
-
-_INT_RE = re.compile(r"^\d+$")
-
-
-def parse_amc(path: str | os.PathLike[str], skeleton: Skeleton) -> Motion:
-    """Parse an AMC motion file against ``skeleton``.
-
-    Every frame must give every segment that has dofs (``:FULLY-SPECIFIED``) with the skeleton's
-    number of values. Raises ParseError (file and line) on an unknown bone, a wrong value count, a
-    non-numeric value, a missing segment, an empty or truncated file.
-    """
-    path = Path(path)
-    lines = _read_lines(path)
-    layout = skeleton.dof_layout()
-    angle_unit = skeleton.angle_unit
-    frames: list[dict[str, list[float]]] = []
-    frame_lines: list[int] = []
-    current: dict[str, list[float]] | None = None
-
-    def close_frame(lineno: int) -> None:
-        if current is None:
-            return
-        missing = [s for s in layout if s not in current]
-        if missing:
-            raise ParseError(
-                path,
-                f"frame {len(frames)} (from line {frame_lines[-1]}) lacks {', '.join(missing)} (truncated?)",
-                lineno,
-            )
-        frames.append(current)
-
-    for lineno, raw in enumerate(lines, start=1):
-        line = raw.strip()
-        if not line or line.startswith("#"):
-            continue
-        if line.startswith(":"):
-            if frames or current is not None:
-                raise ParseError(path, f"header keyword {line!r} after the first frame", lineno)
-            kw = line.upper()
-            if kw.startswith(":DEG"):
-                angle_unit = "deg"
-            elif kw.startswith(":RAD"):
-                angle_unit = "rad"
-            continue
-        tokens = line.split()
-        if len(tokens) == 1 and _INT_RE.match(tokens[0]):
-            close_frame(lineno)
-            current = {}
-            frame_lines.append(lineno)
-            continue
-        if current is None:
-            raise ParseError(path, f"{tokens[0]!r} before the first frame number", lineno)
-        seg = tokens[0]
-        if seg not in layout:
-            if seg in skeleton.bones:
-                raise ParseError(path, f"bone {seg!r} has no dofs in the skeleton but has values here", lineno)
-            raise ParseError(path, f"unknown bone {seg!r} (not in {skeleton.path or 'the skeleton'})", lineno)
-        if seg in current:
-            raise ParseError(path, f"bone {seg!r} given twice in one frame", lineno)
-        current[seg] = list(_floats(path, lineno, tokens[1:], len(layout[seg]), f"bone {seg!r}"))
-    close_frame(len(lines))
-    if not frames:
-        raise ParseError(path, "no frames (empty or truncated AMC file)", len(lines))
-    values = {
-        seg: np.array([f[seg] for f in frames], dtype=np.float64).reshape(len(frames), len(dofs))
-        for seg, dofs in layout.items()
-    }
-    return Motion(values=values, n_frames=len(frames), angle_unit=angle_unit, path=str(path))
 
 
 # ---- the loader ----------------------------------------------------------------------------------
@@ -166,7 +87,7 @@ def load_asf_amc(
     amc_path: str | os.PathLike[str],
     fps: float | None = None,
     *,
-    length_to_m: float | None = None,
+    units: Units = None,
     actor: str | None = None,
 ) -> Clip:
     """Load an ASF skeleton + AMC motion as a :class:`Clip` of the skeleton's joint positions.
@@ -175,18 +96,21 @@ def load_asf_amc(
         asf_path, amc_path: the files (read as latin-1).
         fps: frame rate in Hz; default: from a ``_<fps>`` suffix of the AMC name (HDM05
             ``*_120.amc``), else 120 Hz (HDM05 and CMU). An explicit value always wins.
-        length_to_m: metres per file length unit; default ``0.0254 / units_length`` (Acclaim inches).
+        units: a unit name (``"cm"``, ...) or metres per file length unit
+            (:func:`~humanpred.data.loaders.units.metres_per_unit`); default None: ``0.0254 / units_length``
+            from the ASF (Acclaim inches).
         actor: subject label; default from an HDM05 name ``HDM_<actor>_...``, else the ASF stem.
 
     Returns a Clip with 1 + n_bones joints named as the HDM05 parser names them (see module
     docstring), ``channels`` the AMC values (degrees as in the file) named ``<segment>_<dof>``, and
     HDM05/CMU ``landmarks`` where the skeleton has those bones.
     """
+    metres = metres_per_unit(units)
     _check_same_actor(Path(asf_path), Path(amc_path))
     skel = parse_asf(asf_path)
     motion = parse_amc(amc_path, skel)
     pos, names = forward_kinematics(skel, motion)
-    scale = length_to_m if length_to_m is not None else INCH_M / skel.length_unit
+    scale = metres if metres is not None else INCH_M / skel.length_unit
     pos = (pos * scale) @ ASF_TO_WORLD.T
     stem = Path(amc_path).stem
     if fps is None:

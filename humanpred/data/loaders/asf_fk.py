@@ -3,14 +3,10 @@ in the file's Y-up frame, before the loader turns them into the world frame."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-if TYPE_CHECKING:
-    from humanpred.data.loaders.asf_amc import Motion, Skeleton
-
-_TRANS_DOFS = ("tx", "ty", "tz")
+from humanpred.data.loaders.amc import Motion
+from humanpred.data.loaders.asf import TRANS_DOFS, Skeleton
 
 
 def _rot(axis: str, angle: np.ndarray) -> np.ndarray:
@@ -52,8 +48,8 @@ def forward_kinematics(skeleton: Skeleton, motion: Motion) -> tuple[np.ndarray, 
     trans = np.tile(skeleton.root_position, (n, 1))
     rot_dofs, rot_cols = [], []
     for j, d in enumerate(skeleton.root_order):
-        if d in _TRANS_DOFS:
-            trans[:, _TRANS_DOFS.index(d)] += root_vals[:, j]
+        if d in TRANS_DOFS:
+            trans[:, TRANS_DOFS.index(d)] += root_vals[:, j]
         else:
             rot_dofs.append(d)
             rot_cols.append(j)

@@ -9,10 +9,11 @@ channels in the order listed (``Zrotation Xrotation Yrotation`` -> ``R = Rz Rx R
 
 Joints: every JOINT/ROOT origin, plus each End Site as ``<joint>_end``.
 
-Units and axes: ``scale`` is metres per file unit. BVH files do not state their unit; by default it is
-found from the arm's length (centimetres, the most common BVH unit, when that gives a person's arm;
-else the one unit that does, e.g. the CMU conversions' 1/0.45 inch, with a warning; an implausible
-size is refused with the ``scale`` that would fit). ``axes``:
+Units and axes: ``units`` names the file's length unit or gives metres per file unit
+(:mod:`humanpred.data.loaders.units`). BVH files do not state their unit; by default it is found from the
+arm's length (centimetres, the most common BVH unit, when that gives a person's arm; else the one unit that
+does, e.g. the CMU conversions' 1/0.45 inch, with a warning; an implausible size is refused with the
+``units`` that would fit). ``axes``:
 ``"y_up"`` (default: the usual BVH convention, Y up, facing +Z, +X to the actor's left) maps
 to the world (z up, x forward, y left) by ``world = (z, x, y)``; ``"z_up"`` keeps the file's axes;
 or a (3, 3) matrix from file to world.
@@ -30,12 +31,13 @@ from humanpred.data.clip import Clip, axes_rotation
 from humanpred.data.loaders.bvh_names import (
     ARM_RANGE_M,
     CMU_EXAMPLE_BONES,
+    PREFERRED_UNIT,
     TYPICAL_ARM_M,
-    UNITS,
     arm_length,
-    detect_scale,
+    detect_unit,
     naming_scheme,
 )
+from humanpred.data.loaders.units import OVERRIDE, UNITS, Units, metres_per_unit
 from humanpred.errors import MissingDependencyError, ParseError
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -131,10 +133,16 @@ def _read_header(bvhio, path: Path, header: list[str]):
             raise ParseError(path, f"bad BVH header ({type(exc).__name__}: {exc})") from None
 
 
+#: one JOINT/ROOT of the hierarchy: name, parent index (-1: the root), OFFSET (3,), channels in file order
+_Joint = tuple[str, int, np.ndarray, list[str]]
+#: one End Site: ``<joint>_end``, the index of its joint, OFFSET (3,)
+_End = tuple[str, int, np.ndarray]
+
+
 def load_bvh(
     path: str | os.PathLike[str],
     *,
-    scale: float | None = None,
+    units: Units = None,
     axes: str | np.ndarray = "y_up",
     fps: float | None = None,
     name: str | None = None,
@@ -144,10 +152,11 @@ def load_bvh(
 
     Args:
         path: the .bvh file.
-        scale: metres per file unit; default None: detected from the arm's length in the rest pose
-            (centimetres when plausible, else the one unit of ``bvh_names.UNITS`` that fits, with a warning
-            that says so; ParseError naming the ``scale`` that would fit when none does). An explicit
-            value is used as given.
+        units: a unit name (``"cm"``, ``"inch"``, ...) or metres per file unit
+            (:func:`~humanpred.data.loaders.units.metres_per_unit`); default None: detected from the arm's
+            length in the rest pose (centimetres when plausible, else the one unit that fits, with a warning
+            that says so; ParseError naming the ``units`` that would fit when none does). An explicit value
+            is used as given.
         axes: "y_up", "z_up" or a (3, 3) file-to-world matrix (see module docstring).
         fps: override the frame rate; default 1 / Frame Time from the file.
         name, actor: clip labels (default name: the file stem).
@@ -161,23 +170,58 @@ def load_bvh(
         import bvhio
     except ImportError:  # pragma: no cover - bvhio is a core dependency
         raise MissingDependencyError("load_bvh needs bvhio: pip install bvhio") from None
+    scale = metres_per_unit(units)
     path = Path(path)
+    lines, start = _read_lines(path)
+    _check_header_lines(path, lines[:start])
+    container = _read_header(bvhio, path, lines[:start])
+    joints, ends = _skeleton(path, container.Root)
+    scheme, landmarks = naming_scheme([j[0] for j in joints])
+    if scale is None:
+        scale = _detect_units(path, joints, landmarks, scheme)
+    n_channels = sum(len(c) for _, _, _, c in joints)
+    data = _read_motion(path, lines, start, n_channels, int(container.FrameCount))
+    if fps is None:
+        frame_time = float(container.FrameTime)
+        if not frame_time > 0:
+            raise ParseError(path, f"Frame Time must be positive, got {frame_time}", start)
+        fps = 1.0 / frame_time
+    names, positions, ch_names = _forward_kinematics(joints, ends, data)
+    positions = positions * scale
+    positions = positions @ axes_rotation(axes, path).T
+    return Clip(
+        positions=positions,
+        joint_names=names,
+        fps=fps,
+        name=name or path.stem,
+        actor=actor,
+        source=str(path),
+        channels=data,
+        channel_names=ch_names,
+        landmarks=landmarks,
+    )
+
+
+def _read_lines(path: Path) -> tuple[list[str], int]:
+    """The file's lines and the index (0-based) of its first motion line; ParseError for a missing, empty or
+    headless file."""
     if not path.is_file():
         raise ParseError(path, "no such file")
     text = path.read_text(encoding="utf-8", errors="replace")
     if not text.strip():
         raise ParseError(path, "the file is empty", 1)
     lines = text.splitlines()
-    start = _motion_start_line(lines)
     if not any(ln.strip().startswith("Frame Time") for ln in lines):
         raise ParseError(
             path, "no 'Frame Time' line: the HIERARCHY/MOTION header is incomplete (truncated?)", len(lines)
         )
-    _check_header_lines(path, lines[:start])
-    container = _read_header(bvhio, path, lines[:start])
-    # layout of the skeleton
-    joints: list[tuple[str, int, np.ndarray, list[str]]] = []  # name, parent index, offset, channels
-    ends: list[tuple[str, int, np.ndarray]] = []
+    return lines, _motion_start_line(lines)
+
+
+def _skeleton(path: Path, root) -> tuple[list[_Joint], list[_End]]:
+    """The joints of bvhio's hierarchy in depth-first order (parents first) and their End Sites."""
+    joints: list[_Joint] = []
+    ends: list[_End] = []
 
     def walk(j, parent: int) -> None:
         idx = len(joints)
@@ -190,37 +234,37 @@ def load_bvh(
         for c in j.Children:
             walk(c, idx)
 
-    walk(container.Root, -1)
-    joint_names = [j[0] for j in joints]
-    scheme, landmarks = naming_scheme(joint_names)
-    if scale is None:
-        scale = _detect_scale(path, joints, landmarks, scheme)
-    n_ch = sum(len(c) for _, _, _, c in joints)
+    walk(root, -1)
+    return joints, ends
+
+
+def _read_motion(path: Path, lines: list[str], start: int, n_channels: int, n_frames: int) -> np.ndarray:
+    """The MOTION values (n_frames, n_channels) from line ``start`` on; ParseError naming the line of a wrong
+    value count or a non-numeric value, and for a frame count that differs from ``Frames:``."""
     rows = []
     for i in range(start, len(lines)):
         toks = lines[i].split()
         if not toks:
             continue
-        if len(toks) != n_ch:
-            raise ParseError(path, f"frame {len(rows)}: {len(toks)} values, the hierarchy has {n_ch} channels", i + 1)
+        if len(toks) != n_channels:
+            raise ParseError(path, f"frame {len(rows)}: {len(toks)} values, the hierarchy has {n_channels} channels",
+                             i + 1)
         try:
             rows.append([float(t) for t in toks])
         except ValueError:
             raise ParseError(path, f"frame {len(rows)}: non-numeric value", i + 1) from None
-    n_frames = int(container.FrameCount)
     if len(rows) != n_frames:
         raise ParseError(path, f"'Frames: {n_frames}' but {len(rows)} motion lines (truncated file?)", len(lines))
     if n_frames == 0:
         raise ParseError(path, "no frames", len(lines))
-    data = np.array(rows, dtype=np.float64)
-    frame_time = float(container.FrameTime)
-    if fps is None:
-        if not frame_time > 0:
-            raise ParseError(path, f"Frame Time must be positive, got {frame_time}", start)
-        fps = 1.0 / frame_time
+    return np.array(rows, dtype=np.float64)
 
-    # forward kinematics
-    n = n_frames
+
+def _forward_kinematics(joints: list[_Joint], ends: list[_End],
+                        data: np.ndarray) -> tuple[list[str], np.ndarray, list[str]]:
+    """BVH FK (module docstring): (joint and end-site names, positions (n_frames, n, 3) in file units and
+    axes, channel names ``<joint>_<channel>``)."""
+    n = data.shape[0]
     g_rot: list[np.ndarray] = []
     g_pos: list[np.ndarray] = []
     col = 0
@@ -247,42 +291,30 @@ def load_bvh(
     for end_name, parent, offset in ends:
         names.append(end_name)
         pos.append(g_pos[parent] + g_rot[parent] @ offset)
-    positions = np.stack(pos, axis=1) * scale
-    positions = positions @ axes_rotation(axes, path).T
-    return Clip(
-        positions=positions,
-        joint_names=names,
-        fps=fps,
-        name=name or path.stem,
-        actor=actor,
-        source=str(path),
-        channels=data,
-        channel_names=ch_names,
-        landmarks=landmarks,
-    )
+    return names, np.stack(pos, axis=1), ch_names
 
 
-def _detect_scale(path: Path, joints: list, landmarks: dict[str, str], scheme: str) -> float:
-    """Metres per file unit from the rest-pose arm (see load_bvh); 0.01 when the file has no arm."""
+def _detect_units(path: Path, joints: list[_Joint], landmarks: dict[str, str], scheme: str) -> float:
+    """Metres per file unit from the rest-pose arm (see load_bvh); centimetres when the file has no arm."""
     rest: dict[str, np.ndarray] = {}
     for name_j, parent, offset, _ in joints:
         rest[name_j] = offset if parent < 0 else rest[joints[parent][0]] + offset
     arm = arm_length(rest, landmarks)
     if arm is None:
-        return UNITS["centimetres"]
-    found = detect_scale(arm)
+        return UNITS["cm"][1]
+    found = detect_unit(arm)
     lo, hi = ARM_RANGE_M
     if found is None:
         fit = TYPICAL_ARM_M / arm if arm > 0 else float("nan")
         raise ParseError(path, f"the arm ({landmarks['shoulder']} to {landmarks['wrist']}, {scheme} names) is "
                          f"{arm:.4g} file units long; no usual unit makes that a person's arm ({lo}-{hi} m; "
-                         f"centimetres give {arm * 0.01:.3g} m): pass scale=<metres per unit>, e.g. "
-                         f"scale={fit:.3g} for a {TYPICAL_ARM_M} m arm")
+                         f"centimetres give {arm * 0.01:.3g} m): pass {OVERRIDE} in metres per unit, e.g. "
+                         f"units={fit:.3g} for a {TYPICAL_ARM_M} m arm")
     unit, metres = found
-    if unit != "centimetres":
-        warnings.warn(f"{path}: units taken as {unit} (scale={metres:.5g} m per unit): in centimetres the arm would "
-                      f"be {arm * 0.01:.3g} m, in {unit} {arm * metres:.2f} m; pass scale= to override",
-                      stacklevel=3)
+    if unit != PREFERRED_UNIT:
+        warnings.warn(f"{path}: units taken as {UNITS[unit][0]} ({metres:.5g} m per unit): in centimetres the arm "
+                      f"would be {arm * 0.01:.3g} m, in {UNITS[unit][0]} {arm * metres:.2f} m; pass "
+                      f"units={unit!r} or another unit ({OVERRIDE}) to override", stacklevel=3)
     return metres
 
 

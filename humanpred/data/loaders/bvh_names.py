@@ -13,8 +13,9 @@ BVH files do not say which joint is the shoulder, nor their unit. Naming schemes
 * **generic**: joint names such as RShoulder / RightElbow / RWrist
   (:func:`humanpred.data.loaders.text.guess_landmarks`), used when none of the above matches.
 
-Units: :func:`detect_scale` measures the arm (shoulder to elbow to wrist, from the rest-pose OFFSETs) in
-file units and keeps the one of :data:`UNITS` that makes it an adult's arm (:data:`ARM_RANGE_M`).
+Units: :func:`detect_unit` measures the arm (shoulder to elbow to wrist, from the rest-pose OFFSETs) in
+file units and keeps the one of :data:`~humanpred.data.loaders.units.UNITS` that makes it an adult's arm
+(:data:`ARM_RANGE_M`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from humanpred.data.loaders.text import guess_landmarks
+from humanpred.data.loaders.units import UNITS
 
 # scheme -> landmark -> joint names (normalised: lower case, letters and digits only, namespace dropped)
 SCHEMES: dict[str, dict[str, tuple[str, ...]]] = {
@@ -42,14 +44,8 @@ SCHEMES: dict[str, dict[str, tuple[str, ...]]] = {
     },
 }
 ARM = ("shoulder", "elbow", "wrist")
-#: metres per file unit, most likely first (BVH's usual centimetres)
-UNITS: dict[str, float] = {
-    "centimetres": 0.01,
-    "inches": 0.0254,
-    "CMU ASF units (1/0.45 inch)": 0.0254 / 0.45,
-    "metres": 1.0,
-    "millimetres": 0.001,
-}
+#: the unit preferred when it gives a plausible arm: BVH's usual centimetres
+PREFERRED_UNIT = "cm"
 ARM_RANGE_M = (0.35, 0.9)  # upper arm + forearm of a person (child to tall adult), metres
 TYPICAL_ARM_M = 0.6
 
@@ -82,13 +78,13 @@ def arm_length(rest: dict[str, np.ndarray], landmarks: dict[str, str]) -> float 
     return float(np.linalg.norm(e - s) + np.linalg.norm(w - e))
 
 
-def detect_scale(arm_units: float) -> tuple[str, float] | None:
-    """(unit name, metres per unit) of the one unit in UNITS giving a plausible arm, preferring centimetres
+def detect_unit(arm_units: float) -> tuple[str, float] | None:
+    """(unit name of UNITS, metres per unit) of the one unit giving a plausible arm, preferring centimetres
     when it is plausible; None when no unit (or, centimetres aside, more than one) fits."""
-    fits = [(name, m) for name, m in UNITS.items() if ARM_RANGE_M[0] <= arm_units * m <= ARM_RANGE_M[1]]
-    if fits and fits[0][0] == "centimetres":
-        return fits[0]
-    return fits[0] if len(fits) == 1 else None
+    fits = {key: m for key, (_, m) in UNITS.items() if ARM_RANGE_M[0] <= arm_units * m <= ARM_RANGE_M[1]}
+    if PREFERRED_UNIT in fits:
+        return PREFERRED_UNIT, fits[PREFERRED_UNIT]
+    return next(iter(fits.items())) if len(fits) == 1 else None
 
 
 #: An adult skeleton in CMU/Mixamo names: (joint, parent, OFFSET in metres; Y up, facing +Z, +X to the left).

@@ -5,10 +5,10 @@ A C3D file holds marker positions, not joint centres: the Clip's joints are the 
 or pass a mapping of markers to average (e.g. the two wrist markers) with ``virtual``.
 
 Units: from ``POINT:UNITS`` ("mm" -> 0.001, "cm" -> 0.01, "m" -> 1), C3D's default millimetres
-when empty; override with ``scale``. Axes: most labs record Z up; ``axes="z_up"`` (default) keeps
-the file's axes as the world (z up; x, y as the lab defined them), ``"y_up"`` maps Y-up files by
-``world = (z, x, y)``, or pass a (3, 3) matrix. Missing markers (ezc3d gives NaN) stay NaN: use
-:func:`humanpred.data.fill_nan_gaps`.
+when empty; override with ``units`` (:mod:`humanpred.data.loaders.units`). Axes: most labs record Z up;
+``axes="z_up"`` (default) keeps the file's axes as the world (z up; x, y as the lab defined them),
+``"y_up"`` maps Y-up files by ``world = (z, x, y)``, or pass a (3, 3) matrix. Missing markers (ezc3d gives
+NaN) stay NaN: use :func:`humanpred.data.fill_nan_gaps`.
 """
 
 from __future__ import annotations
@@ -22,9 +22,11 @@ import numpy as np
 from humanpred.data.clip import Clip, axes_rotation
 from humanpred.data.loaders.isolated import run_isolated
 from humanpred.data.loaders.text import guess_landmarks
+from humanpred.data.loaders.units import OVERRIDE, UNITS, Units, metres_per_unit
 from humanpred.errors import MissingDependencyError, ParseError
 
-_UNITS = {"mm": 0.001, "cm": 0.01, "m": 1.0, "dm": 0.1, "in": 0.0254}
+#: POINT:UNITS spellings -> metres per unit
+_POINT_UNITS = {"mm": 0.001, "cm": 0.01, "m": 1.0, "dm": 0.1, "in": UNITS["inch"][1]}
 
 
 def _read_c3d(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -47,7 +49,7 @@ def _read_c3d(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
 def load_c3d(
     path: str | os.PathLike[str],
     *,
-    scale: float | None = None,
+    units: Units = None,
     axes: str | np.ndarray = "z_up",
     landmarks: dict[str, str] | None = None,
     virtual: dict[str, list[str]] | None = None,
@@ -58,6 +60,7 @@ def load_c3d(
     """Load the markers of a C3D file as a Clip (see module docstring for units and axes).
 
     Args:
+        units: a unit name (``"mm"``, ...) or metres per file unit; default None: ``POINT:UNITS``.
         virtual: new joints as the mean of markers, e.g. ``{"RWrist": ["RWRA", "RWRB"]}``.
         landmarks: canonical landmark -> joint/marker name; default guessed from the names.
         read_timeout_s: ezc3d reads the file in a forked child stopped after this many seconds (damaged
@@ -67,6 +70,7 @@ def load_c3d(
         import ezc3d  # noqa: F401 - checked here; read in a child by _read_c3d
     except ImportError:
         raise MissingDependencyError("load_c3d needs ezc3d: pip install 'humanpred[c3d]'") from None
+    scale = metres_per_unit(units)
     path = Path(path)
     if not path.is_file():
         raise ParseError(path, "no such file")
@@ -84,9 +88,9 @@ def load_c3d(
         raise ParseError(path, f"POINT:RATE must be positive, got {rate}")
     if scale is None:
         unit = meta["unit"]
-        if unit not in _UNITS:
-            raise ParseError(path, f"unknown POINT:UNITS {unit!r}; pass scale= (metres per unit)")
-        scale = _UNITS[unit]
+        if unit not in _POINT_UNITS:
+            raise ParseError(path, f"unknown POINT:UNITS {unit!r}; pass {OVERRIDE}: a unit name or metres per unit")
+        scale = _POINT_UNITS[unit]
     pos = np.transpose(pts[:3], (2, 1, 0)) * scale  # (n_frames, n_markers, 3)
     names = list(labels)
     if virtual:

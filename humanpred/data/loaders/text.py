@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from humanpred.data.clip import Clip
+from humanpred.data.loaders.units import Units, metres_per_unit
 from humanpred.errors import InputError, ParseError
 
 ICL_COLUMNS = ("LWrist", "RWrist", "LElbow", "RElbow", "LShoulder", "RShoulder")
@@ -108,7 +109,7 @@ def load_joint_text(
     columns: Sequence[str] | None = None,
     *,
     axes: str | np.ndarray | None = None,
-    scale: float = 1.0,
+    units: Units = None,
     zero_is_missing: bool = True,
     name: str | None = None,
     actor: str | None = None,
@@ -120,13 +121,15 @@ def load_joint_text(
         fps: frame rate in Hz; REQUIRED (such files do not store it).
         columns: joint names of a headerless file, three columns each (default: the ICL layout).
         axes: "camera", "world" or a (3, 3) matrix; default "camera" without a header, else "world".
-        scale: metres per file unit (e.g. 0.001 for millimetres).
+        units: a unit name (``"mm"``, ...) or metres per file unit; default None: metres (text files do not
+            state their unit).
         zero_is_missing: a joint at exactly (0, 0, 0) is a dropout (NaN).
         name, actor: default the file stem, and for the ICL layout ``Human<k>`` from the path.
 
     Raises InputError without fps; ParseError (file, line) for an empty file, a non-numeric
     value or a line with the wrong number of columns.
     """
+    scale = metres_per_unit(units)
     path = Path(path)
     if fps is None:
         raise InputError(
@@ -137,65 +140,12 @@ def load_joint_text(
         raise InputError(f"fps must be a positive number of Hz, got {fps!r}")
     if not path.is_file():
         raise ParseError(path, "no such file")
-    lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
-    rows: list[list[float]] = []
-    joints: list[str] | None = list(columns) if columns is not None else None
-    has_header = False
-    delim: str | None = None
-    first_data_line = None
-    for lineno, raw in enumerate(lines, start=1):
-        line = raw.strip()
-        if not line or line.startswith("#"):
-            continue
-        if delim is None:
-            delim = "," if "," in line else ""
-        tokens = [t.strip() for t in (line.split(",") if delim == "," else line.split())]
-        if first_data_line is None and not rows and not has_header and not all(_is_number(t) for t in tokens):
-            if columns is not None:
-                raise ParseError(path, f"non-numeric value in {line[:60]!r} (columns were given, so no header)", lineno)
-            joints = _joints_from_header(path, tokens, lineno)
-            has_header = True
-            continue
-        if joints is None:
-            joints = list(ICL_COLUMNS)
-        if first_data_line is None:
-            first_data_line = lineno
-        if len(tokens) != 3 * len(joints):
-            raise ParseError(
-                path, f"{len(tokens)} values; expected {3 * len(joints)} (x y z for {', '.join(joints)})", lineno
-            )
-        try:
-            rows.append([float(t) for t in tokens])
-        except ValueError:
-            bad = next(t for t in tokens if not _is_number(t))
-            raise ParseError(path, f"non-numeric value {bad!r}", lineno) from None
-    if not rows:
-        raise ParseError(path, "no data rows (empty file?)", max(1, len(lines)))
-    assert joints is not None
-    data = np.array(rows, dtype=np.float64).reshape(len(rows), len(joints), 3) * scale
+    joints, rows, has_header = _read_rows(path, columns)
+    data = np.array(rows, dtype=np.float64).reshape(len(rows), len(joints), 3) * (1.0 if scale is None else scale)
     if zero_is_missing:
         data[np.all(data == 0.0, axis=2)] = np.nan
-    if axes is None:
-        axes = "world" if has_header else "camera"
-    if isinstance(axes, str):
-        if axes == "camera":
-            rot = CAMERA_TO_WORLD
-        elif axes == "world":
-            rot = np.eye(3)
-        else:
-            raise InputError(f"axes must be 'camera', 'world' or a (3, 3) matrix, got {axes!r}")
-    else:
-        rot = np.asarray(axes, dtype=np.float64)
-        if rot.shape != (3, 3):
-            raise InputError(f"axes matrix must be (3, 3), got {rot.shape}")
-    data = data @ rot.T
-    if actor is None:
-        m = re.search(r"(Human\d+)", str(path))
-        actor = m.group(1) if m else ""
-    if name is None:
-        parts = path.parts[-3:]
-        name = "_".join(p for p in parts[:-1] if p.startswith(("Task", "Human"))) + ("_" if len(parts) > 1 else "")
-        name = (name + path.stem) if name.strip("_") else path.stem
+    data = data @ _file_to_world(axes, has_header).T
+    name, actor = _labels(path, name, actor)
     return Clip(
         positions=data,
         joint_names=joints,
@@ -205,3 +155,68 @@ def load_joint_text(
         source=str(path),
         landmarks=guess_landmarks(joints),
     )
+
+
+def _read_rows(path: Path, columns: Sequence[str] | None) -> tuple[list[str], list[list[float]], bool]:
+    """(joint names, rows of 3 x n_joints numbers, whether the file has a header line); ParseError naming the
+    line of a non-numeric value or a wrong column count."""
+    lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
+    rows: list[list[float]] = []
+    joints: list[str] | None = list(columns) if columns is not None else None
+    has_header = False
+    delim: str | None = None
+    for lineno, raw in enumerate(lines, start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        if delim is None:
+            delim = "," if "," in line else ""
+        tokens = [t.strip() for t in (line.split(",") if delim == "," else line.split())]
+        if not rows and not has_header and not all(_is_number(t) for t in tokens):
+            if columns is not None:
+                raise ParseError(path, f"non-numeric value in {line[:60]!r} (columns were given, so no header)", lineno)
+            joints = _joints_from_header(path, tokens, lineno)
+            has_header = True
+            continue
+        if joints is None:
+            joints = list(ICL_COLUMNS)
+        if len(tokens) != 3 * len(joints):
+            raise ParseError(
+                path, f"{len(tokens)} values; expected {3 * len(joints)} (x y z for {', '.join(joints)})", lineno
+            )
+        try:
+            rows.append([float(t) for t in tokens])
+        except ValueError:
+            bad = next(t for t in tokens if not _is_number(t))
+            raise ParseError(path, f"non-numeric value {bad!r}", lineno) from None
+    if not rows or joints is None:
+        raise ParseError(path, "no data rows (empty file?)", max(1, len(lines)))
+    return joints, rows, has_header
+
+
+def _file_to_world(axes: str | np.ndarray | None, has_header: bool) -> np.ndarray:
+    """The (3, 3) file-to-world rotation of ``axes`` (default: "world" with a header, else "camera")."""
+    if axes is None:
+        axes = "world" if has_header else "camera"
+    if isinstance(axes, str):
+        if axes == "camera":
+            return CAMERA_TO_WORLD
+        if axes == "world":
+            return np.eye(3)
+        raise InputError(f"axes must be 'camera', 'world' or a (3, 3) matrix, got {axes!r}")
+    rot = np.asarray(axes, dtype=np.float64)
+    if rot.shape != (3, 3):
+        raise InputError(f"axes matrix must be (3, 3), got {rot.shape}")
+    return rot
+
+
+def _labels(path: Path, name: str | None, actor: str | None) -> tuple[str, str]:
+    """(name, actor) of the clip: given, else the ICL layout's ``Task<k>_Human<k>_<stem>`` and ``Human<k>``."""
+    if actor is None:
+        m = re.search(r"(Human\d+)", str(path))
+        actor = m.group(1) if m else ""
+    if name is None:
+        parts = path.parts[-3:]
+        name = "_".join(p for p in parts[:-1] if p.startswith(("Task", "Human"))) + ("_" if len(parts) > 1 else "")
+        name = (name + path.stem) if name.strip("_") else path.stem
+    return name, actor

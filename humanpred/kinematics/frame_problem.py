@@ -10,6 +10,8 @@ columns only) and a few small numpy operations.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from scipy.linalg.lapack import dposv
 
@@ -124,84 +126,33 @@ class FrameProblem:
         ``self.errors_``, and the configuration (the frame's ``q_base`` with x in the free joints) in ``self.q``.
         """
         kin, w2r = self._for_mask(self.mask)
-        free, rows, reg = self.free, self._rows, self._reg
+        free, nf = self.free, self.free.size
         tgt = self.target[self.mask].reshape(-1)
-        ref, prev = self.ref, self.prev
-        pw2, sw2, nf = self._pw2, self._sw2, free.size
-        wref = sw2 * prev
-        wref[rows] += pw2 * ref
+        wref = self._sw2 * self.prev  # the regularisation's pull: J_reg^T r_reg = reg * x - wref
+        wref[self._rows] += self._pw2 * self.ref
         q = self.q
         x = np.minimum(np.maximum(x0, lb), ub)  # np.clip's values, without its overhead
-
-        def cost_of(x: np.ndarray, e: np.ndarray) -> float:  # e: the flattened position errors
-            dp = x[rows] - ref
-            c = float(e @ e) if w2r is None else float(e @ (w2r * e))
-            c += pw2 * float(dp @ dp)
-            if sw2:
-                dx = x - prev
-                c += sw2 * float(dx @ dx)
-            return c
-
-        # (np.count_nonzero rather than any/all/max: the same numbers at half the call overhead on these
-        # 13-element arrays. Products by @, not ndarray.dot / np.dot: those release the interpreter lock
-        # around BLAS, and with a goal-inference thread running each release cost the frame up to the 5 ms
-        # switch interval, measured: IK p99 in the real-time stream 3.8-8.1 ms with .dot, see
-        # docs/notes/online.md)
-        H, H_diag = self._gram_buffer
-        damped_full = self._damped_buffer(nf)
         q[free] = x
         P, J = kin.positions_and_jacobians(q)
         e = P.reshape(-1) - tgt
-        cost = cost_of(x, e)
+        cost = self._cost(x, e, w2r)
         mu, nfev, fresh, converged = float(mu0), 1, True, False
         while nfev < max_nfev:
             if fresh:  # the Gauss-Newton model at x: rebuilt after an accepted step only, not after a rejected one
-                # J: (3k, nf), the free columns; WJ a new array also for unit weights, since numpy's WJ.T @ J
-                # of one buffer takes BLAS syrk, whose rounding differs from the weighted case's gemm
-                WJ = J.copy(order="F") if w2r is None else w2r[:, None] * J
-                g = WJ.T @ e + reg * x - wref
-                np.matmul(WJ.T, J, out=H)
-                H_diag += reg
-                at_lb, at_ub = x <= lb, x >= ub
-                if np.count_nonzero(at_lb) or np.count_nonzero(at_ub):
-                    f = ~((at_lb & (g > 0)) | (at_ub & (g < 0)))  # not held at a bound
-                    n_f = np.count_nonzero(f)
-                    if not n_f:
-                        converged = True
-                        break
-                    all_free = n_f == nf
-                else:
-                    all_free = True
-                if all_free:
-                    H_gn, gf = H, g
-                    damp = 1.0 + H_diag  # (H_gn is not written to: the damped copy is)
-                    Hf, Hf_diag = damped_full
-                else:
-                    fi = np.flatnonzero(f)
-                    H_gn, gf = H[fi[:, None], fi], g[fi]
-                    damp = 1.0 + H_gn.diagonal()
-                    Hf, Hf_diag = self._damped_buffer(fi.size)
-                neg_gf = -gf  # solving with -g gives -(H^-1 g) exactly: negation commutes with rounding
+                gn = self._gauss_newton(x, e, J, w2r, wref, lb, ub)
+                if gn is None:  # every variable held at a bound
+                    converged = True
+                    break
                 fresh = False
-            np.copyto(Hf, H_gn)
-            Hf_diag += mu * damp
-            _, sf, info = dposv(Hf, neg_gf, overwrite_a=1)  # Cholesky solve (np.linalg.solve took 16 us of ~60)
-            if info != 0:
-                sf = -np.linalg.lstsq(H_gn + np.diag(mu * damp), gf, rcond=None)[0]
-            if all_free:
-                step = sf
-            else:
-                step = np.zeros_like(x)
-                step[f] = sf
-            # the Gauss-Newton model's decrease (x2: the cost has no 1/2): below the tolerance this step is
-            # the last one, taken if it does not raise the cost (instead of the ~5 rejected evaluations a
-            # frame that raising the damping at a minimum cost, measured on the HDM05 stream)
-            last = -(2.0 * float(gf @ sf) + float(sf @ H_gn @ sf)) < ftol * cost + ftol_abs
+            step, sf = self._damped_step(gn, mu, x)
+            # the Gauss-Newton model's decrease (x2: the cost has no 1/2): below the tolerance this step is the
+            # last one, taken if it does not raise the cost (a minimum is not probed by raising the damping)
+            last = -(2.0 * float(gn.g @ sf) + float(sf @ gn.H @ sf)) < ftol * cost + ftol_abs
             x_new = np.minimum(np.maximum(x + step, lb), ub)
             q[free] = x_new
             e_new = kin.positions(q).reshape(-1) - tgt
             nfev += 1
-            cost_new = cost_of(x_new, e_new)
+            cost_new = self._cost(x_new, e_new, w2r)
             if last:
                 converged = True
                 if cost_new <= cost:
@@ -226,3 +177,79 @@ class FrameProblem:
         q[free] = x
         self.mu_, self.errors_ = mu, e.reshape(-1, 3)
         return x, converged, nfev
+
+    def _cost(self, x: np.ndarray, e: np.ndarray, w2r: np.ndarray | None) -> float:
+        """The sum of squared residual rows (m^2) at x, with e the flattened position errors (3k,)."""
+        dp = x[self._rows] - self.ref
+        c = float(e @ e) if w2r is None else float(e @ (w2r * e))
+        c += self._pw2 * float(dp @ dp)
+        if self._sw2:
+            dx = x - self.prev
+            c += self._sw2 * float(dx @ dx)
+        return c
+
+    # (np.count_nonzero rather than any/all/max: the same numbers at half the call overhead on these small
+    # arrays. Products by @, not ndarray.dot / np.dot: those release the interpreter lock around BLAS, and with
+    # a goal-inference thread running each release can cost the frame the 5 ms switch interval)
+    def _gauss_newton(self, x: np.ndarray, e: np.ndarray, J: np.ndarray, w2r: np.ndarray | None,
+                      wref: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> _GaussNewton | None:
+        """The Gauss-Newton model at x restricted to the variables not held at a bound; None when all are held.
+
+        J: (3k, nf), the free columns. WJ is a new array also for unit weights, since numpy's WJ.T @ J of one
+        buffer takes BLAS syrk, whose rounding differs from the weighted case's gemm.
+        """
+        nf = self.free.size
+        H, H_diag = self._gram_buffer
+        WJ = J.copy(order="F") if w2r is None else w2r[:, None] * J
+        g = WJ.T @ e + self._reg * x - wref
+        np.matmul(WJ.T, J, out=H)
+        H_diag += self._reg
+        at_lb, at_ub = x <= lb, x >= ub
+        held = None
+        if np.count_nonzero(at_lb) or np.count_nonzero(at_ub):
+            f = ~((at_lb & (g > 0)) | (at_ub & (g < 0)))  # not held at a bound
+            n_f = np.count_nonzero(f)
+            if not n_f:
+                return None
+            if n_f != nf:
+                held = f
+        if held is None:  # (H is not written to: the damped copy is)
+            Hf, Hf_diag = self._damped_buffer(nf)
+            return _GaussNewton(H, g, -g, 1.0 + H_diag, Hf, Hf_diag, None)
+        fi = np.flatnonzero(held)
+        H_gn, gf = H[fi[:, None], fi], g[fi]
+        Hf, Hf_diag = self._damped_buffer(fi.size)
+        # solving with -g gives -(H^-1 g) exactly: negation commutes with rounding
+        return _GaussNewton(H_gn, gf, -gf, 1.0 + H_gn.diagonal(), Hf, Hf_diag, held)
+
+    @staticmethod
+    def _damped_step(gn: _GaussNewton, mu: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(step in all free variables, step in the unheld ones) of the damped model ``(H + mu D) s = -g``."""
+        np.copyto(gn.damped, gn.H)
+        diag = gn.damped_diag  # a view of the buffer's diagonal
+        diag += mu * gn.damp
+        _, sf, info = dposv(gn.damped, gn.neg_g, overwrite_a=1)  # Cholesky solve, in place in the buffer
+        if info != 0:
+            sf = -np.linalg.lstsq(gn.H + np.diag(mu * gn.damp), gn.g, rcond=None)[0]
+        if gn.unheld is None:
+            return sf, sf
+        step = np.zeros_like(x)
+        step[gn.unheld] = sf
+        return step, sf
+
+
+class _GaussNewton(NamedTuple):
+    """The Gauss-Newton model of :meth:`FrameProblem.solve_lm` at one x, over the variables not held at a bound.
+
+    H: J^T W J + the regularisation's diagonal; g the gradient (half of it: the cost has no 1/2), neg_g = -g;
+    damp: the Levenberg-Marquardt scaling 1 + diag(H); damped / damped_diag: the column-major buffer of
+    H + mu * damp and its diagonal; unheld: the mask of those variables in ``free`` (None: all of them).
+    """
+
+    H: np.ndarray
+    g: np.ndarray
+    neg_g: np.ndarray
+    damp: np.ndarray
+    damped: np.ndarray
+    damped_diag: np.ndarray
+    unheld: np.ndarray | None

@@ -46,9 +46,8 @@ from humanpred.errors import InputError, UnknownNameError
 from humanpred.kinematics.frame_problem import FrameProblem
 from humanpred.kinematics.ik_result import IKResult
 from humanpred.kinematics.model import LENGTH_JOINTS, HumanModel
-from humanpred.kinematics.tracking import track_frame  # noqa: F401  (its earlier home; the tracker lives there)
 
-__all__ = ["IKResult", "FrameProblem", "choose_free_joints", "fit_ik", "fit_segment_lengths", "track_frame",
+__all__ = ["IKResult", "FrameProblem", "choose_free_joints", "fit_ik", "fit_segment_lengths",
            "segment_lengths_from_distances", "SEGMENTS", "TRUNK_JOINTS", "PELVIS_TRANSLATION", "FIT_IK_EVALUATIONS"]
 
 PELVIS_TRANSLATION = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
@@ -205,41 +204,70 @@ def fit_ik(
     if posture_weight < 0 or smooth_weight < 0:
         raise InputError("posture_weight and smooth_weight must be >= 0")
     q_ref = model.neutral() if q0 is None else model.clip_to_limits(model.check_q(q0))
-    w = np.ones(len(names))
-    if weights:
-        for k, v in weights.items():
-            if k not in names:
-                raise UnknownNameError("target frame", k, names)
-            w[names.index(k)] = float(v)
+    w = _row_weights(names, weights)
     notes = []
-    lidx = model.length_indices
     if fit_lengths:
         lengths, note = fit_segment_lengths(model, targets, frames_for_lengths, q_ref)
         q_ref = q_ref.copy()
-        q_ref[lidx] = lengths
+        q_ref[model.length_indices] = lengths
         if note:
             notes.append(note)
-
     free = np.array(choose_free_joints(model, names), dtype=int)
     is_rev = np.array([model.joint_types[i] == "revolute" for i in free], dtype=bool)
-    posture_rows = np.flatnonzero(is_rev)
-    ids = [model.frame_id(f) for f in names]
-    prob = FrameProblem(model, ids, w, free, posture_rows, posture_weight, smooth_weight)
-    lb, ub = model.lower[free], model.upper[free]
+    prob = FrameProblem(model, [model.frame_id(f) for f in names], w, free, np.flatnonzero(is_rev),
+                        posture_weight, smooth_weight)
+    Q, failed, nfev = _solve_frames(prob, T, _first_start(model, names, T, q_ref), q_ref, solver, max_nfev,
+                                    progress)
+    err = 1e3 * np.linalg.norm(model.frame_positions(Q, names) - T, axis=2)  # (n, k) mm
+    residual = {f: err[:, k] for k, f in enumerate(names)}
+    lengths = model.segment_lengths(Q[0]) if n else model.default_segment_lengths()
+    n_failed = int(failed.sum())
+    if n_failed:
+        notes.append(f"{n_failed} of {n} frames failed (no finite target or no convergence in {max_nfev} "
+                     "evaluations)")
+    return IKResult(
+        q=Q, residual_mm=residual, success=n_failed == 0, n_failed=n_failed, segment_lengths=lengths,
+        time_s=time.perf_counter() - t_start, failed_frames=np.flatnonzero(failed),
+        free_joints=[model.joint_names[i] for i in free], nfev=nfev, message="; ".join(notes),
+    )
 
-    # first-frame start: put the pelvis translation where the data is
-    q_prev = q_ref.copy()
+
+def _row_weights(names: list[str], weights: Mapping[str, float] | None) -> np.ndarray:
+    """(k,) weights of the target frames' position rows: 1, or as given by frame name."""
+    w = np.ones(len(names))
+    for k, v in (weights or {}).items():
+        if k not in names:
+            raise UnknownNameError("target frame", k, names)
+        w[names.index(k)] = float(v)
+    return w
+
+
+def _first_start(model: HumanModel, names: list[str], T: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+    """The first frame's start: ``q_ref`` with the pelvis translation moved so that the anchor frame (pelvis,
+    else thorax, else the first target) sits on its target at the first frame with any finite target."""
+    q_start = q_ref.copy()
     first = int(np.argmax(np.isfinite(T).all(axis=2).any(axis=1)))
     tr = [model.joint_index(j) for j in PELVIS_TRANSLATION]
     anchor = "pelvis" if "pelvis" in names else ("thorax" if "thorax" in names else names[0])
     a = names.index(anchor)
     if np.isfinite(T[first, a]).all():
         p_model = model.frame_position(anchor, q_ref)
-        q_prev[tr] = np.clip(q_ref[tr] + T[first, a] - p_model, model.lower[tr], model.upper[tr])
+        q_start[tr] = np.clip(q_ref[tr] + T[first, a] - p_model, model.lower[tr], model.upper[tr])
+    return q_start
 
+
+def _solve_frames(prob: FrameProblem, T: np.ndarray, q_start: np.ndarray, q_ref: np.ndarray, solver: str,
+                  max_nfev: int, progress: bool) -> tuple[np.ndarray, np.ndarray, int]:
+    """(Q (n, nq), failed (n,) bool, model evaluations): each frame of targets T (n, k, 3) solved from the
+    previous frame's solution (the first from ``q_start``); a frame without finite targets, with a non-finite
+    solution or without convergence counts as failed (and the first two keep the previous solution)."""
+    model, free = prob.model, prob.free
+    lb, ub = model.lower[free], model.upper[free]
+    n = T.shape[0]
     Q = np.empty((n, model.nq))
     failed = np.zeros(n, dtype=bool)
     nfev = 0
+    q_prev = q_start
     iterator: Any = range(n)
     if progress:
         from tqdm.auto import tqdm
@@ -269,19 +297,4 @@ def fit_ik(
             failed[i] = True
         Q[i] = q
         q_prev = q
-
-    residual = {f: np.full(n, np.nan) for f in names}
-    P = model.frame_positions(Q, names)  # (n, k, 3)
-    err = 1e3 * np.linalg.norm(P - T, axis=2)
-    for k, f in enumerate(names):
-        residual[f] = err[:, k]
-    lengths = model.segment_lengths(Q[0]) if n else model.default_segment_lengths()
-    n_failed = int(failed.sum())
-    if n_failed:
-        notes.append(f"{n_failed} of {n} frames failed (no finite target or no convergence in {max_nfev} "
-                     "evaluations)")
-    return IKResult(
-        q=Q, residual_mm=residual, success=n_failed == 0, n_failed=n_failed, segment_lengths=lengths,
-        time_s=time.perf_counter() - t_start, failed_frames=np.flatnonzero(failed),
-        free_joints=[model.joint_names[i] for i in free], nfev=nfev, message="; ".join(notes),
-    )
+    return Q, failed, nfev

@@ -10,6 +10,9 @@ Rules (every public entry point that takes arrays follows them):
   trajectory (write it as (n_frames, 1)). Trajectories shorter than the window length are skipped
   (they give no window), but at least one must be long enough.
 - A batch of *windows* is 3-D (N, T, d).
+- A *positive number* (a frame rate, a length) is a finite real number > 0.
+
+Messages name the argument (or the file and field), say what is wrong, and what to do.
 
 This module imports only :mod:`humanpred.errors` (the lowest layer), so every layer can use it.
 """
@@ -23,7 +26,8 @@ import numpy as np
 
 from humanpred.errors import InputError
 
-__all__ = ["as_float_array", "check_finite_vector", "check_trajectories", "check_windows"]
+__all__ = ["as_float_array", "check_finite", "check_finite_vector", "check_positive", "check_trajectories",
+           "check_windows", "nonfinite_problem"]
 
 _REAL_KINDS = "biuf"  # bool, signed and unsigned integers, floats
 
@@ -37,6 +41,65 @@ def as_float_array(name: str, value: Any, ndim: int | tuple[int, ...] | None = N
         ndim: allowed number(s) of dimensions (None: any).
         hint: the expected shape in words, e.g. "(N, T, d)", for the messages.
     """
+    arr = _real_array(name, value, hint)
+    if ndim is not None:
+        ndims = (ndim,) if isinstance(ndim, int) else tuple(ndim)
+        if arr.ndim not in ndims:
+            expected = f"; expected {hint}" if hint else f"; expected {ndims[0]} dimensions"
+            raise InputError(f"{name} has shape {arr.shape}{expected}")
+    _require_finite(name, arr, "fill or drop those samples first")
+    return arr
+
+
+def check_finite(
+    name: str, value: Any, *, shape: tuple[int | None, ...] | None = None, hint: str = "",
+    fix: str = "fill or drop those samples first",
+) -> np.ndarray:
+    """``value`` as a finite float64 array of ``shape`` (None entries: any length), else InputError.
+
+    Args:
+        name: how the message names the argument ("goal", "past states", "--goal", a file and its field).
+        value: anything array-like of real numbers.
+        shape: the required shape, e.g. ``(None, 3)`` for (n, 3) positions; None: any.
+        hint: the expected shape in words for the message (default written from ``shape``: "(n, 3)").
+        fix: what the message tells the user to do about NaN or inf.
+    """
+    if hint == "" and shape is not None:
+        hint = "(" + ", ".join("n" if k is None else str(k) for k in shape) + ("," if len(shape) == 1 else "") + ")"
+    arr = _real_array(name, value, hint)
+    if shape is not None and (arr.ndim != len(shape)
+                              or any(k is not None and k != m for k, m in zip(shape, arr.shape, strict=True))):
+        raise InputError(f"{name} has shape {arr.shape}; expected {hint}")
+    _require_finite(name, arr, fix)
+    return arr
+
+
+def nonfinite_problem(name: str, arr: np.ndarray) -> str | None:
+    """The message part "<name> contains NaN or inf (first at index (i, j))", or None when ``arr`` is finite.
+
+    For callers that raise another error than InputError (a ParseError naming a file) in the same words.
+    """
+    finite = np.isfinite(arr)
+    if finite.all():
+        return None
+    where = f" (first at index {tuple(int(i) for i in np.argwhere(~finite)[0])})" if arr.ndim else ""
+    return f"{name} contains NaN or inf{where}"
+
+
+def check_positive(name: str, value: Any, unit: str = "") -> float:
+    """``value`` as a finite float > 0 (a frame rate, a length), else InputError naming it and its unit."""
+    of = f" of {unit}" if unit else ""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a positive number{of}, got {value!r}") from None
+    if isinstance(value, bool) or not (np.isfinite(v) and v > 0):
+        raise InputError(f"{name} must be a positive number{of}, got {value!r}")
+    return v
+
+
+def _real_array(name: str, value: Any, hint: str) -> np.ndarray:
+    """``value`` as float64 when it holds real numbers (bool, int, float); InputError for other dtypes."""
     expected = f"; expected {hint}" if hint else ""
     try:
         raw = value if isinstance(value, np.ndarray) else np.asarray(value)
@@ -47,16 +110,13 @@ def as_float_array(name: str, value: Any, ndim: int | tuple[int, ...] | None = N
         raise InputError(f"{name} is complex; pass real float64 values{expected}")
     if kind not in _REAL_KINDS:
         raise InputError(f"{name} is not numeric (dtype kind {kind!r}); pass an array of real numbers{expected}")
-    arr = np.asarray(raw, dtype=np.float64)
-    if ndim is not None:
-        ndims = (ndim,) if isinstance(ndim, int) else tuple(ndim)
-        if arr.ndim not in ndims:
-            raise InputError(f"{name} has shape {arr.shape}{expected or f'; expected {ndims[0]} dimensions'}")
-    if not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        where = f" (first at index {tuple(int(i) for i in bad)})" if arr.ndim else ""
-        raise InputError(f"{name} contains NaN or inf{where}; fill or drop those samples first")
-    return arr
+    return np.asarray(raw, dtype=np.float64)
+
+
+def _require_finite(name: str, arr: np.ndarray, fix: str) -> None:
+    problem = nonfinite_problem(name, arr)
+    if problem is not None:
+        raise InputError(f"{problem}; {fix}")
 
 
 def check_finite_vector(name: str, value: Any, size: int | None = None) -> np.ndarray:

@@ -96,7 +96,7 @@ def test_04_past_of_strings(tmp_path, capsys, model):
     p = tmp_path / "s.npy"
     np.save(p, np.full((10, 17), "a"))
     _refused(capsys, "predict", "--model", str(model), "--past", str(p), "--out", str(tmp_path / "p.npz"),
-             match="must be real numbers")
+             match="past states is not numeric")
 
 
 # ---- 5-6: flags -------------------------------------------------------------------------------------
@@ -223,7 +223,7 @@ def test_15_complex_past(tmp_path, capsys, model):
     p = tmp_path / "c.npy"
     np.save(p, np.linspace(0, 1, 10)[:, None] * (1 + 1j))
     _refused(capsys, "predict", "--model", str(model), "--past", str(p), "--out", str(tmp_path / "p.npz"),
-             match="holds complex numbers")
+             match="past states is complex")
 
 
 # ---- 11, 12: ASF/AMC --------------------------------------------------------------------------------

@@ -5,7 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from humanpred._validation import as_float_array, check_finite_vector, check_trajectories, check_windows
+from humanpred._validation import (
+    as_float_array,
+    check_finite,
+    check_finite_vector,
+    check_positive,
+    check_trajectories,
+    check_windows,
+    nonfinite_problem,
+)
 from humanpred.errors import InputError
 
 
@@ -60,3 +68,25 @@ def test_windows_and_make_windows_follow_the_rule():
     with pytest.raises(InputError, match="wrap a single one"):
         make_windows(np.zeros((30, 2)), 3, 2)  # a single 2-D array is refused here as in the LSTM
     assert len(make_windows([np.zeros((30, 2))], 3, 2)) == 26
+
+
+def test_check_finite_shape_and_fix():
+    np.testing.assert_array_equal(check_finite("goals", [[1, 2, 3]], shape=(None, 3)), [[1.0, 2.0, 3.0]])
+    with pytest.raises(InputError, match=r"goals has shape \(2, 2\); expected \(n, 3\)"):
+        check_finite("goals", np.zeros((2, 2)), shape=(None, 3))
+    with pytest.raises(InputError, match=r"goals has shape \(3,\); expected \(K, 3\)"):
+        check_finite("goals", np.zeros(3), shape=(None, 3), hint="(K, 3)")
+    with pytest.raises(InputError, match=r"--goal contains NaN or inf \(first at index \(1,\)\); give numbers"):
+        check_finite("--goal", [0.0, np.inf], fix="give numbers")
+    with pytest.raises(InputError, match="is complex"):
+        check_finite("goal", [1j], shape=(1,))
+    assert nonfinite_problem("'data'", np.zeros((2, 2))) is None
+    assert nonfinite_problem("'data'", np.array([[0.0, 0.0], [0.0, np.nan]])) == \
+        "'data' contains NaN or inf (first at index (1, 1))"
+
+
+def test_check_positive():
+    assert check_positive("fps", 120) == 120.0 and isinstance(check_positive("fps", np.float32(30)), float)
+    for bad in (0, -1.0, float("nan"), float("inf"), "abc", None, True):
+        with pytest.raises(InputError, match="fps must be a positive number of Hz"):
+            check_positive("fps", bad, "Hz")

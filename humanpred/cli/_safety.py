@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from humanpred._validation import as_float_array
 from humanpred.errors import InputError, UnknownNameError
 
 #: Largest --horizon by method family. Trajectory optimisation holds dense (D, D, d) Jacobian blocks per
@@ -114,14 +115,7 @@ def read_past(path: Path) -> np.ndarray:
                 arr = np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None, ndmin=2)
     except (ValueError, OSError, EOFError) as exc:
         raise InputError(f"{path}: cannot read states ({exc})") from None
-    arr = np.asarray(arr)
-    if arr.dtype.kind not in "biuf":
-        what = "complex numbers" if arr.dtype.kind == "c" else f"{arr.dtype} values"
-        raise InputError(f"{path}: holds {what}; past states must be real numbers (float), shape (T, d)")
-    arr = arr.astype(np.float64)
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{path}: past states contain NaN or inf")
-    return arr
+    return as_float_array(f"{path}: past states", arr, hint="(T, d)")
 
 
 def check_enough_windows(n_windows: int, history: int, dim: int, allow_few: bool = False) -> None:

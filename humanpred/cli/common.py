@@ -7,6 +7,7 @@ import argparse
 
 import numpy as np
 
+from humanpred._validation import check_finite
 from humanpred.errors import InputError
 
 
@@ -31,6 +32,4 @@ def _parse_vector(text: str, what: str) -> np.ndarray:
         v = np.array([float(x) for x in text.split(",")])
     except ValueError:
         raise InputError(f"{what} must be comma-separated numbers, e.g. 0.4,-0.2,0.3; got {text!r}") from None
-    if not np.all(np.isfinite(v)):
-        raise InputError(f"{what} contains NaN or inf: {text!r}")
-    return v
+    return check_finite(what, v, fix=f"give finite numbers, got {text!r}")

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from humanpred._validation import check_positive
 from humanpred.errors import InputError, ParseError, UnknownNameError
 
 CANONICAL_LANDMARKS = ("pelvis", "thorax", "shoulder", "elbow", "wrist", "lhip", "rhip", "lshoulder")
@@ -67,9 +68,7 @@ class Clip:
         self.joint_names = [str(n) for n in self.joint_names]
         if len(self.joint_names) != pos.shape[1]:
             raise InputError(f"clip {self.name!r}: {len(self.joint_names)} joint names for {pos.shape[1]} joints")
-        if not (np.isfinite(self.fps) and self.fps > 0):
-            raise InputError(f"clip {self.name!r}: fps must be a positive number, got {self.fps!r}")
-        self.fps = float(self.fps)
+        self.fps = check_positive(f"clip {self.name!r}: fps", self.fps, "Hz")
         if self.channels is not None:
             self.channels = np.asarray(self.channels, dtype=np.float64)
             if self.channels.ndim != 2 or self.channels.shape[0] != pos.shape[0]:

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from humanpred._io import NPZ_READ_ERRORS, atomic_savez, atomic_write_text, read_npz_header  # noqa: F401 - re-exported
+from humanpred._validation import check_finite, check_positive
 from humanpred.data.clip import motion_class_from_name
 from humanpred.errors import HumanPredError, InputError, ModelFileError, UnknownNameError
 from humanpred.representation import REPRESENTATION_NAMES
@@ -65,18 +66,12 @@ class Dataset:
             raise UnknownNameError("representation", self.representation, REPRESENTATIONS)
         if not self.trajectories:
             raise InputError("a Dataset needs at least one trajectory")
-        trajs = [np.asarray(t, dtype=np.float64) for t in self.trajectories]
         d = len(self.state_names)
-        for i, t in enumerate(trajs):
-            if t.ndim != 2 or t.shape[1] != d:
-                raise InputError(f"trajectory {i} has shape {t.shape}; expected (n_frames, {d})")
-            if not np.all(np.isfinite(t)):
-                raise InputError(f"trajectory {i} ({self._name(i)}) contains NaN or inf")
+        trajs = [check_finite(f"trajectory {i} ({self._name(i)})", t, shape=(None, d), hint=f"(n_frames, {d})")
+                 for i, t in enumerate(self.trajectories)]
         self.trajectories = trajs
         n = len(trajs)
-        if not (np.isfinite(self.fps) and self.fps > 0):
-            raise InputError(f"fps must be a positive number, got {self.fps!r}")
-        self.fps = float(self.fps)
+        self.fps = check_positive("fps", self.fps, "Hz")
         self.actors = list(self.actors) or [""] * n
         self.names = list(self.names) or [f"trajectory_{i:03d}" for i in range(n)]
         self.classes = [str(c) for c in self.classes] or [motion_class_from_name(nm) for nm in self.names]

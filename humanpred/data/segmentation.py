@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from humanpred.errors import InputError
+from humanpred._validation import check_finite, check_positive
 
 
 @dataclass
@@ -129,13 +129,9 @@ def segment_reaches(
         clip = wrist
         fps = clip.fps if fps is None else fps
         wrist = clip.landmark("wrist")
-    if fps is None or not (np.isfinite(fps) and fps > 0):
-        raise InputError(f"segment_reaches needs a positive fps in Hz, got {fps!r}")
-    wrist = np.asarray(wrist, dtype=np.float64)
-    if wrist.ndim != 2 or wrist.shape[1] != 3:
-        raise InputError(f"wrist must be (n_frames, 3), got {wrist.shape}")
-    if not np.all(np.isfinite(wrist)):
-        raise InputError("wrist trajectory contains NaN; fill or split gaps first (humanpred.data.fill_nan_gaps)")
+    fps = check_positive("segment_reaches: fps", fps, "Hz")
+    wrist = check_finite("wrist trajectory", wrist, shape=(None, 3), hint="(n_frames, 3)",
+                         fix="fill or split gaps first (humanpred.data.fill_nan_gaps)")
     n = wrist.shape[0]
     if n < 3:
         return []

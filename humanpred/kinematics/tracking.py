@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from humanpred.errors import InputError
+from humanpred._validation import check_finite
 
 if TYPE_CHECKING:
     from humanpred.kinematics.model import HumanModel
@@ -88,9 +88,7 @@ def track_positions(
     Returns:
         (n, nq) configurations, one per target.
     """
-    targets = np.asarray(targets, dtype=np.float64)
-    if targets.ndim != 2 or targets.shape[1] != 3 or not np.all(np.isfinite(targets)):
-        raise InputError(f"target positions must be a finite (n, 3) array, got shape {targets.shape}")
+    targets = check_finite("target positions", targets, shape=(None, 3), fix="pass finite positions in metres")
     free = np.asarray(free)
     free = np.flatnonzero(free) if free.dtype == bool else free.astype(int)
     damp = np.broadcast_to(np.asarray(damping, dtype=np.float64), free.shape)
@@ -135,9 +133,7 @@ def track_frame(
     generating data (see :mod:`humanpred.data.synthetic.reaches`), where a path is followed exactly
     only as far as it is reachable. Returns (n, nq).
     """
-    path = np.asarray(path, dtype=np.float64)
-    if path.ndim != 2 or path.shape[1] != 3 or not np.all(np.isfinite(path)):
-        raise InputError(f"path must be a finite (n, 3) array, got shape {path.shape}")
+    path = check_finite("path", path, shape=(None, 3), fix="pass finite positions in metres")
     model.frame_id(frame)  # UnknownNameError lists the frames
     free = np.array([model.joint_index(j) for j in free_joints], dtype=int)
     damp = np.full(free.size, 1e-4)

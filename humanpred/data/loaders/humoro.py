@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from humanpred._validation import nonfinite_problem
 from humanpred.data.clip import Clip
 from humanpred.data.loaders.isolated import run_isolated
 from humanpred.errors import MissingDependencyError, ParseError
@@ -208,8 +209,9 @@ def load_humoro_hdf5(
     _check_signature(path)
     arrays, meta = run_isolated(_read_mocap, path, read_timeout_s)
     data, desc, startframe, fixed = arrays["data"], meta["desc"], meta["startframe"], meta["fixed"]
-    if not np.all(np.isfinite(data)):
-        raise ParseError(path, "'data' contains NaN or inf")
+    problem = nonfinite_problem("'data'", data)
+    if problem is not None:
+        raise ParseError(path, f"{problem}: the file is damaged or was not written by humoro")
     if data.ndim != 2 or data.shape[1] != len(desc):
         raise ParseError(path, f"'data' has shape {data.shape} but 'description' names {len(desc)} columns")
     if segment_path is None:

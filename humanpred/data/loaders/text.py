@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from humanpred._validation import check_positive
 from humanpred.data.clip import Clip
 from humanpred.data.loaders.units import Units, metres_per_unit
 from humanpred.errors import InputError, ParseError
@@ -136,8 +137,7 @@ def load_joint_text(
             f"{path}: the frame rate is not stored in text files; pass fps=... (Hz), "
             "or --fps on the command line (the ICL camera data runs at about 15-30 Hz)"
         )
-    if not (np.isfinite(fps) and fps > 0):
-        raise InputError(f"fps must be a positive number of Hz, got {fps!r}")
+    fps = check_positive("fps", fps, "Hz")
     if not path.is_file():
         raise ParseError(path, "no such file")
     joints, rows, has_header = _read_rows(path, columns)
@@ -149,7 +149,7 @@ def load_joint_text(
     return Clip(
         positions=data,
         joint_names=joints,
-        fps=float(fps),
+        fps=fps,
         name=name,
         actor=actor,
         source=str(path),

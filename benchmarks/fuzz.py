@@ -25,7 +25,7 @@ its address space is capped (2 GiB above what it holds at the fork). Outcomes pe
                               [--inputs-per-worker 2000] [--out benchmarks/results/fuzz.json]
     python benchmarks/fuzz.py --merge a.json b.json --out benchmarks/results/fuzz.json   # runs side by side
 
-The issue's target is >= 10,000 inputs per parser (budget <= 1 h); the suite runs a small hypothesis-driven
+A full run is >= 10,000 inputs per parser (under 1 h); the suite runs a small hypothesis-driven
 version of the same mutations through the same fork-server (tests/test_fuzzing.py).
 """
 
@@ -56,21 +56,23 @@ DATA = Path(os.environ.get("HUMANPRED_DATA", ROOT.parent / "shared" / "data"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # fuzz_mutations.py, also when loaded by path (tests)
 from fuzz_mutations import BINARY_MUTATIONS, TEXT_MUTATIONS, npz_mutation  # noqa: E402
 
-
 # ---- seeds and parsers ---------------------------------------------------------------------------------
-def make_seeds(work: Path) -> dict[str, tuple[Path, Callable[[Path], Any], str]]:
-    """parser name -> (seed file, function reading a file, "text" | "binary" | "npz")."""
-    from humanpred.cli._safety import read_past
-    from humanpred.data.dataset import Dataset
-    from humanpred.data.loaders.asf_amc import parse_amc, parse_asf
-    from humanpred.data.loaders.bvh import load_bvh, write_example_bvh
-    from humanpred.data.loaders.humoro import load_humoro_hdf5, write_humoro_hdf5
-    from humanpred.data.loaders.text import load_joint_text
-    from humanpred.data.synthetic.splines import synthetic_dataset
-    from humanpred.dynamics.gp import GPDynamics
-    from humanpred.errors import MissingDependencyError
+Seeds = dict[str, tuple[Path, Callable[[Path], Any], str]]
 
-    seeds: dict[str, tuple[Path, Callable[[Path], Any], str]] = {}
+
+def make_seeds(work: Path) -> Seeds:
+    """parser name -> (seed file, function reading a file, "text" | "binary" | "npz")."""
+    return {**_shared_data_seeds(work), **_written_file_seeds(work), **_model_file_seeds(work)}
+
+
+def _shared_data_seeds(work: Path) -> Seeds:
+    """The HDM05 ASF, a 10-frame cut of an HDM05 AMC and an 80-line cut of an ICL text file (when the shared
+    data is there)."""
+    from humanpred.data.loaders.amc import parse_amc
+    from humanpred.data.loaders.asf import parse_asf
+    from humanpred.data.loaders.text import load_joint_text
+
+    seeds: Seeds = {}
     asf = DATA / "hdm05_reach" / "asf" / "HDM_bd.asf"
     amc = DATA / "hdm05_reach" / "grabHighR" / "HDM_bd_grabHighR_001_120.amc"
     icl = DATA / "icl_human_assembly_arm" / "Task2" / "Human1" / "trial1.txt"
@@ -86,8 +88,19 @@ def make_seeds(work: Path) -> dict[str, tuple[Path, Callable[[Path], Any], str]]
         seed = work / "seed_icl.txt"
         seed.write_text("\n".join(icl.read_text().splitlines()[:80]) + "\n")
         seeds["icl_text"] = (seed, lambda p: load_joint_text(p, fps=30.0), "text")
-    bvh = write_example_bvh(work / "seed.bvh", n_frames=30)
-    seeds["bvh"] = (bvh, load_bvh, "text")
+    return seeds
+
+
+def _written_file_seeds(work: Path) -> Seeds:
+    """Mocap files the project writes: a CMU-named BVH, a CSV with a header, a humoro HDF5, a C3D (with ezc3d),
+    and a --past text file."""
+    from humanpred.cli._safety import read_past
+    from humanpred.data.loaders.bvh import load_bvh, write_example_bvh
+    from humanpred.data.loaders.humoro import load_humoro_hdf5, write_humoro_hdf5
+    from humanpred.data.loaders.text import load_joint_text
+    from humanpred.errors import MissingDependencyError
+
+    seeds: Seeds = {"bvh": (write_example_bvh(work / "seed.bvh", n_frames=30), load_bvh, "text")}
     csv = work / "seed.csv"
     rng = np.random.default_rng(0)
     header = ",".join(f"{j}_{a}" for j in ("RShoulder", "RElbow", "RWrist", "LShoulder") for a in "xyz")
@@ -98,12 +111,6 @@ def make_seeds(work: Path) -> dict[str, tuple[Path, Callable[[Path], Any], str]]
     write_humoro_hdf5(h5, rng.normal(size=(30, 6)), [f"j{i}" for i in range(6)], startframe=3,
                       fixed={"len": 0.3})
     seeds["humoro_hdf5"] = (h5, lambda p: load_humoro_hdf5(p, segment_path=None, read_timeout_s=5.0), "binary")
-    data = synthetic_dataset(n_trajectories=6, seed=0)
-    ds = data.save(work / "seed_dataset.npz")
-    seeds["dataset_npz"] = (ds, Dataset.load, "npz")
-    model = GPDynamics(history=5, max_windows=40, optimize=False).fit(data.trajectories)
-    mpath = model.save(work / "seed_model.npz", extra={"fps": data.fps, "representation": "state"})
-    seeds["model_npz"] = (mpath, GPDynamics.load, "npz")
     try:
         from humanpred.data.loaders.c3d import load_c3d, write_c3d
 
@@ -112,6 +119,23 @@ def make_seeds(work: Path) -> dict[str, tuple[Path, Callable[[Path], Any], str]]
         seeds["c3d"] = (c3d, lambda p: load_c3d(p, read_timeout_s=2.0), "binary")
     except MissingDependencyError:
         pass
+    past = work / "seed_past.csv"
+    past.write_text("\n".join(f"{v:.5f}" for v in np.linspace(0, 1, 12)) + "\n")
+    seeds["past"] = (past, read_past, "text")
+    return seeds
+
+
+def _model_file_seeds(work: Path) -> Seeds:
+    """npz files: a dataset, a GP dynamics model, and a tiny fitted LSTM model (with torch)."""
+    from humanpred.data.dataset import Dataset
+    from humanpred.data.synthetic.splines import synthetic_dataset
+    from humanpred.dynamics.gp import GPDynamics
+
+    data = synthetic_dataset(n_trajectories=6, seed=0)
+    seeds: Seeds = {"dataset_npz": (data.save(work / "seed_dataset.npz"), Dataset.load, "npz")}
+    model = GPDynamics(history=5, max_windows=40, optimize=False).fit(data.trajectories)
+    mpath = model.save(work / "seed_model.npz", extra={"fps": data.fps, "representation": "state"})
+    seeds["model_npz"] = (mpath, GPDynamics.load, "npz")
     try:
         import torch
 
@@ -122,9 +146,6 @@ def make_seeds(work: Path) -> dict[str, tuple[Path, Callable[[Path], Any], str]]
         seeds["lstm_model_npz"] = (lstm.save(work / "seed_lstm.npz"), LSTMDynamics.load, "npz")
     except ImportError:
         pass
-    past = work / "seed_past.csv"
-    past.write_text("\n".join(f"{v:.5f}" for v in np.linspace(0, 1, 12)) + "\n")
-    seeds["past"] = (past, read_past, "text")
     return seeds
 
 
@@ -299,7 +320,7 @@ def fuzz_parser(name: str, seed: Path, fn: Callable[[Path], Any], kind: str, n: 
     return report(done)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=10_000, help="inputs per parser (default 10000)")
     ap.add_argument("--parsers", default=None, help="comma-separated subset (default: all)")
@@ -314,20 +335,41 @@ def main(argv: list[str] | None = None) -> int:
                     help="seconds per parser; a parser stops early when they run out (the report counts what ran)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "fuzz.json"))
     ap.add_argument("--keep", default=None, help="folder for inputs that failed (default: beside --out)")
-    args = ap.parse_args(argv)
+    return ap.parse_args(argv)
+
+
+def _merge(paths: list[str], out: str) -> None:
+    """Write the reports of runs over disjoint parser subsets as one report."""
+    from humanpred._io import atomic_write_text
+
+    parts = [json.loads(Path(p).read_text()) for p in paths]
+    merged = {"config": {**parts[0]["config"], "merged_from": paths}, "parsers": {}}
+    for part in parts:
+        merged["parsers"].update(part["parsers"])
+    atomic_write_text(out, json.dumps(merged, indent=1) + "\n")
+    for name, r in merged["parsers"].items():
+        print(name, r["inputs"], r["counts"])
+
+
+def _print_parser(name: str, r: dict[str, Any]) -> None:
+    """One table row of a parser's outcome counts, and up to two examples of each outcome."""
+    c = r["counts"]
+    print(f"{name:<13}{r['inputs']:>8}{c['ok']:>8}{c['humanpred_error']:>9}{c['other_exception']:>7}"
+          f"{c['crash']:>7}{c['hang']:>6}{r['inputs_per_s']:>7.0f}", flush=True)
+    for outcome, exs in r["examples"].items():
+        for e in exs[:2]:
+            print(f"    {outcome}: {e.get('type', '')} {e.get('message', '')[:100]!r} {e.get('where', '')} "
+                  f"({e['mutation']}, {e['input']})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse_args(argv)
     from humanpred._io import atomic_write_text
 
     if args.merge:
-        parts = [json.loads(Path(p).read_text()) for p in args.merge]
-        merged = {"config": {**parts[0]["config"], "merged_from": args.merge}, "parsers": {}}
-        for part in parts:
-            merged["parsers"].update(part["parsers"])
-        atomic_write_text(args.out, json.dumps(merged, indent=1) + "\n")
-        for name, r in merged["parsers"].items():
-            print(name, r["inputs"], r["counts"])
+        _merge(args.merge, args.out)
         return 0
     n_per = {k: int(v) for k, v in (item.split("=") for item in args.n_per.split(",") if item)}
-
     work = Path(tempfile.mkdtemp(prefix="humanpred-fuzz-"))
     keep = Path(args.keep or Path(args.out).with_suffix("").as_posix() + "_inputs")
     keep.mkdir(parents=True, exist_ok=True)
@@ -350,13 +392,7 @@ def main(argv: list[str] | None = None) -> int:
             r = fuzz_parser(name, seed, fn, kind, n_per.get(name, args.n), args.timeout, work, keep, args.seed,
                             budget_s=args.budget_s, progress=partial, recycle=args.inputs_per_worker)
             report["parsers"][name] = r
-            c = r["counts"]
-            print(f"{name:<13}{r['inputs']:>8}{c['ok']:>8}{c['humanpred_error']:>9}{c['other_exception']:>7}"
-                  f"{c['crash']:>7}{c['hang']:>6}{r['inputs_per_s']:>7.0f}", flush=True)
-            for outcome, exs in r["examples"].items():
-                for e in exs[:2]:
-                    print(f"    {outcome}: {e.get('type', '')} {e.get('message', '')[:100]!r} {e.get('where', '')} "
-                          f"({e['mutation']}, {e['input']})")
+            _print_parser(name, r)
             atomic_write_text(args.out, json.dumps(report, indent=1) + "\n")  # after each parser: partial ok
     finally:
         shutil.rmtree(work, ignore_errors=True)

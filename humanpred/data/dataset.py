@@ -214,6 +214,36 @@ def standard_test_indices(ds: Dataset, seed: int = 0) -> tuple[list[int], dict[s
     return test, {"kind": "random", "seed": seed, "test": [ds.names[i] for i in test]}
 
 
+def _check_compatible(datasets: Sequence[Dataset], labels: Sequence[str]) -> None:
+    """InputError naming the first dataset whose representation, frame rate or state names differ from the first's."""
+    ref, ref_label = datasets[0], labels[0]
+    for ds, label in zip(datasets[1:], labels[1:], strict=True):
+        for what, a, b in (("representation", ds.representation, ref.representation),
+                           ("frame rate (Hz)", ds.fps, ref.fps), ("state names", ds.state_names, ref.state_names)):
+            if a != b:
+                raise InputError(
+                    f"{label} has {what} {a!r} but {ref_label} has {b!r}; all data sources must share the "
+                    "frame rate and the representation (resample, or pass --representation / --fps)"
+                )
+
+
+def _merged_names(datasets: Sequence[Dataset], labels: Sequence[str], seed: int) -> tuple[list[str], list[str]]:
+    """(every trajectory's name, those on each source's standard test side); a name already taken by an earlier
+    source is prefixed with its source's label (``label/name``)."""
+    seen: set[str] = set()
+    names: list[str] = []
+    test_names: list[str] = []
+    for ds, label in zip(datasets, labels, strict=True):
+        test = {ds.names[i] for i in standard_test_indices(ds, seed)[0]}
+        for nm in ds.names:
+            new = nm if nm not in seen else f"{label}/{nm}"
+            seen.add(new)
+            names.append(new)
+            if nm in test:
+                test_names.append(new)
+    return names, test_names
+
+
 def concatenate_datasets(datasets: Sequence[Dataset], labels: Sequence[str] | None = None, seed: int = 0) -> Dataset:
     """One Dataset holding the trajectories of ``datasets`` (several sources), in order.
 
@@ -238,28 +268,11 @@ def concatenate_datasets(datasets: Sequence[Dataset], labels: Sequence[str] | No
         raise InputError(f"{len(labels)} labels for {len(datasets)} datasets")
     if len(datasets) == 1:
         return datasets[0]
-    ref, ref_label = datasets[0], labels[0]
-    for ds, label in zip(datasets[1:], labels[1:], strict=True):
-        for what, a, b in (("representation", ds.representation, ref.representation),
-                           ("frame rate (Hz)", ds.fps, ref.fps), ("state names", ds.state_names, ref.state_names)):
-            if a != b:
-                raise InputError(
-                    f"{label} has {what} {a!r} but {ref_label} has {b!r}; all data sources must share the "
-                    "frame rate and the representation (resample, or pass --representation / --fps)"
-                )
+    _check_compatible(datasets, labels)
+    ref = datasets[0]
     test_actor_sets = [tuple(sorted(ds.meta.get("test_actors") or ())) for ds in datasets]
     by_actor = all(test_actor_sets) and len(set(test_actor_sets)) == 1
-    seen: set[str] = set()
-    names: list[str] = []
-    test_names: list[str] = []
-    for ds, label in zip(datasets, labels, strict=True):
-        test = {ds.names[i] for i in standard_test_indices(ds, seed)[0]}
-        for nm in ds.names:
-            new = nm if nm not in seen else f"{label}/{nm}"
-            seen.add(new)
-            names.append(new)
-            if nm in test:
-                test_names.append(new)
+    names, test_names = _merged_names(datasets, labels, seed)
     goals = [
         g
         for ds in datasets

@@ -141,21 +141,10 @@ def segment_reaches(
     reaches: list[Reach] = []
     cursor = 0
     while cursor < n and (max_reaches is None or len(reaches) < max_reaches):
-        above = np.flatnonzero(speed[cursor:] > threshold)
-        if above.size == 0:
+        found = _next_candidate(speed, cursor, threshold, onset_speed, plateau_speed, min_hold, fallback_factor)
+        if found is None:
             break
-        first_fast = cursor + int(above[0])
-        end, plateau = _find_hold(speed, first_fast, plateau_speed, min_hold, threshold, fallback_factor)
-        if end is None:
-            break
-        peak = first_fast + int(np.argmax(speed[first_fast : end + 1]))
-        slow_before = np.flatnonzero(speed[cursor:peak] < onset_speed)
-        start = cursor + int(slow_before[-1]) + 1 if slow_before.size else cursor
-        start = min(start, peak)
-        moving = np.flatnonzero(speed[end:] > plateau_speed)
-        hold_end = end + int(moving[0]) if moving.size else n
-        if not plateau:
-            hold_end = end + 1
+        start, end, peak, plateau, hold_end = found
         cursor = max(hold_end, end + 1)
         if (end - start) / fps < min_reach_s or np.linalg.norm(wrist[end] - wrist[start]) < min_travel_m:
             continue  # too short or too small to be a reach (noise)
@@ -171,6 +160,29 @@ def segment_reaches(
             )
         )
     return reaches
+
+
+def _next_candidate(speed: np.ndarray, cursor: int, threshold: float, onset_speed: float, plateau_speed: float,
+                    min_hold: int, fallback: float) -> tuple[int, int, int, bool, int] | None:
+    """The first movement from frame ``cursor`` on whose speed passes ``threshold``: (onset, end, peak, strict
+    plateau, frame where the hold ends), or None when there is none (or it never comes to a hold)."""
+    n = speed.size
+    above = np.flatnonzero(speed[cursor:] > threshold)
+    if above.size == 0:
+        return None
+    first_fast = cursor + int(above[0])
+    end, plateau = _find_hold(speed, first_fast, plateau_speed, min_hold, threshold, fallback)
+    if end is None:
+        return None
+    peak = first_fast + int(np.argmax(speed[first_fast : end + 1]))
+    slow_before = np.flatnonzero(speed[cursor:peak] < onset_speed)
+    start = cursor + int(slow_before[-1]) + 1 if slow_before.size else cursor
+    start = min(start, peak)
+    moving = np.flatnonzero(speed[end:] > plateau_speed)
+    hold_end = end + int(moving[0]) if moving.size else n
+    if not plateau:
+        hold_end = end + 1
+    return start, end, peak, plateau, hold_end
 
 
 def _find_hold(

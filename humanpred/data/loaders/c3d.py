@@ -94,14 +94,7 @@ def load_c3d(
     pos = np.transpose(pts[:3], (2, 1, 0)) * scale  # (n_frames, n_markers, 3)
     names = list(labels)
     if virtual:
-        extra = []
-        for vname, members in virtual.items():
-            missing = [m for m in members if m not in labels]
-            if missing:
-                raise ParseError(path, f"virtual joint {vname!r}: no markers {missing}; markers are {labels}")
-            extra.append(pos[:, [labels.index(m) for m in members], :].mean(axis=1))
-            names.append(vname)
-        pos = np.concatenate([pos, np.stack(extra, axis=1)], axis=1)
+        pos, names = _with_virtual_joints(path, pos, names, virtual)
     pos = pos @ axes_rotation(axes, path).T
     return Clip(
         positions=pos,
@@ -112,6 +105,20 @@ def load_c3d(
         source=str(path),
         landmarks=guess_landmarks(names) if landmarks is None else dict(landmarks),
     )
+
+
+def _with_virtual_joints(path: Path, pos: np.ndarray, labels: list[str],
+                         virtual: dict[str, list[str]]) -> tuple[np.ndarray, list[str]]:
+    """``pos`` (n_frames, n_markers, 3) and ``labels`` with one more joint per entry of ``virtual``: the mean
+    of its markers; ParseError naming a marker that is not in the file."""
+    names, extra = list(labels), []
+    for vname, members in virtual.items():
+        missing = [m for m in members if m not in labels]
+        if missing:
+            raise ParseError(path, f"virtual joint {vname!r}: no markers {missing}; markers are {labels}")
+        extra.append(pos[:, [labels.index(m) for m in members], :].mean(axis=1))
+        names.append(vname)
+    return np.concatenate([pos, np.stack(extra, axis=1)], axis=1), names
 
 
 def write_c3d(path: str | os.PathLike[str], positions: np.ndarray, labels: list[str], fps: float) -> Path:

@@ -1,7 +1,6 @@
-"""Issue 14: every bad input found by fuzzing and by real files of other sources, one test a case.
-
-Each test failed before its fix (a traceback, silent garbage, or a destroyed input); the case number is the
-issue's. Outputs: a command never changes a file it names as an input, checks every output before work.
+"""Bad input found by fuzzing and by real files of other sources, one test a case: each must give a
+HumanPredError that says what to do (not a traceback, silent garbage or a destroyed input). Outputs: a command
+never changes a file it names as an input, and checks every output before any work.
 """
 
 from __future__ import annotations
@@ -67,7 +66,7 @@ def _past(tmp_path: Path) -> Path:
 
 
 # ---- 1-4: files whose contents are of the wrong kind ----------------------------------------------
-def test_01_hdf5_with_strings_in_data(tmp_path, capsys):
+def test_hdf5_with_strings_in_data(tmp_path, capsys):
     h5py = pytest.importorskip("h5py")
     p = tmp_path / "s.h5"
     with h5py.File(p, "w") as f:
@@ -76,13 +75,13 @@ def test_01_hdf5_with_strings_in_data(tmp_path, capsys):
     _refused(capsys, "data", "info", str(p), match="'data' holds |S1 values")
 
 
-def test_02_model_header_that_is_not_an_object(tmp_path, capsys, model):
+def test_model_header_that_is_not_an_object(tmp_path, capsys, model):
     bad = _rewrite_npz(model, tmp_path / "bad.npz", header=[1, 2, 3])
     _refused(capsys, "predict", "--model", str(bad), "--past", str(_past(tmp_path)), "--out", str(tmp_path / "p.npz"),
              match="the header is a JSON list, not an object")
 
 
-def test_03_object_dtype_member_of_a_model_or_a_dataset(tmp_path, capsys, model):
+def test_object_dtype_member_of_a_model_or_a_dataset(tmp_path, capsys, model):
     bad = _rewrite_npz(model, tmp_path / "bad.npz", evil=np.array([{"a": 1}], dtype=object))
     _refused(capsys, "predict", "--model", str(bad), "--past", str(_past(tmp_path)), "--out", str(tmp_path / "p.npz"),
              match="member 'evil' has object dtype")
@@ -92,7 +91,7 @@ def test_03_object_dtype_member_of_a_model_or_a_dataset(tmp_path, capsys, model)
     _refused(capsys, "fit", "--data", str(bad_ds), "--out", str(tmp_path / "m.npz"), match="object dtype")
 
 
-def test_04_past_of_strings(tmp_path, capsys, model):
+def test_past_of_strings(tmp_path, capsys, model):
     p = tmp_path / "s.npy"
     np.save(p, np.full((10, 17), "a"))
     _refused(capsys, "predict", "--model", str(model), "--past", str(p), "--out", str(tmp_path / "p.npz"),
@@ -101,7 +100,7 @@ def test_04_past_of_strings(tmp_path, capsys, model):
 
 # ---- 5-6: flags -------------------------------------------------------------------------------------
 @pytest.mark.parametrize("methods", ["", ",,"])
-def test_05_empty_methods(tmp_path, capsys, methods):
+def test_empty_methods(tmp_path, capsys, methods):
     _refused(capsys, "evaluate", "--data", "synthetic", "--methods", methods, match="names no method")
     out = tmp_path / "demo"
     out.mkdir()
@@ -112,7 +111,7 @@ def test_05_empty_methods(tmp_path, capsys, methods):
     assert (out / "results.md").read_text() == "earlier results.md"
 
 
-def test_06_negative_seed(tmp_path, capsys):
+def test_negative_seed(tmp_path, capsys):
     _refused(capsys, "fit", "--data", "synthetic", "--seed", "-1", "--out", str(tmp_path / "m.npz"),
              match="--seed must be in [0, 4294967295]")
 
@@ -127,7 +126,7 @@ def _no_fit(monkeypatch):
     monkeypatch.setattr(GPDynamics, "fit", fail)
 
 
-def test_07_unwritable_outputs_are_refused_before_any_work(tmp_path, capsys, monkeypatch, model):
+def test_unwritable_outputs_are_refused_before_any_work(tmp_path, capsys, monkeypatch, model):
     _no_fit(monkeypatch)
     _refused(capsys, "fit", "--data", "synthetic", "--out", str(model) + "/x", match="is a file, so nothing")
     _refused(capsys, "fit", "--data", "synthetic", "--out", str(tmp_path), match="is a folder")
@@ -150,7 +149,7 @@ def test_07_unwritable_outputs_are_refused_before_any_work(tmp_path, capsys, mon
         os.chmod(ro, 0o755)
 
 
-def test_07_outputs_are_replaced_together_or_not_at_all(tmp_path):
+def test_outputs_are_replaced_together_or_not_at_all(tmp_path):
     from humanpred._io import OutputBatch, atomic_write_text
 
     (tmp_path / "a.txt").write_text("old a")
@@ -169,7 +168,7 @@ def test_07_outputs_are_replaced_together_or_not_at_all(tmp_path):
     assert batch.stale == [tmp_path / "b.txt"] and not (tmp_path / "b.txt").exists()
 
 
-def test_10_an_output_equal_to_an_input_is_refused(tmp_path, capsys, model, monkeypatch):
+def test_an_output_equal_to_an_input_is_refused(tmp_path, capsys, model, monkeypatch):
     _no_fit(monkeypatch)
     ds = tmp_path / "ds.npz"
     Dataset("state", [np.zeros((40, 1))], 120.0, ["s"]).save(ds)
@@ -197,7 +196,7 @@ def test_10_an_output_equal_to_an_input_is_refused(tmp_path, capsys, model, monk
 
 
 # ---- 8, 9, 15: bounds on --horizon and --past -------------------------------------------------------
-def test_08_horizon_is_bounded_per_method(tmp_path, capsys, model, monkeypatch):
+def test_horizon_is_bounded_per_method(tmp_path, capsys, model, monkeypatch):
     from humanpred.cli._safety import max_horizon
 
     assert max_horizon("ja_trajopt") < max_horizon("gp_multistep")
@@ -209,7 +208,7 @@ def test_08_horizon_is_bounded_per_method(tmp_path, capsys, model, monkeypatch):
     assert max_horizon("gp_trajopt") == 20000
 
 
-def test_09_past_from_a_device_or_a_huge_file(tmp_path, capsys, model, monkeypatch):
+def test_past_from_a_device_or_a_huge_file(tmp_path, capsys, model, monkeypatch):
     _refused(capsys, "predict", "--model", str(model), "--past", "/dev/zero", "--out", str(tmp_path / "p.npz"),
              match="not a regular file")
     big = tmp_path / "big.csv"
@@ -219,7 +218,7 @@ def test_09_past_from_a_device_or_a_huge_file(tmp_path, capsys, model, monkeypat
              match="HUMANPRED_MAX_PAST_MB")
 
 
-def test_15_complex_past(tmp_path, capsys, model):
+def test_complex_past(tmp_path, capsys, model):
     p = tmp_path / "c.npy"
     np.save(p, np.linspace(0, 1, 10)[:, None] * (1 + 1j))
     _refused(capsys, "predict", "--model", str(model), "--past", str(p), "--out", str(tmp_path / "p.npz"),
@@ -227,7 +226,7 @@ def test_15_complex_past(tmp_path, capsys, model):
 
 
 # ---- 11, 12: ASF/AMC --------------------------------------------------------------------------------
-def test_11_negative_bone_length(tmp_path, hdm05_dir):
+def test_negative_bone_length(tmp_path, hdm05_dir):
     from humanpred.data import parse_asf
 
     text = (hdm05_dir / "asf" / "HDM_bd.asf").read_text(encoding="latin-1")
@@ -241,7 +240,7 @@ def test_11_negative_bone_length(tmp_path, hdm05_dir):
         parse_asf(p)
 
 
-def test_12_skeleton_of_another_actor(tmp_path, hdm05_dir):
+def test_skeleton_of_another_actor(tmp_path, hdm05_dir):
     shutil.copy(hdm05_dir / "asf" / "HDM_bd.asf", tmp_path)
     amc = next((hdm05_dir / "grabHighR").glob("HDM_mm_*.amc"))
     shutil.copy(amc, tmp_path)
@@ -250,7 +249,7 @@ def test_12_skeleton_of_another_actor(tmp_path, hdm05_dir):
 
 
 # ---- 13, 14: model and data consistency -------------------------------------------------------------
-def test_13_test_data_at_another_frame_rate(tmp_path, capsys):
+def test_test_data_at_another_frame_rate(tmp_path, capsys):
     from humanpred.data import synthetic_reaches
 
     train = synthetic_reaches(n_reaches=6, representation="wrist")
@@ -261,7 +260,7 @@ def test_13_test_data_at_another_frame_rate(tmp_path, capsys):
              match="is at 30 Hz but --data")
 
 
-def test_14_nested_format_version(tmp_path, model):
+def test_nested_format_version(tmp_path, model):
     from humanpred.dynamics.gp import GPDynamics
 
     h = _header(model)
@@ -289,7 +288,7 @@ def test_minor_string_version_and_file_modes(tmp_path, model):
 
 # ---- 17: reproduce without PyTorch ------------------------------------------------------------------
 @pytest.mark.slow
-def test_17_reproduce_without_torch(tmp_path, capsys, monkeypatch):
+def test_reproduce_without_torch(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "torch", None)  # import torch -> ImportError
     rc, text = _run(capsys, "reproduce", "--quick", "--quiet", "--out", str(tmp_path / "r"))
     assert rc == 0, text
@@ -301,7 +300,7 @@ def test_17_reproduce_without_torch(tmp_path, capsys, monkeypatch):
 
 
 # ---- 18: noisy camera data --------------------------------------------------------------------------
-def test_18_jitter_is_not_a_reach_and_too_few_windows_refuse(tmp_path, capsys):
+def test_jitter_is_not_a_reach_and_too_few_windows_refuse(tmp_path, capsys):
     from humanpred.cli._safety import check_enough_windows
     from humanpred.data import segment_reaches
 
@@ -330,7 +329,7 @@ def _cmu_bvh(path: Path, metres_per_unit: float = 0.01) -> Path:
     return write_example_bvh(path, metres_per_unit=metres_per_unit)
 
 
-def test_20_cmu_bvh_names_map_the_arm_not_the_clavicle(tmp_path, capsys):
+def test_cmu_bvh_names_map_the_arm_not_the_clavicle(tmp_path, capsys):
     p = _cmu_bvh(tmp_path / "clip.bvh")
     clip = load_bvh(p)
     assert clip.landmarks["shoulder"] == "RightArm" and clip.landmarks["elbow"] == "RightForeArm"
@@ -352,7 +351,7 @@ def test_20_cmu_bvh_names_map_the_arm_not_the_clavicle(tmp_path, capsys):
     assert scheme == "CMU/Mixamo" and lm["shoulder"] == "mixamorig:RightArm"
 
 
-def test_21_bvh_units_detected_or_refused(tmp_path):
+def test_bvh_units_detected_or_refused(tmp_path):
     p = _cmu_bvh(tmp_path / "cmu.bvh", metres_per_unit=0.0254 / 0.45)
     with pytest.warns(UserWarning, match=r"units taken as CMU ASF units \(1/0.45 inch\).*units='cmu'.*--units"):
         clip = load_bvh(p)

@@ -1,5 +1,5 @@
-"""Issue 14, continued: the fuzzing harness in small (hypothesis picks the mutations), what it found, and
-case 19 (the viewer's body meets the arm of data without a pelvis)."""
+"""The fuzzing harness in small (hypothesis picks the mutations), the inputs it found, and the viewer's body
+placed to meet the arm of data without a pelvis."""
 
 from __future__ import annotations
 
@@ -109,7 +109,7 @@ def test_fork_server_reports_each_outcome_and_replaces_a_dead_worker(tmp_path):
 
 
 # ---- 19: the body meets the arm of data without a pelvis --------------------------------------------
-def test_19_body_placed_from_the_shoulders_without_a_pelvis():
+def test_body_placed_from_the_shoulders_without_a_pelvis():
     from humanpred.viewer.placement import body_offset, body_origin_of
 
     assert body_origin_of({"frame": "reach frame: shoulder-midpoint origin, heading from lshoulder-shoulder"}) == \
@@ -140,7 +140,7 @@ def _icl_like_arm(n: int) -> np.ndarray:
 
 
 @pytest.mark.browser
-def test_19_screenshot_arm_meets_the_body_shoulder(tmp_path):
+def test_screenshot_arm_meets_the_body_shoulder(tmp_path):
     """Rendered in headless Chromium: the arm's shoulder (the top of the blue prediction arm) lies as far below
     the body's head top as the body's own shoulder does, not a pelvis-height lower (the old placement)."""
     import matplotlib.colors as mcolors

@@ -181,7 +181,7 @@ class Dataset:
                     goals=goals,
                     actors=list(header["actors"]),
                     names=list(header["names"]),
-                    classes=list(header.get("classes") or []),  # files before classes: from the names
+                    classes=list(header.get("classes") or []),  # none stored: derived from the names
                     meta=dict(header.get("meta", {})),
                 )
             except HumanPredError:

@@ -206,13 +206,7 @@ def build_dataset(
                                                  progress)
         if not found_any:
             out.skip(clip.name, "no reach found" if reaches else "too short")
-    if not out.trajs:
-        raise InputError(
-            f"no trajectories from {len(clips)} clip(s); skipped: "
-            + "; ".join(f"{s['clip']}: {s['reason']}" for s in out.skipped[:5])
-        )
-    if out.skipped:
-        warnings.warn(f"build_dataset skipped {len(out.skipped)} clip(s)/piece(s): {out.skipped[:3]}", stacklevel=2)
+    _report_skipped(out, len(clips))
     state_names = list(rep.state_names) if rep.state_names is not None else list(ik_model.joint_names)
     return Dataset(
         representation=representation,
@@ -225,6 +219,17 @@ def build_dataset(
         classes=out.classes,
         meta=_dataset_meta(clips, out, reaches, ik=rep.needs_fk),
     )
+
+
+def _report_skipped(out: _Collected, n_clips: int) -> None:
+    """InputError when no clip gave a trajectory (with the first reasons), else a warning listing the skipped."""
+    if not out.trajs:
+        raise InputError(
+            f"no trajectories from {n_clips} clip(s); skipped: "
+            + "; ".join(f"{s['clip']}: {s['reason']}" for s in out.skipped[:5])
+        )
+    if out.skipped:  # stacklevel 3: the caller of build_dataset
+        warnings.warn(f"build_dataset skipped {len(out.skipped)} clip(s)/piece(s): {out.skipped[:3]}", stacklevel=3)
 
 
 def _common_fps(clips: Sequence[Clip], representation: str) -> float:

@@ -128,7 +128,7 @@ def segment_lengths_from_distances(
         if d.size == 0:
             notes.append(f"{key} length not fitted (no frame with finite {a!r} and {b!r})")
             continue
-        d = np.sort(d)  # the median (np.median's value; its overhead is ~40 us, a stream calls this each frame)
+        d = np.sort(d)  # np.median's value without its overhead: a stream calls this every frame
         med = 0.5 * float(d[(d.size - 1) // 2] + d[d.size // 2])
         off = med - default[key]
         j = idx[k]
@@ -188,9 +188,9 @@ def fit_ik(
         weights: optional per-frame-name weights of the position rows (default 1).
         smooth_weight: metres per radian (or per metre) of the pull towards the previous frame.
         max_nfev: evaluation limit per frame.
-        solver: "lm" (default: bounded Levenberg-Marquardt in numpy, ~0.3 ms/frame) or "scipy"
-            (``scipy.optimize.least_squares``, trust-region reflective; same minimum, 10-50x slower
-            on noisy data because its trust region crawls along the near-redundant trunk directions).
+        solver: "lm" (default: bounded Levenberg-Marquardt in numpy, :meth:`FrameProblem.solve_lm`) or "scipy"
+            (``scipy.optimize.least_squares``, trust-region reflective: the same minimum, slower on noisy data,
+            whose trust region crawls along the near-redundant trunk directions).
         progress: show a tqdm progress bar.
 
     Returns:

@@ -1,9 +1,9 @@
 """Run a C-library file reader (libhdf5 through h5py, ezc3d) in a forked child, so that a damaged file that
 makes the library loop or crash becomes a ParseError instead of a hung or killed humanpred.
 
-Measured (benchmarks/fuzz.py): a humoro HDF5 with 256 random bytes written into it made h5py's read of a
-string attribute spin for minutes; validation before the read (signature, dtype, shape) cannot see that.
-Truncated or bit-flipped C3D files made ezc3d loop for good or crash with SIGSEGV (6 of 200 fuzz inputs).
+Why (found by benchmarks/fuzz.py, benchmarks/results/fuzz.json): random bytes in an HDF5 file can make h5py's
+read of a string attribute spin, which validation before the read (signature, dtype, shape) cannot see;
+truncated or bit-flipped C3D files can make ezc3d loop or crash with SIGSEGV.
 """
 
 from __future__ import annotations

@@ -353,14 +353,14 @@ def test_cmu_bvh_names_map_the_arm_not_the_clavicle(tmp_path, capsys):
 
 def test_bvh_units_detected_or_refused(tmp_path):
     p = _cmu_bvh(tmp_path / "cmu.bvh", metres_per_unit=0.0254 / 0.45)
-    with pytest.warns(UserWarning, match=r"units taken as CMU ASF units \(1/0.45 inch\).*units='cmu'.*--units"):
+    with pytest.warns(UserWarning, match=r"units taken as CMU ASF units \(1/0.45 inch\).*with units= \(--units"):
         clip = load_bvh(p)
     height = clip.joint("Head")[0, 2] - clip.joint("Hips")[0, 2]
     assert height == pytest.approx(0.54, abs=1e-6)  # pelvis to head in metres, not 0.03 m
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         assert load_bvh(_cmu_bvh(tmp_path / "cm.bvh")).joint("Hips")[0, 2] == pytest.approx(0.95)
-    with pytest.raises(ParseError, match=r"no usual unit .*--units.* units=0\.2\d+ for a 0.6 m arm"):
+    with pytest.raises(ParseError, match=r"no usual unit .*units=<metres per unit> \(--units .* units=0\.2\d+ for a"):
         load_bvh(_cmu_bvh(tmp_path / "tiny.bvh", metres_per_unit=0.25))
     np.testing.assert_allclose(load_bvh(tmp_path / "tiny.bvh", units=0.25).joint("Hips")[0, 2], 0.95)
     np.testing.assert_allclose(load_bvh(tmp_path / "tiny.bvh", units="0.25").joint("Hips")[0, 2], 0.95)

@@ -178,3 +178,31 @@ def test_whole_clips_in_joint_angles_go_through_ik_and_are_cached(hdm05_more_dir
     assert again.classes == ds.classes
     np.testing.assert_array_equal(again.trajectories[5], ds.trajectories[5])
     assert cached.stat().st_mtime_ns == next(tmp_path.glob("dataset_joint_angles_*.npz")).stat().st_mtime_ns
+
+
+def test_units_per_source_and_on_the_command_line(tmp_path: Path, monkeypatch):
+    import argparse
+    import warnings
+
+    from humanpred.cli.sources import add_source_arguments, sources
+    from humanpred.data.loaders.bvh import write_example_bvh
+
+    monkeypatch.setenv("HUMANPRED_CACHE", str(tmp_path / "cache"))
+    bvh = write_example_bvh(tmp_path / "cm.bvh")  # centimetres, detected
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # an explicit unit: no detection warning
+        base = open_dataset(Source(bvh, whole_clips=True), "arm")
+        given = open_dataset([Source(bvh, whole_clips=True, units="cm")], "arm")
+        double = open_dataset([Source(bvh, whole_clips=True, units=0.02)], "arm")
+        default = open_dataset([Source(bvh, whole_clips=True)], "arm", units=0.02)  # open_dataset's, for the rest
+    np.testing.assert_array_equal(given.trajectories[0], base.trajectories[0])
+    np.testing.assert_allclose(double.trajectories[0], 2 * base.trajectories[0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(default.trajectories[0], double.trajectories[0])
+    with pytest.raises(InputError, match=r"--clips .*cm\.bvh: units='feet' is not a unit; give one of m, cm"):
+        Source(bvh, whole_clips=True, units="feet")
+
+    p = argparse.ArgumentParser()
+    add_source_arguments(p, "synthetic-reaches")
+    assert sources(p.parse_args(["--data", str(bvh)])) == str(bvh)
+    (src,) = sources(p.parse_args(["--data", str(bvh), "--units", "0.02"]))
+    assert src == Source(str(bvh), units="0.02")

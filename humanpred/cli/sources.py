@@ -8,6 +8,7 @@ sources of one set must share the frame rate and the representation; each keeps 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 from humanpred.data.sources import Source, sources_from_args
 from humanpred.errors import InputError
@@ -36,6 +37,9 @@ def add_source_arguments(p: argparse.ArgumentParser, default: str | None = None,
     dflt = f" (default {default})" if default else ""
     p.add_argument("--data", action=AppendSource, default=default, metavar="PATH", help=DATA_HELP + dflt)
     p.add_argument("--clips", action="append", default=None, metavar="PATH", help=CLIPS_HELP)
+    p.add_argument("--units", default=None, metavar="NAME|METRES_PER_UNIT",
+                   help="length unit of the mocap files: m, cm, mm, inch, cmu or metres per file unit (default: "
+                        "detected per file)")
     if test:
         p.add_argument("--test-data", action="append", default=None, metavar="PATH",
                        help="test on these reaches (repeatable) and train on all of --data/--clips")
@@ -59,9 +63,10 @@ def sources(args: argparse.Namespace, test: bool = False) -> list[Source] | str 
             return None
         raise InputError("no training data: pass --data PATH (reaching clips) and/or --clips PATH (whole clips), "
                          "or --data synthetic-reaches for the built-in data")
-    if data and len(data) == 1 and not clips:
+    units = getattr(args, "units", None)
+    if data and len(data) == 1 and not clips and units is None:
         return data[0]
-    return sources_from_args(data, clips)
+    return [replace(s, units=units) for s in sources_from_args(data, clips)]
 
 
 def input_paths(args: argparse.Namespace) -> list[str]:

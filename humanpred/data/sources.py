@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from humanpred.data.dataset import Dataset, concatenate_datasets
-from humanpred.data.loaders.units import Units
+from humanpred.data.loaders.units import Units, metres_per_unit
 from humanpred.errors import InputError
 
 BUILTIN = ("synthetic", "synthetic-reaches")
@@ -36,16 +36,20 @@ class Source:
         spec: a built-in name (``synthetic``, ``synthetic-reaches``) or a path (a saved Dataset .npz, an
             HDM05/ASF-AMC folder or class folder, a BVH/HDF5/CSV/C3D file or folder).
         whole_clips: True for whole clips (one trajectory per clip), False for reaches (segmented).
+        units: the length unit of the source's mocap files, a name or metres per unit
+            (:mod:`humanpred.data.loaders.units`); None: each loader detects it.
     """
 
     spec: str
     whole_clips: bool = False
+    units: Units = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "spec", os.fspath(self.spec) if isinstance(self.spec, os.PathLike) else self.spec)
         if not isinstance(self.spec, str) or not self.spec.strip():
             raise InputError(f"a data source must be a built-in name ({', '.join(BUILTIN)}) or a path, got "
                              f"{self.spec!r}")
+        metres_per_unit(self.units, f"{self.label}: units")
 
     @property
     def label(self) -> str:
@@ -104,8 +108,8 @@ def open_dataset(
         fps: frame rate, for sources that do not carry one (text files).
         seed: seed of the built-in generators (and of the 70/30 split of a source without a standard one).
         n_trajectories: trajectories of the built-in generators (their defaults when None).
-        units: the length unit of every mocap file, a name or metres per unit (:mod:`humanpred.data.loaders.units`);
-            None: each loader detects it.
+        units: the length unit of the mocap files of every source without its own ``Source.units``, a name or
+            metres per unit (:mod:`humanpred.data.loaders.units`); None: each loader detects it.
         build_kwargs: options of :func:`humanpred.data.mocap.build_dataset` for clip sources (e.g.
             ``reaches=False`` for whole clips; a whole-clips :class:`Source` sets it itself).
 
@@ -113,9 +117,8 @@ def open_dataset(
         InputError: a path does not exist, or the sources differ in frame rate or representation.
     """
     sources = _as_sources(spec)
-    if units is not None:
-        build_kwargs["units"] = units
-    datasets = [_open_one(s, representation, fps, seed, n_trajectories, dict(build_kwargs)) for s in sources]
+    datasets = [_open_one(s, representation, fps, seed, n_trajectories,
+                          {**build_kwargs, "units": units if s.units is None else s.units}) for s in sources]
     if len(datasets) == 1:
         return datasets[0]
     return concatenate_datasets(datasets, [s.label for s in sources], seed=seed)
@@ -124,6 +127,7 @@ def open_dataset(
 def _open_one(source: Source, representation: str | None, fps: float | None, seed: int,
               n_trajectories: int | None, build_kwargs: dict) -> Dataset:
     spec_str = source.spec
+    units = build_kwargs.pop("units", None)
     if spec_str == "synthetic":
         from humanpred.data.synthetic.splines import synthetic_dataset
 
@@ -144,7 +148,7 @@ def _open_one(source: Source, representation: str | None, fps: float | None, see
 
     if source.whole_clips:
         build_kwargs["reaches"] = False
-    return load_dataset(path, representation=rep, fps=fps, **build_kwargs)
+    return load_dataset(path, representation=rep, fps=fps, units=units, **build_kwargs)
 
 
 def _with_class(ds: Dataset, name: str) -> Dataset:

@@ -37,7 +37,7 @@ from humanpred.data.loaders.bvh_names import (
     detect_unit,
     naming_scheme,
 )
-from humanpred.data.loaders.units import OVERRIDE, UNITS, Units, metres_per_unit
+from humanpred.data.loaders.units import CLI_OPTION, UNITS, Units, metres_per_unit
 from humanpred.errors import MissingDependencyError, ParseError
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -308,13 +308,13 @@ def _detect_units(path: Path, joints: list[_Joint], landmarks: dict[str, str], s
         fit = TYPICAL_ARM_M / arm if arm > 0 else float("nan")
         raise ParseError(path, f"the arm ({landmarks['shoulder']} to {landmarks['wrist']}, {scheme} names) is "
                          f"{arm:.4g} file units long; no usual unit makes that a person's arm ({lo}-{hi} m; "
-                         f"centimetres give {arm * 0.01:.3g} m): pass {OVERRIDE} in metres per unit, e.g. "
-                         f"units={fit:.3g} for a {TYPICAL_ARM_M} m arm")
+                         f"centimetres give {arm * 0.01:.3g} m): pass units=<metres per unit> ({CLI_OPTION} on the "
+                         f"command line), e.g. units={fit:.3g} for a {TYPICAL_ARM_M} m arm")
     unit, metres = found
     if unit != PREFERRED_UNIT:
         warnings.warn(f"{path}: units taken as {UNITS[unit][0]} ({metres:.5g} m per unit): in centimetres the arm "
-                      f"would be {arm * 0.01:.3g} m, in {UNITS[unit][0]} {arm * metres:.2f} m; pass "
-                      f"units={unit!r} or another unit ({OVERRIDE}) to override", stacklevel=3)
+                      f"would be {arm * 0.01:.3g} m, in {UNITS[unit][0]} {arm * metres:.2f} m; to override, give "
+                      f"another unit with units= ({CLI_OPTION} on the command line)", stacklevel=3)
     return metres
 
 

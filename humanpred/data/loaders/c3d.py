@@ -22,7 +22,7 @@ import numpy as np
 from humanpred.data.clip import Clip, axes_rotation
 from humanpred.data.loaders.isolated import run_isolated
 from humanpred.data.loaders.text import guess_landmarks
-from humanpred.data.loaders.units import OVERRIDE, UNITS, Units, metres_per_unit
+from humanpred.data.loaders.units import CLI_OPTION, UNITS, Units, metres_per_unit
 from humanpred.errors import MissingDependencyError, ParseError
 
 #: POINT:UNITS spellings -> metres per unit
@@ -89,7 +89,8 @@ def load_c3d(
     if scale is None:
         unit = meta["unit"]
         if unit not in _POINT_UNITS:
-            raise ParseError(path, f"unknown POINT:UNITS {unit!r}; pass {OVERRIDE}: a unit name or metres per unit")
+            raise ParseError(path, f"unknown POINT:UNITS {unit!r}; pass units= ({CLI_OPTION} on the command "
+                             "line): a unit name or metres per unit")
         scale = _POINT_UNITS[unit]
     pos = np.transpose(pts[:3], (2, 1, 0)) * scale  # (n_frames, n_markers, 3)
     names = list(labels)

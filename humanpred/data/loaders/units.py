@@ -21,8 +21,8 @@ UNITS: dict[str, tuple[str, float]] = {
     "cmu": ("CMU ASF units (1/0.45 inch)", 0.0254 / 0.45),
 }
 
-#: how a message names the override, for Python and command-line users alike
-OVERRIDE = "units= (--units on the command line)"
+#: the command-line option of the same value, for messages that name the override
+CLI_OPTION = "--units"
 
 Units = str | float | None
 

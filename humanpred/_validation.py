@@ -119,9 +119,11 @@ def _require_finite(name: str, arr: np.ndarray, fix: str) -> None:
         raise InputError(f"{problem}; {fix}")
 
 
-def check_finite_vector(name: str, value: Any, size: int | None = None) -> np.ndarray:
-    """``value`` flattened to a finite float64 vector (of ``size`` entries when given)."""
-    v = as_float_array(name, value).reshape(-1)
+def check_finite_vector(name: str, value: Any, size: int | None = None, *,
+                        fix: str = "fill or drop those samples first") -> np.ndarray:
+    """``value`` flattened to a finite float64 vector (of ``size`` entries when given); ``fix`` is what the
+    message about NaN or inf tells the user to do."""
+    v = check_finite(name, value, fix=fix).reshape(-1)
     if size is not None and v.size != size:
         raise InputError(f"{name} has {v.size} values; expected {size}")
     return v

@@ -34,6 +34,8 @@ def test_as_float_array_accepts_real_numbers_only():
     np.testing.assert_array_equal(check_finite_vector("goal", [[1, 2, 3]], 3), [1.0, 2.0, 3.0])
     with pytest.raises(InputError, match="goal has 2 values; expected 3"):
         check_finite_vector("goal", [1, 2], 3)
+    with pytest.raises(InputError, match=r"goal contains NaN or inf \(first at index \(0, 1\)\); give a finite goal"):
+        check_finite_vector("goal", [[0.0, np.nan]], fix="give a finite goal")
 
 
 def test_one_rule_for_trajectories():

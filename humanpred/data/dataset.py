@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from humanpred._io import NPZ_READ_ERRORS, atomic_savez, atomic_write_text, read_npz_header  # noqa: F401 - re-exported
+from humanpred._validation import check_finite, check_positive
 from humanpred.data.clip import motion_class_from_name
 from humanpred.errors import HumanPredError, InputError, ModelFileError, UnknownNameError
 from humanpred.representation import REPRESENTATION_NAMES
@@ -65,18 +66,12 @@ class Dataset:
             raise UnknownNameError("representation", self.representation, REPRESENTATIONS)
         if not self.trajectories:
             raise InputError("a Dataset needs at least one trajectory")
-        trajs = [np.asarray(t, dtype=np.float64) for t in self.trajectories]
         d = len(self.state_names)
-        for i, t in enumerate(trajs):
-            if t.ndim != 2 or t.shape[1] != d:
-                raise InputError(f"trajectory {i} has shape {t.shape}; expected (n_frames, {d})")
-            if not np.all(np.isfinite(t)):
-                raise InputError(f"trajectory {i} ({self._name(i)}) contains NaN or inf")
+        trajs = [check_finite(f"trajectory {i} ({self._name(i)})", t, shape=(None, d), hint=f"(n_frames, {d})")
+                 for i, t in enumerate(self.trajectories)]
         self.trajectories = trajs
         n = len(trajs)
-        if not (np.isfinite(self.fps) and self.fps > 0):
-            raise InputError(f"fps must be a positive number, got {self.fps!r}")
-        self.fps = float(self.fps)
+        self.fps = check_positive("fps", self.fps, "Hz")
         self.actors = list(self.actors) or [""] * n
         self.names = list(self.names) or [f"trajectory_{i:03d}" for i in range(n)]
         self.classes = [str(c) for c in self.classes] or [motion_class_from_name(nm) for nm in self.names]
@@ -186,7 +181,7 @@ class Dataset:
                     goals=goals,
                     actors=list(header["actors"]),
                     names=list(header["names"]),
-                    classes=list(header.get("classes") or []),  # files before classes: from the names
+                    classes=list(header.get("classes") or []),  # none stored: derived from the names
                     meta=dict(header.get("meta", {})),
                 )
             except HumanPredError:
@@ -219,6 +214,36 @@ def standard_test_indices(ds: Dataset, seed: int = 0) -> tuple[list[int], dict[s
     return test, {"kind": "random", "seed": seed, "test": [ds.names[i] for i in test]}
 
 
+def _check_compatible(datasets: Sequence[Dataset], labels: Sequence[str]) -> None:
+    """InputError naming the first dataset whose representation, frame rate or state names differ from the first's."""
+    ref, ref_label = datasets[0], labels[0]
+    for ds, label in zip(datasets[1:], labels[1:], strict=True):
+        for what, a, b in (("representation", ds.representation, ref.representation),
+                           ("frame rate (Hz)", ds.fps, ref.fps), ("state names", ds.state_names, ref.state_names)):
+            if a != b:
+                raise InputError(
+                    f"{label} has {what} {a!r} but {ref_label} has {b!r}; all data sources must share the "
+                    "frame rate and the representation (resample, or pass --representation / --fps)"
+                )
+
+
+def _merged_names(datasets: Sequence[Dataset], labels: Sequence[str], seed: int) -> tuple[list[str], list[str]]:
+    """(every trajectory's name, those on each source's standard test side); a name already taken by an earlier
+    source is prefixed with its source's label (``label/name``)."""
+    seen: set[str] = set()
+    names: list[str] = []
+    test_names: list[str] = []
+    for ds, label in zip(datasets, labels, strict=True):
+        test = {ds.names[i] for i in standard_test_indices(ds, seed)[0]}
+        for nm in ds.names:
+            new = nm if nm not in seen else f"{label}/{nm}"
+            seen.add(new)
+            names.append(new)
+            if nm in test:
+                test_names.append(new)
+    return names, test_names
+
+
 def concatenate_datasets(datasets: Sequence[Dataset], labels: Sequence[str] | None = None, seed: int = 0) -> Dataset:
     """One Dataset holding the trajectories of ``datasets`` (several sources), in order.
 
@@ -243,28 +268,11 @@ def concatenate_datasets(datasets: Sequence[Dataset], labels: Sequence[str] | No
         raise InputError(f"{len(labels)} labels for {len(datasets)} datasets")
     if len(datasets) == 1:
         return datasets[0]
-    ref, ref_label = datasets[0], labels[0]
-    for ds, label in zip(datasets[1:], labels[1:], strict=True):
-        for what, a, b in (("representation", ds.representation, ref.representation),
-                           ("frame rate (Hz)", ds.fps, ref.fps), ("state names", ds.state_names, ref.state_names)):
-            if a != b:
-                raise InputError(
-                    f"{label} has {what} {a!r} but {ref_label} has {b!r}; all data sources must share the "
-                    "frame rate and the representation (resample, or pass --representation / --fps)"
-                )
+    _check_compatible(datasets, labels)
+    ref = datasets[0]
     test_actor_sets = [tuple(sorted(ds.meta.get("test_actors") or ())) for ds in datasets]
     by_actor = all(test_actor_sets) and len(set(test_actor_sets)) == 1
-    seen: set[str] = set()
-    names: list[str] = []
-    test_names: list[str] = []
-    for ds, label in zip(datasets, labels, strict=True):
-        test = {ds.names[i] for i in standard_test_indices(ds, seed)[0]}
-        for nm in ds.names:
-            new = nm if nm not in seen else f"{label}/{nm}"
-            seen.add(new)
-            names.append(new)
-            if nm in test:
-                test_names.append(new)
+    names, test_names = _merged_names(datasets, labels, seed)
     goals = [
         g
         for ds in datasets

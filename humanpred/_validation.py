@@ -26,8 +26,8 @@ import numpy as np
 
 from humanpred.errors import InputError
 
-__all__ = ["as_float_array", "check_finite", "check_finite_vector", "check_positive", "check_trajectories",
-           "check_windows", "nonfinite_problem"]
+__all__ = ["as_float_array", "check_finite", "check_finite_vector", "check_integer", "check_positive",
+           "check_trajectories", "check_windows", "nonfinite_problem"]
 
 _REAL_KINDS = "biuf"  # bool, signed and unsigned integers, floats
 
@@ -186,21 +186,6 @@ def check_windows(
     if (history is not None and w.shape[1] != history) or (dim is not None and w.shape[2] != dim):
         raise InputError(f"{name} has shape {w.shape}; expected {want}")
     return w
-
-
-__all__ += ["check_integer", "check_positive"]
-
-
-def check_positive(name: str, value: Any, unit: str = "") -> float:
-    """``value`` as a finite float > 0 (a frame rate, a length), else InputError naming it and its unit."""
-    of = f" of {unit}" if unit else ""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a positive number{of}, got {value!r}") from None
-    if isinstance(value, bool) or not (np.isfinite(v) and v > 0):
-        raise InputError(f"{name} must be a positive number{of}, got {value!r}")
-    return v
 
 
 def check_integer(name: str, value: Any, minimum: int) -> int:

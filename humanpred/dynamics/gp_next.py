@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from humanpred._validation import as_float_array
 from humanpred.dynamics.calibration_value import Calibration
 from humanpred.dynamics.encoding import WindowEncoding
 from humanpred.dynamics.means import AffineMean
@@ -56,19 +57,12 @@ class GPNextState:
         """Past states (T', d) or (B, T', d), T' >= T, as float64 windows of their last T states (B, T, d)."""
         if self.gp_ is None:
             raise NotFittedError("this GPDynamics is not fitted yet; call fit(trajectories) first")
-        try:
-            w = np.asarray(windows, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise InputError("past states must be numeric") from None
+        want = f"(T, d) or (B, T, d) with T >= {self.history} and d = {self.dim_}"
+        w = as_float_array("past states", windows, (2, 3), want)
         if w.ndim == 2:
             w = w[None]
-        if w.ndim != 3 or w.shape[2] != self.dim_ or w.shape[1] < self.history:
-            raise InputError(
-                f"past states have shape {np.shape(windows)}; expected (T, d) or (B, T, d) with "
-                f"T >= {self.history} and d = {self.dim_}"
-            )
-        if not np.all(np.isfinite(w)):
-            raise InputError("past states contain NaN or inf")
+        if w.shape[2] != self.dim_ or w.shape[1] < self.history:
+            raise InputError(f"past states have shape {np.shape(windows)}; expected {want}")
         return w[:, -self.history :, :]
 
     # ---- the affine maps (encoding + prior + residual weight) ---------------------------------------

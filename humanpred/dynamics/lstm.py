@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from humanpred._validation import check_finite
 from humanpred.data.dataset import atomic_savez, read_npz_header
 from humanpred.dynamics.encoding import STD_FLOOR, WindowEncoding, check_window_encoding
 from humanpred.dynamics.lstm_train import (
@@ -157,15 +158,8 @@ class LSTMDynamics:
 
     def _check_windows(self, windows: Any, name: str = "windows") -> np.ndarray:
         self._check_fitted()
-        try:
-            w = np.asarray(windows, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"{name} is not a numeric array ({exc})") from None
-        if w.ndim != 3 or w.shape[1] != self.history or w.shape[2] != self.dim_:
-            raise InputError(f"{name} has shape {w.shape}; expected (N, {self.history}, {self.dim_})")
-        if not np.all(np.isfinite(w)):
-            raise InputError(f"{name} contains NaN or inf")
-        return w
+        return check_finite(name, windows, shape=(None, self.history, self.dim_),
+                            hint=f"(N, {self.history}, {self.dim_})")
 
     # ---- training ------------------------------------------------------------------------------
     def fit(self, trajectories: Sequence[np.ndarray]) -> LSTMDynamics:
@@ -261,14 +255,10 @@ class LSTMDynamics:
         """
         self._check_fitted()
         steps = _check_int("steps", steps, 0)
-        try:
-            p = np.asarray(past, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"past is not a numeric array ({exc})") from None
-        if p.ndim != 3 or p.shape[1] < self.history or p.shape[2] != self.dim_:
-            raise InputError(f"past has shape {p.shape}; expected (B, n_past >= {self.history}, {self.dim_})")
-        if not np.all(np.isfinite(p)):
-            raise InputError("past contains NaN or inf")
+        want = f"(B, n_past >= {self.history}, {self.dim_})"
+        p = check_finite("past", past, shape=(None, None, self.dim_), hint=want)
+        if p.shape[1] < self.history:
+            raise InputError(f"past has shape {p.shape}; expected {want}")
         B = p.shape[0]
         out = np.empty((B, steps, self.dim_))
         if B == 0 or steps == 0:

@@ -23,6 +23,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from humanpred._validation import as_float_array, check_finite_vector
 from humanpred.data.windows import check_trajectories
 from humanpred.errors import InputError, NotFittedError, UnknownNameError
 from humanpred.representation import check_representation
@@ -170,9 +171,7 @@ class Predictor:
         if self.uses_goal:
             if goal is None:
                 raise InputError(f"method {self.name!r} needs a goal (the target wrist position or state)")
-            goal = np.asarray(goal, dtype=np.float64).reshape(-1)
-            if not np.all(np.isfinite(goal)):
-                raise InputError(f"goal contains NaN or inf: {goal}")
+            goal = check_finite_vector("goal", goal, fix="give a finite target position")
         result = self._predict_result(past, int(steps), goal)
         result.timings["predict_s"] = time.perf_counter() - t0
         return result
@@ -201,13 +200,9 @@ class Predictor:
     def _check_past(self, past: np.ndarray) -> np.ndarray:
         if self.needs_fit and self.dim_ is None:
             raise NotFittedError(f"{self.name} is not fitted; call fit(trajectories) first")
-        try:
-            p = np.asarray(past, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise InputError("past states must be numeric") from None
-        if p.ndim != 2 or p.shape[0] < self.history or (self.dim_ is not None and p.shape[1] != self.dim_):
-            d = self.dim_ if self.dim_ is not None else "d"
-            raise InputError(f"past has shape {p.shape}; expected (T', {d}) with T' >= {self.history}")
-        if not np.all(np.isfinite(p)):
-            raise InputError("past states contain NaN or inf")
+        d = self.dim_ if self.dim_ is not None else "d"
+        want = f"(T', {d}) with T' >= {self.history}"
+        p = as_float_array("past", past, 2, want)
+        if p.shape[0] < self.history or (self.dim_ is not None and p.shape[1] != self.dim_):
+            raise InputError(f"past has shape {p.shape}; expected {want}")
         return p[-self.history :]

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from humanpred._validation import check_finite
 from humanpred.errors import InputError, NotFittedError
 from humanpred.trajopt.checks import METRICS, check_differentiable, check_gamma, check_metric
 from humanpred.trajopt.result import PhaseClock
@@ -137,11 +138,10 @@ class TrajOptProblem:
         if not dyn.is_fitted:
             raise NotFittedError("the dynamics are not fitted; call fit(trajectories) first")
         T, d = int(dyn.history), int(dyn.dim_)
-        past = np.asarray(self.past, dtype=np.float64)
-        if past.ndim != 2 or past.shape[1] != d or past.shape[0] < T:
-            raise InputError(f"past has shape {past.shape}; expected (T', {d}) with T' >= {T}")
-        if not np.all(np.isfinite(past)):
-            raise InputError("past states contain NaN or inf")
+        want = f"(T', {d}) with T' >= {T}"
+        past = check_finite("past", self.past, shape=(None, d), hint=want)
+        if past.shape[0] < T:
+            raise InputError(f"past has shape {past.shape}; expected {want}")
         if int(self.horizon) != self.horizon or self.horizon < 1:
             raise InputError(f"horizon must be a positive integer, got {self.horizon!r}")
         put("gamma", check_gamma(self.gamma))

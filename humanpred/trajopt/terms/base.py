@@ -15,11 +15,9 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
-
-from humanpred.errors import InputError
 
 if TYPE_CHECKING:
     from humanpred.kinematics.model import HumanModel
@@ -53,19 +51,6 @@ class CoordinateBlocks:
 
     start: np.ndarray
     blocks: np.ndarray
-
-
-def finite_vector(name: str, value: Any, size: int | None = None) -> np.ndarray:
-    """``value`` as a finite float vector (of ``size`` values if given); InputError otherwise."""
-    try:
-        v = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be numeric, got {value!r}") from None
-    if size is not None and v.size != size:
-        raise InputError(f"{name} has {v.size} values; expected {size}")
-    if not np.all(np.isfinite(v)):
-        raise InputError(f"{name} contains NaN or inf: {v}")
-    return v
 
 
 class CostTerm(ABC):

@@ -14,9 +14,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from humanpred._validation import check_finite_vector
 from humanpred.errors import InputError
 from humanpred.representation import goal_slice
-from humanpred.trajopt.terms.base import EqualityConstraint, finite_vector
+from humanpred.trajopt.terms.base import EqualityConstraint
 
 if TYPE_CHECKING:
     from humanpred.kinematics.model import HumanModel
@@ -71,7 +72,7 @@ class StateGoal(GoalConstraint):
 
     def __init__(self, target: Any, coords: slice | Sequence[int], arm_coords: tuple[slice, slice] | None = None):
         self.coords = coords
-        self.target = finite_vector("goal", target)
+        self.target = check_finite_vector("goal", target)
         self.arm_coords = arm_coords
 
     def constrained_coords(self, d: int) -> np.ndarray:
@@ -133,7 +134,7 @@ class WristGoal(GoalConstraint):
         self.model = model
         self.frame = frame
         model.frame_id(frame)
-        self.target = finite_vector("wrist goal", target, 3)
+        self.target = check_finite_vector("wrist goal", target, 3)
 
     def validate(self, d: int) -> None:
         if d != self.model.nq:

@@ -7,8 +7,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from humanpred._validation import check_finite_vector
 from humanpred.errors import InputError
-from humanpred.trajopt.terms.base import InequalityConstraint, finite_vector
+from humanpred.trajopt.terms.base import InequalityConstraint
 from humanpred.trajopt.terms.frames import FramePositions
 
 if TYPE_CHECKING:
@@ -38,7 +39,7 @@ class SphereObstacles(InequalityConstraint):
     ):
         c = np.asarray(centers, dtype=np.float64)
         c = c.reshape(1, 3) if c.shape == (3,) else c
-        r = finite_vector("radii", radii)
+        r = check_finite_vector("radii", radii)
         if c.ndim != 2 or c.shape[1] != 3 or len(c) != r.size or not np.all(np.isfinite(c)):
             raise InputError(f"centers must be finite (n, 3) with n = len(radii) = {r.size}, got {c.shape}")
         if np.any(r <= 0):

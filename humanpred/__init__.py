@@ -15,9 +15,7 @@ Subpackages, lowest layer first: ``kinematics``, ``data``, ``gp``, ``dynamics``,
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from humanpred._lazy import lazy_exports
 from humanpred.errors import HumanPredError
 
 __version__ = "0.1.0"
@@ -25,35 +23,22 @@ __version__ = "0.1.0"
 _SUBPACKAGES = ("kinematics", "representation", "data", "gp", "dynamics", "trajopt", "predictors", "plots",
                 "evaluation", "viewer", "cli")
 
-# public name -> the module that defines it
+# public name -> the subpackage that defines it
 _EXPORTS: dict[str, str] = {
-    "HumanModel": "humanpred.kinematics",
-    "Dataset": "humanpred.data",
-    "open_dataset": "humanpred.data",
-    "load_asf_amc": "humanpred.data",
-    "synthetic_splines": "humanpred.data",
-    "TrajectoryGP": "humanpred.gp",
-    "GPDynamics": "humanpred.dynamics",
-    "Dynamics": "humanpred.dynamics",
-    "DifferentiableDynamics": "humanpred.dynamics",
-    "TrajOptProblem": "humanpred.trajopt",
-    "solve": "humanpred.trajopt",
+    "HumanModel": "kinematics",
+    "Dataset": "data",
+    "open_dataset": "data",
+    "load_asf_amc": "data",
+    "synthetic_splines": "data",
+    "TrajectoryGP": "gp",
+    "GPDynamics": "dynamics",
+    "Dynamics": "dynamics",
+    "DifferentiableDynamics": "dynamics",
+    "TrajOptProblem": "trajopt",
+    "solve": "trajopt",
 }
 
 # the subpackages are reached lazily too (humanpred.predictors), but are not re-exported names of this module
 __all__ = ["HumanPredError", "__version__", *sorted(_EXPORTS)]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _SUBPACKAGES:
-        value = importlib.import_module(f"humanpred.{name}")
-    elif name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-    else:
-        raise AttributeError(f"module 'humanpred' has no attribute {name!r}")
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(__all__) | set(_SUBPACKAGES) | set(globals()))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, _SUBPACKAGES)

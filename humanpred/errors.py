@@ -2,11 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
-import warnings
-from collections.abc import Callable
-from typing import Any
-
 
 class HumanPredError(Exception):
     """Base class of every error humanpred raises on purpose."""
@@ -59,27 +54,4 @@ class MissingDependencyError(HumanPredError, ImportError):
 
 
 class HumanPredDeprecationWarning(DeprecationWarning):
-    """A name or module path that still works but goes in the next release; the message names its successor."""
-
-
-def moved_module(old: str, new: str) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
-    """``__getattr__`` and ``__dir__`` for a module path kept for one release after its code moved.
-
-    ``humanpred/ik.py`` holds ``__getattr__, __dir__ = moved_module(__name__, "humanpred.kinematics.ik")``:
-    every name read from the old path warns once per name (HumanPredDeprecationWarning) and is taken from
-    the new module, so ``from humanpred.ik import fit_ik`` keeps working.
-    """
-
-    def module_getattr(name: str) -> Any:
-        if name.startswith("__"):
-            raise AttributeError(name)
-        module = importlib.import_module(new)
-        value = getattr(module, name)  # AttributeError as the new module gives it
-        warnings.warn(f"{old} moved to {new}; import {name} from there (the old path goes in the next release)",
-                      HumanPredDeprecationWarning, stacklevel=2)
-        return value
-
-    def module_dir() -> list[str]:
-        return sorted(n for n in dir(importlib.import_module(new)) if not n.startswith("__"))
-
-    return module_getattr, module_dir
+    """A keyword or attribute that still works but is deprecated; the message names its successor."""

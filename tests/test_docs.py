@@ -88,11 +88,10 @@ def test_every_public_module_has_a_page_and_an_entry(site):
     sys.path.insert(0, str(ROOT / "docs" / "_ext"))
     import humanpred_api
 
-    entries, moved = humanpred_api.walk()
+    entries = humanpred_api.walk()
     inv = _inventory(site)
     names = {e.name for e in entries}
     assert {"humanpred.gp", "humanpred.gp.kernel", "humanpred.trajopt.core", "humanpred.cli.app"} <= names
-    assert "humanpred.ik" not in names and ("humanpred.ik", "humanpred.kinematics.ik") in moved  # an alias
     for e in entries:
         assert inv.get(e.name) == "py:module", e.name
         assert (site / "api" / "generated" / f"{e.name}.html").is_file(), e.name
@@ -116,7 +115,7 @@ def test_every_public_name_of_the_design_has_an_api_entry(site):
     sys.path.insert(0, str(ROOT / "docs" / "_ext"))
     import humanpred_api
 
-    modules = [importlib.import_module(e.name) for e in humanpred_api.walk()[0]]
+    modules = [importlib.import_module(e.name) for e in humanpred_api.walk()]
     words = set(re.findall(r"\b([A-Z]\w*[a-z]\w*)\b", DESIGN.read_text()))
     defined = {w for w in words for m in modules
                if inspect.isclass(getattr(m, w, None)) and getattr(m, w).__module__.startswith("humanpred")}

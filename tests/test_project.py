@@ -1,5 +1,6 @@
-"""Project hygiene: the README's commands, CI, packaging, lint."""
+"""Project hygiene: the README's commands, CI, packaging, lint, module size, package faces, no history in code."""
 
+import ast
 import re
 import shutil
 import subprocess
@@ -59,28 +60,6 @@ def test_import_layers_and_no_circles():
     assert out.returncode == 0 and " 0 layer problem(s)" in out.stdout, out.stdout
 
 
-def test_old_module_paths_still_import_with_a_deprecation_warning():
-    import importlib
-
-    from humanpred.errors import HumanPredDeprecationWarning
-
-    for old, name, new in [("humanpred.ik", "fit_ik", "humanpred.kinematics.ik"),
-                           ("humanpred.reproduce", "reproduce", "humanpred.evaluation.reproduce"),
-                           ("humanpred.cli_view", "add_parser", "humanpred.cli.view"),
-                           ("humanpred.data.sources", "open_dataset", "humanpred.data.sources"),
-                           ("humanpred.data.asf_amc", "load_asf_amc", "humanpred.data.loaders.asf_amc"),
-                           ("humanpred.gp_kernel", "kernel_matrix", "humanpred.gp.kernel")]:
-        module = importlib.import_module(old)
-        if old == new:
-            assert getattr(module, name) is getattr(importlib.import_module(new), name)
-            continue
-        with pytest.warns(HumanPredDeprecationWarning, match=new.replace(".", r"\.")):
-            value = getattr(module, name)
-        assert value is getattr(importlib.import_module(new), name)
-    with pytest.raises(AttributeError):
-        _ = importlib.import_module("humanpred.ik").no_such_name
-
-
 def test_main_api_is_lazy_and_complete():
     code = ("import sys, humanpred; assert 'pinocchio' not in sys.modules and 'scipy' not in sys.modules; "
             "from humanpred import TrajectoryGP, GPDynamics, HumanModel, open_dataset, predictors; "
@@ -97,15 +76,106 @@ def _python(code: str) -> str:
     return out.stdout.strip()
 
 
-def test_an_old_module_path_does_not_shadow_the_function_of_the_same_name():
-    """humanpred.data.synthetic_reaches is both the deprecated module path and the exported function; importing
-    the module (as the API reference's walker does) used to make ``from humanpred.data import synthetic_reaches``
-    give the module ('module' object is not callable)."""
-    code = ("import sys, warnings, humanpred.data.synthetic_reaches, humanpred.data as data; "
-            "assert 'humanpred.data.synthetic_reaches' in sys.modules; "
-            "from humanpred.data import synthetic_reaches; "
-            "from humanpred.data.synthetic.reaches import synthetic_reaches as new; "
-            "assert synthetic_reaches is new and data.synthetic_reaches is new, synthetic_reaches; "
-            "warnings.simplefilter('ignore'); from humanpred.data.synthetic_reaches import rest_posture; "
-            "assert callable(rest_posture); print(len(synthetic_reaches(n_reaches=2, representation='wrist')))")
-    assert _python(code) == "2"
+PACKAGE = ROOT / "humanpred"
+MAX_MODULE_LINES = 450  # DEVELOPERS.md: one concept per module, about 400 lines, never more than this
+
+
+def _modules() -> list[Path]:
+    return sorted(PACKAGE.rglob("*.py"))
+
+
+def _dotted(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def test_no_module_is_longer_than_the_limit():
+    long = {str(p.relative_to(ROOT)): n for p in _modules()
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
+    assert not long, f"modules over {MAX_MODULE_LINES} lines (split them by concept): {long}"
+
+
+def _imported_modules(path: Path) -> set[str]:
+    """Every humanpred module or name ``path`` imports, dotted, TYPE_CHECKING and function-level imports included
+    (``from humanpred.a import b`` gives both ``humanpred.a`` and ``humanpred.a.b``)."""
+    own = _dotted(path).split(".")
+    package = own if path.name == "__init__.py" else own[:-1]
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = package[: len(package) - node.level + 1] if node.level else []
+            module = ".".join([*base, *(node.module.split(".") if node.module else [])])
+            found |= {module} | {f"{module}.{alias.name}" for alias in node.names}
+    return found
+
+
+def test_the_asf_parser_and_the_asf_kinematics_do_not_import_each_other():
+    loaders = PACKAGE / "data" / "loaders"
+    pair = {"asf_amc": "humanpred.data.loaders.asf_fk", "asf_fk": "humanpred.data.loaders.asf_amc"}
+    for module, other in pair.items():
+        path = loaders / f"{module}.py"
+        assert path.is_file(), path
+        hits = [m for m in _imported_modules(path) if m == other or m.startswith(other + ".")]
+        assert not hits, f"{path.relative_to(ROOT)} imports {hits}: move the shared types down a layer"
+
+
+def _history_pattern() -> re.Pattern[str]:
+    """The issue's grep for development history in code (issue numbers, release talk, dates), built from pieces
+    so that this file does not match it."""
+    release = "rel" + "ease"
+    parts = ["is" + "sue [0-9]", f"previous ({release}|st" + "op|pa" + "ss)", f"next {release}", f"this {release}",
+             "[0-9]{4}" + "-[0-9]{2}" * 2]
+    return re.compile("|".join(parts), re.IGNORECASE)
+
+
+def test_no_development_history_in_code_comments_or_docstrings():
+    pattern = _history_pattern()
+    hits = [f"{path.relative_to(ROOT)}:{number}: {line.strip()}"
+            for folder in ("humanpred", "benchmarks", "tests") for path in sorted((ROOT / folder).rglob("*.py"))
+            for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1) if pattern.search(line)]
+    assert not hits, "history in the code (say what and why, cite the benchmark result file):\n" + "\n".join(hits)
+
+
+def _is_pure_alias(tree: ast.Module) -> bool:
+    """True for a module that defines nothing: only a docstring, imports and dunder assignments
+    (``__all__``, ``__getattr__, __dir__ = ...``)."""
+    for node in tree.body:
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            continue
+        if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
+            continue
+        targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AnnAssign) \
+            else None
+        if targets is None:
+            return False
+        names = [t for target in targets for t in (target.elts if isinstance(target, ast.Tuple) else [target])]
+        if not all(isinstance(t, ast.Name) and t.id.startswith("__") for t in names):
+            return False
+    return True
+
+
+def test_no_module_only_forwards_to_another_path():
+    """A name has one import path: its package face or its defining module; no module that only re-exports."""
+    helper = "moved" + "_module"
+    aliases = [str(p.relative_to(ROOT)) for p in _modules()
+               if p.name != "__init__.py" and _is_pure_alias(ast.parse(p.read_text(encoding="utf-8")))]
+    users = [str(p.relative_to(ROOT)) for p in _modules() if helper in p.read_text(encoding="utf-8")]
+    assert not aliases and not users, (aliases, users)
+
+
+def test_every_package_declares_all_and_every_exported_name_resolves():
+    import importlib
+
+    missing, broken = [], []
+    for init in sorted(PACKAGE.rglob("__init__.py")):
+        package = importlib.import_module(_dotted(init))
+        exported = package.__dict__.get("__all__")
+        if exported is None:
+            missing.append(package.__name__)
+            continue
+        assert len(set(exported)) == len(exported), f"{package.__name__}.__all__ repeats a name"
+        broken += [f"{package.__name__}.{name}" for name in exported if not hasattr(package, name)]
+    assert not missing, f"packages without __all__: {missing}"
+    assert not broken, f"names in __all__ that do not resolve: {broken}"

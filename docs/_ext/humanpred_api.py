@@ -9,8 +9,7 @@ package appears in the reference without editing a page, and writes one page per
 - any other module documents the public names defined in its own source (top-level ``def``, ``class`` and
   assignments, no leading underscore), except those already documented at an enclosing package face,
   which its page lists with links instead of a second entry;
-- modules or packages whose name starts with ``_`` (``__main__`` included) are skipped, and the deprecated
-  aliases made by :func:`humanpred.errors.moved_module` get one generated table (old path -> new path).
+- modules or packages whose name starts with ``_`` (``__main__`` included) are skipped.
 
 It also copies ``notebooks/*.ipynb`` into ``docs/notebooks/`` (git-ignored) for myst-nb to execute.
 """
@@ -45,14 +44,6 @@ class ModuleEntry:
     summary: str
     members: list[tuple[str, str]] = field(default_factory=list)  # (name, autodoc kind)
     elsewhere: list[tuple[str, str]] = field(default_factory=list)  # (name, documented at this full name)
-
-
-def moved_target(module: types.ModuleType) -> str | None:
-    """The new path of a deprecated alias made by ``moved_module``, else None."""
-    getattr_ = module.__dict__.get("__getattr__")
-    if not callable(getattr_) or not getattr(getattr_, "__qualname__", "").startswith("moved_module."):
-        return None
-    return inspect.getclosurevars(getattr_).nonlocals.get("new")
 
 
 def _defined_names(module: types.ModuleType) -> list[str]:
@@ -92,21 +83,14 @@ def _summary(module: types.ModuleType) -> str:
     return doc.split("\n\n")[0].replace("\n", " ").strip()
 
 
-def walk(package: str = PACKAGE) -> tuple[list[ModuleEntry], list[tuple[str, str]]]:
-    """The public modules of ``package`` (sorted) and the deprecated aliases (old, new)."""
+def walk(package: str = PACKAGE) -> list[ModuleEntry]:
+    """The public modules of ``package``, sorted by name."""
     root = importlib.import_module(package)
     names = [package] + [m.name for m in pkgutil.walk_packages(root.__path__, package + ".")]
     modules: dict[str, types.ModuleType] = {}
-    moved: list[tuple[str, str]] = []
     for name in sorted(names):
-        if any(part.startswith("_") for part in name.split(".")):
-            continue
-        module = importlib.import_module(name)
-        target = moved_target(module)
-        if target is not None:
-            moved.append((name, target))
-        else:
-            modules[name] = module
+        if not any(part.startswith("_") for part in name.split(".")):
+            modules[name] = importlib.import_module(name)
     # where each object is documented: at the outermost subpackage face whose __all__ exports it (humanpred.gp.
     # TrajectoryGP, the path DESIGN.md names), the top-level shortcuts only for what no subpackage face exports.
     # Constants are matched by name too: small ints and strings are shared objects (GP_FORMAT_VERSION is
@@ -136,7 +120,7 @@ def walk(package: str = PACKAGE) -> tuple[list[ModuleEntry], list[tuple[str, str
             else:
                 entry.members.append((member, _kind(obj)))
         entries.append(entry)
-    return entries, moved
+    return entries
 
 
 def _title(text: str, char: str = "=") -> str:
@@ -194,20 +178,13 @@ def module_page(entry: ModuleEntry) -> str:
     return "\n".join(lines)
 
 
-def index_page(entries: list[ModuleEntry], moved: list[tuple[str, str]]) -> str:
-    """The reST of the generated module list (a toctree with one line per module) and the alias table."""
+def index_page(entries: list[ModuleEntry]) -> str:
+    """The reST of the generated module list: a toctree with one line per module, and a table of summaries."""
     lines = [".. toctree::", "   :hidden:", ""] + [f"   /api/generated/{e.name}" for e in entries] + [""]
     lines += [".. list-table::", "   :header-rows: 1", "   :widths: 35 65", "", "   * - module", "     - holds"]
     for e in entries:
         lines += [f"   * - :doc:`{e.name} </api/generated/{e.name}>`", f"     - {e.summary or ' '}"]
     lines.append("")
-    if moved:
-        lines += [_title("Deprecated module paths", "-"),
-                  "These old paths still import, warn once per name (``HumanPredDeprecationWarning``) and go in the "
-                  "next release:", "", ".. list-table::", "   :header-rows: 1", "", "   * - old path",
-                  "     - moved to"]
-        lines += [f"   * - ``{old}``\n     - :py:mod:`{new}`" for old, new in moved]
-        lines.append("")
     return "\n".join(lines)
 
 
@@ -251,9 +228,9 @@ def _write_if_changed(path: Path, text: str) -> None:
 
 def generate(app: Any = None) -> list[ModuleEntry]:
     """Write the API pages and copy the notebooks; returns the module entries."""
-    entries, moved = walk()
+    entries = walk()
     GENERATED.mkdir(parents=True, exist_ok=True)
-    pages = {f"{e.name}.rst": module_page(e) for e in entries} | {"modules.rst": index_page(entries, moved)}
+    pages = {f"{e.name}.rst": module_page(e) for e in entries} | {"modules.rst": index_page(entries)}
     # snippets other pages include (they are no documents of their own: see exclude_patterns in conf.py)
     pages |= {"_benchmarks.rst": benchmarks_page(), "_errors.rst": errors_page(), "_badinput.md": badinput_page()}
     for stale in [*GENERATED.glob("*.rst"), *GENERATED.glob("*.md")]:

@@ -6,10 +6,7 @@ optional dependency (bvhio, h5py, ezc3d) is only needed when that loader is call
 
 from __future__ import annotations
 
-import importlib
-import sys
-import types
-from typing import Any
+from humanpred._lazy import lazy_exports
 
 # public name -> submodule of humanpred.data that defines it
 _EXPORTS: dict[str, str] = {
@@ -47,33 +44,4 @@ _EXPORTS: dict[str, str] = {
 
 __all__ = sorted(_EXPORTS)
 
-
-def __getattr__(name: str) -> Any:
-    try:
-        module = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'humanpred.data' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f"humanpred.data.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
-
-
-class _Package(types.ModuleType):
-    """This package's module type: importing the deprecated module alias ``humanpred.data.synthetic_reaches``
-    (the old path of :mod:`humanpred.data.synthetic.reaches`) must not replace the exported function of the same
-    name. The import system sets a submodule as an attribute of its package; here that one assignment is
-    dropped, so ``from humanpred.data import synthetic_reaches`` stays the function. The alias stays importable by
-    ``from humanpred.data.synthetic_reaches import rest_posture`` (read from ``sys.modules``); only
-    ``import humanpred.data.synthetic_reaches as m`` now binds the function, not the old module."""
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        if isinstance(value, types.ModuleType) and _EXPORTS.get(name, name) != name:
-            return
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

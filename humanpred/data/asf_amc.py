@@ -1,5 +1,0 @@
-"""Deprecated path: moved to :mod:`humanpred.data.loaders.asf_amc` (this alias goes in the next release)."""
-
-from humanpred.errors import moved_module
-
-__getattr__, __dir__ = moved_module(__name__, "humanpred.data.loaders.asf_amc")

@@ -145,8 +145,6 @@ REGISTRY: Mapping[str, Representation] = MappingProxyType(
         ),
     }
 )
-#: name -> state dimension (None: any), kept for existing callers.
-REPRESENTATION_DIMS = MappingProxyType({name: r.dim for name, r in REGISTRY.items()})
 #: All representation names; and those built from mocap clips.
 REPRESENTATION_NAMES = tuple(REGISTRY)
 MOCAP_REPRESENTATIONS = tuple(n for n, r in REGISTRY.items() if r.from_mocap)
@@ -205,7 +203,7 @@ def goal_of(representation: str, state: np.ndarray, model: HumanModel | None = N
 
 
 __all__ = [
-    "ARM_JOINTS", "MOCAP_REPRESENTATIONS", "REGISTRY", "REPRESENTATION_DIMS", "REPRESENTATION_NAMES",
+    "ARM_JOINTS", "MOCAP_REPRESENTATIONS", "REGISTRY", "REPRESENTATION_NAMES",
     "Representation", "check_representation", "default_model", "get_representation", "goal_of", "goal_slice",
     "joint_names", "joint_positions",
 ]

@@ -10,7 +10,6 @@ import pytest
 from fdcheck import assert_jacobian
 
 from humanpred.kinematics.frame_problem import FrameProblem
-from humanpred.kinematics.ik import FrameProblem as FrameProblemFromIk
 from humanpred.kinematics.ik import choose_free_joints, fit_segment_lengths, segment_lengths_from_distances
 from humanpred.kinematics.model import FrameKinematics, HumanModel
 
@@ -80,7 +79,6 @@ def test_frame_kinematics_matches_finite_differences(model: HumanModel) -> None:
 
 
 def test_frame_problem_outputs(model: HumanModel) -> None:
-    assert FrameProblemFromIk is FrameProblem  # its former home still exports it
     names = list(FRAMES)
     ids = model.frame_ids(names)
     free = np.array(choose_free_joints(model, names))

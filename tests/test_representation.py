@@ -17,7 +17,7 @@ def test_registry_is_the_one_list_of_names():
 
     assert rp.REPRESENTATION_NAMES == REPRESENTATIONS == ("state", "wrist", "arm", "joint_angles")
     assert MOCAP_REPRESENTATIONS == ("wrist", "arm", "joint_angles")
-    assert dict(rp.REPRESENTATION_DIMS) == {"state": None, "wrist": 3, "arm": 9, "joint_angles": 17}
+    assert {name: r.dim for name, r in rp.REGISTRY.items()} == {"state": None, "wrist": 3, "arm": 9, "joint_angles": 17}
     for name, rep in rp.REGISTRY.items():
         assert rep.name == name and rp.get_representation(name) is rep
         if rep.state_names is not None:

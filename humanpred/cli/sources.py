@@ -21,8 +21,8 @@ CLIPS_HELP = ("whole clips, one trajectory per clip (motions that are not reache
 class AppendSource(argparse.Action):
     """``append`` whose default stays a plain string: the first use replaces it with [value], later ones append.
 
-    So ``args.data`` is the default (e.g. ``"synthetic-reaches"``) when the option is not given, as it was
-    before the options repeated, and a list of what was given otherwise.
+    So ``args.data`` is the default (e.g. ``"synthetic-reaches"``) when the option is not given, and a list of
+    what was given otherwise.
     """
 
     def __call__(self, parser, namespace, values, option_string=None) -> None:
@@ -46,7 +46,7 @@ def add_source_arguments(p: argparse.ArgumentParser, default: str | None = None,
 def sources(args: argparse.Namespace, test: bool = False) -> list[Source] | str | None:
     """The training (or, with ``test``, the test) sources of parsed options.
 
-    A single ``--data`` source is returned as its string (what ``open_dataset`` always took); several, or
+    A single ``--data`` source is returned as its string (a spec ``open_dataset`` takes); several, or
     any ``--clips``, as a list of :class:`~humanpred.data.sources.Source`. ``None`` when ``test`` and no
     test source is given; InputError when no training source is given and the command has no default.
     """

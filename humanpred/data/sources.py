@@ -92,7 +92,7 @@ def open_dataset(
     """The dataset named by ``spec``: one source, or a list of sources concatenated.
 
     Args:
-        spec: a :class:`Source`, a string / path (a reaching source, as before), or a list of them.
+        spec: a :class:`Source`, a string / path (a reaching source), or a list of them.
             Strings and paths are ``"synthetic"`` (the paper's 1-D splines), ``"synthetic-reaches"``
             (built-in reaching data) or a path (a saved Dataset .npz, an HDM05/ASF-AMC folder, a
             BVH/HDF5/CSV/C3D file or folder).

@@ -1,4 +1,4 @@
-"""Windows and scores of the 1 s study of ``humanpred reproduce`` (issue 12; the experiment itself is
+"""Windows and scores of the 1 s study of ``humanpred reproduce`` (the experiment itself is
 :func:`humanpred.evaluation.reproduce.long_reach_experiment`): D = 120 on whole test clips, windows from the reach
 onset every ``LONG_STRIDE`` frames to the middle of the reach, goal = the true wrist D frames later, errors
 averaged per clip first (overlapping windows of one clip do not inflate the count)."""
@@ -56,7 +56,7 @@ def whole_test_clips(tests: Mapping[str, Dataset]) -> tuple[dict[str, Dataset], 
 def onset_windows(clips: Mapping[str, Dataset], spans: list[tuple[int, int, int]], history: int, horizon: int,
                   stride: int = LONG_STRIDE) -> dict[str, Windows]:
     """Per representation, windows whose past starts at onset, onset + stride, ... up to the middle of each
-    reach, where the clip holds T + D frames from there (issue 12's 1 s study): Windows with
+    reach, where the clip holds T + D frames from there (the 1 s study's windows): Windows with
     ``trajectory`` = the clip index."""
     picks = [(c, s) for c, on, end in spans for s in range(on, (on + end) // 2 + 1, stride)
              if s + history + horizon <= len(clips["arm"].trajectories[c])]

@@ -103,10 +103,9 @@ class Executor:
             raise MissingDependencyError(f"--scheduler needs Dask's distributed scheduler: {DASK_INSTALL}") from None
         if self.scheduler == "local":
             # every socket on 127.0.0.1 (Dask's default dashboard binds every interface); one thread a worker.
-            # Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which also fixes glibc's mmap
-            # threshold at 128 KiB: every larger array of a solve is then a fresh mmap, and a window of SQP
-            # took twice as long in a worker as in this process (docs/notes/evalrun.md); left unset here. The
-            # workers' statistical profiler (a thread taking the GIL every 10 ms, for the dashboard) is off.
+            # The nanny's MALLOC_TRIM_THRESHOLD_ stays unset: it also fixes glibc's mmap threshold at 128 KiB,
+            # which makes every larger array of a solve a fresh mmap (docs/notes/evalrun.md). The workers'
+            # statistical profiler (a thread taking the GIL every 10 ms, for the dashboard) is off.
             with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
                                   "distributed.worker.profile.enabled": False}):
                 self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
@@ -175,7 +174,7 @@ class Executor:
 
 def batch_size(n_items: int, n_threads: int, tasks_per_thread: int = 4) -> int:
     """Items per Dask task: about ``tasks_per_thread`` tasks for each worker thread (load balance) and no more
-    (each task costs the scheduler a few milliseconds, against ~0.1 s a window of SQP)."""
+    (each task costs the scheduler a few milliseconds; a window of SQP: benchmarks/results/trajopt_speed.json)."""
     return max(1, -(-n_items // (tasks_per_thread * max(1, n_threads))))
 
 

@@ -37,16 +37,12 @@ from humanpred.data.dataset import Dataset
 from humanpred.data.windows import Windows
 from humanpred.errors import InputError
 from humanpred.evaluation.long_reach import LONG_STRIDE, onset_windows, per_clip_summary, whole_test_clips
-from humanpred.evaluation.metrics import DIVERGED  # noqa: F401  (its old home)
 from humanpred.evaluation.parallel import Executor, active, check_scheduler
-from humanpred.evaluation.runner import (  # noqa: F401  (matched_windows: its old home)
+from humanpred.evaluation.runner import (
     fit_methods,
-    matched_windows,
     per_step_distance,
     score_predictors,
     standard_split,
-    summarize,
-    window_goals,
 )
 from humanpred.evaluation.runner import predict_windows as runner_predict_windows
 from humanpred.representation import MOCAP_REPRESENTATIONS as REACH_REPRESENTATIONS
@@ -65,8 +61,8 @@ class ReproduceConfig:
         sizes: GP training sizes (windows) of the Fig. 5 sweep.
         train_windows: GP training windows of Fig. 4, 6 and the 1 s study.
         n_test_windows, n_long_windows: test windows (seeded draw) of Fig. 5-6 and of the 1 s study.
-        long_stride: frames between the 1 s study's window starts (issue 12: 6; HDM05 grabHighR's 11 test clips
-            then hold only 12 windows, so benchmarks/reach_1s.py takes --stride for more).
+        long_stride: frames between the 1 s study's window starts (at 6, HDM05 grabHighR's 11 test clips hold
+            12 windows; benchmarks/reach_1s.py takes --stride for more).
         n_examples: Fig. 7-style example plots.
         gp_max_iter: marginal-likelihood optimiser iterations of each GP fit.
         trajopt_max_iter, long_trajopt_max_iter: SLSQP iterations per window (D = horizon, long_horizon).
@@ -91,7 +87,7 @@ class ReproduceConfig:
     n_examples: int = 3
     gp_max_iter: int = 200
     trajopt_max_iter: int = 100
-    long_trajopt_max_iter: int = 200  # D = 120 needs ~120 SLSQP iterations (benchmarks/trajopt_speed.py)
+    long_trajopt_max_iter: int = 200  # iterations at D = 120: benchmarks/results/trajopt_speed_d120.json
     lstm: dict[str, Any] = field(
         default_factory=lambda: {"hidden_size": 64, "epochs": 60, "patience": 8, "max_windows": 2000}
     )
@@ -245,7 +241,7 @@ def arm_experiment(reaches: Mapping[str, Dataset], cfg: ReproduceConfig) -> tupl
 
 def long_reach_experiment(ja: Mapping[str, Any], tests: Mapping[str, Dataset], cfg: ReproduceConfig
                           ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The 1 s study (issue 12): on whole test clips, windows from the reach onset every cfg.long_stride frames to
+    """The 1 s study: on whole test clips, windows from the reach onset every cfg.long_stride frames to
     the middle of the reach, D = long_horizon, goal = the true wrist D frames later (the hand may then rest
     on the shelf); joint-angle methods vs lin_pred (joint angles, the wrist tracks the straight line by IK)
     and vel_pred, scored on the wrist, elbow and shoulder, errors averaged per clip first."""

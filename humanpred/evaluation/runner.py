@@ -33,7 +33,6 @@ from humanpred.data.windows import Windows, make_windows, split_indices
 from humanpred.errors import HumanPredError, InputError
 from humanpred.evaluation.metrics import diverged, per_step_distance, summarize
 from humanpred.evaluation.parallel import Executor, active, check_scheduler, current
-from humanpred.evaluation.report import results_markdown, save_json  # noqa: F401  (their old home)
 from humanpred.predictors.base import Predictor
 from humanpred.representation import goal_of, joint_positions
 

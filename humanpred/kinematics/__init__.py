@@ -5,10 +5,10 @@ from __future__ import annotations
 from humanpred.kinematics.ik import (  # noqa: F401
     PELVIS_TRANSLATION,
     TRUNK_JOINTS,
-    IKResult,
     fit_ik,
     fit_segment_lengths,
 )
+from humanpred.kinematics.ik_result import IKResult  # noqa: F401
 from humanpred.kinematics.model import (  # noqa: F401
     ARM_FRAMES,
     EXPECTED_NQ,

@@ -142,11 +142,10 @@ class FrameProblem:
                 c += sw2 * float(dx @ dx)
             return c
 
-        # (np.count_nonzero rather than any/all/max: the same numbers at half the call overhead on these
-        # 13-element arrays. Products by @, not ndarray.dot / np.dot: those release the interpreter lock
-        # around BLAS, and with a goal-inference thread running each release cost the frame up to the 5 ms
-        # switch interval, measured: IK p99 in the real-time stream 3.8-8.1 ms with .dot, see
-        # docs/notes/online.md)
+        # np.count_nonzero rather than any/all/max: the same answer with less call overhead on these small
+        # arrays. Products by @, not ndarray.dot / np.dot: those release the interpreter lock around BLAS, and
+        # with a goal-inference thread running each release can cost the frame Python's 5 ms switch interval
+        # (stream IK latency: benchmarks/results/online_latency.json)
         H, H_diag = self._gram_buffer
         damped_full = self._damped_buffer(nf)
         q[free] = x
@@ -185,7 +184,7 @@ class FrameProblem:
                 fresh = False
             np.copyto(Hf, H_gn)
             Hf_diag += mu * damp
-            _, sf, info = dposv(Hf, neg_gf, overwrite_a=1)  # Cholesky solve (np.linalg.solve took 16 us of ~60)
+            _, sf, info = dposv(Hf, neg_gf, overwrite_a=1)  # Cholesky solve (LAPACK, no np.linalg overhead)
             if info != 0:
                 sf = -np.linalg.lstsq(H_gn + np.diag(mu * damp), gf, rcond=None)[0]
             if all_free:
@@ -194,8 +193,8 @@ class FrameProblem:
                 step = np.zeros_like(x)
                 step[f] = sf
             # the Gauss-Newton model's decrease (x2: the cost has no 1/2): below the tolerance this step is
-            # the last one, taken if it does not raise the cost (instead of the ~5 rejected evaluations a
-            # frame that raising the damping at a minimum cost, measured on the HDM05 stream)
+            # the last one, taken if it does not raise the cost, so that a frame at its minimum ends without the
+            # rejected evaluations that raising the damping there would cost
             last = -(2.0 * float(gf @ sf) + float(sf @ H_gn @ sf)) < ftol * cost + ftol_abs
             x_new = np.minimum(np.maximum(x + step, lb), ub)
             q[free] = x_new

@@ -46,10 +46,9 @@ from humanpred.errors import InputError, UnknownNameError
 from humanpred.kinematics.frame_problem import FrameProblem
 from humanpred.kinematics.ik_result import IKResult
 from humanpred.kinematics.model import LENGTH_JOINTS, HumanModel
-from humanpred.kinematics.tracking import track_frame  # noqa: F401  (its earlier home; the tracker lives there)
 
-__all__ = ["IKResult", "FrameProblem", "choose_free_joints", "fit_ik", "fit_segment_lengths", "track_frame",
-           "segment_lengths_from_distances", "SEGMENTS", "TRUNK_JOINTS", "PELVIS_TRANSLATION", "FIT_IK_EVALUATIONS"]
+__all__ = ["choose_free_joints", "fit_ik", "fit_segment_lengths", "segment_lengths_from_distances", "SEGMENTS",
+           "TRUNK_JOINTS", "PELVIS_TRANSLATION", "FIT_IK_EVALUATIONS"]
 
 PELVIS_TRANSLATION = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 #: :func:`fit_ik`'s default limit of model evaluations per frame.
@@ -129,7 +128,7 @@ def segment_lengths_from_distances(
         if d.size == 0:
             notes.append(f"{key} length not fitted (no frame with finite {a!r} and {b!r})")
             continue
-        d = np.sort(d)  # the median (np.median's value; its overhead is ~40 us, a stream calls this each frame)
+        d = np.sort(d)  # the median as np.median computes it, without its overhead (a stream calls this per frame)
         med = 0.5 * float(d[(d.size - 1) // 2] + d[d.size // 2])
         off = med - default[key]
         j = idx[k]
@@ -189,9 +188,10 @@ def fit_ik(
         weights: optional per-frame-name weights of the position rows (default 1).
         smooth_weight: metres per radian (or per metre) of the pull towards the previous frame.
         max_nfev: evaluation limit per frame.
-        solver: "lm" (default: bounded Levenberg-Marquardt in numpy, ~0.3 ms/frame) or "scipy"
-            (``scipy.optimize.least_squares``, trust-region reflective; same minimum, 10-50x slower
-            on noisy data because its trust region crawls along the near-redundant trunk directions).
+        solver: "lm" (default: bounded Levenberg-Marquardt in numpy; per-frame time in
+            benchmarks/results/online_latency.json) or "scipy" (``scipy.optimize.least_squares``,
+            trust-region reflective; the same minimum, slower on noisy data because its trust region crawls
+            along the near-redundant trunk directions).
         progress: show a tqdm progress bar.
 
     Returns:

@@ -280,10 +280,6 @@ class HumanModel:
         """Positions (k, 3) of frame ids at q; no input checks (see :meth:`positions_and_jacobians_at_ids`)."""
         return self.frame_kinematics(ids).positions(q).copy()
 
-    # the former private names, for code written against them
-    _pos_jac_ids = positions_and_jacobians_at_ids
-    _pos_ids = positions_at_ids
-
     def frame_positions(self, Q: np.ndarray, frames: Sequence[str] = ARM_FRAMES) -> np.ndarray:
         """Batch FK over a trajectory: Q (n, nq) -> (n, len(frames), 3) positions in the world."""
         if isinstance(frames, str):
@@ -358,8 +354,8 @@ class FrameKinematics:
         comp = np.stack([(3 * np.arange(k)[:, None] + np.array(c)).reshape(-1) for c in ([1, 2, 0], [2, 0, 1])])
         self._p_idx = np.ascontiguousarray(np.broadcast_to(comp[:, None, :], (2, nc, 3 * k)))  # into positions
         self._support_T = np.ascontiguousarray(np.repeat(support[:, self.columns], 3, axis=0).T)  # (nc, 3k)
-        # the Jacobian is handed out as (3k, nc) in column-major order: the layout of the former
-        # J[:, :, columns] fancy index, on which numpy's BLAS calls round exactly as before
+        # the Jacobian is handed out as (3k, nc) in column-major order, the layout of a J[:, :, columns] index,
+        # so that the BLAS products of its callers round as on a plain column selection
         self._J_T = np.empty((nc, 3 * k))
         self._P = np.empty((k, 3))
         self._P_flat = self._P.reshape(-1)

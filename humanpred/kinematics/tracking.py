@@ -131,9 +131,9 @@ def track_frame(
     over ``free_joints`` (e = path[i] - p(q); step damping w_j from ``joint_weights``, default 1e-4,
     m^2 per rad^2; posture weights c_j in m per rad: ``posture_weight``, one number or per joint name,
     default 1e-2 for joints not named), then clips to the joint limits. Joint trajectories come out
-    smooth because the path is smooth and every step is small. About 20 us per step: meant for
-    generating data (see :mod:`humanpred.data.synthetic.reaches`), where a path is followed exactly
-    only as far as it is reachable. Returns (n, nq).
+    smooth because the path is smooth and every step is small. Meant for generating data (see
+    :mod:`humanpred.data.synthetic.reaches`), where a path is followed exactly only as far as it is reachable.
+    Returns (n, nq).
     """
     path = np.asarray(path, dtype=np.float64)
     if path.ndim != 2 or path.shape[1] != 3 or not np.all(np.isfinite(path)):

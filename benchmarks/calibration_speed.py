@@ -1,4 +1,4 @@
-"""Does calibration (GPDynamics(calibrate=True), issue 11) slow the rollout? The same fitted model, side by side.
+"""Does calibration (GPDynamics(calibrate=True)) slow the rollout? The same fitted model, side by side.
 
 A linear-prior sparse GP (M = 500) is fitted on synthetic smooth 3-D trajectories (4 x 2,000 frames, T = 10,
 relative windows, 8,000 windows); then a D = 30 rollout with variance (GPDynamics.rollout) is timed with the
@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from humanpred.data.dataset import atomic_write_text
+from humanpred._io import atomic_write_text
 from humanpred.dynamics.gp import GPDynamics
 
 UNCALIBRATED = {"residual_weight_": 1.0, "variance_scale_": 1.0, "variance_speed_power_": 0.0,

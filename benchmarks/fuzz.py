@@ -25,7 +25,7 @@ its address space is capped (2 GiB above what it holds at the fork). Outcomes pe
                               [--inputs-per-worker 2000] [--out benchmarks/results/fuzz.json]
     python benchmarks/fuzz.py --merge a.json b.json --out benchmarks/results/fuzz.json   # runs side by side
 
-The issue's target is >= 10,000 inputs per parser (budget <= 1 h); the suite runs a small hypothesis-driven
+The target is >= 10,000 inputs per parser within an hour; the suite runs a small hypothesis-driven
 version of the same mutations through the same fork-server (tests/test_fuzzing.py).
 """
 

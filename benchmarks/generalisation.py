@@ -44,8 +44,9 @@ from typing import Any
 import numpy as np
 
 from humanpred import predictors
+from humanpred._io import atomic_write_text
 from humanpred.cli.options import add_scheduler_options
-from humanpred.data.dataset import Dataset, atomic_write_text
+from humanpred.data.dataset import Dataset
 from humanpred.data.windows import make_windows
 from humanpred.dynamics.gp import GPDynamics
 from humanpred.evaluation.parallel import Executor
@@ -77,8 +78,8 @@ def load_classes(rep: str) -> dict[str, Dataset]:
         index = json.loads(cache.read_text())
         return {c: Dataset.load(p) for c, p in index.items()}
     out = {"grabHighR": load_dataset(DATA / "hdm05_reach", rep)}
-    # hdm05_more: a class folder alone does not find its ../asf skeletons yet (issue 14), so the whole
-    # folder is loaded (its asf/ is found) and the clips are grouped by the class in their file names
+    # hdm05_more: the whole folder in one load, the clips grouped by the class in their file names
+    # (HDM_<actor>_<class>_<nnn>_<fps>)
     by_class: dict[str, list] = {}
     for clip in load_clips(DATA / "hdm05_more"):
         by_class.setdefault(clip.name.split("_")[2], []).append(clip)

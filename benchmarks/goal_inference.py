@@ -1,7 +1,7 @@
 """Goal inference over candidate objects: the endpoint likelihood and Dragan & Srinivasa's posterior over eq. (5)
 costs vs two baselines.
 
-Protocol (issue 13): each test reach gets its true goal (the wrist at the reach end, reach frame) plus 4
+Protocol: each test reach gets its true goal (the wrist at the reach end, reach frame) plus 4
 distractors 0.2-0.4 m from it in seeded random directions, ``--draws`` draws per reach. At each fraction
 f = 10 %, ..., 90 % of the reach observed (window = the T frames up to frame round(f * n)):
 
@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from humanpred import predictors
-from humanpred.data.dataset import atomic_write_text
+from humanpred._io import atomic_write_text
 from humanpred.data.sources import open_dataset
 from humanpred.evaluation.runner import standard_split
 from humanpred.online.endpoint import EndpointModel, fit_on_reaches

@@ -7,8 +7,8 @@
    scikit-learn is skipped where its tensor copies would pass --sklearn-max-gb.
 2. Rollout time for D = 30 steps, d = 17: GPDynamics.rollout with the mean only (return_var=False) and with
    the variance (the D windows' variances in one batched solve after the mean rollout), against a direct
-   eq. (4) loop over TrajectoryGP.predict(return_var=True) (one triangular solve per step: the old path).
-   Targets (issue 11): N = 2000, mean only <= 5 ms, with variance <= 50 ms.
+   eq. (4) loop over TrajectoryGP.predict(return_var=True) (one triangular solve per step).
+   Targets: N = 2000, mean only <= 5 ms, with variance <= 50 ms.
 
     python benchmarks/gp_speed.py [--quick] [--out benchmarks/results/gp_speed.json]
 """
@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from humanpred.data.dataset import atomic_write_text
+from humanpred._io import atomic_write_text
+from humanpred.dynamics.gp import GPDynamics
 from humanpred.gp.exact import TrajectoryGP
 
 T_HISTORY, DIM, HORIZON = 10, 17, 30
@@ -111,10 +112,6 @@ def bench_lml(sizes: list[int], repeats: int, max_gb: float, trajs: list[np.ndar
 
 
 def bench_rollout(sizes: list[int], repeats: int, trajs: list[np.ndarray]) -> list[dict]:
-    try:
-        from humanpred.dynamics.gp import GPDynamics
-    except ImportError as exc:  # another developer's module; fall back to the direct loop only
-        GPDynamics, why = None, f"{type(exc).__name__}: {exc}"
     rows = []
     past = trajs[0][:T_HISTORY]
     for N in sizes:
@@ -130,22 +127,19 @@ def bench_rollout(sizes: list[int], repeats: int, trajs: list[np.ndarray]) -> li
                 window = np.concatenate([window[1:], mean], axis=0)
 
         row["direct_loop_s"], _ = timed(direct, repeats)
-        if GPDynamics is not None:
-            try:
-                dyn = GPDynamics(history=T_HISTORY, window_encoding="absolute", normalize=True, max_windows=N,
-                                 optimize=False).fit(trajs)
-                mean, var = dyn.rollout(past, steps=HORIZON)
-                assert mean.shape == (HORIZON, DIM) and var.shape == (HORIZON,)
-                row["gpdynamics_s"], _ = timed(lambda dyn=dyn: dyn.rollout(past, steps=HORIZON), repeats)
-                row["gpdynamics_min_s"] = timed.last_min
-                row["gpdynamics_mean_only_s"], _ = timed(
-                    lambda dyn=dyn: dyn.rollout(past, steps=HORIZON, return_var=False), repeats)
-                row["gpdynamics_mean_only_min_s"] = timed.last_min
-                row["gpdynamics_windows"] = int(getattr(dyn, "n_windows_", N))
-            except Exception as exc:  # noqa: BLE001 - report, keep the direct numbers
-                row["gpdynamics_error"] = f"{type(exc).__name__}: {exc}"
-        else:
-            row["gpdynamics_error"] = why
+        try:
+            dyn = GPDynamics(history=T_HISTORY, window_encoding="absolute", normalize=True, max_windows=N,
+                             optimize=False).fit(trajs)
+            mean, var = dyn.rollout(past, steps=HORIZON)
+            assert mean.shape == (HORIZON, DIM) and var.shape == (HORIZON,)
+            row["gpdynamics_s"], _ = timed(lambda dyn=dyn: dyn.rollout(past, steps=HORIZON), repeats)
+            row["gpdynamics_min_s"] = timed.last_min
+            row["gpdynamics_mean_only_s"], _ = timed(
+                lambda dyn=dyn: dyn.rollout(past, steps=HORIZON, return_var=False), repeats)
+            row["gpdynamics_mean_only_min_s"] = timed.last_min
+            row["gpdynamics_windows"] = int(getattr(dyn, "n_windows_", N))
+        except Exception as exc:  # noqa: BLE001 - report, keep the direct numbers
+            row["gpdynamics_error"] = f"{type(exc).__name__}: {exc}"
         rows.append(row)
         print(f"  rollout N={N}: {row}", file=sys.stderr, flush=True)
     return rows

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from humanpred import predictors
-from humanpred.data.dataset import atomic_write_text
+from humanpred._io import atomic_write_text
 from humanpred.data.mocap import load_clips
 from humanpred.data.sources import open_dataset
 from humanpred.evaluation.runner import standard_split

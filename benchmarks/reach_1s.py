@@ -1,4 +1,4 @@
-"""Only the 1 s study of ``humanpred reproduce`` (issue 12 item 4) on one reaching dataset: the joint-angle GP
+"""Only the 1 s study of ``humanpred reproduce`` on one reaching dataset: the joint-angle GP
 (ja_multistep, N = --train-windows) fitted on the training actors' reaches, then
 :func:`humanpred.evaluation.reproduce.long_reach_experiment` on the whole test clips.
 
@@ -16,8 +16,9 @@ import json
 import os
 import time
 
+from humanpred._io import atomic_write_text
 from humanpred.cli.options import add_scheduler_options
-from humanpred.data.dataset import atomic_write_text
+from humanpred.evaluation.long_reach import LONG_STRIDE
 from humanpred.evaluation.parallel import Executor
 from humanpred.evaluation.reproduce import (
     ReproduceConfig,
@@ -36,7 +37,8 @@ def main() -> None:
     ap.add_argument("--train-windows", type=int, default=300)
     ap.add_argument("--gp-iter", type=int, default=200)
     ap.add_argument("--max-windows", type=int, default=None, help="cap on the study's windows (default all)")
-    ap.add_argument("--stride", type=int, default=6, help="frames between window starts (the issue's rule: 6)")
+    ap.add_argument("--stride", type=int, default=LONG_STRIDE,
+                    help="frames between window starts (default %(default)s)")
     ap.add_argument("--out", default=None)
     add_scheduler_options(ap)
     args = ap.parse_args()

@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
+from humanpred._io import atomic_write_text
 from humanpred.data import synthetic_dataset
-from humanpred.data.dataset import atomic_write_text
 from humanpred.evaluation.runner import ExperimentConfig, run_experiment
 
 

@@ -24,7 +24,7 @@ import os
 import platform
 import time
 
-from humanpred.data.dataset import atomic_write_text
+from humanpred._io import atomic_write_text
 from humanpred.data.sources import open_dataset
 from humanpred.evaluation.parallel import Executor
 from humanpred.evaluation.report import without_timings

@@ -36,7 +36,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from threadpoolctl import threadpool_limits
 
-from humanpred.data.dataset import atomic_write_text
+from humanpred._io import atomic_write_text
 from humanpred.data.windows import make_windows
 from humanpred.gp.sparse import SparseTrajectoryGP
 

@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from humanpred._io import atomic_write_text
 from humanpred.cli.options import add_scheduler_options
-from humanpred.data.dataset import atomic_write_text
 from humanpred.data.windows import make_windows
 from humanpred.dynamics.encoding import resolve_window_encoding
 from humanpred.dynamics.gp import GPDynamics

@@ -1,7 +1,6 @@
-"""Issue 14: every bad input found by fuzzing and by real files of other sources, one test a case.
-
-Each test failed before its fix (a traceback, silent garbage, or a destroyed input); the case number is the
-issue's. Outputs: a command never changes a file it names as an input, checks every output before work.
+"""Every bad input found by fuzzing and by real files of other sources, one test a case (the table of
+docs/notes/badinput.md): a HumanPredError that names the file and what to do, not a traceback, silent garbage or a
+destroyed input. Outputs: a command never changes a file it names as an input, checks every output before work.
 """
 
 from __future__ import annotations
@@ -66,7 +65,7 @@ def _past(tmp_path: Path) -> Path:
     return p
 
 
-# ---- 1-4: files whose contents are of the wrong kind ----------------------------------------------
+# ---- files whose contents are of the wrong kind ---------------------------------------------------
 def test_01_hdf5_with_strings_in_data(tmp_path, capsys):
     h5py = pytest.importorskip("h5py")
     p = tmp_path / "s.h5"
@@ -99,7 +98,7 @@ def test_04_past_of_strings(tmp_path, capsys, model):
              match="must be real numbers")
 
 
-# ---- 5-6: flags -------------------------------------------------------------------------------------
+# ---- flags ------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("methods", ["", ",,"])
 def test_05_empty_methods(tmp_path, capsys, methods):
     _refused(capsys, "evaluate", "--data", "synthetic", "--methods", methods, match="names no method")
@@ -117,7 +116,7 @@ def test_06_negative_seed(tmp_path, capsys):
              match="--seed must be in [0, 4294967295]")
 
 
-# ---- 7, 10: output safety ---------------------------------------------------------------------------
+# ---- output safety ----------------------------------------------------------------------------------
 def _no_fit(monkeypatch):
     from humanpred.dynamics.gp import GPDynamics
 
@@ -196,7 +195,7 @@ def test_10_an_output_equal_to_an_input_is_refused(tmp_path, capsys, model, monk
         assert path.read_bytes() == content, path
 
 
-# ---- 8, 9, 15: bounds on --horizon and --past -------------------------------------------------------
+# ---- bounds on --horizon and --past -----------------------------------------------------------------
 def test_08_horizon_is_bounded_per_method(tmp_path, capsys, model, monkeypatch):
     from humanpred.cli._safety import max_horizon
 
@@ -226,7 +225,7 @@ def test_15_complex_past(tmp_path, capsys, model):
              match="holds complex numbers")
 
 
-# ---- 11, 12: ASF/AMC --------------------------------------------------------------------------------
+# ---- ASF/AMC ----------------------------------------------------------------------------------------
 def test_11_negative_bone_length(tmp_path, hdm05_dir):
     from humanpred.data import parse_asf
 
@@ -249,7 +248,7 @@ def test_12_skeleton_of_another_actor(tmp_path, hdm05_dir):
         load_clips(tmp_path)
 
 
-# ---- 13, 14: model and data consistency -------------------------------------------------------------
+# ---- model and data consistency ---------------------------------------------------------------------
 def test_13_test_data_at_another_frame_rate(tmp_path, capsys):
     from humanpred.data import synthetic_reaches
 
@@ -287,7 +286,7 @@ def test_minor_string_version_and_file_modes(tmp_path, model):
     assert p.stat().st_mode & 0o777 == 0o644
 
 
-# ---- 17: reproduce without PyTorch ------------------------------------------------------------------
+# ---- reproduce without PyTorch ----------------------------------------------------------------------
 @pytest.mark.slow
 def test_17_reproduce_without_torch(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "torch", None)  # import torch -> ImportError
@@ -300,7 +299,7 @@ def test_17_reproduce_without_torch(tmp_path, capsys, monkeypatch):
     assert "gp_multistep" in fig6 and "lstm" not in fig6
 
 
-# ---- 18: noisy camera data --------------------------------------------------------------------------
+# ---- noisy camera data ------------------------------------------------------------------------------
 def test_18_jitter_is_not_a_reach_and_too_few_windows_refuse(tmp_path, capsys):
     from humanpred.cli._safety import check_enough_windows
     from humanpred.data import segment_reaches
@@ -323,7 +322,7 @@ def test_18_jitter_is_not_a_reach_and_too_few_windows_refuse(tmp_path, capsys):
     _refused(capsys, "fit", "--data", str(ds), "--out", str(tmp_path / "m.npz"), match="--allow-few-windows")
 
 
-# ---- 20, 21: BVH naming schemes and units -----------------------------------------------------------
+# ---- BVH naming schemes and units -------------------------------------------------------------------
 def _cmu_bvh(path: Path, metres_per_unit: float = 0.01) -> Path:
     from humanpred.data.loaders.bvh import write_example_bvh
 

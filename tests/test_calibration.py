@@ -1,4 +1,4 @@
-"""Held-out-group calibration of GPDynamics (issue 11): residual weight s, variance scale c, ridge penalty."""
+"""Held-out-group calibration of GPDynamics: residual weight s, variance scale c, ridge penalty."""
 
 import json
 

@@ -1,5 +1,5 @@
 """The documentation site: it builds with warnings as errors, documents every public name, shows the notebooks'
-figures and renders in a browser (issue 16).
+figures and renders in a browser.
 
 One build (``sphinx-build -W -b html docs OUT``, as the README says, into a temporary folder) serves every test
 of this module; it executes the notebooks in their quick mode with the shared data, as tests/test_notebooks.py

@@ -195,7 +195,7 @@ def test_mean_only_rollout_and_batched_variance_match_the_step_loop():
         w = np.concatenate([w[:, 1:], m[:, None]], axis=1)
 
 
-# ---------------------------------------------------------------- prior means (issue 11)
+# ---------------------------------------------------------------- prior means
 def _prior(rep, mean, T=4):
     gp = {"alpha1": 0.8, "alpha2": 0.7, "theta": np.full((T, 3), 0.2), "beta": 1e3}
     return GPDynamics(history=T, window_encoding=rep, mean=mean, max_windows=60, optimize=False, gp_options=gp)
@@ -312,7 +312,7 @@ def test_the_prior_mean_auto_rule():
         GPDynamics(history=2, mean="linear").fit(_smooth_trajs())
 
 
-# ---------------------------------------------------------------- the mean's VJP (eq. 5's gradient, issue 12)
+# ---------------------------------------------------------------- the mean's VJP (eq. 5's gradient)
 #: both GPs, both window encodings, both priors (the small GPs of :func:`_small_gp`)
 _EVERY_SMALL_GP = pytest.mark.parametrize("gp,rep,mean", list(itertools.product(
     ["exact", "sparse"], ["absolute", "relative"], ["zero", "linear"])))

@@ -1,5 +1,5 @@
-"""Issue 14, continued: the fuzzing harness in small (hypothesis picks the mutations), what it found, and
-case 19 (the viewer's body meets the arm of data without a pelvis)."""
+"""The fuzzing harness in small (hypothesis picks the mutations), what it found, and the viewer's body meeting the
+arm of data without a pelvis."""
 
 from __future__ import annotations
 

@@ -18,7 +18,7 @@ ROTATE = "rotateArmsBothBackward1Reps"  # the smallest hdm05_more class: 16 clip
 
 
 def test_class_folder_finds_skeletons_in_parent_asf(hdm05_more_dir: Path):
-    # issue 14 case 16: a class folder of AMC files whose ASF files sit in ../asf
+    # a class folder of AMC files whose ASF files sit in ../asf
     clips = load_clips(hdm05_more_dir / ROTATE)
     assert len(clips) == 16
     assert {c.actor for c in clips} == {"bd", "bk", "dg", "mm", "tr"}

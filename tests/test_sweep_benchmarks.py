@@ -1,4 +1,4 @@
-"""The sweep benchmarks (issue 15): each fold or window is one task of the Executor, and the results on a 2-worker
+"""The sweep benchmarks: each fold or window is one task of the Executor, and the results on a 2-worker
 Dask LocalCluster are those of this process, timings and the scheduler entry left out."""
 
 from __future__ import annotations

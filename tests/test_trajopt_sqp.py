@@ -322,7 +322,7 @@ def test_symmetric_band_storage_matches_the_dense_matrix():
     assert B.shape == (2, 4, 4) and B[1, 1, 2] == 2 * M[3, 2] and B[0, 2, 2] == 0.0
 
 
-# ---------------------------------------------------------------- cheaper iterations (issue 12, third pass)
+# ------------------------------------------------------------ cheap iterations: coordinate blocks, variance curvature
 def test_coordinate_blocks_enter_the_band_as_the_dense_hessian():
     rng = np.random.default_rng(7)
     n_past, D, d, w = 3, 6, 4, 3
@@ -381,7 +381,7 @@ def test_the_cheap_paths_change_the_iterations_not_the_optimum(reaches):
         np.testing.assert_allclose(run[name].states, run["plain"].states, atol=1e-6)
     assert run["plain"].n_models == run["plain"].n_iter  # a model at every iterate
     assert run["default"].n_models < run["default"].n_iter  # models kept across short steps
-    assert run["default"].n_iter < run["plain"].n_iter  # measured 15 against 20
+    assert run["default"].n_iter < run["plain"].n_iter  # fewer iterations, the same optimum
 
 
 def test_variance_curvature_makes_a_variance_dominated_solve_converge(reaches):
@@ -391,7 +391,7 @@ def test_variance_curvature_makes_a_variance_dominated_solve_converge(reaches):
     plain = solve_sqp(pb, X0, clock=PhaseClock(), t_start=time.perf_counter(), variance_curvature=0.0, **kw)
     with_it = solve_sqp(pb, X0, clock=PhaseClock(), t_start=time.perf_counter(), **kw)
     assert not plain.success and "did not converge in 100 iterations" in plain.message  # backtracks to 1/4 on
-    assert with_it.success and with_it.message.startswith("converged") and with_it.n_iter < 60  # measured 37
+    assert with_it.success and with_it.message.startswith("converged") and with_it.n_iter < 60
     assert with_it.cost <= plain.cost
 
 

@@ -181,8 +181,8 @@ def test_static_page_renders_human_and_predictions_in_chromium(reaches, tmp_path
     # no legend: its colour swatches must not be what the pixel checks find
     page = tmp_path / "page.html"
     page.write_text(viewer.scene_html(scene, legend=False), encoding="utf-8")
-    # under CPU load headless Chromium sometimes captures before every mesh is drawn (measured: ~395 grey
-    # pixels instead of thousands, on a fully loaded 2-core machine): up to three fresh captures, same checks
+    # under CPU load headless Chromium can capture before every mesh is drawn (a few hundred grey pixels
+    # instead of thousands): up to three fresh captures, same checks
     for attempt in range(3):
         img = _screenshot(page, tmp_path / f"capture{attempt}")
         if (_grey_pixels(img) > 500 and _hue_pixels(img, PREDICTION_COLORS[0]) > 100

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from humanpred import plots
-from humanpred.data.dataset import atomic_write_text
+from humanpred._io import atomic_write_text
 from humanpred.evaluation.report import results_markdown, save_json
 from humanpred.representation import joint_positions
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from humanpred.data.dataset import atomic_write_text
+from humanpred._io import atomic_write_text
 
 
 def results_markdown(results: Mapping[str, Any], unit_scale: float = 1.0, unit: str = "") -> str:

@@ -43,7 +43,7 @@ import meshcat.geometry as mg
 import numpy as np
 from meshcat.animation import Animation
 
-from humanpred.data.dataset import atomic_write_text
+from humanpred._io import atomic_write_text
 from humanpred.errors import InputError
 from humanpred.representation import ARM_JOINTS, joint_positions
 from humanpred.viewer.placement import BODY_ORIGINS, body_offset

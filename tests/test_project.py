@@ -69,6 +69,18 @@ def test_main_api_is_lazy_and_complete():
     assert _python(code) == "ok"
 
 
+def test_a_lazy_face_imports_a_module_on_first_use_and_refuses_unknown_names():
+    code = "\n".join([
+        "import sys, humanpred, humanpred.data as d",
+        "assert 'humanpred.data.loaders.bvh' not in sys.modules",
+        "f = d.load_bvh",
+        "assert 'humanpred.data.loaders.bvh' in sys.modules and vars(d)['load_bvh'] is f",
+        "assert set(d.__all__) <= set(dir(d)) and {'predictors', 'gp', *humanpred.__all__} <= set(dir(humanpred))",
+        "try:", "    d.no_such_name", "except AttributeError as e:", "    print(e)",
+    ])
+    assert _python(code) == "module 'humanpred.data' has no attribute 'no_such_name'"
+
+
 def _python(code: str) -> str:
     """The stripped standard output of ``python -c code`` in a fresh interpreter (asserting it succeeded)."""
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)

@@ -126,11 +126,12 @@ def _imported_modules(path: Path) -> set[str]:
 def test_the_asf_parser_and_the_asf_kinematics_do_not_import_each_other():
     loaders = PACKAGE / "data" / "loaders"
     pair = {"asf_amc": "humanpred.data.loaders.asf_fk", "asf_fk": "humanpred.data.loaders.asf_amc"}
+    hits = {}
     for module, other in pair.items():
         path = loaders / f"{module}.py"
         assert path.is_file(), path
-        hits = [m for m in _imported_modules(path) if m == other or m.startswith(other + ".")]
-        assert not hits, f"{path.relative_to(ROOT)} imports {hits}: move the shared types down a layer"
+        hits[module] = sorted(m for m in _imported_modules(path) if m == other or m.startswith(other + "."))
+    assert not any(hits.values()), f"the ASF modules import each other (move the shared types down a layer): {hits}"
 
 
 def _history_pattern() -> re.Pattern[str]:

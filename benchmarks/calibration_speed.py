@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from humanpred.data.dataset import atomic_write_text
+from humanpred._io import atomic_write_text
 from humanpred.dynamics.calibration_value import Calibration
 from humanpred.dynamics.gp import GPDynamics
 

@@ -47,8 +47,8 @@ from humanpred.kinematics.frame_problem import FrameProblem
 from humanpred.kinematics.ik_result import IKResult
 from humanpred.kinematics.model import LENGTH_JOINTS, HumanModel
 
-__all__ = ["IKResult", "FrameProblem", "choose_free_joints", "fit_ik", "fit_segment_lengths",
-           "segment_lengths_from_distances", "SEGMENTS", "TRUNK_JOINTS", "PELVIS_TRANSLATION", "FIT_IK_EVALUATIONS"]
+__all__ = ["choose_free_joints", "fit_ik", "fit_segment_lengths", "segment_lengths_from_distances", "SEGMENTS",
+           "TRUNK_JOINTS", "PELVIS_TRANSLATION", "FIT_IK_EVALUATIONS"]
 
 PELVIS_TRANSLATION = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 #: :func:`fit_ik`'s default limit of model evaluations per frame.
@@ -188,9 +188,10 @@ def fit_ik(
         weights: optional per-frame-name weights of the position rows (default 1).
         smooth_weight: metres per radian (or per metre) of the pull towards the previous frame.
         max_nfev: evaluation limit per frame.
-        solver: "lm" (default: bounded Levenberg-Marquardt in numpy, :meth:`FrameProblem.solve_lm`) or "scipy"
-            (``scipy.optimize.least_squares``, trust-region reflective: the same minimum, slower on noisy data,
-            whose trust region crawls along the near-redundant trunk directions).
+        solver: "lm" (default: bounded Levenberg-Marquardt in numpy; per-frame time in
+            benchmarks/results/online_latency.json) or "scipy" (``scipy.optimize.least_squares``,
+            trust-region reflective; the same minimum, slower on noisy data because its trust region crawls
+            along the near-redundant trunk directions).
         progress: show a tqdm progress bar.
 
     Returns:

@@ -6,7 +6,7 @@ The windows' trajectory optimisations run on :class:`humanpred.evaluation.parall
 or Dask with ``--scheduler local|ADDRESS``); the results are the same wherever they ran.
 
     python benchmarks/reach_1s.py --data synthetic-reaches|PATH [--train-windows 300] [--jobs 1]
-        [--scheduler ADDRESS|local] [--max-windows N] [--stride 6] [--out benchmarks/results/reach_1s_<data>.json]
+        [--scheduler ADDRESS|local] [--max-test-windows N] [--stride 6] [--out benchmarks/results/reach_1s_<data>.json]
 """
 
 from __future__ import annotations
@@ -35,16 +35,16 @@ def main() -> None:
     ap.add_argument("--data", default="synthetic-reaches")
     ap.add_argument("--train-windows", type=int, default=300)
     ap.add_argument("--gp-iter", type=int, default=200)
-    ap.add_argument("--max-windows", type=int, default=None, help="cap on the study's windows (default all)")
+    ap.add_argument("--max-test-windows", type=int, default=None, help="cap on the study's windows (default all)")
     ap.add_argument("--stride", type=int, default=6, help="frames between window starts (the issue's rule: 6)")
     ap.add_argument("--out", default=None)
     add_scheduler_options(ap)
     args = ap.parse_args()
     spec = resolve_data(args.data)
     label = dataset_label(spec)
-    cfg = ReproduceConfig.preset(train_windows=args.train_windows, gp_max_iter=args.gp_iter, jobs=args.jobs,
-                                 scheduler=args.scheduler, n_long_windows=args.max_windows, long_stride=args.stride,
-                                 progress=False)
+    cfg = ReproduceConfig.sized(train_windows=args.train_windows, gp_max_iter=args.gp_iter, jobs=args.jobs,
+                                scheduler=args.scheduler, n_long_windows=args.max_test_windows, long_stride=args.stride,
+                                progress=False)
     t0 = time.perf_counter()
     reaches = load_reaches(spec, cfg.seed)
     splits = {rep: standard_split(d, cfg.seed) for rep, d in reaches.items()}

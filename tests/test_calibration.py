@@ -241,17 +241,3 @@ def test_goal_informed_view_has_the_full_residual_and_trajopt_uses_it():
     b = from_dynamics("gp_trajopt", full, representation="wrist").predict(trajs[0][:4], 10, goal)
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
 
-
-def test_the_mocap_defaults_of_humanpred_fit():
-    from humanpred.dynamics.defaults import resolve_calibrate, resolve_gp
-
-    assert resolve_gp("auto", "wrist", 5000, 1000) == "sparse" and resolve_gp("auto", "arm", 5000, 1000) == "sparse"
-    assert resolve_gp("auto", "wrist", 800, 1000) == "exact"  # every window fits the exact GP
-    assert resolve_gp("auto", "joint_angles", 5000, 1000) == "exact" and resolve_gp("auto", "state", 9e9, 1) == "exact"
-    assert resolve_gp("sparse", "state", 10, 1000) == "sparse"
-    assert resolve_calibrate("auto", "arm") and not resolve_calibrate("auto", "joint_angles")
-    assert resolve_calibrate(False, "wrist") is False
-    with pytest.raises(InputError, match="gp must be"):
-        resolve_gp("dense", "wrist", 1, 1)
-    with pytest.raises(InputError, match="calibrate must be"):
-        resolve_calibrate("yes", "wrist")

@@ -25,7 +25,7 @@ def test_console_script_runs():
 
 @pytest.mark.slow
 def test_demo_writes_results_and_figure(tmp_path, capsys):
-    rc = main(["demo", "--out", str(tmp_path), "--quiet", "--train-windows", "150", "--test-windows", "6"])
+    rc = main(["demo", "--out", str(tmp_path), "--quiet", "--max-windows", "150", "--test-windows", "6"])
     assert rc == 0
     res = json.loads((tmp_path / "results.json").read_text())
     name = next(k for k in res if k != "config")
@@ -42,7 +42,7 @@ def test_demo_writes_results_and_figure(tmp_path, capsys):
 
 
 def test_demo_on_the_papers_1d_data(tmp_path, capsys):
-    rc = main(["demo", "--data", "synthetic", "--out", str(tmp_path), "--quiet", "--train-windows", "120",
+    rc = main(["demo", "--data", "synthetic", "--out", str(tmp_path), "--quiet", "--max-windows", "120",
                "--test-windows", "20"])
     assert rc == 0
     res = json.loads((tmp_path / "results.json").read_text())
@@ -53,7 +53,7 @@ def test_demo_on_the_papers_1d_data(tmp_path, capsys):
 def test_evaluate_fit_predict(tmp_path, capsys):
     js = tmp_path / "e.json"
     assert main(["evaluate", "--data", "synthetic", "--methods", "vel_pred,gp_multistep", "--horizon", "10",
-                 "--train-windows", "100", "--test-windows", "30", "--json", str(js), "--quiet"]) == 0
+                 "--max-windows", "100", "--test-windows", "30", "--json", str(js), "--quiet"]) == 0
     assert json.loads(js.read_text())["config"]["horizon"] == 10
     model = tmp_path / "m.npz"
     assert main(["fit", "--data", "synthetic", "--out", str(model), "--max-windows", "100", "--quiet",
@@ -86,14 +86,19 @@ def test_fit_with_a_sparse_gp_and_a_prior_mean(tmp_path, capsys):
                  "5", "--out", str(tmp_path / "c.npz"), "--quiet"]) == 0
     c = GPDynamics.load(tmp_path / "c.npz")
     assert c.mean == "constant_velocity" and c.gp == "exact" and not c.calibrate  # 1-D data: the paper's GP
-    # the mocap defaults (--gp auto, --calibrate auto): wrist data with more windows than --max-windows
+    # the default preset (--gp auto, --calibrate auto): wrist data with more windows than presets.SPARSE_ABOVE
     assert main(["fit", "--data", "synthetic-reaches", "--representation", "wrist", "--n-inducing", "30",
-                 "--max-windows", "300", "--max-iter", "5", "--out", str(tmp_path / "k.npz"), "--quiet"]) == 0
+                 "--max-iter", "5", "--out", str(tmp_path / "k.npz"), "--quiet"]) == 0
     assert "calibrated on" in capsys.readouterr().out
     k = GPDynamics.load(tmp_path / "k.npz")
     assert isinstance(k.gp_, SparseTrajectoryGP) and k.n_windows_ > 300
     assert k.calibrate and k.calibration_["n_folds"] >= 2 and 0 <= k.residual_weight_ <= 1
     assert k.calibration_["objective"] == "worst"
+    # --max-windows caps the GP's windows before the exact/sparse switch: 300 windows take the exact GP
+    assert main(["fit", "--data", "synthetic-reaches", "--representation", "wrist", "--no-calibrate", "--max-windows",
+                 "300", "--max-iter", "3", "--out", str(tmp_path / "x.npz"), "--quiet"]) == 0
+    x = GPDynamics.load(tmp_path / "x.npz")
+    assert x.gp == "exact" and x.n_windows_ == 300
     assert main(["fit", "--data", "synthetic", "--n-inducing", "0", "--out", str(tmp_path / "z.npz")]) == 2
     assert "--n-inducing must be >= 1" in capsys.readouterr().err
 
@@ -110,3 +115,52 @@ def test_bad_input_gives_one_line_and_status_2(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_evaluate_model_scores_the_windows_predict_gives(tmp_path, capsys):
+    """evaluate --model: gp_multistep's errors are those of `humanpred predict` on the same windows."""
+    from humanpred.representation import joint_positions
+
+    model = tmp_path / "m.npz"
+    assert main(["fit", "--data", "synthetic-reaches", "--representation", "wrist", "--no-calibrate", "--max-windows",
+                 "200", "--max-iter", "10", "--out", str(model), "--quiet"]) == 0
+    js = tmp_path / "e.json"
+    assert main(["evaluate", "--model", str(model), "--data", "synthetic-reaches", "--methods",
+                 "vel_pred,gp_multistep", "--horizon", "12", "--test-windows", "3", "--json", str(js), "--quiet"]) == 0
+    res = json.loads(js.read_text())
+    config = res["config"]
+    assert config["representation"] == "wrist" and config["history"] == 10 and config["model"] == str(model)
+    assert config["gp_settings"]["preset"] == "default" and config["gp_settings"]["overrides"] == [
+        "max_windows", "calibrate", "gp_options"]
+    errors = []
+    for k, window in enumerate(config["test_windows"]):
+        pred = tmp_path / f"p{k}.npz"
+        assert main(["predict", "--model", str(model), "--data", "synthetic-reaches", "--trajectory",
+                     window["trajectory"], "--at", str(window["frame"]), "--horizon", "12", "--out", str(pred)]) == 0
+        with np.load(pred) as z:
+            truth = joint_positions("wrist", z["truth"])["wrist"]
+            errors.append(np.linalg.norm(z["wrist_position"] - truth, axis=1))
+    scored = res["synthetic-reaches"]["gp_multistep"]["wrist"]["per_step_mean"]
+    np.testing.assert_allclose(scored, np.mean(errors, axis=0), rtol=1e-9, atol=1e-12)
+    assert main(["evaluate", "--model", str(model), "--data", "synthetic-reaches", "--history", "5"]) == 2
+    assert "--history 5 differs from the model's 10" in capsys.readouterr().err
+    assert main(["evaluate", "--model", str(model), "--data", "synthetic-reaches", "--gp", "sparse"]) == 2
+    assert "--gp applies to fitting" in capsys.readouterr().err
+
+
+def test_fit_and_evaluate_build_the_same_gp(tmp_path):
+    """Without --model, evaluate's GP methods get the GP that fit builds from the same training data."""
+    from humanpred.dynamics.gp import GPDynamics
+
+    common = ["--data", "synthetic-reaches", "--representation", "wrist", "--max-iter", "3", "--n-inducing", "20",
+              "--quiet"]
+    model = tmp_path / "m.npz"
+    assert main(["fit", *common, "--out", str(model)]) == 0
+    js = tmp_path / "e.json"
+    assert main(["evaluate", *common, "--test-data", "synthetic-reaches", "--methods", "gp_multistep",
+                 "--horizon", "5", "--test-windows", "2", "--json", str(js)]) == 0
+    fitted = GPDynamics.load(model)
+    evaluated = json.loads(js.read_text())["config"]["gp_settings"]["gp_multistep"]
+    assert evaluated == fitted.extra_["gp_settings"]
+    assert evaluated["gp"] == "sparse" and evaluated["calibrate"] and evaluated["mean"] == "linear"  # the preset
+    assert fitted.gp == "sparse" and fitted.calibrate and fitted.calibration_objective == "worst"

@@ -48,7 +48,7 @@ def test_results_json_layout(quick_run):
     _, res = quick_run
     assert {"fig4_theta", "fig5_training_size", "fig6_arm", "reach_1s", "claims", "config", "figures"} <= set(res)
     assert _finite(res)
-    cfg = ReproduceConfig.preset(quick=True)
+    cfg = ReproduceConfig.sized(quick=True)
     assert res["config"]["seed"] == 3 and res["config"]["quick"] is True and res["config"]["jobs"] == 2
     for exp in ("fig4_theta", "fig5_training_size", "fig6_arm", "reach_1s"):
         assert res[exp]["config"]["seed"] == 3 and res[exp]["config"]["seeds"]["windows"] == 3
@@ -151,7 +151,7 @@ def test_same_reaches_give_same_windows():
 def test_parallel_trajopt_matches_serial():
     data = load_reaches("synthetic-reaches", seed=0)["wrist"]
     train, test, _ = standard_split(data, 0)
-    cfg = ReproduceConfig.preset(quick=True)
+    cfg = ReproduceConfig.sized(quick=True)
     opt = fit_gp_methods(train, 30, cfg)["gp_trajopt"]
     wins = matched_windows({"wrist": test}, 10, 20, 6, seed=1)["wrist"]
     goals = wins.future[:, -1, :]

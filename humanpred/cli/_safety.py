@@ -142,7 +142,3 @@ def check_enough_windows(n_windows: int, history: int, dim: int, allow_few: bool
         raise InputError(msg)
     print(f"WARNING: {msg}", flush=True)
 
-
-def available_windows(trajectories: Sequence[np.ndarray], history: int) -> int:
-    """Number of one-step windows (T past states + 1 next) the trajectories hold."""
-    return int(sum(max(0, len(t) - history) for t in trajectories))

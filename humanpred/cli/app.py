@@ -20,14 +20,15 @@ from humanpred.cli.options import add_scheduler_options
 from humanpred.cli.sources import add_source_arguments, input_paths
 from humanpred.cli.sources import sources as cli_sources
 from humanpred.data.sources import describe_sources
-from humanpred.dynamics.calibration import OBJECTIVES as CALIBRATION_OBJECTIVES
-from humanpred.dynamics.defaults import DEFAULT_CALIBRATION_OBJECTIVE
+from humanpred.dynamics.presets import HISTORY, HORIZON
 from humanpred.errors import HumanPredError, InputError
 
 DEFAULT_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep"
+JOINT_ANGLE_METHODS = "zero_vel,vel_pred,lin_pred,ja_multistep"
 DEMO_METHODS = "zero_vel,vel_pred,lin_pred,ja_multistep,ja_trajopt"
 STATE_SPACE_DEMO_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep,gp_trajopt"
 DEMO_OUTPUTS = ("results.json", "results.md", "per_step_error.png", "prediction.html")
+DEMO_MAX_WINDOWS = 300  # GP training windows of the demo (a fit of seconds)
 
 
 # ---- demo ---------------------------------------------------------------------------------------
@@ -42,7 +43,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     check_seed(args.seed)
-    check_counts(history=args.history, train_windows=args.train_windows, test_windows=args.test_windows)
+    check_counts(history=args.history, max_windows=args.max_windows, test_windows=args.test_windows)
     check_horizon(args.horizon, _methods(args.methods))
     check_outputs({"--out": out}, input_paths(args), folders=["--out"])
     t0 = time.perf_counter()
@@ -52,8 +53,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         args.methods = STATE_SPACE_DEMO_METHODS  # the joint-angle methods need joint-angle data
     methods = _methods(args.methods)
     cfg = ExperimentConfig(
-        horizon=args.horizon, history=args.history, n_test_windows=args.test_windows,
-        max_train_windows=args.train_windows, seed=args.seed,
+        horizon=args.horizon, history=_history(args), n_test_windows=args.test_windows,
+        max_train_windows=args.max_windows, seed=args.seed,
     )
     name = describe_sources(spec) + ("" if data.representation == "state" else f" ({data.representation})")
     fitted: dict = {}
@@ -70,7 +71,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             from humanpred.viewer.from_data import write_demo_page
 
             write_demo_page(test, fitted, batch.stage("prediction.html"), horizon=args.horizon,
-                            history=args.history, seed=args.seed)
+                            history=_history(args), seed=args.seed)
     print(table)
     print(f"wrote {', '.join(map(str, batch.written))}  ({time.perf_counter() - t0:.1f} s)")
     if batch.stale:
@@ -78,34 +79,45 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---- GP settings shared by fit and evaluate -----------------------------------------------------
+def _gp_overrides(args: argparse.Namespace) -> dict:
+    """The GP settings given on the command line (None and ``auto`` leave a setting to ``--preset``)."""
+    given = {k: getattr(args, k) for k in ("window_encoding", "mean", "gp", "max_windows", "n_inducing",
+                                           "calibrate", "calibration_objective")}
+    gp_options = {k: getattr(args, k) for k in ("optimizer", "max_iter") if getattr(args, k) is not None}
+    if gp_options:
+        given["gp_options"] = gp_options
+    return {k: v for k, v in given.items() if v is not None and v != "auto"}
+
+
+def _history(args: argparse.Namespace) -> int:
+    from humanpred.dynamics.presets import HISTORY
+
+    return HISTORY if args.history is None else args.history
+
+
+def _check_rate(what: str, fps: float, reference: str, reference_fps: float) -> None:
+    """A model of one frame rate cannot be scored on data of another."""
+    if abs(fps - reference_fps) > 1e-6:
+        raise InputError(f"{what} is at {fps:g} Hz but {reference} is at {reference_fps:g} Hz: a model of one "
+                         "frame rate cannot be scored on the other; resample one of them (or pass --fps for sources "
+                         "without a stored rate)")
+
+
 # ---- evaluate -----------------------------------------------------------------------------------
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    """Train and score methods (or, with --model, score a saved model) and print the table."""
     from humanpred._io import check_outputs
     from humanpred.cli._safety import check_counts, check_horizon, check_seed
-    from humanpred.data.sources import open_dataset
     from humanpred.evaluation.report import results_markdown, save_json
-    from humanpred.evaluation.runner import ExperimentConfig, run_experiment
 
     check_seed(args.seed)
-    check_counts(history=args.history, train_windows=args.train_windows)
-    methods = _methods(args.methods)
-    check_horizon(args.horizon, methods)
-    check_outputs({"--json": args.json}, input_paths(args))
-    spec, test_spec = cli_sources(args), cli_sources(args, test=True)
-    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed)
-    test = open_dataset(test_spec, args.representation, fps=args.fps, seed=args.seed) if test_spec else None
-    if test is not None and abs(test.fps - data.fps) > 1e-6:
-        raise InputError(f"--test-data {describe_sources(test_spec)} is at {test.fps:g} Hz but --data "
-                         f"{describe_sources(spec)} is at {data.fps:g} Hz: a model of one frame rate "
-                         "cannot be scored on the other; resample one of them (or pass --fps for sources "
-                         "without a stored rate)")
-    cfg = ExperimentConfig(
-        horizon=args.horizon, history=args.history, n_test_windows=args.test_windows,
-        max_train_windows=args.train_windows, seed=args.seed, goal=args.goal, jobs=args.jobs,
-        scheduler=args.scheduler,
-    )
-    results = run_experiment(data, methods, cfg, test_data=test, dataset_name=describe_sources(spec),
-                             progress=not args.quiet)
+    check_counts(history=args.history, max_windows=args.max_windows, max_iter=args.max_iter,
+                 n_inducing=args.n_inducing)
+    methods = _methods(args.methods) if args.methods else None
+    check_horizon(args.horizon, methods or [])
+    check_outputs({"--json": args.json}, [*input_paths(args), *([args.model] if args.model else [])])
+    results = _evaluate_model(args, methods) if args.model else _evaluate_fitted(args, methods)
     print(results_markdown(results))
     if args.json:
         save_json(results, args.json)
@@ -113,15 +125,72 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate_fitted(args: argparse.Namespace, methods: list[str] | None) -> dict:
+    """evaluate without --model: fit every method on the training data (GP methods by --preset) and score it."""
+    from humanpred import predictors
+    from humanpred.data.sources import open_dataset
+    from humanpred.evaluation.runner import ExperimentConfig, run_experiment
+
+    methods = methods or _methods(DEFAULT_METHODS)
+    spec, test_spec = cli_sources(args), cli_sources(args, test=True)
+    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed)
+    test = open_dataset(test_spec, args.representation, fps=args.fps, seed=args.seed) if test_spec else None
+    if test is not None:
+        _check_rate(f"--test-data {describe_sources(test_spec)}", test.fps, f"--data {describe_sources(spec)}",
+                    data.fps)
+    overrides = _gp_overrides(args)
+    cfg = ExperimentConfig(
+        horizon=args.horizon, history=_history(args), n_test_windows=args.test_windows,
+        max_train_windows=args.max_windows, preset=args.preset or "default", seed=args.seed, goal=args.goal,
+        jobs=args.jobs, scheduler=args.scheduler,
+        method_options={m: overrides for m in methods if predictors.get_class(m).uses_gp},
+    )
+    return run_experiment(data, methods, cfg, test_data=test, dataset_name=describe_sources(spec),
+                          progress=not args.quiet)
+
+
+def _evaluate_model(args: argparse.Namespace, methods: list[str] | None) -> dict:
+    """evaluate --model: score the saved model's GP methods beside the analytic baselines on the test side of
+    --data (or on --test-data), with T, the representation and the rate of the model."""
+    from humanpred.data.sources import open_dataset
+    from humanpred.dynamics.gp import GPDynamics
+    from humanpred.evaluation.runner import ExperimentConfig, score_model, standard_split
+
+    given = [f"--{k.replace('_', '-')}" for k in _gp_overrides(args)] + (["--preset"] if args.preset else [])
+    if given:
+        raise InputError(f"--model scores the saved model as it was fitted; {', '.join(given)} applies to fitting "
+                         "(drop it, or evaluate without --model)")
+    dyn = GPDynamics.load(args.model)
+    rep = dyn.extra_.get("representation", "state")
+    for flag, value, model_value in (("--representation", args.representation, rep),
+                                     ("--history", args.history, dyn.history)):
+        if value is not None and value != model_value:
+            raise InputError(f"{flag} {value} differs from the model's {model_value} ({args.model}); drop {flag}")
+    test_spec = cli_sources(args, test=True)
+    if test_spec is not None:
+        test, split, name = (open_dataset(test_spec, rep, fps=args.fps, seed=args.seed), {"kind": "given"},
+                             describe_sources(test_spec))
+    else:
+        spec = cli_sources(args)
+        _, test, split = standard_split(open_dataset(spec, rep, fps=args.fps, seed=args.seed), args.seed)
+        name = describe_sources(spec)
+    if dyn.extra_.get("fps"):
+        _check_rate(f"the test data {name}", test.fps, f"the model {args.model}", float(dyn.extra_["fps"]))
+    methods = methods or _methods(JOINT_ANGLE_METHODS if rep == "joint_angles" else DEFAULT_METHODS)
+    cfg = ExperimentConfig(horizon=args.horizon, history=dyn.history, n_test_windows=args.test_windows,
+                           seed=args.seed, goal=args.goal, jobs=args.jobs, scheduler=args.scheduler)
+    results = score_model(dyn, test, methods, cfg, dataset_name=name, progress=not args.quiet, split=split)
+    results["config"].update(model=str(args.model), gp_settings=dyn.extra_.get("gp_settings"))
+    return results
+
+
 # ---- fit ----------------------------------------------------------------------------------------
 def cmd_fit(args: argparse.Namespace) -> int:
+    """Fit GP dynamics by --preset (and the settings given) on the data and save the model."""
     from humanpred._io import check_outputs
-    from humanpred.cli._safety import available_windows, check_counts, check_enough_windows, check_seed
+    from humanpred.cli._safety import check_counts, check_enough_windows, check_seed
     from humanpred.data.sources import open_dataset
-    from humanpred.dynamics.defaults import resolve_calibrate, resolve_gp
-    from humanpred.dynamics.encoding import resolve_window_encoding
-    from humanpred.dynamics.gp import GPDynamics
-    from humanpred.dynamics.means import resolve_prior_mean
+    from humanpred.dynamics.presets import resolve_preset, training_windows
     from humanpred.online.endpoint import fit_on_reaches
 
     check_seed(args.seed)
@@ -135,22 +204,15 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
         data, _, split = standard_split(data, args.seed)
         print(f"fitting on the training side of the standard split (held out: {', '.join(map(str, split['test']))})")
-    gp_options = {"optimizer": args.optimizer, "max_iter": args.max_iter, "verbose": not args.quiet}
-    if getattr(args, "old_window_encoding", None) is not None:
-        print("note: --gp-representation is deprecated, use --window-encoding", file=sys.stderr)
-        args.window_encoding = args.old_window_encoding
-    gp_rep = resolve_window_encoding(args.window_encoding, data.representation)
-    mean = resolve_prior_mean(args.mean, data.representation, args.history)
-    available = available_windows(data.trajectories, args.history)
-    gp_kind = resolve_gp(args.gp, data.representation, available, args.max_windows)
-    calibrate = resolve_calibrate(args.calibrate, data.representation)
-    dyn = GPDynamics(history=args.history, window_encoding=gp_rep, max_windows=args.max_windows, seed=args.seed,
-                     gp_options=gp_options, mean=mean, gp=gp_kind, n_inducing=args.n_inducing,
-                     calibrate=calibrate, calibration_objective=args.calibration_objective)
-    n_windows = available if gp_kind == "sparse" else min(available, args.max_windows)
-    check_enough_windows(n_windows, args.history, data.dim, allow_few=args.allow_few_windows)
+    history = _history(args)
+    available = training_windows(data, history)
+    settings = resolve_preset(args.preset or "default", data.representation, available, history,
+                              **_gp_overrides(args))
+    dyn = settings.build(args.seed, verbose=not args.quiet)
+    n_windows = available if settings.gp == "sparse" else min(available, settings.max_windows)
+    check_enough_windows(n_windows, history, data.dim, allow_few=args.allow_few_windows)
     t0 = time.perf_counter()
-    dyn.fit(data.trajectories, groups=data.classes)  # groups: used by --calibrate only
+    dyn.fit(data.trajectories, groups=data.classes)  # groups: the held-out folds of calibration
     fit_s = time.perf_counter() - t0
     extra = {
         "representation": data.representation,
@@ -159,33 +221,13 @@ def cmd_fit(args: argparse.Namespace) -> int:
         "data": describe_sources(spec),
         "n_trajectories": len(data),
         "fit_time_s": fit_s,
+        "gp_settings": settings.to_dict(),
     }
     endpoint = fit_on_reaches(data)  # for goal inference by humanpred stream; None unless reaches with goals
     if endpoint is not None:
         extra["goal_endpoint_model"] = endpoint.to_dict()
     dyn.save(args.out, extra=extra)
-    gp = dyn.gp_
-    info = getattr(gp, "fit_info_", {}) or {}
-    theta = np.asarray(gp.theta)
-    top = np.argsort((theta[:-1] if dyn.window_encoding == "relative" else theta).sum(axis=0))[::-1][:5]
-    kind = f"sparse GP, M={args.n_inducing}" if gp_kind == "sparse" else "exact GP"
-    print(f"fitted GP dynamics on {dyn.n_windows_} windows (T={dyn.history}, d={dyn.dim_}, "
-          f"{data.representation}, {dyn.window_encoding}, {kind}, prior mean {mean}) in {fit_s:.1f} s")
-    if info:
-        what = "evidence lower bound" if gp_kind == "sparse" else "log marginal likelihood"
-        key = "bound" if gp_kind == "sparse" else "lml"
-        print(f"{what} {info.get(key + '_initial', float('nan')):.1f} -> "
-              f"{info.get(key + '_final', float('nan')):.1f} ({info.get('n_iter', '?')} iterations, "
-              f"success={info.get('success')})")
-    print(f"alpha1={gp.alpha1:.4g} alpha2={gp.alpha2:.4g} beta={gp.beta:.4g}")
-    if dyn.calibrate:
-        print(f"calibrated on {dyn.calibration_['n_folds']} held-out folds ({args.calibration_objective}): residual "
-              f"weight {dyn.residual_weight_:.2f}, variance scale {dyn.variance_scale_:.3g} x (speed / "
-              f"{dyn.variance_speed_ref_:.3g})^{dyn.variance_speed_power_:g}")
-    rows = theta[:-1] if dyn.window_encoding == "relative" else theta  # relative: the newest row is always 0
-    print("Theta: largest total weight on " + ", ".join(f"{data.state_names[j]} ({rows[:, j].sum():.3g})" for j in top)
-          + f"; the newest {'informative ' if dyn.window_encoding == 'relative' else ''}frame holds "
-          f"{rows[-1].sum() / rows.sum():.0%} of the total")
+    _print_fit(dyn, settings, data, fit_s)
     if endpoint is not None:
         print(f"endpoint model for goal inference (humanpred stream): {endpoint.n_samples_} frames of "
               f"{len(data)} reaches, residual {endpoint.rms_m_:.3f} m RMS")
@@ -193,11 +235,147 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_fit(dyn, settings, data, fit_s: float) -> None:  # noqa: ANN001 - GPDynamics, GPSettings, Dataset
+    """What fit learned: the windows, the GP's optimisation, its hyperparameters, the calibration, Theta."""
+    gp = dyn.gp_
+    info = getattr(gp, "fit_info_", {}) or {}
+    theta = np.asarray(gp.theta)
+    kind = f"sparse GP, M={settings.n_inducing}" if settings.gp == "sparse" else "exact GP"
+    print(f"fitted GP dynamics ({settings.preset} preset) on {dyn.n_windows_} windows (T={dyn.history}, "
+          f"d={dyn.dim_}, {data.representation}, {dyn.window_encoding}, {kind}, prior mean {settings.mean}) "
+          f"in {fit_s:.1f} s")
+    if info:
+        what = "evidence lower bound" if settings.gp == "sparse" else "log marginal likelihood"
+        key = "bound" if settings.gp == "sparse" else "lml"
+        print(f"{what} {info.get(key + '_initial', float('nan')):.1f} -> "
+              f"{info.get(key + '_final', float('nan')):.1f} ({info.get('n_iter', '?')} iterations, "
+              f"success={info.get('success')})")
+    print(f"alpha1={gp.alpha1:.4g} alpha2={gp.alpha2:.4g} beta={gp.beta:.4g}")
+    if dyn.calibrate:
+        print(f"calibrated on {dyn.calibration_['n_folds']} held-out folds ({settings.calibration_objective}): "
+              f"residual weight {dyn.residual_weight_:.2f}, variance scale {dyn.variance_scale_:.3g} x (speed / "
+              f"{dyn.variance_speed_ref_:.3g})^{dyn.variance_speed_power_:g}")
+    rows = theta[:-1] if dyn.window_encoding == "relative" else theta  # relative: the newest row is always 0
+    top = np.argsort(rows.sum(axis=0))[::-1][:5]
+    print("Theta: largest total weight on " + ", ".join(f"{data.state_names[j]} ({rows[:, j].sum():.3g})" for j in top)
+          + f"; the newest {'informative ' if dyn.window_encoding == 'relative' else ''}frame holds "
+          f"{rows[-1].sum() / rows.sum():.0%} of the total")
+
+
 # ---- parser -------------------------------------------------------------------------------------
-def build_parser() -> argparse.ArgumentParser:
-    from humanpred.dynamics.means import PRIOR_MEANS
-    from humanpred.evaluation.runner import GOAL_MODES
+def _add_common(p: argparse.ArgumentParser, data_default: str | None = None, test: bool = False) -> None:
+    """The data options of demo, evaluate and fit."""
     from humanpred.representation import MOCAP_REPRESENTATIONS
+
+    add_source_arguments(p, data_default, test=test)
+    p.add_argument("--representation", default=None, choices=MOCAP_REPRESENTATIONS,
+                   help="state representation of mocap data (default joint_angles; ignored for synthetic)")
+    p.add_argument("--fps", type=float, default=None, help="frame rate (Hz) for sources without one (text)")
+    p.add_argument("--history", type=int, default=None, help=f"T, past states per window (default {HISTORY})")
+    p.add_argument("--seed", type=int, default=0, help="seed of data generation, window draws, splits")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _add_gp_options(p: argparse.ArgumentParser) -> None:
+    """The GP settings of fit and evaluate: --preset and what overrides it."""
+    from humanpred.dynamics.calibration import OBJECTIVES
+    from humanpred.dynamics.means import PRIOR_MEANS
+    from humanpred.dynamics.presets import CALIBRATION_OBJECTIVE, MAX_WINDOWS, N_INDUCING, PRESETS, SPARSE_ABOVE
+
+    p.add_argument("--preset", default=None, choices=PRESETS,
+                   help="the GP's settings: 'default' (the default: for wrist and arm data relative windows, the "
+                   "linear prior, calibrated, the sparse GP above the --gp threshold) or 'paper' (the paper's GP: "
+                   "absolute windows, zero mean, exact GP, no calibration); the options below override it")
+    p.add_argument("--max-windows", type=int, default=None,
+                   help=f"GP training windows, a seeded draw (default {MAX_WINDOWS}); the sparse GP takes all")
+    p.add_argument("--window-encoding", default="auto", choices=["auto", "absolute", "relative"],
+                   help="GP inputs absolute (the paper) or relative to the last state; auto: the preset's "
+                   "(default: absolute for the 1-D synthetic data, relative for mocap)")
+    p.add_argument("--mean", default="auto", choices=["auto", *PRIOR_MEANS],
+                   help="prior mean the GP models the residual of; auto: the preset's (default: linear for the wrist "
+                   "and arm representations, zero otherwise)")
+    p.add_argument("--gp", default="auto", choices=["auto", "exact", "sparse"],
+                   help="exact or sparse (variational inducing points, on all windows); auto: the preset's (default: "
+                   f"sparse for wrist and arm data when the GP would get more than {SPARSE_ABOVE} windows)")
+    p.add_argument("--n-inducing", type=int, default=None,
+                   help=f"inducing windows of the sparse GP (default {N_INDUCING})")
+    p.add_argument("--calibrate", dest="calibrate", action="store_const", const=True, default=None,
+                   help="choose the GP residual's weight, the variance scale and the linear prior's ridge penalty by "
+                   "cross-validation over held-out motion classes of the data (one class: held-out trajectories); "
+                   "default: the preset's (default: on for wrist and arm data)")
+    p.add_argument("--no-calibrate", dest="calibrate", action="store_const", const=False,
+                   help="do not calibrate (the paper's GP)")
+    p.add_argument("--calibration-objective", default=None, choices=list(OBJECTIVES),
+                   help="--calibrate's objective over held-out folds, on the ratio of the D = 30 rollout error to "
+                   f"constant velocity (default {CALIBRATION_OBJECTIVE}): 'worst' the worst fold's, 'mean' the mean, "
+                   "'guarded' the mean among the choices whose worst fold is no worse than constant velocity")
+    p.add_argument("--optimizer", default=None, choices=["cg", "lbfgsb"],
+                   help="hyperparameter optimiser (default: the GP's own, cg exact, lbfgsb sparse)")
+    p.add_argument("--max-iter", type=int, default=None, help="optimiser iterations (default: the GP's own, 200)")
+
+
+def _add_demo(sub: argparse._SubParsersAction) -> None:
+    p = _add(sub, "demo", "Fit on built-in data, evaluate the predictors, write results, a figure and a page.",
+             "humanpred demo --out demo_out\n  humanpred demo --data synthetic --methods vel_pred,lin_pred,"
+             "gp_multistep,gp_trajopt   # the paper's 1-D data")
+    _add_common(p, "synthetic-reaches")
+    p.set_defaults(representation="joint_angles")
+    p.add_argument("--out", default="humanpred_demo", help="output folder (default humanpred_demo)")
+    p.add_argument("--methods", default=DEMO_METHODS, help=f"comma-separated (default {DEMO_METHODS})")
+    p.add_argument("--horizon", type=int, default=HORIZON, help=f"D, predicted steps (default {HORIZON})")
+    p.add_argument("--max-windows", type=int, default=DEMO_MAX_WINDOWS,
+                   help=f"GP training windows (default {DEMO_MAX_WINDOWS})")
+    p.add_argument("--test-windows", type=int, default=24,
+                   help="test windows (default 24; ja_trajopt takes ~1-2 s each)")
+    p.add_argument("--no-page", action="store_true", help="do not write the browser page (prediction.html)")
+    p.set_defaults(func=cmd_demo)
+
+
+def _add_evaluate(sub: argparse._SubParsersAction) -> None:
+    from humanpred.evaluation.runner import GOAL_MODES
+
+    p = _add(sub, "evaluate", "Evaluate methods: per-step error, mean and SEM over test windows.",
+             "humanpred evaluate --data synthetic --methods vel_pred,gp_multistep --horizon 30 --json res.json\n"
+             "  humanpred evaluate --data synthetic-reaches --representation wrist --methods lin_pred,gp_trajopt "
+             "--scheduler local --jobs 2\n"
+             "  humanpred evaluate --model model.npz --data synthetic-reaches   # score a saved model")
+    _add_common(p, test=True)
+    p.add_argument("--model", default=None,
+                   help="score this model (written by `humanpred fit`) on the test side of --data (or on --test-data): "
+                   "its GP methods beside the analytic baselines, with its T, representation and rate")
+    p.add_argument("--methods", default=None, help=f"comma-separated (default {DEFAULT_METHODS}; with a joint-angle "
+                   f"--model {JOINT_ANGLE_METHODS})")
+    p.add_argument("--horizon", type=int, default=HORIZON, help=f"D, predicted steps (default {HORIZON})")
+    p.add_argument("--test-windows", type=int, default=200, help="test windows; 0 = all (default 200)")
+    p.add_argument("--goal", default="last_step", choices=GOAL_MODES,
+                   help="goal of goal-informed methods (default: the true state at the last step)")
+    p.add_argument("--json", default=None, help="write results JSON here")
+    _add_gp_options(p)
+    add_scheduler_options(p)
+    p.set_defaults(func=cmd_evaluate)
+
+
+def _add_fit(sub: argparse._SubParsersAction) -> None:
+    p = _add(sub, "fit", "Fit GP dynamics on data and save the model (npz + JSON, no pickle).",
+             "humanpred fit --data synthetic-reaches --representation joint_angles --out model.npz")
+    _add_common(p)
+    p.add_argument("--out", required=True, help="model file to write (.npz)")
+    p.add_argument("--train-only", action="store_true",
+                   help="fit on the training side of the data's standard split (HDM05: actors bd, bk, dg), so "
+                   "that its test side stays unseen")
+    _add_gp_options(p)
+    p.add_argument("--allow-few-windows", action="store_true",
+                   help="fit even on fewer windows than the GP has inputs (T x d); warns instead of refusing")
+    p.set_defaults(func=cmd_fit)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``humanpred`` parser with every subcommand."""
+    from humanpred.cli.data import add_parser as add_data
+    from humanpred.cli.predict import add_parser as add_predict
+    from humanpred.cli.reproduce import add_parser as add_reproduce
+    from humanpred.cli.stream import add_parser as add_stream
+    from humanpred.cli.view import add_parser as add_view
 
     parser = argparse.ArgumentParser(
         prog="humanpred",
@@ -207,94 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"humanpred {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    def common(p: argparse.ArgumentParser, data_default: str | None = None, test: bool = False) -> None:
-        add_source_arguments(p, data_default, test=test)
-        p.add_argument("--representation", default=None, choices=MOCAP_REPRESENTATIONS,
-                       help="state representation of mocap data (default joint_angles; ignored for synthetic)")
-        p.add_argument("--fps", type=float, default=None, help="frame rate (Hz) for sources without one (text)")
-        p.add_argument("--history", type=int, default=10, help="T, past states per window (default 10)")
-        p.add_argument("--seed", type=int, default=0, help="seed of data generation, window draws, splits")
-        p.add_argument("--quiet", action="store_true", help="no progress bars")
-
-    p = _add(sub, "demo", "Fit on built-in data, evaluate the predictors, write results, a figure and a page.",
-             "humanpred demo --out demo_out\n  humanpred demo --data synthetic --methods vel_pred,lin_pred,"
-             "gp_multistep,gp_trajopt   # the paper's 1-D data")
-    common(p, "synthetic-reaches")
-    p.set_defaults(representation="joint_angles")
-    p.add_argument("--out", default="humanpred_demo", help="output folder (default humanpred_demo)")
-    p.add_argument("--methods", default=DEMO_METHODS, help=f"comma-separated (default {DEMO_METHODS})")
-    p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
-    p.add_argument("--train-windows", type=int, default=300, help="GP training windows (default 300)")
-    p.add_argument("--test-windows", type=int, default=24,
-                   help="test windows (default 24; ja_trajopt takes ~1-2 s each)")
-    p.add_argument("--no-page", action="store_true", help="do not write the browser page (prediction.html)")
-    p.set_defaults(func=cmd_demo)
-
-    p = _add(sub, "evaluate", "Evaluate methods: per-step error, mean and SEM over test windows.",
-             "humanpred evaluate --data synthetic --methods vel_pred,gp_multistep --horizon 30 --json res.json\n"
-             "  humanpred evaluate --data synthetic-reaches --representation wrist --methods lin_pred,gp_trajopt "
-             "--scheduler local --jobs 2")
-    common(p, test=True)
-    p.add_argument("--methods", default=DEFAULT_METHODS, help=f"comma-separated (default {DEFAULT_METHODS})")
-    p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
-    p.add_argument("--train-windows", type=int, default=500, help="GP training windows (default 500)")
-    p.add_argument("--test-windows", type=int, default=200, help="test windows; 0 = all (default 200)")
-    p.add_argument("--goal", default="last_step", choices=GOAL_MODES,
-                   help="goal of goal-informed methods (default: the true state at the last step)")
-    p.add_argument("--json", default=None, help="write results JSON here")
-    add_scheduler_options(p)
-    p.set_defaults(func=cmd_evaluate)
-
-    p = _add(sub, "fit", "Fit GP dynamics on data and save the model (npz + JSON, no pickle).",
-             "humanpred fit --data synthetic-reaches --representation joint_angles --out model.npz")
-    common(p)
-    p.add_argument("--out", required=True, help="model file to write (.npz)")
-    p.add_argument("--max-windows", type=int, default=1000,
-                   help="exact-GP training windows (default 1000); the sparse GP and the linear prior use all")
-    p.add_argument("--train-only", action="store_true",
-                   help="fit on the training side of the data's standard split (HDM05: actors bd, bk, dg), so "
-                   "that its test side stays unseen")
-    p.add_argument("--window-encoding", default="auto", choices=["auto", "absolute", "relative"],
-                   help="GP inputs absolute (the paper) or relative to the last state; auto (default): absolute "
-                   "for the 1-D synthetic data, relative for mocap (each wins there)")
-    p.add_argument("--gp-representation", dest="old_window_encoding", default=None,
-                   choices=["auto", "absolute", "relative"], help=argparse.SUPPRESS)  # deprecated name
-    p.add_argument("--mean", default="auto", choices=["auto", *PRIOR_MEANS],
-                   help="prior mean the GP models the residual of; auto (default): linear for the wrist and arm "
-                   "representations, zero (the paper) otherwise")
-    p.add_argument("--gp", default="auto", choices=["auto", "exact", "sparse"],
-                   help="exact or sparse (variational inducing points, on all windows); auto (default): sparse for "
-                   "wrist and arm data with more windows than --max-windows, exact otherwise")
-    p.add_argument("--n-inducing", type=int, default=500, help="inducing windows of --gp sparse (default 500)")
-    p.add_argument("--calibrate", dest="calibrate", action="store_const", const=True, default="auto",
-                   help="choose the GP residual's weight, the variance scale and the linear prior's ridge penalty by "
-                   "cross-validation over held-out motion classes of the data (one class: held-out trajectories); "
-                   "default: on for wrist and arm data, off otherwise")
-    p.add_argument("--no-calibrate", dest="calibrate", action="store_const", const=False,
-                   help="do not calibrate (the paper's GP)")
-    p.add_argument("--calibration-objective", default=DEFAULT_CALIBRATION_OBJECTIVE,
-                   choices=list(CALIBRATION_OBJECTIVES),
-                   help="--calibrate's objective over held-out folds, on the ratio of the D = 30 rollout error to "
-                   "constant velocity: 'worst' (default) the worst fold's, 'mean' the mean, 'guarded' the mean among "
-                   "the choices whose worst fold is no worse than constant velocity")
-    p.add_argument("--optimizer", default="cg", choices=["cg", "lbfgsb"], help="hyperparameter optimiser")
-    p.add_argument("--max-iter", type=int, default=200, help="optimiser iterations (default 200)")
-    p.add_argument("--allow-few-windows", action="store_true",
-                   help="fit even on fewer windows than the GP has inputs (T x d); warns instead of refusing")
-    p.set_defaults(func=cmd_fit)
-
-    from humanpred.cli.data import add_parser as add_data
-    from humanpred.cli.predict import add_parser as add_predict
-    from humanpred.cli.reproduce import add_parser as add_reproduce
-    from humanpred.cli.stream import add_parser as add_stream
-    from humanpred.cli.view import add_parser as add_view
-
-    add_predict(sub)
-    add_reproduce(sub)
-    add_view(sub)
-    add_data(sub)
-    add_stream(sub)
+    for add in (_add_demo, _add_evaluate, _add_fit, add_predict, add_reproduce, add_view, add_data, add_stream):
+        add(sub)
     return parser
 
 

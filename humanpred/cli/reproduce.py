@@ -15,12 +15,14 @@ from pathlib import Path
 
 from humanpred.cli.options import add_scheduler_options
 from humanpred.cli.sources import AppendSource
+from humanpred.dynamics.presets import PRESETS
 from humanpred.errors import InputError
 
 EPILOG = """example:
   humanpred reproduce --quick --data synthetic-reaches --out repro_quick
   humanpred reproduce --data hdm05 --out repro_hdm05 --jobs 2      # the full run (~20 min on 2 cores)
   humanpred reproduce --data hdm05 --out repro_hdm05 --scheduler tcp://10.0.0.5:8786   # on a Dask cluster
+  humanpred reproduce --data hdm05 --out repro_paper --preset paper   # the paper's GP (absolute windows, zero mean)
 
 --data hdm05 is the HDM05 grabHighR folder under $HUMANPRED_DATA (default ../shared/data); the standard
 split trains on actors bd, bk, dg and tests on mm, tr. Fig. 5 also runs on the paper's 1-D synthetic data.
@@ -36,6 +38,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true",
                    help="tiny sizes and few windows (under a minute; for tests and CI), not the paper's numbers")
+    p.add_argument("--preset", default="default", choices=PRESETS,
+                   help="the GP methods' preset: 'default' (relative windows; the linear prior for wrist and arm) or "
+                   "'paper' (the paper's GP: absolute windows, zero mean); both fit the exact GP on each training "
+                   "size, uncalibrated (default: %(default)s)")
     p.add_argument("--data", action=AppendSource, default="synthetic-reaches", metavar="PATH",
                    help="synthetic-reaches | hdm05 | PATH of reaching data (default: %(default)s); repeatable")
     p.add_argument("--clips", action="append", default=None, metavar="PATH",
@@ -72,8 +78,8 @@ def run(args: argparse.Namespace) -> int:
     check_seed(args.seed)
     inputs = args.data if isinstance(args.data, list) else [args.data]
     check_outputs({"--out": args.out}, [*inputs, *(args.clips or [])], folders=["--out"])
-    cfg = ReproduceConfig.preset(quick=args.quick, seed=args.seed, jobs=args.jobs, scheduler=args.scheduler,
-                                 progress=not args.quiet)
+    cfg = ReproduceConfig.sized(quick=args.quick, preset=args.preset, seed=args.seed, jobs=args.jobs,
+                                scheduler=args.scheduler, progress=not args.quiet)
     t0 = time.perf_counter()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

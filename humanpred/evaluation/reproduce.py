@@ -35,38 +35,37 @@ from tqdm.auto import tqdm
 from humanpred import predictors
 from humanpred.data.dataset import Dataset
 from humanpred.data.windows import Windows
-from humanpred.errors import InputError
+from humanpred.dynamics.presets import HISTORY, HORIZON, PRESETS
+from humanpred.errors import InputError, UnknownNameError
 from humanpred.evaluation.long_reach import LONG_STRIDE, onset_windows, per_clip_summary, whole_test_clips
-from humanpred.evaluation.metrics import DIVERGED  # noqa: F401  (its old home)
+from humanpred.evaluation.metrics import per_step_distance
 from humanpred.evaluation.parallel import Executor, active, check_scheduler
-from humanpred.evaluation.runner import (  # noqa: F401  (matched_windows: its old home)
-    fit_methods,
-    matched_windows,
-    per_step_distance,
-    score_predictors,
-    standard_split,
-    summarize,
-    window_goals,
-)
+from humanpred.evaluation.runner import fit_methods, gp_settings_entry, score_predictors, standard_split
 from humanpred.evaluation.runner import predict_windows as runner_predict_windows
 from humanpred.representation import MOCAP_REPRESENTATIONS as REACH_REPRESENTATIONS
 from humanpred.representation import goal_of, joint_positions
 
 #: the paper's 1 s study (Humanoids 2018, Sec. V): wrist error mean and SD in metres
 PAPER_1S = {"ja_trajopt": {"mean": 0.078, "sd": 0.061}, "lin_pred": {"mean": 0.087, "sd": 0.045}}
+#: What every preset's GP gets in these experiments: Fig. 5 sweeps the exact GP's training size, and the
+#: paper's experiments have no calibration.
+GP_OVERRIDES = {"gp": "exact", "calibrate": False}
 
 
 @dataclass
 class ReproduceConfig:
-    """Sizes of the experiments. :meth:`preset` gives the full run or ``quick`` (tests, CI, ~1 minute).
+    """Sizes of the experiments. :meth:`sized` gives the full run or ``quick`` (tests, CI, ~1 minute).
 
     Attributes:
+        quick: the smoke run's sizes (:meth:`sized`).
+        preset: the GP preset of the GP methods (:mod:`humanpred.dynamics.presets`): ``"default"`` (its window
+            encoding and prior mean) or ``"paper"`` (the paper's GP); either way the training-size
+            experiments fit the exact GP on their windows, uncalibrated (:data:`GP_OVERRIDES`).
         history, horizon, long_horizon: T, D of Fig. 5-6 and D of the 1 s study (frames).
         sizes: GP training sizes (windows) of the Fig. 5 sweep.
         train_windows: GP training windows of Fig. 4, 6 and the 1 s study.
         n_test_windows, n_long_windows: test windows (seeded draw) of Fig. 5-6 and of the 1 s study.
-        long_stride: frames between the 1 s study's window starts (issue 12: 6; HDM05 grabHighR's 11 test clips
-            then hold only 12 windows, so benchmarks/reach_1s.py takes --stride for more).
+        long_stride: frames between the 1 s study's window starts (benchmarks/reach_1s.py takes --stride).
         n_examples: Fig. 7-style example plots.
         gp_max_iter: marginal-likelihood optimiser iterations of each GP fit.
         trajopt_max_iter, long_trajopt_max_iter: SLSQP iterations per window (D = horizon, long_horizon).
@@ -80,8 +79,9 @@ class ReproduceConfig:
     """
 
     quick: bool = False
-    history: int = 10
-    horizon: int = 30
+    preset: str = "default"
+    history: int = HISTORY
+    horizon: int = HORIZON
     long_horizon: int = 120
     sizes: tuple[int, ...] = (25, 50, 100, 200, 400)
     train_windows: int = 300
@@ -102,7 +102,7 @@ class ReproduceConfig:
     skip: dict[str, str] = field(default_factory=dict)
 
     @classmethod
-    def preset(cls, quick: bool = False, **overrides: Any) -> ReproduceConfig:
+    def sized(cls, quick: bool = False, **overrides: Any) -> ReproduceConfig:
         """The full run, or with ``quick`` a smoke run of well under a minute (tiny sizes, few windows, short
         solves, and a 1/3 s instead of a 1 s horizon for the long-reach study: SLSQP on 120 states is slow)."""
         if quick:
@@ -118,6 +118,8 @@ class ReproduceConfig:
     def __post_init__(self) -> None:
         if self.jobs < 1:
             raise InputError(f"jobs must be >= 1, got {self.jobs}")
+        if self.preset not in PRESETS:
+            raise UnknownNameError("preset", str(self.preset), PRESETS)
         if not self.sizes or min(self.sizes) < 2:
             raise InputError(f"sizes must be training window counts >= 2, got {self.sizes}")
         self.sizes = tuple(int(s) for s in self.sizes)
@@ -170,10 +172,10 @@ def fit_gp_methods(train: Dataset, size: int, cfg: ReproduceConfig, long: bool =
     """gp_multistep and gp_trajopt (ja_* for joint angles) sharing one GP fitted on ``size`` windows."""
     names = ["ja_multistep", "ja_trajopt"] if train.representation == "joint_angles" else ["gp_multistep",
                                                                                            "gp_trajopt"]
-    gp = {"gp_options": {"max_iter": cfg.gp_max_iter}}
+    gp = {"gp_options": {"max_iter": cfg.gp_max_iter}, **GP_OVERRIDES}
     max_iter = cfg.long_trajopt_max_iter if long else cfg.trajopt_max_iter
     options = {names[0]: gp, names[1]: {**gp, "max_iter": max_iter}}
-    return fit_methods(train, names, cfg.history, size, cfg.seed, options)
+    return fit_methods(train, names, cfg.history, size, cfg.seed, options, preset=cfg.preset)
 
 
 def fit_simple(train: Dataset, names: list[str], cfg: ReproduceConfig) -> dict[str, Any]:
@@ -229,23 +231,25 @@ def training_size_experiment(data: Dataset, label: str, cfg: ReproduceConfig) ->
 def arm_experiment(reaches: Mapping[str, Dataset], cfg: ReproduceConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """Fig. 6 (all seven methods, per joint) and the fitted joint-angle methods (for Fig. 4 and the 1 s study).
 
-    Returns: (results {method: entry} plus "_split", {"ja": {ja_multistep, ja_trajopt}, "train": ..., "test": ...}).
+    Returns: (results {method: entry}, {"gp": {gp_multistep, gp_trajopt}, "ja": {ja_multistep, ja_trajopt},
+    "tests": ..., "split": ..., "train": ..., "detail": ...}).
     """
     splits = {rep: standard_split(d, cfg.seed) for rep, d in reaches.items()}
     tests = {rep: s[1] for rep, s in splits.items()}
     methods = fit_simple(splits["arm"][0], ["vel_pred", "lin_pred", "lstm"], cfg)
-    methods.update(fit_gp_methods(splits["arm"][0], cfg.train_windows, cfg))
+    gp = fit_gp_methods(splits["arm"][0], cfg.train_windows, cfg)
     ja = fit_gp_methods(splits["joint_angles"][0], cfg.train_windows, cfg)
+    methods.update(gp)
     methods.update(ja)
     res, detail = score_methods(methods, tests, "arm", cfg.horizon, cfg.n_test_windows, "last_step", cfg,
                                 desc="fig6: methods")
-    return res, {"ja": ja, "tests": tests, "split": splits["arm"][2], "train": {r: s[0] for r, s in splits.items()},
-                 "detail": detail}
+    return res, {"gp": gp, "ja": ja, "tests": tests, "split": splits["arm"][2],
+                 "train": {r: s[0] for r, s in splits.items()}, "detail": detail}
 
 
 def long_reach_experiment(ja: Mapping[str, Any], tests: Mapping[str, Dataset], cfg: ReproduceConfig
                           ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The 1 s study (issue 12): on whole test clips, windows from the reach onset every cfg.long_stride frames to
+    """The 1 s study: on whole test clips, windows from the reach onset every cfg.long_stride frames to
     the middle of the reach, D = long_horizon, goal = the true wrist D frames later (the hand may then rest
     on the shelf); joint-angle methods vs lin_pred (joint angles, the wrist tracks the straight line by IK)
     and vel_pred, scored on the wrist, elbow and shoulder, errors averaged per clip first."""
@@ -302,7 +306,7 @@ def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "re
     from humanpred.data.sources import open_dataset
     from humanpred.evaluation.figures import write_outputs
 
-    cfg = config or ReproduceConfig.preset()
+    cfg = config or ReproduceConfig.sized()
     try:
         import torch  # noqa: F401 - only whether the lstm baseline can run
     except ImportError:
@@ -353,9 +357,9 @@ def reproduce(data: str = "synthetic-reaches", out: str | os.PathLike[str] = "re
                      "config": _config_entry(cfg, q_data, arm["split"], **long_detail["info"],
                                              training_size=cfg.train_windows)},
     }
-    results["config"] = {"data": label, "data_spec": str(data), "quick": cfg.quick, "seed": cfg.seed,
-                         "jobs": cfg.jobs, "scheduler": where, "timings": timings,
-                         "skipped": dict(cfg.skip)}
+    results["config"] = {"data": label, "data_spec": str(data), "quick": cfg.quick, "preset": cfg.preset,
+                         "gp_settings": gp_settings_entry({**arm["gp"], **arm["ja"]}), "seed": cfg.seed,
+                         "jobs": cfg.jobs, "scheduler": where, "timings": timings, "skipped": dict(cfg.skip)}
     results["config"]["timings"]["total_s"] = time.perf_counter() - t_start
     write_outputs(results, Path(out), q_data.fps, long_detail, cfg.n_examples)
     return results

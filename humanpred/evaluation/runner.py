@@ -30,6 +30,7 @@ from tqdm.auto import tqdm
 from humanpred import predictors
 from humanpred.data.dataset import Dataset
 from humanpred.data.windows import Windows, make_windows, split_indices
+from humanpred.dynamics.presets import HISTORY, HORIZON, GPSettings, resolve_preset, training_windows
 from humanpred.errors import HumanPredError, InputError
 from humanpred.evaluation.metrics import diverged, per_step_distance, summarize
 from humanpred.evaluation.parallel import Executor, active, check_scheduler, current
@@ -48,7 +49,8 @@ class ExperimentConfig:
         horizon: D, predicted steps per window.
         history: T, observed states per window.
         n_test_windows: test windows drawn at random start indices (None: every start index).
-        max_train_windows: GP training windows (the paper's training size).
+        max_train_windows: training windows of the exact GP (the paper's training size; None: the preset's).
+        preset: the GP preset of the GP methods (:mod:`humanpred.dynamics.presets`).
         seed: seed of the window draws and of the split where one is drawn.
         goal: ``"last_step"`` (the true state at the last predicted step, as in the paper's Fig. 5-6) or
             ``"reach_end"`` (the dataset's goal of the trajectory, as in the 1 s study).
@@ -57,10 +59,11 @@ class ExperimentConfig:
         scheduler: None (local processes), ``"local"`` (a Dask LocalCluster) or a Dask scheduler address.
     """
 
-    horizon: int = 30
-    history: int = 10
+    horizon: int = HORIZON
+    history: int = HISTORY
     n_test_windows: int | None = 200
-    max_train_windows: int = 500
+    max_train_windows: int | None = None
+    preset: str = "default"
     seed: int = 0
     goal: str = "last_step"
     method_options: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -125,20 +128,44 @@ def matched_windows(tests: Mapping[str, Dataset], history: int, horizon: int, n:
 
 
 # ---- fitting -----------------------------------------------------------------------------------------
-def fit_methods(train: Dataset, names: Sequence[str], history: int, max_train_windows: int, seed: int,
-                method_options: Mapping[str, Mapping[str, Any]] | None = None, progress: bool = False
-                ) -> dict[str, Predictor]:
-    """Fit methods by name on ``train``. GP methods (``uses_gp``) get ``max_windows`` and ``seed``; methods
+def gp_settings(train: Dataset, history: int, max_train_windows: int | None, preset: str = "default",
+                options: Mapping[str, Any] | None = None) -> GPSettings:
+    """The preset's settings for a GP fitted on ``train``; ``options`` (a method's options) may override any
+    of them (:func:`humanpred.dynamics.presets.resolve_preset`)."""
+    given = {k: v for k, v in (options or {}).items() if k in GPSettings.__dataclass_fields__}
+    given.setdefault("max_windows", max_train_windows)
+    return resolve_preset(preset, train.representation, training_windows(train, history), history,
+                          **{k: v for k, v in given.items() if k not in ("preset", "representation", "history")})
+
+
+def _fit_predictor(method: Predictor, train: Dataset) -> None:
+    """Fit ``method`` on ``train``; a GP's calibration holds out the training data's motion classes."""
+    if method.uses_gp:
+        method.dynamics.fit(train.trajectories, groups=train.classes)
+        method.dim_ = method.dynamics.dim_
+    else:
+        method.fit(train.trajectories)
+
+
+def fit_methods(train: Dataset, names: Sequence[str], history: int, max_train_windows: int | None, seed: int,
+                method_options: Mapping[str, Mapping[str, Any]] | None = None, progress: bool = False,
+                preset: str = "default") -> dict[str, Predictor]:
+    """Fit methods by name on ``train``. GP methods (``uses_gp``) get the settings of ``preset`` for ``train``
+    (:func:`gp_settings`: ``max_train_windows`` and a method's options override them) and ``seed``; methods
     whose GP settings are equal (e.g. ja_multistep and ja_trajopt) share one fit. Each predictor gets
-    ``fit_time_s_``: seconds of the fit it uses."""
+    ``fit_time_s_``: seconds of the fit it uses, and a GP method ``gp_settings_``: its :class:`GPSettings`."""
     out: dict[str, Predictor] = {}
     shared: dict[str, Predictor] = {}
     for name in tqdm(list(names), desc="fitting", disable=not progress):
         options: dict[str, Any] = {"representation": train.representation, "history": history}
         cls = predictors.get_class(name)
+        given = dict((method_options or {}).get(name, {}))
+        settings = None
         if cls.uses_gp:
-            options.update(max_windows=max_train_windows, seed=seed)
-        options.update((method_options or {}).get(name, {}))
+            settings = gp_settings(train, history, max_train_windows, preset, given)
+            options.update({k: v for k, v in settings.dynamics_options().items() if k != "history"}, seed=seed)
+            given = {k: v for k, v in given.items() if k not in GPSettings.__dataclass_fields__}
+        options.update(given)
         method = predictors.get(name, **options)
         key = json.dumps(method.dynamics.get_config(), sort_keys=True, default=str) if cls.uses_gp else None
         if key is not None and key in shared:  # one GP fit serves every method with these settings
@@ -147,10 +174,12 @@ def fit_methods(train: Dataset, names: Sequence[str], history: int, max_train_wi
             method.fit_time_s_ = first.fit_time_s_
         else:
             t0 = time.perf_counter()
-            method.fit(train.trajectories)
+            _fit_predictor(method, train)
             method.fit_time_s_ = time.perf_counter() - t0
             if key is not None:
                 shared[key] = method
+        if settings is not None:
+            method.gp_settings_ = settings
         out[name] = method
     return out
 
@@ -263,7 +292,8 @@ def evaluate(
             f"d={test.dim}) data differ in representation"
         )
     rep = test.representation
-    methods = fit_methods(train, methods, cfg.history, cfg.max_train_windows, cfg.seed, cfg.method_options, progress)
+    methods = fit_methods(train, methods, cfg.history, cfg.max_train_windows, cfg.seed, cfg.method_options, progress,
+                          cfg.preset)
     if fitted is not None:
         fitted.update(methods)
     with nullcontext() if active() is not None else Executor(cfg.jobs, cfg.scheduler):
@@ -294,9 +324,11 @@ def run_experiment(
     else:
         train, test, split = data, test_data, {"kind": "given"}
     name = dataset_name or str(data.meta.get("source", data.representation))
+    fitted = {} if fitted is None else fitted
     with Executor(cfg.jobs, scheduler or cfg.scheduler) as ex:
         res = evaluate(train, test, methods, cfg, progress, fitted)
         where = ex.describe()
+    settings = gp_settings_entry(fitted)
     config_entry = cfg.entry()
     config_entry.update(
         fps=data.fps,
@@ -304,12 +336,28 @@ def run_experiment(
         representation=data.representation,
         n_train_trajectories=len(train),
         n_test_trajectories=len(test),
-        training_size=cfg.max_train_windows,
+        training_size=_training_size(cfg.max_train_windows, settings),
         split=split,
         methods=list(methods),
+        gp_settings=settings,
         scheduler=where,
     )
     return {name: res, "config": config_entry}
+
+
+def gp_settings_entry(fitted: Mapping[str, Predictor]) -> dict[str, Any]:
+    """{method: its resolved GP settings (:meth:`GPSettings.to_dict`)} of the fitted GP methods, for a results
+    ``config``."""
+    return {name: m.gp_settings_.to_dict() for name, m in fitted.items() if isinstance(
+        getattr(m, "gp_settings_", None), GPSettings)}
+
+
+def _training_size(max_train_windows: int | None, settings: Mapping[str, Any]) -> int | None:
+    """The GP training windows a results file reports: the given cap, else the first GP method's."""
+    if max_train_windows is not None or not settings:
+        return max_train_windows
+    first = next(iter(settings.values()))
+    return None if first["gp"] == "sparse" else first["max_windows"]
 
 
 def training_size_sweep(
@@ -341,3 +389,53 @@ def training_size_sweep(
     config_entry.update(fps=data.fps, split=split, representation=data.representation, sizes=list(sizes),
                         scheduler=where)
     return {"sizes": [int(s) for s in sizes], "results": out, "config": config_entry}
+
+
+def score_model(
+    dynamics: Any,
+    test: Dataset,
+    methods: Sequence[str],
+    config: ExperimentConfig | None = None,
+    dataset_name: str | None = None,
+    progress: bool = True,
+    split: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Score a fitted GP dynamics model (e.g. loaded from a model file) on windows of ``test``, with the
+    DESIGN.md results layout of :func:`run_experiment`.
+
+    The GP methods (``uses_gp``: gp_multistep, gp_trajopt, ja_*) use ``dynamics`` as it is; the analytic
+    baselines need nothing learned. T is the model's (``config.history`` is not used). The results ``config``
+    lists the scored windows (``test_windows``: trajectory name and last observed frame, for
+    ``humanpred predict --data ... --trajectory NAME --at FRAME``).
+
+    Raises:
+        InputError: a method that must be trained (the LSTM), or test data of another representation or
+            dimension than the model's.
+    """
+    cfg = config or ExperimentConfig()
+    if test.dim != dynamics.dim_:
+        raise InputError(f"the test data ({test.representation}) has d = {test.dim}; the model needs "
+                         f"d = {dynamics.dim_}")
+    fitted: dict[str, Predictor] = {}
+    for name in methods:
+        cls = predictors.get_class(name)
+        if cls.needs_fit and not cls.uses_gp:
+            raise InputError(f"{name} is trained on data and a model file holds GP dynamics only; leave {name} "
+                             "out of --methods, or evaluate without --model to train it")
+        fitted[name] = predictors.from_dynamics(name, dynamics, representation=test.representation,
+                                                **cfg.method_options.get(name, {}))
+    rep, history = test.representation, dynamics.history
+    with Executor(cfg.jobs, cfg.scheduler) as ex:
+        res, detail = score_predictors(fitted, {rep: test}, rep, cfg.horizon, history, cfg.n_test_windows,
+                                       cfg.goal, cfg.seed, progress=progress)
+        where = ex.describe()
+    tw = detail["windows"]
+    config_entry = {k: v for k, v in cfg.entry().items() if k not in ("max_train_windows", "preset")}  # the model's
+    config_entry.update(
+        history=history, fps=test.fps, horizon_s=cfg.horizon / test.fps, representation=rep,
+        n_test_trajectories=len(test), split=dict(split or {"kind": "given"}), methods=list(methods),
+        test_windows=[{"trajectory": test.names[i], "frame": int(s) + history - 1}
+                      for i, s in zip(tw.trajectory, tw.start, strict=True)],
+        scheduler=where,
+    )
+    return {dataset_name or str(test.meta.get("source", rep)): res, "config": config_entry}

@@ -1,0 +1,68 @@
+"""The GP presets: the "auto" rules, the paper's GP, overrides, and what a settings object builds and records."""
+
+import json
+
+import pytest
+
+from humanpred.data import synthetic_dataset
+from humanpred.dynamics.presets import (
+    MAX_WINDOWS,
+    N_INDUCING,
+    SPARSE_ABOVE,
+    dynamics_for_data,
+    resolve_preset,
+    training_windows,
+)
+from humanpred.errors import InputError, UnknownNameError
+
+
+def test_the_default_rules():
+    wrist = resolve_preset("default", "wrist", 5000)
+    assert (wrist.window_encoding, wrist.mean, wrist.gp, wrist.calibrate) == ("relative", "linear", "sparse", True)
+    assert wrist.calibration_objective == "worst" and wrist.n_inducing == N_INDUCING and wrist.overrides == ()
+    assert resolve_preset("default", "arm", 5000).gp == "sparse"
+    assert resolve_preset("default", "wrist", SPARSE_ABOVE).gp == "exact"  # every window fits the exact GP
+    state = resolve_preset("default", "state", 10**9)
+    assert (state.window_encoding, state.mean, state.gp, state.calibrate) == ("absolute", "zero", "exact", False)
+    angles = resolve_preset("default", "joint_angles", 10**9)
+    assert (angles.window_encoding, angles.mean, angles.gp, angles.calibrate) == ("relative", "zero", "exact", False)
+    assert angles.max_windows == MAX_WINDOWS
+    assert resolve_preset("default", "arm", 5000, history=2).mean == "zero"  # the linear prior needs T >= 3
+
+
+def test_max_windows_caps_the_gp_before_the_exact_or_sparse_switch():
+    capped = resolve_preset("default", "wrist", 50_000, max_windows=300)
+    assert capped.gp == "exact" and capped.max_windows == 300 and capped.overrides == ("max_windows",)
+    assert resolve_preset("default", "wrist", 50_000, max_windows=SPARSE_ABOVE + 1).gp == "sparse"
+
+
+def test_the_paper_preset_and_overrides():
+    paper = resolve_preset("paper", "wrist", 50_000)
+    assert (paper.window_encoding, paper.mean, paper.gp, paper.calibrate) == ("absolute", "zero", "exact", False)
+    given = resolve_preset("paper", "wrist", 50_000, mean="linear", gp="auto", calibrate=None, n_inducing=30)
+    assert given.mean == "linear" and given.gp == "exact" and given.overrides == ("mean", "n_inducing")
+    assert resolve_preset("default", "state", 10, gp="sparse").gp == "sparse"
+    with pytest.raises(UnknownNameError, match="preset"):
+        resolve_preset("fast", "wrist", 10)
+    with pytest.raises(UnknownNameError, match="GP kind"):
+        resolve_preset("default", "wrist", 10, gp="dense")
+    with pytest.raises(UnknownNameError, match="GP setting"):
+        resolve_preset("default", "wrist", 10, kernel="rbf")
+    with pytest.raises(InputError, match="calibrate must be"):
+        resolve_preset("default", "wrist", 10, calibrate="yes")
+    with pytest.raises(InputError, match="max_windows must be"):
+        resolve_preset("default", "wrist", 10, max_windows=0)
+
+
+def test_settings_build_the_gp_they_record():
+    data = synthetic_dataset(8, seed=0)
+    dyn, settings = dynamics_for_data(data, "paper", seed=4, max_windows=40, gp_options={"max_iter": 3})
+    assert settings.representation == "state" and training_windows(data, 10) > 40
+    config = dyn.get_config()
+    for key, value in settings.dynamics_options().items():
+        assert config[key] == value, key
+    assert config["seed"] == 4
+    recorded = json.loads(json.dumps(settings.to_dict()))
+    assert recorded["preset"] == "paper" and recorded["overrides"] == ["max_windows", "gp_options"]
+    with pytest.raises(AttributeError):
+        settings.gp = "sparse"  # frozen

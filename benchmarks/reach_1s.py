@@ -1,11 +1,11 @@
 """Only the 1 s study of ``humanpred reproduce`` (issue 12 item 4) on one reaching dataset: the joint-angle GP
-(ja_multistep, N = --train-windows) fitted on the training actors' reaches, then
+(ja_multistep, N = --max-windows) fitted on the training actors' reaches, then
 :func:`humanpred.evaluation.reproduce.long_reach_experiment` on the whole test clips.
 
 The windows' trajectory optimisations run on :class:`humanpred.evaluation.parallel.Executor` (``--jobs`` processes,
 or Dask with ``--scheduler local|ADDRESS``); the results are the same wherever they ran.
 
-    python benchmarks/reach_1s.py --data synthetic-reaches|PATH [--train-windows 300] [--jobs 1]
+    python benchmarks/reach_1s.py --data synthetic-reaches|PATH [--max-windows 300] [--jobs 1]
         [--scheduler ADDRESS|local] [--max-test-windows N] [--stride 6] [--out benchmarks/results/reach_1s_<data>.json]
 """
 
@@ -33,7 +33,7 @@ from humanpred.evaluation.runner import standard_split
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default="synthetic-reaches")
-    ap.add_argument("--train-windows", type=int, default=300)
+    ap.add_argument("--max-windows", type=int, default=300, help="GP training windows")
     ap.add_argument("--gp-iter", type=int, default=200)
     ap.add_argument("--max-test-windows", type=int, default=None, help="cap on the study's windows (default all)")
     ap.add_argument("--stride", type=int, default=6, help="frames between window starts (the issue's rule: 6)")
@@ -42,7 +42,7 @@ def main() -> None:
     args = ap.parse_args()
     spec = resolve_data(args.data)
     label = dataset_label(spec)
-    cfg = ReproduceConfig.sized(train_windows=args.train_windows, gp_max_iter=args.gp_iter, jobs=args.jobs,
+    cfg = ReproduceConfig.sized(train_windows=args.max_windows, gp_max_iter=args.gp_iter, jobs=args.jobs,
                                 scheduler=args.scheduler, n_long_windows=args.max_test_windows, long_stride=args.stride,
                                 progress=False)
     t0 = time.perf_counter()

@@ -23,8 +23,8 @@ from humanpred.evaluation.report import without_timings
 needs_dask = pytest.mark.skipif(importlib.util.find_spec("distributed") is None, reason='needs humanpred[dask]')
 ROOT = Path(__file__).resolve().parents[1]
 EVALUATE = ["evaluate", "--data", "synthetic-reaches", "--representation", "wrist", "--methods",
-            "zero_vel,lin_pred,gp_multistep,gp_trajopt", "--train-windows", "40", "--test-windows", "4", "--horizon",
-            "15", "--quiet"]
+            "zero_vel,lin_pred,gp_multistep,gp_trajopt", "--max-windows", "40", "--no-calibrate", "--test-windows", "4",
+            "--horizon", "15", "--quiet"]
 
 
 @needs_dask

@@ -48,7 +48,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="index of the test trajectory to show (default: %(default)s)")
     p.add_argument("--start", type=int, default=None, help="frame where the prediction starts (default: "
                    "where the wrist moves most over the horizon)")
-    p.add_argument("--train-windows", type=int, default=100, help="GP training windows (default: %(default)s; "
+    p.add_argument("--max-windows", type=int, default=100, help="GP training windows (default: %(default)s; "
                    "small, so that fitting takes seconds)")
     p.add_argument("--gp-iterations", type=int, default=20, help="marginal-likelihood iterations of the GP "
                    "fit; 0 keeps the initial hyperparameters (default: %(default)s)")
@@ -70,7 +70,7 @@ def _log(msg: str) -> None:
 def _fit_predictors(train: Any, methods: Sequence[str], args: argparse.Namespace) -> dict[str, Any]:
     from humanpred import predictors
 
-    gp_opts: dict[str, Any] = {"max_windows": args.train_windows, "seed": args.seed}
+    gp_opts: dict[str, Any] = {"max_windows": args.max_windows, "seed": args.seed}
     if args.gp_iterations <= 0:
         gp_opts["optimize"] = False
     else:

@@ -5,7 +5,8 @@ Classes: grabHighR (../shared/data/hdm05_reach, segmented into reaches) and the 
 (bd, bk, dg) of every other class, test on the test actors (mm, tr) of the left-out class. In distribution:
 grabHighR alone and all classes together, each with the standard split. Representations wrist and arm, T = 10,
 D = 30 (0.25 s at 120 Hz), the exact GP with relative windows and each prior mean (zero = the paper,
-constant_velocity, linear).
+constant_velocity, linear); or, with ``--preset``, the GP that preset gives each fold's training data
+(:mod:`humanpred.dynamics.presets`: what ``humanpred fit`` builds), in place of the sweep over prior means.
 
 Methods: vel_pred, lin_pred (goal = the true wrist at the last step, as in the paper), gp_multistep (mean
 rollout) and gp_trajopt (eq. 5, on a subset of the test windows; lin_pred is scored on the same subset for
@@ -25,7 +26,7 @@ Each fold (train/test pair) is one task of :class:`humanpred.evaluation.parallel
 ``--jobs`` processes or on a Dask ``--scheduler`` (``local`` or an address), the classes scattered once; a fold
 depends only on its classes and the seed, so the results are the same wherever it ran.
 
-    python benchmarks/generalisation.py [--quick] [--jobs N] [--scheduler ADDRESS|local]
+    python benchmarks/generalisation.py [--quick] [--preset default|paper] [--jobs N] [--scheduler ADDRESS|local]
         [--out benchmarks/results/generalisation.json]
 """
 
@@ -48,13 +49,14 @@ from humanpred.cli.options import add_scheduler_options
 from humanpred.data.dataset import Dataset, atomic_write_text
 from humanpred.data.windows import make_windows
 from humanpred.dynamics.gp import GPDynamics
+from humanpred.dynamics.presets import HISTORY, HORIZON, N_INDUCING, PRESETS, resolve_preset, training_windows
 from humanpred.evaluation.parallel import Executor
 from humanpred.representation import goal_of, joint_positions
 
 DATA = Path(os.environ.get("HUMANPRED_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data"))
 TRAIN_ACTORS, TEST_ACTORS = ("bd", "bk", "dg"), ("mm", "tr")
 MEANS = ("zero", "constant_velocity", "linear")
-T_HISTORY, HORIZON = 10, 30
+T_HISTORY = HISTORY
 Part = tuple[str, tuple[str, ...]]  # (class, actors): the trajectories of these actors in this class
 
 
@@ -77,8 +79,8 @@ def load_classes(rep: str) -> dict[str, Dataset]:
         index = json.loads(cache.read_text())
         return {c: Dataset.load(p) for c, p in index.items()}
     out = {"grabHighR": load_dataset(DATA / "hdm05_reach", rep)}
-    # hdm05_more: a class folder alone does not find its ../asf skeletons yet (issue 14), so the whole
-    # folder is loaded (its asf/ is found) and the clips are grouped by the class in their file names
+    # hdm05_more: the whole folder is loaded (its asf/ holds the skeletons) and the clips are grouped by the
+    # class in their file names
     by_class: dict[str, list] = {}
     for clip in load_clips(DATA / "hdm05_more"):
         by_class.setdefault(clip.name.split("_")[2], []).append(clip)
@@ -115,6 +117,20 @@ def calibration(dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray, n_samples
             "nll": float(nll.mean()), "n_windows": int(len(pasts)), "n_samples": int(n_samples)}
 
 
+def fold_dynamics(rep: str, train: list[np.ndarray], args: argparse.Namespace, mean: str
+                  ) -> tuple[GPDynamics, dict[str, Any] | None]:
+    """The fold's unfitted GP and the preset settings it came from: with ``--preset`` the preset's for the
+    fold's training windows (``mean`` is then the preset's name), else the swept settings (settings None)."""
+    if args.preset:
+        settings = resolve_preset(args.preset, rep, training_windows(train, T_HISTORY), T_HISTORY)
+        return settings.build(args.seed), settings.to_dict()
+    dyn = GPDynamics(history=T_HISTORY, window_encoding="relative", mean=mean, max_windows=args.n_train,
+                     seed=args.seed, gp_options={"max_iter": args.max_iter}, gp=args.gp, n_inducing=args.n_inducing,
+                     calibrate=args.calibrate, calibration_folds=args.calibration_folds,
+                     calibration_objective=args.calibration_objective)
+    return dyn, None
+
+
 def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: argparse.Namespace,
              means: tuple[str, ...], groups: list[str] | None = None) -> dict[str, Any]:
     """Every method on one train/test pair (groups: the training trajectories' classes, for --calibrate)."""
@@ -134,11 +150,8 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
     out["lin_pred_trajopt_subset"] = wrist_error(rep, pl[opt_idx], truth[opt_idx])
     for mean in means:
         t0 = time.perf_counter()
-        dyn = GPDynamics(history=T_HISTORY, window_encoding="relative", mean=mean, max_windows=args.n_train,
-                         seed=rng_seed, gp_options={"max_iter": args.max_iter}, gp=args.gp,
-                         n_inducing=args.n_inducing, calibrate=getattr(args, "calibrate", False),
-                         calibration_folds=getattr(args, "calibration_folds", 5),
-                         calibration_objective=getattr(args, "calibration_objective", "mean")).fit(train, groups=groups)
+        dyn, settings = fold_dynamics(rep, train, args, mean)
+        dyn.fit(train, groups=groups)
         fit_s = time.perf_counter() - t0
         pm, _ = dyn.rollout_batch(pasts, HORIZON, return_var=False)
         opt = predictors.from_dynamics("gp_trajopt", dyn, representation=rep)
@@ -153,6 +166,8 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
             "alpha1": gp.alpha1, "alpha2": gp.alpha2, "beta": gp.beta, "at_bounds": gp.fit_info_.get("at_bounds"),
             "calibration": calibration(dyn, pasts[cal_idx], truth[cal_idx], args.samples, rng_seed),
         }
+        if settings is not None:
+            entry["gp_settings"] = settings
         if dyn.prior_ is not None:  # the prior mean alone, rolled out with eq. (4) (no GP)
             w, steps = pasts.copy(), []
             for _ in range(HORIZON):
@@ -260,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-train", type=int, default=400, help="exact-GP training windows")
     ap.add_argument("--gp", default="exact", choices=["exact", "sparse"],
                     help="exact (on --n-train windows) or sparse (all training windows, --n-inducing of them)")
-    ap.add_argument("--n-inducing", type=int, default=500, help="inducing windows of --gp sparse")
+    ap.add_argument("--n-inducing", type=int, default=N_INDUCING, help="inducing windows of --gp sparse")
     ap.add_argument("--n-trajopt", type=int, default=8, help="test windows scored with gp_trajopt")
     ap.add_argument("--n-calib", type=int, default=30, help="test windows for calibration")
     ap.add_argument("--samples", type=int, default=50, help="sampled rollouts per calibration window")
@@ -272,11 +287,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--calibration-folds", type=int, default=5, help="folds of --calibrate (classes held out together)")
     ap.add_argument("--calibration-objective", default="mean", choices=["mean", "worst", "guarded"],
                     help="--calibrate's objective over the held-out folds: mean or worst ratio to vel_pred")
+    ap.add_argument("--preset", default=None, choices=PRESETS,
+                    help="fit each fold's GP by this preset (what `humanpred fit` builds), not the settings above")
     ap.add_argument("--seed", type=int, default=0)
     add_scheduler_options(ap, work="the folds")
     args = ap.parse_args(argv)
     reps = ("wrist",) if args.quick else tuple(args.reps.split(","))
-    means = tuple(args.means.split(","))
+    means = (args.preset,) if args.preset else tuple(args.means.split(","))
     if args.quick:
         args.n_test, args.n_train, args.n_trajopt, args.n_calib, args.max_iter = 40, 150, 3, 10, 20
     t0 = time.perf_counter()

@@ -1,9 +1,9 @@
-"""Which GP state representation predicts better: absolute or relative?
+"""Which GP window encoding predicts better: absolute or relative?
 
-Runs gp_multistep with both representations over several seeds and training sizes on the paper's
-``synthetic_dataset`` (D = 30, T = 10), then on reaching data (the built-in synthetic reaches and, when
-the shared data is there, HDM05 grabHighR; 300 training windows, 60 test windows, seed 0) in the wrist,
-arm and joint-angle representations. Prints Markdown tables and writes JSON.
+Runs gp_multistep (the default preset's GP, uncalibrated) with both window encodings over several seeds and
+training sizes on the paper's ``synthetic_dataset`` (D = 30, T = 10), then on reaching data (the built-in
+synthetic reaches and, when the shared data is there, HDM05 grabHighR; 300 training windows, 60 test windows,
+seed 0) in the wrist, arm and joint-angle representations. Prints Markdown tables and writes JSON.
 
     python benchmarks/representation_choice.py [--quick] [--out benchmarks/results/representation_choice.json]
 """
@@ -74,8 +74,8 @@ def mocap_rows(quick: bool) -> list[dict]:
             data = open_dataset(src, rep)
             method = "ja_multistep" if rep == "joint_angles" else "gp_multistep"
             for gp_rep in ("absolute", "relative"):
-                cfg = ExperimentConfig(horizon=30, n_test_windows=60, max_train_windows=300,
-                                       method_options={method: {"window_encoding": gp_rep}})
+                cfg = ExperimentConfig(horizon=30, n_test_windows=60, max_train_windows=300,  # the uncalibrated GP
+                                       method_options={method: {"window_encoding": gp_rep, "calibrate": False}})
                 res = run_experiment(data, [method], cfg, dataset_name=label, progress=False)[label][method]
                 out.append({"data": label, "representation": rep, "gp_representation": gp_rep,
                             "mean_error_m": {j: v["mean"] for j, v in res.items() if isinstance(v, dict)}})

@@ -57,7 +57,7 @@ def test_the_paper_preset_and_overrides():
 def test_settings_build_the_gp_they_record():
     data = synthetic_dataset(8, seed=0)
     dyn, settings = dynamics_for_data(data, "paper", seed=4, max_windows=40, gp_options={"max_iter": 3})
-    assert settings.representation == "state" and training_windows(data, 10) > 40
+    assert settings.representation == "state" and training_windows(data.trajectories, 10) > 40
     config = dyn.get_config()
     for key, value in settings.dynamics_options().items():
         assert config[key] == value, key

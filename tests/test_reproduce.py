@@ -83,7 +83,7 @@ def test_results_json_layout(quick_run):
             assert all(len(row[m][joint]["per_step_mean"]) == cfg.horizon for m in row)
 
     long = res["reach_1s"]
-    assert long["config"]["horizon"] == cfg.long_horizon and long["config"]["goal"] == "last_step"  # issue 12
+    assert long["config"]["horizon"] == cfg.long_horizon and long["config"]["goal"] == "last_step"
     assert long["config"]["n_windows"] == cfg.n_long_windows <= long["config"]["n_windows_available"]
     assert {"ja_trajopt", "lin_pred"} <= set(long["synthetic-reaches"])
     assert len(long["synthetic-reaches"]["ja_trajopt"]["wrist"]["per_step_mean"]) == cfg.long_horizon

@@ -16,6 +16,7 @@ import numpy as np
 
 from humanpred import __version__
 from humanpred.cli.common import _add, _formatter, _methods
+from humanpred.cli.gp_options import add_gp_options, gp_overrides
 from humanpred.cli.options import add_scheduler_options
 from humanpred.cli.sources import add_source_arguments, input_paths
 from humanpred.cli.sources import sources as cli_sources
@@ -79,17 +80,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-# ---- GP settings shared by fit and evaluate -----------------------------------------------------
-def _gp_overrides(args: argparse.Namespace) -> dict:
-    """The GP settings given on the command line (None and ``auto`` leave a setting to ``--preset``)."""
-    given = {k: getattr(args, k) for k in ("window_encoding", "mean", "gp", "max_windows", "n_inducing",
-                                           "calibrate", "calibration_objective")}
-    gp_options = {k: getattr(args, k) for k in ("optimizer", "max_iter") if getattr(args, k) is not None}
-    if gp_options:
-        given["gp_options"] = gp_options
-    return {k: v for k, v in given.items() if v is not None and v != "auto"}
-
-
 def _history(args: argparse.Namespace) -> int:
     from humanpred.dynamics.presets import HISTORY
 
@@ -114,7 +104,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     check_seed(args.seed)
     check_counts(history=args.history, max_windows=args.max_windows, max_iter=args.max_iter,
                  n_inducing=args.n_inducing)
-    methods = _methods(args.methods) if args.methods else None
+    methods = None if args.methods is None else _methods(args.methods)
     check_horizon(args.horizon, methods or [])
     check_outputs({"--json": args.json}, [*input_paths(args), *([args.model] if args.model else [])])
     results = _evaluate_model(args, methods) if args.model else _evaluate_fitted(args, methods)
@@ -138,7 +128,7 @@ def _evaluate_fitted(args: argparse.Namespace, methods: list[str] | None) -> dic
     if test is not None:
         _check_rate(f"--test-data {describe_sources(test_spec)}", test.fps, f"--data {describe_sources(spec)}",
                     data.fps)
-    overrides = _gp_overrides(args)
+    overrides = gp_overrides(args)
     cfg = ExperimentConfig(
         horizon=args.horizon, history=_history(args), n_test_windows=args.test_windows,
         max_train_windows=args.max_windows, preset=args.preset or "default", seed=args.seed, goal=args.goal,
@@ -154,9 +144,10 @@ def _evaluate_model(args: argparse.Namespace, methods: list[str] | None) -> dict
     --data (or on --test-data), with T, the representation and the rate of the model."""
     from humanpred.data.sources import open_dataset
     from humanpred.dynamics.gp import GPDynamics
-    from humanpred.evaluation.runner import ExperimentConfig, score_model, standard_split
+    from humanpred.evaluation.model_score import score_model
+    from humanpred.evaluation.runner import ExperimentConfig, standard_split
 
-    given = [f"--{k.replace('_', '-')}" for k in _gp_overrides(args)] + (["--preset"] if args.preset else [])
+    given = [f"--{k.replace('_', '-')}" for k in gp_overrides(args)] + (["--preset"] if args.preset else [])
     if given:
         raise InputError(f"--model scores the saved model as it was fitted; {', '.join(given)} applies to fitting "
                          "(drop it, or evaluate without --model)")
@@ -205,9 +196,9 @@ def cmd_fit(args: argparse.Namespace) -> int:
         data, _, split = standard_split(data, args.seed)
         print(f"fitting on the training side of the standard split (held out: {', '.join(map(str, split['test']))})")
     history = _history(args)
-    available = training_windows(data, history)
+    available = training_windows(data.trajectories, history)
     settings = resolve_preset(args.preset or "default", data.representation, available, history,
-                              **_gp_overrides(args))
+                              **gp_overrides(args))
     dyn = settings.build(args.seed, verbose=not args.quiet)
     n_windows = available if settings.gp == "sparse" else min(available, settings.max_windows)
     check_enough_windows(n_windows, history, data.dim, allow_few=args.allow_few_windows)
@@ -276,44 +267,6 @@ def _add_common(p: argparse.ArgumentParser, data_default: str | None = None, tes
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def _add_gp_options(p: argparse.ArgumentParser) -> None:
-    """The GP settings of fit and evaluate: --preset and what overrides it."""
-    from humanpred.dynamics.calibration import OBJECTIVES
-    from humanpred.dynamics.means import PRIOR_MEANS
-    from humanpred.dynamics.presets import CALIBRATION_OBJECTIVE, MAX_WINDOWS, N_INDUCING, PRESETS, SPARSE_ABOVE
-
-    p.add_argument("--preset", default=None, choices=PRESETS,
-                   help="the GP's settings: 'default' (the default: for wrist and arm data relative windows, the "
-                   "linear prior, calibrated, the sparse GP above the --gp threshold) or 'paper' (the paper's GP: "
-                   "absolute windows, zero mean, exact GP, no calibration); the options below override it")
-    p.add_argument("--max-windows", type=int, default=None,
-                   help=f"GP training windows, a seeded draw (default {MAX_WINDOWS}); the sparse GP takes all")
-    p.add_argument("--window-encoding", default="auto", choices=["auto", "absolute", "relative"],
-                   help="GP inputs absolute (the paper) or relative to the last state; auto: the preset's "
-                   "(default: absolute for the 1-D synthetic data, relative for mocap)")
-    p.add_argument("--mean", default="auto", choices=["auto", *PRIOR_MEANS],
-                   help="prior mean the GP models the residual of; auto: the preset's (default: linear for the wrist "
-                   "and arm representations, zero otherwise)")
-    p.add_argument("--gp", default="auto", choices=["auto", "exact", "sparse"],
-                   help="exact or sparse (variational inducing points, on all windows); auto: the preset's (default: "
-                   f"sparse for wrist and arm data when the GP would get more than {SPARSE_ABOVE} windows)")
-    p.add_argument("--n-inducing", type=int, default=None,
-                   help=f"inducing windows of the sparse GP (default {N_INDUCING})")
-    p.add_argument("--calibrate", dest="calibrate", action="store_const", const=True, default=None,
-                   help="choose the GP residual's weight, the variance scale and the linear prior's ridge penalty by "
-                   "cross-validation over held-out motion classes of the data (one class: held-out trajectories); "
-                   "default: the preset's (default: on for wrist and arm data)")
-    p.add_argument("--no-calibrate", dest="calibrate", action="store_const", const=False,
-                   help="do not calibrate (the paper's GP)")
-    p.add_argument("--calibration-objective", default=None, choices=list(OBJECTIVES),
-                   help="--calibrate's objective over held-out folds, on the ratio of the D = 30 rollout error to "
-                   f"constant velocity (default {CALIBRATION_OBJECTIVE}): 'worst' the worst fold's, 'mean' the mean, "
-                   "'guarded' the mean among the choices whose worst fold is no worse than constant velocity")
-    p.add_argument("--optimizer", default=None, choices=["cg", "lbfgsb"],
-                   help="hyperparameter optimiser (default: the GP's own, cg exact, lbfgsb sparse)")
-    p.add_argument("--max-iter", type=int, default=None, help="optimiser iterations (default: the GP's own, 200)")
-
-
 def _add_demo(sub: argparse._SubParsersAction) -> None:
     p = _add(sub, "demo", "Fit on built-in data, evaluate the predictors, write results, a figure and a page.",
              "humanpred demo --out demo_out\n  humanpred demo --data synthetic --methods vel_pred,lin_pred,"
@@ -350,7 +303,7 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--goal", default="last_step", choices=GOAL_MODES,
                    help="goal of goal-informed methods (default: the true state at the last step)")
     p.add_argument("--json", default=None, help="write results JSON here")
-    _add_gp_options(p)
+    add_gp_options(p)
     add_scheduler_options(p)
     p.set_defaults(func=cmd_evaluate)
 
@@ -363,7 +316,7 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--train-only", action="store_true",
                    help="fit on the training side of the data's standard split (HDM05: actors bd, bk, dg), so "
                    "that its test side stays unseen")
-    _add_gp_options(p)
+    add_gp_options(p)
     p.add_argument("--allow-few-windows", action="store_true",
                    help="fit even on fewer windows than the GP has inputs (T x d); warns instead of refusing")
     p.set_defaults(func=cmd_fit)

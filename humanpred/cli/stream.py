@@ -164,7 +164,7 @@ def _write_out(path: str, preds: list, header: dict[str, Any], K: int) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from humanpred.dynamics.gp import GPDynamics
-    from humanpred.evaluation.runner import save_json
+    from humanpred.evaluation.report import save_json
     from humanpred.online.goals import DEFAULT_TAU
     from humanpred.online.predictor import OnlinePredictor
     from humanpred.online.protocol import FrameServer, Publisher, prediction_message

@@ -19,8 +19,11 @@ Any setting can be given explicitly (an override); ``None`` or ``"auto"`` leaves
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from humanpred.dynamics.calibration import OBJECTIVES
 from humanpred.dynamics.encoding import check_window_encoding, resolve_window_encoding
@@ -179,9 +182,9 @@ def resolve_preset(preset: str, representation: str, n_windows: int, history: in
                       overrides=tuple(k for k in _OVERRIDES if k in given))
 
 
-def training_windows(data: Dataset, history: int) -> int:
-    """One-step training windows (T past states + the next) the dataset's trajectories hold."""
-    return int(sum(max(0, len(t) - history) for t in data.trajectories))
+def training_windows(trajectories: Sequence[np.ndarray], history: int) -> int:
+    """One-step training windows (T past states + the next) that (n_frames_i, d) trajectories hold."""
+    return int(sum(max(0, len(t) - history) for t in trajectories))
 
 
 def dynamics_for_data(data: Dataset, preset: str = "default", history: int = HISTORY, seed: int = 0,
@@ -190,5 +193,6 @@ def dynamics_for_data(data: Dataset, preset: str = "default", history: int = HIS
 
     Fit it with ``dynamics.fit(data.trajectories, groups=data.classes)``: calibration holds out motion classes.
     """
-    settings = resolve_preset(preset, data.representation, training_windows(data, history), history, **overrides)
+    settings = resolve_preset(preset, data.representation, training_windows(data.trajectories, history), history,
+                              **overrides)
     return settings.build(seed), settings

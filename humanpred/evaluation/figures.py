@@ -15,7 +15,7 @@ import numpy as np
 
 from humanpred import plots
 from humanpred.data.dataset import atomic_write_text
-from humanpred.evaluation.runner import results_markdown, save_json
+from humanpred.evaluation.report import results_markdown, save_json
 from humanpred.representation import joint_positions
 
 #: (claim, experiment, joint, method that should be better, method it should beat)

@@ -103,10 +103,9 @@ class Executor:
             raise MissingDependencyError(f"--scheduler needs Dask's distributed scheduler: {DASK_INSTALL}") from None
         if self.scheduler == "local":
             # every socket on 127.0.0.1 (Dask's default dashboard binds every interface); one thread a worker.
-            # Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which also fixes glibc's mmap
-            # threshold at 128 KiB: every larger array of a solve is then a fresh mmap, and a window of SQP
-            # took twice as long in a worker as in this process (docs/notes/evalrun.md); left unset here. The
-            # workers' statistical profiler (a thread taking the GIL every 10 ms, for the dashboard) is off.
+            # MALLOC_TRIM_THRESHOLD_ unset: the nanny's 65536 also fixes glibc's mmap threshold at 128 KiB, so
+            # every larger array of a solve would be a fresh mmap (slower SQP, benchmarks/scheduler_workers.py).
+            # The workers' statistical profiler (a thread taking the GIL every 10 ms, for the dashboard) is off.
             with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
                                   "distributed.worker.profile.enabled": False}):
                 self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,

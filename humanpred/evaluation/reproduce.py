@@ -187,8 +187,8 @@ def fit_simple(train: Dataset, names: list[str], cfg: ReproduceConfig) -> dict[s
 # ---- prediction and scoring: the experiment runner's --------------------------------------------------
 def predict_windows(pred: Any, pasts: np.ndarray, goals: np.ndarray | None, steps: int, jobs: int = 1,
                     progress: bool = False) -> tuple[np.ndarray, dict[str, Any]]:
-    """:func:`humanpred.evaluation.runner.predict_windows` in ``jobs`` worker processes (the signature this
-    module had); inside a run's executor, that one is used."""
+    """:func:`humanpred.evaluation.runner.predict_windows` in ``jobs`` worker processes, or on the executor of
+    the run in progress if there is one."""
     with nullcontext() if active() is not None else Executor(jobs):
         return runner_predict_windows(pred, pasts, goals, steps, progress)
 

@@ -4,7 +4,9 @@
 :func:`score_predictors` predicts matched test windows with fitted predictors and scores them with the
 paper's metric (:mod:`humanpred.evaluation.metrics`); :func:`evaluate`, :func:`run_experiment` and
 :func:`training_size_sweep` are the train/test experiments of ``humanpred evaluate`` and ``demo``, and
-:mod:`humanpred.evaluation.reproduce` builds the paper's experiments from the same two functions.
+:mod:`humanpred.evaluation.reproduce` builds the paper's experiments and :mod:`humanpred.evaluation.model_score`
+scores a saved model with the same two functions. GP methods get the settings of a GP preset
+(:mod:`humanpred.dynamics.presets`, ``ExperimentConfig.preset``), recorded in the results' ``config``.
 Results follow DESIGN.md: {dataset: {method: {joint: {"per_step_mean", "per_step_sem", "mean"}}},
 "config": {...}}.
 
@@ -34,7 +36,6 @@ from humanpred.dynamics.presets import HISTORY, HORIZON, GPSettings, resolve_pre
 from humanpred.errors import HumanPredError, InputError
 from humanpred.evaluation.metrics import diverged, per_step_distance, summarize
 from humanpred.evaluation.parallel import Executor, active, check_scheduler, current
-from humanpred.evaluation.report import results_markdown, save_json  # noqa: F401  (their old home)
 from humanpred.predictors.base import Predictor
 from humanpred.representation import goal_of, joint_positions
 
@@ -134,7 +135,7 @@ def gp_settings(train: Dataset, history: int, max_train_windows: int | None, pre
     of them (:func:`humanpred.dynamics.presets.resolve_preset`)."""
     given = {k: v for k, v in (options or {}).items() if k in GPSettings.__dataclass_fields__}
     given.setdefault("max_windows", max_train_windows)
-    return resolve_preset(preset, train.representation, training_windows(train, history), history,
+    return resolve_preset(preset, train.representation, training_windows(train.trajectories, history), history,
                           **{k: v for k, v in given.items() if k not in ("preset", "representation", "history")})
 
 
@@ -390,52 +391,3 @@ def training_size_sweep(
                         scheduler=where)
     return {"sizes": [int(s) for s in sizes], "results": out, "config": config_entry}
 
-
-def score_model(
-    dynamics: Any,
-    test: Dataset,
-    methods: Sequence[str],
-    config: ExperimentConfig | None = None,
-    dataset_name: str | None = None,
-    progress: bool = True,
-    split: Mapping[str, Any] | None = None,
-) -> dict[str, Any]:
-    """Score a fitted GP dynamics model (e.g. loaded from a model file) on windows of ``test``, with the
-    DESIGN.md results layout of :func:`run_experiment`.
-
-    The GP methods (``uses_gp``: gp_multistep, gp_trajopt, ja_*) use ``dynamics`` as it is; the analytic
-    baselines need nothing learned. T is the model's (``config.history`` is not used). The results ``config``
-    lists the scored windows (``test_windows``: trajectory name and last observed frame, for
-    ``humanpred predict --data ... --trajectory NAME --at FRAME``).
-
-    Raises:
-        InputError: a method that must be trained (the LSTM), or test data of another representation or
-            dimension than the model's.
-    """
-    cfg = config or ExperimentConfig()
-    if test.dim != dynamics.dim_:
-        raise InputError(f"the test data ({test.representation}) has d = {test.dim}; the model needs "
-                         f"d = {dynamics.dim_}")
-    fitted: dict[str, Predictor] = {}
-    for name in methods:
-        cls = predictors.get_class(name)
-        if cls.needs_fit and not cls.uses_gp:
-            raise InputError(f"{name} is trained on data and a model file holds GP dynamics only; leave {name} "
-                             "out of --methods, or evaluate without --model to train it")
-        fitted[name] = predictors.from_dynamics(name, dynamics, representation=test.representation,
-                                                **cfg.method_options.get(name, {}))
-    rep, history = test.representation, dynamics.history
-    with Executor(cfg.jobs, cfg.scheduler) as ex:
-        res, detail = score_predictors(fitted, {rep: test}, rep, cfg.horizon, history, cfg.n_test_windows,
-                                       cfg.goal, cfg.seed, progress=progress)
-        where = ex.describe()
-    tw = detail["windows"]
-    config_entry = {k: v for k, v in cfg.entry().items() if k not in ("max_train_windows", "preset")}  # the model's
-    config_entry.update(
-        history=history, fps=test.fps, horizon_s=cfg.horizon / test.fps, representation=rep,
-        n_test_trajectories=len(test), split=dict(split or {"kind": "given"}), methods=list(methods),
-        test_windows=[{"trajectory": test.names[i], "frame": int(s) + history - 1}
-                      for i, s in zip(tw.trajectory, tw.start, strict=True)],
-        scheduler=where,
-    )
-    return {dataset_name or str(test.meta.get("source", rep)): res, "config": config_entry}

@@ -1,0 +1,56 @@
+"""The GP options of ``humanpred fit`` and ``humanpred evaluate``: ``--preset`` and the settings that override it
+(:mod:`humanpred.dynamics.presets` resolves them)."""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["add_gp_options", "gp_overrides"]
+
+
+def add_gp_options(p: argparse.ArgumentParser) -> None:
+    """The GP settings of fit and evaluate: --preset and what overrides it."""
+    from humanpred.dynamics.calibration import OBJECTIVES
+    from humanpred.dynamics.means import PRIOR_MEANS
+    from humanpred.dynamics.presets import CALIBRATION_OBJECTIVE, MAX_WINDOWS, N_INDUCING, PRESETS, SPARSE_ABOVE
+
+    p.add_argument("--preset", default=None, choices=PRESETS,
+                   help="the GP's settings: 'default' (the default: for wrist and arm data relative windows, the "
+                   "linear prior, calibrated, the sparse GP above the --gp threshold) or 'paper' (the paper's GP: "
+                   "absolute windows, zero mean, exact GP, no calibration); the options below override it")
+    p.add_argument("--max-windows", type=int, default=None,
+                   help=f"GP training windows, a seeded draw (default {MAX_WINDOWS}); the sparse GP takes all")
+    p.add_argument("--window-encoding", default="auto", choices=["auto", "absolute", "relative"],
+                   help="GP inputs absolute (the paper) or relative to the last state; auto: the preset's "
+                   "(default: absolute for the 1-D synthetic data, relative for mocap)")
+    p.add_argument("--mean", default="auto", choices=["auto", *PRIOR_MEANS],
+                   help="prior mean the GP models the residual of; auto: the preset's (default: linear for the wrist "
+                   "and arm representations, zero otherwise)")
+    p.add_argument("--gp", default="auto", choices=["auto", "exact", "sparse"],
+                   help="exact or sparse (variational inducing points, on all windows); auto: the preset's (default: "
+                   f"sparse for wrist and arm data when the GP would get more than {SPARSE_ABOVE} windows)")
+    p.add_argument("--n-inducing", type=int, default=None,
+                   help=f"inducing windows of the sparse GP (default {N_INDUCING})")
+    p.add_argument("--calibrate", dest="calibrate", action="store_const", const=True, default=None,
+                   help="choose the GP residual's weight, the variance scale and the linear prior's ridge penalty by "
+                   "cross-validation over held-out motion classes of the data (one class: held-out trajectories); "
+                   "default: the preset's (default: on for wrist and arm data)")
+    p.add_argument("--no-calibrate", dest="calibrate", action="store_const", const=False,
+                   help="do not calibrate (the paper's GP)")
+    p.add_argument("--calibration-objective", default=None, choices=list(OBJECTIVES),
+                   help="--calibrate's objective over held-out folds, on the ratio of the D = 30 rollout error to "
+                   f"constant velocity (default {CALIBRATION_OBJECTIVE}): 'worst' the worst fold's, 'mean' the mean, "
+                   "'guarded' the mean among the choices whose worst fold is no worse than constant velocity")
+    p.add_argument("--optimizer", default=None, choices=["cg", "lbfgsb"],
+                   help="hyperparameter optimiser (default: the GP's own, cg exact, lbfgsb sparse)")
+    p.add_argument("--max-iter", type=int, default=None, help="optimiser iterations (default: the GP's own, 200)")
+
+
+def gp_overrides(args: argparse.Namespace) -> dict:
+    """The GP settings given on the command line (None and ``auto`` leave a setting to ``--preset``)."""
+    given = {k: getattr(args, k) for k in ("window_encoding", "mean", "gp", "max_windows", "n_inducing",
+                                           "calibrate", "calibration_objective")}
+    gp_options = {k: getattr(args, k) for k in ("optimizer", "max_iter") if getattr(args, k) is not None}
+    if gp_options:
+        given["gp_options"] = gp_options
+    return {k: v for k, v in given.items() if v is not None and v != "auto"}

@@ -13,7 +13,7 @@ import pytest
 
 from humanpred import cli
 from humanpred.cli import reproduce as cli_reproduce
-from humanpred.errors import InputError
+from humanpred.errors import InputError, UnknownNameError
 from humanpred.evaluation.figures import claims, compare
 from humanpred.evaluation.parallel import Executor
 from humanpred.evaluation.reproduce import ReproduceConfig, fit_gp_methods, load_reaches, resolve_data
@@ -50,6 +50,9 @@ def test_results_json_layout(quick_run):
     assert _finite(res)
     cfg = ReproduceConfig.sized(quick=True)
     assert res["config"]["seed"] == 3 and res["config"]["quick"] is True and res["config"]["jobs"] == 2
+    assert res["config"]["preset"] == "default"
+    assert {s["gp"] for s in res["config"]["gp_settings"].values()} == {"exact"}
+    assert set(res["config"]["gp_settings"]) == {"gp_multistep", "gp_trajopt", "ja_multistep", "ja_trajopt"}
     for exp in ("fig4_theta", "fig5_training_size", "fig6_arm", "reach_1s"):
         assert res[exp]["config"]["seed"] == 3 and res[exp]["config"]["seeds"]["windows"] == 3
 
@@ -167,6 +170,20 @@ def test_parallel_trajopt_matches_serial():
     assert s1["trajopt_success_rate"] == np.mean([r.solver.success for r in results])
     assert np.isclose(s1["trajopt_max_violation_mean"], np.mean([r.solver.constraint_violation["max"]
                                                                   for r in results]))
+
+
+def test_the_preset_sets_the_gp_of_the_experiments():
+    data = load_reaches("synthetic-reaches", seed=0)["wrist"]
+    train = standard_split(data, 0)[0]
+    default = fit_gp_methods(train, 30, ReproduceConfig.sized(quick=True))["gp_multistep"]
+    paper = fit_gp_methods(train, 30, ReproduceConfig.sized(quick=True, preset="paper"))["gp_multistep"]
+    assert (default.dynamics.window_encoding, default.dynamics.mean) == ("relative", "linear")
+    assert (paper.dynamics.window_encoding, paper.dynamics.mean) == ("absolute", "zero")
+    for fitted in (default, paper):  # both: the exact GP on the experiment's training size, uncalibrated
+        assert fitted.dynamics.gp == "exact" and not fitted.dynamics.calibrate and fitted.dynamics.n_windows_ == 30
+    assert paper.gp_settings_.preset == "paper" and default.gp_settings_.overrides[:2] == ("gp", "max_windows")
+    with pytest.raises(UnknownNameError, match="preset"):
+        ReproduceConfig.sized(preset="fast")
 
 
 @pytest.mark.slow

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from humanpred.cli.common import _add, _parse_vector
+from humanpred.dynamics.presets import HORIZON
 from humanpred.errors import InputError
 
 
@@ -168,7 +169,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="goal = the true wrist (or state) of --data at the last predicted step")
     p.add_argument("--method", default="gp_multistep", help="gp_multistep (default), gp_trajopt, ja_trajopt, ...")
     p.add_argument("--goal", default=None, help="goal of goal-informed methods, comma-separated (x,y,z)")
-    p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
+    p.add_argument("--horizon", type=int, default=HORIZON, help=f"D, predicted steps (default {HORIZON})")
     p.add_argument("--out", required=True, help="prediction file to write (.npz)")
     p.add_argument("--json", default=None, help="also write the prediction as JSON here")
     p.set_defaults(func=cmd_predict)

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from humanpred.dynamics.presets import HORIZON
 from humanpred.errors import InputError, UnknownNameError
 
 EXAMPLE = """examples:
@@ -46,7 +47,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "frames: fixed at the first frame from the pelvis and hips (default), or identity (the frames "
                    "are already in the model's reach frame)")
     p.add_argument("--every", type=int, default=4, help="a prediction every N frames (default 4)")
-    p.add_argument("--horizon", type=int, default=30, help="D, predicted steps (default 30)")
+    p.add_argument("--horizon", type=int, default=HORIZON, help=f"D, predicted steps (default {HORIZON})")
     p.add_argument("--tau", type=float, default=None, help="temperature of the cost likelihood (default: the "
                    "library's)")
     p.add_argument("--goal-likelihood", default="auto", choices=["auto", "endpoint", "cost", "endpoint+cost"],

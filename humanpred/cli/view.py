@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from humanpred.dynamics.presets import HORIZON
 from humanpred.errors import InputError
 from humanpred.representation import MOCAP_REPRESENTATIONS
 
@@ -42,7 +43,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--representation", choices=MOCAP_REPRESENTATIONS, default=None,
                    help="state space (default: joint_angles, or the --prediction file's)")
     p.add_argument("--methods", default=DEFAULT_METHODS, help="comma-separated methods (default: %(default)s)")
-    p.add_argument("--horizon", type=int, default=30, help="predicted frames D (default: %(default)s)")
+    p.add_argument("--horizon", type=int, default=HORIZON, help="predicted frames D (default: %(default)s)")
     p.add_argument("--history", type=int, default=10, help="observed frames T (default: %(default)s)")
     p.add_argument("--window", type=int, default=0, metavar="K",
                    help="index of the test trajectory to show (default: %(default)s)")

@@ -119,3 +119,19 @@ def test_diverged_predictions_are_scored_as_standing_still_and_counted():
     np.testing.assert_array_equal(states[0], np.zeros((4, 1)))
     assert stats == {"trajopt_success_rate": 0.5, "trajopt_solver_errors": 1, "trajopt_max_violation_mean": 0.0,
                      "non_finite_windows": 1}
+
+
+def test_results_record_the_preset_and_the_gp_settings():
+    from humanpred.data.sources import open_dataset
+
+    data = open_dataset("synthetic-reaches", "wrist").subset(list(range(12)))
+    cfg = ExperimentConfig(horizon=5, n_test_windows=4, max_train_windows=40, preset="paper",
+                           method_options={"gp_multistep": {"gp_options": {"max_iter": 3}}})
+    fitted: dict = {}
+    res = run_experiment(data, ["vel_pred", "gp_multistep"], cfg, progress=False, fitted=fitted)
+    settings = res["config"]["gp_settings"]
+    assert res["config"]["preset"] == "paper" and set(settings) == {"gp_multistep"}
+    assert (settings["gp_multistep"]["window_encoding"], settings["gp_multistep"]["mean"]) == ("absolute", "zero")
+    assert settings["gp_multistep"]["overrides"] == ["max_windows", "gp_options"]
+    assert fitted["gp_multistep"].dynamics.get_config()["gp_options"] == {"max_iter": 3}
+    assert res["config"]["training_size"] == 40

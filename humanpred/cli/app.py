@@ -11,6 +11,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,11 @@ from humanpred.cli.sources import sources as cli_sources
 from humanpred.data.sources import describe_sources
 from humanpred.dynamics.presets import HISTORY, HORIZON
 from humanpred.errors import HumanPredError, InputError
+
+if TYPE_CHECKING:
+    from humanpred.data.dataset import Dataset
+    from humanpred.dynamics.gp import GPDynamics
+    from humanpred.dynamics.presets import GPSettings
 
 DEFAULT_METHODS = "zero_vel,vel_pred,lin_pred,gp_multistep"
 JOINT_ANGLE_METHODS = "zero_vel,vel_pred,lin_pred,ja_multistep"
@@ -54,7 +60,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         args.methods = STATE_SPACE_DEMO_METHODS  # the joint-angle methods need joint-angle data
     methods = _methods(args.methods)
     cfg = ExperimentConfig(
-        horizon=args.horizon, history=_history(args), n_test_windows=args.test_windows,
+        horizon=args.horizon, history=_history(args), n_test_windows=args.test_windows or None,
         max_train_windows=args.max_windows, seed=args.seed,
     )
     name = describe_sources(spec) + ("" if data.representation == "state" else f" ({data.representation})")
@@ -81,8 +87,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _history(args: argparse.Namespace) -> int:
-    from humanpred.dynamics.presets import HISTORY
-
+    """--history, or the presets' T."""
     return HISTORY if args.history is None else args.history
 
 
@@ -130,7 +135,7 @@ def _evaluate_fitted(args: argparse.Namespace, methods: list[str] | None) -> dic
                     data.fps)
     overrides = gp_overrides(args)
     cfg = ExperimentConfig(
-        horizon=args.horizon, history=_history(args), n_test_windows=args.test_windows,
+        horizon=args.horizon, history=_history(args), n_test_windows=args.test_windows or None,
         max_train_windows=args.max_windows, preset=args.preset or "default", seed=args.seed, goal=args.goal,
         jobs=args.jobs, scheduler=args.scheduler,
         method_options={m: overrides for m in methods if predictors.get_class(m).uses_gp},
@@ -147,7 +152,9 @@ def _evaluate_model(args: argparse.Namespace, methods: list[str] | None) -> dict
     from humanpred.evaluation.model_score import score_model
     from humanpred.evaluation.runner import ExperimentConfig, standard_split
 
-    given = [f"--{k.replace('_', '-')}" for k in gp_overrides(args)] + (["--preset"] if args.preset else [])
+    flags = {"gp_options": "--optimizer/--max-iter"}
+    given = [flags.get(k, f"--{k.replace('_', '-')}") for k in gp_overrides(args)] + (["--preset"] if args.preset
+                                                                                      else [])
     if given:
         raise InputError(f"--model scores the saved model as it was fitted; {', '.join(given)} applies to fitting "
                          "(drop it, or evaluate without --model)")
@@ -168,7 +175,7 @@ def _evaluate_model(args: argparse.Namespace, methods: list[str] | None) -> dict
     if dyn.extra_.get("fps"):
         _check_rate(f"the test data {name}", test.fps, f"the model {args.model}", float(dyn.extra_["fps"]))
     methods = methods or _methods(JOINT_ANGLE_METHODS if rep == "joint_angles" else DEFAULT_METHODS)
-    cfg = ExperimentConfig(horizon=args.horizon, history=dyn.history, n_test_windows=args.test_windows,
+    cfg = ExperimentConfig(horizon=args.horizon, history=dyn.history, n_test_windows=args.test_windows or None,
                            seed=args.seed, goal=args.goal, jobs=args.jobs, scheduler=args.scheduler)
     results = score_model(dyn, test, methods, cfg, dataset_name=name, progress=not args.quiet, split=split)
     results["config"].update(model=str(args.model), gp_settings=dyn.extra_.get("gp_settings"))
@@ -226,7 +233,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_fit(dyn, settings, data, fit_s: float) -> None:  # noqa: ANN001 - GPDynamics, GPSettings, Dataset
+def _print_fit(dyn: GPDynamics, settings: GPSettings, data: Dataset, fit_s: float) -> None:
     """What fit learned: the windows, the GP's optimisation, its hyperparameters, the calibration, Theta."""
     gp = dyn.gp_
     info = getattr(gp, "fit_info_", {}) or {}

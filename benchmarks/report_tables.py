@@ -74,17 +74,19 @@ def paper_claims(r: Callable[[str], dict]) -> Rows:
     folds = _left_out(unseen["results"]["wrist"], "linear")
     multi = [f["gp_multistep/vel_pred"] for f in folds]
     opt = [f["gp_trajopt/lin_pred"] for f in folds]
-    rows.append([f"unseen motions ({len(folds)} left-out classes): gp_multistep / constant velocity < 1",
-                 f"mean {statistics.fmean(multi):.2f}, worst {max(multi):.2f}", "yes" if max(multi) <= 1 else "no"])
-    rows.append([f"unseen motions ({len(folds)} left-out classes): gp_trajopt / straight line < 1",
-                 f"mean {statistics.fmean(opt):.2f}, worst {max(opt):.2f}", "yes" if max(opt) <= 1 else "no"])
+    rows.append([f"unseen motions ({len(folds)} left-out classes): gp_multistep no worse than constant velocity",
+                 f"error ratio mean {statistics.fmean(multi):.2f}, worst class {max(multi):.2f}",
+                 "yes" if max(multi) <= 1 else "no"])
+    rows.append([f"unseen motions ({len(folds)} left-out classes): gp_trajopt beats the straight line",
+                 f"error ratio mean {statistics.fmean(opt):.2f}, worst class {max(opt):.2f}",
+                 "yes" if max(opt) <= 1 else "no"])
     a, b = long["results"]["ja_trajopt"]["wrist"]["mean"], long["results"]["lin_pred"]["wrist"]["mean"]
     paper = repro["reach_1s"]["paper"]
     rows.append(["1 s: ja_trajopt beats the straight line to the goal",
                  f"wrist {metres(a)} vs {metres(b)} m "
                  f"(paper {paper['ja_trajopt']['mean']} vs {paper['lin_pred']['mean']})",
                  "yes" if a < b else "no"])
-    return ["claim", "here (HDM05, wrist unless named)", "holds"], rows
+    return ["claim", "HDM05 here", "holds"], rows
 
 
 def demo(r: Callable[[str], dict]) -> Rows:

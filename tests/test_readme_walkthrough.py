@@ -1,8 +1,9 @@
-"""The README's walkthrough, run as written (issue: a new user's path fit -> predict -> view).
+"""The README's walkthrough, run as written: a new user's path fit -> predict -> view -> stream.
 
-The commands are parsed from the README blocks marked ``<!-- walkthrough -->`` (bash) and
-``<!-- python-walkthrough -->`` (Python), run in a temporary folder, and their outputs checked.
-Only ``../shared/data`` is replaced by the data folder of this machine (HUMANPRED_DATA).
+The commands are parsed from the blocks marked ``<!-- walkthrough -->`` (bash: the README's, on the built-in
+synthetic reaches, and the HDM05 one of docs/guides/own_mocap.md) and ``<!-- python-walkthrough -->`` (Python, the
+README's), run in a temporary folder, and their outputs checked. Only ``../shared/data`` is replaced by the data
+folder of this machine (HUMANPRED_DATA).
 """
 
 from __future__ import annotations
@@ -20,10 +21,11 @@ import pytest
 from conftest import ROOT
 
 README = ROOT / "README.md"
+GUIDE = ROOT / "docs" / "guides" / "own_mocap.md"
 
 
-def _blocks(marker: str, lang: str) -> list[str]:
-    return re.findall(rf"<!-- {marker} -->\s*```{lang}\n(.*?)\n```", README.read_text(), flags=re.S)
+def _blocks(marker: str, lang: str, page: Path = README) -> list[str]:
+    return re.findall(rf"<!-- {marker} -->\s*```{lang}\n(.*?)\n```", page.read_text(), flags=re.S)
 
 
 def _outputs(cmd: str) -> list[str]:
@@ -54,9 +56,12 @@ def _env() -> dict[str, str]:
 @pytest.mark.slow
 @pytest.mark.parametrize("block", range(2), ids=["synthetic-reaches", "hdm05"])
 def test_cli_walkthrough_runs_as_written(block, tmp_path, shared_data):
-    blocks = _blocks("walkthrough", "bash")
-    assert len(blocks) == 2, "the README should hold two walkthrough blocks"
-    for line in [c for c in blocks[block].splitlines() if c.strip()]:
+    blocks = _blocks("walkthrough", "bash") + _blocks("walkthrough", "bash", GUIDE)
+    assert len(blocks) == 2, "one walkthrough block in the README, one in docs/guides/own_mocap.md"
+    lines = [c for c in blocks[block].splitlines() if c.strip()]
+    if block == 0:  # the README's: the whole path in one block
+        assert [c.split()[1] for c in lines] == ["fit", "predict", "view", "stream"], lines
+    for line in lines:
         assert line.startswith("humanpred "), line
         cmd = line.replace("../shared/data", str(shared_data))
         out = subprocess.run(cmd, shell=True, cwd=tmp_path, env=_env(), capture_output=True, text=True,
@@ -66,6 +71,11 @@ def test_cli_walkthrough_runs_as_written(block, tmp_path, shared_data):
             _check_output(tmp_path / name)
         if " predict " in f" {line} ":
             assert "predicted 30 states" in out.stdout and "trajopt: success=" in out.stdout
+        if " stream " in f" {line} ":
+            summary = json.loads((tmp_path / "stream.json").read_text())
+            assert len(summary["goals"]) == 5  # the true goal and --distractors 4
+            posteriors = [p["goal_posterior"] for p in summary["predictions"] if p["goal_posterior"] is not None]
+            assert posteriors and all(abs(sum(p) - 1) < 1e-6 for p in posteriors), summary["predictions"][-3:]
 
 
 @pytest.mark.slow

@@ -101,6 +101,7 @@ def _trajopt_row(r: Callable[[str], dict], stem: str, data: str, method: str, n:
 
 def _values(r: Callable[[str], dict]) -> dict[str, str]:
     hdm_ja = _trajopt_row(r, "trajopt_speed", "hdm05_grabHighR", "ja_trajopt")
+    synth_ja = _trajopt_row(r, "trajopt_speed", "synthetic-reaches", "ja_trajopt")
     d120 = _trajopt_row(r, "trajopt_speed_d120", "hdm05_grabHighR", "ja_trajopt")
     long = r("reach_1s_hdm05_grabHighR")["results"]
     fz = r("fuzz")["parsers"].values()
@@ -108,6 +109,8 @@ def _values(r: Callable[[str], dict]) -> dict[str, str]:
     return {
         "sqp_speedup": f"{hdm_ja['slsqp']['time_median_s'] / hdm_ja['sqp']['time_median_s']:.0f}x",
         "sqp_median_s": f"{hdm_ja['sqp']['time_median_s']:.2f} s",
+        "noise_strict_synth": percent(synth_ja["sqp"]["strict"]),
+        "noise_converged_synth": percent(synth_ja["sqp"]["converged"]),
         "d120_converged": percent(d120["sqp"]["converged"]),
         "d120_median_s": f"{d120['sqp']['time_median_s']:.1f} s",
         "ratio_1s": f"{long['ja_trajopt']['wrist']['mean'] / long['lin_pred']['wrist']['mean']:.2f}",

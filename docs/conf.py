@@ -46,16 +46,32 @@ extensions = [
     "sphinx_autodoc_typehints",
     "sphinxarg.ext",
     "myst_nb",
+    "sphinx-mathjax-offline",  # MathJax served from the built site (_static/mathjax): equations render offline
     "humanpred_api",
+    "humanpred_results",  # the results tables and numbers, from benchmarks/results/*.json (benchmarks/report.py)
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-nb"}
-exclude_patterns = ["_build", "notes", "api/generated/_*", "Thumbs.db", ".DS_Store", "**.ipynb_checkpoints", "*.py"]
+exclude_patterns = ["_build", "api/generated/_*", "Thumbs.db", ".DS_Store", "**.ipynb_checkpoints", "*.py"]
 root_doc = "index"
 
 html_theme = "furo"
 html_title = f"humanpred {release}"
 html_static_path: list[str] = []
+nitpicky = True  # every cross-reference of the pages must resolve (with -W, a broken one fails the build)
+# types of other libraries: no intersphinx inventory offline, so their names stay plain text
+nitpick_ignore_regex = [(r"py:.*", r"(numpy|np|typing|collections|os|pathlib|argparse|abc|socket|meshcat|pinocchio|pin)"
+                         r"(\..*)?"), (r"py:.*", r"Ellipsis")]
+
+
+def _docstring_reference(app, domain, node) -> bool | None:
+    """Leave the API reference's links (written in the docstrings under humanpred/) unchecked: nitpicky checks
+    the hand-written pages."""
+    return True if node.get("refdoc", "").startswith("api/") else None
+
+
+def setup(app) -> None:
+    app.connect("warn-missing-reference", _docstring_reference)
 
 # ---- API reference ----
 autodoc_default_options = {"member-order": "bysource"}
@@ -73,7 +89,7 @@ add_module_names = False
 python_display_short_literal_types = True
 
 # ---- MyST and notebooks ----
-myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
+myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist", "substitution"]
 myst_heading_anchors = 3
 nb_execution_mode = "force"  # run every notebook at each build: the pages show this checkout's figures
 nb_execution_timeout = 600

@@ -1,5 +1,5 @@
-"""The documentation site: it builds with warnings as errors, documents every public name, shows the notebooks'
-figures and renders in a browser (issue 16).
+"""The documentation site: it builds with warnings as errors (internal references checked), documents every public
+name, shows the notebooks' figures, renders its results from benchmarks/results/ and its equations with no network.
 
 One build (``sphinx-build -W -b html docs OUT``, as the README says, into a temporary folder) serves every test
 of this module; it executes the notebooks in their quick mode with the shared data, as tests/test_notebooks.py
@@ -39,7 +39,7 @@ def _need(module: str) -> None:
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory, shared_data) -> Path:
-    for module in ("sphinx", "furo", "myst_nb", "sphinxarg", "sphinx_autodoc_typehints"):
+    for module in ("sphinx", "furo", "myst_nb", "sphinxarg", "sphinx_autodoc_typehints", "sphinx-mathjax-offline"):
         _need(module)
     out = tmp_path_factory.mktemp("docs") / "html"
     env = dict(os.environ, HUMANPRED_DATA=str(shared_data), HUMANPRED_QUICK="1", OPENBLAS_NUM_THREADS="1")
@@ -177,3 +177,39 @@ def test_pages_render_in_chromium(site, page, tmp_path):
     ink = (img.min(-1) < 0.6).mean()  # text and figures: dark pixels on the light theme
     assert img.std() > 0.05 and 0.005 < ink < 0.6, (img.std(), ink)
     assert len(np.unique((img * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 50
+
+
+def _visible_text(html: str) -> str:
+    body = re.sub(r"<(script|style|mjx-assistive-mml)\b[^>]*>.*?</\1>", " ", html, flags=re.S | re.I)
+    return re.sub(r"<[^>]+>", " ", body)
+
+
+def test_the_results_are_rendered_from_the_result_files(site):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import report
+
+    page = (site / "results.html").read_text()
+    text = re.sub(r"\s+", " ", _visible_text(page))
+    for name in ("paper_claims", "reproduce_hdm05", "trajopt_speed", "goal_inference", "fuzz"):
+        first_row = report.table_markdown(name).splitlines()[2].strip("|").split("|")
+        assert all(cell.strip().replace("**", "") in text for cell in first_row), (name, first_row)
+        for stem in report.TABLES[name].sources:
+            assert f"benchmarks/results/{stem}.json" in text, stem
+    assert "{{" not in text and f"ja_trajopt / lin_pred = {report.values()['ratio_1s']}" in text
+    assert (site / "design" / "state_variables.html").is_file()
+
+
+@pytest.mark.browser
+def test_the_method_page_renders_its_equations_with_no_network(site, tmp_path):
+    from test_viewer import CHROMIUM_FLAGS, _chromium
+
+    assert (site / "_static" / "mathjax" / "tex-chtml.js").is_file()  # served by the site, not a CDN
+    offline = ["--host-resolver-rules=MAP * ~NOTFOUND", "--proxy-server=http://127.0.0.1:9",
+               "--proxy-bypass-list=<-loopback>"]  # no name resolves and every request goes nowhere
+    flags = [f for f in CHROMIUM_FLAGS if not f.startswith("--virtual-time-budget")]
+    cmd = [_chromium(), *flags, *offline, "--virtual-time-budget=15000", f"--user-data-dir={tmp_path / 'profile'}",
+           "--dump-dom", (site / "method.html").resolve().as_uri()]
+    dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=tmp_path).stdout
+    assert "<mjx-container" in dom, dom[-2000:]
+    text = _visible_text(dom)
+    assert "\\(" not in text and "\\[" not in text, [m.start() for m in re.finditer(r"\\\(", text)][:5]

@@ -146,3 +146,10 @@ def test_no_results_table_is_typed_into_the_pages():
             if any(number.search(c) for c in cells[1:]):
                 typed.append(f"{rel}: {line.strip()[:80]}")
     assert not typed, "results typed by hand (render them with {results-table}):\n" + "\n".join(typed)
+
+
+def test_the_readme_links_are_relative_and_resolve():
+    links = re.findall(r"\]\(([^)\s]+)\)", README.read_text())
+    assert len(links) >= 10 and not [u for u in links if "://" in u], links  # relative: host and site alike
+    missing = [u for u in links if not (ROOT / u.split("#")[0]).exists()]
+    assert not missing, f"README.md links to files that are not here: {missing}"

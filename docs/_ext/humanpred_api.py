@@ -235,14 +235,6 @@ def errors_page() -> str:
     return "\n".join(summary_table([f"{errors.__name__}.{n}" for n in names])) + "\n"
 
 
-def badinput_page() -> str:
-    """MyST text that includes ``docs/notes/badinput.md`` (the bad-input table) when that file exists."""
-    if not (DOCS / "notes" / "badinput.md").is_file():
-        return ""
-    # "/" = the source folder: a nested include resolves relative paths against the including page (refuses.md)
-    return "```{include} /notes/badinput.md\n:relative-images:\n```\n"
-
-
 def _write_if_changed(path: Path, text: str) -> None:
     """Rewrite only changed pages, so an incremental build does not re-read every page."""
     if not path.is_file() or path.read_text(encoding="utf-8") != text:
@@ -255,7 +247,7 @@ def generate(app: Any = None) -> list[ModuleEntry]:
     GENERATED.mkdir(parents=True, exist_ok=True)
     pages = {f"{e.name}.rst": module_page(e) for e in entries} | {"modules.rst": index_page(entries, moved)}
     # snippets other pages include (they are no documents of their own: see exclude_patterns in conf.py)
-    pages |= {"_benchmarks.rst": benchmarks_page(), "_errors.rst": errors_page(), "_badinput.md": badinput_page()}
+    pages |= {"_benchmarks.rst": benchmarks_page(), "_errors.rst": errors_page()}
     for stale in [*GENERATED.glob("*.rst"), *GENERATED.glob("*.md")]:
         if stale.name not in pages:
             stale.unlink()

@@ -60,8 +60,9 @@ _CONFIG_SKIP = {"out", "machine", "note", "quick", "python", "numpy", "sklearn",
 def _configuration(res: Mapping[str, Any]) -> str:
     """The scalar settings a result file records (its ``config``, else its top level), as ``key=value``."""
     config = res.get("config") if isinstance(res.get("config"), Mapping) else res
-    items = [f"{k}={v}" for k, v in config.items() if k not in _CONFIG_SKIP and k != "command"
-             and isinstance(v, (str, int, float, bool)) and not (isinstance(v, str) and len(v) > 60)]
+    items = [f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in config.items()
+             if k not in _CONFIG_SKIP and k != "command" and isinstance(v, (str, int, float, bool))
+             and not (isinstance(v, str) and len(v) > 60)]
     return ", ".join(items[:14])
 
 

@@ -74,12 +74,10 @@ def paper_claims(r: Callable[[str], dict]) -> Rows:
     folds = _left_out(unseen["results"]["wrist"], "linear")
     multi = [f["gp_multistep/vel_pred"] for f in folds]
     opt = [f["gp_trajopt/lin_pred"] for f in folds]
-    rows.append([f"unseen motions ({len(folds)} left-out classes): gp_multistep no worse than constant velocity",
-                 f"error ratio mean {statistics.fmean(multi):.2f}, worst class {max(multi):.2f}",
-                 "yes" if max(multi) <= 1 else "no"])
-    rows.append([f"unseen motions ({len(folds)} left-out classes): gp_trajopt beats the straight line",
-                 f"error ratio mean {statistics.fmean(opt):.2f}, worst class {max(opt):.2f}",
-                 "yes" if max(opt) <= 1 else "no"])
+    rows.append([f"unseen motions ({len(folds)} left-out classes): the GP no worse than its baseline",
+                 f"gp_multistep / constant velocity {statistics.fmean(multi):.2f} (worst class {max(multi):.2f}), "
+                 f"gp_trajopt / straight line {statistics.fmean(opt):.2f} ({max(opt):.2f})",
+                 "yes" if max(multi) <= 1 and max(opt) <= 1 else "no"])
     a, b = long["results"]["ja_trajopt"]["wrist"]["mean"], long["results"]["lin_pred"]["wrist"]["mean"]
     paper = repro["reach_1s"]["paper"]
     rows.append(["1 s: ja_trajopt beats the straight line to the goal",

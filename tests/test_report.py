@@ -104,7 +104,7 @@ def test_a_readme_table_that_differs_from_its_files_is_caught(results, capsys):
     assert report.main(["--check-readme", "--results", str(results)]) == 1
     assert "paper_claims" in capsys.readouterr().out
     fresh = report.readme_tables(report.refresh_readme(README.read_text(), results))["paper_claims"]
-    assert "worst class 1.25 | no |" in fresh
+    assert "(worst class 1.25)" in fresh and fresh.count("| no |") == 1
 
 
 def test_a_missing_or_incomplete_file_is_named(results):

@@ -75,9 +75,9 @@ def realtime(model: Any, endpoint: Any, clip: Any, goals: np.ndarray, worker: st
                 break
     online.stop()
     wall = time.perf_counter() - t_start
-    refreshes = online.stage_ms.get("goal_inference", [])
+    refreshes = online.stage_times.counts.get("goal_inference", 0)
     return {"goal_worker": worker, "goal_worker_kind": online.goal_worker_kind, "seconds": wall, "frames": n,
-            "frames_late_over_one_period": late, "posterior_refresh_hz": len(refreshes) / wall,
+            "frames_late_over_one_period": late, "posterior_refresh_hz": refreshes / wall,
             "posterior_age_ms": pct(ages) if ages else None, "stages_ms": online.latency_summary()}
 
 
@@ -123,12 +123,12 @@ def main() -> None:
             p = online.push(f, t)
             if p is not None and p.ok:
                 last_windows.append((p.window, online.goals))
-        for k, v in online.stage_ms.items():
+        for k, v in online.stage_times.items():
             stages.setdefault(k, []).extend(v)
     out["replay_ms"] = {k: pct(v) for k, v in stages.items()}
     # the same work done offline, in the same run (the machine is shared: ratios are what to trust)
     from humanpred.kinematics.ik import fit_ik
-    from humanpred.online.calibration import COLD_START_EVALUATIONS, IK_LANDMARKS, ReachFrame, StreamIK
+    from humanpred.online.reach_frame import COLD_START_EVALUATIONS, IK_LANDMARKS, ReachFrame, StreamIK
 
     ref_ik = []
     for clip in clips[:2]:

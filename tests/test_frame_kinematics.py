@@ -121,7 +121,7 @@ def test_segment_lengths_from_distances_is_fit_segment_lengths(model: HumanModel
 
 
 def test_stream_ik_residual_and_calibration(model: HumanModel) -> None:
-    from humanpred.online.calibration import IK_LANDMARKS, StreamIK
+    from humanpred.online.reach_frame import IK_LANDMARKS, StreamIK
 
     rng = np.random.default_rng(8)
     ik = StreamIK(model, fps=10.0, calibration_s=1.0)

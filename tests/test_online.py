@@ -12,7 +12,7 @@ from humanpred.data.sources import open_dataset
 from humanpred.errors import InputError, NumericalError
 from humanpred.kinematics.ik import fit_ik
 from humanpred.online import OnlinePredictor, ResampledBuffer, calibrate_tau, posterior
-from humanpred.online.calibration import IK_LANDMARKS, ReachFrame, StreamIK
+from humanpred.online.reach_frame import IK_LANDMARKS, ReachFrame, StreamIK
 from humanpred.online.goals import GoalCosts, distractor_goals, nearest_goal, velocity_ray_goal
 from humanpred.online.protocol import ProtocolError, decode, encode, frame_message, parse_address
 from humanpred.online.replay import clip_frames, state_frames
@@ -215,7 +215,7 @@ def test_irregular_dropped_and_nan_frames_never_crash_nor_give_a_wrong_window(fi
             used_t.append(t)
             used_x.append(traj[i])
         if i == 80:
-            r = online.push(f, t - 1.0)  # time going backwards: ignored
+            r = online.push(f, t - 0.2)  # a small step back in time: ignored
             source.append(i)
             if r is not None:
                 assert not r.ok or r.window_t < t
@@ -237,8 +237,9 @@ def test_irregular_dropped_and_nan_frames_never_crash_nor_give_a_wrong_window(fi
         tg = r.window_t - np.arange(9, -1, -1) / data.fps
         expected = np.column_stack([np.interp(tg, used_t, used_x[:, j]) for j in range(9)])
         np.testing.assert_allclose(r.window, expected, rtol=0, atol=1e-12)
-    with pytest.raises(InputError, match="no landmark"):
-        online.push({"wrist": np.zeros(3)}, 99.0)
+    n = online.frames.dropouts["a needed landmark missing"]
+    online.push({"wrist": np.zeros(3), "nose": np.zeros(3)}, 99.0)  # no shoulder, elbow: a dropout
+    assert online.frames.dropouts["a needed landmark missing"] == n + 1 and online.frames.unknown == {"nose"}
     with pytest.raises(InputError, match="joint_angles model only"):
         online.push(np.zeros(17), 99.0)
 
@@ -432,7 +433,7 @@ def test_protocol_round_trip_versions_and_loopback_only():
         decode(b'{"v": 2, "type": "frame"}', 7)
     with pytest.raises(ProtocolError, match="'t'"):
         decode(b'{"v": 1, "type": "frame", "landmarks": {"wrist": [0, 0, 0]}}')
-    with pytest.raises(ProtocolError, match="landmark 'wrist'"):
+    with pytest.raises(ProtocolError, match="landmarks.wrist"):
         decode(b'{"v": 1, "type": "frame", "t": 0, "landmarks": {"wrist": [0, 0]}}')
     with pytest.raises(ProtocolError, match="not JSON"):
         decode(b"{nope")

@@ -1,7 +1,7 @@
 """One frame's IK least-squares problem and its bounded Levenberg-Marquardt solver (see :mod:`.ik`).
 
 :class:`FrameProblem` is shared by :func:`humanpred.kinematics.ik.fit_ik` (offline, frame by frame) and
-:class:`humanpred.online.calibration.StreamIK` (warm-started per frame of a stream, a real-time budget), so
+:class:`humanpred.online.reach_frame.StreamIK` (warm-started per frame of a stream, a real-time budget), so
 that the stream's joint angles are those of the offline IK the models are trained on. Everything that does
 not change within a frame is set up once (per problem, or per set of finite targets): the per-iteration
 work is the model evaluation (:class:`~humanpred.kinematics.model.FrameKinematics`, the Jacobian of the free
@@ -28,7 +28,7 @@ def _slice_if_contiguous(idx: np.ndarray) -> slice | np.ndarray:
 class FrameProblem:
     """One frame's IK least-squares problem (weighted target positions, posture and smoothness rows) and its
     bounded Levenberg-Marquardt solver :meth:`solve_lm`; set a frame with :meth:`set_frame`. Shared by
-    :func:`~humanpred.kinematics.ik.fit_ik` (offline) and :class:`humanpred.online.calibration.StreamIK`
+    :func:`~humanpred.kinematics.ik.fit_ik` (offline) and :class:`humanpred.online.reach_frame.StreamIK`
     (warm-started per frame). The weights and ``free``, ``posture_rows``, ``posture_weight`` and
     ``smooth_weight`` are fixed at construction."""
 

@@ -145,7 +145,7 @@ def segment_lengths_from_distances(
 def choose_free_joints(model: HumanModel, names: list[str]) -> list[int]:
     """Indices of the joints fitted per frame for targets on the frames ``names`` (see the module docstring):
     not the segment lengths, not the trunk without pelvis or thorax targets, and none that moves no target.
-    Shared by :func:`fit_ik` and the stream IK of :mod:`humanpred.online.calibration`."""
+    Shared by :func:`fit_ik` and the stream IK of :mod:`humanpred.online.reach_frame`."""
     fixed = set(LENGTH_JOINTS)
     if "pelvis" not in names and "thorax" not in names:
         fixed |= set(TRUNK_JOINTS)

@@ -4,7 +4,7 @@
 (:class:`Prediction`, :mod:`.prediction`), goal inference in a worker (:mod:`.worker`);
 :mod:`.goals` holds the goal posterior (Dragan & Srinivasa over eq. 5) and its baselines; :mod:`.endpoint`
 the learned endpoint model (where the wrist will stop), the other goal likelihood; :mod:`.buffer`
-the resampling ring buffer; :mod:`.calibration` the reach frame and the warm-started IK; :mod:`.protocol`
+the resampling ring buffer; :mod:`.reach_frame` the reach frame and the warm-started IK; :mod:`.protocol`
 the JSON-lines messages and their local TCP transport.
 """
 

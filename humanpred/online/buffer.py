@@ -8,7 +8,10 @@ the grid ``t_k = t0 + k / fps`` (``t0`` the first accepted sample's time), the g
 - otherwise the state is interpolated linearly between the two samples around it, provided they are at
   most ``max_gap_s`` apart (a dropped frame or two); a longer gap leaves the grid points in it *missing*;
 - a sample with NaN or inf, or one whose time is not after the previous sample's, is not used
-  (``rejected`` counts it, with the reason): a NaN never reaches a window.
+  (``rejected`` counts it, with the reason): a NaN never reaches a window;
+- a sample more than ``max_jump_s`` away from the previous one, later or earlier, starts a new *segment*:
+  the grid starts over at it (``segments`` counts them), so that a jump never fills a grid of missing
+  frames and the work per sample stays bounded by ``max_jump_s * fps`` grid points.
 
 :meth:`ResampledBuffer.window` returns the last T grid states only when all of them are present, else None
 with a reason ("not enough history"), so a prediction is never made on a window with a hole in it.
@@ -25,6 +28,9 @@ from humanpred.errors import InputError
 #: Longest interval between two samples that is bridged by interpolation, in frames of the model's grid
 #: (the dataset gap filler's default is 12 frames; online a shorter bridge keeps windows honest).
 DEFAULT_MAX_GAP_FRAMES = 4
+#: A time step longer than this (s, either direction) starts a new segment (the stream restarted or its
+#: clock jumped): longer than any gap worth bridging, short enough that a segment's grid is filled quickly.
+DEFAULT_MAX_JUMP_S = 0.5
 
 
 class ResampledBuffer:
@@ -36,10 +42,15 @@ class ResampledBuffer:
         capacity: grid states kept (>= the window length you will ask for).
         max_gap_s: longest sample interval bridged by interpolation, seconds (default 4 frames).
         snap: fraction of a period within which a sample counts as on the grid (default 1e-6).
+        max_jump_s: a time step longer than this (s, either direction) starts a new segment.
+
+    Attributes:
+        rejected: reason -> samples not used; segments: segments started after the first; n_missing: grid
+            points left missing by a gap.
     """
 
     def __init__(self, fps: float, dim: int, capacity: int = 256, max_gap_s: float | None = None,
-                 snap: float = 1e-6) -> None:
+                 snap: float = 1e-6, max_jump_s: float = DEFAULT_MAX_JUMP_S) -> None:
         if not (np.isfinite(fps) and fps > 0):
             raise InputError(f"fps must be a positive number of Hz, got {fps!r}")
         if capacity < 2:
@@ -50,17 +61,25 @@ class ResampledBuffer:
         if not self.max_gap_s >= 0:
             raise InputError(f"max_gap_s must be >= 0 seconds, got {max_gap_s}")
         self.snap = float(snap)
+        if not self.max_gap_s < max_jump_s:
+            raise InputError(f"max_jump_s must be > max_gap_s ({self.max_gap_s} s), got {max_jump_s}")
+        self.max_jump_s = float(max_jump_s)
         self.reset()
 
     def reset(self) -> None:
-        """Forget every sample; the next one starts a new grid."""
+        """Forget every sample and every count; the next sample starts a new grid."""
+        self.rejected: Counter[str] = Counter()
+        self.n_missing = 0
+        self.segments = 0
+        self.new_segment()
+
+    def new_segment(self) -> None:
+        """Forget the samples (not the counts); the next sample starts a new grid."""
         self.t0: float | None = None
         self.next_k = 0  # index of the next grid point to fill
         self.states: deque[np.ndarray | None] = deque(maxlen=self.capacity)  # None = missing
         self.last: tuple[float, np.ndarray] | None = None  # the newest usable sample
         self.last_time: float | None = None  # the newest sample's time, usable or not
-        self.rejected: Counter[str] = Counter()
-        self.n_missing = 0
 
     @property
     def n_grid(self) -> int:
@@ -80,13 +99,20 @@ class ResampledBuffer:
         if not np.isfinite(t):
             self.rejected["non-finite time"] += 1
             return 0
-        if self.last_time is not None and t <= self.last_time:
+        if self.last_time is not None and abs(t - self.last_time) > self.max_jump_s:
+            self.new_segment()
+            self.segments += 1
+        elif self.last_time is not None and t <= self.last_time:
             self.rejected["time not increasing"] += 1
             return 0
         self.last_time = t
         if not np.all(np.isfinite(x)):
             self.rejected["NaN or inf in the state"] += 1
             return 0
+        if self.last is not None and t - self.last[0] > self.max_jump_s:  # a long dropout: start over here
+            self.new_segment()
+            self.segments += 1
+            self.last_time = t
         if self.t0 is None:
             self.t0, self.last = t, (t, x.copy())
             self.states.append(x.copy())

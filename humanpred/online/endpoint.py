@@ -16,8 +16,8 @@ and acceleration (reach frame):
 The goal likelihood is then ``P(xi | g) = N(g; w_q + A^T phi_q, Sigma)``, and the posterior over K candidates
 ``P(g | xi) proportional to P(g) exp(-c_g / tau)`` with ``c_g = 0.5 (g - mu)^T Sigma^-1 (g - mu)``
 (:meth:`EndpointModel.cost`; tau = 1 is the fitted Gaussian, :func:`humanpred.online.goals.calibrate_tau`
-recalibrates it). It is the alternative to Dragan & Srinivasa's cost-based likelihood that issue 13 asks to
-be compared (benchmarks/goal_inference.py: "endpoint"): that one asks which goal makes the observed motion
+recalibrates it). It is the alternative to Dragan & Srinivasa's cost-based likelihood, compared with it by
+benchmarks/goal_inference.py ("endpoint"): that one asks which goal makes the observed motion
 cheapest under eq. (5); this one asks where the observed motion is heading, with how people slow down learned
 from data. ``humanpred fit`` fits one on reaching data and stores it in the model file.
 """
@@ -186,14 +186,15 @@ def fit_on_reaches(data: Any, window: int = 10, ridge: float = 1e-4) -> Endpoint
     return model.fit(tracks, data.goals, data.fps)
 
 
-def resolve_endpoint_model(given: Any, dyn: Any, fps: float, likelihood: str) -> EndpointModel | None:
+def resolve_endpoint_model(given: Any, metadata: Mapping[str, Any], fps: float, likelihood: str
+                           ) -> EndpointModel | None:
     """The endpoint model an OnlinePredictor uses: ``given`` (an EndpointModel or its to_dict()), else the one
-    stored in the dynamics' model file (``extra_[ENDPOINT_KEY]``), else None; checked against the frame rate
+    stored in the model file's metadata (``metadata[ENDPOINT_KEY]``), else None; checked against the frame rate
     (Hz) and the goal likelihood (one of GOAL_LIKELIHOODS)."""
     if likelihood not in GOAL_LIKELIHOODS:
         raise InputError(f"goal_likelihood must be one of {', '.join(GOAL_LIKELIHOODS)}, got {likelihood!r}")
     if given is None:
-        stored = getattr(dyn, "extra_", {}).get(ENDPOINT_KEY)
+        stored = metadata.get(ENDPOINT_KEY)
         given = None if stored is None else EndpointModel.from_dict(stored, f"the model's {ENDPOINT_KEY}")
     elif isinstance(given, Mapping):
         given = EndpointModel.from_dict(given, "endpoint_model")

@@ -9,7 +9,7 @@
             use(p.states, p.joints["wrist"], p.goal_posterior, p.posterior_age_s)
 
 Per frame: the reach frame (fixed at the first frame after :meth:`reset`), the state (landmark positions in
-the reach frame for wrist/arm models; warm-started IK, :class:`~humanpred.online.calibration.StreamIK`, for
+the reach frame for wrist/arm models; warm-started IK, :class:`~humanpred.online.reach_frame.StreamIK`, for
 joint-angle models, or a given joint-angle vector), and the resampling ring buffer
 (:class:`~humanpred.online.buffer.ResampledBuffer`). Every ``every`` frames: the GP rollout (eq. 4) of the
 newest window, D steps with variance, the joint positions by FK, and the newest goal posterior
@@ -30,9 +30,9 @@ from typing import Any
 import numpy as np
 
 from humanpred.errors import InputError
-from humanpred.online.buffer import ResampledBuffer
-from humanpred.online.calibration import IK_LANDMARKS, STREAM_IK_EVALUATIONS, ReachFrame, StreamIK
+from humanpred.online.buffer import DEFAULT_MAX_JUMP_S, ResampledBuffer
 from humanpred.online.endpoint import resolve_endpoint_model
+from humanpred.online.frame_state import NEEDED, FrameState
 from humanpred.online.goals import (
     DEFAULT_GOAL_HORIZON,
     DEFAULT_TAU,
@@ -41,7 +41,10 @@ from humanpred.online.goals import (
     check_prior,
     posterior,
 )
+from humanpred.online.plausibility import WORKSPACE_M, Plausibility
 from humanpred.online.prediction import Prediction
+from humanpred.online.reach_frame import STREAM_IK_EVALUATIONS, ReachFrame, StreamIK
+from humanpred.online.stats import StageTimes
 from humanpred.online.worker import (
     GOAL_WORKERS,
     ProcessWorker,
@@ -50,38 +53,48 @@ from humanpred.online.worker import (
     resolve_worker,
     wait_idle,
 )
-from humanpred.representation import ARM_JOINTS, joint_positions
+from humanpred.representation import joint_positions
 
 #: Wrist speed (m/s) below which the arm counts as at rest: the segmenter's onset rule
 #: (:func:`humanpred.data.segmentation.segment_reaches`, ``onset_speed``).
 ONSET_SPEED = 0.25
-_NEEDED = {"wrist": ("wrist",), "arm": ARM_JOINTS, "joint_angles": IK_LANDMARKS}
 
 
-def _load_model(model: Any, fps: float | None) -> tuple[Any, str, float]:
-    """(dynamics, representation, fps) of a fitted predictor, a GPDynamics or a model file path."""
+def _metadata(dyn: Any) -> dict[str, Any]:
+    """A loaded model's metadata (``extra_``: representation, fps, endpoint model); {} for a fitted one."""
+    from humanpred.dynamics.gp import GPDynamics
+
+    if isinstance(dyn, GPDynamics) and "extra_" in vars(dyn):
+        return dict(dyn.extra_)
+    return {}
+
+
+def _load_model(model: Any, fps: float | None) -> tuple[Any, str, float, dict[str, Any]]:
+    """(dynamics, representation, fps, metadata) of a model file path, a fitted gp predictor or a
+    GPDynamics loaded from a model file."""
+    from humanpred.dynamics.base import Dynamics
+    from humanpred.dynamics.gp import GPDynamics
+    from humanpred.predictors.base import Predictor
+
     if isinstance(model, str | os.PathLike):
-        from humanpred.dynamics.gp import GPDynamics
-
-        dyn = GPDynamics.load(model)
-        rep = dyn.extra_.get("representation", "state")
-        fps = fps or float(dyn.extra_.get("fps") or 0) or None
-    elif hasattr(model, "dynamics") and hasattr(model, "representation"):
+        model = GPDynamics.load(model)
+    if isinstance(model, Predictor) and model.uses_gp:
         dyn, rep = model.dynamics, model.representation
-    elif hasattr(model, "rollout") and hasattr(model, "extra_"):
-        dyn = model
-        rep = model.extra_.get("representation", "state")
-        fps = fps or float(model.extra_.get("fps") or 0) or None
+        meta = _metadata(dyn)
+    elif isinstance(model, Dynamics):
+        dyn, meta = model, _metadata(model)
+        rep = meta.get("representation", "state")
     else:
-        raise InputError("model must be a model file written by `humanpred fit`, a fitted GPDynamics, or a fitted "
-                         "gp_multistep / ja_multistep predictor")
-    if not getattr(dyn, "is_fitted", False):
+        raise InputError("model must be a model file written by `humanpred fit`, a GPDynamics loaded from one, or "
+                         "a fitted gp_multistep / ja_multistep predictor")
+    fps = fps or float(meta.get("fps") or 0) or None
+    if not dyn.is_fitted:
         raise InputError("the model is not fitted; call fit(trajectories) first")
-    if rep not in _NEEDED:
+    if rep not in NEEDED:
         raise InputError(f"online prediction needs a wrist, arm or joint_angles model, not {rep!r}")
     if fps is None:
         raise InputError("the model does not say its frame rate; give fps=... (Hz)")
-    return dyn, rep, float(fps)
+    return dyn, rep, float(fps), meta
 
 
 class OnlinePredictor:
@@ -106,25 +119,31 @@ class OnlinePredictor:
         goal_horizon, tau, goal_method: V_g's horizon, the cost likelihood's temperature, "linearized" or
             "trajopt" (V_g, and the trajectory towards each goal that every likelihood reports).
         onset_normalization: divide by exp(-V_g(S)/tau) as in Dragan & Srinivasa (True), or leave V_g(S) out
-            (False, default: measured better with fixed-horizon costs; docs/notes/online.md).
+            (False, default: better with fixed-horizon costs, benchmarks/goal_inference.py).
         threaded: goal inference in a worker (True) or in line every ``goal_every`` frames.
         goal_worker: that worker: ``"auto"`` (default): the process where the fork is safe (Linux, and no
             other thread running when the worker starts), else the thread; ``"process"``, a forked child
             process that does not share the interpreter lock with ``push`` (:mod:`humanpred.online.worker`;
             needs the "fork" start method: Linux, not Windows); or ``"thread"``. All give the same posteriors.
-            With the thread, every frame's IK waits whenever the refresh holds the lock (measured: IK p99
-            2.2-2.4 ms in real time against 1.1-1.5 ms with the process; docs/notes/online.md).
+            With the thread, every frame's IK waits whenever the refresh holds the interpreter lock.
         goal_every: frames between in-line refreshes (threaded=False).
         calibration: {landmark: (n, 3)} positions (reach frame) to calibrate the segment lengths from, else the
             stream's first ``calibration_s`` seconds.
         ik_evaluations: the joint-angle IK's budget of model evaluations per frame (StreamIK's ``max_nfev``).
         max_gap_s: longest sampling gap bridged by interpolation (default 4 model frames).
+        max_jump_s: a time step longer than this (s, either direction) starts a new segment: the buffer and
+            the IK's warm start start over (``segments`` counts them).
+        workspace_m: half-width of the box (world metres) outside which a landmark makes its frame a dropout
+            (:mod:`humanpred.online.plausibility`).
         human_model: the HumanModel (default the bundled one).
 
     Attributes:
         goal_error: None, or the message of the worker's last failed refresh (the posterior then stays the
             last good one, and its age grows).
         goal_worker_kind: the worker that ran (``"thread"`` or ``"process"``), None before the first one.
+        frames: the frame -> state rules (:class:`~humanpred.online.frame_state.FrameState`): its
+            ``dropouts`` count implausible frames by reason, its ``unknown`` holds ignored landmark names.
+        stage_times: the latency records (:class:`~humanpred.online.stats.StageTimes`, bounded).
     """
 
     def __init__(self, model: Any, goals: Any = None, goal_prior: Any = None, every: int = 4,
@@ -134,9 +153,10 @@ class OnlinePredictor:
                  threaded: bool = True, goal_every: int = 12, calibration: Mapping[str, np.ndarray] | None = None,
                  calibration_s: float = 1.0, max_gap_s: float | None = None, human_model: Any = None,
                  goal_likelihood: str = "auto", endpoint_model: Any = None, endpoint_tau: float = 1.0,
-                 ik_evaluations: int = STREAM_IK_EVALUATIONS, goal_worker: str = "auto") -> None:
-        self.dynamics, self.representation, self.fps = _load_model(model, fps)
-        self.endpoint = resolve_endpoint_model(endpoint_model, self.dynamics, self.fps, goal_likelihood)
+                 ik_evaluations: int = STREAM_IK_EVALUATIONS, goal_worker: str = "auto",
+                 max_jump_s: float = DEFAULT_MAX_JUMP_S, workspace_m: float = WORKSPACE_M) -> None:
+        self.dynamics, self.representation, self.fps, meta = _load_model(model, fps)
+        self.endpoint = resolve_endpoint_model(endpoint_model, meta, self.fps, goal_likelihood)
         if goal_likelihood == "auto":
             goal_likelihood = "endpoint" if self.endpoint is not None else "cost"
         self.goal_likelihood = goal_likelihood
@@ -161,19 +181,22 @@ class OnlinePredictor:
         self.goal_worker_kind: str | None = None  # "thread" or "process" once the worker has started
         self.frame_tf = ReachFrame() if reach_frame is None else ReachFrame(*reach_frame)
         self.human_model = human_model
+        self.ik: StreamIK | None = None
         if self.representation == "joint_angles":
             from humanpred.representation import default_model
 
             self.human_model = human_model or default_model()
             self.ik = StreamIK(self.human_model, fps=self.fps, calibration_s=calibration_s, calibration=calibration,
                                max_nfev=ik_evaluations)
+        self.frames = FrameState(self.representation, self.dim, self.frame_tf, self.ik, Plausibility(workspace_m))
         self.goal_costs = None
         if self._goals_raw is not None:
             # its own kinematics buffers: a worker thread's refresh must not write into the stream IK's
             self.goal_costs = GoalCosts(self.dynamics, self.representation, horizon=goal_horizon, method=goal_method,
                                         model=None if self.human_model is None else self.human_model.copy())
-        self.buffer = ResampledBuffer(self.fps, self.dim, capacity=max(4 * self.T, 64), max_gap_s=max_gap_s)
-        self.stage_ms: dict[str, list[float]] = {}
+        self.buffer = ResampledBuffer(self.fps, self.dim, capacity=max(4 * self.T, 64), max_gap_s=max_gap_s,
+                                      max_jump_s=max_jump_s)
+        self.stage_times = StageTimes()
         self._lock = threading.Lock()
         self._latest: Prediction | None = None
         self._worker: ThreadWorker | ProcessWorker | None = None
@@ -190,8 +213,9 @@ class OnlinePredictor:
             self.stop()
         self._epoch += 1
         self.frame_tf.reset()
-        if self.representation == "joint_angles":
+        if self.ik is not None:
             self.ik.reset()
+        self.frames.reset()
         self.buffer.reset()
         self.n_frames = 0
         self.goals: np.ndarray | None = None
@@ -220,58 +244,31 @@ class OnlinePredictor:
             return self._latest
 
     def _record(self, stage: str, ms: float) -> None:
-        self.stage_ms.setdefault(stage, []).append(ms)
+        self.stage_times.record(stage, ms)
 
     def latency_summary(self) -> dict[str, dict[str, float]]:
-        """Stage -> {"p50", "p99", "n"} in milliseconds over everything pushed so far."""
-        return {k: {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)), "n": len(v)}
-                for k, v in self.stage_ms.items() if v}
+        """Stage -> {"p50", "p99" (ms, over the newest samples), "n" (all)} since the predictor was made."""
+        return self.stage_times.summary()
+
+    @property
+    def segments(self) -> int:
+        """Segments started by a jump in time since the last reset."""
+        return self.buffer.segments
 
     # ---- one frame ----------------------------------------------------------------------------------
-    def _state(self, frame: Any, lat: dict[str, float]) -> np.ndarray:
-        """The state (d,) of one frame in the reach frame; NaN where the frame cannot give one."""
-        nan = np.full(self.dim, np.nan)
-        if not isinstance(frame, Mapping):
-            q = np.asarray(frame, dtype=np.float64).reshape(-1)
-            if self.representation != "joint_angles" or q.size != self.dim:
-                raise InputError(f"a frame is a dict {{landmark: (3,) position}}; a vector of {self.dim} joint "
-                                 f"angles is accepted by a joint_angles model only (got {q.size} values for a "
-                                 f"{self.representation} model)")
-            return q
-        missing = [k for k in _NEEDED[self.representation] if k not in frame]
-        if missing:
-            raise InputError(f"frame has no landmark(s) {', '.join(missing)}; a {self.representation} model "
-                             f"needs {', '.join(_NEEDED[self.representation])} (world positions, metres)")
-        pts = {}
-        for k, v in frame.items():
-            a = np.asarray(v, dtype=np.float64).reshape(-1)
-            if a.size != 3:
-                raise InputError(f"frame landmark {k!r} has {a.size} values; expected x, y, z in metres")
-            pts[k] = a
-        if not self.frame_tf.observe(pts):
-            return nan
-        if self.goals is None and self._goals_raw is not None:
-            self.goals = self.frame_tf.apply(self._goals_raw) if self.goals_in == "world" else self._goals_raw
-        local = {k: self.frame_tf.apply(v) for k, v in pts.items()}
-        if self.representation == "wrist":
-            return local["wrist"]
-        if self.representation == "arm":
-            return np.concatenate([local[j] for j in ARM_JOINTS])
-        t0 = time.perf_counter()
-        q, _ = self.ik.solve(local)
-        lat["ik"] = 1e3 * (time.perf_counter() - t0)
-        return nan if q is None else q
-
     def push(self, frame: Any, t: float) -> Prediction | None:
         """Add one frame at time ``t`` (s); a Prediction every ``every`` frames, else None."""
         t_start = time.perf_counter()
         lat: dict[str, float] = {}
-        state = self._state(frame, lat)
+        state = self.frames(frame, lat)
         if self.goals is None and self._goals_raw is not None and (self.goals_in == "reach" or self.frame_tf.fixed):
             self.goals = self._goals_raw if self.goals_in == "reach" else self.frame_tf.apply(self._goals_raw)
         t0 = time.perf_counter()
+        segments = self.buffer.segments
         self.buffer.push(t, state)
         lat["buffer"] = 1e3 * (time.perf_counter() - t0)
+        if self.buffer.segments != segments:  # a jump in time: the warm starts belong to the old segment
+            self._new_segment()
         i = self.n_frames
         self.n_frames += 1
         for k, v in lat.items():
@@ -286,8 +283,13 @@ class OnlinePredictor:
             self._latest = pred
         return pred
 
+    def _new_segment(self) -> None:
+        if self.ik is not None:
+            self.ik.restart()
+        self._last_goal_grid = -(10**9)
+
     def _predict(self, i: int, t: float, lat: dict[str, float]) -> Prediction:
-        calibrated = self.ik.calibrated if self.representation == "joint_angles" else True
+        calibrated = self.ik.calibrated if self.ik is not None else True
         window, why = self.buffer.window(self.T)
         if window is None:
             return Prediction(frame=i, t=t, ok=False, message=why, calibrated=calibrated)

@@ -15,7 +15,7 @@ import numpy as np
 
 from humanpred.data.clip import Clip
 from humanpred.errors import InputError
-from humanpred.online.calibration import HEADING_LANDMARKS, IK_LANDMARKS
+from humanpred.online.reach_frame import HEADING_LANDMARKS, IK_LANDMARKS
 from humanpred.representation import ARM_JOINTS
 
 

@@ -6,8 +6,8 @@ result through :meth:`poll`, which never blocks. A refresh that raises gives the
 instead (and a process that died, one such result); the caller keeps its last posterior.
 
 ``"auto"`` (OnlinePredictor's default) takes the process where that is safe (Linux, no other thread running
-when the worker starts), else the thread: in two real-time runs of benchmarks/online_latency.py on the 2-core
-development machine the stream IK's p99 was 1.30-1.52 ms with the process against 2.22-2.43 ms with the thread.
+when the worker starts), else the thread: the process keeps the refresh off the interpreter lock that the
+stream IK needs (benchmarks/online_latency.py compares the two).
 
 - :class:`ThreadWorker`: a daemon thread. It shares Python's interpreter lock with the thread
   that pushes frames, so a refresh (about 20-30 ms of numpy glue) can hold a frame's IK up by a few

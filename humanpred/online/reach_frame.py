@@ -15,11 +15,8 @@
   :data:`STREAM_IK_EVALUATIONS`, 10): a real-time loop needs a bounded cost per frame. The first frame after
   a reset starts cold from the neutral pose and gets fit_ik's 100 (about 20 are used). A frame that has not
   met the stopping test by then keeps its best point (``converged`` 0 in the info) and the next frame,
-  warm-started from it, carries on. Measured on six HDM05 grabHighR test clips at 120 Hz
-  (``benchmarks/online_latency.py``): 4 % of the frames reach the budget; the shoulder, elbow and wrist
-  differ from those of the unbudgeted IK (100 evaluations) by 0.09 mm on average and 0.87 mm at the 99th
-  percentile, the landmark residual not at all (its 99th percentile 56.3 mm, the model's fit to the
-  markers, in both); the IK's 99th-percentile time falls from 2.3 to 1.8 ms.
+  warm-started from it, carries on; benchmarks/online_latency.py (results/online_latency.json) compares the
+  budgeted IK with the unbudgeted one in accuracy and time.
   The offline :func:`~humanpred.kinematics.ik.fit_ik` keeps its 100 evaluations.
 """
 
@@ -143,9 +140,14 @@ class StreamIK:
         self._given = None if calibration is None else {k: np.asarray(v, float) for k, v in calibration.items()}
         self.reset()
 
-    def reset(self) -> None:
+    def restart(self) -> None:
+        """Drop the warm start (the stream jumped in time): the next frame starts cold; calibration stays."""
         self.q_prev: np.ndarray | None = None
         self._mu = 1e-6
+
+    def reset(self) -> None:
+        """Start over: no warm start, the segment lengths calibrated again."""
+        self.restart()
         self._distances = np.empty((2, self.n_calib))  # upper-arm and forearm lengths of the calibration frames
         self._n_seen = 0
         self.calibrated = False

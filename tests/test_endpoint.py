@@ -142,4 +142,4 @@ def test_fit_stores_an_endpoint_model_for_reaching_data_and_stream_uses_it(tmp_p
     assert "endpoint likelihood" in capsys.readouterr().out
     summary = json.loads(js.read_text())
     assert summary["goal_likelihood"] == "endpoint"
-    assert int(np.argmax(summary["predictions"][-1]["goal_posterior"])) == 0
+    assert int(np.argmax(summary["last_prediction"]["goal_posterior"])) == 0

@@ -1,4 +1,4 @@
-"""``humanpred stream``: replay with JSON and npz output, live frames over --listen with --publish, the live
+"""``humanpred stream``: replay with JSON and JSON-lines output, live frames over --listen with --publish, the live
 viewer's goal spheres in headless Chromium, and bad input."""
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import pytest
 from test_viewer import CHROMIUM_FLAGS, _chromium, _hue_pixels  # the project's screenshot helpers
 
 from humanpred.cli import main as cli_main
-from humanpred.data.dataset import read_npz_header
 from humanpred.data.sources import open_dataset
 from humanpred.dynamics.gp import GPDynamics
 from humanpred.online.protocol import decode, encode, frame_message
@@ -41,36 +40,37 @@ def _free_port() -> int:
 
 def test_replay_writes_summary_json_and_predictions_npz(wrist_model, tmp_path, capsys):
     model, data = wrist_model
-    js, npz = tmp_path / "s.json", tmp_path / "s.npz"
+    js, out = tmp_path / "s.json", tmp_path / "s.jsonl"
     rc = cli_main(["stream", "--model", str(model), "--data", "synthetic-reaches", "--trajectory", "50",
-                   "--distractors", "4", "--sync-goals", "--json", str(js), "--out", str(npz), "--quiet"])
+                   "--distractors", "4", "--sync-goals", "--json", str(js), "--out", str(out), "--quiet"])
     assert rc == 0
     printed = capsys.readouterr().out
     assert "p50 ms" in printed and "rollout" in printed and "goal_inference" in printed
     summary = json.loads(js.read_text())
     assert set(summary["latency_ms"]["rollout"]) == {"p50", "p99"}
     assert len(summary["goals"]) == 5 and np.allclose(summary["goals"][0], data.goals[50])
+    assert summary["representation"] == "wrist" and "predictions" not in summary  # the summary holds counts
     n = len(data.trajectories[50])
-    assert [p["frame"] for p in summary["predictions"]] == list(range(3, n, 4))
-    last = summary["predictions"][-1]["goal_posterior"]
+    preds = [decode(x) for x in out.read_bytes().splitlines()]
+    assert [p["frame"] for p in preds] == list(range(3, n, 4)) == list(range(3, n, 4))[: summary["counts"]["predictions"]]
+    last = preds[-1]["goal_posterior"]
     assert len(last) == 5 and abs(sum(last) - 1) < 1e-9 and int(np.argmax(last)) == 0
-    header, z = read_npz_header(npz, "humanpred.stream", 1)
-    with z:
-        states, ok = z["states"], z["ok"]
-        assert states.shape == (len(summary["predictions"]), 30, 3) and ok.sum() == len(ok) - 2
-        past = data.trajectories[50][z["frame"][-1] - 9 : z["frame"][-1] + 1]
-        dyn = GPDynamics.load(model)
-        assert np.array_equal(states[-1], dyn.rollout(past, 30)[0])
-    assert header["representation"] == "wrist"
+    assert sum(p["ok"] for p in preds) == len(preds) - 2 == summary["counts"]["ok"]
+    past = data.trajectories[50][preds[-1]["frame"] - 9 : preds[-1]["frame"] + 1]
+    dyn = GPDynamics.load(model)
+    assert np.array_equal(np.array(preds[-1]["states"]), dyn.rollout(past, 30)[0])  # JSON floats round-trip
+    assert all(p["lag_s"] >= 0 and p["skipped"] == 0 and p["session"] == 1 for p in preds)
 
 
 def test_replay_with_the_goal_worker_in_a_process(wrist_model, tmp_path):
     model, data = wrist_model
-    js = tmp_path / "p.json"
+    js, out = tmp_path / "p.json", tmp_path / "p.jsonl"
     assert cli_main(["stream", "--model", str(model), "--data", "synthetic-reaches", "--trajectory", "50",
-                     "--distractors", "4", "--goal-worker", "process", "--json", str(js), "--quiet"]) == 0
+                     "--distractors", "4", "--goal-worker", "process", "--json", str(js), "--out", str(out),
+                     "--quiet"]) == 0
     summary = json.loads(js.read_text())
-    posts = [p["goal_posterior"] for p in summary["predictions"] if p.get("goal_posterior") is not None]
+    preds = [decode(x) for x in out.read_bytes().splitlines()]
+    posts = [p["goal_posterior"] for p in preds if p.get("goal_posterior") is not None]
     assert posts and all(len(p) == 5 and abs(sum(p) - 1) < 1e-9 for p in posts)
     assert "goal_inference" in summary["latency_ms"]
 
@@ -83,7 +83,8 @@ def test_a_client_sends_a_clip_through_listen_and_receives_predictions(wrist_mod
     lp, pp = _free_port(), _free_port()
     rc: list[int] = []
     cmd = ["stream", "--model", str(model), "--listen", f"127.0.0.1:{lp}", "--publish", f"127.0.0.1:{pp}",
-           "--goals", str(goals), "--sync-goals", "--every", "4", "--frame", "identity", "--quiet"]
+           "--goals", str(goals), "--sync-goals", "--every", "4", "--frame", "identity", "--quiet", "--once",
+           "--keep-backlog"]
     server = threading.Thread(target=lambda: rc.append(cli_main(cmd)))
     server.start()
 

@@ -1,27 +1,32 @@
-"""``humanpred stream``: replay a clip frame by frame (or take frames live over a local socket) through the
-OnlinePredictor; print latency percentiles per stage; write the predictions and a JSON summary.
+"""``humanpred stream``: replay a clip frame by frame (or serve frames live over local sockets) through the
+OnlinePredictor; print latency percentiles per stage; write the predictions as they are made and a JSON summary.
 
 :mod:`humanpred.cli.app` registers it with :func:`add_parser`. The message schema of ``--listen`` and
-``--publish`` is in :mod:`humanpred.online.protocol`.
+``--publish`` is in :mod:`humanpred.online.protocol`, the server in :mod:`humanpred.online.server`.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import signal
 import sys
+import threading
 import time
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from humanpred.errors import InputError, UnknownNameError
+from humanpred.online.buffer import DEFAULT_MAX_JUMP_S
+from humanpred.online.plausibility import WORKSPACE_M
+from humanpred.online.server import IDLE_TIMEOUT_S
 
 EXAMPLE = """examples:
   humanpred fit --data synthetic-reaches --representation wrist --max-windows 300 --out wrist.npz
   humanpred stream --model wrist.npz --data synthetic-reaches --trajectory 50 --distractors 4 \\
-      --json stream.json --out stream.npz
+      --json stream.json --out stream.jsonl
   humanpred stream --model ja.npz --data $HUMANPRED_DATA/hdm05_reach/... --goals goals.csv --realtime
   humanpred stream --model wrist.npz --listen 127.0.0.1:5555 --publish 127.0.0.1:5556 --goals goals.csv
 """
@@ -62,8 +67,20 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--serve", action="store_true", help="live meshcat viewer on 127.0.0.1 while streaming")
     p.add_argument("--publish", metavar="HOST:PORT", default=None, help="send each prediction as a JSON line "
                    "to clients connected here (127.0.0.1 only)")
-    p.add_argument("--out", default=None, help="write the predictions here (.npz + JSON header)")
-    p.add_argument("--json", default=None, help="write the summary JSON here")
+    p.add_argument("--once", action="store_true", help="with --listen: stop when the first source's session "
+                   "ends (default: serve until Ctrl-C or SIGTERM)")
+    p.add_argument("--keep-backlog", action="store_true", help="with --listen: predict from every frame in order "
+                   "(deterministic; predictions fall behind when frames come faster than they are processed). "
+                   "Default: drop the frames queued before the newest window, counted as skipped")
+    p.add_argument("--idle-timeout", type=float, default=IDLE_TIMEOUT_S, metavar="S", help="with --listen: close "
+                   f"a connection that sends no complete line for S seconds (default {IDLE_TIMEOUT_S:g})")
+    p.add_argument("--max-jump", type=float, default=DEFAULT_MAX_JUMP_S, metavar="S", help="a step in t longer "
+                   f"than S seconds, either way, starts a new segment (default {DEFAULT_MAX_JUMP_S:g})")
+    p.add_argument("--workspace", type=float, default=WORKSPACE_M, metavar="M", help="a landmark outside the "
+                   f"box |x|, |y|, |z| <= M (world metres) makes its frame a dropout (default {WORKSPACE_M:g})")
+    p.add_argument("--out", default=None, help="append each prediction here as it is made (JSON lines, the "
+                   "--publish messages)")
+    p.add_argument("--json", default=None, help="write the summary JSON here (counts and latencies)")
     p.add_argument("--quiet", action="store_true", help="no per-prediction lines")
     p.set_defaults(func=run)
     return p
@@ -139,133 +156,158 @@ def _goals(args: argparse.Namespace, src: dict[str, Any]) -> np.ndarray | None:
     return None
 
 
-def _write_out(path: str, preds: list, header: dict[str, Any], K: int) -> None:
-    from humanpred.data.dataset import atomic_savez
+def _predictor(args: argparse.Namespace, dyn: Any, src: dict[str, Any], goals: np.ndarray | None) -> Any:
+    from humanpred.online.goals import DEFAULT_TAU
+    from humanpred.online.predictor import OnlinePredictor
 
-    ok = [p for p in preds if p.ok]
-    D, d = (ok[0].states.shape if ok else (0, 0))
-    n = len(preds)
-    states = np.full((n, D, d), np.nan)
-    wrist = np.full((n, D, 3), np.nan)
-    var = np.full((n, D), np.nan)
-    post = np.full((n, K), np.nan)
-    age = np.full(n, np.nan)
-    for i, p in enumerate(preds):
-        if p.ok:
-            states[i], var[i], wrist[i] = p.states, p.variance, p.joints["wrist"]
-        if p.goal_posterior is not None:
-            post[i], age[i] = p.goal_posterior, p.posterior_age_s
-    arrays = {"frame": np.array([p.frame for p in preds]), "t": np.array([p.t for p in preds]),
-              "ok": np.array([p.ok for p in preds]), "states": states, "variance": var, "wrist_position": wrist,
-              "goal_posterior": post, "posterior_age_s": age,
-              "header": np.array(json.dumps({"format": "humanpred.stream", "format_version": 1, **header}))}
-    atomic_savez(Path(path), arrays)
+    fps = float(dyn.extra_.get("fps") or 0) or None
+    return OnlinePredictor(dyn, goals=goals, every=args.every, reach_frame=src["reach_frame"], horizon=args.horizon,
+                           fps=fps, tau=args.tau or DEFAULT_TAU, threaded=not args.sync_goals,
+                           goal_likelihood=args.goal_likelihood, goal_worker=args.goal_worker,
+                           max_jump_s=args.max_jump, workspace_m=args.workspace)
+
+
+def _printer(horizon: int, every: int) -> Any:
+    """A sink printing every 8th prediction's wrist endpoint and posterior."""
+    def sink(pred: Any, line: bytes) -> None:
+        if not pred.ok or pred.frame % (8 * every) != every - 1:
+            return
+        post = "" if pred.goal_posterior is None else " posterior " + " ".join(
+            f"{x:.2f}" for x in pred.goal_posterior) + f" (age {1e3 * pred.posterior_age_s:.0f} ms)"
+        print(f"frame {pred.frame:5d} t={pred.t:6.3f}s wrist@+{horizon}: "
+              f"{np.array2string(pred.joints['wrist'][-1], precision=3)}{post}", flush=True)
+    return sink
+
+
+def _sinks(args: argparse.Namespace, stack: ExitStack, rep: str, online: Any) -> list[Any]:
+    """The prediction sinks the options ask for: --out (appended, flushed each line), --serve, the printer."""
+    sinks = []
+    if args.out:
+        out = stack.enter_context(open(args.out, "ab"))  # noqa: SIM115 - closed by the stack, also on a signal
+
+        def write(pred: Any, line: bytes) -> None:
+            out.write(line)
+            out.flush()
+        sinks.append(write)
+    if args.serve:
+        from humanpred.viewer.live import LiveView
+
+        live = LiveView(rep, online.goals)
+        stack.callback(live.close)
+        print(f"live viewer: {live.url}")
+        sinks.append(lambda pred, line: live.update(pred, online.goals))
+    if not args.quiet:
+        sinks.append(_printer(args.horizon, args.every))
+    return sinks
+
+
+def _on_signals(stop: Any) -> None:
+    """SIGINT and SIGTERM call ``stop`` (main thread only: elsewhere Python cannot install handlers)."""
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop())
+
+
+def _replay(args: argparse.Namespace, sessions: Any, frames: list, server: Any) -> None:
+    t_wall0, t_first = time.perf_counter(), None
+    for frame, t in frames:
+        if server is not None:
+            server.turn()  # accept and serve --publish readers
+        if args.realtime:
+            t_first = t if t_first is None else t_first
+            delay = (t - t_first) - (time.perf_counter() - t_wall0)
+            if delay > 0:
+                time.sleep(delay)
+        sessions.frame(frame, t)
+
+
+def _server(args: argparse.Namespace, sessions: Any, stack: ExitStack) -> Any:
+    """The StreamServer of --listen / --publish (None without either), its publisher a sink."""
+    from humanpred.online.server import StreamServer
+
+    if not (args.listen or args.publish):
+        return None
+    sessions.online.start_worker()  # before the sockets open: a forked worker must not inherit them
+    server = StreamServer(args.listen, args.publish, idle_timeout_s=args.idle_timeout, once=args.once)
+    stack.callback(server.close)
+    sessions.sinks.append(lambda pred, line: server.publish(line))
+    if server.address is not None:
+        print(f"listening for frames on {server.address[0]}:{server.address[1]}", flush=True)
+    if server.publish_address is not None:
+        print(f"publishing predictions on {server.publish_address[0]}:{server.publish_address[1]}", flush=True)
+    return server
+
+
+def _serve(sessions: Any, server: Any) -> None:
+    _on_signals(server.stop)
+    for batch in server.batches():
+        sessions.act(batch)
+    errors = server.counts["errors"]
+    print(f"{server.counts['sessions']} session(s), {server.counts['connections']} connection(s), {errors} closed "
+          f"with an error, {server.counts['publish_dropped']} publish client(s) dropped")
+
+
+def _report(sessions: Any, online: Any, name: str, wall: float) -> dict[str, Any]:
+    summary = sessions.summary()
+    c = summary["counts"]
+    print(f"{name}: {c.get('frames', 0)} frames ({c.get('skipped', 0)} skipped to stay current), "
+          f"{c.get('predictions', 0)} predictions ({c.get('ok', 0)} with enough history) in {wall:.2f} s")
+    if online.goal_worker_kind is not None:
+        print(f"goal inference in a worker {online.goal_worker_kind}")
+    if online.goal_error is not None:
+        print(f"warning: {online.goal_error}; the goal posterior kept its last good refresh", file=sys.stderr)
+    print(f"{'stage':>15} {'p50 ms':>8} {'p99 ms':>8}")
+    for k, v in {**summary["latency_ms"], **({"lag": summary["lag_ms"]} if summary["lag_ms"] else {})}.items():
+        print(f"{k:>15} {v['p50']:8.2f} {v['p99']:8.2f}")
+    unused = {**summary["rejected"], **summary["dropouts"]}
+    if unused:
+        print("frames not used: " + ", ".join(f"{n} ({why})" for why, n in unused.items()))
+    return summary
 
 
 def run(args: argparse.Namespace) -> int:
     from humanpred.dynamics.gp import GPDynamics
     from humanpred.evaluation.runner import save_json
-    from humanpred.online.goals import DEFAULT_TAU
-    from humanpred.online.predictor import OnlinePredictor
-    from humanpred.online.protocol import FrameServer, Publisher, prediction_message
+    from humanpred.online.session import StreamSessions
 
+    _check_addresses(args)
     dyn = GPDynamics.load(args.model)
     rep = dyn.extra_.get("representation", "state")
-    fps = float(dyn.extra_.get("fps") or 0) or None
     src: dict[str, Any] = {"reach_frame": (np.zeros(3), np.eye(3)) if args.frame == "identity" else None,
                            "name": f"live {args.listen}"}
     if args.data is not None:
         src = _source(args, rep)
     goals = _goals(args, src)
-    online = OnlinePredictor(dyn, goals=goals, every=args.every, reach_frame=src["reach_frame"], horizon=args.horizon,
-                             fps=fps, tau=args.tau or DEFAULT_TAU, threaded=not args.sync_goals,
-                             goal_likelihood=args.goal_likelihood, goal_worker=args.goal_worker)
+    online = _predictor(args, dyn, src, goals)
     if goals is not None:
         print(f"goal inference over {len(goals)} goals: {online.goal_likelihood} likelihood")
-    publisher = Publisher(args.publish) if args.publish else None
-    live = None
-    if args.serve:
-        from humanpred.viewer.live import LiveView
-
-        live = LiveView(rep, goals)
-        print(f"live viewer: {live.url}")
-    server = FrameServer(args.listen) if args.listen else None
-    if server is not None:
-        print(f"listening for frames on {server.address[0]}:{server.address[1]}", flush=True)
-    preds = []
     t_wall0 = time.perf_counter()
-
-    def frames():
-        if server is None:
-            yield from (("frame", f, t) for f, t in src["frames"])
-            return
-        for msg in server.messages():
-            if msg["type"] == "reset":
-                yield "reset", None, None
-            else:
-                yield "frame", msg.get("landmarks", msg.get("q")), float(msg["t"])
-
-    try:
-        t_first = None
-        for kind, frame, t in frames():
-            if kind == "reset":
-                online.reset()
-                continue
-            if args.realtime and server is None:
-                t_first = t if t_first is None else t_first
-                delay = (t - t_first) - (time.perf_counter() - t_wall0)
-                if delay > 0:
-                    time.sleep(delay)
-            pred = online.push(frame, t)
-            if pred is None:
-                continue
-            preds.append(pred)
-            if publisher is not None:
-                publisher.send(prediction_message(pred, online.fps))
-            if live is not None:
-                live.update(pred, online.goals)
-            if not args.quiet and pred.ok and pred.frame % (8 * args.every) == args.every - 1:
-                post = "" if pred.goal_posterior is None else " posterior " + " ".join(
-                    f"{x:.2f}" for x in pred.goal_posterior) + f" (age {1e3 * pred.posterior_age_s:.0f} ms)"
-                print(f"frame {pred.frame:5d} t={pred.t:6.3f}s wrist@+{args.horizon}: "
-                      f"{np.array2string(pred.joints['wrist'][-1], precision=3)}{post}")
+    with ExitStack() as stack:
+        stack.callback(online.stop)
+        sessions = StreamSessions(online, _sinks(args, stack, rep, online), keep_backlog=args.keep_backlog)
+        server = _server(args, sessions, stack)
+        if args.listen:
+            _serve(sessions, server)
+        else:
+            _replay(args, sessions, src["frames"], server)
         online.wait_for_posterior(timeout_s=5.0)
-    finally:
-        online.stop()
-        if server is not None:
-            server.close()
-        if publisher is not None:
-            publisher.close()
-        if live is not None:
-            live.close()
-    wall = time.perf_counter() - t_wall0
-    lat = online.latency_summary()
-    n_ok = sum(p.ok for p in preds)
-    print(f"{src['name']}: {online.n_frames} frames, {len(preds)} predictions ({n_ok} with enough history) "
-          f"in {wall:.2f} s")
-    if online.goal_worker_kind is not None:
-        print(f"goal inference in a worker {online.goal_worker_kind}")
-    if online.goal_error is not None:
-        print(f"warning: {online.goal_error}; the goal posterior kept its last good refresh", file=sys.stderr)
-    print(f"{'stage':>15} {'p50 ms':>8} {'p99 ms':>8} {'n':>6}")
-    for k, v in lat.items():
-        print(f"{k:>15} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")
-    if online.buffer.rejected:
-        print("frames not used: " + ", ".join(f"{n} ({why})" for why, n in online.buffer.rejected.items()))
-    K = 0 if goals is None else len(goals)
-    summary = {"latency_ms": {k: {"p50": v["p50"], "p99": v["p99"]} for k, v in lat.items()},
-               "goals": [] if online.goals is None else np.asarray(online.goals).tolist(),
-               "predictions": [{"frame": p.frame, "t": p.t,
-                                "goal_posterior": None if p.goal_posterior is None else p.goal_posterior.tolist()}
-                               for p in preds],
-               "model": str(args.model), "source": src["name"], "representation": rep, "fps": online.fps,
-               "every": args.every, "horizon": args.horizon, "n_frames": online.n_frames, "wall_s": wall,
-               "goal_likelihood": online.goal_likelihood}
+    summary = _report(sessions, online, src["name"], time.perf_counter() - t_wall0)
+    summary.update({"goals": [] if online.goals is None else np.asarray(online.goals).tolist(),
+                    "model": str(args.model), "source": src["name"], "representation": rep, "fps": online.fps,
+                    "every": args.every, "horizon": args.horizon, "wall_s": time.perf_counter() - t_wall0,
+                    "goal_likelihood": online.goal_likelihood})
     if args.out:
-        _write_out(args.out, preds, {k: summary[k] for k in ("model", "source", "representation", "fps", "every",
-                                                               "horizon", "goals")}, K)
         print(f"wrote {args.out}")
     if args.json:
         save_json(summary, args.json)
         print(f"wrote {args.json}")
     return 0
+
+
+def _check_addresses(args: argparse.Namespace) -> None:
+    """The --listen / --publish addresses checked before the model loads (loopback, HOST:PORT)."""
+    from humanpred.online.protocol import parse_address
+
+    for address in (args.listen, args.publish):
+        if address:
+            parse_address(address)

@@ -347,10 +347,17 @@ class OnlinePredictor:
                 self._post = self._refresh(window, t, grid)
                 self._record("goal_inference", self._post["ms"])
             return
-        if self._worker is None:  # started here, after the goals are known (a forked process copies them)
+        self.start_worker()
+        assert self._worker is not None
+        self._worker.submit((window.copy(), t, grid, self.goals, self._epoch))
+
+    def start_worker(self) -> None:
+        """Start the goal-inference worker now (else the first refresh starts it): a server calls it before it
+        opens sockets, which a forked worker would otherwise inherit (and keep open after the server closes
+        them). Nothing happens without goals or with ``threaded=False``."""
+        if self._worker is None and self.threaded and self._goals_raw is not None:
             self.goal_worker_kind = resolve_worker(self.goal_worker)
             self._worker = make_worker(self.goal_worker_kind, self._refresh_job)
-        self._worker.submit((window.copy(), t, grid, self.goals, self._epoch))
 
     def _refresh_job(self, window: np.ndarray, t: float, grid: int, goals: np.ndarray, epoch: int
                      ) -> dict[str, Any]:

@@ -293,6 +293,10 @@ class StreamServer:
         self.errors = (self.errors + [message])[-32:]
         try:
             c.sock.send(error_message(message, c.lines + (len(c.pending) > 0)))
+            c.sock.shutdown(socket.SHUT_WR)
+            for _ in range(16):  # read what is queued (bounded), so that the close sends no reset over the line
+                if not c.sock.recv(1 << 16):
+                    break
         except OSError:
             pass
         self._close(c, batch)

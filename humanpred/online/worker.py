@@ -23,6 +23,7 @@ stream IK needs (benchmarks/online_latency.py compares the two).
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -91,9 +92,14 @@ def _guarded(refresh: Refresh, job: tuple) -> dict[str, Any]:
         return {"error": f"goal inference failed: {type(e).__name__}: {e}"}
 
 
-def _child(conn: Any, refresh: Refresh) -> None:  # the forked process: one job at a time, until None
+def _child(conn: Any, refresh: Refresh) -> None:  # the forked process: one job at a time, until None or EOF
+    for sig in (signal.SIGINT, signal.SIGTERM):  # Ctrl-C reaches the whole process group: the parent stops us
+        signal.signal(sig, signal.SIG_IGN)
     while True:
-        job = conn.recv()
+        try:
+            job = conn.recv()
+        except EOFError:
+            return
         if job is None:
             return
         conn.send(_guarded(refresh, job))

@@ -2,19 +2,33 @@
 
 from __future__ import annotations
 
+import json
 import threading
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from humanpred import predictors
 from humanpred.data.sources import open_dataset
 from humanpred.errors import InputError, NumericalError
 from humanpred.kinematics.ik import fit_ik
 from humanpred.online import OnlinePredictor, ResampledBuffer, calibrate_tau, posterior
-from humanpred.online.reach_frame import IK_LANDMARKS, ReachFrame, StreamIK
 from humanpred.online.goals import GoalCosts, distractor_goals, nearest_goal, velocity_ray_goal
-from humanpred.online.protocol import ProtocolError, decode, encode, frame_message, parse_address
+from humanpred.online.plausibility import WORKSPACE_M, Plausibility
+from humanpred.online.protocol import (
+    MAX_ABS_TIME_S,
+    MAX_LINE_BYTES,
+    MESSAGE_TYPES,
+    ProtocolError,
+    decode,
+    encode,
+    frame_message,
+    nesting_depth,
+    parse_address,
+)
+from humanpred.online.reach_frame import IK_LANDMARKS, ReachFrame, StreamIK
 from humanpred.online.replay import clip_frames, state_frames
 from humanpred.representation import default_model, joint_positions
 from humanpred.trajopt import TrajOptProblem, solve, state_goal
@@ -442,3 +456,102 @@ def test_protocol_round_trip_versions_and_loopback_only():
         parse_address("0.0.0.0:5555")
     with pytest.raises(InputError, match="HOST:PORT"):
         parse_address("5555")
+
+
+# ---- strict decoding, segments, plausibility, staying current ---------------------------------------------
+_json_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-10**30, 10**30) | st.floats(allow_nan=False) | st.text(max_size=8),
+    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=6), children, max_size=4),
+    max_leaves=30)
+
+
+@settings(max_examples=300, deadline=None)
+@given(body=st.dictionaries(st.sampled_from(["v", "type", "t", "landmarks", "q", "x"]), _json_values, max_size=6))
+def test_decode_accepts_only_valid_frames_and_raises_only_protocol_errors(body):
+    line = json.dumps(body).encode()
+    try:
+        msg = decode(line, 3, "conn 1")
+    except ProtocolError as exc:
+        assert "conn 1 message line 3" in str(exc)
+        return
+    assert type(body["v"]) is int and body["v"] == 1 and body["type"] in MESSAGE_TYPES
+    if msg["type"] == "frame":
+        assert isinstance(msg["t"], float) and abs(msg["t"]) <= MAX_ABS_TIME_S
+        for v in msg.get("landmarks", {}).values():
+            assert v.shape == (3,) and v.dtype == np.float64
+
+
+@settings(max_examples=200, deadline=None)
+@given(raw=st.binary(max_size=300))
+def test_decode_of_arbitrary_bytes_raises_only_protocol_errors(raw):
+    try:
+        decode(raw)
+    except ProtocolError:
+        pass
+
+
+def test_decode_refuses_what_is_not_strictly_version_1():
+    good = {"v": 1, "type": "frame", "t": 0.5, "landmarks": {"wrist": [0.1, None, 3]}}
+    assert np.isnan(decode(json.dumps(good))["landmarks"]["wrist"][1])
+    bad = [({**good, "v": True}, "'v'"), ({**good, "v": 1.0}, "'v'"), ({**good, "t": True}, "'t'"),
+           ({**good, "t": 2e12}, "'t'"), ({**good, "landmarks": {"wrist": ["0.3", 0, 0]}}, "landmarks.wrist"),
+           ({**good, "landmarks": {"wrist": [False, 0, 0]}}, "landmarks.wrist"),
+           ({**good, "landmarks": {"wrist": [[0], 0, 0]}}, "landmarks.wrist")]
+    for msg, field in bad:
+        with pytest.raises(ProtocolError, match=field):
+            decode(json.dumps(msg), 4, "c")
+    for text, why in [(b"[" * 50_000, "nested"), (b'{"v": 1, "t": ' + b"1" * 400 + b"}", "digits"),
+                      (b'{"v": 1, "type": "frame", "t": NaN}', "not JSON"), (b" " * (MAX_LINE_BYTES + 1), "bytes"),
+                      (b'{"v": 1, "type": "frame", "t": 1e999, "q": []}', "range")]:
+        with pytest.raises(ProtocolError, match=why):
+            decode(text)
+    assert nesting_depth(b'{"a": "[[[[[[[[", "b": [[1]]}') == 3  # brackets in strings do not count
+
+
+def test_a_jump_in_time_starts_a_new_segment_and_never_fills_a_grid():
+    buf = ResampledBuffer(120.0, 3)
+    for k in range(120):
+        buf.push(k / 120, np.full(3, k / 120))
+    assert buf.push(1e9, np.zeros(3)) == 1 and buf.segments == 1 and buf.n_grid == 1
+    assert buf.push(1e9 - 0.1, np.zeros(3)) == 0 and buf.rejected["time not increasing"] == 1
+    assert buf.push(5.0, np.zeros(3)) == 1 and buf.segments == 2  # a long way back: another segment
+    for k in range(1, 200):  # a long dropout (NaN), then a sample: a new segment, not 200 missing grid points
+        buf.push(5.0 + k / 120, np.full(3, np.nan))
+    assert buf.push(5.0 + 200 / 120, np.zeros(3)) == 1 and buf.segments == 3 and buf.n_missing == 0
+
+
+def test_implausible_frames_are_dropouts_and_the_reach_frame_waits_for_a_plausible_one(fitted):
+    pred, data = fitted["arm"]
+    online = OnlinePredictor(pred, fps=data.fps, every=4)
+    frames = list(state_frames("arm", data.trajectories[8], data.fps))
+    pelvis = {"pelvis": np.zeros(3), "lhip": np.array([0.0, 0.1, 0.0]), "rhip": np.array([0.0, -0.1, 0.0])}
+    bad = {**frames[0][0], **pelvis, "wrist": np.array([1e6, 0.0, 0.0])}
+    assert online.push(bad, 0.0) is None and not online.frame_tf.fixed
+    assert online.frames.dropouts[f"a landmark outside the {WORKSPACE_M:g} m workspace"] == 1
+    swapped = {**frames[1][0], **pelvis}
+    swapped["elbow"] = swapped["shoulder"] + [0.0, 0.0, 0.02]  # a 2 cm upper arm
+    online.push(swapped, 1 / data.fps)
+    assert sum(online.frames.dropouts.values()) == 2 and not online.frame_tf.fixed
+    for f, t in frames[2:40]:
+        online.push({**f, **pelvis}, t)
+    assert online.frame_tf.fixed and np.allclose(online.frame_tf.origin, 0.0)
+    p = Plausibility()
+    for f, _ in frames[:20]:
+        assert p.why_not(f) == ""
+    far = {**frames[20][0]}
+    far["wrist"] = far["elbow"] + 1.5 * (far["wrist"] - far["elbow"])  # forearm 50 % longer than the reference
+    assert "elbow-wrist" in p.why_not(far)
+
+
+def test_newest_frames_keep_the_last_window_and_every_control_message():
+    from humanpred.online.server import Inbound, newest_frames
+
+    def frame(t):
+        return Inbound({"type": "frame", "t": t}, 0.0, 0, 1)
+
+    msgs = [frame(k / 100) for k in range(50)] + [Inbound({"type": "reset"}, 0.0, 0, 1)] + [frame(1.0), frame(1.01)]
+    out = newest_frames(msgs, keep_s=0.1)
+    ts = [m.message.get("t") for m, _ in out]
+    assert ts == [k / 100 for k in range(39, 50)] + [None, 1.0, 1.01]
+    assert [s for _, s in out] == [39] + [0] * 13
+    assert len(newest_frames(msgs, None)) == len(msgs)

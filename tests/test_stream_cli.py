@@ -52,7 +52,7 @@ def test_replay_writes_summary_json_and_predictions_npz(wrist_model, tmp_path, c
     assert summary["representation"] == "wrist" and "predictions" not in summary  # the summary holds counts
     n = len(data.trajectories[50])
     preds = [decode(x) for x in out.read_bytes().splitlines()]
-    assert [p["frame"] for p in preds] == list(range(3, n, 4)) == list(range(3, n, 4))[: summary["counts"]["predictions"]]
+    assert [p["frame"] for p in preds] == list(range(3, n, 4)) and len(preds) == summary["counts"]["predictions"]
     last = preds[-1]["goal_posterior"]
     assert len(last) == 5 and abs(sum(last) - 1) < 1e-9 and int(np.argmax(last)) == 0
     assert sum(p["ok"] for p in preds) == len(preds) - 2 == summary["counts"]["ok"]

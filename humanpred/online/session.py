@@ -138,9 +138,11 @@ class StreamSessions:
         self.end()
         lag = self.lag.summary().get("lag")
         p = self.last
-        last = None if p is None else {"frame": p.frame, "t": p.t, "ok": p.ok, "map_goal": p.map_goal,
-                                       "goal_posterior": None if p.goal_posterior is None else p.goal_posterior.tolist()}
-        return {"last_prediction": last, "counts": dict(self.counts), "dropouts": dict(self.dropouts), "rejected": dict(self.rejected),
+        last = None if p is None else {
+            "frame": p.frame, "t": p.t, "ok": p.ok, "map_goal": p.map_goal,
+            "goal_posterior": None if p.goal_posterior is None else p.goal_posterior.tolist()}
+        return {"last_prediction": last, "counts": dict(self.counts), "dropouts": dict(self.dropouts),
+                "rejected": dict(self.rejected),
                 "lag_ms": None if lag is None else {"p50": lag["p50"], "p99": lag["p99"]},
                 "latency_ms": {k: {"p50": v["p50"], "p99": v["p99"]} for k, v in
                                self.online.latency_summary().items()}}

@@ -171,3 +171,52 @@ def test_live_page_shows_goal_spheres_sized_by_probability(wrist_model, tmp_path
     assert gold > 300, "no big gold sphere (the most probable goal) in the live page"
     assert 0 < violet < gold, "the less probable goals are not there as smaller violet spheres"
     assert goal_radius(1.0) > 3 * goal_radius(0.0)
+
+
+def test_lsl_frames_in_and_predictions_out_on_the_loopback(wrist_model, tmp_path):
+    pylsl = pytest.importorskip("pylsl")
+    from humanpred.online.lsl import channel_layout
+
+    model, data = wrist_model
+    name = f"humanpred-test-{time.monotonic_ns()}"
+    info = pylsl.StreamInfo(name, "Mocap", 6, data.fps, pylsl.cf_double64, name)
+    chans = info.desc().append_child("channels")
+    labels = ["wrist_x", "wrist_y", "wrist_z", "nose_x", "nose_y", "nose_z"]
+    for lab in labels:
+        chans.append_child("channel").append_child_value("label", lab)
+    assert set(channel_layout(labels)) == {"wrist"}
+    outlet = pylsl.StreamOutlet(info)
+    js = tmp_path / "lsl.json"
+    rc: list[int] = []
+    cmd = ["stream", "--model", str(model), "--lsl", name, "--publish-lsl", name + "-out", "--frame", "identity",
+           "--quiet", "--once", "--idle-timeout", "3", "--json", str(js), "--sync-goals"]
+    server = threading.Thread(target=lambda: rc.append(cli_main(cmd)))
+    server.start()
+    found = pylsl.resolve_byprop("name", name + "-out", timeout=30)
+    assert found, "the prediction stream did not appear"
+    inlet = pylsl.StreamInlet(found[0])
+    inlet.open_stream(timeout=10)  # an inlet gets the samples pushed after it connects
+    desc = inlet.info().desc()
+    assert desc.child("humanpred").child_value("horizon") == "30"
+    assert desc.child("channels").child("channel").child_value("label") == "wrist_x_1"
+    traj = data.trajectories[50]
+    for f, _ in state_frames("wrist", traj, data.fps):
+        outlet.push_sample([*f["wrist"], 0.0, 0.0, 0.0])
+        time.sleep(1 / data.fps)
+    server.join(timeout=60)
+    samples, _ = inlet.pull_chunk(timeout=2.0, max_samples=1000)
+    assert rc == [0]
+    assert len(samples) > 10 and np.array(samples).shape[1] == 3 * 30 + 0 + 1
+    ok = [s for s in samples if s[-1] == 1.0]
+    assert ok and all(np.all(np.isfinite(s[:90])) for s in ok)
+    summary = json.loads(js.read_text())
+    assert summary["counts"]["ok"] >= len(ok) and summary["counts"]["frames"] > 100
+
+
+def test_lsl_without_pylsl_names_the_pip_command(wrist_model, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pylsl", None)  # import pylsl raises ImportError
+    model, _ = wrist_model
+    assert cli_main(["stream", "--model", str(model), "--lsl", "mocap", "--quiet"]) == 2
+    assert 'pip install "humanpred[lsl]"' in capsys.readouterr().err

@@ -41,6 +41,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--data", help="a clip (ASF/AMC, BVH, C3D, CSV, folder), a dataset .npz or synthetic-reaches")
     src.add_argument("--listen", metavar="HOST:PORT", help="take frames live as JSON lines (127.0.0.1 only)")
+    src.add_argument("--lsl", metavar="NAME", help="take frames from the Lab Streaming Layer stream NAME (channel "
+                     "labels <landmark>_x/_y/_z, metres; extra [lsl])")
     p.add_argument("--trajectory", default=None, help="which clip / trajectory of --data (name or index; default 0)")
     p.add_argument("--fps", type=float, default=None, help="frame rate of --data when the file has none")
     p.add_argument("--goals", default=None, help="candidate goals: CSV, one x,y,z a line, metres, reach frame")
@@ -67,6 +69,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--serve", action="store_true", help="live meshcat viewer on 127.0.0.1 while streaming")
     p.add_argument("--publish", metavar="HOST:PORT", default=None, help="send each prediction as a JSON line "
                    "to clients connected here (127.0.0.1 only)")
+    p.add_argument("--publish-lsl", metavar="NAME", default=None, help="publish each prediction as a sample of the "
+                   "LSL stream NAME (D x 3 wrist positions, K goal probabilities, ok; see humanpred.online.lsl)")
     p.add_argument("--once", action="store_true", help="with --listen: stop when the first source's session "
                    "ends (default: serve until Ctrl-C or SIGTERM)")
     p.add_argument("--keep-backlog", action="store_true", help="with --listen: predict from every frame in order "
@@ -179,7 +183,8 @@ def _printer(horizon: int, every: int) -> Any:
     return sink
 
 
-def _sinks(args: argparse.Namespace, stack: ExitStack, rep: str, online: Any) -> list[Any]:
+def _sinks(args: argparse.Namespace, stack: ExitStack, rep: str, online: Any, goals: np.ndarray | None
+           ) -> list[Any]:
     """The prediction sinks the options ask for: --out (appended, flushed each line), --serve, the printer."""
     sinks = []
     if args.out:
@@ -192,10 +197,17 @@ def _sinks(args: argparse.Namespace, stack: ExitStack, rep: str, online: Any) ->
     if args.serve:
         from humanpred.viewer.live import LiveView
 
-        live = LiveView(rep, online.goals)
+        live = LiveView(rep, goals)
         stack.callback(live.close)
         print(f"live viewer: {live.url}")
         sinks.append(lambda pred, line: live.update(pred, online.goals))
+    if args.publish_lsl:
+        from humanpred.online.lsl import LSLPredictions
+
+        outlet = LSLPredictions(args.publish_lsl, args.horizon, 0 if goals is None else len(goals), online.fps)
+        stack.callback(outlet.close)
+        print(f"publishing predictions on the LSL stream {args.publish_lsl!r}", flush=True)
+        sinks.append(outlet)
     if not args.quiet:
         sinks.append(_printer(args.horizon, args.every))
     return sinks
@@ -227,7 +239,6 @@ def _server(args: argparse.Namespace, sessions: Any, stack: ExitStack) -> Any:
 
     if not (args.listen or args.publish):
         return None
-    sessions.online.start_worker()  # before the sockets open: a forked worker must not inherit them
     server = StreamServer(args.listen, args.publish, idle_timeout_s=args.idle_timeout, once=args.once)
     stack.callback(server.close)
     sessions.sinks.append(lambda pred, line: server.publish(line))
@@ -245,6 +256,23 @@ def _serve(sessions: Any, server: Any) -> None:
     errors = server.counts["errors"]
     print(f"{server.counts['sessions']} session(s), {server.counts['connections']} connection(s), {errors} closed "
           f"with an error, {server.counts['publish_dropped']} publish client(s) dropped")
+
+
+def _serve_lsl(args: argparse.Namespace, sessions: Any, server: Any, stack: ExitStack) -> None:
+    """Frames from the LSL stream until Ctrl-C / SIGTERM (with --once: until it is silent --idle-timeout s)."""
+    from humanpred.online.lsl import LSLFrames
+
+    frames = LSLFrames(args.lsl, timeout_s=args.idle_timeout)
+    stack.callback(frames.close)
+    print(f"reading frames from the LSL stream {args.lsl!r}: {', '.join(frames.layout)}", flush=True)
+    stopped: list[bool] = []
+    _on_signals(lambda: stopped.append(True))
+    while not stopped:
+        sessions.act(frames.turn(0.02))
+        if server is not None:
+            server.turn()
+        if args.once and time.perf_counter() - frames.last_sample > args.idle_timeout:
+            break
 
 
 def _report(sessions: Any, online: Any, name: str, wall: float) -> dict[str, Any]:
@@ -274,7 +302,7 @@ def run(args: argparse.Namespace) -> int:
     dyn = GPDynamics.load(args.model)
     rep = dyn.extra_.get("representation", "state")
     src: dict[str, Any] = {"reach_frame": (np.zeros(3), np.eye(3)) if args.frame == "identity" else None,
-                           "name": f"live {args.listen}"}
+                           "name": f"live {args.listen or 'LSL ' + str(args.lsl)}"}
     if args.data is not None:
         src = _source(args, rep)
     goals = _goals(args, src)
@@ -284,10 +312,13 @@ def run(args: argparse.Namespace) -> int:
     t_wall0 = time.perf_counter()
     with ExitStack() as stack:
         stack.callback(online.stop)
-        sessions = StreamSessions(online, _sinks(args, stack, rep, online), keep_backlog=args.keep_backlog)
+        online.start_worker()  # before sockets, LSL's threads or a viewer: a forked worker must not inherit them
+        sessions = StreamSessions(online, _sinks(args, stack, rep, online, goals), keep_backlog=args.keep_backlog)
         server = _server(args, sessions, stack)
         if args.listen:
             _serve(sessions, server)
+        elif args.lsl:
+            _serve_lsl(args, sessions, server, stack)
         else:
             _replay(args, sessions, src["frames"], server)
         online.wait_for_posterior(timeout_s=5.0)

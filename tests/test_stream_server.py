@@ -23,7 +23,7 @@ import pytest
 from humanpred.data.sources import open_dataset
 from humanpred.dynamics.gp import GPDynamics
 from humanpred.online.protocol import decode, encode, frame_message
-from humanpred.online.replay import state_frames
+from humanpred.online.replay import clip_frames, state_frames
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST = "127.0.0.1"
@@ -131,11 +131,12 @@ def _closed(sock: socket.socket, limit_s: float = 10.0) -> bool:
     return True
 
 
-def _good_client(server: Server, data, n: int = 80) -> None:
-    """Stream a synthetic reach; the publish client must then see a new ok prediction."""
+def _good_client(server: Server, data, n: int = 80, frames=None) -> None:
+    """Stream a synthetic reach (or ``frames``); the publish client must then see a new ok prediction."""
     before = sum(m["ok"] for m in server.predictions())
+    frames = state_frames("wrist", data.trajectories[50], data.fps) if frames is None else frames
     with _connect(server.listen) as s:
-        for i, (f, t) in enumerate(state_frames("wrist", data.trajectories[50], data.fps)):
+        for i, (f, t) in enumerate(frames):
             if i == n:
                 break
             s.sendall(frame_message(t, landmarks=f))
@@ -276,6 +277,13 @@ def test_a_reader_that_never_reads_is_dropped_and_never_blocks_the_server():
         good.close()
     finally:
         srv.close()
+
+
+def test_an_hdm05_clip_streamed_live_gets_predictions(server, data, hdm05_dir):
+    from humanpred.data.mocap import load_clips
+
+    clip = load_clips(next(iter(sorted((hdm05_dir / "grabHighR").glob("*.amc")))))[0]
+    _good_client(server, data, n=240, frames=clip_frames(clip))
 
 
 def test_sigterm_flushes_the_outputs_and_exits_cleanly(server, data):

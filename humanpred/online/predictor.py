@@ -256,8 +256,9 @@ class OnlinePredictor:
         return self.buffer.segments
 
     # ---- one frame ----------------------------------------------------------------------------------
-    def push(self, frame: Any, t: float) -> Prediction | None:
-        """Add one frame at time ``t`` (s); a Prediction every ``every`` frames, else None."""
+    def push(self, frame: Any, t: float, predict: bool | None = None) -> Prediction | None:
+        """Add one frame at time ``t`` (s); a Prediction every ``every`` frames (``predict=None``), at this
+        frame (True) or not (False), else None."""
         t_start = time.perf_counter()
         lat: dict[str, float] = {}
         state = self.frames(frame, lat)
@@ -273,7 +274,7 @@ class OnlinePredictor:
         self.n_frames += 1
         for k, v in lat.items():
             self._record(k, v)
-        if (i + 1) % self.every:
+        if predict is False or (predict is None and (i + 1) % self.every):
             return None
         pred = self._predict(i, float(t), lat)
         lat["total"] = 1e3 * (time.perf_counter() - t_start)

@@ -49,8 +49,8 @@ SEND_BUFFER_BYTES = 1 << 20
 IDLE_TIMEOUT_S = 10.0
 #: Seconds between heartbeat lines.
 HEARTBEAT_S = 1.0
-#: Bytes read from one connection in one turn of the loop (the kernel's buffer drained, bounded).
-READ_PER_TURN = 8 << 20
+#: Bytes read from one connection in one turn of the loop: about 800 frames, so that a turn stays short.
+READ_PER_TURN = 256 << 10
 _TICK_S = 0.05
 
 
@@ -319,6 +319,7 @@ class StreamServer:
             except (BlockingIOError, InterruptedError):
                 return
             sock.setblocking(False)
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # no Nagle delay (up to 40 ms) per line
             self.readers[sock] = bytearray(self.latest or b"")
             self.sel.register(sock, selectors.EVENT_READ, "reader")
             self._flush(sock)

@@ -82,9 +82,13 @@ class StreamSessions:
         self.counts["segments"] += self.online.segments
 
     def act(self, batch: Batch) -> None:
-        """Act on one turn's messages of a :class:`~humanpred.online.server.StreamServer`: of each run of
-        frames only the newest is pushed (the rest counted as skipped)."""
-        for inbound, skipped in newest_frames(batch, self.keep_s):
+        """Act on one turn's messages of a :class:`~humanpred.online.server.StreamServer` (or LSL input):
+        unless ``keep_backlog``, of each run of frames only the newest window is pushed (the rest counted as
+        skipped), and when more than one frame came, one prediction is made, at the newest (a standing queue
+        would otherwise make every prediction late)."""
+        todo = newest_frames(batch, self.keep_s)
+        queued = self.keep_s is not None and sum(m.message["type"] == "frame" for m, _ in todo) > 1
+        for n, (inbound, skipped) in enumerate(todo):
             msg = inbound.message
             if inbound.session != self.session and msg["type"] != "end":
                 self.begin(inbound.session)
@@ -94,12 +98,15 @@ class StreamSessions:
                 self.counts["resets"] += 1
                 self._fold()
                 self.online.reset()
-            else:
-                self.frame(msg.get("landmarks", msg.get("q")), msg["t"], inbound.arrival, skipped)
+            else:  # frames queued up: one prediction, at the newest
+                self.frame(msg.get("landmarks", msg.get("q")), msg["t"], inbound.arrival, skipped,
+                           n == len(todo) - 1 if queued else None)
 
-    def frame(self, frame: Any, t: float, arrival: float | None = None, skipped: int = 0) -> Prediction | None:
+    def frame(self, frame: Any, t: float, arrival: float | None = None, skipped: int = 0,
+              predict: bool | None = None) -> Prediction | None:
         """Push one frame (arrived at ``arrival``, ``time.perf_counter``, default now) after ``skipped``
-        dropped ones; a prediction goes to the sinks and is returned."""
+        dropped ones (``predict`` as :meth:`OnlinePredictor.push`); a prediction goes to the sinks and is
+        returned."""
         arrival = time.perf_counter() if arrival is None else arrival
         if self.session is None:
             self.begin(1 + self.counts["sessions"])
@@ -107,7 +114,7 @@ class StreamSessions:
         self.counts["skipped"] += skipped
         self._skipped += skipped
         segments = self.online.segments
-        pred = self.online.push(frame, t)
+        pred = self.online.push(frame, t, predict)
         self._warnings(t, segments)
         if pred is None:
             return None

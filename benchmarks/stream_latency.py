@@ -10,7 +10,8 @@ predictions ``ok``, frames skipped by the server to stay current, and the server
 ``--json`` summary). ``--soak-frames N`` then sends N frames as fast as the server accepts them and reports
 the server's RSS growth.
 
-    python benchmarks/stream_latency.py [--seconds 60] [--soak-frames 432000] [--out benchmarks/results/stream_latency.json]
+    python benchmarks/stream_latency.py [--seconds 60] [--soak-frames 432000]
+                                        [--out benchmarks/results/stream_latency.json]
 
 Targets: at 120 Hz lag p99 <= 50 ms with >= 95 % ok; at 10x lag p99 <= 100 ms with >= 80 % ok; a soak of 432,000
 frames grows RSS by <= 10 MB; the server's rollout p99 <= 8 ms and posterior p50 <= 100 ms.
@@ -92,7 +93,8 @@ def main() -> None:
         goals = distractor_goals(np.asarray(data.goals[k]), 4, np.random.default_rng(0))
         np.savetxt(Path(tmp) / "goals.csv", goals, delimiter=",")
         summary = Path(tmp) / "summary.json"
-        frames = [fr for j in range(k - 5, k + 1) for fr in state_frames("joint_angles", data.trajectories[j], data.fps)]
+        frames = [fr for j in range(k - 5, k + 1)
+                  for fr in state_frames("joint_angles", data.trajectories[j], data.fps)]
         server = RunningServer(["--model", str(model), "--goals", str(Path(tmp) / "goals.csv"), "--frame", "identity",
                                 "--quiet", "--json", str(summary)], Path(tmp))
         out = {"realtime": _stream(server, frames, 120.0, args.seconds),

@@ -124,6 +124,49 @@ def test_a_client_sends_a_clip_through_listen_and_receives_predictions(wrist_mod
     assert np.argmax(msgs[-1]["goal_posterior"]) == 0
 
 
+def test_two_sources_at_once_are_two_sessions_each_with_its_predictor(wrist_model, tmp_path):
+    model, data = wrist_model
+    lp, pp = _free_port(), _free_port()
+    rc: list[int] = []
+    cmd = ["stream", "--model", str(model), "--listen", f"127.0.0.1:{lp}", "--publish", f"127.0.0.1:{pp}",
+           "--frame", "identity", "--quiet", "--once", "--sources", "2", "--keep-backlog"]
+    server = threading.Thread(target=lambda: rc.append(cli_main(cmd)))
+    server.start()
+    sub = _connect_when_listening(pp)
+    lines: list[bytes] = []
+    reader = threading.Thread(target=lambda: lines.extend(sub.makefile("rb")))
+    reader.start()
+    time.sleep(0.3)
+    a, b = _connect_when_listening(lp), _connect_when_listening(lp)
+    frames_a = list(state_frames("wrist", data.trajectories[50], data.fps))
+    frames_b = list(state_frames("wrist", data.trajectories[51], data.fps))
+    for (fa, ta), (fb, tb) in zip(frames_a[:100], frames_b[:100], strict=True):
+        a.sendall(frame_message(ta, landmarks=fa))
+        b.sendall(frame_message(tb + 100.0, landmarks=fb))  # its own clock
+    time.sleep(1.0)
+    a.sendall(encode({"type": "end"}))
+    server.join(timeout=60)
+    reader.join(timeout=30)
+    for s in (a, b, sub):
+        s.close()
+    assert rc == [0]
+    preds = [m for m in map(decode, lines) if m["type"] == "prediction"]
+    by_session = {s: [m for m in preds if m["session"] == s] for s in {m["session"] for m in preds}}
+    assert len(by_session) == 2 and all(sum(m["ok"] for m in ms) > 10 for ms in by_session.values())
+    clocks = sorted(tuple(sorted({m["t"] >= 100.0 for m in ms})) for ms in by_session.values())
+    assert clocks == [(False,), (True,)]  # each session holds one client's frames
+
+
+def _connect_when_listening(port: int) -> socket.socket:
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            return socket.create_connection(("127.0.0.1", port), timeout=30)
+        except OSError:
+            assert time.monotonic() < deadline, f"nothing listens on {port}"
+            time.sleep(0.05)
+
+
 def test_bad_input_is_one_line_and_exit_status_2(wrist_model, tmp_path, capsys):
     model, _ = wrist_model
     bad = tmp_path / "goals.csv"

@@ -73,6 +73,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "LSL stream NAME (D x 3 wrist positions, K goal probabilities, ok; see humanpred.online.lsl)")
     p.add_argument("--once", action="store_true", help="with --listen: stop when the first source's session "
                    "ends (default: serve until Ctrl-C or SIGTERM)")
+    p.add_argument("--sources", type=int, default=1, metavar="N", help="with --listen: N clients may stream "
+                   "frames at once, each its own session and predictor (default 1)")
     p.add_argument("--keep-backlog", action="store_true", help="with --listen: predict from every frame in order "
                    "(deterministic; predictions fall behind when frames come faster than they are processed). "
                    "Default: drop the frames queued before the newest window, counted as skipped")
@@ -220,7 +222,8 @@ def _on_signals(stop: Any) -> None:
             signal.signal(sig, lambda *_: stop())
 
 
-def _replay(args: argparse.Namespace, sessions: Any, frames: list, server: Any) -> None:
+def _replay(args: argparse.Namespace, pool: Any, frames: list, server: Any) -> None:
+    sessions = pool.members[0]
     t_wall0, t_first = time.perf_counter(), None
     for frame, t in frames:
         if server is not None:
@@ -233,15 +236,16 @@ def _replay(args: argparse.Namespace, sessions: Any, frames: list, server: Any) 
         sessions.frame(frame, t)
 
 
-def _server(args: argparse.Namespace, sessions: Any, stack: ExitStack) -> Any:
+def _server(args: argparse.Namespace, sinks: list, stack: ExitStack) -> Any:
     """The StreamServer of --listen / --publish (None without either), its publisher a sink."""
     from humanpred.online.server import StreamServer
 
     if not (args.listen or args.publish):
         return None
-    server = StreamServer(args.listen, args.publish, idle_timeout_s=args.idle_timeout, once=args.once)
+    server = StreamServer(args.listen, args.publish, idle_timeout_s=args.idle_timeout, once=args.once,
+                          sources=args.sources)
     stack.callback(server.close)
-    sessions.sinks.append(lambda pred, line: server.publish(line))
+    sinks.append(lambda pred, line: server.publish(line))
     if server.address is not None:
         print(f"listening for frames on {server.address[0]}:{server.address[1]}", flush=True)
     if server.publish_address is not None:
@@ -296,7 +300,7 @@ def _report(sessions: Any, online: Any, name: str, wall: float) -> dict[str, Any
 def run(args: argparse.Namespace) -> int:
     from humanpred.dynamics.gp import GPDynamics
     from humanpred.evaluation.runner import save_json
-    from humanpred.online.session import StreamSessions
+    from humanpred.online.session import SessionPool, StreamSessions
 
     _check_addresses(args)
     dyn = GPDynamics.load(args.model)
@@ -311,10 +315,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"goal inference over {len(goals)} goals: {online.goal_likelihood} likelihood")
     t_wall0 = time.perf_counter()
     with ExitStack() as stack:
-        stack.callback(online.stop)
-        online.start_worker()  # before sockets, LSL's threads or a viewer: a forked worker must not inherit them
-        sessions = StreamSessions(online, _sinks(args, stack, rep, online, goals), keep_backlog=args.keep_backlog)
-        server = _server(args, sessions, stack)
+        onlines = [online] + [_predictor(args, dyn, src, goals) for _ in range(args.sources - 1)]
+        for o in onlines:
+            stack.callback(o.stop)
+            o.start_worker()  # before sockets, LSL's threads or a viewer: a forked worker must not inherit them
+        sinks = _sinks(args, stack, rep, online, goals)
+        sessions = SessionPool([StreamSessions(o, sinks, keep_backlog=args.keep_backlog) for o in onlines])
+        server = _server(args, sinks, stack)
         if args.listen:
             _serve(sessions, server)
         elif args.lsl:
@@ -336,9 +343,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _check_addresses(args: argparse.Namespace) -> None:
-    """The --listen / --publish addresses checked before the model loads (loopback, HOST:PORT)."""
+    """The --listen / --publish addresses (loopback, HOST:PORT) and --sources, checked before the model loads."""
     from humanpred.online.protocol import parse_address
 
     for address in (args.listen, args.publish):
         if address:
             parse_address(address)
+    if args.sources < 1:
+        raise InputError(f"--sources must be >= 1, got {args.sources}")

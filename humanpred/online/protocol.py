@@ -22,7 +22,7 @@ Out (``--publish 127.0.0.1:PORT``: humanpred listens, any number of clients conn
      "goal_posterior": [K] | null, "posterior_t": s | null, "posterior_age_s": s | null, "map_goal": i | null,
      "latency_ms": {"ik": ms, "rollout": ms, ...}, "calibrated": true, "fps": 120.0, "frame_of_reference": "reach",
      "lag_s": s, "skipped": n, "session": n}
-    {"v": 1, "type": "heartbeat", "wall_s": s, "frames": n, "session": n | null}     (every second)
+    {"v": 1, "type": "heartbeat", "wall_s": s, "frames": n, "sessions": [n, ...]}     (every second)
 
 and to a frame client that breaks the protocol, before its connection is closed::
 

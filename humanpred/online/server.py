@@ -3,9 +3,10 @@
 One thread, one :mod:`selectors` loop over non-blocking sockets, bounded everywhere:
 
 - **Frames in** (``listen``): any number of clients may connect (a backlog of :data:`BACKLOG`; at most
-  :data:`MAX_CONNECTIONS` open, the longest idle one closed to make room). The first connection that sends a
-  valid frame becomes the *source* of a new session; while it streams, a frame from another connection gets
-  an error line and that connection is closed. A session ends when its source sends ``end`` or disconnects.
+  :data:`MAX_CONNECTIONS` open, the longest idle one closed to make room). A connection that sends a valid
+  frame becomes the *source* of a new session (one at a time, or ``sources`` at once); a frame from another
+  connection meanwhile gets an error line and that connection is closed. A session ends when its source sends
+  ``end`` or disconnects.
 - **Misbehaving clients** (a line that :func:`~humanpred.online.protocol.decode` refuses, a line longer
   than the limit, no complete line for ``idle_timeout_s``) get one
   ``{"v": 1, "type": "error", "message": ..., "line": n}`` line and are closed; the server carries on.
@@ -29,6 +30,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
+from humanpred.errors import InputError
 from humanpred.online.protocol import (
     CLIENT_TYPES,
     MAX_LINE_BYTES,
@@ -110,7 +112,8 @@ def listening_socket(address: str, allow_remote: bool = False, backlog: int = BA
 
 
 class _Conn:
-    """A frame connection: its partial line, its line count, when it last completed a line."""
+    """A frame connection: its partial line, its line count, when it last completed a line (hashable by
+    identity, a key of ``StreamServer.sources``)."""
 
     def __init__(self, sock: socket.socket, name: str) -> None:
         self.sock, self.name = sock, name
@@ -132,6 +135,7 @@ class StreamServer:
         heartbeat_s: seconds between heartbeat lines.
         once: stop when the first session ends.
         allow_remote: allow non-loopback addresses.
+        sources: connections that may stream frames at once, each its own session.
 
     Attributes:
         counts: "connections", "errors", "idle_closed", "publish_dropped", "sessions" so far.
@@ -140,7 +144,8 @@ class StreamServer:
 
     def __init__(self, listen: str | None, publish: str | None = None, *, idle_timeout_s: float = IDLE_TIMEOUT_S,
                  max_line: int = MAX_LINE_BYTES, send_buffer: int = SEND_BUFFER_BYTES,
-                 heartbeat_s: float = HEARTBEAT_S, once: bool = False, allow_remote: bool = False) -> None:
+                 heartbeat_s: float = HEARTBEAT_S, once: bool = False, allow_remote: bool = False,
+                 sources: int = 1) -> None:
         self.idle_timeout_s, self.max_line, self.send_buffer = float(idle_timeout_s), int(max_line), int(send_buffer)
         self.heartbeat_s, self.once = float(heartbeat_s), bool(once)
         self.sel = selectors.DefaultSelector()
@@ -154,7 +159,10 @@ class StreamServer:
             self.sel.register(self.pub_listener, selectors.EVENT_READ, "accept-publish")
         self.conns: dict[socket.socket, _Conn] = {}
         self.readers: dict[socket.socket, bytearray] = {}  # publish clients and their unsent bytes
-        self.source: _Conn | None = None
+        self.max_sources = int(sources)
+        if self.max_sources < 1:
+            raise InputError(f"sources must be >= 1, got {sources}")
+        self.sources: dict[_Conn, int] = {}  # the connections streaming frames -> their session
         self.session = 0
         self.latest: bytes | None = None
         self.counts = {"connections": 0, "errors": 0, "idle_closed": 0, "publish_dropped": 0, "sessions": 0}
@@ -205,7 +213,7 @@ class StreamServer:
         if now >= self._next_beat:
             self._next_beat = now + self.heartbeat_s
             self._broadcast(encode({"type": "heartbeat", "wall_s": time.time(), "frames": self.frames_in,
-                                    "session": self.session if self.source is not None else None}))
+                                    "sessions": sorted(self.sources.values())}))
 
     # ---- frame connections ----------------------------------------------------------------------------
     def _accept_frames(self) -> None:
@@ -217,7 +225,7 @@ class StreamServer:
                 return
             sock.setblocking(False)
             if len(self.conns) >= MAX_CONNECTIONS:
-                idle = [c for c in self.conns.values() if c is not self.source]
+                idle = [c for c in self.conns.values() if c not in self.sources]
                 if idle:
                     self._refuse(min(idle, key=lambda c: c.last_line), "closed to make room: too many connections",
                                  [])
@@ -269,22 +277,22 @@ class StreamServer:
         return True
 
     def _take(self, c: _Conn, msg: dict[str, Any], arrival: float, batch: Batch) -> bool:
-        """Route one message of ``c``: the source's go into the batch; False when ``c`` was closed."""
-        if self.source is None and msg["type"] == "frame":
-            self.source = c
+        """Route one message of ``c``: the sources' go into the batch; False when ``c`` was closed."""
+        if c not in self.sources and msg["type"] == "frame" and len(self.sources) < self.max_sources:
             self.session += 1
+            self.sources[c] = self.session
             self.counts["sessions"] += 1
-        if c is not self.source:
+        if c not in self.sources:
             if msg["type"] == "frame":
-                self._refuse(c, f"{c.name} message line {c.lines}: another client is the frame source; "
-                             "one source at a time", batch)
+                self._refuse(c, f"{c.name} message line {c.lines}: {len(self.sources)} other client(s) stream "
+                             f"frames; this server takes {self.max_sources} source(s) at a time", batch)
                 return False
             return True  # a reset or end before any frame changes nothing
         if msg["type"] == "end":
             self._close(c, batch)
             return False
         self.frames_in += msg["type"] == "frame"
-        batch.append(Inbound(msg, arrival, c.lines, self.session))
+        batch.append(Inbound(msg, arrival, c.lines, self.sources[c]))
         return True
 
     def _refuse(self, c: _Conn, message: str, batch: Batch | None = None) -> None:
@@ -305,10 +313,9 @@ class StreamServer:
         self.conns.pop(c.sock, None)
         self.sel.unregister(c.sock)
         c.sock.close()
-        if c is self.source:
-            self.source = None
-            if batch is not None:
-                batch.append(Inbound({"v": 1, "type": "end"}, time.perf_counter(), c.lines, self.session))
+        session = self.sources.pop(c, None)
+        if session is not None and batch is not None:
+            batch.append(Inbound({"v": 1, "type": "end"}, time.perf_counter(), c.lines, session))
 
     # ---- publish clients -----------------------------------------------------------------------------
     def _accept_reader(self) -> None:

@@ -36,7 +36,7 @@ class StreamSessions:
 
     Args:
         online: the predictor (reset at each new session).
-        sinks: callables ``sink(prediction, line)``.
+        sinks: callables ``sink(prediction, line)`` (the list is shared, not copied).
         warn: where warnings go (default: stderr).
         keep_backlog: push every frame in order (deterministic; predictions fall behind when frames come faster
             than they are processed). By default a turn's frames older than the model's window of history
@@ -49,7 +49,7 @@ class StreamSessions:
 
     def __init__(self, online: OnlinePredictor, sinks: list[Sink], warn: Callable[[str], None] = _stderr,
                  keep_backlog: bool = False) -> None:
-        self.online, self.sinks, self.warn = online, list(sinks), warn
+        self.online, self.sinks, self.warn = online, sinks, warn  # the caller's list: sinks added later count
         self.keep_s = None if keep_backlog else (online.T + 0.5) / online.fps
         self.counts: Counter[str] = Counter()
         self.dropouts: Counter[str] = Counter()  # implausible frames, over all sessions
@@ -153,3 +153,35 @@ class StreamSessions:
                 "lag_ms": None if lag is None else {"p50": lag["p50"], "p99": lag["p99"]},
                 "latency_ms": {k: {"p50": v["p50"], "p99": v["p99"]} for k, v in
                                self.online.latency_summary().items()}}
+
+
+class SessionPool:
+    """Several :class:`StreamSessions`, one per source a server takes at once (``--sources N``), each with its own
+    OnlinePredictor (reach frame, goals, IK, worker); each session's messages go to the member streaming it, a
+    new session to a free member."""
+
+    def __init__(self, members: list[StreamSessions]) -> None:
+        if not members:
+            raise ValueError("a SessionPool needs at least one StreamSessions")
+        self.members = list(members)
+
+    def act(self, batch: Batch) -> None:
+        by_session: dict[int, Batch] = {}
+        for m in batch:
+            by_session.setdefault(m.session, []).append(m)
+        for session, items in by_session.items():
+            member = next((x for x in self.members if x.session == session), None)
+            member = member or next((x for x in self.members if x.session is None), self.members[0])
+            member.act(items)
+
+    def summary(self) -> dict[str, Any]:
+        """One member's summary as it is; for several, the counts summed, the first member's latencies, and
+        every member's summary under ``per_source``."""
+        parts = [m.summary() for m in self.members]
+        if len(parts) == 1:
+            return parts[0]
+        total: dict[str, Counter[str]] = {k: Counter() for k in ("counts", "dropouts", "rejected")}
+        for p in parts:
+            for k, c in total.items():
+                c.update(p[k])
+        return {**parts[0], **{k: dict(c) for k, c in total.items()}, "per_source": parts}

@@ -4,8 +4,10 @@
 (:class:`Prediction`, :mod:`.prediction`), goal inference in a worker (:mod:`.worker`);
 :mod:`.goals` holds the goal posterior (Dragan & Srinivasa over eq. 5) and its baselines; :mod:`.endpoint`
 the learned endpoint model (where the wrist will stop), the other goal likelihood; :mod:`.buffer`
-the resampling ring buffer; :mod:`.reach_frame` the reach frame and the warm-started IK; :mod:`.protocol`
-the JSON-lines messages and their local TCP transport.
+the resampling ring buffer; :mod:`.reach_frame` the reach frame and the warm-started IK; :mod:`.frame_state`
+and :mod:`.plausibility` a frame's state and the dropout rules; :mod:`.protocol` the JSON-lines messages,
+:mod:`.server` their loopback server, :mod:`.session` the sessions of a stream and where predictions go,
+:mod:`.lsl` Lab Streaming Layer input and output.
 """
 
 from __future__ import annotations

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from humanpred._validation import as_float_array, check_finite_vector
 from humanpred.errors import InputError
 
 #: Version of the dictionary written by :meth:`EndpointModel.to_dict` (stored in model files' JSON header).
@@ -97,8 +98,8 @@ class EndpointModel:
                              f"{len(goals)} goals)")
         X, Y = [], []
         for i, (w, g) in enumerate(zip(tracks, goals, strict=True)):
-            w = np.asarray(w, dtype=np.float64)
-            g = np.asarray(g, dtype=np.float64).reshape(-1)
+            w = as_float_array(f"track {i} wrist positions", w, hint="(n, 3) metres")
+            g = check_finite_vector(f"goal {i}", g)
             if w.ndim != 2 or w.shape[1] != 3 or g.size != 3:
                 raise InputError(f"track {i}: wrist positions {w.shape} and goal {g.shape}; expected (n, 3), (3,)")
             if len(w) < self.window:
@@ -109,8 +110,6 @@ class EndpointModel:
         if not X:
             raise InputError(f"no track has the {self.window} frames the endpoint model needs")
         Xa, Ya = np.concatenate(X), np.concatenate(Y)
-        if not (np.all(np.isfinite(Xa)) and np.all(np.isfinite(Ya))):
-            raise InputError("the tracks or goals contain NaN or inf")
         if len(Xa) < MIN_TRAINING_FRAMES:
             raise InputError(f"{len(Xa)} training frames; the endpoint model needs at least {MIN_TRAINING_FRAMES}")
         s = np.sqrt(np.mean(Xa * Xa, axis=0)) + 1e-12  # standardise so that one ridge weight fits v and a

@@ -38,6 +38,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from scipy.special import logsumexp
 
+from humanpred._validation import as_float_array, check_finite_vector
 from humanpred.dynamics.base import goal_informed
 from humanpred.errors import InputError, UnknownNameError
 from humanpred.representation import check_representation, default_model
@@ -53,16 +54,11 @@ DEFAULT_GOAL_HORIZON = 30
 
 def check_goals(goals: Any, what: str = "goals") -> np.ndarray:
     """Goals as a finite (K, 3) array (metres)."""
-    try:
-        g = np.asarray(goals, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{what} must be numbers: (K, 3) positions in metres") from None
+    g = as_float_array(what, goals, hint="(K, 3) positions in metres")
     if g.ndim == 1 and g.size == 3:
         g = g[None]
     if g.ndim != 2 or g.shape[1] != 3 or len(g) == 0:
         raise InputError(f"{what} have shape {g.shape}; expected (K, 3) positions, K >= 1")
-    if not np.all(np.isfinite(g)):
-        raise InputError(f"{what} contain NaN or inf")
     return g
 
 
@@ -70,8 +66,8 @@ def check_prior(prior: Any, k: int) -> np.ndarray:
     """A prior over k goals: None (uniform) or k non-negative weights, normalised."""
     if prior is None:
         return np.full(k, 1.0 / k)
-    p = np.asarray(prior, dtype=np.float64).reshape(-1)
-    if p.size != k or not np.all(np.isfinite(p)) or np.any(p < 0) or p.sum() <= 0:
+    p = check_finite_vector("goal_prior", prior)
+    if p.size != k or np.any(p < 0) or p.sum() <= 0:
         raise InputError(f"goal_prior must be {k} non-negative numbers with a positive sum, got {prior!r}")
     return p / p.sum()
 

@@ -555,3 +555,23 @@ def test_newest_frames_keep_the_last_window_and_every_control_message():
     assert ts == [k / 100 for k in range(39, 50)] + [None, 1.0, 1.01]
     assert [s for _, s in out] == [39] + [0] * 13
     assert len(newest_frames(msgs, None)) == len(msgs)
+
+
+def test_a_turn_of_queued_frames_gives_one_prediction_at_the_newest_and_counts_the_skipped(fitted):
+    from humanpred.online.server import Inbound
+    from humanpred.online.session import StreamSessions
+
+    pred, data = fitted["arm"]
+    online = OnlinePredictor(pred, fps=data.fps, reach_frame=IDENTITY, every=4, threaded=False)
+    out: list = []
+    sessions = StreamSessions(online, [lambda p, line: out.append((p, decode(line)))])
+    frames = list(state_frames("arm", data.trajectories[8], data.fps))
+    sessions.act([Inbound({"type": "frame", "t": t, "landmarks": f}, 0.0, k, 1)
+                  for k, (f, t) in enumerate(frames[:60])])
+    assert len(out) == 1 and out[0][0].ok and out[0][0].t == frames[59][1]
+    assert out[0][1]["skipped"] == 60 - (online.T + 1)  # the newest window's T + 1 frames kept and out[0][1]["session"] == 1 and out[0][1]["lag_s"] >= 0
+    for k, (f, t) in enumerate(frames[60:80]):  # one frame a turn: the every-4 cadence
+        sessions.act([Inbound({"type": "frame", "t": t, "landmarks": f}, 0.0, 60 + k, 1)])
+    assert len(out) == 1 + 20 // 4 and all(m["skipped"] == 0 for _, m in out[1:])
+    sessions.act([Inbound({"type": "end"}, 0.0, 80, 1)])
+    assert sessions.session is None and sessions.summary()["counts"]["skipped"] == out[0][1]["skipped"]

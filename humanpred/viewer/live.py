@@ -101,7 +101,7 @@ class LiveView:
 
     def update(self, prediction: Any, goals: Any = None) -> None:
         """Draw one Prediction: the arm of its newest observed state, the paths, the goal spheres."""
-        if not getattr(prediction, "ok", False):
+        if not prediction.ok:
             return
         last = joint_positions(self.representation, prediction.window[-1:], self.human_model)
         pts = {j: last[j][0] for j in ARM_JOINTS if j in last}

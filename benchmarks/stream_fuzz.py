@@ -38,8 +38,10 @@ _TYPES = [None, True, 1.0, "1", [], {}, 10**30, -1]
 
 def _valid(rng: random.Random, t: float) -> dict:
     kind = rng.random()
-    if kind < 0.8:
+    if kind < 0.7:
         return {"v": 1, "type": "frame", "t": t, "landmarks": {"wrist": [rng.uniform(-1, 1) for _ in range(3)]}}
+    if kind < 0.8:
+        return {"v": 1, "type": "frame", "t": t, "q": [rng.uniform(-1, 1) for _ in range(rng.choice([3, 17]))]}
     return {"v": 1, "type": "reset" if kind < 0.9 else "end"}
 
 

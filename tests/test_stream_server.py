@@ -171,6 +171,7 @@ def test_probes_half_lines_and_unknown_or_missing_landmarks_do_not_end_the_serve
     with _connect(server.listen) as s:  # an unknown name is ignored, a missing landmark is a dropout
         s.sendall(frame_message(0.0, landmarks={"nose": np.zeros(3), "wrist": np.zeros(3)}))
         s.sendall(frame_message(0.01, landmarks={"pelvis": np.zeros(3)}))
+        s.sendall(frame_message(0.02, q=np.zeros(17)))  # joint angles for a wrist model: refused, counted
         s.sendall(encode({"type": "end"}))
         assert _closed(s)
     time.sleep(0.2)

@@ -221,7 +221,7 @@ class StreamServer:
         for _ in range(BACKLOG):
             try:
                 sock, peer = self.listener.accept()
-            except (BlockingIOError, InterruptedError):
+            except OSError:  # none pending, or out of file descriptors: the next turn tries again
                 return
             sock.setblocking(False)
             if len(self.conns) >= MAX_CONNECTIONS:
@@ -323,7 +323,7 @@ class StreamServer:
         for _ in range(BACKLOG):
             try:
                 sock, _ = self.pub_listener.accept()
-            except (BlockingIOError, InterruptedError):
+            except OSError:
                 return
             sock.setblocking(False)
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # no Nagle delay (up to 40 ms) per line

@@ -17,6 +17,7 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
+from humanpred.errors import HumanPredError
 from humanpred.online.prediction import Prediction
 from humanpred.online.predictor import OnlinePredictor
 from humanpred.online.protocol import prediction_message
@@ -43,7 +44,8 @@ class StreamSessions:
             before its newest frame are dropped and counted.
 
     Attributes:
-        counts: "frames", "skipped", "predictions", "ok", "sessions", "segments", "resets".
+        counts: "frames", "skipped", "predictions", "ok", "sessions", "segments", "resets", "refused" (frames
+            the predictor could not use, e.g. joint angles for a wrist model).
         lag: the lag records (s -> ms, bounded): arrival of the frame to the prediction's line.
     """
 
@@ -114,7 +116,12 @@ class StreamSessions:
         self.counts["skipped"] += skipped
         self._skipped += skipped
         segments = self.online.segments
-        pred = self.online.push(frame, t, predict)
+        try:
+            pred = self.online.push(frame, t, predict)
+        except HumanPredError as exc:  # a frame this model cannot use (a q of a wrist model): counted, warned once
+            self.counts["refused"] += 1
+            self._warn_once(f"frame refused: {str(exc)[:200]}")
+            return None
         self._warnings(t, segments)
         if pred is None:
             return None
@@ -138,6 +145,11 @@ class StreamSessions:
             self._warned |= unknown
             self.warn(f"session {self.session}: landmark(s) {', '.join(sorted(unknown))[:200]} are not canonical "
                       "names and are ignored")
+
+    def _warn_once(self, text: str) -> None:
+        if text not in self._warned:
+            self._warned.add(text)
+            self.warn(f"session {self.session}: {text}")
 
     def summary(self) -> dict[str, Any]:
         """Counts, dropout reasons, lag and stage latencies (ms) so far, and the last prediction's frame, time

@@ -36,6 +36,17 @@ def quick_model(folder: Path, representation: str = "wrist", max_windows: int = 
     return path, data
 
 
+def fitted_model(folder: Path, representation: str = "joint_angles", max_windows: int = 300) -> Path:
+    """The model users deploy: ``humanpred fit --data synthetic-reaches --representation R --max-windows N``
+    (the library's defaults otherwise), written to ``folder``."""
+    path = folder / f"{representation}_fit.npz"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"}
+    subprocess.run([sys.executable, "-m", "humanpred.cli", "fit", "--data", "synthetic-reaches", "--representation",
+                    representation, "--max-windows", str(max_windows), "--out", str(path), "--quiet"], env=env,
+                   check=True, cwd=folder)
+    return path
+
+
 def rss_mb(pid: int) -> float:
     """Resident memory of process ``pid`` (MB, from /proc)."""
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():

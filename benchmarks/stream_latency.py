@@ -1,8 +1,9 @@
 """End-to-end lag of the command users run: ``humanpred stream --listen --publish`` (benchmarks/stream_harness.py),
 one frame client, one publish client, on the same host.
 
-A joint-angle model (ja_multistep's GP, ``--train-windows`` windows, fixed hyperparameters) and 5 goals (a
-reach's end and 4 distractors 0.2-0.4 m away). The client sends the synthetic reaches' landmark frames (the
+The model users deploy: ``humanpred fit --data synthetic-reaches --representation joint_angles --max-windows
+N`` (``--train-windows``, default 300; or ``--model PATH``), and 5 goals (a reach's end and 4 distractors
+0.2-0.4 m away). The client sends the synthetic reaches' landmark frames (the
 joint centres by FK, so that the stream IK runs) at 120 Hz for ``--seconds``, then 10x faster than real time;
 the lag of each prediction is the time from the client's send of its frame to the publish client's receipt
 (both ``time.perf_counter``, one monotonic clock on Linux). Reported per rate: lag p50 / p99, the fraction of
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # stream_harness.py
-from stream_harness import HOST, RunningServer, quick_model  # noqa: E402
+from stream_harness import HOST, RunningServer, fitted_model  # noqa: E402
 
 from humanpred.data.dataset import atomic_write_text  # noqa: E402
 from humanpred.online.goals import distractor_goals  # noqa: E402
@@ -85,10 +86,14 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--train-windows", type=int, default=300)
     ap.add_argument("--soak-frames", type=int, default=0)
+    ap.add_argument("--model", default=None, help="a joint-angle model file (default: fit one)")
     ap.add_argument("--out", default=str(RESULTS / "stream_latency.json"))
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        model, data = quick_model(Path(tmp), "joint_angles", args.train_windows)
+        from humanpred.data.sources import open_dataset
+
+        data = open_dataset("synthetic-reaches", "joint_angles")
+        model = Path(args.model) if args.model else fitted_model(Path(tmp), "joint_angles", args.train_windows)
         k = len(data.trajectories) - 1
         goals = distractor_goals(np.asarray(data.goals[k]), 4, np.random.default_rng(0))
         np.savetxt(Path(tmp) / "goals.csv", goals, delimiter=",")

@@ -26,9 +26,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # stream_harness.py
-from stream_harness import HOST, RunningServer, quick_model  # noqa: E402
+from stream_harness import HOST, RunningServer, quick_model, write_result  # noqa: E402
 
-from humanpred.data.dataset import atomic_write_text  # noqa: E402
 from humanpred.online.protocol import encode, frame_message  # noqa: E402
 from humanpred.online.replay import state_frames  # noqa: E402
 
@@ -156,10 +155,7 @@ def main() -> None:
     print(json.dumps(out, indent=1))
     if out["tracebacks"]:
         print(stderr[stderr.index("Traceback"):][:4000], file=sys.stderr)
-    path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps(out, indent=1) + "\n")
-    print(f"wrote {path}")
+    write_result(out, args.out)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ that timestamps each line on receipt, and the server's resident memory. Loopback
 
 from __future__ import annotations
 
+import json
 import os
 import queue
 import signal
@@ -45,6 +46,15 @@ def fitted_model(folder: Path, representation: str = "joint_angles", max_windows
                     representation, "--max-windows", str(max_windows), "--out", str(path), "--quiet"], env=env,
                    check=True, cwd=folder)
     return path
+
+
+def write_result(out: dict, path: str | Path) -> None:
+    """The benchmark's JSON result, written atomically."""
+    from humanpred.data.dataset import atomic_write_text
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(Path(path), json.dumps(out, indent=1) + "\n")
+    print(f"wrote {path}")
 
 
 def rss_mb(pid: int) -> float:

@@ -31,9 +31,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # stream_harness.py
-from stream_harness import HOST, RunningServer, fitted_model  # noqa: E402
+from stream_harness import HOST, RunningServer, fitted_model, write_result  # noqa: E402
 
-from humanpred.data.dataset import atomic_write_text  # noqa: E402
 from humanpred.online.goals import distractor_goals  # noqa: E402
 from humanpred.online.protocol import encode, frame_message  # noqa: E402
 from humanpred.online.replay import state_frames  # noqa: E402
@@ -110,10 +109,7 @@ def main() -> None:
         out["server_summary"] = json.loads(summary.read_text())
     print(json.dumps({k: v for k, v in out.items() if k != "server_summary"}, indent=1))
     print(json.dumps({k: out["server_summary"][k] for k in ("latency_ms", "lag_ms", "counts")}, indent=1))
-    path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps(out, indent=1) + "\n")
-    print(f"wrote {path}")
+    write_result(out, args.out)
 
 
 if __name__ == "__main__":

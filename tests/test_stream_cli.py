@@ -87,19 +87,9 @@ def test_a_client_sends_a_clip_through_listen_and_receives_predictions(wrist_mod
            "--keep-backlog"]
     server = threading.Thread(target=lambda: rc.append(cli_main(cmd)))
     server.start()
-
-    def connect(port: int) -> socket.socket:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                return socket.create_connection(("127.0.0.1", port), timeout=30)
-            except OSError:
-                assert time.monotonic() < deadline, f"nothing listens on {port}"
-                time.sleep(0.05)
-
-    sub = connect(pp)
+    sub = _connect_when_listening(pp)
     time.sleep(0.3)  # let the publisher register the subscriber before frames flow
-    src = connect(lp)
+    src = _connect_when_listening(lp)
     traj = data.trajectories[50]
     lines: list[bytes] = []
     reader = threading.Thread(target=lambda: lines.extend(sub.makefile("rb")))

@@ -165,6 +165,11 @@ def test_bad_input_is_one_line_and_exit_status_2(wrist_model, tmp_path, capsys):
     assert "goals.csv:2" in capsys.readouterr().err
     assert cli_main(["stream", "--model", str(model), "--listen", "0.0.0.0:5555"]) == 2
     assert "loopback" in capsys.readouterr().err
+    assert cli_main(["stream", "--model", str(tmp_path / "none.npz"), "--listen", "127.0.0.1:1", "--publish",
+                     "10.0.0.1:5556"]) == 2  # the addresses are checked before the model loads
+    assert "loopback" in capsys.readouterr().err
+    assert cli_main(["stream", "--model", str(model), "--listen", "127.0.0.1:0", "--sources", "0"]) == 2
+    assert "--sources" in capsys.readouterr().err
     assert cli_main(["stream", "--model", str(model), "--data", "synthetic-reaches", "--trajectory", "nope"]) == 2
     assert "nope" in capsys.readouterr().err
     with pytest.raises(SystemExit):

@@ -64,7 +64,7 @@ def _stream(server: RunningServer, frames: list, rate_hz: float, seconds: float)
     lags = [1e3 * (t_rx - sent[m["t"]]) for t_rx, m in preds if m["t"] in sent]
     return {"rate_hz": rate_hz, "frames": k, "predictions": len(preds),
             "ok_fraction": float(np.mean([m["ok"] for _, m in preds])) if preds else 0.0,
-            "skipped": int(sum(m["skipped"] for _, m in preds)),
+            "skipped": int(sum(b - a + 1 for _, m in preds for a, b in m["skipped"])),
             "lag_ms": {"p50": float(np.percentile(lags, 50)), "p99": float(np.percentile(lags, 99))} if lags else None}
 
 

@@ -569,10 +569,12 @@ def test_a_turn_of_queued_frames_gives_one_prediction_at_the_newest_and_counts_t
     sessions.act([Inbound({"type": "frame", "t": t, "landmarks": f}, 0.0, k, 1)
                   for k, (f, t) in enumerate(frames[:60])])
     assert len(out) == 1 and out[0][0].ok and out[0][0].t == frames[59][1]
-    assert out[0][1]["skipped"] == 60 - (online.T + 1)  # the newest window's T + 1 frames are kept
+    assert out[0][1]["skipped"] == [[0, 60 - (online.T + 1) - 1]]  # the newest window's T + 1 frames are kept
+    assert out[0][1]["received"] == 59
     assert out[0][1]["session"] == 1 and out[0][1]["lag_s"] >= 0
     for k, (f, t) in enumerate(frames[60:80]):  # one frame a turn: the every-4 cadence
         sessions.act([Inbound({"type": "frame", "t": t, "landmarks": f}, 0.0, 60 + k, 1)])
-    assert len(out) == 1 + 20 // 4 and all(m["skipped"] == 0 for _, m in out[1:])
+    assert len(out) == 1 + 20 // 4 and all(m["skipped"] == [] for _, m in out[1:])
+    assert [m["received"] for _, m in out[1:]] == [60, 64, 68, 72, 76]  # 11 frames pushed before: every 4th
     sessions.act([Inbound({"type": "end"}, 0.0, 80, 1)])
-    assert sessions.session is None and sessions.summary()["counts"]["skipped"] == out[0][1]["skipped"]
+    assert sessions.session is None and sessions.summary()["counts"]["skipped"] == 60 - (online.T + 1)

@@ -59,7 +59,8 @@ def test_replay_writes_summary_json_and_predictions_npz(wrist_model, tmp_path, c
     past = data.trajectories[50][preds[-1]["frame"] - 9 : preds[-1]["frame"] + 1]
     dyn = GPDynamics.load(model)
     assert np.array_equal(np.array(preds[-1]["states"]), dyn.rollout(past, 30)[0])  # JSON floats round-trip
-    assert all(p["lag_s"] >= 0 and p["skipped"] == 0 and p["session"] == 1 for p in preds)
+    assert all(p["lag_s"] >= 0 and p["skipped"] == [] and p["session"] == 1 for p in preds)
+    assert [p["received"] for p in preds] == [p["frame"] for p in preds]  # nothing dropped: one numbering
 
 
 def test_replay_with_the_goal_worker_in_a_process(wrist_model, tmp_path):

@@ -21,7 +21,7 @@ Out (``--publish 127.0.0.1:PORT``: humanpred listens, any number of clients conn
      "states": [[...d...] x D], "variance": [D], "joints": {"wrist": [[x, y, z] x D], ...},
      "goal_posterior": [K] | null, "posterior_t": s | null, "posterior_age_s": s | null, "map_goal": i | null,
      "latency_ms": {"ik": ms, "rollout": ms, ...}, "calibrated": true, "fps": 120.0, "frame_of_reference": "reach",
-     "lag_s": s, "skipped": n, "session": n}
+     "lag_s": s, "received": n, "skipped": [[first, last], ...], "session": n}
     {"v": 1, "type": "heartbeat", "wall_s": s, "frames": n, "sessions": [n, ...]}     (every second)
 
 and to a frame client that breaks the protocol, before its connection is closed::
@@ -29,8 +29,9 @@ and to a frame client that breaks the protocol, before its connection is closed:
     {"v": 1, "type": "error", "message": "...", "line": n}
 
 Positions in predictions are in the reach frame (fixed at the first plausible frame, see OnlinePredictor).
-``lag_s`` is the wall time from the frame's arrival to the prediction's publication, ``skipped`` the frames
-dropped since the previous prediction to stay current.
+``lag_s`` is the wall time from the frame's arrival to the prediction's publication; ``received`` the frame's
+number among the frames of its session (from 0, in the order the client sent them), ``skipped`` the ranges of
+those numbers dropped since the previous prediction to stay current (``[]`` when none were).
 
 :func:`decode` is strict and bounded: a line of at most :data:`MAX_LINE_BYTES`, JSON nested at most
 :data:`MAX_DEPTH` deep, ``"v"`` the integer 1 (not ``true``, not ``1.0``), coordinates JSON numbers or
@@ -123,17 +124,17 @@ def frame_message(t: float, landmarks: dict[str, np.ndarray] | None = None, q: n
     return encode(body)
 
 
-def prediction_message(pred: Any, fps: float, lag_s: float | None = None, skipped: int = 0,
-                       session: int | None = None) -> bytes:
-    """A :class:`~humanpred.online.Prediction` as a message line, with its lag (s), the frames skipped
-    before it and its session number."""
+def prediction_message(pred: Any, fps: float, lag_s: float | None = None, skipped: list | None = None,
+                       session: int | None = None, received: int | None = None) -> bytes:
+    """A :class:`~humanpred.online.Prediction` as a message line, with its lag (s), the [first, last] ranges of
+    frames skipped before it, its session and its frame's received number (see the module docstring)."""
     return encode({
         "type": "prediction", "frame": pred.frame, "t": pred.t, "ok": pred.ok, "message": pred.message,
         "window_t": pred.window_t, "states": pred.states, "variance": pred.variance, "joints": pred.joints,
         "goal_posterior": pred.goal_posterior, "posterior_t": pred.posterior_t,
         "posterior_age_s": pred.posterior_age_s, "map_goal": pred.map_goal, "latency_ms": pred.latency_ms,
         "calibrated": pred.calibrated, "fps": fps, "frame_of_reference": "reach", "lag_s": lag_s,
-        "skipped": int(skipped), "session": session,
+        "received": received, "skipped": [] if skipped is None else skipped, "session": session,
     })
 
 

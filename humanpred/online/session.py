@@ -2,7 +2,8 @@
 
 :class:`StreamSessions` is what ``humanpred stream`` runs for a replay and for ``--listen``: each session
 (one source, from its first frame to its end) starts the predictor over (reach frame, goals, IK, buffer);
-frames dropped to stay current are counted and reported with the next prediction (``skipped``); each
+frames dropped to stay current are counted and reported with the next prediction (``skipped``: ranges of
+the session's received-frame numbers, the numbering of ``received``: a client's own send order); each
 prediction's line (:func:`~humanpred.online.protocol.prediction_message`, with ``lag_s`` from the frame's
 arrival) goes to every sink at once (a publish server, an output file, a viewer). Everything it keeps is a
 count or a bounded record, so memory does not grow with the session's length. A jump in time and landmark
@@ -24,6 +25,8 @@ from humanpred.online.protocol import prediction_message
 from humanpred.online.server import Batch, newest_frames
 from humanpred.online.stats import StageTimes
 
+#: Most [first, last] ranges of skipped frames one prediction reports (older ones merge).
+MAX_SKIPPED_RANGES = 32
 #: A sink gets each prediction and its protocol line.
 Sink = Callable[[Prediction, bytes], None]
 
@@ -59,7 +62,8 @@ class StreamSessions:
         self.lag = StageTimes()
         self.session: int | None = None
         self.last: Prediction | None = None
-        self._skipped = 0
+        self._skipped: list[list[int]] = []  # [first, last] received-frame numbers dropped since the last prediction
+        self._received = 0  # frames of this session received so far, pushed or dropped
         self._warned: set[str] = set()
 
     def begin(self, session: int) -> None:
@@ -68,7 +72,7 @@ class StreamSessions:
         self.online.reset()
         self.session = session
         self.counts["sessions"] += 1
-        self._skipped = 0
+        self._skipped, self._received = [], 0
         self._warned = set()
 
     def end(self) -> None:
@@ -112,9 +116,16 @@ class StreamSessions:
         arrival = time.perf_counter() if arrival is None else arrival
         if self.session is None:
             self.begin(1 + self.counts["sessions"])
+        if len(self._skipped) >= MAX_SKIPPED_RANGES:  # bounded: the oldest ranges merge
+            self._skipped[-2:] = [[self._skipped[-2][0], self._skipped[-1][1]]]
         self.counts["frames"] += 1
         self.counts["skipped"] += skipped
-        self._skipped += skipped
+        if skipped and self._skipped and self._skipped[-1][1] == self._received - 1:
+            self._skipped[-1][1] += skipped
+        elif skipped:
+            self._skipped.append([self._received, self._received + skipped - 1])
+        self._received += skipped + 1
+        received = self._received - 1
         segments = self.online.segments
         try:
             pred = self.online.push(frame, t, predict)
@@ -126,8 +137,9 @@ class StreamSessions:
         if pred is None:
             return None
         lag_s = time.perf_counter() - arrival
-        line = prediction_message(pred, self.online.fps, lag_s=lag_s, skipped=self._skipped, session=self.session)
-        self._skipped = 0
+        line = prediction_message(pred, self.online.fps, lag_s=lag_s, skipped=self._skipped, session=self.session,
+                                  received=received)
+        self._skipped = []
         self.lag.record("lag", 1e3 * lag_s)
         self.counts["predictions"] += 1
         self.counts["ok"] += pred.ok

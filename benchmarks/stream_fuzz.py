@@ -101,11 +101,15 @@ def _sequence(rng: random.Random, port: int, t0: float) -> None:
 def _probe(server: RunningServer, frames: list, hang_s: float) -> bool:
     """A good client streams a reach; True when a new ok prediction arrived within ``hang_s``."""
     before = sum(m["ok"] for _, m in server.predictions())
-    with socket.create_connection((HOST, server.listen), timeout=5) as s:
-        for f, t in frames:
-            s.sendall(frame_message(t, landmarks=f))
-            time.sleep(0.001)
-        s.sendall(encode({"type": "end"}))
+    try:
+        with socket.create_connection((HOST, server.listen), timeout=5) as s:
+            for f, t in frames:
+                s.sendall(frame_message(t, landmarks=f))
+                time.sleep(0.001)
+            s.sendall(encode({"type": "end"}))
+    except OSError as exc:  # the server closed the good client's connection: a failure of the server
+        print(f"the good client was disconnected: {exc}", flush=True)
+        return False
     deadline = time.monotonic() + hang_s
     while time.monotonic() < deadline:
         if sum(m["ok"] for _, m in server.predictions()) > before:

@@ -296,3 +296,27 @@ def test_sigterm_flushes_the_outputs_and_exits_cleanly(server, data):
     assert summary["lag_ms"]["p99"] >= 0
     out = [json.loads(x) for x in (server.summary.parent / "out.jsonl").read_text().splitlines()]
     assert len(out) == summary["counts"]["predictions"] and len({m["session"] for m in out}) >= 3
+
+
+def test_a_client_following_one_that_just_hung_up_is_not_refused():
+    from humanpred.online.server import StreamServer
+
+    srv = StreamServer(f"{HOST}:0")
+    try:
+        line = frame_message(0.0, landmarks={"wrist": np.zeros(3)})
+        for k in range(5):
+            a, b = _connect(srv.address[1]), _connect(srv.address[1])
+            a.sendall(line)
+            first = [m for _ in range(10) for m in srv.turn(0.05)]  # accept both, then read a
+            assert [m.session for m in first] == [2 * k + 1]  # a is the source
+            b.sendall(line)  # b's frame is ready before a's hang-up: b is read first in the next turn
+            time.sleep(0.05)
+            a.close()
+            time.sleep(0.05)
+            batch = srv.turn(0.5)
+            assert srv.counts["errors"] == 0, srv.errors
+            assert sorted((m.session, m.message["type"]) for m in batch) == [(2 * k + 1, "end"), (2 * k + 2, "frame")]
+            b.close()
+            srv.turn(0.1)
+    finally:
+        srv.close()

@@ -302,7 +302,7 @@ def run(args: argparse.Namespace) -> int:
     from humanpred.evaluation.runner import save_json
     from humanpred.online.session import SessionPool, StreamSessions
 
-    _check_addresses(args)
+    _check_options(args)
     dyn = GPDynamics.load(args.model)
     rep = dyn.extra_.get("representation", "state")
     src: dict[str, Any] = {"reach_frame": (np.zeros(3), np.eye(3)) if args.frame == "identity" else None,
@@ -342,7 +342,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_addresses(args: argparse.Namespace) -> None:
+def _check_options(args: argparse.Namespace) -> None:
     """The --listen / --publish addresses (loopback, HOST:PORT) and --sources, checked before the model loads."""
     from humanpred.online.protocol import parse_address
 

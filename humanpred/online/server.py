@@ -278,6 +278,8 @@ class StreamServer:
 
     def _take(self, c: _Conn, msg: dict[str, Any], arrival: float, batch: Batch) -> bool:
         """Route one message of ``c``: the sources' go into the batch; False when ``c`` was closed."""
+        if c not in self.sources and msg["type"] == "frame" and len(self.sources) >= self.max_sources:
+            self._reap(batch)
         if c not in self.sources and msg["type"] == "frame" and len(self.sources) < self.max_sources:
             self.session += 1
             self.sources[c] = self.session
@@ -294,6 +296,19 @@ class StreamServer:
         self.frames_in += msg["type"] == "frame"
         batch.append(Inbound(msg, arrival, c.lines, self.sources[c]))
         return True
+
+    def _reap(self, batch: Batch) -> None:
+        """Read the sources that have hung up but whose end this turn has not reached yet (their remaining
+        lines, then the end of their session), so that a new client is not refused in their place."""
+        for c in list(self.sources):
+            try:
+                gone = c.sock.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT) == b""
+            except (BlockingIOError, InterruptedError):
+                gone = False
+            except OSError:
+                gone = True
+            if gone:
+                self._read(c, batch)
 
     def _refuse(self, c: _Conn, message: str, batch: Batch | None = None) -> None:
         """Answer ``c`` with one error line and close it."""

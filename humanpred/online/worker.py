@@ -6,8 +6,8 @@ result through :meth:`poll`, which never blocks. A refresh that raises gives the
 instead (and a process that died, one such result); the caller keeps its last posterior.
 
 ``"auto"`` (OnlinePredictor's default) takes the process where that is safe (Linux, no other thread running
-when the worker starts), else the thread: in two real-time runs of benchmarks/online_latency.py on the 2-core
-development machine the stream IK's p99 was 1.30-1.52 ms with the process against 2.22-2.43 ms with the thread.
+when the worker starts), else the thread: the process keeps the refresh off the interpreter lock that the
+stream IK needs (benchmarks/online_latency.py compares the two).
 
 - :class:`ThreadWorker`: a daemon thread. It shares Python's interpreter lock with the thread
   that pushes frames, so a refresh (about 20-30 ms of numpy glue) can hold a frame's IK up by a few
@@ -23,6 +23,7 @@ development machine the stream IK's p99 was 1.30-1.52 ms with the process agains
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -91,9 +92,14 @@ def _guarded(refresh: Refresh, job: tuple) -> dict[str, Any]:
         return {"error": f"goal inference failed: {type(e).__name__}: {e}"}
 
 
-def _child(conn: Any, refresh: Refresh) -> None:  # the forked process: one job at a time, until None
+def _child(conn: Any, refresh: Refresh) -> None:  # the forked process: one job at a time, until None or EOF
+    for sig in (signal.SIGINT, signal.SIGTERM):  # Ctrl-C reaches the whole process group: the parent stops us
+        signal.signal(sig, signal.SIG_IGN)
     while True:
-        job = conn.recv()
+        try:
+            job = conn.recv()
+        except EOFError:
+            return
         if job is None:
             return
         conn.send(_guarded(refresh, job))

@@ -155,7 +155,7 @@ def test_notebooks_are_rendered_with_their_figures(site):
 
     walkthrough = site / "notebooks" / "walkthrough.html"
     text = walkthrough.read_text()
-    assert "SLSQP: success=" in text and "| quick |" in text  # printed by the executed cells
+    assert "SQP: success=" in text and "| quick |" in text  # printed by the executed cells
     images = _images(walkthrough)
     assert len(images) >= 2  # Theta (Fig. 4) and the predicted wrist paths
     for png in images:

@@ -44,7 +44,7 @@ def test_committed_notebooks_have_no_outputs(name):
 def test_walkthrough_runs(tmp_path, monkeypatch, shared_data):
     nb = _execute("walkthrough.ipynb", tmp_path, monkeypatch, HUMANPRED_DATA=str(shared_data))
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)
-    assert "hdm05_reach" in text and "SLSQP: success=" in text and "ja_trajopt" in text
+    assert "hdm05_reach" in text and "SQP: success=" in text and "ja_trajopt" in text
     for png in ("theta.png", "prediction.png"):
         assert mpimg.imread(tmp_path / png).ndim == 3
     page = (tmp_path / "walkthrough.html").read_text()

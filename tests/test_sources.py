@@ -82,7 +82,7 @@ def test_sources_must_share_fps_and_representation(mixed: Dataset, hdm05_dir: Pa
     with pytest.warns(UserWarning, match="ignored"), pytest.raises(InputError, match="representation 'arm'.*'wrist'"):
         open_dataset([Source(hdm05_dir), Source(arm)], "wrist")
     slow = Dataset("wrist", [t[::4] for t in mixed.trajectories[:3]], 30.0, list(mixed.state_names))
-    with pytest.raises(InputError, match=r"frame rate \(Hz\) 30.0 but .* 120.0"):
+    with pytest.raises(InputError, match=r"is at 30 Hz but .* is at 120 Hz"):
         concatenate_datasets([mixed, slow], ["hdm", "slow"])
     with pytest.raises(InputError, match="no such file"):
         open_dataset([Source(hdm05_dir), Source(tmp_path / "nope", whole_clips=True)], "wrist")

@@ -2,7 +2,9 @@
 
 ``--data PATH`` (reaching clips, segmented into reaches) and ``--clips PATH`` (whole clips, windows over
 each clip) repeat and mix; ``--test-data`` / ``--test-clips`` likewise give a separate test set. All the
-sources of one set must share the frame rate and the representation; each keeps its standard split by actor.
+sources of one set must share the frame rate (``--rate HZ`` resamples every source to one) and the
+representation; each keeps its standard split by actor. ``--override-fps`` lets ``--fps`` relabel a source
+that stores its own rate (refused otherwise: :func:`humanpred.data.rates.fps_for_source`).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ def add_source_arguments(p: argparse.ArgumentParser, default: str | None = None,
     p.add_argument("--units", default=None, metavar="NAME|METRES_PER_UNIT",
                    help="length unit of the mocap files: m, cm, mm, inch, cmu or metres per file unit (default: "
                         "detected per file)")
+    add_rate_arguments(p)
     if test:
         p.add_argument("--test-data", action="append", default=None, metavar="PATH",
                        help="test on these reaches (repeatable) and train on all of --data/--clips")
@@ -47,11 +50,22 @@ def add_source_arguments(p: argparse.ArgumentParser, default: str | None = None,
                        help="test on these whole clips (repeatable), as --test-data")
 
 
+def add_rate_arguments(p: argparse.ArgumentParser) -> None:
+    """Add ``--rate HZ`` (resample every source before windowing) and ``--override-fps``."""
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="resample the data to this frame rate before windowing (anti-aliased: zero-phase low-pass, "
+                        "cubic spline); data already at it within 0.1%% is used untouched (default: its own rate)")
+    p.add_argument("--override-fps", action="store_true",
+                   help="let --fps relabel the frames of a source that stores its own rate (BVH, C3D, HDM05 AMC, "
+                        "dataset .npz); without it such a source refuses --fps (resample with --rate instead)")
+
+
 def sources(args: argparse.Namespace, test: bool = False) -> list[Source] | str | None:
     """The training (or, with ``test``, the test) sources of parsed options.
 
-    A single ``--data`` source is returned as its string (a spec ``open_dataset`` takes); several, or
-    any ``--clips``, as a list of :class:`~humanpred.data.sources.Source`. ``None`` when ``test`` and no
+    A single ``--data`` source is returned as its string (a spec ``open_dataset`` takes); several, any
+    ``--clips``, or any ``--units`` / ``--rate`` / ``--override-fps``, as a list of
+    :class:`~humanpred.data.sources.Source` carrying those options. ``None`` when ``test`` and no
     test source is given; InputError when no training source is given and the command has no default.
     """
     data = getattr(args, "test_data" if test else "data", None)
@@ -64,9 +78,10 @@ def sources(args: argparse.Namespace, test: bool = False) -> list[Source] | str 
         raise InputError("no training data: pass --data PATH (reaching clips) and/or --clips PATH (whole clips), "
                          "or --data synthetic-reaches for the built-in data")
     units = getattr(args, "units", None)
-    if data and len(data) == 1 and not clips and units is None:
+    rate, override = getattr(args, "rate", None), bool(getattr(args, "override_fps", False))
+    if data and len(data) == 1 and not clips and units is None and rate is None and not override:
         return data[0]
-    return [replace(s, units=units) for s in sources_from_args(data, clips)]
+    return [replace(s, units=units, rate=rate, override_fps=override) for s in sources_from_args(data, clips)]
 
 
 def input_paths(args: argparse.Namespace) -> list[str]:

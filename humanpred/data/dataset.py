@@ -23,6 +23,7 @@ import numpy as np
 from humanpred._io import NPZ_READ_ERRORS, atomic_savez, atomic_write_text, read_npz_header  # noqa: F401 - re-exported
 from humanpred._validation import check_finite, check_positive
 from humanpred.data.clip import motion_class_from_name
+from humanpred.data.rates import format_rate, same_rate
 from humanpred.errors import HumanPredError, InputError, ModelFileError, UnknownNameError
 from humanpred.representation import REPRESENTATION_NAMES
 
@@ -215,15 +216,21 @@ def standard_test_indices(ds: Dataset, seed: int = 0) -> tuple[list[int], dict[s
 
 
 def _check_compatible(datasets: Sequence[Dataset], labels: Sequence[str]) -> None:
-    """InputError naming the first dataset whose representation, frame rate or state names differ from the first's."""
+    """InputError naming the first dataset whose representation, frame rate (:func:`~humanpred.data.rates.same_rate`)
+    or state names differ from the first's."""
     ref, ref_label = datasets[0], labels[0]
     for ds, label in zip(datasets[1:], labels[1:], strict=True):
+        if not same_rate(ds.fps, ref.fps):
+            raise InputError(
+                f"{label} is at {format_rate(ds.fps)} but {ref_label} is at {format_rate(ref.fps)}; all data sources "
+                f"must share the frame rate: resample them to one (--rate {ref.fps:g}, or rate= in Python)"
+            )
         for what, a, b in (("representation", ds.representation, ref.representation),
-                           ("frame rate (Hz)", ds.fps, ref.fps), ("state names", ds.state_names, ref.state_names)):
+                           ("state names", ds.state_names, ref.state_names)):
             if a != b:
                 raise InputError(
                     f"{label} has {what} {a!r} but {ref_label} has {b!r}; all data sources must share the "
-                    "frame rate and the representation (resample, or pass --representation / --fps)"
+                    "representation (pass --representation)"
                 )
 
 
@@ -247,7 +254,8 @@ def _merged_names(datasets: Sequence[Dataset], labels: Sequence[str], seed: int)
 def concatenate_datasets(datasets: Sequence[Dataset], labels: Sequence[str] | None = None, seed: int = 0) -> Dataset:
     """One Dataset holding the trajectories of ``datasets`` (several sources), in order.
 
-    All must share representation, fps and state names (InputError names the first that differs).
+    All must share representation, fps (one rate within 1e-3 relative: the result has the first's) and state
+    names (InputError names the first that differs).
     The standard split of each source is kept: when every source splits by the same test actors, the result
     does too (``meta["test_actors"]``); otherwise ``meta["test_names"]`` lists each source's test side
     (names clashing between sources are prefixed with the source's label). Goals missing in a source are

@@ -35,6 +35,7 @@ from humanpred.data.clip import Clip, motion_class_from_name, source_class
 from humanpred.data.clip_files import load_clips
 from humanpred.data.dataset import Dataset
 from humanpred.data.gaps import DEFAULT_MAX_GAP_FRAMES, fill_nan_gaps
+from humanpred.data.rates import format_rate, same_rate
 from humanpred.data.loaders.units import Units
 from humanpred.data.segmentation import Reach, segment_reaches
 from humanpred.errors import InputError, UnknownNameError
@@ -233,14 +234,16 @@ def _report_skipped(out: _Collected, n_clips: int) -> None:
 
 
 def _common_fps(clips: Sequence[Clip], representation: str) -> float:
-    """The one frame rate of ``clips``; InputError for an unknown representation, no clips or mixed rates."""
+    """The one frame rate of ``clips`` (the first's; rates within 1e-3 relative are one rate); InputError for an
+    unknown representation, no clips or mixed rates."""
     if representation not in MOCAP_REPRESENTATIONS:
         raise UnknownNameError("representation", representation, MOCAP_REPRESENTATIONS)
     if not clips:
         raise InputError("build_dataset needs at least one clip")
-    fps_set = {c.fps for c in clips}
-    if len(fps_set) > 1:
-        raise InputError(f"clips have different frame rates {sorted(fps_set)}; resample or load them separately")
+    other = next((c for c in clips if not same_rate(c.fps, clips[0].fps)), None)
+    if other is not None:
+        raise InputError(f"clip {other.name!r} is at {format_rate(other.fps)} but {clips[0].name!r} is at "
+                         f"{format_rate(clips[0].fps)}; load them separately and resample to one rate (rate=, --rate)")
     return clips[0].fps
 
 

@@ -4,7 +4,8 @@ A source is either *reaching* data (clips segmented into reaches, one trajectory
 or *whole clips* (one trajectory per clip, windows over all of it: ``--clips``), chosen per source, not
 by the segmenter: jogs, hops and arm circles have speed peaks that the reach segmenter would take for
 reaches. Several sources make one dataset (:func:`~humanpred.data.dataset.concatenate_datasets`): they
-must share the frame rate and the representation, each keeps its standard split (HDM05: test actors
+must share the frame rate (or be resampled to one: ``rate=``, :mod:`humanpred.data.resample`) and the
+representation, each keeps its standard split (HDM05: test actors
 mm, tr), and every trajectory carries its motion class (``Dataset.classes``).
 
 Example:
@@ -16,11 +17,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from humanpred._validation import check_positive
 from humanpred.data.dataset import Dataset, concatenate_datasets
 from humanpred.data.loaders.units import Units, metres_per_unit
+from humanpred.data.rates import fps_for_source
 from humanpred.errors import InputError
 
 BUILTIN = ("synthetic", "synthetic-reaches")
@@ -38,11 +41,17 @@ class Source:
         whole_clips: True for whole clips (one trajectory per clip), False for reaches (segmented).
         units: the length unit of the source's mocap files, a name or metres per unit
             (:mod:`humanpred.data.loaders.units`); None: each loader detects it.
+        rate: resample the source to this frame rate (Hz) before windowing
+            (:func:`~humanpred.data.resample.resample_dataset`); None: its own rate.
+        override_fps: let ``fps=`` relabel the frames of a source that stores its own rate
+            (:func:`~humanpred.data.rates.fps_for_source`); False: such a source refuses ``fps=``.
     """
 
     spec: str
     whole_clips: bool = False
     units: Units = None
+    rate: float | None = None
+    override_fps: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "spec", os.fspath(self.spec) if isinstance(self.spec, os.PathLike) else self.spec)
@@ -50,6 +59,8 @@ class Source:
             raise InputError(f"a data source must be a built-in name ({', '.join(BUILTIN)}) or a path, got "
                              f"{self.spec!r}")
         metres_per_unit(self.units, f"{self.label}: units")
+        if self.rate is not None:
+            object.__setattr__(self, "rate", check_positive(f"{self.label}: rate", self.rate, "Hz"))
 
     @property
     def label(self) -> str:
@@ -94,6 +105,8 @@ def open_dataset(
     n_trajectories: int | None = None,
     *,
     units: Units = None,
+    rate: float | None = None,
+    override_fps: bool = False,
     **build_kwargs: object,
 ) -> Dataset:
     """The dataset named by ``spec``: one source, or a list of sources concatenated.
@@ -105,20 +118,38 @@ def open_dataset(
             BVH/HDF5/CSV/C3D file or folder).
         representation: ``wrist``, ``arm`` or ``joint_angles`` for mocap and synthetic reaches
             (default ``joint_angles``); ignored for ``synthetic`` (always ``state``). Every source gets it.
-        fps: frame rate, for sources that do not carry one (text files).
+        fps: frame rate, for sources that do not carry one (text files); a source that stores its own rate
+            refuses it unless ``override_fps`` (InputError: resample with ``rate=`` instead).
         seed: seed of the built-in generators (and of the 70/30 split of a source without a standard one).
         n_trajectories: trajectories of the built-in generators (their defaults when None).
         units: the length unit of the mocap files of every source without its own ``Source.units``, a name or
             metres per unit (:mod:`humanpred.data.loaders.units`); None: each loader detects it.
+        rate: resample every source without its own ``Source.rate`` to this frame rate (Hz) before windowing,
+            after the IK of joint angles at the data's own rate (:func:`~humanpred.data.resample.resample_dataset`;
+            sources already at this rate within 1e-3 pass through untouched). ``Dataset.fps`` is then ``rate``
+            and ``meta["resample"]`` records the filter.
+        override_fps: let ``fps`` relabel sources that store their own rate (for every source; a
+            :class:`Source` can also set it).
         build_kwargs: options of :func:`humanpred.data.mocap.build_dataset` for clip sources (e.g.
             ``reaches=False`` for whole clips; a whole-clips :class:`Source` sets it itself).
 
     Raises:
-        InputError: a path does not exist, or the sources differ in frame rate or representation.
+        InputError: a path does not exist, the sources differ in frame rate (and no ``rate``) or representation,
+            or ``fps`` is given for a source that stores its rate (without ``override_fps``).
     """
+    from humanpred.data.resample import resample_dataset
+
     sources = _as_sources(spec)
-    datasets = [_open_one(s, representation, fps, seed, n_trajectories,
-                          {**build_kwargs, "units": units if s.units is None else s.units}) for s in sources]
+    datasets = []
+    for s in sources:
+        _check_exists(s)
+        s_fps = fps_for_source(s.spec, fps, override_fps or s.override_fps, s.label)
+        ds = _open_one(s, representation, s_fps, seed, n_trajectories,
+                       {**build_kwargs, "units": units if s.units is None else s.units})
+        if s_fps is not None and ds.fps != s_fps:  # --override-fps on a saved dataset or built-in data
+            ds = replace(ds, fps=s_fps, meta={**ds.meta, "fps_overridden": {"stored": ds.fps, "given": s_fps}})
+        target = rate if s.rate is None else s.rate
+        datasets.append(ds if target is None else resample_dataset(ds, target))
     if len(datasets) == 1:
         return datasets[0]
     return concatenate_datasets(datasets, [s.label for s in sources], seed=seed)
@@ -139,16 +170,19 @@ def _open_one(source: Source, representation: str | None, fps: float | None, see
 
         kwargs = {"n_reaches": n_trajectories} if n_trajectories else {}
         return _with_class(synthetic_reaches(seed=seed, representation=rep, **kwargs), spec_str)
-    path = Path(spec_str)
-    if not path.exists():
-        raise InputError(
-            f"{source.label}: no such file or folder (or use one of the built-in data: {', '.join(BUILTIN)})"
-        )
     from humanpred.data.mocap import load_dataset
 
     if source.whole_clips:
         build_kwargs["reaches"] = False
-    return load_dataset(path, representation=rep, fps=fps, units=units, **build_kwargs)
+    return load_dataset(Path(spec_str), representation=rep, fps=fps, units=units, **build_kwargs)
+
+
+def _check_exists(source: Source) -> None:
+    """InputError unless ``source`` is a built-in name or an existing path."""
+    if source.spec not in BUILTIN and not Path(source.spec).exists():
+        raise InputError(
+            f"{source.label}: no such file or folder (or use one of the built-in data: {', '.join(BUILTIN)})"
+        )
 
 
 def _with_class(ds: Dataset, name: str) -> Dataset:

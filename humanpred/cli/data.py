@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from humanpred.cli.sources import add_override_fps, add_rate_arguments
+from humanpred.data.rates import format_rate, fps_for_source
 from humanpred.errors import HumanPredError
 from humanpred.representation import MOCAP_REPRESENTATIONS
 
@@ -80,7 +82,7 @@ def format_info(info: dict[str, Any]) -> str:
     """A human-readable table of :func:`data_info`'s result."""
     lines = [
         f"{info['path']}: {info['n_clips']} clips, {info['n_frames']} frames, "
-        f"fps {', '.join(f'{f:g}' for f in info['fps'])}, {info['n_actors']} actors, {info['n_reaches']} reaches",
+        f"fps {', '.join(format_rate(f) for f in info['fps'])}, {info['n_actors']} actors, {info['n_reaches']} reaches",
         "",
         f"{'actor':<10}{'clips':>6}{'frames':>9}{'reaches':>9}",
     ]
@@ -106,7 +108,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
     try:
         check_outputs({"--json": args.json}, [args.path])
-        info = data_info(args.path, fps=args.fps)
+        info = data_info(args.path, fps=fps_for_source(args.path, args.fps, args.override_fps, args.path))
     except HumanPredError as exc:
         return _refused(exc)
     print(format_info(info))
@@ -119,10 +121,11 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_convert(args: argparse.Namespace) -> int:
     from humanpred._io import check_outputs
     from humanpred.data.mocap import build_dataset, load_clips
+    from humanpred.data.resample import resample_dataset
 
     try:
         check_outputs({"--out": args.out}, [args.path])
-        clips = load_clips(args.path, fps=args.fps)
+        clips = load_clips(args.path, fps=fps_for_source(args.path, args.fps, args.override_fps, args.path))
         ds = build_dataset(
             clips,
             args.representation,
@@ -131,11 +134,14 @@ def cmd_convert(args: argparse.Namespace) -> int:
             margin_frames=args.margin,
             progress=args.progress,
         )
+        if args.rate is not None:  # after the IK, which runs at the clips' own rate
+            ds = resample_dataset(ds, args.rate)
         out = ds.save(args.out)
     except HumanPredError as exc:
         return _refused(exc)
     print(
-        f"wrote {out}: {len(ds)} {ds.representation} trajectories (d={ds.dim}, {ds.fps:g} Hz) "
+        f"wrote {out}: {len(ds)} {ds.representation} trajectories (d={ds.dim}, {format_rate(ds.fps)}"
+        f"{' resampled from ' + format_rate(clips[0].fps) if 'resample' in ds.meta else ''}) "
         f"from {len(clips)} clips, actors {', '.join(sorted(set(ds.actors)))}"
     )
     if "ik_median_residual_mm" in ds.meta:
@@ -167,6 +173,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     info.add_argument("path", help="a data folder (e.g. HDM05 asf/ + AMC files) or a motion file")
     info.add_argument("--json", metavar="OUT", help="also write the result as JSON to OUT")
     info.add_argument("--fps", type=float, help="frame rate in Hz (required for text/CSV files)")
+    add_override_fps(info)
     info.set_defaults(func=cmd_info)
     conv = sub.add_parser(
         "convert",
@@ -179,6 +186,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     conv.add_argument("--representation", required=True, choices=MOCAP_REPRESENTATIONS)
     conv.add_argument("--out", required=True, metavar="FILE.npz", help="output dataset file")
     conv.add_argument("--fps", type=float, help="frame rate in Hz (required for text/CSV files)")
+    add_rate_arguments(conv)
     conv.add_argument("--whole-clips", action="store_true", help="one trajectory per clip, not per reach")
     conv.add_argument("--all-reaches", action="store_true", help="every reach of a clip, not only the first")
     conv.add_argument("--margin", type=int, default=0, help="frames added before onset and after reach end")

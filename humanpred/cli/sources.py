@@ -55,6 +55,11 @@ def add_rate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="resample the data to this frame rate before windowing (anti-aliased: zero-phase low-pass, "
                         "cubic spline); data already at it within 0.1%% is used untouched (default: its own rate)")
+    add_override_fps(p)
+
+
+def add_override_fps(p: argparse.ArgumentParser) -> None:
+    """Add ``--override-fps`` (``--fps`` may relabel a source that stores its own rate)."""
     p.add_argument("--override-fps", action="store_true",
                    help="let --fps relabel the frames of a source that stores its own rate (BVH, C3D, HDM05 AMC, "
                         "dataset .npz); without it such a source refuses --fps (resample with --rate instead)")

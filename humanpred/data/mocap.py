@@ -35,8 +35,8 @@ from humanpred.data.clip import Clip, motion_class_from_name, source_class
 from humanpred.data.clip_files import load_clips
 from humanpred.data.dataset import Dataset
 from humanpred.data.gaps import DEFAULT_MAX_GAP_FRAMES, fill_nan_gaps
-from humanpred.data.rates import format_rate, same_rate
 from humanpred.data.loaders.units import Units
+from humanpred.data.rates import format_rate, same_rate
 from humanpred.data.segmentation import Reach, segment_reaches
 from humanpred.errors import InputError, UnknownNameError
 from humanpred.representation import MOCAP_REPRESENTATIONS, Representation, get_representation

@@ -32,7 +32,8 @@ def same_rate(a: float, b: float) -> bool:
 
 
 def format_rate(fps: float) -> str:
-    """``fps`` as text with the digits that tell it from a neighbour: 120 -> ``120 Hz``, 120.00048 -> ``120.0005 Hz``."""
+    """``fps`` as text with the digits that tell it from a neighbour: 120 -> ``120 Hz``, 120.00048 ->
+    ``120.0005 Hz``."""
     return f"{float(fps):.7g} Hz"
 
 

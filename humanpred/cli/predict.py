@@ -59,11 +59,16 @@ def trajectory_index(names: list[str], which: str | None) -> int:
     return k
 
 
+#: Fraction of a frame within which a time counts as on that frame (a file's frame time rounded to a few digits:
+#: BVH's 0.03333333 s is 30.0000003 Hz, so frame 15 lies 1e-8 s before 0.5 s).
+ON_FRAME = 1e-2
+
+
 def input_grid(frame_model: int, horizon: int, fps_model: float, fps_in: float, n_in: int) -> np.ndarray:
     """The frames of the input (at ``fps_in``) that lie in the predicted span ``(t, t + horizon / fps_model]``,
     ``t = frame_model / fps_model``, and within its ``n_in`` frames."""
     t0, t1 = frame_model / fps_model, (frame_model + horizon) / fps_model
-    first, last = int(np.floor(t0 * fps_in + 1e-9)) + 1, int(np.floor(t1 * fps_in + 1e-9))
+    first, last = int(np.floor(t0 * fps_in + ON_FRAME)) + 1, int(np.floor(t1 * fps_in + ON_FRAME))
     return np.arange(first, min(last, n_in - 1) + 1)
 
 
@@ -82,7 +87,7 @@ def _past_from_clip(args: argparse.Namespace, rep: str, history: int, fps_model:
     at_in = parse_at(args.at, fps_in)
     one_rate = same_rate(fps_in, fps_m)
     traj = traj_in if one_rate else resample(traj_in, fps_in, fps_m)
-    at = at_in if one_rate else int(np.floor(at_in * fps_m / fps_in + 1e-9))
+    at = at_in if one_rate else int(np.floor(at_in * fps_m / fps_in + ON_FRAME))
     if not (0 <= at_in < len(traj_in) and history - 1 <= at < len(traj)):
         need = int(np.ceil((history - 1) * fps_in / fps_m))
         raise InputError(
@@ -90,13 +95,18 @@ def _past_from_clip(args: argparse.Namespace, rep: str, history: int, fps_model:
             f"{history} observed frames, so use a frame in [{need}, {len(traj_in) - 1}]"
         )
     horizon = args.horizon.frames(fps_m)
-    frames_in = input_grid(at, horizon, fps_m, fps_in, len(traj_in))
+    if one_rate:  # the input's frames are the model's
+        frames_in = np.arange(at + 1, min(at + horizon, len(traj_in) - 1) + 1)
+        times_in = (frames_in - at) / fps_m
+    else:
+        frames_in = input_grid(at, horizon, fps_m, fps_in, len(traj_in))
+        times_in = frames_in / fps_in - at / fps_m
     source = {"data": str(args.data), "whole_clip": Path(args.data).suffix != ".npz",
               "trajectory": data.names[k], "frame": at, "input_frame": at_in, "input_fps": fps_in,
               "time_s": at_in / fps_in, "fps_given": args.fps, "override_fps": bool(args.override_fps),
               "resample": None if one_rate else filter_description(fps_in, fps_m)}
     return {"past": traj[at - history + 1 : at + 1], "truth": traj[at + 1 : at + 1 + horizon],
-            "truth_input_grid": traj_in[frames_in], "times_input_grid": frames_in / fps_in - at / fps_m,
+            "truth_input_grid": traj_in[frames_in], "times_input_grid": times_in,
             "frame": at, "trajectory": data.names[k], "fps": fps_in, "source": source,
             "goal_data": data.goals[k] if data.goals is not None else None}
 
@@ -138,7 +148,9 @@ def _arrays(rep: str, fps: float | None, past: np.ndarray, states: np.ndarray, v
     if clip:
         times = clip["times_input_grid"]
         arrays["times_input_grid"] = times
-        arrays["states_input_grid"] = on_input_grid(past, states, fps or clip["fps"], times)
+        one_rate = clip["source"]["resample"] is None
+        arrays["states_input_grid"] = states[:len(times)].copy() if one_rate else \
+            on_input_grid(past, states, fps or clip["fps"], times)
         if len(clip["truth"]):
             arrays["truth"] = clip["truth"]
         if len(clip["truth_input_grid"]):

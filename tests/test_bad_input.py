@@ -339,7 +339,7 @@ def test_cmu_bvh_names_map_the_arm_not_the_clavicle(tmp_path, capsys):
     rc, text = _run(capsys, "data", "info", str(p))
     assert rc == 0, text
     assert "no wrist landmark" not in text and "1 reaches" in text and "CMU/Mixamo" in text
-    from humanpred.data.loaders.bvh_names import naming_scheme
+    from humanpred.data.loaders.names import naming_scheme
 
     scheme, lm = naming_scheme(["Bip01 Pelvis", "Bip01 R Clavicle", "Bip01 R UpperArm", "Bip01 R Forearm",
                                 "Bip01 R Hand"])
@@ -353,7 +353,7 @@ def test_cmu_bvh_names_map_the_arm_not_the_clavicle(tmp_path, capsys):
 
 def test_bvh_units_detected_or_refused(tmp_path):
     p = _cmu_bvh(tmp_path / "cmu.bvh", metres_per_unit=0.0254 / 0.45)
-    with pytest.warns(UserWarning, match=r"units taken as CMU ASF units \(1/0.45 inch\).*with units= \(--units"):
+    with pytest.warns(UserWarning, match=r"units taken as CMU ASF units \(1/0.45 inch\).*give --units NAME"):
         clip = load_bvh(p)
     height = clip.joint("Head")[0, 2] - clip.joint("Hips")[0, 2]
     assert height == pytest.approx(0.54, abs=1e-6)  # pelvis to head in metres, not 0.03 m

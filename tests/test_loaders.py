@@ -185,10 +185,14 @@ def test_c3d_markers(tmp_path: Path):
     c["data"]["points"] = pts
     c.write(str(tmp_path / "t.c3d"))
     clip = load_c3d(tmp_path / "t.c3d", virtual={"RWrist": ["RWRA", "RWRB"]})
-    assert clip.fps == 100.0 and clip.joint_names == ["RWRA", "RWRB", "RELB", "RWrist"]
+    assert clip.fps == 100.0 and clip.joint_names[:4] == ["RWRA", "RWRB", "RELB", "RWrist"]
     np.testing.assert_allclose(clip.joint("RELB"), pts[:3, 2].T * 0.001, atol=1e-6)  # mm -> m
     np.testing.assert_allclose(clip.joint("RWrist"), 0.5 * (pts[:3, 0] + pts[:3, 1]).T * 0.001, atol=1e-6)
-    assert clip.landmarks["wrist"] == "RWrist"
+    # Plug-in Gait labels: the wrist centre is the mean of WRA and WRB, the elbow the ELB marker
+    assert clip.landmarks["wrist"] == "wrist_centre" and clip.provenance["scheme"] == "Plug-in Gait"
+    np.testing.assert_allclose(clip.landmark("wrist"), clip.joint("RWrist"), atol=1e-12)
+    given = load_c3d(tmp_path / "t.c3d", virtual={"RWrist": ["RWRA", "RWRB"]}, landmarks="wrist=RWrist")
+    assert given.landmarks["wrist"] == "RWrist"
     in_cm = load_c3d(tmp_path / "t.c3d", units="cm")  # overrides POINT:UNITS
     np.testing.assert_allclose(in_cm.joint("RELB"), pts[:3, 2].T * 0.01, atol=1e-6)
     (tmp_path / "junk.c3d").write_bytes(b"not a c3d file at all")

@@ -55,7 +55,7 @@ def data_info(path: str | Path, fps: float | None = None) -> dict[str, Any]:
         if note:
             entry["note"] = note
         if c.source.lower().endswith(".bvh"):  # BVH names follow one of several schemes: say which was used
-            from humanpred.data.loaders.bvh_names import naming_scheme
+            from humanpred.data.loaders.names import naming_scheme
 
             entry["landmark_scheme"] = naming_scheme(c.joint_names)[0]
             entry["landmarks"] = dict(c.landmarks)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 
+from humanpred.data.loaders.naming_options import add_naming_arguments
 from humanpred.data.sources import Source, sources_from_args
 from humanpred.errors import InputError
 
@@ -40,6 +41,7 @@ def add_source_arguments(p: argparse.ArgumentParser, default: str | None = None,
     p.add_argument("--units", default=None, metavar="NAME|METRES_PER_UNIT",
                    help="length unit of the mocap files: m, cm, mm, inch, cmu or metres per file unit (default: "
                         "detected per file)")
+    add_naming_arguments(p)
     if test:
         p.add_argument("--test-data", action="append", default=None, metavar="PATH",
                        help="test on these reaches (repeatable) and train on all of --data/--clips")
@@ -64,9 +66,10 @@ def sources(args: argparse.Namespace, test: bool = False) -> list[Source] | str 
         raise InputError("no training data: pass --data PATH (reaching clips) and/or --clips PATH (whole clips), "
                          "or --data synthetic-reaches for the built-in data")
     units = getattr(args, "units", None)
-    if data and len(data) == 1 and not clips and units is None:
+    names = {"landmarks": getattr(args, "landmarks", None), "up": getattr(args, "up", None)}
+    if data and len(data) == 1 and not clips and units is None and not any(names.values()):
         return data[0]
-    return [replace(s, units=units) for s in sources_from_args(data, clips)]
+    return [replace(s, units=units, **names) for s in sources_from_args(data, clips)]
 
 
 def input_paths(args: argparse.Namespace) -> list[str]:

@@ -46,6 +46,9 @@ class Clip:
         segments: labelled frame ranges ``(label, start, stop)`` (stop exclusive) from the source,
             e.g. humoro's ``("reaching", 120, 260)``; empty when the source has none.
         start_frame: index of this clip's first frame in the source (non-zero after ``slice``).
+        props: labelled objects that are not the body (a box, a tool: markers with another subject prefix),
+            name -> (n_frames, 3) centroid in metres, world convention; goal candidates.
+        provenance: how the loader read the source (naming scheme, landmarks, unit, axes), for ``data info``.
     """
 
     positions: np.ndarray
@@ -59,6 +62,8 @@ class Clip:
     landmarks: dict[str, str] = field(default_factory=dict)
     segments: list[tuple[str, int, int]] = field(default_factory=list)
     start_frame: int = 0
+    props: dict[str, np.ndarray] = field(default_factory=dict)
+    provenance: dict[str, object] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         pos = np.asarray(self.positions, dtype=np.float64)
@@ -134,6 +139,7 @@ class Clip:
             landmarks=dict(self.landmarks),
             segments=segs,
             start_frame=self.start_frame + start,
+            props={k: v[start:stop].copy() for k, v in self.props.items()},
         )
 
     def __repr__(self) -> str:

@@ -35,6 +35,7 @@ from humanpred.data.clip import Clip, motion_class_from_name, source_class
 from humanpred.data.clip_files import load_clips
 from humanpred.data.dataset import Dataset
 from humanpred.data.gaps import DEFAULT_MAX_GAP_FRAMES, fill_nan_gaps
+from humanpred.data.loaders.landmark_map import LandmarkMap, parse_landmarks, require_landmarks
 from humanpred.data.loaders.units import Units
 from humanpred.data.segmentation import Reach, segment_reaches
 from humanpred.errors import InputError, UnknownNameError
@@ -185,6 +186,7 @@ def build_dataset(
         from humanpred.kinematics.model import HumanModel
 
         ik_model = model if model is not None else HumanModel.load()
+    require_landmarks(clips, rep.landmarks, f"the {representation!r} representation needs")
     out = _Collected()
     seg_kw = dict(segmentation or {})
     for clip in clips:
@@ -305,6 +307,8 @@ def load_dataset(
     fps: float | None = None,
     *,
     units: Units = None,
+    landmarks: LandmarkMap = None,
+    up: str | None = None,
     cache: bool = True,
     **build_kwargs,
 ) -> Dataset:
@@ -316,7 +320,8 @@ def load_dataset(
     (all of hdm05_more: minutes) are the slow parts. The key is the source path, its files' names, sizes
     and mtimes, the options, and the text of the code that builds datasets (humanpred/data, kinematics),
     so an edited file or a changed loader rebuilds; ``cache=False`` rebuilds always. ``units`` overrides the
-    files' length unit (:func:`~humanpred.data.clip_files.load_clips`).
+    files' length unit, ``landmarks`` names joints for landmarks, ``up`` gives the up axis
+    (:func:`~humanpred.data.clip_files.load_clips`).
     """
     path = Path(path)
     if path.is_file() and path.suffix.lower() == ".npz":
@@ -331,7 +336,9 @@ def load_dataset(
     if representation not in MOCAP_REPRESENTATIONS:
         raise UnknownNameError("representation", representation, MOCAP_REPRESENTATIONS)
     slow = representation == "joint_angles" or path.is_dir()  # a single clip in wrist/arm loads in a blink
-    cache_file = _cache_path(path, representation, fps, units, build_kwargs) if cache and slow else None
+    landmarks = parse_landmarks(landmarks)
+    key = (units, landmarks, up)
+    cache_file = _cache_path(path, representation, fps, key, build_kwargs) if cache and slow else None
     ds = None
     if cache_file is not None and cache_file.is_file():
         try:
@@ -339,7 +346,8 @@ def load_dataset(
         except Exception:  # noqa: BLE001 - a stale or broken cache is rebuilt
             ds = None
     if ds is None:
-        ds = build_dataset(load_clips(path, fps=fps, units=units), representation, **build_kwargs)
+        ds = build_dataset(load_clips(path, fps=fps, units=units, landmarks=landmarks, up=up), representation,
+                           **build_kwargs)
         if cache_file is not None:
             try:
                 ds.save(cache_file)
@@ -350,7 +358,7 @@ def load_dataset(
     return ds
 
 
-def _cache_path(path: Path, representation: str, fps: float | None, units: Units,
+def _cache_path(path: Path, representation: str, fps: float | None, units: object,
                 build_kwargs: dict[str, Any]) -> Path | None:
     """The cache file of a dataset built from ``path`` with these options (None: not cacheable)."""
     import hashlib

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from humanpred.data.dataset import Dataset, concatenate_datasets
+from humanpred.data.loaders.landmark_map import LandmarkMap
 from humanpred.data.loaders.units import Units, metres_per_unit
 from humanpred.errors import InputError
 
@@ -38,11 +39,16 @@ class Source:
         whole_clips: True for whole clips (one trajectory per clip), False for reaches (segmented).
         units: the length unit of the source's mocap files, a name or metres per unit
             (:mod:`humanpred.data.loaders.units`); None: each loader detects it.
+        landmarks: landmark -> joint names of the source's files (:mod:`humanpred.data.loaders.landmark_map`);
+            None: the naming schemes' alone.
+        up: the up axis of the source's files (``auto``, ``y``, ``z``); None: detected.
     """
 
     spec: str
     whole_clips: bool = False
     units: Units = None
+    landmarks: LandmarkMap = None
+    up: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "spec", os.fspath(self.spec) if isinstance(self.spec, os.PathLike) else self.spec)
@@ -94,6 +100,8 @@ def open_dataset(
     n_trajectories: int | None = None,
     *,
     units: Units = None,
+    landmarks: LandmarkMap = None,
+    up: str | None = None,
     **build_kwargs: object,
 ) -> Dataset:
     """The dataset named by ``spec``: one source, or a list of sources concatenated.
@@ -110,6 +118,8 @@ def open_dataset(
         n_trajectories: trajectories of the built-in generators (their defaults when None).
         units: the length unit of the mocap files of every source without its own ``Source.units``, a name or
             metres per unit (:mod:`humanpred.data.loaders.units`); None: each loader detects it.
+        landmarks: landmark -> joint names for every mocap source (:mod:`humanpred.data.loaders.landmark_map`).
+        up: the up axis of the mocap files (``auto``, ``y``, ``z``; :func:`humanpred.data.clip_files.load_clips`).
         build_kwargs: options of :func:`humanpred.data.mocap.build_dataset` for clip sources (e.g.
             ``reaches=False`` for whole clips; a whole-clips :class:`Source` sets it itself).
 
@@ -118,7 +128,9 @@ def open_dataset(
     """
     sources = _as_sources(spec)
     datasets = [_open_one(s, representation, fps, seed, n_trajectories,
-                          {**build_kwargs, "units": units if s.units is None else s.units}) for s in sources]
+                          {**build_kwargs, "units": units if s.units is None else s.units,
+                           "landmarks": landmarks if s.landmarks is None else s.landmarks,
+                           "up": up if s.up is None else s.up}) for s in sources]
     if len(datasets) == 1:
         return datasets[0]
     return concatenate_datasets(datasets, [s.label for s in sources], seed=seed)
@@ -128,6 +140,7 @@ def _open_one(source: Source, representation: str | None, fps: float | None, see
               n_trajectories: int | None, build_kwargs: dict) -> Dataset:
     spec_str = source.spec
     units = build_kwargs.pop("units", None)
+    names = {"landmarks": build_kwargs.pop("landmarks", None), "up": build_kwargs.pop("up", None)}
     if spec_str == "synthetic":
         from humanpred.data.synthetic.splines import synthetic_dataset
 
@@ -148,7 +161,7 @@ def _open_one(source: Source, representation: str | None, fps: float | None, see
 
     if source.whole_clips:
         build_kwargs["reaches"] = False
-    return load_dataset(path, representation=rep, fps=fps, units=units, **build_kwargs)
+    return load_dataset(path, representation=rep, fps=fps, units=units, **names, **build_kwargs)
 
 
 def _with_class(ds: Dataset, name: str) -> Dataset:

@@ -29,6 +29,7 @@ from humanpred.data.clip import Y_UP_TO_WORLD, Clip
 from humanpred.data.loaders.amc import parse_amc
 from humanpred.data.loaders.asf import parse_asf
 from humanpred.data.loaders.asf_fk import forward_kinematics
+from humanpred.data.loaders.landmark_map import LandmarkMap, apply_landmarks
 from humanpred.data.loaders.units import Units, metres_per_unit
 from humanpred.errors import ParseError
 
@@ -88,6 +89,7 @@ def load_asf_amc(
     fps: float | None = None,
     *,
     units: Units = None,
+    landmarks: LandmarkMap = None,
     actor: str | None = None,
 ) -> Clip:
     """Load an ASF skeleton + AMC motion as a :class:`Clip` of the skeleton's joint positions.
@@ -99,6 +101,8 @@ def load_asf_amc(
         units: a unit name (``"cm"``, ...) or metres per file length unit
             (:func:`~humanpred.data.loaders.units.metres_per_unit`); default None: ``0.0254 / units_length``
             from the ASF (Acclaim inches).
+        landmarks: landmark -> joint entries put over the HDM05/CMU ones (a dict, ``"wrist=rwrist"`` or a
+            file, :mod:`~humanpred.data.loaders.landmark_map`).
         actor: subject label; default from an HDM05 name ``HDM_<actor>_...``, else the ASF stem.
 
     Returns a Clip with 1 + n_bones joints named as the HDM05 parser names them (see module
@@ -120,7 +124,8 @@ def load_asf_amc(
     layout = skel.dof_layout()
     channels = np.concatenate([motion.values[s] for s in layout], axis=1)
     channel_names = [f"{s}_{d}" for s, dofs in layout.items() for d in dofs]
-    landmarks = {k: v for k, v in HDM05_LANDMARKS.items() if v in names}
+    found = {k: v for k, v in HDM05_LANDMARKS.items() if v in names}
+    lms = apply_landmarks(names, found, landmarks, amc_path)
     return Clip(
         positions=pos,
         joint_names=names,
@@ -130,5 +135,9 @@ def load_asf_amc(
         source=str(amc_path),
         channels=channels,
         channel_names=channel_names,
-        landmarks=landmarks,
+        landmarks=lms,
+        provenance={"format": "ASF/AMC", "scheme": "HDM05/CMU ASF", "landmarks": dict(lms),
+                    "landmarks_given": sorted(set(lms.items()) - set(found.items())), "metres_per_unit": scale,
+                    "unit": "given" if metres is not None else f"ASF :units length {skel.length_unit:g} (inches)",
+                    "axes": "up +y, left +x, forward +z (the ASF convention)", "fps": float(fps)},
     )

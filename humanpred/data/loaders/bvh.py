@@ -13,31 +13,27 @@ Units and axes: ``units`` names the file's length unit or gives metres per file 
 (:mod:`humanpred.data.loaders.units`). BVH files do not state their unit; by default it is found from the
 arm's length (centimetres, the most common BVH unit, when that gives a person's arm; else the one unit that
 does, e.g. the CMU conversions' 1/0.45 inch, with a warning; an implausible size is refused with the
-``units`` that would fit). ``axes``:
-``"y_up"`` (default: the usual BVH convention, Y up, facing +Z, +X to the actor's left) maps
-to the world (z up, x forward, y left) by ``world = (z, x, y)``; ``"z_up"`` keeps the file's axes;
-or a (3, 3) matrix from file to world.
+``units`` that would fit). ``axes``: ``"auto"`` (default) finds the up axis and the handedness from the
+rest pose (:func:`humanpred.data.loaders.axes.detect_axes`: pelvis to neck is up, right to left shoulder is
+left, a toe in front of its foot is forward), falling back to ``"y_up"`` when the skeleton lacks those
+joints; ``"y_up"`` (the usual BVH convention, Y up, facing +Z, +X to the actor's left) maps to the world
+(z up, x forward, y left) by ``world = (z, x, y)``; ``"z_up"`` keeps the file's axes; or a (3, 3) matrix
+from file to world.
 """
 
 from __future__ import annotations
 
 import os
-import warnings
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
-from humanpred.data.clip import Clip, axes_rotation
-from humanpred.data.loaders.bvh_names import (
-    ARM_RANGE_M,
-    CMU_EXAMPLE_BONES,
-    PREFERRED_UNIT,
-    TYPICAL_ARM_M,
-    arm_length,
-    detect_unit,
-    naming_scheme,
-)
-from humanpred.data.loaders.units import CLI_OPTION, UNITS, Units, metres_per_unit
+from humanpred.data.clip import Clip
+from humanpred.data.loaders.bvh_names import CMU_EXAMPLE_BONES, Joint, skeleton_axes, skeleton_units
+from humanpred.data.loaders.landmark_map import LandmarkMap, apply_landmarks
+from humanpred.data.loaders.names import naming_scheme
+from humanpred.data.loaders.units import Units, metres_per_unit
 from humanpred.errors import MissingDependencyError, ParseError
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -134,7 +130,7 @@ def _read_header(bvhio, path: Path, header: list[str]):
 
 
 #: one JOINT/ROOT of the hierarchy: name, parent index (-1: the root), OFFSET (3,), channels in file order
-_Joint = tuple[str, int, np.ndarray, list[str]]
+_Joint = Joint
 #: one End Site: ``<joint>_end``, the index of its joint, OFFSET (3,)
 _End = tuple[str, int, np.ndarray]
 
@@ -143,7 +139,8 @@ def load_bvh(
     path: str | os.PathLike[str],
     *,
     units: Units = None,
-    axes: str | np.ndarray = "y_up",
+    axes: str | np.ndarray = "auto",
+    landmarks: LandmarkMap = None,
     fps: float | None = None,
     name: str | None = None,
     actor: str = "",
@@ -157,13 +154,15 @@ def load_bvh(
             length in the rest pose (centimetres when plausible, else the one unit that fits, with a warning
             that says so; ParseError naming the ``units`` that would fit when none does). An explicit value
             is used as given.
-        axes: "y_up", "z_up" or a (3, 3) file-to-world matrix (see module docstring).
+        axes: "auto", "y_up", "z_up" or a (3, 3) file-to-world matrix (see module docstring).
+        landmarks: landmark -> joint name entries put over the naming scheme's
+            (:mod:`~humanpred.data.loaders.landmark_map`: a dict, ``"wrist=RHand,..."`` or a file).
         fps: override the frame rate; default 1 / Frame Time from the file.
         name, actor: clip labels (default name: the file stem).
 
     ``channels`` holds the raw MOTION values (degrees, file units) named ``<joint>_<channel>``.
-    ``landmarks`` follow the file's naming scheme (:func:`bvh_names.naming_scheme`: CMU/Mixamo, Biovision,
-    3ds Max Biped or generic names).
+    ``landmarks`` follow the file's naming scheme (:func:`humanpred.data.loaders.names.naming_scheme`),
+    with ``landmarks`` put over it. ``provenance`` records the scheme, the unit and the axes used.
     Raises ParseError naming file and line for malformed input, MissingDependencyError without bvhio.
     """
     try:
@@ -176,9 +175,13 @@ def load_bvh(
     _check_header_lines(path, lines[:start])
     container = _read_header(bvhio, path, lines[:start])
     joints, ends = _skeleton(path, container.Root)
-    scheme, landmarks = naming_scheme([j[0] for j in joints])
+    names_j = [j[0] for j in joints]
+    scheme, found = naming_scheme(names_j)
+    landmarks_used = apply_landmarks(names_j, found, landmarks, path)
+    unit_how = "given"
     if scale is None:
-        scale = _detect_units(path, joints, landmarks, scheme)
+        scale, unit_how = skeleton_units(path, joints, landmarks_used, scheme)
+    rot, axes_how = skeleton_axes(path, axes, joints, landmarks_used)
     n_channels = sum(len(c) for _, _, _, c in joints)
     data = _read_motion(path, lines, start, n_channels, int(container.FrameCount))
     if fps is None:
@@ -187,8 +190,7 @@ def load_bvh(
             raise ParseError(path, f"Frame Time must be positive, got {frame_time}", start)
         fps = 1.0 / frame_time
     names, positions, ch_names = _forward_kinematics(joints, ends, data)
-    positions = positions * scale
-    positions = positions @ axes_rotation(axes, path).T
+    positions = positions * scale @ rot.T
     return Clip(
         positions=positions,
         joint_names=names,
@@ -198,7 +200,10 @@ def load_bvh(
         source=str(path),
         channels=data,
         channel_names=ch_names,
-        landmarks=landmarks,
+        landmarks=landmarks_used,
+        provenance={"format": "BVH", "scheme": scheme, "landmarks": dict(landmarks_used),
+                    "landmarks_given": sorted(set(landmarks_used.items()) - set(found.items())),
+                    "metres_per_unit": scale, "unit": unit_how, "axes": axes_how, "fps": float(fps)},
     )
 
 
@@ -294,36 +299,21 @@ def _forward_kinematics(joints: list[_Joint], ends: list[_End],
     return names, np.stack(pos, axis=1), ch_names
 
 
-def _detect_units(path: Path, joints: list[_Joint], landmarks: dict[str, str], scheme: str) -> float:
-    """Metres per file unit from the rest-pose arm (see load_bvh); centimetres when the file has no arm."""
-    rest: dict[str, np.ndarray] = {}
-    for name_j, parent, offset, _ in joints:
-        rest[name_j] = offset if parent < 0 else rest[joints[parent][0]] + offset
-    arm = arm_length(rest, landmarks)
-    if arm is None:
-        return UNITS["cm"][1]
-    found = detect_unit(arm)
-    lo, hi = ARM_RANGE_M
-    if found is None:
-        fit = TYPICAL_ARM_M / arm if arm > 0 else float("nan")
-        raise ParseError(path, f"the arm ({landmarks['shoulder']} to {landmarks['wrist']}, {scheme} names) is "
-                         f"{arm:.4g} file units long; no usual unit makes that a person's arm ({lo}-{hi} m; "
-                         f"centimetres give {arm * 0.01:.3g} m): pass units=<metres per unit> ({CLI_OPTION} on the "
-                         f"command line), e.g. units={fit:.3g} for a {TYPICAL_ARM_M} m arm")
-    unit, metres = found
-    if unit != PREFERRED_UNIT:
-        warnings.warn(f"{path}: units taken as {UNITS[unit][0]} ({metres:.5g} m per unit): in centimetres the arm "
-                      f"would be {arm * 0.01:.3g} m, in {UNITS[unit][0]} {arm * metres:.2f} m; to override, give "
-                      f"another unit with units= ({CLI_OPTION} on the command line)", stacklevel=3)
-    return metres
-
-
 def write_example_bvh(path: str | os.PathLike[str], metres_per_unit: float = 0.01, n_frames: int = 150,
-                      fps: float = 120.0) -> Path:
-    """Write a BVH of :data:`bvh_names.CMU_EXAMPLE_BONES` (CMU names, ``metres_per_unit`` file units) whose
-    right arm (``RightArm``, Yrotation) swings from the side to the front in 0.5 s (min-jerk) from frame 20,
-    then holds: one reach. For tests and the fuzzing harness. Returns the path."""
+                      fps: float = 120.0, *, names: Mapping[str, str] | None = None,
+                      file_axes: np.ndarray | None = None) -> Path:
+    """Write a BVH of :data:`bvh_names.CMU_EXAMPLE_BONES` (``metres_per_unit`` file units) whose right arm
+    (``RightArm``, rotation about up) swings from the side to the front in 0.5 s (min-jerk) from frame 20,
+    then holds: one reach. For tests and the fuzzing harness. Returns the path.
+
+    Args:
+        names: CMU joint name -> the name to write (another scheme's names; unnamed joints keep theirs).
+        file_axes: (3, 3) signed permutation from the BVH convention (Y up, +X left, facing +Z) to the axes
+            written (default identity); a determinant of -1 writes a mirrored (left-handed) file.
+    """
     path = Path(path)
+    rename = dict(names or {})
+    axes_m = np.eye(3) if file_axes is None else np.asarray(file_axes, dtype=np.float64)
     children: dict[str | None, list[tuple]] = {}
     for bone in CMU_EXAMPLE_BONES:
         children.setdefault(bone[1], []).append(bone)
@@ -335,8 +325,8 @@ def write_example_bvh(path: str | os.PathLike[str], metres_per_unit: float = 0.0
         order.append(name)
         chans = "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" if parent is None else \
             "3 Zrotation Xrotation Yrotation"
-        lines.extend([f"{pad}{'ROOT' if parent is None else 'JOINT'} {name}", f"{pad}{{",
-                      f"{pad}  OFFSET " + " ".join(f"{v / metres_per_unit:.6f}" for v in off),
+        lines.extend([f"{pad}{'ROOT' if parent is None else 'JOINT'} {rename.get(name, name)}", f"{pad}{{",
+                      f"{pad}  OFFSET " + " ".join(f"{v / metres_per_unit:.6f}" for v in axes_m @ np.array(off)),
                       f"{pad}  CHANNELS {chans}"])
         for child in children.get(name, []):
             emit(child, depth + 1)
@@ -347,13 +337,24 @@ def write_example_bvh(path: str | os.PathLike[str], metres_per_unit: float = 0.0
     emit(CMU_EXAMPLE_BONES[0], 0)
     lines += ["MOTION", f"Frames: {n_frames}", f"Frame Time: {1 / fps:.8f}"]
     s = np.clip((np.arange(n_frames) - 20) / (0.5 * fps), 0, 1)
-    swing = 90 * (10 * s**3 - 15 * s**4 + 6 * s**5)  # degrees about Y: from -X (the side) to +Z (the front)
-    hips_y = CMU_EXAMPLE_BONES[0][2][1] / metres_per_unit
+    swing = 90 * (10 * s**3 - 15 * s**4 + 6 * s**5)  # degrees about up: from the side to the front
+    # a rotation about e by t, written in axes P, is a rotation about P e by det(P) t
+    up_file = axes_m @ np.array([0.0, 1.0, 0.0])
+    k = int(np.argmax(np.abs(up_file)))
+    sign = float(np.sign(up_file[k]) * np.sign(np.linalg.det(axes_m)))
+    slot = {"Z": 0, "X": 1, "Y": 2}["XYZ"[k]]  # the channel order Zrotation Xrotation Yrotation
+    hips = axes_m @ np.array(CMU_EXAMPLE_BONES[0][2]) / metres_per_unit
     for f in range(n_frames):
         vals: list[float] = []
         for name in order:
-            vals += [0.0, hips_y, 0.0, 0.0, 0.0, 0.0] if name == "Hips" else \
-                [0.0, 0.0, float(swing[f])] if name == "RightArm" else [0.0, 0.0, 0.0]
+            if name == "Hips":
+                vals += [*hips, 0.0, 0.0, 0.0]
+            elif name == "RightArm":
+                rot = [0.0, 0.0, 0.0]
+                rot[slot] = sign * float(swing[f])
+                vals += rot
+            else:
+                vals += [0.0, 0.0, 0.0]
         lines.append(" ".join(f"{v:.5f}" for v in vals))
     path.write_text("\n".join(lines) + "\n")
     return path

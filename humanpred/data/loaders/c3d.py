@@ -1,14 +1,18 @@
 """C3D marker files through ezc3d (the optional extra ``humanpred[c3d]``).
 
 A C3D file holds marker positions, not joint centres: the Clip's joints are the markers (named by
-``POINT:LABELS``). Give ``landmarks`` (canonical name -> marker label) to use markers as landmarks,
-or pass a mapping of markers to average (e.g. the two wrist markers) with ``virtual``.
+``POINT:LABELS``). Files labelled with the Vicon Plug-in Gait or an ISB upper-limb marker set get joint
+centres computed from the markers (:mod:`humanpred.data.loaders.markers`: ``<landmark>_centre`` joints),
+and markers of other subjects (props: ``Box:Corner1``) go to ``Clip.props``. Otherwise the labels follow a
+skeleton naming scheme (:mod:`humanpred.data.loaders.names`). ``landmarks`` (landmark -> label) puts a
+user's map over either; ``virtual`` adds joints that average markers (e.g. the two wrist markers).
 
 Units: from ``POINT:UNITS`` ("mm" -> 0.001, "cm" -> 0.01, "m" -> 1), C3D's default millimetres
-when empty; override with ``units`` (:mod:`humanpred.data.loaders.units`). Axes: most labs record Z up;
-``axes="z_up"`` (default) keeps the file's axes as the world (z up; x, y as the lab defined them),
-``"y_up"`` maps Y-up files by ``world = (z, x, y)``, or pass a (3, 3) matrix. Missing markers (ezc3d gives
-NaN) stay NaN: use :func:`humanpred.data.fill_nan_gaps`.
+when empty; override with ``units`` (:mod:`humanpred.data.loaders.units`). Axes: ``"auto"`` (default)
+finds up and the handedness from a marker set's body (:func:`humanpred.data.loaders.axes.detect_axes`) and
+otherwise keeps the file's axes (most labs record Z up); ``"z_up"`` keeps the file's axes as the world (z up;
+x, y as the lab defined them), ``"y_up"`` maps Y-up files by ``world = (z, x, y)``, or pass a (3, 3) matrix.
+Missing markers (ezc3d gives NaN) stay NaN: use :func:`humanpred.data.fill_nan_gaps`.
 """
 
 from __future__ import annotations
@@ -20,8 +24,11 @@ from typing import Any
 import numpy as np
 
 from humanpred.data.clip import Clip, axes_rotation
+from humanpred.data.loaders.axes import describe_matrix
 from humanpred.data.loaders.isolated import run_isolated
-from humanpred.data.loaders.text import guess_landmarks
+from humanpred.data.loaders.landmark_map import LandmarkMap, apply_landmarks
+from humanpred.data.loaders.markers import body_from_markers, is_marker_set
+from humanpred.data.loaders.names import naming_scheme
 from humanpred.data.loaders.units import CLI_OPTION, UNITS, Units, metres_per_unit
 from humanpred.errors import MissingDependencyError, ParseError
 
@@ -50,8 +57,8 @@ def load_c3d(
     path: str | os.PathLike[str],
     *,
     units: Units = None,
-    axes: str | np.ndarray = "z_up",
-    landmarks: dict[str, str] | None = None,
+    axes: str | np.ndarray = "auto",
+    landmarks: LandmarkMap = None,
     virtual: dict[str, list[str]] | None = None,
     name: str | None = None,
     actor: str = "",
@@ -62,7 +69,8 @@ def load_c3d(
     Args:
         units: a unit name (``"mm"``, ...) or metres per file unit; default None: ``POINT:UNITS``.
         virtual: new joints as the mean of markers, e.g. ``{"RWrist": ["RWRA", "RWRB"]}``.
-        landmarks: canonical landmark -> joint/marker name; default guessed from the names.
+        landmarks: landmark -> joint/marker name entries put over the detected ones (a dict,
+            ``"wrist=RWRA"`` or a file, :mod:`~humanpred.data.loaders.landmark_map`).
         read_timeout_s: ezc3d reads the file in a forked child stopped after this many seconds (damaged
             files made it loop or crash, benchmarks/fuzz.py); either is a ParseError.
     """
@@ -86,17 +94,27 @@ def load_c3d(
         raise ParseError(path, "no markers or no frames")
     if not rate > 0:
         raise ParseError(path, f"POINT:RATE must be positive, got {rate}")
+    unit_how = "given"
     if scale is None:
         unit = meta["unit"]
         if unit not in _POINT_UNITS:
             raise ParseError(path, f"unknown POINT:UNITS {unit!r}; pass units= ({CLI_OPTION} on the command "
                              "line): a unit name or metres per unit")
-        scale = _POINT_UNITS[unit]
+        scale, unit_how = _POINT_UNITS[unit], f"{unit} (POINT:UNITS)"
     pos = np.transpose(pts[:3], (2, 1, 0)) * scale  # (n_frames, n_markers, 3)
     names = list(labels)
     if virtual:
         pos, names = _with_virtual_joints(path, pos, names, virtual)
-    pos = pos @ axes_rotation(axes, path).T
+    given_rot = None if isinstance(axes, str) and axes == "auto" else axes_rotation(axes, path)
+    props: dict[str, np.ndarray] = {}
+    if is_marker_set(names):
+        body, _, axes_how = body_from_markers(path, pos, names, given_rot)
+        pos, names, found, props, scheme = body.positions, body.names, body.landmarks, body.props, body.marker_set
+    else:
+        rot = np.eye(3) if given_rot is None else given_rot
+        pos, axes_how = pos @ rot.T, describe_matrix(rot) + (" (the file's axes)" if given_rot is None else "")
+        scheme, found = naming_scheme(names)
+    lms = apply_landmarks(names, found, landmarks, path)
     return Clip(
         positions=pos,
         joint_names=names,
@@ -104,7 +122,11 @@ def load_c3d(
         name=name or path.stem,
         actor=actor,
         source=str(path),
-        landmarks=guess_landmarks(names) if landmarks is None else dict(landmarks),
+        landmarks=lms,
+        props=props,
+        provenance={"format": "C3D", "scheme": scheme, "landmarks": dict(lms),
+                    "landmarks_given": sorted(set(lms.items()) - set(found.items())), "metres_per_unit": scale,
+                    "unit": unit_how, "axes": axes_how, "fps": rate, "props": sorted(props)},
     )
 
 

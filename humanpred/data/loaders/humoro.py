@@ -33,6 +33,7 @@ import numpy as np
 from humanpred._validation import nonfinite_problem
 from humanpred.data.clip import Clip
 from humanpred.data.loaders.isolated import run_isolated
+from humanpred.data.loaders.landmark_map import LandmarkMap, apply_landmarks
 from humanpred.errors import MissingDependencyError, ParseError
 
 REACHING_LABELS = ("reaching", "reachingR", "reachingL")
@@ -185,6 +186,7 @@ def load_humoro_hdf5(
     *,
     fps: float = 120.0,
     urdf_path: str | os.PathLike[str] | None = None,
+    landmarks: LandmarkMap = None,
     actor: str = "",
     read_timeout_s: float = 120.0,
 ) -> Clip:
@@ -197,6 +199,8 @@ def load_humoro_hdf5(
         urdf_path: humoro's human URDF; with it, ``positions`` are the joint origins (Pinocchio
             FK, named by joint) and ``landmarks`` are guessed (HUMORO_LANDMARKS). Without it the
             clip has no positions (n_joints = 0), only ``channels`` (the joint values).
+        landmarks: landmark -> URDF joint entries put over the guessed ones (a dict, ``"wrist=..."`` or a
+            file, :mod:`~humanpred.data.loaders.landmark_map`); needs ``urdf_path``.
 
     The file is read in a forked child stopped after ``read_timeout_s`` seconds (a damaged file can make
     libhdf5 loop: :mod:`humanpred.data.loaders.isolated`).
@@ -221,10 +225,11 @@ def load_humoro_hdf5(
     n = data.shape[0]
     positions = np.zeros((n, 0, 3))
     names: list[str] = []
-    landmarks: dict[str, str] = {}
+    found: dict[str, str] = {}
     if urdf_path is not None:
         positions, names = _urdf_joint_origins(urdf_path, data, desc, fixed)
-        landmarks = {k: v for k, v in HUMORO_LANDMARKS.items() if v in names}
+        found = {k: v for k, v in HUMORO_LANDMARKS.items() if v in names}
+    lms = apply_landmarks(names, found, landmarks, path)
     return Clip(
         positions=positions,
         joint_names=names,
@@ -234,7 +239,7 @@ def load_humoro_hdf5(
         source=str(path),
         channels=data,
         channel_names=desc,
-        landmarks=landmarks,
+        landmarks=lms,
         segments=[(lbl, a, min(b, n)) for lbl, a, b in segments if a < n],
         start_frame=startframe,
     )

@@ -13,8 +13,15 @@ Axes (``axes``): ``"camera"`` — an optical camera frame (x right, y down, z de
 camera, as OpenCV/RealSense/OpenPose use), mapped to the world (z up, x forward, y left) by
 ``world = (cam_z, -cam_x, -cam_y)``: a proper rotation that assumes a level camera; "forward" is
 the camera's viewing direction. ``"world"`` — the file is already z up, x forward, y left.
-A (3, 3) matrix maps file coordinates to world ones. Default: ``"camera"`` for headerless files
-(the ICL data), ``"world"`` for files with a header.
+``"auto"`` — found from the body (:func:`humanpred.data.loaders.axes.detect_axes`). A (3, 3) matrix maps
+file coordinates to world ones. Default: ``"camera"`` for headerless files (the ICL data); for files with a
+header, ``"auto"`` when the joints follow a Kinect scheme (Kinect v2 camera space is y up, Azure Kinect's is
+y down: the body tells which), else ``"world"``.
+
+Joint names follow a naming scheme (:mod:`humanpred.data.loaders.names`: Kinect v2, Azure Kinect, generic
+RWrist/RElbow ...); ``landmarks`` puts a user's map over it. Units: ``units``, else the unit that makes the
+arm a person's (:func:`~humanpred.data.loaders.bvh_names.detect_unit`, preferring metres, millimetres for
+Azure Kinect, whose SDK writes them), else metres.
 
 Missing values: ``nan`` tokens, and (``zero_is_missing=True``) joints given as exactly (0, 0, 0),
 which is how OpenPose-based pipelines write an undetected joint (the ICL file
@@ -34,46 +41,18 @@ from pathlib import Path
 import numpy as np
 
 from humanpred._validation import check_positive
-from humanpred.data.clip import Clip
-from humanpred.data.loaders.units import Units, metres_per_unit
+from humanpred.data.clip import Y_UP_TO_WORLD, Clip
+from humanpred.data.loaders.axes import describe_matrix, detect_axes
+from humanpred.data.loaders.bvh_names import detect_unit
+from humanpred.data.loaders.landmark_map import LandmarkMap, apply_landmarks
+from humanpred.data.loaders.names import ARM, naming_scheme
+from humanpred.data.loaders.units import UNITS, Units, metres_per_unit
 from humanpred.errors import InputError, ParseError
 
 ICL_COLUMNS = ("LWrist", "RWrist", "LElbow", "RElbow", "LShoulder", "RShoulder")
 CAMERA_TO_WORLD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
-# normalised joint name -> canonical landmark
-_LANDMARK_ALIASES = {
-    "rwrist": "wrist",
-    "rightwrist": "wrist",
-    "relbow": "elbow",
-    "rightelbow": "elbow",
-    "rshoulder": "shoulder",
-    "rightshoulder": "shoulder",
-    "lshoulder": "lshoulder",
-    "leftshoulder": "lshoulder",
-    "pelvis": "pelvis",
-    "root": "pelvis",
-    "hips": "pelvis",
-    "midhip": "pelvis",
-    "thorax": "thorax",
-    "neck": "thorax",
-    "lhip": "lhip",
-    "lefthip": "lhip",
-    "rhip": "rhip",
-    "righthip": "rhip",
-}
 _SUFFIX_RE = re.compile(r"^(.*?)[\s._-]*([xyzXYZ])$")
-
-
-def guess_landmarks(joint_names: Sequence[str]) -> dict[str, str]:
-    """Canonical landmarks for common joint names (RWrist, right_elbow, Neck, ...)."""
-    out: dict[str, str] = {}
-    for j in joint_names:
-        key = re.sub(r"[^a-z]", "", j.lower())
-        canon = _LANDMARK_ALIASES.get(key)
-        if canon and canon not in out:
-            out[canon] = j
-    return out
 
 
 def _is_number(tok: str) -> bool:
@@ -111,6 +90,7 @@ def load_joint_text(
     *,
     axes: str | np.ndarray | None = None,
     units: Units = None,
+    landmarks: LandmarkMap = None,
     zero_is_missing: bool = True,
     name: str | None = None,
     actor: str | None = None,
@@ -121,9 +101,9 @@ def load_joint_text(
         path: the file.
         fps: frame rate in Hz; REQUIRED (such files do not store it).
         columns: joint names of a headerless file, three columns each (default: the ICL layout).
-        axes: "camera", "world" or a (3, 3) matrix; default "camera" without a header, else "world".
-        units: a unit name (``"mm"``, ...) or metres per file unit; default None: metres (text files do not
-            state their unit).
+        axes: "camera", "world", "auto" or a (3, 3) matrix; default: see the module docstring.
+        units: a unit name (``"mm"``, ...) or metres per file unit; default None: detected (module docstring).
+        landmarks: landmark -> joint entries put over the naming scheme's (a dict, ``"wrist=RHand"`` or a file).
         zero_is_missing: a joint at exactly (0, 0, 0) is a dropout (NaN).
         name, actor: default the file stem, and for the ICL layout ``Human<k>`` from the path.
 
@@ -141,10 +121,15 @@ def load_joint_text(
     if not path.is_file():
         raise ParseError(path, "no such file")
     joints, rows, has_header = _read_rows(path, columns)
-    data = np.array(rows, dtype=np.float64).reshape(len(rows), len(joints), 3) * (1.0 if scale is None else scale)
+    scheme, found = naming_scheme(joints)
+    lms = apply_landmarks(joints, found, landmarks, path)
+    data = np.array(rows, dtype=np.float64).reshape(len(rows), len(joints), 3)
     if zero_is_missing:
         data[np.all(data == 0.0, axis=2)] = np.nan
-    data = data @ _file_to_world(axes, has_header).T
+    scale, unit_how = (scale, "given") if scale is not None else _detect_units(data, joints, lms, scheme)
+    data = data * scale
+    rot, axes_how = _file_to_world(axes, has_header, scheme, data, joints, lms)
+    data = data @ rot.T
     name, actor = _labels(path, name, actor)
     return Clip(
         positions=data,
@@ -153,8 +138,24 @@ def load_joint_text(
         name=name,
         actor=actor,
         source=str(path),
-        landmarks=guess_landmarks(joints),
+        landmarks=lms,
+        provenance={"format": "text", "scheme": scheme, "landmarks": dict(lms),
+                    "landmarks_given": sorted(set(lms.items()) - set(found.items())),
+                    "metres_per_unit": scale, "unit": unit_how, "axes": axes_how, "fps": float(fps)},
     )
+
+
+def _detect_units(data: np.ndarray, joints: list[str], lms: dict[str, str], scheme: str) -> tuple[float, str]:
+    """(metres per unit, how) from the median arm length over frames (module docstring); metres without one."""
+    preferred = "mm" if scheme == "Azure Kinect" else "m"
+    if all(a in lms for a in ARM):
+        s, e, w = (data[:, joints.index(lms[a])] for a in ARM)
+        lengths = np.linalg.norm(e - s, axis=1) + np.linalg.norm(w - e, axis=1)
+        arm = float(np.median(lengths[np.isfinite(lengths)])) if np.isfinite(lengths).any() else float("nan")
+        found = detect_unit(arm, preferred) if np.isfinite(arm) else None
+        if found is not None:
+            return found[1], f"{UNITS[found[0]][0]} (detected: a {arm * found[1]:.2f} m arm)"
+    return UNITS[preferred][1], f"{UNITS[preferred][0]} (the default of {scheme} text files)"
 
 
 def _read_rows(path: Path, columns: Sequence[str] | None) -> tuple[list[str], list[list[float]], bool]:
@@ -194,20 +195,37 @@ def _read_rows(path: Path, columns: Sequence[str] | None) -> tuple[list[str], li
     return joints, rows, has_header
 
 
-def _file_to_world(axes: str | np.ndarray | None, has_header: bool) -> np.ndarray:
-    """The (3, 3) file-to-world rotation of ``axes`` (default: "world" with a header, else "camera")."""
+def _file_to_world(axes: str | np.ndarray | None, has_header: bool, scheme: str, data: np.ndarray,
+                   joints: list[str], lms: dict[str, str]) -> tuple[np.ndarray, str]:
+    """(the (3, 3) file-to-world rotation of ``axes``, how it was found); see the module docstring."""
     if axes is None:
-        axes = "world" if has_header else "camera"
+        axes = "camera" if not has_header else "auto" if scheme.startswith(("Kinect", "Azure")) else "world"
     if isinstance(axes, str):
         if axes == "camera":
-            return CAMERA_TO_WORLD
+            return CAMERA_TO_WORLD, f"{describe_matrix(CAMERA_TO_WORLD)} (axes=camera)"
         if axes == "world":
-            return np.eye(3)
-        raise InputError(f"axes must be 'camera', 'world' or a (3, 3) matrix, got {axes!r}")
+            return np.eye(3), f"{describe_matrix(np.eye(3))} (axes=world)"
+        if axes == "auto":
+            return _auto_axes(data, joints, lms, scheme)
+        raise InputError(f"axes must be 'camera', 'world', 'auto' or a (3, 3) matrix, got {axes!r}")
     rot = np.asarray(axes, dtype=np.float64)
     if rot.shape != (3, 3):
         raise InputError(f"axes matrix must be (3, 3), got {rot.shape}")
-    return rot
+    return rot, f"{describe_matrix(rot)} (axes=matrix)"
+
+
+def _auto_axes(data: np.ndarray, joints: list[str], lms: dict[str, str], scheme: str) -> tuple[np.ndarray, str]:
+    """The axes of the body's median pose; a Kinect foot in front of its ankle tells the handedness."""
+    finite = np.all(np.isfinite(data), axis=(1, 2))
+    pose = np.median(data[finite], axis=0) if finite.any() else data[0]  # frames with every joint seen
+    points = {lm: pose[joints.index(j)] for lm, j in lms.items()}
+    low = {j.lower().replace("_", ""): i for i, j in enumerate(joints)}
+    front = (pose[low["footright"]], pose[low["ankleright"]]) if "footright" in low and "ankleright" in low else None
+    found = detect_axes(points, front)
+    if found is not None:
+        return found[0], f"{found[1]} (from the body)"
+    rot = CAMERA_TO_WORLD if scheme == "Azure Kinect" else Y_UP_TO_WORLD
+    return rot, f"{describe_matrix(rot)} ({scheme} camera space; the body does not show the axes)"
 
 
 def _labels(path: Path, name: str | None, actor: str | None) -> tuple[str, str]:

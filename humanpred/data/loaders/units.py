@@ -9,6 +9,9 @@ same value is ``--units NAME|METRES_PER_UNIT``.
 from __future__ import annotations
 
 import math
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from humanpred.errors import InputError
 
@@ -25,6 +28,39 @@ UNITS: dict[str, tuple[str, float]] = {
 CLI_OPTION = "--units"
 
 Units = str | float | None
+
+
+class DetectedUnitWarning(UserWarning):
+    """A loader took a file's length unit from the body's size (the file does not state it)."""
+
+
+def warn_detected_unit(path: object, unit: str, metres: float, reason: str) -> None:
+    """Warn that ``path``'s unit was detected (:class:`DetectedUnitWarning`; one line per source under
+    :func:`units_reported_once`)."""
+    warnings.warn(DetectedUnitWarning(f"{path}: units taken as {UNITS[unit][0]} ({metres:.5g} m per unit): {reason}; "
+                                      f"to override, give {CLI_OPTION} NAME|METRES_PER_UNIT (units= in Python)"),
+                  stacklevel=3)
+
+
+@contextmanager
+def units_reported_once(source: object) -> Iterator[None]:
+    """Inside, each file's :class:`DetectedUnitWarning` is held back; on leaving, one warning per detected unit
+    says how many files of ``source`` it was taken for. Other warnings pass through unchanged."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield
+    per_unit: dict[str, list[str]] = {}
+    for w in caught:
+        if issubclass(w.category, DetectedUnitWarning):
+            text = str(w.message)
+            rest = text.partition(": units taken as ")[2]
+            per_unit.setdefault(rest.split(":", 1)[0], []).append(text)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    for texts in per_unit.values():
+        first = texts[0].partition(": units taken as ")[2]
+        files = f"{len(texts)} file(s)" if len(texts) > 1 else "1 file"
+        warnings.warn(DetectedUnitWarning(f"{source} ({files}): units taken as {first}"), stacklevel=3)
 
 
 def metres_per_unit(units: Units, what: str = "units") -> float | None:

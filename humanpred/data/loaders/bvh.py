@@ -174,10 +174,10 @@ def load_bvh(
     lines, start = _read_lines(path)
     _check_header_lines(path, lines[:start])
     container = _read_header(bvhio, path, lines[:start])
-    joints, ends = _skeleton(path, container.Root)
+    joints, ends = _with_header_names(lines[:start], *_skeleton(path, container.Root))
     names_j = [j[0] for j in joints]
     scheme, found = naming_scheme(names_j)
-    landmarks_used = apply_landmarks(names_j, found, landmarks, path)
+    landmarks_used = apply_landmarks(names_j + [e[0] for e in ends], found, landmarks, path)
     unit_how = "given"
     if scale is None:
         scale, unit_how = skeleton_units(path, joints, landmarks_used, scheme)
@@ -241,6 +241,16 @@ def _skeleton(path: Path, root) -> tuple[list[_Joint], list[_End]]:
 
     walk(root, -1)
     return joints, ends
+
+
+def _with_header_names(header: list[str], joints: list[_Joint], ends: list[_End]) -> tuple[list[_Joint], list[_End]]:
+    """The joints and end sites named as the ROOT/JOINT lines write them: bvhio keeps only a name's first word,
+    which merges names with spaces (3ds Max Biped's ``Bip01 R UpperArm``)."""
+    names = [" ".join(t.split()[1:]) for t in header if t.split()[:1] in (["ROOT"], ["JOINT"])]
+    if len(names) != len(joints):
+        return joints, ends
+    joints = [(nm, p, off, ch) for nm, (_, p, off, ch) in zip(names, joints, strict=True)]
+    return joints, [(f"{joints[i][0]}_end", i, off) for _, i, off in ends]
 
 
 def _read_motion(path: Path, lines: list[str], start: int, n_channels: int, n_frames: int) -> np.ndarray:

@@ -31,10 +31,10 @@ CLI_OPTION = "--landmarks"
 _HINTS: dict[str, tuple[str, ...]] = {
     "pelvis": ("pelvis", "hips", "hip", "root", "asis", "spinebase"),
     "thorax": ("neck", "thorax", "chest", "clav", "c7", "ij", "sternum"),
-    "shoulder": ("rightshoulder", "rshoulder", "rightupperarm", "ruarm", "rightarm", "rsho", "acromion"),
+    "shoulder": ("rightupperarm", "ruarm", "rightarm", "ruparm", "rsho", "acromion"),  # a "shoulder" bone: clavicle
     "elbow": ("rightelbow", "relbow", "rightforearm", "rightlowerarm", "relb", "rfarm"),
     "wrist": ("rightwrist", "rwrist", "righthand", "rhand", "rwra"),
-    "lshoulder": ("leftshoulder", "lshoulder", "leftupperarm", "luarm", "leftarm", "lsho"),
+    "lshoulder": ("leftupperarm", "luarm", "leftarm", "luparm", "lsho"),
     "rhip": ("righthip", "rhip", "rightupleg", "rightupperleg", "rthigh", "rasi"),
     "lhip": ("lefthip", "lhip", "leftupleg", "leftupperleg", "lthigh", "lasi"),
 }
@@ -123,10 +123,13 @@ def apply_landmarks(joint_names: Sequence[str], detected: Mapping[str, str], giv
 def closest_joints(landmark: str, joint_names: Sequence[str], n: int = 3) -> list[str]:
     """The ``n`` joint names most like ``landmark`` (difflib ratio against the landmark's usual words)."""
     hints = _HINTS.get(landmark, (landmark,))
+    want_left = landmark.startswith("l")  # lshoulder, lhip; the others are the right side's or the trunk's
     scored = []
     for j in joint_names:
         key = normalise(j)
         score = max(difflib.SequenceMatcher(None, key, h).ratio() + (0.3 if h in key else 0.0) for h in hints)
+        if key.startswith("left" if not want_left else "right"):
+            score -= 0.5
         scored.append((score, j))
     return [j for s, j in sorted(scored, key=lambda t: -t[0])[:n] if s > 0.45]
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from humanpred._validation import check_positive
 from humanpred.data.dataset import Dataset, concatenate_datasets
+from humanpred.data.loaders.landmark_map import LandmarkMap
 from humanpred.data.loaders.units import Units, metres_per_unit
 from humanpred.data.rates import fps_for_source
 from humanpred.errors import InputError
@@ -45,6 +46,9 @@ class Source:
             (:func:`~humanpred.data.resample.resample_dataset`); None: its own rate.
         override_fps: let ``fps=`` relabel the frames of a source that stores its own rate
             (:func:`~humanpred.data.rates.fps_for_source`); False: such a source refuses ``fps=``.
+        landmarks: landmark -> joint names of the source's files (:mod:`humanpred.data.loaders.landmark_map`);
+            None: the naming schemes' alone.
+        up: the up axis of the source's files (``auto``, ``y``, ``z``); None: detected.
     """
 
     spec: str
@@ -52,6 +56,8 @@ class Source:
     units: Units = None
     rate: float | None = None
     override_fps: bool = False
+    landmarks: LandmarkMap = None
+    up: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "spec", os.fspath(self.spec) if isinstance(self.spec, os.PathLike) else self.spec)
@@ -107,6 +113,8 @@ def open_dataset(
     units: Units = None,
     rate: float | None = None,
     override_fps: bool = False,
+    landmarks: LandmarkMap = None,
+    up: str | None = None,
     **build_kwargs: object,
 ) -> Dataset:
     """The dataset named by ``spec``: one source, or a list of sources concatenated.
@@ -130,6 +138,8 @@ def open_dataset(
             and ``meta["resample"]`` records the filter.
         override_fps: let ``fps`` relabel sources that store their own rate (for every source; a
             :class:`Source` can also set it).
+        landmarks: landmark -> joint names for every mocap source (:mod:`humanpred.data.loaders.landmark_map`).
+        up: the up axis of the mocap files (``auto``, ``y``, ``z``; :func:`humanpred.data.clip_files.load_clips`).
         build_kwargs: options of :func:`humanpred.data.mocap.build_dataset` for clip sources (e.g.
             ``reaches=False`` for whole clips; a whole-clips :class:`Source` sets it itself).
 
@@ -145,7 +155,9 @@ def open_dataset(
         _check_exists(s)
         s_fps = fps_for_source(s.spec, fps, override_fps or s.override_fps, s.label)
         ds = _open_one(s, representation, s_fps, seed, n_trajectories,
-                       {**build_kwargs, "units": units if s.units is None else s.units})
+                       {**build_kwargs, "units": units if s.units is None else s.units,
+                        "landmarks": landmarks if s.landmarks is None else s.landmarks,
+                        "up": up if s.up is None else s.up})
         if s_fps is not None and ds.fps != s_fps:  # --override-fps on a saved dataset or built-in data
             ds = replace(ds, fps=s_fps, meta={**ds.meta, "fps_overridden": {"stored": ds.fps, "given": s_fps}})
         target = rate if s.rate is None else s.rate
@@ -159,6 +171,7 @@ def _open_one(source: Source, representation: str | None, fps: float | None, see
               n_trajectories: int | None, build_kwargs: dict) -> Dataset:
     spec_str = source.spec
     units = build_kwargs.pop("units", None)
+    names = {"landmarks": build_kwargs.pop("landmarks", None), "up": build_kwargs.pop("up", None)}
     if spec_str == "synthetic":
         from humanpred.data.synthetic.splines import synthetic_dataset
 
@@ -174,7 +187,7 @@ def _open_one(source: Source, representation: str | None, fps: float | None, see
 
     if source.whole_clips:
         build_kwargs["reaches"] = False
-    return load_dataset(Path(spec_str), representation=rep, fps=fps, units=units, **build_kwargs)
+    return load_dataset(Path(spec_str), representation=rep, fps=fps, units=units, **names, **build_kwargs)
 
 
 def _check_exists(source: Source) -> None:

@@ -230,7 +230,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default="synthetic-reaches,hdm05")
     ap.add_argument("--draws", type=int, default=20)
-    ap.add_argument("--train-windows", type=int, default=300)
+    ap.add_argument("--max-windows", type=int, default=300)
     ap.add_argument("--goal-horizon", type=int, default=30)
     ap.add_argument("--calib-reaches", type=int, default=12)
     ap.add_argument("--trajopt-reaches", type=int, default=0)
@@ -244,14 +244,14 @@ def main() -> None:
         args.draws, args.calib_reaches = 4, 4
     results: dict[str, Any] = {"config": {
         "draws": args.draws, "distractors": 4, "distractor_distance_m": [0.2, 0.4], "fractions": FRACTIONS.tolist(),
-        "goal_horizon": args.goal_horizon, "train_windows": args.train_windows, "history": T,
+        "goal_horizon": args.goal_horizon, "max_windows": args.max_windows, "history": T,
         "representation": "joint_angles", "V_g": "linearized eq. (5) (GoalCosts)", "seed": args.seed,
         "machine": f"{platform.node()} ({os.cpu_count()} cores, shared with other jobs: timings are noisy)"}}
     for name in args.data.split(","):
         t0 = time.perf_counter()
         data = load(name)
         train, test, split = standard_split(data, args.seed)
-        pred = predictors.get("ja_multistep", max_windows=args.train_windows, seed=args.seed,
+        pred = predictors.get("ja_multistep", max_windows=args.max_windows, seed=args.seed,
                               gp_options={"max_iter": args.max_iter})
         pred.fit(train.trajectories)
         dyn = pred.dynamics

@@ -2,7 +2,7 @@
 
 1. Replay (as fast as possible, goal inference in line): HDM05 grabHighR test clips (actors mm, tr; world
    landmarks, so the reach frame and the warm-started IK run on real data) through a joint-angle model
-   (ja_multistep's GP, N = ``--train-windows`` exact, T = 10, fitted on the synthetic reaches' training side),
+   (ja_multistep's GP, N = ``--max-windows`` exact, T = 10, fitted on the synthetic reaches' training side),
    D = 30, 5 goals (the reach end + 4 distractors 0.2-0.4 m away). Stages: ik (per frame), buffer, rollout
    (ja_multistep D = 30), fk, goal_inference (one posterior refresh over the 5 goals, linearized V_g, H = 30),
    total (push of a predicting frame, goal inference in line included). Goal likelihood: the endpoint model
@@ -83,7 +83,7 @@ def realtime(model: Any, endpoint: Any, clip: Any, goals: np.ndarray, worker: st
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--train-windows", type=int, default=300)
+    ap.add_argument("--max-windows", type=int, default=300)
     ap.add_argument("--clips", type=int, default=6, help="HDM05 test clips replayed")
     ap.add_argument("--realtime-s", type=float, default=10.0)
     ap.add_argument("--trajopt-refreshes", type=int, default=3)
@@ -95,7 +95,7 @@ def main() -> None:
     root = Path(os.environ.get("HUMANPRED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
     data = open_dataset("synthetic-reaches", "joint_angles")
     train, _, _ = standard_split(data)
-    model = predictors.get("ja_multistep", max_windows=args.train_windows, gp_options={"max_iter": 50})
+    model = predictors.get("ja_multistep", max_windows=args.max_windows, gp_options={"max_iter": 50})
     model.fit(train.trajectories)
     # the goal likelihood the library defaults to with a model file fitted on reaches (humanpred fit stores it)
     endpoint = fit_on_reaches(train)

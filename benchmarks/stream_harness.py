@@ -50,7 +50,7 @@ def fitted_model(folder: Path, representation: str = "joint_angles", max_windows
 
 def write_result(out: dict, path: str | Path) -> None:
     """The benchmark's JSON result, written atomically."""
-    from humanpred.data.dataset import atomic_write_text
+    from humanpred._io import atomic_write_text
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(Path(path), json.dumps(out, indent=1) + "\n")

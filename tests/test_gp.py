@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d
 
-from humanpred.data.dataset import atomic_savez
+from humanpred._io import atomic_savez
 from humanpred.errors import (
     HumanPredError,
     InputError,

@@ -196,7 +196,7 @@ def test_bad_inputs_raise_clear_errors(fitted: LSTMDynamics, tmp_path) -> None:
 def test_corrupt_or_newer_file_raises_model_file_error(fitted: LSTMDynamics, tmp_path) -> None:
     import json
 
-    from humanpred.data.dataset import atomic_savez
+    from humanpred._io import atomic_savez
 
     with pytest.raises(ModelFileError, match="no such file"):
         LSTMDynamics.load(tmp_path / "missing.npz")

@@ -12,7 +12,7 @@ import pytest
 from fdcheck import assert_jacobian
 from test_gp import random_problem  # random windows, outputs and hyperparameters (N=30, T=3, d=2)
 
-from humanpred.data.dataset import atomic_savez
+from humanpred._io import atomic_savez
 from humanpred.errors import HumanPredError, InputError, ModelFileError, NotFittedError, NumericalError
 from humanpred.gp import FIT_INFO_KEYS, SparseTrajectoryGP, TrajectoryGP
 from humanpred.gp.inducing import kmeans_pp

@@ -258,8 +258,8 @@ def test_cli_view_html_and_help(tmp_path, capsys):
 
 
 def test_cli_view_saved_prediction_finds_its_ground_truth(tmp_path, capsys):
+    from humanpred._io import atomic_savez
     from humanpred.cli import main as cli_main
-    from humanpred.data.dataset import atomic_savez
 
     data = open_dataset("synthetic-reaches", "wrist")
     traj = data.trajectories[3]

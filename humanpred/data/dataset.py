@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from humanpred._io import NPZ_READ_ERRORS, atomic_savez, atomic_write_text, read_npz_header  # noqa: F401 - re-exported
+from humanpred._io import NPZ_READ_ERRORS, atomic_savez, read_npz_header
 from humanpred._validation import check_finite, check_positive
 from humanpred.data.clip import motion_class_from_name
 from humanpred.data.rates import format_rate, same_rate

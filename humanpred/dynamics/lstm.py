@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from humanpred._io import atomic_savez, read_npz_header
 from humanpred._validation import check_finite
-from humanpred.data.dataset import atomic_savez, read_npz_header
 from humanpred.dynamics.encoding import STD_FLOOR, WindowEncoding, check_window_encoding
 from humanpred.dynamics.lstm_train import (
     PREDICT_BATCH,

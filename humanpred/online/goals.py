@@ -40,6 +40,7 @@ from scipy.special import logsumexp
 
 from humanpred._validation import as_float_array, check_finite_vector
 from humanpred.dynamics.base import goal_informed
+from humanpred.dynamics.presets import HORIZON
 from humanpred.errors import InputError, UnknownNameError
 from humanpred.representation import check_representation, default_model
 from humanpred.trajopt import DEFAULT_GAMMA, DEFAULT_REGULARIZATION, SQP, TrajOptProblem, WristGoal, solve, state_goal
@@ -49,7 +50,7 @@ METHODS = ("linearized", "trajopt")
 #: horizon 30; benchmarks/goal_inference.py prints the calibrated value for each data set).
 DEFAULT_TAU = 1.0
 #: Default horizon of V_g in steps (0.25 s at 120 Hz, the paper's D).
-DEFAULT_GOAL_HORIZON = 30
+DEFAULT_GOAL_HORIZON = HORIZON
 
 
 def check_goals(goals: Any, what: str = "goals") -> np.ndarray:

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from humanpred.dynamics.presets import HISTORY, MAX_WINDOWS
 from humanpred.errors import InputError, NotFittedError
 from humanpred.predictors.base import PredictionResult, Predictor, get, register
 
@@ -34,9 +35,9 @@ class GPMultistep(Predictor):
     def __init__(
         self,
         representation: str = "state",
-        history: int = 10,
+        history: int = HISTORY,
         window_encoding: str = "auto",
-        max_windows: int = 1000,
+        max_windows: int = MAX_WINDOWS,
         seed: int = 0,
         mean: str = "auto",
         **dynamics_options: Any,
@@ -75,7 +76,7 @@ class GPMultistep(Predictor):
 class JointAngleMultistep(GPMultistep):
     """gp_multistep in joint-angle space (the paper's ja_multistep); needs joint-angle data."""
 
-    def __init__(self, representation: str = "joint_angles", history: int = 10, **options: Any) -> None:
+    def __init__(self, representation: str = "joint_angles", history: int = HISTORY, **options: Any) -> None:
         if representation != "joint_angles":
             raise InputError(f"ja_multistep works on joint_angles data, not {representation!r}")
         super().__init__(representation, history, **options)

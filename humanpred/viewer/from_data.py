@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from humanpred.data.dataset import Dataset
+from humanpred.dynamics.presets import HISTORY, HORIZON
 from humanpred.errors import InputError
 from humanpred.representation import goal_of
 from humanpred.viewer.core import PredictionTrack, ViewerScene, wrist_path, write_html
@@ -36,8 +37,8 @@ def scene_from_predictors(
     *,
     trajectory: int = 0,
     start: int | None = None,
-    horizon: int = 30,
-    history: int = 10,
+    horizon: int = HORIZON,
+    history: int = HISTORY,
     n_samples: int = 8,
     seed: int = 0,
     robot: str = "panda",
@@ -81,8 +82,8 @@ def write_demo_page(
     out: str | os.PathLike[str],
     *,
     trajectory: int = 0,
-    horizon: int = 30,
-    history: int = 10,
+    horizon: int = HORIZON,
+    history: int = HISTORY,
     **options: Any,
 ) -> Path | None:
     """For ``humanpred demo``: write ``out`` (e.g. ``results/page.html``) showing one test window with the

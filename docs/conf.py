@@ -48,6 +48,7 @@ extensions = [
     "myst_nb",
     "sphinx-mathjax-offline",  # MathJax served from the built site (_static/mathjax): equations render offline
     "humanpred_api",
+    "humanpred_xref",  # a docstring's reference by defining module, bare name or subclass finds the documented entry
     "humanpred_results",  # the results tables and numbers, from benchmarks/results/*.json (benchmarks/report.py)
 ]
 

@@ -69,7 +69,7 @@ def test_evaluate_fit_predict(tmp_path, capsys):
     assert len(json.loads((tmp_path / "p.json").read_text())["states"]) == 12
 
 
-def test_fit_with_a_sparse_gp_and_a_prior_mean(tmp_path, capsys):
+def test_fit_with_a_sparse_gp_and_a_prior_mean(tmp_path, capsys, sparse_gp_file):
     from humanpred.dynamics.gp import GPDynamics
     from humanpred.gp.sparse import SparseTrajectoryGP
 
@@ -87,10 +87,10 @@ def test_fit_with_a_sparse_gp_and_a_prior_mean(tmp_path, capsys):
     c = GPDynamics.load(tmp_path / "c.npz")
     assert c.mean == "constant_velocity" and c.gp == "exact" and not c.calibrate  # 1-D data: the paper's GP
     # the default preset (--gp auto, --calibrate auto): wrist data with more windows than presets.SPARSE_ABOVE
-    assert main(["fit", "--data", "synthetic-reaches", "--representation", "wrist", "--n-inducing", "30",
-                 "--max-iter", "5", "--out", str(tmp_path / "k.npz"), "--quiet"]) == 0
-    assert "calibrated on" in capsys.readouterr().out
-    k = GPDynamics.load(tmp_path / "k.npz")
+    # (tests/conftest.py's sparse_gp_file is that fit)
+    model_k, printed = sparse_gp_file
+    assert "calibrated on" in printed
+    k = GPDynamics.load(model_k)
     assert isinstance(k.gp_, SparseTrajectoryGP) and k.n_windows_ > 300
     assert k.calibrate and k.calibration_.info["n_folds"] >= 2 and 0 <= k.calibration_.residual_weight <= 1
     assert k.calibration_.info["objective"] == "worst"
@@ -148,14 +148,14 @@ def test_evaluate_model_scores_the_windows_predict_gives(tmp_path, capsys):
     assert "--gp applies to fitting" in capsys.readouterr().err
 
 
-def test_fit_and_evaluate_build_the_same_gp(tmp_path):
+def test_fit_and_evaluate_build_the_same_gp(tmp_path, sparse_gp_file):
     """Without --model, evaluate's GP methods get the GP that fit builds from the same training data."""
+    from conftest import SPARSE_FIT_OPTIONS
+
     from humanpred.dynamics.gp import GPDynamics
 
-    common = ["--data", "synthetic-reaches", "--representation", "wrist", "--max-iter", "3", "--n-inducing", "20",
-              "--quiet"]
-    model = tmp_path / "m.npz"
-    assert main(["fit", *common, "--out", str(model)]) == 0
+    common = list(SPARSE_FIT_OPTIONS)
+    model = sparse_gp_file[0]  # humanpred fit with the same options (tests/conftest.py)
     js = tmp_path / "e.json"
     assert main(["evaluate", *common, "--test-data", "synthetic-reaches", "--methods", "gp_multistep",
                  "--horizon", "5", "--test-windows", "2", "--json", str(js)]) == 0

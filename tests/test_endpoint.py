@@ -7,7 +7,6 @@ import json
 import numpy as np
 import pytest
 
-from humanpred import predictors
 from humanpred.cli.app import main as cli_main
 from humanpred.data.sources import open_dataset
 from humanpred.dynamics.gp import GPDynamics
@@ -84,10 +83,8 @@ def test_round_trip_through_json_and_damaged_dicts_are_refused():
 
 
 @pytest.fixture(scope="module")
-def wrist_reaches() -> tuple:
-    data = open_dataset("synthetic-reaches", "wrist", n_trajectories=12)
-    p = predictors.get("gp_multistep", representation="wrist", max_windows=150, optimize=False)
-    p.fit(data.trajectories[:9])
+def wrist_reaches(small_gps) -> tuple:
+    p, data = small_gps["wrist"]  # gp_multistep on the first 9 of 12 synthetic reaches (tests/conftest.py)
     end = EndpointModel().fit(data.trajectories[:9], data.goals[:9], data.fps)
     return p, end, data
 

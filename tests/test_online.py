@@ -10,7 +10,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from humanpred import predictors
 from humanpred.data.sources import open_dataset
 from humanpred.errors import InputError, NumericalError
 from humanpred.kinematics.ik import fit_ik
@@ -38,15 +37,9 @@ IDENTITY = (np.zeros(3), np.eye(3))
 
 
 @pytest.fixture(scope="module")
-def fitted() -> dict:
-    """gp_multistep on a few synthetic reaches per representation (fixed hyperparameters: fast)."""
-    out = {}
-    for rep in ("wrist", "arm", "joint_angles"):
-        data = open_dataset("synthetic-reaches", rep, n_trajectories=10)
-        p = predictors.get("gp_multistep", representation=rep, max_windows=150, optimize=False)
-        p.fit(data.trajectories[:7])
-        out[rep] = (p, data)
-    return out
+def fitted(small_gps) -> dict:
+    """gp_multistep on a few synthetic reaches per representation (tests/conftest.py: small_gps)."""
+    return small_gps
 
 
 def _replay(online: OnlinePredictor, frames) -> list:

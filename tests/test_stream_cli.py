@@ -15,21 +15,15 @@ import pytest
 from test_viewer import CHROMIUM_FLAGS, _chromium, _hue_pixels  # the project's screenshot helpers
 
 from humanpred.cli import main as cli_main
-from humanpred.data.sources import open_dataset
 from humanpred.dynamics.gp import GPDynamics
 from humanpred.online.protocol import decode, encode, frame_message
 from humanpred.online.replay import state_frames
 
 
 @pytest.fixture(scope="module")
-def wrist_model(tmp_path_factory) -> tuple[Path, object]:
-    """A wrist GP (fixed hyperparameters, fast) saved as `humanpred fit` does, and the data."""
-    data = open_dataset("synthetic-reaches", "wrist")
-    dyn = GPDynamics(history=10, window_encoding="relative", max_windows=150, optimize=False)
-    dyn.fit(data.trajectories[:20])
-    path = tmp_path_factory.mktemp("model") / "wrist.npz"
-    dyn.save(path, extra={"representation": "wrist", "fps": data.fps, "state_names": data.state_names})
-    return path, data
+def wrist_model(wrist_gp_file) -> tuple[Path, object]:
+    """The shared wrist GP file (tests/conftest.py) and its data."""
+    return wrist_gp_file
 
 
 def _free_port() -> int:

@@ -20,8 +20,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from humanpred.data.sources import open_dataset
-from humanpred.dynamics.gp import GPDynamics
 from humanpred.online.protocol import decode, encode, frame_message
 from humanpred.online.replay import clip_frames, state_frames
 
@@ -67,17 +65,14 @@ def _ports(proc: subprocess.Popen, out: queue.Queue) -> tuple[int, int]:
 
 
 @pytest.fixture(scope="module")
-def data():
-    return open_dataset("synthetic-reaches", "wrist")
+def data(wrist_gp_file):
+    return wrist_gp_file[1]
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory, data):
+def server(tmp_path_factory, wrist_gp_file, data):
     tmp = tmp_path_factory.mktemp("server")
-    dyn = GPDynamics(history=10, window_encoding="relative", max_windows=150, optimize=False)
-    dyn.fit(data.trajectories[:20])
-    model = tmp / "wrist.npz"
-    dyn.save(model, extra={"representation": "wrist", "fps": data.fps, "state_names": data.state_names})
+    model = wrist_gp_file[0]  # the shared wrist GP (tests/conftest.py)
     goals = tmp / "goals.csv"
     g = data.goals[50]
     goals.write_text(f"{g[0]},{g[1]},{g[2]}\n{g[0] + 0.3},{g[1]},{g[2]}\n")

@@ -166,6 +166,20 @@ def test_notebooks_are_rendered_with_their_figures(site):
     assert {p.name for p in _images(site / "results.html")} >= {"fig6_hdm05.png", "fig4_theta_hdm05.png"}
 
 
+def test_the_worked_examples_ran_and_show_their_figures(site):
+    import matplotlib.image as mpimg
+
+    printed = {"stream_replay": "predictions with a posterior", "dask_sweep": "the same per-step errors: True",
+               "sparse_hdm05": "inside the 95 % region", "sqp_vs_slsqp": "slsqp  success="}
+    for name, words in printed.items():
+        page = site / "examples" / f"{name}.html"
+        assert words in page.read_text(), name  # an executed cell's output
+        images = _images(page)
+        assert len(images) == 1, name
+        img = mpimg.imread(images[0])
+        assert img.ndim == 3 and img[..., :3].std() > 0.05, name
+
+
 @pytest.mark.browser
 @pytest.mark.parametrize("page", ["index.html", "api/generated/humanpred.gp.html"])
 def test_pages_render_in_chromium(site, page, tmp_path):

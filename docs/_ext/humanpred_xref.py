@@ -2,10 +2,11 @@
 
 The API reference documents a name once, at the package face that exports it (``humanpred.kinematics.fit_ik``),
 while docstrings write it as their module sees it: by its defining module (``humanpred.kinematics.ik.fit_ik``),
-bare (``fit_ik`` inside that module, ``Dataset`` where a module imports it) or through a subclass that inherits a
-method (``GPDynamics.variance_curvature``). At ``missing-reference`` this finds the object the reference names,
-from the referring module (and class), and links to the documented name of the same object. A reference that
-names no object, or an object the reference does not document, stays missing (and conf.py decides about it).
+bare (``fit_ik`` inside that module, ``Dataset`` where a module imports it, or a name that one entry alone
+documents) or through a subclass that inherits a method (``GPDynamics.variance_curvature``). At
+``missing-reference`` this finds the object the reference names, from the referring module (and class), and
+links to the documented name of the same object. A reference that names no object, or one that no entry
+documents, stays missing (and conf.py decides about it).
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import importlib
 from typing import Any
 
 PACKAGE = "humanpred"
-_DOCUMENTED: dict[int, str] = {}  # id(object) -> its documented full name (filled on first use)
+_DOCUMENTED: dict[Any, str] = {}  # id(object), or (name, id(value)) of a constant -> its documented full name
+_BY_LAST: dict[str, list[str]] = {}  # the last component of a documented name -> the documented names
 _KEEP: list[Any] = []  # the objects themselves, so that their ids stay theirs
 
 
@@ -47,12 +49,20 @@ def _documented(env: Any) -> dict[int, str]:
         for name, entry in env.get_domain("py").objects.items():
             if not name.startswith(PACKAGE + ".") or getattr(entry, "aliased", False):
                 continue
+            _BY_LAST.setdefault(name.rpartition(".")[2], []).append(name)
             obj = _lookup(name)
-            if obj is None or isinstance(obj, int | float | str | bool | tuple | frozenset):
-                continue  # a constant's value is shared by unrelated names
+            if obj is None:
+                continue
             _KEEP.append(obj)
-            _DOCUMENTED.setdefault(id(_key(obj)), name)
+            _DOCUMENTED.setdefault(_identity(name.rpartition(".")[2], obj), name)
     return _DOCUMENTED
+
+
+def _identity(attr: str, obj: Any) -> Any:
+    """A constant's value may be shared by unrelated names (1.0, "wrist"): it is known by its name and value."""
+    if isinstance(obj, int | float | str | bool | tuple | frozenset | type(None)):
+        return attr, id(obj)
+    return id(_key(obj))
 
 
 def _candidates(node: Any) -> list[str]:
@@ -71,12 +81,17 @@ def resolve(app: Any, env: Any, node: Any, contnode: Any) -> Any:
     if node.get("refdomain") != "py":
         return None
     documented = _documented(env)
+    names = []
     for dotted in _candidates(node):
         obj = _lookup(dotted) if dotted.startswith(PACKAGE + ".") else None
-        name = documented.get(id(_key(obj))) if obj is not None else None
+        if obj is not None:
+            names.append(documented.get(_identity(dotted.rpartition(".")[2], obj)))
+    target = node.get("reftarget", "").lstrip("~.")
+    if "." not in target and len(_BY_LAST.get(target, ())) == 1:  # a bare name that one entry documents
+        names.append(_BY_LAST[target][0])
+    for name in names:
         if name and name != node.get("reftarget"):
-            domain = env.get_domain("py")
-            ref = domain.resolve_any_xref(env, node["refdoc"], app.builder, name, node, contnode)
+            ref = env.get_domain("py").resolve_any_xref(env, node["refdoc"], app.builder, name, node, contnode)
             if ref:
                 return ref[0][1]
     return None

@@ -90,6 +90,7 @@ def _python(code: str) -> str:
 
 PACKAGE = ROOT / "humanpred"
 MAX_MODULE_LINES = 450  # DEVELOPERS.md: one concept per module, about 400 lines, never more than this
+MAX_FUNCTION_LINES = 80
 
 
 def _modules() -> list[Path]:
@@ -105,6 +106,15 @@ def test_no_module_is_longer_than_the_limit():
     long = {str(p.relative_to(ROOT)): n for p in _modules()
             if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
     assert not long, f"modules over {MAX_MODULE_LINES} lines (split them by concept): {long}"
+
+
+def test_no_function_is_longer_than_the_limit():
+    """A function a reader can hold: none over MAX_FUNCTION_LINES lines (split by what each part does)."""
+    long = {f"{p.relative_to(ROOT)}:{node.lineno} {node.name}": n for p in _modules()
+            for node in ast.walk(ast.parse(p.read_text(encoding="utf-8")))
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+            and (n := node.end_lineno - node.lineno + 1) > MAX_FUNCTION_LINES}
+    assert not long, f"functions over {MAX_FUNCTION_LINES} lines: {long}"
 
 
 def _imported_modules(path: Path) -> set[str]:

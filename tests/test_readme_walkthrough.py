@@ -74,8 +74,9 @@ def test_cli_walkthrough_runs_as_written(block, tmp_path, shared_data):
         if " stream " in f" {line} ":
             summary = json.loads((tmp_path / "stream.json").read_text())
             assert len(summary["goals"]) == 5  # the true goal and --distractors 4
-            posteriors = [p["goal_posterior"] for p in summary["predictions"] if p["goal_posterior"] is not None]
-            assert posteriors and all(abs(sum(p) - 1) < 1e-6 for p in posteriors), summary["predictions"][-3:]
+            last = summary["last_prediction"]  # --json keeps summaries; --out holds every prediction
+            assert last["ok"] and len(last["goal_posterior"]) == 5, last
+            assert abs(sum(last["goal_posterior"]) - 1) < 1e-6, last
 
 
 @pytest.mark.slow

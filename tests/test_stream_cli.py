@@ -239,6 +239,7 @@ def test_lsl_frames_in_and_predictions_out_on_the_loopback(wrist_model, tmp_path
     assert desc.child("humanpred").child_value("horizon") == "30"
     assert desc.child("channels").child("channel").child_value("label") == "wrist_x_1"
     traj = data.trajectories[50]
+    assert outlet.wait_for_consumers(30), "the server's inlet did not connect"  # frames before it are not seen
     for f, _ in state_frames("wrist", traj, data.fps):
         outlet.push_sample([*f["wrist"], 0.0, 0.0, 0.0])
         time.sleep(1 / data.fps)

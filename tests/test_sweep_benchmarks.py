@@ -45,7 +45,7 @@ def test_leave_one_class_out_folds_are_the_same_on_a_two_worker_local_cluster(mo
     folds = [("wrist", *f) for f in gen.folds_of(list(classes["wrist"]), ["other"], True, False)]
     assert [f[1] for f in folds] == ["grabHighR (in distribution)", "left out other"]
     args = argparse.Namespace(seed=0, n_test=6, n_train=40, n_trajopt=2, n_calib=2, samples=8, max_iter=5, gp="exact",
-                              n_inducing=500)
+                              n_inducing=500, preset=None)
     means = ("zero", "linear")
     runs = {}
     for jobs, scheduler in ((1, None), (2, "local")):

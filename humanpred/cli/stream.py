@@ -83,8 +83,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    f"a connection that sends no complete line for S seconds (default {IDLE_TIMEOUT_S:g})")
     p.add_argument("--max-jump", type=float, default=DEFAULT_MAX_JUMP_S, metavar="S", help="a step in t longer "
                    f"than S seconds, either way, starts a new segment (default {DEFAULT_MAX_JUMP_S:g})")
-    p.add_argument("--workspace", type=float, default=WORKSPACE_M, metavar="M", help="a landmark outside the "
-                   f"box |x|, |y|, |z| <= M (world metres) makes its frame a dropout (default {WORKSPACE_M:g})")
+    p.add_argument("--workspace", type=float, default=WORKSPACE_M, metavar="M", help="a landmark more than M "
+                   f"metres from the world origin along any axis makes its frame a dropout (default {WORKSPACE_M:g})")
     p.add_argument("--out", default=None, help="append each prediction here as it is made (JSON lines, the "
                    "--publish messages)")
     p.add_argument("--json", default=None, help="write the summary JSON here (counts and latencies)")

@@ -62,7 +62,7 @@ MAX_LINE_BYTES = 1 << 20
 MAX_DEPTH = 6
 #: Longest JSON integer (digits): larger ones are no coordinate or time.
 MAX_INT_DIGITS = 18
-#: Largest |t| (s): float64 still resolves 0.1 ms there.
+#: Largest ``|t|`` (s): float64 still resolves 0.1 ms there.
 MAX_ABS_TIME_S = 1e12
 #: Most landmarks in one frame, most joint angles in ``q``.
 MAX_LANDMARKS, MAX_Q = 64, 256

@@ -56,7 +56,7 @@ MARKERS: dict[str, tuple[str, ...]] = {
     "PSIS": ("psis", "psi"),
 }
 MIDLINE = ("IJ", "PX", "C7", "T8")
-#: Rab et al. 2002: the glenohumeral centre lies this fraction of |AC - EL| below the acromion marker
+#: Rab et al. 2002: the glenohumeral centre lies this fraction of the distance ``|AC - EL|`` below the acromion marker
 GH_BELOW_ACROMION = 0.17
 _SIDES = (("right", "R"), ("left", "L"), ("r", "R"), ("l", "L"))
 _BASE_TO_MARKER = {b: m for m, bases in MARKERS.items() for b in bases}

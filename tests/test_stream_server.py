@@ -320,3 +320,26 @@ def test_a_client_following_one_that_just_hung_up_is_not_refused():
             srv.turn(0.1)
     finally:
         srv.close()
+
+
+def test_a_source_that_hung_up_with_bytes_unread_does_not_refuse_the_next_client():
+    from humanpred.online.server import READ_PER_TURN, StreamServer
+
+    srv = StreamServer(f"{HOST}:0")
+    try:
+        line = frame_message(0.0, landmarks={"wrist": np.zeros(3)})
+        a, b = _connect(srv.address[1]), _connect(srv.address[1])
+        a.sendall(line)
+        for _ in range(10):
+            srv.turn(0.05)
+        b.sendall(line)  # b's frame first in the next turn, while a's bytes are still queued in the kernel
+        a.sendall(line * 3 + b'{"v": 1, "type": "frame", "pad": "' + b"x" * (2 * READ_PER_TURN))
+        a.close()
+        time.sleep(0.1)
+        batch = srv.turn(0.5)
+        assert srv.counts["errors"] == 0, srv.errors
+        assert (2, "frame") in [(m.session, m.message["type"]) for m in batch]
+        assert [m.message["type"] for m in batch if m.session == 1][-1] == "end"
+        b.close()
+    finally:
+        srv.close()

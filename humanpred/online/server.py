@@ -301,14 +301,16 @@ class StreamServer:
         """Read the sources that have hung up but whose end this turn has not reached yet (their remaining
         lines, then the end of their session), so that a new client is not refused in their place."""
         for c in list(self.sources):
-            try:
-                gone = c.sock.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT) == b""
-            except (BlockingIOError, InterruptedError):
-                gone = False
-            except OSError:
-                gone = True
-            if gone:
-                self._read(c, batch)
+            for _ in range(2 + self.max_line // READ_PER_TURN):  # bounded: a line's worth of pending bytes
+                try:
+                    c.sock.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT)  # b"": hung up; bytes: lines pending
+                except (BlockingIOError, InterruptedError):
+                    break  # connected, nothing pending: it stays the source
+                except OSError:
+                    pass
+                self._read(c, batch)  # its pending lines, and its end when it has hung up
+                if c.sock not in self.conns:
+                    break
 
     def _refuse(self, c: _Conn, message: str, batch: Batch | None = None) -> None:
         """Answer ``c`` with one error line and close it."""

@@ -244,13 +244,20 @@ def test_irregular_dropped_and_nan_frames_never_crash_nor_give_a_wrong_window(fi
     ok = [r for r in out if r.ok]
     assert len(ok) > 20
     used_t, used_x = np.array(used_t), np.array(used_x)
+    ref = ResampledBuffer(data.fps, 9, capacity=1000)
+    for t, x in zip(used_t, used_x, strict=True):
+        ref.push(t, x)
+    reference = np.array([np.full(9, np.nan) if s is None else s for s in ref.states])
     for r in ok:
         assert np.all(np.isfinite(r.states))
-        # the window is the accepted samples interpolated at the grid times, exactly
+        # the window is the accepted samples resampled at the grid times, exactly: the dropped, NaN and
+        # out-of-order frames left no trace (a buffer given only the accepted samples has the same window)
         assert r.t - 4 / data.fps < r.window_t <= r.t + 1e-9  # never more than the bridged gap behind
-        tg = r.window_t - np.arange(9, -1, -1) / data.fps
-        expected = np.column_stack([np.interp(tg, used_t, used_x[:, j]) for j in range(9)])
-        np.testing.assert_allclose(r.window, expected, rtol=0, atol=1e-12)
+        k = int(round((r.window_t - used_t[0]) * data.fps))
+        np.testing.assert_allclose(r.window, reference[k - 9 : k + 1], rtol=0, atol=1e-12)
+        tg = r.window_t - np.arange(9, -1, -1) / data.fps  # and near the samples
+        linear = np.column_stack([np.interp(tg, used_t, used_x[:, j]) for j in range(9)])
+        assert np.abs(r.window - linear).max() < 0.02  # this noisy, jittered arm: splines ring by ~1 cm
     n = online.frames.dropouts["a needed landmark missing"]
     online.push({"wrist": np.zeros(3), "nose": np.zeros(3)}, 99.0)  # no shoulder, elbow: a dropout
     assert online.frames.dropouts["a needed landmark missing"] == n + 1 and online.frames.unknown == {"nose"}

@@ -1,12 +1,29 @@
-"""A ring buffer of states resampled onto the model's frame grid: irregular timestamps, drops and NaN.
+"""A ring buffer of states resampled onto the model's frame grid: any input rate, irregular times, drops, NaN.
 
-Samples ``(t, state)`` arrive at whatever times the stream delivers them. The buffer keeps the states on
-the grid ``t_k = t0 + k / fps`` (``t0`` the first accepted sample's time), the grid a model was fitted on:
+Samples ``(t, state)`` arrive at whatever rate and times the stream delivers them. The buffer keeps the
+states on the grid ``t_k = t0 + k / fps`` (``t0`` the first accepted sample's time, ``fps`` the rate the
+model file records), the grid a model was fitted on, with the filter of the offline resampler
+(:mod:`humanpred.data.resample`: a Butterworth low-pass of order
+:data:`~humanpred.data.resample.LOWPASS_ORDER` at :data:`~humanpred.data.resample.CUTOFF_FRACTION` of the
+model's Nyquist frequency, run forward and backward, then a cubic spline), applied online to a short lagged
+window of the newest samples (:func:`~humanpred.data.resample.resample_at`):
 
-- a grid time that coincides with a sample (within ``snap`` of a period) takes that sample as it is, so a
-  stream at exactly the model's rate passes through bit for bit (the replay tests rely on it);
-- otherwise the state is interpolated linearly between the two samples around it, provided they are at
-  most ``max_gap_s`` apart (a dropped frame or two); a longer gap leaves the grid points in it *missing*;
+- the input rate is the median interval of the recent samples; when it is the model's rate (within
+  :data:`STREAM_RATE_RTOL`) or lower, there is no low-pass (the offline rule) and a grid point is filled as
+  soon as a sample at or after it has come (**no added lag**): a sample that coincides with the grid point
+  (within ``snap`` of a period) is taken as it is, so a stream at exactly the model's rate passes through bit
+  for bit (the replay tests rely on it), and a grid point between samples is the cubic spline through the
+  recent samples (a stream slower than the model, e.g. 30 or 100 Hz into a 120 Hz model);
+- when the input rate is higher (e.g. 120 Hz into a 30 Hz model), a grid point is filled once the samples
+  reach ``lag_s`` past it: the zero-phase filter then sees that much of the motion after the point (and
+  :data:`CONTEXT_PERIODS` model frames before it), the rest of its reach at the end being odd reflection.
+  This **adds a lag of** ``lag_s`` (default :data:`DEFAULT_LAG_PERIODS` model frames, 67 ms at 30 Hz) between
+  the newest sample and the newest grid state: a window, and the prediction made from it, ends that much
+  before the newest frame (``Prediction.window_t`` says when). The lag trades against the difference from the
+  offline resampler, measured by benchmarks/stream_resample.py (benchmarks/results/stream_resample.json);
+- samples at most ``max_gap_s`` apart (a dropped frame or two) are resampled across; a longer gap leaves
+  the grid points in it *missing* (the samples before the gap fill their grid points at once, without the
+  lag), and the resampling starts over after it;
 - a sample with NaN or inf, or one whose time is not after the previous sample's, is not used
   (``rejected`` counts it, with the reason): a NaN never reaches a window;
 - a sample more than ``max_jump_s`` away from the previous one, later or earlier, starts a new *segment*:
@@ -20,9 +37,11 @@ with a reason ("not enough history"), so a prediction is never made on a window 
 from __future__ import annotations
 
 from collections import Counter, deque
+from typing import Any
 
 import numpy as np
 
+from humanpred.data.resample import CUTOFF_FRACTION, LOWPASS_ORDER, filter_description, spline_at
 from humanpred.errors import InputError
 
 #: Longest interval between two samples that is bridged by interpolation, in frames of the model's grid
@@ -31,6 +50,18 @@ DEFAULT_MAX_GAP_FRAMES = 4
 #: A time step longer than this (s, either direction) starts a new segment (the stream restarted or its
 #: clock jumped): longer than any gap worth bridging, short enough that a segment's grid is filled quickly.
 DEFAULT_MAX_JUMP_S = 0.5
+#: Model frames of samples after a grid point before it is low-passed (an input faster than the model): the
+#: lag this adds, against the difference from the offline resampler (benchmarks/stream_resample.py).
+DEFAULT_LAG_PERIODS = 2
+#: Model frames of samples before a grid point that the low-pass sees (the filter's memory; further back a
+#: sample changes the point by less than the lag's error, benchmarks/stream_resample.py).
+CONTEXT_PERIODS = 8
+#: An input rate within this relative difference of the model's counts as the model's rate for the choice of
+#: filter (no low-pass, no lag): a stream's clock jitter moves the median interval by a few per cent, and
+#: aliasing from a 5 % faster input is above the filter's cut-off (0.8 of the model's Nyquist frequency) anyway.
+STREAM_RATE_RTOL = 0.05
+#: Most samples kept for the resampling window (a very fast input keeps its newest ones).
+MAX_RECENT_SAMPLES = 4096
 
 
 class ResampledBuffer:
@@ -43,14 +74,17 @@ class ResampledBuffer:
         max_gap_s: longest sample interval bridged by interpolation, seconds (default 4 frames).
         snap: fraction of a period within which a sample counts as on the grid (default 1e-6).
         max_jump_s: a time step longer than this (s, either direction) starts a new segment.
+        lag_s: with an input faster than ``fps``, the time (s) after a grid point that the samples must
+            reach before it is low-passed and filled (default :data:`DEFAULT_LAG_PERIODS` model frames).
 
     Attributes:
         rejected: reason -> samples not used; segments: segments started after the first; n_missing: grid
-            points left missing by a gap.
+            points left missing by a gap; input_fps: the input's rate (Hz) estimated from the recent samples
+            (None before two).
     """
 
     def __init__(self, fps: float, dim: int, capacity: int = 256, max_gap_s: float | None = None,
-                 snap: float = 1e-6, max_jump_s: float = DEFAULT_MAX_JUMP_S) -> None:
+                 snap: float = 1e-6, max_jump_s: float = DEFAULT_MAX_JUMP_S, lag_s: float | None = None) -> None:
         if not (np.isfinite(fps) and fps > 0):
             raise InputError(f"fps must be a positive number of Hz, got {fps!r}")
         if capacity < 2:
@@ -64,6 +98,11 @@ class ResampledBuffer:
         if not self.max_gap_s < max_jump_s:
             raise InputError(f"max_jump_s must be > max_gap_s ({self.max_gap_s} s), got {max_jump_s}")
         self.max_jump_s = float(max_jump_s)
+        self.lag_s = DEFAULT_LAG_PERIODS * self.period if lag_s is None else float(lag_s)
+        if not (np.isfinite(self.lag_s) and 0 <= self.lag_s < self.max_jump_s):
+            raise InputError(f"lag_s must be >= 0 and < max_jump_s ({self.max_jump_s} s), got {lag_s}")
+        self.context_s = CONTEXT_PERIODS * self.period
+        self._sos: dict[float, np.ndarray] = {}  # input rate -> the low-pass's design
         self.reset()
 
     def reset(self) -> None:
@@ -80,11 +119,24 @@ class ResampledBuffer:
         self.states: deque[np.ndarray | None] = deque(maxlen=self.capacity)  # None = missing
         self.last: tuple[float, np.ndarray] | None = None  # the newest usable sample
         self.last_time: float | None = None  # the newest sample's time, usable or not
+        self._recent: deque[tuple[float, np.ndarray]] = deque(maxlen=MAX_RECENT_SAMPLES)  # since the last gap
+        self.input_fps: float | None = None
 
     @property
     def n_grid(self) -> int:
         """Grid points filled so far (present or missing)."""
         return self.next_k
+
+    @property
+    def lowpass(self) -> bool:
+        """True when the input is faster than the model's rate (:data:`STREAM_RATE_RTOL`): low-pass, with lag."""
+        return self.input_fps is not None and self.input_fps > self.fps * (1.0 + STREAM_RATE_RTOL)
+
+    def filter(self) -> dict[str, Any]:
+        """The filter in use, as :func:`~humanpred.data.resample.filter_description` says it, with the lag (s)."""
+        near = self.input_fps is None or abs(self.input_fps - self.fps) <= STREAM_RATE_RTOL * self.fps
+        fps_in = self.fps if near else float(self.input_fps)  # type: ignore[arg-type]
+        return {**filter_description(fps_in, self.fps), "lag_s": self.lag_s if self.lowpass else 0.0}
 
     def grid_time(self, k: int) -> float:
         assert self.t0 is not None
@@ -115,28 +167,116 @@ class ResampledBuffer:
             self.last_time = t
         if self.t0 is None:
             self.t0, self.last = t, (t, x.copy())
+            self._recent.append((t, x.copy()))
             self.states.append(x.copy())
             self.next_k = 1
             return 1
         assert self.last is not None
-        t_prev, x_prev = self.last
         eps = self.snap * self.period
         added = 0
-        while self.grid_time(self.next_k) <= t + eps:
-            tg = self.grid_time(self.next_k)
-            if abs(tg - t) <= eps:
-                value: np.ndarray | None = x.copy()
-            elif t - t_prev <= self.max_gap_s + eps and tg > t_prev - eps:
-                a = (tg - t_prev) / (t - t_prev)
-                value = x_prev + a * (x - x_prev)
-            else:
-                value = None
+        t_prev = self.last[0]
+        if t - t_prev > self.max_gap_s + eps:  # a gap: what the samples before it cover, then missing points
+            added += self._fill(t_prev)
+            while self.grid_time(self.next_k) < t - eps:
+                self._append(None)
                 self.n_missing += 1
-            self.states.append(value)
-            self.next_k += 1
-            added += 1
+                added += 1
+            self._recent.clear()
+        self._recent.append((t, x.copy()))
         self.last = (t, x.copy())
+        self._estimate_rate()
+        added += self._fill(t - self.lag_s if self.lowpass else t)
         return added
+
+    def _append(self, value: np.ndarray | None) -> None:
+        self.states.append(value)
+        self.next_k += 1
+
+    def _estimate_rate(self) -> None:
+        """The input rate from the median interval of the recent samples (one model frame's worth at least)."""
+        n = len(self._recent)
+        if n < 2:
+            return
+        times = [s[0] for s in self._recent]
+        self.input_fps = 1.0 / float(np.median(np.diff(times[-64:])))
+
+    def _fill(self, upto: float) -> int:
+        """Fill the grid points at times <= ``upto`` from the recent samples (the filter of the module
+        docstring); drop the samples no later point needs."""
+        eps = self.snap * self.period
+        n = 0
+        while self.grid_time(self.next_k + n) <= upto + eps:
+            n += 1
+        if n == 0 or not self._recent:
+            return 0
+        newest_t, newest = self._recent[-1]
+        if n == 1 and not self.lowpass and abs(newest_t - self.grid_time(self.next_k)) <= eps:
+            self._append(newest.copy())  # the sample is on the grid (a stream at the model's rate)
+            self._prune(newest_t - self.context_s)
+            return 1
+        tg = self.t0 + (self.next_k + np.arange(n)) * self.period  # type: ignore[operator]
+        recent = list(self._recent)
+        times = np.fromiter((s[0] for s in recent), dtype=np.float64, count=len(recent))
+        xs = np.stack([s[1] for s in recent])
+        values = None
+        if not self.lowpass:  # the model's rate or slower: samples on the grid as they are, a spline between
+            idx = np.clip(np.searchsorted(times, tg - eps), 0, len(times) - 1)
+            on_grid = np.abs(times[idx] - tg) <= eps
+            if on_grid.all():
+                values = xs[idx]
+        if values is None:
+            lo = int(np.searchsorted(times, tg[0] - self.context_s, side="right")) - 1
+            hi = int(np.searchsorted(times, tg[-1] + self.lag_s + eps, side="right")) + 1
+            lo, hi = max(lo, 0), min(hi, len(times))
+            values = self._resample(times[lo:hi], xs[lo:hi], tg)
+            if not self.lowpass:
+                idx = np.clip(np.searchsorted(times, tg - eps), 0, len(times) - 1)
+                on_grid = np.abs(times[idx] - tg) <= eps
+                values[on_grid] = xs[idx[on_grid]]
+        for v in values:
+            self._append(np.array(v, dtype=np.float64))
+        self._prune(float(tg[-1]) + self.period - self.context_s)  # the next point's context
+        return n
+
+    def _prune(self, keep_from: float) -> None:
+        """Drop the samples before ``keep_from`` (s) but the newest one before it."""
+        while len(self._recent) > 2 and self._recent[1][0] < keep_from:
+            self._recent.popleft()
+
+    def _resample(self, times: np.ndarray, xs: np.ndarray, tg: np.ndarray) -> np.ndarray:
+        """The samples ``xs`` (n, d) at ``times`` (n,) s at the grid times ``tg`` (m,) s: splined onto a regular
+        grid at their median rate (they are that grid when they are regular), low-passed when that is above the
+        model's rate, splined to ``tg`` (as :func:`humanpred.data.resample.resample_at`; a grid time past the
+        regular grid's end takes its end). Irregular samples are splined onto a grid at their median rate
+        rounded up to a 1 % step, so that the filter's design is computed once per step."""
+        if len(times) < 3:
+            return spline_at(xs, times, np.clip(tg, times[0], times[-1]))
+        steps = np.diff(times)
+        fps_in = 1.0 / float(np.median(steps))
+        if fps_in <= self.fps * (1.0 + STREAM_RATE_RTOL):
+            return spline_at(xs, times, np.clip(tg, times[0], times[-1]))
+        if float(steps.max() - steps.min()) <= 1e-6 / fps_in:  # regular samples: they are the grid
+            grid, regular = times, xs
+        else:
+            fps_in = self.fps * 1.01 ** np.ceil(np.log(fps_in / self.fps) / np.log(1.01))
+            grid = times[0] + np.arange(int(np.floor((times[-1] - times[0]) * fps_in + 1e-9)) + 1) / fps_in
+            regular = spline_at(xs, times, grid)
+        regular = self._lowpass(regular, fps_in)
+        return spline_at(regular, grid, np.clip(tg, grid[0], grid[-1]))
+
+    def _lowpass(self, x: np.ndarray, fps_in: float) -> np.ndarray:
+        """:func:`humanpred.data.resample.lowpass` at the model's cut-off, its design kept per input rate."""
+        from scipy.signal import butter, sosfiltfilt
+
+        if len(x) < 2:
+            return x
+        sos = self._sos.get(fps_in)
+        if sos is None:
+            if len(self._sos) >= 64:
+                self._sos.clear()
+            sos = self._sos[fps_in] = butter(LOWPASS_ORDER, CUTOFF_FRACTION * self.fps / 2, fs=fps_in, output="sos")
+        pad = 3 * (2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum()))
+        return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=min(int(pad), len(x) - 1))
 
     def window(self, length: int) -> tuple[np.ndarray | None, str]:
         """The newest ``length`` grid states (length, d), or (None, why not)."""

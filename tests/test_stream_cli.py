@@ -215,20 +215,21 @@ def test_live_page_shows_goal_spheres_sized_by_probability(wrist_model, tmp_path
 def test_lsl_frames_in_and_predictions_out_on_the_loopback(wrist_model, tmp_path):
     pylsl = pytest.importorskip("pylsl")
     from humanpred.online.lsl import channel_layout
+    from humanpred.online.names import StreamNames
 
     model, data = wrist_model
     name = f"humanpred-test-{time.monotonic_ns()}"
     info = pylsl.StreamInfo(name, "Mocap", 6, data.fps, pylsl.cf_double64, name)
     chans = info.desc().append_child("channels")
-    labels = ["wrist_x", "wrist_y", "wrist_z", "nose_x", "nose_y", "nose_z"]
+    labels = ["RHand_x", "RHand_y", "RHand_z", "nose_x", "nose_y", "nose_z"]  # the mocap app's names
     for lab in labels:
         chans.append_child("channel").append_child_value("label", lab)
-    assert set(channel_layout(labels)) == {"wrist"}
+    assert set(channel_layout(labels, StreamNames("wrist=RHand"))) == {"wrist"}
     outlet = pylsl.StreamOutlet(info)
     js = tmp_path / "lsl.json"
     rc: list[int] = []
-    cmd = ["stream", "--model", str(model), "--lsl", name, "--publish-lsl", name + "-out", "--frame", "identity",
-           "--quiet", "--once", "--idle-timeout", "3", "--json", str(js), "--sync-goals"]
+    cmd = ["stream", "--model", str(model), "--lsl", name, "--landmarks", "wrist=RHand", "--publish-lsl",
+           name + "-out", "--frame", "identity", "--quiet", "--once", "--idle-timeout", "3", "--json", str(js), "--sync-goals"]
     server = threading.Thread(target=lambda: rc.append(cli_main(cmd)))
     server.start()
     found = pylsl.resolve_byprop("name", name + "-out", timeout=30)
@@ -239,6 +240,7 @@ def test_lsl_frames_in_and_predictions_out_on_the_loopback(wrist_model, tmp_path
     assert desc.child("humanpred").child_value("horizon") == "30"
     assert desc.child("channels").child("channel").child_value("label") == "wrist_x_1"
     traj = data.trajectories[50]
+    assert outlet.wait_for_consumers(30)  # the server's inlet is connected: it gets every sample from here
     for f, _ in state_frames("wrist", traj, data.fps):
         outlet.push_sample([*f["wrist"], 0.0, 0.0, 0.0])
         time.sleep(1 / data.fps)

@@ -3,6 +3,8 @@ than the model's rate giving predictions on the model's grid (a 30 Hz and a 120 
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -107,3 +109,80 @@ def test_a_100hz_stream_against_a_120hz_model_predicts_on_the_models_grid(model_
         k = p.window_t * 120.0
         assert k == pytest.approx(round(k), abs=1e-6) and p.states.shape == (12, 3)
         assert 0 <= p.t - p.window_t < 1 / 120.0 + 1e-9  # the newest grid point at or before the frame: no lag
+
+
+# ---- humanpred stream --horizon SECONDS, --rate, --landmarks ----------------------------------------------
+def _replay(model, tmp_path, *extra: str) -> tuple[dict, list[dict]]:
+    from humanpred.cli import main as cli_main
+    from humanpred.online.protocol import decode
+
+    js, out = tmp_path / "s.json", tmp_path / "s.jsonl"
+    assert cli_main(["stream", "--model", str(model), "--data", "synthetic-reaches", "--trajectory", "30",
+                     "--json", str(js), "--out", str(out), "--quiet", *extra]) == 0
+    return json.loads(js.read_text()), [decode(x) for x in out.read_bytes().splitlines()]
+
+
+def test_horizon_in_seconds_is_frames_at_the_models_rate(model_30hz, model_120hz, tmp_path):
+    summary, preds = _replay(model_30hz, tmp_path, "--horizon", "1s")  # 120 Hz frames, a 30 Hz model
+    ok = [p for p in preds if p["ok"]]
+    assert summary["horizon"] == 30 and summary["horizon_s"] == pytest.approx(1.0) and summary["fps"] == 30.0
+    assert ok and all(len(p["states"]) == 30 and p["fps"] == 30.0 for p in ok)
+    assert summary["input_fps"] == pytest.approx(120.0) and summary["resample"]["lag_s"] == pytest.approx(2 / 30)
+    summary, preds = _replay(model_120hz, tmp_path, "--horizon", "0.25s")
+    assert summary["horizon"] == 30 and all(len(p["states"]) == 30 for p in preds if p["ok"])
+    summary, preds = _replay(model_120hz, tmp_path, "--horizon", "12")
+    assert summary["horizon"] == 12 and summary["horizon_s"] == pytest.approx(0.1)
+
+
+def test_rate_replays_the_clip_as_a_device_at_that_rate(model_120hz, tmp_path, capsys):
+    from humanpred.cli import main as cli_main
+
+    summary, preds = _replay(model_120hz, tmp_path, "--rate", "100", "--every", "5")
+    assert summary["input_fps"] == pytest.approx(100.0) and summary["resample"]["method"] == "cubic spline"
+    ok = [p for p in preds if p["ok"]]
+    assert ok and all(float(p["window_t"] * 120).is_integer() or abs(p["window_t"] * 120 - round(
+        p["window_t"] * 120)) < 1e-6 for p in ok)
+    assert [p["t"] for p in preds][:2] == pytest.approx([4 / 100, 9 / 100])  # frames at 1/100 s
+    # --rate with a live source is refused, before the model loads
+    assert cli_main(["stream", "--model", "no-such-model.npz", "--listen", "127.0.0.1:0", "--rate", "30"]) == 2
+    assert "--rate 30 resamples a replayed --data clip" in capsys.readouterr().err
+
+
+def test_landmarks_name_the_frames_of_a_live_stream_and_the_rest_are_ignored_once(model_120hz):
+    from humanpred.online.names import StreamNames
+    from humanpred.online.server import Inbound
+    from humanpred.online.session import StreamSessions
+
+    data = open_dataset("synthetic-reaches", "wrist")
+    online = OnlinePredictor(model_120hz, every=4, threaded=False, reach_frame=(np.zeros(3), np.eye(3)))
+    warnings: list[str] = []
+    sessions = StreamSessions(online, [], warn=warnings.append, names=StreamNames("wrist=Subject:RHand"))
+    batch = [Inbound({"v": 1, "type": "frame", "t": t, "landmarks": {"rhand": f["wrist"], "nose": [0.0, 0.0, 0.0]}},
+                     0.0, i, 1) for i, (f, t) in enumerate(state_frames("wrist", data.trajectories[30], data.fps))]
+    for m in batch:  # one frame a turn, as a client at the stream's rate
+        sessions.act([m])
+    assert sessions.counts["ok"] > 10 and not online.frames.dropouts  # rhand (case, namespace aside) is the wrist
+    assert len(warnings) == 1 and "nose" in warnings[0] and "--landmarks" in warnings[0]
+    # a canonical name the map gives to another joint is not that landmark
+    online.reset()
+    sessions = StreamSessions(online, [], warn=warnings.append, names=StreamNames({"wrist": "RHand"}))
+    for m in batch[:20]:
+        sessions.act([Inbound({**m.message, "landmarks": {"wrist": m.message["landmarks"]["rhand"]}}, 0.0, 0, 1)])
+    assert online.frames.dropouts["a needed landmark missing"] == 20 and "maps wrist to RHand" in warnings[-1]
+
+
+def test_landmarks_name_lsl_channels_and_the_option_is_checked(capsys):
+    from humanpred.cli import main as cli_main
+    from humanpred.errors import InputError
+    from humanpred.online.lsl import channel_layout
+    from humanpred.online.names import StreamNames
+
+    labels = ["RWRA_x", "RWRA_y", "RWRA_z", "wrist_x", "wrist_y", "wrist_z", "elbow_x", "elbow_y", "elbow_z", "LFHD_x"]
+    layout = channel_layout(labels, StreamNames("wrist=RWRA"))
+    assert {k: v.tolist() for k, v in layout.items()} == {"wrist": [0, 1, 2], "elbow": [6, 7, 8]}
+    assert channel_layout(labels)["wrist"].tolist() == [3, 4, 5]  # without the map: the canonical labels
+    with pytest.raises(InputError, match="--landmarks landmark=NAME"):
+        channel_layout(["RWRA_x", "RWRA_y", "RWRA_z"])
+    with pytest.raises(SystemExit) as exc:  # a usage error, before anything loads
+        cli_main(["stream", "--model", "m.npz", "--lsl", "mocap", "--landmarks", "hand=RWRA"])
+    assert exc.value.code == 2 and "unknown landmark 'hand'" in capsys.readouterr().err

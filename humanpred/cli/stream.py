@@ -18,6 +18,10 @@ from typing import Any
 
 import numpy as np
 
+from humanpred._validation import check_positive
+from humanpred.cli.common import steps_or_seconds
+from humanpred.data.loaders.landmark_map import CLI_OPTION
+from humanpred.data.loaders.naming_options import LANDMARKS_HELP, landmarks_option
 from humanpred.dynamics.presets import HORIZON
 from humanpred.errors import InputError, UnknownNameError
 from humanpred.online.buffer import DEFAULT_MAX_JUMP_S
@@ -30,6 +34,7 @@ EXAMPLE = """examples:
       --json stream.json --out stream.jsonl
   humanpred stream --model ja.npz --data $HUMANPRED_DATA/hdm05_reach/... --goals goals.csv --realtime
   humanpred stream --model wrist.npz --listen 127.0.0.1:5555 --publish 127.0.0.1:5556 --goals goals.csv
+  humanpred stream --model wrist30.npz --lsl Vicon --landmarks wrist=RWRA,elbow=RELB --horizon 1s
 """
 
 
@@ -54,7 +59,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "frames: fixed at the first frame from the pelvis and hips (default), or identity (the frames "
                    "are already in the model's reach frame)")
     p.add_argument("--every", type=int, default=4, help="a prediction every N frames (default 4)")
-    p.add_argument("--horizon", type=int, default=HORIZON, help=f"D, predicted steps (default {HORIZON})")
+    p.add_argument("--horizon", type=steps_or_seconds("--horizon"), default=str(HORIZON), help=f"D, predicted "
+                   f"steps of the model's grid (default {HORIZON}), or seconds (1s: D = the model's rate)")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ", help="with --data: replay the clip resampled to "
+                   "HZ (a device at that rate; anti-aliased as --rate of fit); any input rate is resampled to the "
+                   "model's on the way in (--listen and --lsl take the rate the frames come at)")
+    p.add_argument(CLI_OPTION, type=landmarks_option, default=None, metavar="FILE|landmark=NAME,...",
+                   help=LANDMARKS_HELP + "; with --listen the names of the frames' landmarks, with --lsl the stems of "
+                   "the channel labels (NAME_x, NAME_y, NAME_z); names outside the map and the canonical ones are "
+                   "ignored with one warning a session")
     p.add_argument("--tau", type=float, default=None, help="temperature of the cost likelihood (default: the "
                    "library's)")
     p.add_argument("--goal-likelihood", default="auto", choices=["auto", "endpoint", "cost", "endpoint+cost"],
@@ -131,7 +144,7 @@ def _pick(names: list[str], which: str | None) -> int:
 def _source(args: argparse.Namespace, rep: str) -> dict[str, Any]:
     """The frames of --data and what comes with them (reach frame, true goal)."""
     from humanpred.data.sources import BUILTIN, open_dataset
-    from humanpred.online.replay import clip_frames, state_frames
+    from humanpred.online.replay import clip_frames, resampled_frames, state_frames
 
     spec = str(args.data)
     if spec in BUILTIN or spec.endswith(".npz"):
@@ -139,15 +152,16 @@ def _source(args: argparse.Namespace, rep: str) -> dict[str, Any]:
         if data.representation != rep:
             raise InputError(f"{spec} holds {data.representation} data; the model was fitted on {rep}")
         k = _pick(data.names, args.trajectory)
-        return {"frames": list(state_frames(rep, data.trajectories[k], data.fps)), "reach_frame": (np.zeros(3),
-                np.eye(3)), "goal": None if data.goals is None else data.goals[k], "name": data.names[k],
-                "fps": data.fps}
+        frames = list(state_frames(rep, data.trajectories[k], data.fps))
+        return {"frames": resampled_frames(frames, data.fps, args.rate), "reach_frame": (np.zeros(3), np.eye(3)),
+                "goal": None if data.goals is None else data.goals[k], "name": data.names[k],
+                "fps": args.rate or data.fps}
     from humanpred.data.mocap import load_clips
 
-    clips = load_clips(spec, fps=args.fps)
+    clips = load_clips(spec, fps=args.fps, landmarks=args.landmarks)
     k = _pick([c.name for c in clips], args.trajectory)
-    return {"frames": list(clip_frames(clips[k])), "reach_frame": None, "goal": None, "name": clips[k].name,
-            "fps": clips[k].fps}
+    return {"frames": resampled_frames(list(clip_frames(clips[k])), clips[k].fps, args.rate), "reach_frame": None,
+            "goal": None, "name": clips[k].name, "fps": args.rate or clips[k].fps}
 
 
 def _goals(args: argparse.Namespace, src: dict[str, Any]) -> np.ndarray | None:
@@ -266,8 +280,9 @@ def _serve(sessions: Any, server: Any) -> None:
 def _serve_lsl(args: argparse.Namespace, sessions: Any, server: Any, stack: ExitStack) -> None:
     """Frames from the LSL stream until Ctrl-C / SIGTERM (with --once: until it is silent --idle-timeout s)."""
     from humanpred.online.lsl import LSLFrames
+    from humanpred.online.names import StreamNames
 
-    frames = LSLFrames(args.lsl, timeout_s=args.idle_timeout)
+    frames = LSLFrames(args.lsl, timeout_s=args.idle_timeout, names=StreamNames(args.landmarks))
     stack.callback(frames.close)
     print(f"reading frames from the LSL stream {args.lsl!r}: {', '.join(frames.layout)}", flush=True)
     stopped: list[bool] = []
@@ -301,11 +316,13 @@ def _report(sessions: Any, online: Any, name: str, wall: float) -> dict[str, Any
 def run(args: argparse.Namespace) -> int:
     from humanpred.dynamics.gp import GPDynamics
     from humanpred.evaluation.report import save_json
+    from humanpred.online.names import StreamNames
     from humanpred.online.session import SessionPool, StreamSessions
 
     _check_options(args)
     dyn = GPDynamics.load(args.model)
     rep = dyn.extra_.get("representation", "state")
+    args.horizon = _horizon(args.horizon, float(dyn.extra_.get("fps") or 0) or None)
     src: dict[str, Any] = {"reach_frame": (np.zeros(3), np.eye(3)) if args.frame == "identity" else None,
                            "name": f"live {args.listen or 'LSL ' + str(args.lsl)}"}
     if args.data is not None:
@@ -321,7 +338,9 @@ def run(args: argparse.Namespace) -> int:
             stack.callback(o.stop)
             o.start_worker()  # before sockets, LSL's threads or a viewer: a forked worker must not inherit them
         sinks = _sinks(args, stack, rep, online, goals)
-        sessions = SessionPool([StreamSessions(o, sinks, keep_backlog=args.keep_backlog) for o in onlines])
+        names = StreamNames(args.landmarks if args.listen else None)  # files: the loader; LSL: its channel layout
+        sessions = SessionPool([StreamSessions(o, sinks, keep_backlog=args.keep_backlog, names=names)
+                                for o in onlines])
         server = _server(args, sinks, stack)
         if args.listen:
             _serve(sessions, server)
@@ -333,7 +352,9 @@ def run(args: argparse.Namespace) -> int:
     summary = _report(sessions, online, src["name"], time.perf_counter() - t_wall0)
     summary.update({"goals": [] if online.goals is None else np.asarray(online.goals).tolist(),
                     "model": str(args.model), "source": src["name"], "representation": rep, "fps": online.fps,
-                    "every": args.every, "horizon": args.horizon, "wall_s": time.perf_counter() - t_wall0,
+                    "every": args.every, "horizon": args.horizon, "horizon_s": args.horizon / online.fps,
+                    "input_fps": online.buffer.input_fps, "resample": online.buffer.filter(),
+                    "wall_s": time.perf_counter() - t_wall0,
                     "goal_likelihood": online.goal_likelihood})
     if args.out:
         print(f"wrote {args.out}")
@@ -352,3 +373,15 @@ def _check_options(args: argparse.Namespace) -> None:
             parse_address(address)
     if args.sources < 1:
         raise InputError(f"--sources must be >= 1, got {args.sources}")
+    if args.rate is not None and args.data is None:
+        raise InputError(f"--rate {args.rate:g} resamples a replayed --data clip; --listen and --lsl take frames at "
+                         "the rate they come (resampled to the model's on the way in): drop --rate")
+    if args.rate is not None:
+        check_positive("--rate", args.rate, "Hz")
+
+
+def _horizon(value: Any, fps: float | None) -> int:
+    """``--horizon`` in steps of the model's grid (seconds at the model's rate ``fps``), checked."""
+    from humanpred.cli._safety import check_horizon
+
+    return check_horizon(value.frames(fps) if hasattr(value, "frames") else int(value), ["gp_multistep"])

@@ -5,8 +5,10 @@ extra ``pip install "humanpred[lsl]"`` (pylsl, which bundles liblsl).
 
 **Input** (:class:`LSLFrames`): a stream named NAME of landmark positions, 3 channels per landmark, in metres
 (world, z up). The channel labels (``<desc><channels><channel><label>``) name them ``<landmark>_x``,
-``<landmark>_y``, ``<landmark>_z`` with the canonical landmark names (``wrist_x``, ...); labels of other
-names are ignored, as in the socket protocol. NaN is a dropout. Each sample's time is its LSL timestamp plus
+``<landmark>_y``, ``<landmark>_z`` with the canonical landmark names (``wrist_x``, ...), or with the names
+``--landmarks`` maps to landmarks (``--landmarks wrist=RHand`` reads ``RHand_x``, ``RHand_y``, ``RHand_z``:
+:mod:`humanpred.online.names`); labels of other names are ignored, as in the socket protocol. NaN is a
+dropout. Each sample's time is its LSL timestamp plus
 the inlet's clock offset (``time_correction()``), so the frames are on this machine's LSL clock.
 
 **Output** (:class:`LSLPredictions`): a stream named NAME of type ``Prediction``, one sample per prediction,
@@ -24,7 +26,9 @@ from typing import Any
 import numpy as np
 
 from humanpred.data.clip import CANONICAL_LANDMARKS
+from humanpred.data.loaders.landmark_map import CLI_OPTION
 from humanpred.errors import InputError, MissingDependencyError
+from humanpred.online.names import StreamNames
 from humanpred.online.server import Batch, Inbound
 
 LSL_INSTALL = 'pip install "humanpred[lsl]"  (or pip install pylsl)'
@@ -39,15 +43,28 @@ def _pylsl() -> Any:
     return pylsl
 
 
-def channel_layout(labels: list[str]) -> dict[str, np.ndarray]:
-    """Landmark -> the (3,) channel indices of its x, y, z from ``<landmark>_<axis>`` labels; channels of
-    other names are left out. InputError when no canonical landmark has all three."""
-    index = {str(lab).lower(): i for i, lab in enumerate(labels)}
-    layout = {k: np.array([index[f"{k}_{a}"] for a in _AXES]) for k in CANONICAL_LANDMARKS
-              if all(f"{k}_{a}" in index for a in _AXES)}
+def channel_layout(labels: list[str], names: StreamNames | None = None) -> dict[str, np.ndarray]:
+    """Landmark -> the (3,) channel indices of its x, y, z from ``<name>_<axis>`` labels, the name a canonical
+    landmark or one that ``names`` (``--landmarks``) maps to a landmark (the mapped name wins); channels of other
+    names are left out. InputError when no landmark has all three."""
+    names = names or StreamNames()
+    found: dict[bool, dict[str, dict[str, int]]] = {True: {}, False: {}}  # mapped? -> landmark -> axis -> channel
+    for i, lab in enumerate(labels):
+        stem, _, axis = str(lab).rpartition("_")
+        if axis.lower() not in _AXES or not stem:
+            continue
+        lm = names.mapped(stem)
+        by_map = lm is not None
+        lm = lm or names.landmark(stem.lower())
+        if lm is not None:
+            found[by_map].setdefault(lm, {}).setdefault(axis.lower(), i)
+    layout = {k: np.array([a[x] for x in _AXES]) for by_map in (False, True) for k, a in found[by_map].items()
+              if all(x in a for x in _AXES)}  # a mapped landmark's channels replace its canonical ones
     if not layout:
+        hint = f" (with {CLI_OPTION} {','.join(f'{k}={v}' for k, v in names.map.items())})" if names else ""
         raise InputError(f"no LSL channel labels of the form <landmark>_x/_y/_z for the landmarks "
-                         f"{', '.join(CANONICAL_LANDMARKS)}; got {', '.join(map(str, labels[:12]))}")
+                         f"{', '.join(CANONICAL_LANDMARKS)}{hint}; got {', '.join(map(str, labels[:12]))}; name "
+                         f"the landmarks with {CLI_OPTION} landmark=NAME,... (NAME_x, NAME_y, NAME_z)")
     return layout
 
 
@@ -66,15 +83,16 @@ class LSLFrames:
     Args:
         name: the stream's name.
         timeout_s: how long to look for it.
+        names: the landmark names of the channel labels (``--landmarks``), None: the canonical names.
     """
 
-    def __init__(self, name: str, timeout_s: float = 10.0) -> None:
+    def __init__(self, name: str, timeout_s: float = 10.0, names: StreamNames | None = None) -> None:
         pylsl = _pylsl()
         found = pylsl.resolve_byprop("name", name, minimum=1, timeout=timeout_s)
         if not found:
             raise InputError(f"no LSL stream named {name!r} found in {timeout_s:g} s; is the mocap app streaming?")
         self.inlet = pylsl.StreamInlet(found[0], max_buflen=10)
-        self.layout = channel_layout(_labels(self.inlet.info()))
+        self.layout = channel_layout(_labels(self.inlet.info()), names)
         self.name = name
         self.offset = self.inlet.time_correction(timeout=timeout_s)
         self.last_sample = time.perf_counter()

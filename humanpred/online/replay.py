@@ -5,6 +5,8 @@
 - :func:`state_frames`: a trajectory of a Dataset (already in its reach frame) as landmark frames: the
   positions of a wrist or arm state, or, for joint angles, the joint centres by FK (so that the stream's IK
   is exercised); pass the identity reach frame to OnlinePredictor with these.
+- :func:`resampled_frames`: such frames as a device at another rate would send them (the offline resampler,
+  :func:`humanpred.data.resample.resample`), for ``humanpred stream --data ... --rate HZ``.
 """
 
 from __future__ import annotations
@@ -48,3 +50,27 @@ def state_frames(representation: str, states: np.ndarray, fps: float, model=None
         raise InputError(f"no landmark frames for {representation!r} states")
     for i in range(len(s)):
         yield {k: v[i] for k, v in pts.items()}, i / fps
+
+
+def resampled_frames(frames: list[tuple[dict[str, np.ndarray], float]], fps: float, rate: float | None
+                     ) -> list[tuple[dict[str, np.ndarray], float]]:
+    """``frames`` (at ``fps`` Hz, from ``t`` of the first) resampled to ``rate`` Hz (anti-aliased,
+    :func:`~humanpred.data.resample.resample`); ``frames`` themselves when ``rate`` is None or the same rate.
+
+    Raises:
+        InputError: a landmark has NaN (a dropout): the resampler needs finite motion.
+    """
+    from humanpred.data.rates import same_rate
+    from humanpred.data.resample import resample
+
+    if rate is None or not frames or same_rate(fps, rate):
+        return frames
+    names = list(frames[0][0])
+    stacked = {k: np.stack([np.asarray(f[k], dtype=np.float64) for f, _ in frames]) for k in names}
+    bad = [k for k, v in stacked.items() if not np.all(np.isfinite(v))]
+    if bad:
+        raise InputError(f"--rate {rate:g}: landmark(s) {', '.join(bad)} of the clip have dropouts (NaN); resampling "
+                         "needs finite motion: replay it at its own rate (drop --rate)")
+    out = {k: resample(v, fps, rate) for k, v in stacked.items()}
+    t0 = float(frames[0][1])
+    return [({k: out[k][j] for k in names}, t0 + j / float(rate)) for j in range(len(out[names[0]]))]

@@ -18,7 +18,9 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
+from humanpred.data.clip import CANONICAL_LANDMARKS
 from humanpred.errors import HumanPredError
+from humanpred.online.names import StreamNames
 from humanpred.online.prediction import Prediction
 from humanpred.online.predictor import OnlinePredictor
 from humanpred.online.protocol import prediction_message
@@ -45,6 +47,8 @@ class StreamSessions:
         keep_backlog: push every frame in order (deterministic; predictions fall behind when frames come faster
             than they are processed). By default a turn's frames older than the model's window of history
             before its newest frame are dropped and counted.
+        names: the landmark names of the frames (:class:`~humanpred.online.names.StreamNames`, ``--landmarks``);
+            None: the canonical names.
 
     Attributes:
         counts: "frames", "skipped", "predictions", "ok", "sessions", "segments", "resets", "refused" (frames
@@ -53,8 +57,9 @@ class StreamSessions:
     """
 
     def __init__(self, online: OnlinePredictor, sinks: list[Sink], warn: Callable[[str], None] = _stderr,
-                 keep_backlog: bool = False) -> None:
+                 keep_backlog: bool = False, names: StreamNames | None = None) -> None:
         self.online, self.sinks, self.warn = online, sinks, warn  # the caller's list: sinks added later count
+        self.names = names or StreamNames()
         self.keep_s = None if keep_backlog else (online.T + 0.5) / online.fps
         self.counts: Counter[str] = Counter()
         self.dropouts: Counter[str] = Counter()  # implausible frames, over all sessions
@@ -105,8 +110,10 @@ class StreamSessions:
                 self._fold()
                 self.online.reset()
             else:  # frames queued up: one prediction, at the newest
-                self.frame(msg.get("landmarks", msg.get("q")), msg["t"], inbound.arrival, skipped,
-                           n == len(todo) - 1 if queued else None)
+                frame = msg["landmarks"] if "landmarks" in msg else msg.get("q")
+                if self.names and isinstance(frame, dict):
+                    frame = self.names.rename(frame)
+                self.frame(frame, msg["t"], inbound.arrival, skipped, n == len(todo) - 1 if queued else None)
 
     def frame(self, frame: Any, t: float, arrival: float | None = None, skipped: int = 0,
               predict: bool | None = None) -> Prediction | None:
@@ -156,7 +163,8 @@ class StreamSessions:
         if unknown:
             self._warned |= unknown
             self.warn(f"session {self.session}: landmark(s) {', '.join(sorted(unknown))[:200]} are not canonical "
-                      "names and are ignored")
+                      "names (" + ", ".join(CANONICAL_LANDMARKS) + ") and are ignored; name them with --landmarks "
+                      "landmark=NAME,...")
 
     def _warn_once(self, text: str) -> None:
         if text not in self._warned:

@@ -229,7 +229,8 @@ def test_lsl_frames_in_and_predictions_out_on_the_loopback(wrist_model, tmp_path
     js = tmp_path / "lsl.json"
     rc: list[int] = []
     cmd = ["stream", "--model", str(model), "--lsl", name, "--landmarks", "wrist=RHand", "--publish-lsl",
-           name + "-out", "--frame", "identity", "--quiet", "--once", "--idle-timeout", "3", "--json", str(js), "--sync-goals"]
+           name + "-out", "--frame", "identity", "--quiet", "--once", "--idle-timeout", "3", "--json", str(js),
+           "--sync-goals"]
     server = threading.Thread(target=lambda: rc.append(cli_main(cmd)))
     server.start()
     found = pylsl.resolve_byprop("name", name + "-out", timeout=30)

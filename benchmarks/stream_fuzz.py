@@ -134,7 +134,7 @@ def main() -> None:
         server = RunningServer(["--model", str(model), "--frame", "identity", "--quiet", "--idle-timeout", "2"],
                                Path(tmp))
         t_start = time.monotonic()
-        n, hangs, probes, rss_100 = 0, 0, 0, None
+        n, hangs, probes, rss_100, hang_at = 0, 0, 0, None, []
         while n < args.sequences and time.monotonic() - t_start < args.max_seconds and server.alive():
             _sequence(rng, server.listen, rng.choice([0.0, 1e3, 1e9]))
             n += 1
@@ -142,7 +142,9 @@ def main() -> None:
                 rss_100 = server.rss_mb()
             if n % args.probe_every == 0:
                 probes += 1
-                hangs += not _probe(server, frames, args.hang_s)
+                if not _probe(server, frames, args.hang_s):
+                    hangs += 1
+                    hang_at.append(n)
                 print(f"{n} sequences, {hangs} hangs, RSS {server.rss_mb():.1f} MB", flush=True)
         probes += 1
         hangs += not _probe(server, frames, args.hang_s)
@@ -151,7 +153,8 @@ def main() -> None:
     stderr = "".join(server.stderr)
     out = {"sequences": n, "seconds": time.monotonic() - t_start, "server_exited_early": not alive,
            "exit_code_after_sigterm": rc, "tracebacks": stderr.count("Traceback"), "hangs": hangs, "probes": probes,
-           "rss_mb_after_100": rss_100, "rss_mb_end": rss_end, "seed": args.seed}
+           "hangs_after_sequences": hang_at, "rss_mb_after_100": rss_100, "rss_mb_end": rss_end, "seed": args.seed,
+           "warning_lines": stderr.count("warning:")}
     out["rss_growth_mb"] = None if rss_100 is None else rss_end - rss_100
     ok = (n >= 10_000 and alive and out["tracebacks"] == 0 and hangs == 0 and rc == 0
           and out["rss_growth_mb"] is not None and out["rss_growth_mb"] <= 20)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 import queue
+import shlex
 import signal
 import socket
 import subprocess
@@ -48,12 +49,17 @@ def fitted_model(folder: Path, representation: str = "joint_angles", max_windows
     return path
 
 
+def command_line() -> str:
+    """The command line that runs this benchmark, as typed (``python benchmarks/x.py --flag value``)."""
+    return " ".join(["python", *map(shlex.quote, sys.argv)])
+
+
 def write_result(out: dict, path: str | Path) -> None:
-    """The benchmark's JSON result, written atomically."""
+    """The benchmark's JSON result (its command line first), written atomically."""
     from humanpred.data.dataset import atomic_write_text
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(Path(path), json.dumps(out, indent=1) + "\n")
+    atomic_write_text(Path(path), json.dumps({"command": command_line(), **out}, indent=1) + "\n")
     print(f"wrote {path}")
 
 

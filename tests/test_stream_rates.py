@@ -4,6 +4,7 @@ than the model's rate giving predictions on the model's grid (a 30 Hz and a 120 
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -140,8 +141,7 @@ def test_rate_replays_the_clip_as_a_device_at_that_rate(model_120hz, tmp_path, c
     summary, preds = _replay(model_120hz, tmp_path, "--rate", "100", "--every", "5")
     assert summary["input_fps"] == pytest.approx(100.0) and summary["resample"]["method"] == "cubic spline"
     ok = [p for p in preds if p["ok"]]
-    assert ok and all(float(p["window_t"] * 120).is_integer() or abs(p["window_t"] * 120 - round(
-        p["window_t"] * 120)) < 1e-6 for p in ok)
+    assert ok and all(abs(p["window_t"] * 120 - round(p["window_t"] * 120)) < 1e-6 for p in ok)  # the model's grid
     assert [p["t"] for p in preds][:2] == pytest.approx([4 / 100, 9 / 100])  # frames at 1/100 s
     # --rate with a live source is refused, before the model loads
     assert cli_main(["stream", "--model", "no-such-model.npz", "--listen", "127.0.0.1:0", "--rate", "30"]) == 2
@@ -186,3 +186,50 @@ def test_landmarks_name_lsl_channels_and_the_option_is_checked(capsys):
     with pytest.raises(SystemExit) as exc:  # a usage error, before anything loads
         cli_main(["stream", "--model", "m.npz", "--lsl", "mocap", "--landmarks", "hand=RWRA"])
     assert exc.value.code == 2 and "unknown landmark 'hand'" in capsys.readouterr().err
+
+
+def test_landmarks_with_listen_end_to_end(model_120hz, tmp_path):
+    import socket
+    import threading
+
+    from humanpred.cli import main as cli_main
+    from humanpred.online.protocol import encode, frame_message
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    js = tmp_path / "live.json"
+    rc: list[int] = []
+    cmd = ["stream", "--model", str(model_120hz), "--listen", f"127.0.0.1:{port}", "--frame", "identity", "--once",
+           "--keep-backlog", "--quiet", "--landmarks", "wrist=RWRA", "--horizon", "0.1s", "--json", str(js)]
+    server = threading.Thread(target=lambda: rc.append(cli_main(cmd)))
+    server.start()
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            src = socket.create_connection(("127.0.0.1", port), timeout=10)
+            break
+        except OSError:
+            assert time.monotonic() < deadline, "the server did not listen"
+            time.sleep(0.1)
+    data = open_dataset("synthetic-reaches", "wrist")
+    for f, t in state_frames("wrist", data.trajectories[30], data.fps):
+        src.sendall(frame_message(t, landmarks={"RWRA": f["wrist"]}))
+    src.sendall(encode({"type": "end"}))
+    src.close()
+    server.join(timeout=120)
+    summary = json.loads(js.read_text())
+    assert rc == [0] and summary["counts"]["ok"] > 10 and summary["horizon"] == 12 and not summary["dropouts"]
+
+
+def test_the_buffers_small_spline_is_scipys_not_a_knot_spline():
+    from scipy.interpolate import CubicSpline
+
+    from humanpred.online.buffer import SMALL_SPLINE, cubic_spline
+
+    rng = np.random.default_rng(0)
+    for n in (2, 3, 4, 5, 9, SMALL_SPLINE, SMALL_SPLINE + 5):
+        t = np.cumsum(rng.uniform(0.5, 1.5, n))
+        x = rng.normal(size=(n, 3))
+        at = np.concatenate([t[[0, -1]], rng.uniform(t[0], t[-1], 20)])
+        np.testing.assert_allclose(cubic_spline(t, x, at), CubicSpline(t, x)(at), rtol=0, atol=1e-12)

@@ -6,7 +6,8 @@ model file records), the grid a model was fitted on, with the filter of the offl
 (:mod:`humanpred.data.resample`: a Butterworth low-pass of order
 :data:`~humanpred.data.resample.LOWPASS_ORDER` at :data:`~humanpred.data.resample.CUTOFF_FRACTION` of the
 model's Nyquist frequency, run forward and backward, then a cubic spline), applied online to a short lagged
-window of the newest samples (:func:`~humanpred.data.resample.resample_at`):
+window of the newest samples (the steps of :func:`~humanpred.data.resample.resample_at`, the filter's design
+kept between calls):
 
 - the input rate is the median interval of the recent samples; when it is the model's rate (within
   :data:`STREAM_RATE_RTOL`) or lower, there is no low-pass (the offline rule) and a grid point is filled as
@@ -62,6 +63,45 @@ CONTEXT_PERIODS = 8
 STREAM_RATE_RTOL = 0.05
 #: Most samples kept for the resampling window (a very fast input keeps its newest ones).
 MAX_RECENT_SAMPLES = 4096
+
+
+#: Samples up to which :func:`cubic_spline` solves its system itself (dense); more go to scipy's CubicSpline.
+SMALL_SPLINE = 64
+
+
+def cubic_spline(times: np.ndarray, x: np.ndarray, times_out: np.ndarray) -> np.ndarray:
+    """The not-a-knot cubic spline through ``x`` (n, d) at increasing ``times`` (n,) s, at ``times_out`` (m,) s
+    within them -> (m, d): :func:`humanpred.data.resample.spline_at` (scipy's CubicSpline), solved directly for
+    the few samples of a stream's window, where scipy's set-up costs more than the solve (identical to it within
+    rounding, tests/test_stream_rates.py)."""
+    n = len(times)
+    if n > SMALL_SPLINE or n < 3:
+        return spline_at(x, times, times_out)
+    dx = np.diff(times)
+    slope = np.diff(x, axis=0) / dx[:, None]
+    A = np.zeros((n, n))
+    b = np.empty((n, x.shape[1]))
+    if n == 3:  # one parabola through the three points (scipy's rule for not-a-knot at both ends)
+        A[0, :2] = 1.0
+        A[1] = dx[1], 2 * (dx[0] + dx[1]), dx[0]
+        A[2, 1:] = 1.0
+        b[0], b[1], b[2] = 2 * slope[0], 3 * (dx[0] * slope[1] + dx[1] * slope[0]), 2 * slope[1]
+    else:
+        i = np.arange(1, n - 1)
+        A[i, i] = 2 * (dx[:-1] + dx[1:])
+        A[i, i + 1] = dx[:-1]
+        A[i, i - 1] = dx[1:]
+        b[1:-1] = 3 * (dx[1:, None] * slope[:-1] + dx[:-1, None] * slope[1:])
+        d0, d1 = dx[0] + dx[1], dx[-2] + dx[-1]
+        A[0, 0], A[0, 1] = dx[1], d0
+        b[0] = ((dx[0] + 2 * d0) * dx[1] * slope[0] + dx[0] ** 2 * slope[1]) / d0
+        A[-1, -1], A[-1, -2] = dx[-2], d1
+        b[-1] = (dx[-1] ** 2 * slope[-2] + (2 * d1 + dx[-1]) * dx[-2] * slope[-1]) / d1
+    s = np.linalg.solve(A, b)  # the slopes at the samples
+    k = np.clip(np.searchsorted(times, times_out, side="right") - 1, 0, n - 2)
+    h, u = dx[k][:, None], (np.asarray(times_out) - times[k])[:, None]
+    c = (s[k] + s[k + 1] - 2 * slope[k]) / h
+    return x[k] + u * (s[k] + u * ((slope[k] - s[k]) / h - c + u * c / h))
 
 
 class ResampledBuffer:
@@ -250,19 +290,19 @@ class ResampledBuffer:
         regular grid's end takes its end). Irregular samples are splined onto a grid at their median rate
         rounded up to a 1 % step, so that the filter's design is computed once per step."""
         if len(times) < 3:
-            return spline_at(xs, times, np.clip(tg, times[0], times[-1]))
+            return cubic_spline(times, xs, np.clip(tg, times[0], times[-1]))
         steps = np.diff(times)
         fps_in = 1.0 / float(np.median(steps))
         if fps_in <= self.fps * (1.0 + STREAM_RATE_RTOL):
-            return spline_at(xs, times, np.clip(tg, times[0], times[-1]))
+            return cubic_spline(times, xs, np.clip(tg, times[0], times[-1]))
         if float(steps.max() - steps.min()) <= 1e-6 / fps_in:  # regular samples: they are the grid
             grid, regular = times, xs
         else:
             fps_in = self.fps * 1.01 ** np.ceil(np.log(fps_in / self.fps) / np.log(1.01))
             grid = times[0] + np.arange(int(np.floor((times[-1] - times[0]) * fps_in + 1e-9)) + 1) / fps_in
-            regular = spline_at(xs, times, grid)
+            regular = cubic_spline(times, xs, grid)
         regular = self._lowpass(regular, fps_in)
-        return spline_at(regular, grid, np.clip(tg, grid[0], grid[-1]))
+        return cubic_spline(grid, regular, np.clip(tg, grid[0], grid[-1]))
 
     def _lowpass(self, x: np.ndarray, fps_in: float) -> np.ndarray:
         """:func:`humanpred.data.resample.lowpass` at the model's cut-off, its design kept per input rate."""

@@ -12,12 +12,13 @@ Frames in (``--listen 127.0.0.1:PORT``: humanpred listens, clients connect and w
 
 ``t`` in seconds (any origin, increasing), positions in metres in the world (z up); ``null`` for a
 coordinate that was not seen (a dropout). Landmark names are those of
-:data:`~humanpred.data.clip.CANONICAL_LANDMARKS`; a name outside them is ignored (the server warns once per
-session) and a landmark a model needs but the frame lacks is a dropout, as ``null`` is.
+:data:`~humanpred.data.clip.CANONICAL_LANDMARKS`, or the names ``--landmarks`` maps to them
+(:mod:`humanpred.online.names`); any other name is ignored (the server warns once per session) and a landmark a
+model needs but the frame lacks is a dropout, as ``null`` is.
 
 Out (``--publish 127.0.0.1:PORT``: humanpred listens, any number of clients connect and read lines)::
 
-    {"v": 1, "type": "prediction", "frame": 39, "t": 0.325, "ok": true, "message": "",
+    {"v": 1, "type": "prediction", "frame": 39, "t": 0.325, "window_t": 0.325, "ok": true, "message": "",
      "states": [[...d...] x D], "variance": [D], "joints": {"wrist": [[x, y, z] x D], ...},
      "goal_posterior": [K] | null, "posterior_t": s | null, "posterior_age_s": s | null, "map_goal": i | null,
      "latency_ms": {"ik": ms, "rollout": ms, ...}, "calibrated": true, "fps": 120.0, "frame_of_reference": "reach",
@@ -29,6 +30,10 @@ and to a frame client that breaks the protocol, before its connection is closed:
     {"v": 1, "type": "error", "message": "...", "line": n}
 
 Positions in predictions are in the reach frame (fixed at the first plausible frame, see OnlinePredictor).
+Frames may come at any rate: they are resampled onto the model's grid (``fps``, the rate the model file
+records; :mod:`humanpred.online.buffer`), and the prediction starts at ``window_t``, the grid time its window
+ends at: ``t`` itself for a stream at or below the model's rate, a lag of two model frames before it for a
+faster stream (whose low-pass needs the samples after a grid point).
 ``lag_s`` is the wall time from the frame's arrival to the prediction's publication; ``received`` the frame's
 number among the frames of its session (from 0, in the order the client sent them), ``skipped`` the ranges of
 those numbers dropped since the previous prediction to stay current (``[]`` when none were).

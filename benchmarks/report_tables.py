@@ -278,6 +278,43 @@ def fuzz(r: Callable[[str], dict]) -> Rows:
     return ["parser", "mutated inputs", "read", "HumanPredError", "other exception", "crash", "hang"], rows
 
 
+def stream_fuzz(r: Callable[[str], dict]) -> Rows:
+    e = r("stream_fuzz")
+    growth = e["rss_growth_mb"]
+    return ["sequences", "seconds", "server exits", "tracebacks", "hangs (of probes)", "RSS growth after 100 (MB)",
+            "target met"], [[f"{e['sequences']:,}", f"{e['seconds']:.0f}", "1" if e["server_exited_early"] else "0",
+                             str(e["tracebacks"]), f"{e['hangs']} of {e['probes']}",
+                             "-" if growth is None else f"{growth:.1f}", "yes" if e["target_met"] else "no"]]
+
+
+def stream_latency(r: Callable[[str], dict]) -> Rows:
+    res = r("stream_latency")
+    rows = []
+    for key, name in (("realtime", "120 Hz (real time)"), ("ten_times", "1200 Hz (10x)")):
+        e = res[key]
+        lag = e["lag_ms"] or {"p50": math.nan, "p99": math.nan}
+        rows.append([name, f"{e['frames']:,}", f"{e['predictions']:,}", percent(e["ok_fraction"]), f"{e['skipped']:,}",
+                     f"{lag['p50']:.1f}", f"{lag['p99']:.1f}", "-"])
+    if "soak" in res:
+        e = res["soak"]
+        rows.append([f"soak, as fast as accepted ({e['frames'] / e['seconds']:.0f} Hz)", f"{e['frames']:,}", "-", "-",
+                     "-", "-", "-", f"{e['rss_growth_mb']:.1f}"])
+    stages = res["server_summary"]["latency_ms"]
+    for stage in ("ik", "rollout", "goal_inference"):
+        if stage in stages:
+            rows.append([f"server stage: {stage}", "-", "-", "-", "-", f"{stages[stage]['p50']:.2f}",
+                         f"{stages[stage]['p99']:.2f}", "-"])
+    return ["frames sent at", "frames", "predictions", "ok", "skipped", "p50 (ms)", "p99 (ms)", "RSS growth (MB)"], rows
+
+
+def stream_resample(r: Callable[[str], dict]) -> Rows:
+    rows = [[f"{e['fps_in']:.0f} -> {e['fps_model']:.0f}", f"{e['lag_frames']:g} ({e['lag_ms']:.0f} ms)",
+             str(e["context_frames"]), f"{e['rms_mm']:.3f}", f"{e['max_mm']:.3f}", f"{e['us_per_push']:.0f}"]
+            for e in r("stream_resample")["rows"]]
+    return ["input -> model (Hz)", "lag, model frames", "context, model frames", "RMS vs offline (mm)",
+            "max (mm)", "per sample (us)"], rows
+
+
 @dataclass(frozen=True)
 class Table:
     """A rendered table: the result files it reads (stems under benchmarks/results/) and how."""
@@ -309,5 +346,8 @@ TABLES: dict[str, Table] = {
     "online_realtime": Table(("online_latency",), online_realtime),
     "scheduler_workers": Table(("scheduler_workers",), scheduler_workers),
     "fuzz": Table(("fuzz",), fuzz),
+    "stream_fuzz": Table(("stream_fuzz",), stream_fuzz),
+    "stream_latency": Table(("stream_latency",), stream_latency),
+    "stream_resample": Table(("stream_resample",), stream_resample),
 }
 

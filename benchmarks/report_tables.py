@@ -312,7 +312,7 @@ def stream_resample(r: Callable[[str], dict]) -> Rows:
              str(e["context_frames"]), f"{e['rms_mm']:.3f}", f"{e['max_mm']:.3f}", f"{e['us_per_push']:.0f}"]
             for e in r("stream_resample")["rows"]]
     return ["input -> model (Hz)", "lag, model frames", "context, model frames", "RMS vs offline (mm)",
-            "max (mm)", "per sample (us)"], rows
+            "max (mm)", "CPU per sample (us)"], rows
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ Each HDM05 reach (the wrist in the reach frame, 120 Hz) is resampled offline to 
 sample by sample through :class:`humanpred.online.buffer.ResampledBuffer` at that rate, for several lags (model
 frames of samples after a grid point before it is filled) and contexts (model frames before it). Recorded:
 the RMS and largest difference between the two (mm) on the grid points away from the clip's ends (0.25 s),
-and the buffer's time per pushed sample. The cases: 120 Hz into 30 Hz and 60 Hz models (low-pass, lag), and
+and the buffer's CPU time per pushed sample. The cases: 120 Hz into 30 Hz and 60 Hz models (low-pass, lag), and
 the 120 Hz clip decimated to 100 Hz (and to 30 Hz) into a 120 Hz model (spline, no lag).
 
     python benchmarks/stream_resample.py [--data $HUMANPRED_DATA/hdm05_reach] [--clips 20]
@@ -40,10 +40,11 @@ def _stream(x: np.ndarray, fps_in: float, fps_out: float, lag: float, context: i
     """x (n, 3) at fps_in through the buffer at fps_out: its grid states (m, 3) and seconds per push."""
     with mock.patch.object(buffer_module, "CONTEXT_PERIODS", context):
         buf = ResampledBuffer(fps_out, x.shape[1], capacity=100_000, lag_s=lag / fps_out)
-    t0 = time.perf_counter()
-    for i, s in enumerate(x):
-        buf.push(i / fps_in, s)
-    per_push = (time.perf_counter() - t0) / len(x)
+    buf.push(0.0, x[0])  # the first sample (and scipy's import) apart
+    t0 = time.process_time()  # CPU time: what the push costs, not what other processes take
+    for i in range(1, len(x)):
+        buf.push(i / fps_in, x[i])
+    per_push = (time.process_time() - t0) / max(len(x) - 1, 1)
     return np.stack([s for s in buf.states if s is not None]), per_push
 
 
@@ -85,10 +86,10 @@ def main() -> None:
         slow = [resample(x, data.fps, fps_in) for x in clips]
         rows.append(_compare(slow, fps_in, data.fps, 0, 8))
     print(f"{'in Hz':>6} {'model Hz':>8} {'lag fr':>6} {'lag ms':>6} {'ctx fr':>6} {'rms mm':>7} {'max mm':>7} "
-          f"{'us/push':>8}")
+          f"{'cpu us/push':>11}")
     for r in rows:
         print(f"{r['fps_in']:6.0f} {r['fps_model']:8.0f} {r['lag_frames']:6g} {r['lag_ms']:6.1f} "
-              f"{r['context_frames']:6d} {r['rms_mm']:7.3f} {r['max_mm']:7.3f} {r['us_per_push']:8.1f}")
+              f"{r['context_frames']:6d} {r['rms_mm']:7.3f} {r['max_mm']:7.3f} {r['us_per_push']:11.1f}")
     out = {"command": " ".join(["python", *map(shlex.quote, sys.argv)]), "data": str(args.data),
            "clips": len(clips), "edge_s": EDGE_S, "rows": rows,
            "defaults": {"lag_frames": buffer_module.DEFAULT_LAG_PERIODS,

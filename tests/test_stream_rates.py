@@ -233,3 +233,15 @@ def test_the_buffers_small_spline_is_scipys_not_a_knot_spline():
         x = rng.normal(size=(n, 3))
         at = np.concatenate([t[[0, -1]], rng.uniform(t[0], t[-1], 20)])
         np.testing.assert_allclose(cubic_spline(t, x, at), CubicSpline(t, x)(at), rtol=0, atol=1e-12)
+
+
+def test_the_buffers_low_pass_is_the_offline_one():
+    from humanpred.data.resample import CUTOFF_FRACTION, lowpass
+
+    buf = ResampledBuffer(30.0, 3)
+    rng = np.random.default_rng(1)
+    for n in (2, 3, 10, 28, 40, 200):  # shorter than the padding, and longer
+        x = rng.normal(size=(n, 3))
+        for fps_in in (120.0, 100.0, 121.2):
+            np.testing.assert_allclose(buf._lowpass(x, fps_in), lowpass(x, fps_in, CUTOFF_FRACTION * 30.0 / 2),
+                                       rtol=0, atol=1e-13)

@@ -37,6 +37,7 @@ with a reason ("not enough history"), so a prediction is never made on a window 
 
 from __future__ import annotations
 
+import statistics
 from collections import Counter, deque
 from typing import Any
 
@@ -61,6 +62,8 @@ CONTEXT_PERIODS = 8
 #: filter (no low-pass, no lag): a stream's clock jitter moves the median interval by a few per cent, and
 #: aliasing from a 5 % faster input is above the filter's cut-off (0.8 of the model's Nyquist frequency) anyway.
 STREAM_RATE_RTOL = 0.05
+#: Sample intervals whose median is the input rate.
+RATE_INTERVALS = 31
 #: Most samples kept for the resampling window (a very fast input keeps its newest ones).
 MAX_RECENT_SAMPLES = 4096
 
@@ -142,7 +145,7 @@ class ResampledBuffer:
         if not (np.isfinite(self.lag_s) and 0 <= self.lag_s < self.max_jump_s):
             raise InputError(f"lag_s must be >= 0 and < max_jump_s ({self.max_jump_s} s), got {lag_s}")
         self.context_s = CONTEXT_PERIODS * self.period
-        self._sos: dict[float, np.ndarray] = {}  # input rate -> the low-pass's design
+        self._sos: dict[float, tuple[np.ndarray, np.ndarray, int]] = {}  # input rate -> the low-pass
         self.reset()
 
     def reset(self) -> None:
@@ -161,6 +164,7 @@ class ResampledBuffer:
         self.last_time: float | None = None  # the newest sample's time, usable or not
         self._recent: deque[tuple[float, np.ndarray]] = deque(maxlen=MAX_RECENT_SAMPLES)  # since the last gap
         self.input_fps: float | None = None
+        self._intervals: deque[float] = deque(maxlen=RATE_INTERVALS)
 
     @property
     def n_grid(self) -> int:
@@ -233,12 +237,10 @@ class ResampledBuffer:
         self.next_k += 1
 
     def _estimate_rate(self) -> None:
-        """The input rate from the median interval of the recent samples (one model frame's worth at least)."""
-        n = len(self._recent)
-        if n < 2:
-            return
-        times = [s[0] for s in self._recent]
-        self.input_fps = 1.0 / float(np.median(np.diff(times[-64:])))
+        """The input rate from the median of the newest sample intervals (not across a gap)."""
+        if len(self._recent) >= 2:
+            self._intervals.append(self._recent[-1][0] - self._recent[-2][0])
+            self.input_fps = 1.0 / statistics.median(self._intervals)
 
     def _fill(self, upto: float) -> int:
         """Fill the grid points at times <= ``upto`` from the recent samples (the filter of the module
@@ -292,7 +294,7 @@ class ResampledBuffer:
         if len(times) < 3:
             return cubic_spline(times, xs, np.clip(tg, times[0], times[-1]))
         steps = np.diff(times)
-        fps_in = 1.0 / float(np.median(steps))
+        fps_in = self.input_fps or 1.0 / float(np.median(steps))
         if fps_in <= self.fps * (1.0 + STREAM_RATE_RTOL):
             return cubic_spline(times, xs, np.clip(tg, times[0], times[-1]))
         if float(steps.max() - steps.min()) <= 1e-6 / fps_in:  # regular samples: they are the grid
@@ -305,18 +307,27 @@ class ResampledBuffer:
         return cubic_spline(grid, regular, np.clip(tg, grid[0], grid[-1]))
 
     def _lowpass(self, x: np.ndarray, fps_in: float) -> np.ndarray:
-        """:func:`humanpred.data.resample.lowpass` at the model's cut-off, its design kept per input rate."""
-        from scipy.signal import butter, sosfiltfilt
+        """:func:`humanpred.data.resample.lowpass` at the model's cut-off (``sosfiltfilt``'s steps: odd
+        extension, the filter forward and backward from its steady state), its design and initial state kept per
+        input rate: scipy's ``sosfiltfilt`` recomputes both at each call, which costs more than the filtering."""
+        from scipy.signal import butter, sosfilt, sosfilt_zi
 
         if len(x) < 2:
             return x
-        sos = self._sos.get(fps_in)
-        if sos is None:
+        got = self._sos.get(fps_in)
+        if got is None:
             if len(self._sos) >= 64:
                 self._sos.clear()
-            sos = self._sos[fps_in] = butter(LOWPASS_ORDER, CUTOFF_FRACTION * self.fps / 2, fs=fps_in, output="sos")
-        pad = 3 * (2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum()))
-        return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=min(int(pad), len(x) - 1))
+            sos = butter(LOWPASS_ORDER, CUTOFF_FRACTION * self.fps / 2, fs=fps_in, output="sos")
+            taps = 2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum())
+            got = self._sos[fps_in] = (sos, sosfilt_zi(sos)[:, :, None], 3 * int(taps))
+        sos, zi, pad = got
+        pad = min(pad, len(x) - 1)
+        ext = np.concatenate([2 * x[0] - x[pad:0:-1], x, 2 * x[-1] - x[-2 : -(pad + 2) : -1]]) if pad else x
+        y, _ = sosfilt(sos, ext, axis=0, zi=zi * ext[0])
+        y, _ = sosfilt(sos, y[::-1], axis=0, zi=zi * y[-1])
+        y = y[::-1]
+        return y[pad:-pad] if pad else y
 
     def window(self, length: int) -> tuple[np.ndarray | None, str]:
         """The newest ``length`` grid states (length, d), or (None, why not)."""

@@ -11,7 +11,7 @@ from humanpred.predictors.base import PredictionResult, Predictor, available, ge
 from humanpred.predictors.baselines import ConstantVelocity, LinearToGoal, ZeroVelocity, arm_joint_mask
 from humanpred.predictors.gp import GPMultistep, JointAngleMultistep, from_dynamics
 from humanpred.predictors.lstm import LSTMPredictor
-from humanpred.predictors.trajopt import GPTrajOpt, JointAngleTrajOpt
+from humanpred.predictors.trajopt import GPTrajOpt, JointAngleTrajOpt, Replanner
 
 __all__ = [
     "ConstantVelocity",
@@ -23,6 +23,7 @@ __all__ = [
     "LinearToGoal",
     "PredictionResult",
     "Predictor",
+    "Replanner",
     "ZeroVelocity",
     "arm_joint_mask",
     "available",

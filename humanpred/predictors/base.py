@@ -90,12 +90,15 @@ class PredictionResult:
             None for methods without one (the analytic baselines, the LSTM, trajectory optimisation).
         solver: the :class:`humanpred.trajopt.TrajOptResult` of methods that solve eq. (5), else None.
         timings: seconds by stage; ``"predict_s"`` is the whole call.
+        warm_started: the prediction re-planned an earlier one (:class:`humanpred.predictors.trajopt.Replanner`:
+            its solve started from the last solution shifted in time), not solved cold.
     """
 
     states: np.ndarray
     variance: np.ndarray | None = None
     solver: Any = None
     timings: dict[str, float] = field(default_factory=dict)
+    warm_started: bool = False
 
 
 class Predictor:
@@ -165,6 +168,15 @@ class Predictor:
     def predict_result(self, past: np.ndarray, steps: int, goal: np.ndarray | None = None) -> PredictionResult:
         """:meth:`predict` with what else the method knows: variance, solver result, timings (seconds)."""
         t0 = time.perf_counter()
+        past, steps, goal = self.checked_inputs(past, steps, goal)
+        result = self._predict_result(past, steps, goal)
+        result.timings["predict_s"] = time.perf_counter() - t0
+        return result
+
+    def checked_inputs(self, past: np.ndarray, steps: int, goal: np.ndarray | None
+                       ) -> tuple[np.ndarray, int, np.ndarray | None]:
+        """(the last ``history`` rows of past (history, d), steps, goal (g,) or None), checked as
+        :meth:`predict_result` takes them; InputError / NotFittedError otherwise."""
         past = self._check_past(past)
         if int(steps) != steps or steps < 1:
             raise InputError(f"steps must be a positive integer, got {steps!r}")
@@ -172,9 +184,7 @@ class Predictor:
             if goal is None:
                 raise InputError(f"method {self.name!r} needs a goal (the target wrist position or state)")
             goal = check_finite_vector("goal", goal, fix="give a finite target position")
-        result = self._predict_result(past, int(steps), goal)
-        result.timings["predict_s"] = time.perf_counter() - t0
-        return result
+        return past, int(steps), goal
 
     def predict_batch(
         self, pasts: np.ndarray, steps: int, goals: np.ndarray | None = None

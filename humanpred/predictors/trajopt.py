@@ -1,8 +1,11 @@
 """gp_trajopt and ja_trajopt: eq. (5) solved from the gp_multistep rollout (structured SQP by default,
-``solver="slsqp"`` or ``solver=SLSQP(...)`` for the paper's SLSQP)."""
+``solver="slsqp"`` or ``solver=SLSQP(...)`` for the paper's SLSQP); :class:`Replanner` re-plans their prediction
+as the window moves, each solve warm-started from the last."""
 
 from __future__ import annotations
 
+import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -12,10 +15,21 @@ from humanpred.predictors.base import PredictionResult, Predictor, register
 from humanpred.predictors.gp import GPMultistep
 from humanpred.representation import default_model, goal_slice
 from humanpred.trajopt.checks import check_differentiable, check_gamma, check_metric
-from humanpred.trajopt.options import SolverOptions, solver_options
+from humanpred.trajopt.options import SQP, SolverOptions, solver_options
 from humanpred.trajopt.problem import DEFAULT_GAMMA, TrajOptProblem
+from humanpred.trajopt.result import TrajOptResult
 from humanpred.trajopt.solve import solve
 from humanpred.trajopt.terms import Jerk, SphereObstacles, WristGoal, frame_coords, state_goal
+from humanpred.trajopt.warm import WarmStart, warm_start
+
+
+def solved_prediction(problem: TrajOptProblem, options: SolverOptions, warm: WarmStart | None = None
+                      ) -> PredictionResult:
+    """The PredictionResult of ``problem`` solved with ``options`` (from ``warm``, if given): states, the
+    TrajOptResult, timings by phase (seconds)."""
+    res = solve(problem, options, warm=warm)
+    return PredictionResult(states=res.states, solver=res, warm_started=warm is not None, timings={
+        "solve_s": res.time_s, "gp_s": res.gp_time_s, "kinematics_s": res.kinematics_time_s, "qp_s": res.qp_time_s})
 
 
 class _TrajOptMixin:
@@ -49,16 +63,21 @@ class _TrajOptMixin:
             terms.append(SphereObstacles(**opts))
         return terms
 
-    def _solve(self, past: np.ndarray, steps: int, goal_term: Any, model: Any) -> PredictionResult:
+    def _goal_term(self, past: np.ndarray, goal: np.ndarray) -> tuple[Any, Any]:
+        """(the goal constraint of ``goal``, the human model or None) for a checked window ``past``."""
+        raise NotImplementedError
+
+    def problem(self, past: np.ndarray, steps: int, goal: np.ndarray) -> TrajOptProblem:
+        """Eq. (5) for the checked window ``past`` (T, d), ``steps`` predicted states and ``goal``, as this
+        predictor solves it (its gamma, metric, terms; the goal-informed dynamics)."""
         check_differentiable(self.dynamics)  # before its goal-informed view: the LSTM has none
-        problem = TrajOptProblem(
-            self.dynamics.goal_informed(), past, steps, gamma=self.gamma, goal=goal_term, terms=self._terms(model),
-            metric=self.metric,
-        )
-        res = solve(problem, self.solver)
-        return PredictionResult(states=res.states, solver=res, timings={
-            "solve_s": res.time_s, "gp_s": res.gp_time_s, "kinematics_s": res.kinematics_time_s,
-            "qp_s": res.qp_time_s})
+        goal_term, model = self._goal_term(past, goal)
+        return TrajOptProblem(self.dynamics.goal_informed(), past, steps, gamma=self.gamma, goal=goal_term,
+                              terms=self._terms(model), metric=self.metric)
+
+    def _predict_result(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> PredictionResult:
+        assert goal is not None
+        return solved_prediction(self.problem(past, steps, goal), self.solver)
 
     def predict_batch(
         self, pasts: np.ndarray, steps: int, goals: np.ndarray | None = None
@@ -104,12 +123,12 @@ class GPTrajOpt(_TrajOptMixin, GPMultistep):
         super().__init__(representation, history, **options)
         self._trajopt_init(gamma, solver, metric, jerk_weight, obstacles)
 
-    def _predict_result(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> PredictionResult:
+    def _goal_term(self, past: np.ndarray, goal: np.ndarray) -> tuple[Any, Any]:
         sl = goal_slice(self.representation, past.shape[1])
-        assert goal is not None and sl is not None
+        assert sl is not None
         if goal.size != sl.stop - sl.start:
             raise InputError(f"goal has {goal.size} values; {self.representation} needs {sl.stop - sl.start}")
-        return self._solve(past, steps, state_goal(self.representation, past.shape[1], goal), None)
+        return state_goal(self.representation, past.shape[1], goal), None
 
 
 @register("ja_trajopt")
@@ -139,9 +158,88 @@ class JointAngleTrajOpt(_TrajOptMixin, GPMultistep):
         self._trajopt_init(gamma, solver, metric, jerk_weight, obstacles)
         self.model = model
 
-    def _predict_result(self, past: np.ndarray, steps: int, goal: np.ndarray | None) -> PredictionResult:
-        assert goal is not None
+    def _goal_term(self, past: np.ndarray, goal: np.ndarray) -> tuple[Any, Any]:
         if goal.size != 3:
             raise InputError(f"a joint-angle goal is a wrist position (3,), got {goal.size} values")
         model = self.model or default_model()
-        return self._solve(past, steps, WristGoal(goal, model), model)
+        return WristGoal(goal, model), model
+
+
+#: the re-planner's task tolerance (m for a wrist goal): the SQP stops once a full step moves the predicted wrist
+#: by less than this at every step, far below the 1 s prediction's error (SQP.task_tol); chosen by
+#: benchmarks/replan_latency.py (results/replan_latency.json)
+REPLAN_TASK_TOL = 1e-3
+
+
+class Replanner:
+    """Re-plans a trajopt predictor's prediction as its window moves (the stream every few frames, the
+    consecutive windows of one clip): the first plan, and any with ``shift=None``, is solved cold (from the GP
+    rollout); each later one starts from the last solution shifted by ``shift`` model steps, its tail extended by
+    the GP rollout and the SQP's memory kept (:func:`humanpred.trajopt.warm.warm_start`), with the goal of the
+    call. Every plan stops by the SQP's task tolerance ``task_tol`` (None: the strict KKT test).
+
+    Args:
+        predictor: a fitted gp_trajopt / ja_trajopt (:class:`GPTrajOpt`, :class:`JointAngleTrajOpt`).
+        task_tol: the SQP's ``task_tol`` for every plan (m for a wrist goal, state units otherwise); with an
+            SLSQP predictor it must be None (SLSQP has its own test).
+        keep_memory: keep the SQP's secant pairs, active bounds and merit penalty across re-plans.
+
+    ``stats`` lists, for "cold" and "warm" plans apart, each solve's {"n_iter", "time_s", "success"};
+    :meth:`summary` gives their medians and p99.
+    """
+
+    def __init__(self, predictor: _TrajOptMixin, task_tol: float | None = REPLAN_TASK_TOL,
+                 keep_memory: bool = True) -> None:
+        if not isinstance(predictor, _TrajOptMixin):
+            raise InputError(f"a Replanner needs a gp_trajopt or ja_trajopt predictor, got {predictor!r}")
+        solver = predictor.solver
+        if isinstance(solver, SQP):
+            self.options: SolverOptions = replace(solver, task_tol=task_tol)
+        elif task_tol is not None:
+            raise InputError("task_tol is an SQP option; give task_tol=None for an SLSQP predictor")
+        else:
+            self.options = solver
+        self.predictor, self.keep_memory = predictor, bool(keep_memory)
+        self._last: TrajOptResult | None = None
+        self.stats: dict[str, list[dict[str, Any]]] = {"cold": [], "warm": []}
+
+    def reset(self) -> None:
+        """Forget the last solution: the next plan is solved cold (``stats`` are kept)."""
+        self._last = None
+
+    def plan(self, past: np.ndarray, steps: int, goal: np.ndarray, shift: int | None = 1) -> PredictionResult:
+        """The prediction (steps, d) from ``past`` (T', d) towards ``goal``, re-planned from the last plan when
+        ``shift`` (model steps the window moved since it, >= 0) is given and there is one; cold otherwise.
+        ``timings`` hold "solve_s" and, for a re-plan, "replan_s" (the same solve's seconds), "predict_s" the
+        whole call; ``warm_started`` tells which."""
+        t0 = time.perf_counter()
+        pred = self.predictor
+        past, steps, goal_checked = pred.checked_inputs(past, steps, goal)
+        assert goal_checked is not None
+        problem = pred.problem(past, steps, goal_checked)
+        warm = None
+        if shift is not None and self._last is not None:
+            warm = warm_start(problem, self._last, shift, keep_memory=self.keep_memory)
+        result = solved_prediction(problem, self.options, warm)
+        res = result.solver
+        self._last = res
+        self.stats["warm" if warm is not None else "cold"].append(
+            {"n_iter": res.n_iter, "time_s": res.time_s, "success": bool(res.success)})
+        if warm is not None:
+            result.timings["replan_s"] = res.time_s
+        result.timings["predict_s"] = time.perf_counter() - t0
+        return result
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        """{"cold"|"warm": {"n", "time_median_s", "time_p99_s", "iter_median", "iter_p99", "success"}} over the
+        plans so far (kinds without plans left out)."""
+        out: dict[str, dict[str, float]] = {}
+        for kind, rows in self.stats.items():
+            if rows:
+                t = np.array([r["time_s"] for r in rows])
+                it = np.array([r["n_iter"] for r in rows])
+                out[kind] = {"n": float(len(rows)), "time_median_s": float(np.median(t)),
+                             "time_p99_s": float(np.percentile(t, 99)), "iter_median": float(np.median(it)),
+                             "iter_p99": float(np.percentile(it, 99)),
+                             "success": float(np.mean([r["success"] for r in rows]))}
+        return out

@@ -11,7 +11,7 @@ from humanpred.trajopt.problem import (  # noqa: F401
     METRICS,
     TrajOptProblem,
 )
-from humanpred.trajopt.result import TrajOptResult  # noqa: F401
+from humanpred.trajopt.result import SQPMemory, TrajOptResult  # noqa: F401
 from humanpred.trajopt.solve import SOLVERS, blend_to_goal, solve  # noqa: F401
 from humanpred.trajopt.terms import (  # noqa: F401
     REACH_MARGIN_M,
@@ -32,6 +32,7 @@ from humanpred.trajopt.terms import (  # noqa: F401
     frame_coords,
     state_goal,
 )
+from humanpred.trajopt.warm import WarmStart, shift_memory, shifted_states, warm_start  # noqa: F401
 
 __all__ = [
     "CONSTANT_SD",
@@ -53,14 +54,19 @@ __all__ = [
     "SLSQP",
     "SOLVERS",
     "SQP",
+    "SQPMemory",
     "SolverOptions",
     "SphereObstacles",
     "StateGoal",
     "TrajOptProblem",
     "TrajOptResult",
+    "WarmStart",
     "WristGoal",
     "blend_to_goal",
     "frame_coords",
     "solve",
+    "shift_memory",
+    "shifted_states",
     "state_goal",
+    "warm_start",
 ]

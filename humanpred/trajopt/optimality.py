@@ -62,8 +62,10 @@ def kkt_residual(problem: TrajOptProblem, X: np.ndarray, g: np.ndarray, A: np.nd
 
 def make_result(problem: TrajOptProblem, X: np.ndarray, X0: np.ndarray, initial_cost: float, ok: bool, msg: str,
                 n_iter: int, clock: PhaseClock, t_start: float, constraint_tol: float, solver: str,
-                kkt: float, kkt_tol: float, scipy_msg: str = "", n_fallback: int = 0) -> TrajOptResult:
-    """The TrajOptResult of a solve; success turns False when the constraints are violated."""
+                kkt: float, kkt_tol: float, scipy_msg: str = "", n_fallback: int = 0,
+                stopped_by: str = "") -> TrajOptResult:
+    """The TrajOptResult of a solve; success turns False (and ``stopped_by``, the test that stopped it, "") when
+    the constraints are violated."""
     eq, ineq = problem.violation(X)
     viol = {"equality": eq, "inequality": ineq, "max": max(eq, ineq)}
     if ok and viol["max"] > constraint_tol:
@@ -78,5 +80,5 @@ def make_result(problem: TrajOptProblem, X: np.ndarray, X0: np.ndarray, initial_
         constraint_violation=viol, time_s=total, gp_time_s=s["gp"], constraint_time_s=s["kinematics"],
         solver_time_s=total - s["gp"] - s["kinematics"], scipy_message=scipy_msg, solver=solver,
         kkt_residual=kkt, kkt_tolerance=kkt_tol, kinematics_time_s=s["kinematics"], qp_time_s=s["qp"],
-        n_qp_fallback=n_fallback, times=times,
+        n_qp_fallback=n_fallback, times=times, stopped_by=stopped_by if ok else "",
     )

@@ -54,6 +54,11 @@ class SQP:
         variance_curvature: weight of the variance term's PSD curvature model in the Hessian (dimensionless;
             0: plain Gauss-Newton). None: :func:`short_horizon_defaults` of the horizon.
         goal_curvature: add the PSD part of a nonlinear goal's Lagrangian curvature (the wrist goal's FK).
+        task_tol: also stop once the prediction has settled (metres for a wrist goal, state units otherwise):
+            a full step moved the goal's coordinates at every predicted step (the wrist through the FK, or the
+            goal coordinates of the state) by less than task_tol, and the constraints are met to task_tol.
+            None (default): only the KKT test, as offline. Meant for re-planning (:mod:`humanpred.trajopt.warm`),
+            where 1e-3 m is far below the prediction's error.
     """
 
     name: ClassVar[str] = "sqp"
@@ -65,6 +70,7 @@ class SQP:
     reuse_step: float | None = None
     variance_curvature: float | None = None
     goal_curvature: bool = True
+    task_tol: float | None = None
 
     def __post_init__(self) -> None:
         _integer("SQP max_iter", self.max_iter, 1)
@@ -77,6 +83,8 @@ class SQP:
         _nonnegative("SQP variance_curvature", self.variance_curvature, allow_none=True)
         if not isinstance(self.goal_curvature, bool):
             raise InputError(f"SQP goal_curvature must be True or False, got {self.goal_curvature!r}")
+        if self.task_tol is not None:
+            _positive("SQP task_tol", self.task_tol)
 
 
 @dataclass(frozen=True)

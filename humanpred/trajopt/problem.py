@@ -191,9 +191,16 @@ class TrajOptProblem:
         coordinates held) before it enters the next window: (D, d). Within the bounds it is the plain
         rollout; where the GP's extrapolation leaves the joint limits (it does at D = 120), clipping each
         state keeps the later windows consistent, so eq. (5) starts small instead of at 1e5."""
-        S = np.vstack([self.window, np.zeros((self.horizon, self.dim))])
+        return self.continue_rollout(np.zeros((0, self.dim)))
+
+    def continue_rollout(self, head: np.ndarray) -> np.ndarray:
+        """States (D, d) that begin with ``head`` (k <= D given first predicted states, (k, d)) and go on by the
+        bounded mean rollout of :meth:`_bounded_rollout` from the windows they end: the start of a re-plan
+        whose first k states come from the last solution (:func:`humanpred.trajopt.warm.shifted_states`)."""
+        head = np.asarray(head, dtype=np.float64)[: self.horizon]
+        S = np.vstack([self.window, head, np.zeros((self.horizon - head.shape[0], self.dim))])
         fixed = ~self.free
-        for k in range(self.horizon):
+        for k in range(head.shape[0], self.horizon):
             mean, _ = self.dynamics.predict_next(S[None, k : k + self.T])
             x = np.clip(mean[0], self.lower, self.upper)
             x[fixed] = self.ref[fixed]

@@ -9,9 +9,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["PhaseClock", "TrajOptResult"]
+__all__ = ["PhaseClock", "TrajOptResult", "SQPMemory", "STOP_TESTS"]
 
 PHASES = ("gp", "kinematics", "qp")
+#: what stopped a solve (TrajOptResult.stopped_by): the strict KKT test, the KKT residual at the gradient's noise
+#: floor, the task tolerance (SQP.task_tol), SLSQP's own test, or nothing ("": not converged)
+STOP_TESTS = ("kkt", "noise_floor", "task", "slsqp", "")
 
 
 @dataclass
@@ -33,6 +36,29 @@ class PhaseClock:
             self.seconds[name] += time.perf_counter() - t0
 
 
+@dataclass(frozen=True)
+class SQPMemory:
+    """What an SQP solve ends with that a re-plan of the next window can start from
+    (:func:`humanpred.trajopt.warm.warm_start` shifts it in time). The goal's multipliers are not kept: the SQP
+    takes least-squares multipliers at every iterate.
+
+    Attributes:
+        pairs: secant pairs (s, y) of the Lagrangian's gradient, oldest first, each (D * nf,) in the scaled
+            free states (step-major: step k's nf values at k * nf).
+        at_lo, at_hi: (D * nf,) bounds active in the last QP, or None.
+        mu: the l1 merit's penalty (>= the multipliers' size).
+        variance_curvature: the weight of the variance curvature the model had taken on (0: not yet).
+        n_free: nf, the free coordinates per step.
+    """
+
+    pairs: tuple[tuple[np.ndarray, np.ndarray], ...]
+    at_lo: np.ndarray | None
+    at_hi: np.ndarray | None
+    mu: float
+    variance_curvature: float
+    n_free: int
+
+
 @dataclass
 class TrajOptResult:
     """What :func:`humanpred.trajopt.solve` returns. ``success`` is False whenever the stopping test is unmet
@@ -52,6 +78,12 @@ class TrajOptResult:
         n_qp_fallback: SQP only: QPs the banded solver handed to OSQP.
         n_models: SQP only: Gauss-Newton models built (assembled and factorised); fewer than the iterations
             where the model was kept across short steps near the optimum (``sqp.REUSE_STEP``).
+        stopped_by: the test that ended a converged solve, one of :data:`STOP_TESTS` ("" when unconverged).
+        task_tol: SQP only: the task tolerance the solve ran with (``SQP.task_tol``; None: KKT test only), and
+            task_step the largest move of the goal's coordinates (m or state units) over the predicted steps in
+            the last full step (nan: not measured).
+        warm_started: the solve started from a shifted earlier solution (:mod:`humanpred.trajopt.warm`).
+        memory: SQP only: what a re-plan of the next window keeps (:class:`SQPMemory`).
     """
 
     states: np.ndarray
@@ -79,3 +111,8 @@ class TrajOptResult:
     gradient_noise: float = 0.0
     n_models: int = 0
     times: dict[str, float] = field(default_factory=dict)
+    stopped_by: str = ""
+    task_tol: float | None = None
+    task_step: float = float("nan")
+    warm_started: bool = False
+    memory: SQPMemory | None = None

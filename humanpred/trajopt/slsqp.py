@@ -153,4 +153,4 @@ def solve_slsqp(problem: TrajOptProblem, X0: np.ndarray, options: SLSQP, *, kkt_
     s["qp"] = time.perf_counter() - t_start - s["gp"] - s["kinematics"]  # SLSQP's own work
     kkt = final_kkt(problem, X, PhaseClock()) if np.all(np.isfinite(X)) else float("inf")
     return make_result(problem, X, X0, initial_cost, ok, msg, n_iter, clock, t_start, constraint_tol, "slsqp",
-                       kkt, kkt_tol, str(res.message))
+                       kkt, kkt_tol, str(res.message), stopped_by="slsqp")

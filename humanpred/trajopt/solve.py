@@ -27,12 +27,13 @@ from humanpred.trajopt.result import PhaseClock, TrajOptResult
 from humanpred.trajopt.slsqp import solve_slsqp
 from humanpred.trajopt.sqp import solve_sqp
 from humanpred.trajopt.terms.goals import StateGoal
+from humanpred.trajopt.warm import WarmStart
 
 __all__ = ["solve", "blend_to_goal", "SOLVERS"]
 
 
-def solve(problem: TrajOptProblem, solver: str | SolverOptions = "sqp", x0: np.ndarray | None = None
-          ) -> TrajOptResult:
+def solve(problem: TrajOptProblem, solver: str | SolverOptions = "sqp", x0: np.ndarray | None = None,
+          warm: WarmStart | None = None) -> TrajOptResult:
     """Minimise eq. (5) subject to the problem's constraints.
 
     Args:
@@ -43,11 +44,19 @@ def solve(problem: TrajOptProblem, solver: str | SolverOptions = "sqp", x0: np.n
             ``reuse_step`` / ``variance_curvature`` left None take
             :func:`humanpred.trajopt.sqp.short_horizon_defaults` of the horizon.
         x0: initial states (D, d); default the gp_multistep rollout (:meth:`TrajOptProblem.initial_states`).
+        warm: a re-plan's start (:func:`humanpred.trajopt.warm.warm_start`: the last solution shifted in time,
+            and the SQP's memory); instead of ``x0``. The result's ``warm_started`` is then True.
 
     BLAS runs single-threaded inside the solve: SLSQP makes thousands of small matrix calls, and a second
     BLAS thread spinning on each slows them several times over on a shared machine.
     """
     opts = solver_options(solver)
+    if warm is not None:
+        if x0 is not None:
+            raise InputError("give x0 or warm (a WarmStart, which holds its own states), not both")
+        if not isinstance(warm, WarmStart):
+            raise InputError(f"warm must be a WarmStart (humanpred.trajopt.warm.warm_start), got {warm!r}")
+        x0 = warm.states
     with threadpool_limits(limits=1, user_api="blas"):
         t_start = time.perf_counter()
         clock = PhaseClock()
@@ -58,9 +67,12 @@ def solve(problem: TrajOptProblem, solver: str | SolverOptions = "sqp", x0: np.n
             return make_result(problem, X0, X0, initial_cost, False, reason, 0, clock, t_start, opts.constraint_tol,
                                opts.name, float("nan"), _kkt_tolerance(problem, X0, opts.kkt_rtol))
         if isinstance(opts, SQP):
-            return solve_sqp(problem, X0, opts, clock=clock, t_start=t_start, initial_cost=initial_cost)
-        return solve_slsqp(problem, X0, opts, kkt_tol=_kkt_tolerance(problem, X0, opts.kkt_rtol), clock=clock,
-                           t_start=t_start, initial_cost=initial_cost)
+            return solve_sqp(problem, X0, opts, clock=clock, t_start=t_start, initial_cost=initial_cost,
+                             memory=None if warm is None else warm.memory, warm_started=warm is not None)
+        res = solve_slsqp(problem, X0, opts, kkt_tol=_kkt_tolerance(problem, X0, opts.kkt_rtol), clock=clock,
+                          t_start=t_start, initial_cost=initial_cost)
+        res.warm_started = warm is not None
+        return res
 
 
 def _kkt_tolerance(problem: TrajOptProblem, X0: np.ndarray, kkt_rtol: float) -> float:

@@ -30,7 +30,9 @@ built at an accepted point unless the step there was short (:data:`REUSE_STEP`),
 factorisation are kept.
 
 Stopping test: ``||grad_Y L||_inf <= kkt_rtol * max(1, ||grad_Y V(X0)||_inf)`` (least-squares
-multipliers, :func:`humanpred.trajopt.optimality.kkt_residual`) and constraint violation <= constraint_tol.
+multipliers, :func:`humanpred.trajopt.optimality.kkt_residual`) and constraint violation <= constraint_tol;
+with ``SQP.task_tol``, also once the prediction has settled (:mod:`humanpred.trajopt.stopping`). A re-plan
+starts from an earlier solve's states and memory shifted in time (:mod:`humanpred.trajopt.warm`).
 """
 
 from __future__ import annotations
@@ -44,7 +46,8 @@ from humanpred.trajopt.optimality import kkt_residual, make_result, scaled_gradi
 from humanpred.trajopt.options import SQP
 from humanpred.trajopt.problem import TrajOptProblem
 from humanpred.trajopt.qp import LowRank, QPSolution, solve_banded_qp, solve_osqp
-from humanpred.trajopt.result import PhaseClock, TrajOptResult
+from humanpred.trajopt.result import PhaseClock, SQPMemory, TrajOptResult
+from humanpred.trajopt.stopping import StopTracker
 from humanpred.trajopt.terms.base import CoordinateBlocks, CurvatureBlocks
 from humanpred.trajopt.terms.goals import GoalConstraint, StateGoal
 
@@ -223,8 +226,6 @@ class _State:
     H0: SymBand | None = None  # the Gauss-Newton model (kept across short steps: REUSE_STEP)
     warm: tuple[np.ndarray, np.ndarray] | None = None  # the last QP's active bounds
     pairs: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # secant pairs, oldest first
-    history: list[float] = field(default_factory=list)  # KKT residuals of the feasible iterates
-    noise: float = 0.0  # the gradient's rounding noise, once measured (gradient_noise)
     n_fallback: int = 0
     n_models: int = 0
 
@@ -237,70 +238,72 @@ def with_horizon_defaults(options: SQP, horizon: int) -> SQP:
 
 
 def solve_sqp(problem: TrajOptProblem, X0: np.ndarray, options: SQP, *, clock: PhaseClock, t_start: float,
-              initial_cost: float, log: list[dict[str, float]] | None = None) -> TrajOptResult:
+              initial_cost: float, log: list[dict[str, float]] | None = None,
+              memory: SQPMemory | None = None, warm_started: bool = False) -> TrajOptResult:
     """SQP from in-bounds states X0 (D, d) with ``options`` (:class:`~humanpred.trajopt.options.SQP`; None
     fields by :func:`with_horizon_defaults`); see :func:`humanpred.trajopt.solve.solve`. ``log``, if given,
-    gets one dict per iteration (cost, violation, KKT residual, step, damping).
+    gets one dict per iteration (cost, violation, KKT residual, step, damping). ``memory`` (an earlier solve's,
+    shifted to this problem's steps by :func:`humanpred.trajopt.warm.shift_memory`) seeds the secant pairs, the
+    QP's active bounds, the merit penalty and the variance curvature; ``warm_started`` is reported in the result.
 
-    Each iteration: the stopping test (:func:`_stop`), the model (:func:`_build_model`), a step
-    (:func:`_find_step`: a step the merit rejects is shortened, backtracking to 1/16, and then retried with
-    Levenberg-Marquardt damping nu I added to the Hessian, nu x10 per retry and /4 after each full step, which
-    keeps the linearised goal from pulling the trajectory far along directions eq. (5) is flat in).
+    Each iteration: the stopping tests (:class:`~humanpred.trajopt.stopping.StopTracker`), the model
+    (:func:`_build_model`), a step (:func:`_find_step`: a step the merit rejects is shortened, backtracking to
+    1/16, and then retried with Levenberg-Marquardt damping nu I added to the Hessian, nu x10 per retry and /4
+    after each full step, which keeps the linearised goal from pulling the trajectory far along directions
+    eq. (5) is flat in).
     """
     opts = with_horizon_defaults(options, problem.horizon)
-    lo_y = np.tile((problem.lower[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free],
-                   problem.horizon)
-    hi_y = np.tile((problem.upper[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free],
-                   problem.horizon)
-    st = _State(_evaluate(problem, problem.to_scaled(X0).ravel(), clock, True, 0.0), lo_y, hi_y)
-    kkt_tol = opts.kkt_rtol * max(1.0, float(np.abs(st.pt.g).max(initial=0.0)))
-    msg, ok, it = "", False, 0
+    st = _initial_state(problem, X0, opts, clock, memory)
+    stop = StopTracker(opts, opts.kkt_rtol * max(1.0, float(np.abs(st.pt.g).max(initial=0.0))), [])
+    msg, ok, test, it = "", False, "", 0
     for it in range(opts.max_iter + 1):
         pt = st.pt
         kkt, lam_ls = kkt_residual(problem, pt.X, pt.g, pt.A, pt.C, pt.c_in)
         viol = max(float(np.abs(pt.c_eq).max(initial=0.0)), float(np.maximum(-pt.c_in, 0).max(initial=0.0)))
-        stop = _stop(problem, st, kkt, viol, kkt_tol, opts, it, clock, log)
-        if stop is not None:
-            ok, msg = stop
+        if log is not None:
+            log.append({"cost": pt.f, "violation": viol, "kkt": kkt, "nu": st.nu, "mu": st.mu, "noise": stop.noise,
+                        "task_step": stop.task_step})
+        done = stop.check(kkt, viol, it, lambda: gradient_noise(problem, st.pt, clock))
+        if done is not None:
+            ok, msg, test = done.success, done.message, done.test
             break
         low = _build_model(problem, st, lam_ls, opts, clock)
-        new, sol = _find_step(problem, st, low, viol, opts, clock, log)
+        new, sol, full = _find_step(problem, st, low, viol, opts, clock, log)
         if new is None:
             msg = (f"QP failed: {sol.message}" if not sol.ok else
                    f"line search failed at iteration {it + 1} (KKT residual {kkt:.2e}, violation {viol:.2e})")
             break
+        stop.record_step(problem, pt.X, new.X, full)
         st.pt = new
     pt = st.pt
     kkt = kkt_residual(problem, pt.X, pt.g, pt.A, pt.C, pt.c_in)[0]
-    res = make_result(problem, pt.X, X0, initial_cost, ok, msg, it, clock, t_start, opts.constraint_tol, "sqp", kkt,
-                      kkt_tol, n_fallback=st.n_fallback)
-    res.gradient_noise, res.n_models = st.noise, st.n_models
+    tol = max(opts.constraint_tol, opts.task_tol) if test == "task" and opts.task_tol is not None else \
+        opts.constraint_tol
+    res = make_result(problem, pt.X, X0, initial_cost, ok, msg, it, clock, t_start, tol, "sqp", kkt,
+                      stop.kkt_tol, n_fallback=st.n_fallback, stopped_by=test)
+    res.gradient_noise, res.n_models = stop.noise, st.n_models
+    res.task_tol, res.task_step, res.warm_started = opts.task_tol, stop.task_step, warm_started
+    res.memory = SQPMemory(tuple(st.pairs), *(st.warm or (None, None)), st.mu, st.vcur, problem.n_free)
     return res
 
 
-def _stop(problem: TrajOptProblem, st: _State, kkt: float, viol: float, kkt_tol: float, opts: SQP, it: int,
-          clock: PhaseClock, log: list[dict[str, float]] | None) -> tuple[bool, str] | None:
-    """(success, message) when the SQP stops at this iterate, else None. Converged: feasible and the KKT
-    residual within kkt_tol, or, once the residual stalls (fell by less than half in three feasible
-    iterations), within twice the gradient's measured rounding noise. Not converged: ``max_iter`` reached."""
-    feasible = viol <= opts.constraint_tol
-    if feasible:
-        st.history.append(kkt)
-    h = st.history
-    stalled = len(h) > 3 and min(h[-3:]) > 0.5 * h[-4]
-    if log is not None:
-        log.append({"cost": st.pt.f, "violation": viol, "kkt": kkt, "nu": st.nu, "mu": st.mu, "noise": st.noise})
-    if feasible and kkt <= kkt_tol:
-        return True, "converged"
-    if feasible and stalled and not st.noise:  # measure the floor the gradient can reach
-        st.noise = gradient_noise(problem, st.pt, clock)
-    if feasible and kkt <= max(kkt_tol, 2.0 * st.noise):
-        return True, (f"converged to the noise floor of the dynamics' gradient: KKT residual {kkt:.2e} "
-                      f"<= 2 x noise {st.noise:.2e} (strict test {kkt_tol:.1e} unmet)")
-    if it == opts.max_iter:
-        return False, (f"SQP did not converge in {opts.max_iter} iterations (KKT residual {kkt:.2e} > "
-                       f"{kkt_tol:.1e} or violation {viol:.2e} > {opts.constraint_tol:g})")
-    return None
+def _initial_state(problem: TrajOptProblem, X0: np.ndarray, opts: SQP, clock: PhaseClock,
+                   memory: SQPMemory | None) -> _State:
+    """The SQP's state at X0: the bounds on Y, the first iterate with its model, and what ``memory`` carries."""
+    lo_y = np.tile((problem.lower[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free],
+                   problem.horizon)
+    hi_y = np.tile((problem.upper[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free],
+                   problem.horizon)
+    if memory is None or memory.n_free != problem.n_free or (opts.memory == 0 and memory.pairs):
+        memory = None
+    vcur = memory.variance_curvature if memory is not None else 0.0
+    st = _State(_evaluate(problem, problem.to_scaled(X0).ravel(), clock, True, vcur), lo_y, hi_y, vcur=vcur)
+    if memory is not None:
+        st.pairs = list(memory.pairs)[-opts.memory:] if opts.memory else []
+        st.mu = memory.mu
+        if memory.at_lo is not None and memory.at_hi is not None:
+            st.warm = (memory.at_lo.copy(), memory.at_hi.copy())
+    return st
 
 
 def _build_model(problem: TrajOptProblem, st: _State, lam_ls: np.ndarray, opts: SQP, clock: PhaseClock
@@ -323,10 +326,10 @@ def _build_model(problem: TrajOptProblem, st: _State, lam_ls: np.ndarray, opts: 
 
 
 def _find_step(problem: TrajOptProblem, st: _State, low: LowRank | None, viol: float, opts: SQP,
-               clock: PhaseClock, log: list[dict[str, float]] | None) -> tuple[_Point | None, QPSolution]:
-    """The next iterate (None if every retry failed) and the last QP solution. Up to 12 tries: a QP that fails
-    halves theta (the fraction of the linearised constraint correction asked for) and raises the damping; a
-    step the line search rejects raises the damping."""
+               clock: PhaseClock, log: list[dict[str, float]] | None) -> tuple[_Point | None, QPSolution, bool]:
+    """The next iterate (None if every retry failed), the last QP solution and whether the step was the full,
+    undamped QP step. Up to 12 tries: a QP that fails halves theta (the fraction of the linearised constraint
+    correction asked for) and raises the damping; a step the line search rejects raises the damping."""
     pt, H0 = st.pt, st.H0
     assert H0 is not None
     dlo, dhi = st.lo_y - pt.Y, st.hi_y - pt.Y
@@ -345,9 +348,10 @@ def _find_step(problem: TrajOptProblem, st: _State, low: LowRank | None, viol: f
         if new is not None:
             if log is not None:  # how the step was taken: its length, the bounds the QP held, retries
                 log[-1].update(alpha=alpha, active=float((sol.at_lo | sol.at_hi).sum()), theta=theta)
-            return _accept(problem, st, new, trial, sol, alpha, viol, opts, clock), sol
+            full = alpha == 1.0 and st.nu == 0.0 and theta == 1.0
+            return _accept(problem, st, new, trial, sol, alpha, viol, opts, clock), sol, full
         st.nu = max(10 * st.nu, 1e-3)
-    return None, sol
+    return None, sol, False
 
 
 def _line_search(problem: TrajOptProblem, st: _State, sol: QPSolution, H: SymBand, low: LowRank | None,

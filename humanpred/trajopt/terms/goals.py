@@ -44,6 +44,11 @@ class GoalConstraint(EqualityConstraint):
     def residual(self, X: np.ndarray) -> np.ndarray:
         return self.last_residual(X[-1])
 
+    def task_positions(self, X: np.ndarray) -> np.ndarray:
+        """g(x) of every state: X (D, d) -> (D, m), the constrained quantity along the trajectory (the wrist
+        position for a wrist goal, m); the SQP's task tolerance watches it move."""
+        return np.stack([self.last_residual(x) for x in np.asarray(X)]) + self.target
+
     def jacobian(self, X: np.ndarray) -> np.ndarray:
         """(m, D, d), zero but for the last state."""
         Jl = self.last_jacobian(X[-1])

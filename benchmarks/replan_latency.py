@@ -2,23 +2,25 @@
 cold solves of the same windows, and whether the warm start reaches the same prediction.
 
 A joint-angle GP (ja_trajopt, N = --train-windows, the predictor's default window encoding) is fitted on the
-HDM05 training actors' reaches (bd, bk, dg). The model's frames are the 120 Hz joint angles of the IK taken every
-``--decimate``-th frame for training and testing alike (plain decimation, no low-pass: the reaches' joint angles
-carry almost nothing above the 15 Hz Nyquist frequency of 30 Hz); D = ``--horizon`` model steps (30 at 30 Hz:
-1 s). Along each test reach (actors mm, tr) the prediction is re-planned at every ``--shift``-th model frame
-with the goal fixed at the reach's end (its last wrist position, the object), by
-:class:`humanpred.predictors.trajopt.Replanner` (SQP task tolerance ``--task-tol``): the first window of a reach
-cold, each later one warm-started from the last solution. Each re-planned window is also solved cold with the
-strict test (SQP(): KKT and constraint tolerances 1e-6) and cold with the task tolerance. Reported: median and
-p99 re-plan time and iterations, the cold solves' times and iterations, and the fraction of re-plans whose
-wrist is within 1 mm of the strict cold solve's at every step. A re-plan that is not is polished by a strict
-solve from its own states: if the polished wrist is still more than 1 mm from the cold solve's, the warm start
-found another local optimum of eq. (5), and its cost is compared with the cold one's. ``--settings`` adds the
-strict cold solve with a plain Gauss-Newton model at every iterate (SQP(reuse_step=0, variance_curvature=0)),
-the settings :func:`humanpred.trajopt.sqp.short_horizon_defaults` chooses by the horizon.
+HDM05 training actors' reaches (bd, bk, dg), resampled to ``--rate`` Hz by ``open_dataset(..., rate=...)``
+(the IK at 120 Hz, then the zero-phase low-pass and spline of :mod:`humanpred.data.resample`); D =
+``--horizon`` model steps (30 at 30 Hz: 1 s). Along each test reach (actors mm, tr) the prediction is re-planned
+at every model frame (every 4th frame of a 120 Hz stream) with the goal fixed at the reach's end (its last wrist
+position, the object), by :class:`humanpred.predictors.trajopt.Replanner` (SQP task tolerance ``--task-tol``):
+the first window of a reach cold, each later one warm-started from the last solution. Each re-planned window is
+also solved cold with the strict test (SQP(): KKT and constraint tolerances 1e-6) and cold with the task
+tolerance. Reported: median and p99 re-plan time and iterations, the cold solves' times and iterations, and the
+fraction of re-plans whose wrist is within 1 mm of the strict cold solve's at every step. A re-plan that is not
+is polished by a strict solve from its own states: if the polished wrist is still more than 1 mm from the cold
+solve's, the warm start found another local optimum of eq. (5), and its cost is compared with the cold one's.
+``--settings`` adds the strict cold solve with a plain Gauss-Newton model at every iterate
+(SQP(reuse_step=0, variance_curvature=0)), against the defaults of :func:`humanpred.trajopt.sqp.short_horizon_defaults`.
 
-    python benchmarks/replan_latency.py [--data PATH] [--train-windows 300] [--decimate 4] [--horizon 30]
-        [--shift 1] [--task-tol 1e-3] [--settings] [--max-replans N] [--quick]
+``--d120-windows N`` adds the 120 Hz path: a model fitted at the data's own rate, D = 120 (1 s), N consecutive
+windows of the first test reaches re-planned every 4 frames, cold (strict) and warm.
+
+    python benchmarks/replan_latency.py [--data PATH] [--rate 30] [--train-windows 300] [--horizon 30]
+        [--task-tol 1e-3] [--settings] [--max-windows N] [--d120-windows N] [--quick]
         [--out benchmarks/results/replan_latency.json]
 """
 
@@ -41,7 +43,7 @@ from humanpred.predictors import Replanner, get
 from humanpred.representation import default_model, goal_of
 from humanpred.trajopt import SQP, solve
 
-HISTORY = 10
+HISTORY = 10  # T, the predictor's default window (0.33 s at 30 Hz)
 AGREE_M = 1e-3  # the wrist agreement asked of a re-plan against the strict cold solve, m
 
 
@@ -56,18 +58,20 @@ def _gap(A: np.ndarray, B: np.ndarray) -> float:
 
 
 def _window(pred: Any, replanner: Replanner, past: np.ndarray, goal: np.ndarray, D: int, shift: int | None,
-            settings: bool) -> dict[str, Any]:
-    """One re-planned window: the re-plan, the strict and the task-tolerance cold solves, their comparison."""
+            settings: bool, task_cold: bool = True) -> dict[str, Any]:
+    """One re-planned window: the re-plan, the strict (and the task-tolerance) cold solves, their comparison."""
     plan = replanner.plan(past, D, goal, shift=shift)
-    problem = pred.problem(past[-HISTORY:], D, goal)
+    problem = pred.problem(past[-pred.history:], D, goal)
     cold = solve(problem, SQP())
-    cold_task = solve(problem, replanner.options)
     row: dict[str, Any] = {
         "warm": plan.warm_started, "n_iter": plan.solver.n_iter, "time_s": plan.solver.time_s,
         "success": bool(plan.solver.success), "stopped_by": plan.solver.stopped_by,
         "cold_n_iter": cold.n_iter, "cold_time_s": cold.time_s, "cold_success": bool(cold.success),
-        "cold_task_n_iter": cold_task.n_iter, "cold_task_time_s": cold_task.time_s,
         "gap_m": _gap(plan.states, cold.states), "cost": plan.solver.cost, "cold_cost": cold.cost}
+    if task_cold:
+        cold_task = solve(problem, replanner.options)
+        row.update(cold_task_n_iter=cold_task.n_iter, cold_task_time_s=cold_task.time_s,
+                   cold_task_gap_m=_gap(cold_task.states, cold.states))
     if row["gap_m"] > AGREE_M:  # polish: the same optimum not yet reached, or another one?
         pol = solve(problem, SQP(), x0=plan.states)
         row.update(polished_gap_m=_gap(pol.states, cold.states), polished_cost=pol.cost,
@@ -80,30 +84,37 @@ def _window(pred: Any, replanner: Replanner, past: np.ndarray, goal: np.ndarray,
 
 def _stats(v: list[float]) -> dict[str, float]:
     a = np.asarray(v, dtype=float)
+    if a.size == 0:
+        return {"median": float("nan"), "p90": float("nan"), "p99": float("nan"), "max": float("nan")}
     return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)), "p99": float(np.percentile(a, 99)),
             "max": float(a.max())}
 
 
 def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     warm = [r for r in rows if r["warm"]]
+    cold = [r for r in rows if not r["warm"]]
     if not warm:
-        return {"n_replans": 0}
+        return {"n_replans": 0, "n_windows": len(rows)}
     other = [r for r in warm if r.get("other_optimum")]
     out = {"n_replans": len(warm), "n_windows": len(rows),
            "replan_time_s": _stats([r["time_s"] for r in warm]), "replan_iter": _stats([r["n_iter"] for r in warm]),
            "replan_success": float(np.mean([r["success"] for r in warm])),
            "replan_stopped_by": {k: int(sum(r["stopped_by"] == k for r in warm)) for k in
                                  sorted({r["stopped_by"] for r in warm})},
+           "first_plan_time_s": _stats([r["time_s"] for r in cold]),
+           "first_plan_iter": _stats([r["n_iter"] for r in cold]),
            "cold_strict_time_s": _stats([r["cold_time_s"] for r in rows]),
            "cold_strict_iter": _stats([r["cold_n_iter"] for r in rows]),
            "cold_strict_success": float(np.mean([r["cold_success"] for r in rows])),
-           "cold_task_time_s": _stats([r["cold_task_time_s"] for r in rows]),
-           "cold_task_iter": _stats([r["cold_task_n_iter"] for r in rows]),
            "within_1mm_of_strict_cold": float(np.mean([r["gap_m"] <= AGREE_M for r in warm])),
            "gap_m": _stats([r["gap_m"] for r in warm]),
            "other_optimum": len(other),
            "other_optimum_cost_lower": int(sum(r["polished_cost"] < r["cold_cost"] for r in other)),
            "other_optimum_cost_higher": int(sum(r["polished_cost"] >= r["cold_cost"] for r in other))}
+    if "cold_task_n_iter" in rows[0]:
+        out.update(cold_task_time_s=_stats([r["cold_task_time_s"] for r in rows]),
+                   cold_task_iter=_stats([r["cold_task_n_iter"] for r in rows]),
+                   cold_task_within_1mm=float(np.mean([r["cold_task_gap_m"] <= AGREE_M for r in rows])))
     if "plain_n_iter" in rows[0]:
         out.update(plain_time_s=_stats([r["plain_time_s"] for r in rows]),
                    plain_iter=_stats([r["plain_n_iter"] for r in rows]),
@@ -111,75 +122,93 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _table(s: dict[str, Any], args: argparse.Namespace) -> str:
+def _lines(s: dict[str, Any], label: str) -> list[str]:
     ms = lambda d: f"{1e3 * d['median']:.0f} / {1e3 * d['p99']:.0f}"  # noqa: E731
     it = lambda d: f"{d['median']:.0f} / {d['p99']:.0f}"  # noqa: E731
-    lines = [f"re-plans every {args.shift} model frame(s) at {120 / args.decimate:g} Hz, D = {args.horizon} "
-             f"({args.horizon * args.decimate / 120:g} s), task_tol {args.task_tol:g} m; {s['n_replans']} re-plans "
-             f"of {s['n_windows']} windows",
-             "| solve | time median / p99 (ms) | iterations median / p99 | converged |", "|---|---|---|---|",
-             f"| warm re-plan (task_tol) | {ms(s['replan_time_s'])} | {it(s['replan_iter'])} | "
-             f"{s['replan_success']:.0%} |",
-             f"| cold (task_tol) | {ms(s['cold_task_time_s'])} | {it(s['cold_task_iter'])} | |",
-             f"| cold (strict) | {ms(s['cold_strict_time_s'])} | {it(s['cold_strict_iter'])} | "
-             f"{s['cold_strict_success']:.0%} |"]
+    lines = [f"| {label} warm re-plan | {ms(s['replan_time_s'])} | {it(s['replan_iter'])} | "
+             f"{s['replan_success']:.0%} | {s['within_1mm_of_strict_cold']:.1%} |"]
+    if "cold_task_iter" in s:
+        lines.append(f"| {label} cold (task_tol) | {ms(s['cold_task_time_s'])} | {it(s['cold_task_iter'])} | | "
+                     f"{s['cold_task_within_1mm']:.1%} |")
+    lines.append(f"| {label} cold (strict) | {ms(s['cold_strict_time_s'])} | {it(s['cold_strict_iter'])} | "
+                 f"{s['cold_strict_success']:.0%} | |")
     if "plain_iter" in s:
-        lines.append(f"| cold (strict, reuse_step = variance_curvature = 0) | {ms(s['plain_time_s'])} | "
-                     f"{it(s['plain_iter'])} | {s['plain_success']:.0%} |")
-    lines.append(f"warm wrist within 1 mm of the strict cold solve on {s['within_1mm_of_strict_cold']:.1%} of "
-                 f"re-plans (largest gap {1e3 * s['gap_m']['max']:.2f} mm); another local optimum on "
-                 f"{s['other_optimum']} (cost lower on {s['other_optimum_cost_lower']}, higher on "
-                 f"{s['other_optimum_cost_higher']})")
+        lines.append(f"| {label} cold (strict, reuse_step = variance_curvature = 0) | {ms(s['plain_time_s'])} | "
+                     f"{it(s['plain_iter'])} | {s['plain_success']:.0%} | |")
+    return lines
+
+
+def _table(s: dict[str, Any], d120: dict[str, Any] | None, args: argparse.Namespace) -> str:
+    lines = [f"re-plans every model frame, task_tol {args.task_tol:g} m; {s['n_replans']} re-plans of "
+             f"{s['n_windows']} windows at {args.rate:g} Hz",
+             "| solve | time median / p99 (ms) | iterations median / p99 | converged | wrist within 1 mm of strict cold |",
+             "|---|---|---|---|---|", *_lines(s, f"{args.rate:g} Hz, D = {args.horizon}")]
+    if d120 is not None and d120.get("n_replans"):
+        lines += _lines(d120, "120 Hz, D = 120")
+    lines.append(f"another local optimum on {s['other_optimum']} of {s['n_replans']} re-plans (cost lower on "
+                 f"{s['other_optimum_cost_lower']}, higher on {s['other_optimum_cost_higher']}); largest wrist gap "
+                 f"{1e3 * s['gap_m']['max']:.2f} mm")
     return "\n".join(lines)
+
+
+def _run(ds: Any, args: argparse.Namespace, D: int, shift: int, max_windows: int | None, settings: bool,
+         task_cold: bool, label: str) -> tuple[Any, list[dict[str, Any]], float]:
+    """Fit ja_trajopt on the training reaches of ``ds`` and re-plan along its test reaches."""
+    t0 = time.perf_counter()
+    train, test, split = standard_split(ds, 0)
+    pred = get("ja_trajopt", history=HISTORY, max_windows=args.train_windows, seed=0,
+               gp_options={"max_iter": args.gp_iter})
+    pred.fit(train.trajectories)
+    fit_s = time.perf_counter() - t0
+    replanner = Replanner(pred, task_tol=args.task_tol, keep_memory=not args.no_memory)
+    rows: list[dict[str, Any]] = []
+    for r, traj in enumerate(test.trajectories):
+        goal = _wrist(traj[-1:])[0]
+        replanner.reset()
+        for i, t in enumerate(range(HISTORY, traj.shape[0] - shift + 1, shift)):
+            if max_windows is not None and len(rows) >= max_windows:
+                break
+            row = _window(pred, replanner, traj[:t], goal, D, None if i == 0 else shift, settings, task_cold)
+            rows.append({"reach": r, "frame": t, **row})
+        print(f"{label} reach {r}: {sum(x['reach'] == r for x in rows)} windows", file=sys.stderr, flush=True)
+    return pred, rows, fit_s
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default=os.path.join(os.environ.get("HUMANPRED_DATA", "../shared/data"),
                                                    "hdm05_reach"))
+    ap.add_argument("--rate", type=float, default=30.0, help="the model's frame rate, Hz")
     ap.add_argument("--train-windows", type=int, default=300)
     ap.add_argument("--gp-iter", type=int, default=200, help="hyperparameter optimiser iterations")
-    ap.add_argument("--decimate", type=int, default=4, help="model frame = every k-th 120 Hz frame (4: 30 Hz)")
     ap.add_argument("--horizon", type=int, default=30, help="D, model steps")
-    ap.add_argument("--shift", type=int, default=1, help="model frames between re-plans")
     ap.add_argument("--task-tol", type=float, default=1e-3, help="the re-plans' SQP task tolerance, m")
     ap.add_argument("--no-memory", action="store_true", help="re-plans keep only the states, not the SQP memory")
     ap.add_argument("--settings", action="store_true", help="also the strict cold solve with a plain Gauss-Newton "
                     "model every iterate")
-    ap.add_argument("--max-replans", type=int, default=None, help="stop after this many windows")
-    ap.add_argument("--quick", action="store_true", help="a small run for tests: N = 60, 2 reaches, 6 windows")
+    ap.add_argument("--max-windows", type=int, default=None, help="stop after this many windows")
+    ap.add_argument("--d120-windows", type=int, default=0, help="windows of the 120 Hz, D = 120 path (0: none)")
+    ap.add_argument("--quick", action="store_true", help="a small run for tests: N = 60, 6 windows")
     ap.add_argument("--out", default=os.path.join("benchmarks", "results", "replan_latency.json"))
     args = ap.parse_args(argv)
     if args.quick:
-        args.train_windows, args.gp_iter, args.max_replans = 60, 20, 6
-    t0 = time.perf_counter()
-    ds = open_dataset(args.data, representation="joint_angles")
-    train, test, split = standard_split(ds, 0)
-    k = args.decimate
-    pred = get("ja_trajopt", max_windows=args.train_windows, seed=0, gp_options={"max_iter": args.gp_iter})
-    pred.fit([t[::k] for t in train.trajectories])
-    fit_s = time.perf_counter() - t0
-    replanner = Replanner(pred, task_tol=args.task_tol, keep_memory=not args.no_memory)
-    rows: list[dict[str, Any]] = []
-    for r, traj in enumerate(t[::k] for t in test.trajectories):
-        goal = _wrist(traj[-1:])[0]
-        replanner.reset()
-        for i, t in enumerate(range(HISTORY, traj.shape[0], args.shift)):
-            if args.max_replans is not None and len(rows) >= args.max_replans:
-                break
-            row = _window(pred, replanner, traj[:t], goal, args.horizon, None if i == 0 else args.shift,
-                          args.settings)
-            rows.append({"reach": r, "frame": t, **row})
-        print(f"reach {r}: {sum(x['reach'] == r for x in rows)} windows", file=sys.stderr, flush=True)
+        args.train_windows, args.gp_iter, args.max_windows = 60, 20, 6
+    ds = open_dataset(args.data, representation="joint_angles", rate=args.rate)
+    pred, rows, fit_s = _run(ds, args, args.horizon, 1, args.max_windows, args.settings, True, f"{args.rate:g} Hz")
     s = _summary(rows)
-    table = _table(s, args) if s["n_replans"] else "no re-plans"
+    d120, rows120, fit120_s = None, [], 0.0
+    if args.d120_windows:
+        ds120 = open_dataset(args.data, representation="joint_angles")
+        _, rows120, fit120_s = _run(ds120, args, 120, 4, args.d120_windows, False, False, "120 Hz")
+        d120 = _summary(rows120)
+    table = _table(s, d120, args) if s["n_replans"] else "no re-plans"
     print(table)
-    out = {"config": {**{k2: v for k2, v in vars(args).items() if k2 != "out"}, "history": HISTORY,
-                      "model_rate_hz": 120 / k, "horizon_s": args.horizon * k / 120, "split": split,
-                      "N": int(pred.dynamics.n_windows_), "window_encoding": pred.dynamics.window_encoding,
-                      "fit_s": fit_s, "machine": platform.platform(), "cpu_count": os.cpu_count(),
-                      "load_avg": os.getloadavg(), "command": " ".join(["python", *sys.argv])},
-           "summary": s, "markdown": table, "windows": rows}
+    out = {"command": " ".join(["python", *(sys.argv if argv is None else [__file__, *argv])]),
+           "config": {**{k: v for k, v in vars(args).items() if k != "out"}, "history": HISTORY,
+                      "horizon_s": args.horizon / args.rate, "N": int(pred.dynamics.n_windows_),
+                      "window_encoding": pred.dynamics.window_encoding, "fit_s": fit_s, "fit_120hz_s": fit120_s,
+                      "machine": platform.platform(), "cpu_count": os.cpu_count(), "load_avg": os.getloadavg()},
+           "summary": s, "summary_120hz_d120": d120, "markdown": table, "windows": rows, "windows_120hz": rows120}
     atomic_write_text(args.out, json.dumps(out, indent=1, default=str) + "\n")
     print(f"wrote {args.out}")
     return out

@@ -22,7 +22,9 @@ Two ways to get V_g (``method``):
   Schur complement per goal, so K goals cost hardly more than one. Exact for linear dynamics; joint limits
   are not enforced here. The trajectory of each goal comes with it.
 - ``"trajopt"``: the full solve of :func:`humanpred.trajopt.solve` (its default solver) for each goal, warm-started from
-  the previous refresh's trajectory for that goal (far slower; benchmarks/goal_inference.py compares them).
+  the previous refresh's solve for that goal by :func:`humanpred.trajopt.warm_start` (the solution shifted by the
+  grid frames since, its tail from the GP rollout, the SQP's memory kept; far slower than ``"linearized"``:
+  benchmarks/goal_inference.py compares them).
 
 Baselines: :func:`nearest_goal` (the goal nearest the wrist) and :func:`velocity_ray_goal` (the goal nearest
 the ray from the wrist along its velocity).
@@ -42,7 +44,17 @@ from humanpred._validation import as_float_array, check_finite_vector
 from humanpred.dynamics.base import goal_informed
 from humanpred.errors import InputError, UnknownNameError
 from humanpred.representation import check_representation, default_model
-from humanpred.trajopt import DEFAULT_GAMMA, DEFAULT_REGULARIZATION, SQP, TrajOptProblem, WristGoal, solve, state_goal
+from humanpred.trajopt import (
+    DEFAULT_GAMMA,
+    DEFAULT_REGULARIZATION,
+    SQP,
+    TrajOptProblem,
+    TrajOptResult,
+    WristGoal,
+    solve,
+    state_goal,
+    warm_start,
+)
 
 METHODS = ("linearized", "trajopt")
 #: Default temperature, calibrated on the training reaches of the synthetic-reaches data (joint angles,
@@ -175,7 +187,7 @@ class GoalCosts:
         self.dynamics, self.horizon, self.gamma = goal_informed(dynamics), int(horizon), float(gamma)
         self.method, self.regularization, self.max_iter = method, float(regularization), int(max_iter)
         self.model = (model or default_model()) if representation == "joint_angles" else None
-        self._warm: dict[int, np.ndarray] = {}
+        self._warm: dict[int, TrajOptResult] = {}  # the last solve towards each goal
 
     def _goal_term(self, target: np.ndarray) -> Any:
         if self.representation == "joint_angles":
@@ -254,10 +266,9 @@ class GoalCosts:
         for i, goal in enumerate(goals):
             prob = TrajOptProblem(self.dynamics, past, H, gamma=self.gamma, goal=self._goal_term(goal),
                                   regularization=self.regularization)
-            x0 = self._warm.get(i)
-            if x0 is not None and shift > 0:
-                x0 = np.vstack([x0[min(shift, H - 1):], np.repeat(x0[-1:], min(shift, H - 1), axis=0)])
-            res = solve(prob, SQP(max_iter=self.max_iter), x0=x0)
+            last = self._warm.get(i)
+            warm = None if last is None else warm_start(prob, last, shift)
+            res = solve(prob, SQP(max_iter=self.max_iter), warm=warm)
             cost[i], succ[i], trajs[i] = res.cost, res.success, res.states
-            self._warm[i] = res.states
+            self._warm[i] = res
         return {"cost": cost, "trajectories": trajs, "success": succ}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -16,7 +17,8 @@ class Prediction:
     Attributes:
         frame: index of the pushed frame since the last reset; t: its time (s).
         ok: False when there was not enough clean history (``message`` says why; the arrays are None).
-        states: (D, d) predicted states (the GP rollout's mean, eq. 4), reach frame; variance: (D,) eq. (3).
+        states: (D, d) predicted states (the GP rollout's mean, eq. 4, or the eq. (5) plan of an OnlinePredictor
+            with ``method="ja_trajopt"``), reach frame; variance: (D,) eq. (3) of each predicted state.
         joints: {"shoulder", "elbow", "wrist"} -> (D, 3) predicted positions (reach frame, metres).
         window: (T, d) the observed states the prediction started from; window_t: the time (s) of its newest
             state on the model's grid (older than ``t`` when the newest frames could not be used).
@@ -24,8 +26,11 @@ class Prediction:
             window it was computed on; posterior_age_s: wall seconds since it was computed.
         goal_trajectories: (K, H, d) the eq. (5) trajectory towards each goal (from the posterior's refresh);
             map_goal: index of the most probable goal; mixture: (H, d) the posterior-weighted mean trajectory.
-        latency_ms: stage -> milliseconds ("ik", "buffer", "rollout", "fk", "total"; "goal_inference" of the
-            refresh the posterior came from).
+        solver: the :class:`~humanpred.trajopt.TrajOptResult` of an eq. (5) plan (None for the rollout): its
+            ``success`` and ``message`` (an unconverged plan keeps its states), ``n_iter``, ``warm_started``,
+            ``stopped_by``; replan_goal: the index of the goal it was planned to.
+        latency_ms: stage -> milliseconds ("ik", "buffer", "rollout" or "replan", "fk", "total";
+            "goal_inference" of the refresh the posterior came from).
         calibrated: False while the IK segment lengths are still provisional (first second).
     """
 
@@ -46,3 +51,5 @@ class Prediction:
     mixture: np.ndarray | None = None
     latency_ms: dict[str, float] = field(default_factory=dict)
     calibrated: bool = True
+    solver: Any = None
+    replan_goal: int | None = None

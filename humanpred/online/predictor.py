@@ -12,7 +12,9 @@ Per frame: the reach frame (fixed at the first frame after :meth:`reset`), the s
 the reach frame for wrist/arm models; warm-started IK, :class:`~humanpred.online.reach_frame.StreamIK`, for
 joint-angle models, or a given joint-angle vector), and the resampling ring buffer
 (:class:`~humanpred.online.buffer.ResampledBuffer`). Every ``every`` frames: the GP rollout (eq. 4) of the
-newest window, D steps with variance, the joint positions by FK, and the newest goal posterior
+newest window, D steps with variance (or, with ``method="ja_trajopt"``, eq. (5) re-planned to the most probable
+goal, warm-started from the last plan: :mod:`humanpred.online.replan`), the joint positions by FK, and the newest
+goal posterior
 (:mod:`humanpred.online.goals`) with its age. Goal inference runs in a worker at its own rate
 (``threaded=True``, the default; a thread, or a forked process: :mod:`humanpred.online.worker`) so that a
 slow posterior never delays a motion prediction, or in line every ``goal_every`` frames (``threaded=False``:
@@ -44,6 +46,7 @@ from humanpred.online.goals import (
 from humanpred.online.plausibility import WORKSPACE_M, Plausibility
 from humanpred.online.prediction import Prediction
 from humanpred.online.reach_frame import STREAM_IK_EVALUATIONS, ReachFrame, StreamIK
+from humanpred.online.replan import OnlineReplanner, check_method
 from humanpred.online.stats import StageTimes
 from humanpred.online.worker import (
     GOAL_WORKERS,
@@ -107,7 +110,9 @@ class OnlinePredictor:
         goal_prior: (K,) prior weights (default uniform).
         every: a Prediction every this many pushed frames.
         reach_frame: (origin (3,), R (3, 3)) world -> reach frame, or None: fixed at the first frame.
-        horizon: D, predicted steps.
+        horizon: D, predicted steps (model frames).
+        method: ``"multistep"`` (default: the GP rollout), or ``"ja_trajopt"`` / ``"gp_trajopt"`` (needs goals):
+            eq. (5) re-planned to the most probable goal, warm-started (:mod:`humanpred.online.replan`).
         fps: the model's frame rate when the model does not carry it (Hz).
         goals_in: ``"reach"`` or ``"world"``.
         goal_likelihood: ``"endpoint"`` (the learned endpoint model, :mod:`humanpred.online.endpoint`),
@@ -154,7 +159,8 @@ class OnlinePredictor:
                  calibration_s: float = 1.0, max_gap_s: float | None = None, human_model: Any = None,
                  goal_likelihood: str = "auto", endpoint_model: Any = None, endpoint_tau: float = 1.0,
                  ik_evaluations: int = STREAM_IK_EVALUATIONS, goal_worker: str = "auto",
-                 max_jump_s: float = DEFAULT_MAX_JUMP_S, workspace_m: float = WORKSPACE_M) -> None:
+                 max_jump_s: float = DEFAULT_MAX_JUMP_S, workspace_m: float = WORKSPACE_M,
+                 method: str = "multistep") -> None:
         self.dynamics, self.representation, self.fps, meta = _load_model(model, fps)
         self.endpoint = resolve_endpoint_model(endpoint_model, meta, self.fps, goal_likelihood)
         if goal_likelihood == "auto":
@@ -188,6 +194,9 @@ class OnlinePredictor:
             self.human_model = human_model or default_model()
             self.ik = StreamIK(self.human_model, fps=self.fps, calibration_s=calibration_s, calibration=calibration,
                                max_nfev=ik_evaluations)
+        self.method = check_method(method, self.representation, self._goals_raw is not None)
+        self.replan = None if method == "multistep" else OnlineReplanner(
+            self.dynamics, self.representation, method, self.horizon, self.human_model)
         self.frames = FrameState(self.representation, self.dim, self.frame_tf, self.ik, Plausibility(workspace_m))
         self.goal_costs = None
         if self._goals_raw is not None:
@@ -215,6 +224,8 @@ class OnlinePredictor:
         self.frame_tf.reset()
         if self.ik is not None:
             self.ik.reset()
+        if self.replan is not None:
+            self.replan.reset()
         self.frames.reset()
         self.buffer.reset()
         self.n_frames = 0
@@ -287,6 +298,8 @@ class OnlinePredictor:
     def _new_segment(self) -> None:
         if self.ik is not None:
             self.ik.restart()
+        if self.replan is not None:
+            self.replan.reset()
         self._last_goal_grid = -(10**9)
 
     def _predict(self, i: int, t: float, lat: dict[str, float]) -> Prediction:
@@ -294,15 +307,7 @@ class OnlinePredictor:
         window, why = self.buffer.window(self.T)
         if window is None:
             return Prediction(frame=i, t=t, ok=False, message=why, calibrated=calibrated)
-        t0 = time.perf_counter()
-        states, var = self.dynamics.rollout(window, self.horizon)
-        lat["rollout"] = 1e3 * (time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        joints = joint_positions(self.representation, states, self.human_model)
-        lat["fk"] = 1e3 * (time.perf_counter() - t0)
-        for k in ("rollout", "fk"):
-            self._record(k, lat[k])
-        pred = Prediction(frame=i, t=t, ok=True, states=states, variance=var, joints=joints, window=window,
+        pred = Prediction(frame=i, t=t, ok=True, window=window,
                           window_t=self.buffer.grid_time(self.buffer.n_grid - 1), calibrated=calibrated)
         if self.goals is not None:
             L = self.endpoint.window if self.endpoint is not None and "endpoint" in self.goal_likelihood else 0
@@ -310,6 +315,20 @@ class OnlinePredictor:
             if goal_window is not None:  # else the posterior keeps its last refresh (and says its age)
                 self._goal_step(goal_window, t)
             self._attach_posterior(pred, lat)
+        t0 = time.perf_counter()
+        if self.replan is None:
+            pred.states, pred.variance = self.dynamics.rollout(window, self.horizon)
+            stage = "rollout"
+        else:
+            assert self.goals is not None and self.prior is not None
+            self.replan.predict(pred, window, self.buffer.n_grid - 1, self.goals, self.prior)
+            stage = "replan"
+        lat[stage] = 1e3 * (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        pred.joints = joint_positions(self.representation, pred.states, self.human_model)
+        lat["fk"] = 1e3 * (time.perf_counter() - t0)
+        for k in (stage, "fk"):
+            self._record(k, lat[k])
         return pred
 
     # ---- goal inference ------------------------------------------------------------------------------

@@ -1,0 +1,187 @@
+"""Warm-started re-planning of eq. (5): the SQP's task tolerance, the shifted start and memory
+(humanpred.trajopt.warm), the predictors' Replanner, and OnlinePredictor(method="ja_trajopt")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from humanpred import predictors
+from humanpred.data.synthetic.reaches import synthetic_reaches
+from humanpred.dynamics.gp import GPDynamics
+from humanpred.errors import InputError, UnknownNameError
+from humanpred.online import OnlinePredictor
+from humanpred.predictors import Replanner
+from humanpred.predictors.gp import from_dynamics
+from humanpred.representation import goal_of
+from humanpred.trajopt import SLSQP, SQP, SQPMemory, TrajOptProblem, WristGoal, solve
+from humanpred.trajopt.warm import shift_memory, shifted_states, warm_start
+
+T, D = 6, 12
+
+
+@pytest.fixture(scope="module")
+def reaches():
+    return synthetic_reaches(7, seed=0, representation="joint_angles")
+
+
+@pytest.fixture(scope="module")
+def dyn(reaches):
+    d = reaches.trajectories[0].shape[1]
+    opts = {"alpha1": 1.3, "alpha2": 0.7, "theta": np.full((T, d), 1.0 / (T * d)), "beta": 1e3}
+    return GPDynamics(history=T, max_windows=80, optimize=False, gp_options=opts).fit(reaches.trajectories[:5])
+
+
+def _problem(dyn, traj, t, goal, horizon=D):
+    return TrajOptProblem(dyn, traj[t - T : t], horizon, gamma=0.1, goal=WristGoal(goal))
+
+
+def _wrist_gap(A, B):
+    return float(np.linalg.norm(goal_of("joint_angles", A) - goal_of("joint_angles", B), axis=1).max())
+
+
+# ---- the task tolerance -----------------------------------------------------------------------------------
+def test_task_tolerance_stops_earlier_and_reports_it(dyn, reaches):
+    traj = reaches.trajectories[6]
+    pb = _problem(dyn, traj, 30, goal_of("joint_angles", traj[30 + D]))
+    strict = solve(pb, SQP())
+    task = solve(pb, SQP(task_tol=1e-3))
+    assert strict.success and strict.stopped_by in ("kkt", "noise_floor") and strict.task_tol is None
+    assert task.success and task.stopped_by == "task" and task.task_tol == 1e-3, task.message
+    assert task.n_iter < strict.n_iter
+    assert task.task_step < 1e-3 and "settled" in task.message
+    assert task.constraint_violation["max"] <= 1e-3
+    assert _wrist_gap(task.states, strict.states) < 1e-2  # settled near the strict optimum, not elsewhere
+    # a looser tolerance stops no later; SLSQP says its own test stopped it
+    assert solve(pb, SQP(task_tol=1e-2)).n_iter <= task.n_iter
+    assert solve(pb, SLSQP(max_iter=300)).stopped_by == "slsqp"
+    with pytest.raises(InputError, match="task_tol"):
+        SQP(task_tol=0.0)
+
+
+def test_an_unconverged_solve_keeps_its_states_and_says_why(dyn, reaches):
+    traj = reaches.trajectories[6]
+    pb = _problem(dyn, traj, 30, goal_of("joint_angles", traj[30 + D]))
+    res = solve(pb, SQP(max_iter=1, task_tol=1e-3))
+    assert not res.success and res.stopped_by == "" and "did not converge in 1" in res.message
+    assert res.states.shape == (D, pb.dim) and np.all(np.isfinite(res.states))
+
+
+# ---- the warm start ---------------------------------------------------------------------------------------
+def test_shifted_states_continue_the_observed_past_and_keep_the_old_end(dyn, reaches):
+    traj = reaches.trajectories[6]
+    goal = goal_of("joint_angles", traj[45])
+    prev = solve(_problem(dyn, traj, 30, goal)).states
+    pb = _problem(dyn, traj, 32, goal)
+    np.testing.assert_allclose(shifted_states(_problem(dyn, traj, 30, goal), prev, 0), prev, atol=1e-12)
+    X = shifted_states(pb, prev, 2)
+    n = D - 2
+    free = pb.free
+    # the first kept state moved by the gap between the observed state and what was predicted for it
+    gap = (traj[31] - prev[1])[free]
+    np.testing.assert_allclose(X[0, free], np.clip(prev[2] + np.where(free, traj[31] - prev[1], 0) * (1 - 1 / n),
+                                                   pb.lower, pb.upper)[free], atol=1e-12)
+    assert np.abs(gap).max() > 0
+    np.testing.assert_allclose(X[n - 1], np.clip(prev[D - 1], pb.lower, pb.upper), atol=1e-12)  # the old end
+    np.testing.assert_allclose(X, pb.continue_rollout(X[:n]), atol=0)  # the tail is the GP rollout from there
+    hold = shifted_states(pb, prev, 2, tail="hold")
+    assert np.array_equal(hold[n:], np.repeat(hold[n - 1 : n], 2, axis=0))
+    assert np.array_equal(pb.continue_rollout(np.zeros((0, pb.dim))), pb.initial_states())
+    with pytest.raises(InputError, match="shift"):
+        shifted_states(pb, prev, -1)
+    with pytest.raises(UnknownNameError):
+        shifted_states(pb, prev, 1, tail="zero")
+
+
+def test_shift_memory_moves_each_vector_by_the_steps_and_drops_what_left(dyn, reaches):
+    traj = reaches.trajectories[6]
+    pb = _problem(dyn, traj, 30, goal_of("joint_angles", traj[42]), horizon=4)
+    nf = pb.n_free
+    s = np.arange(4 * nf, dtype=float) + 1
+    only_first = np.r_[np.ones(nf), np.zeros(3 * nf)]
+    lo = np.zeros(4 * nf, bool)
+    lo[2 * nf] = True
+    mem = SQPMemory(((s, 2 * s), (only_first, only_first)), lo, ~lo, 3.0, 0.1, nf)
+    out = shift_memory(mem, 1, pb)
+    assert len(out.pairs) == 1  # the pair that lived in the step that left is gone
+    np.testing.assert_array_equal(out.pairs[0][0], np.r_[s[nf:], np.zeros(nf)])
+    np.testing.assert_array_equal(out.pairs[0][1], np.r_[2 * s[nf:], np.zeros(nf)])
+    assert out.at_lo[nf] and out.at_lo.sum() == 1 and not out.at_hi[-nf:].any()
+    assert (out.mu, out.variance_curvature) == (3.0, 0.1)
+    assert shift_memory(SQPMemory((), None, None, 1.0, 0.0, nf + 1), 1, pb) is None
+
+
+def test_warm_and_cold_strict_solves_of_the_next_window_agree(dyn, reaches):
+    traj = reaches.trajectories[6]
+    goal = goal_of("joint_angles", traj[44])
+    first = solve(_problem(dyn, traj, 30, goal))
+    assert first.success and first.memory is not None and first.memory.n_free == _problem(dyn, traj, 30, goal).n_free
+    for shift in (1, 3):
+        pb = _problem(dyn, traj, 30 + shift, goal)
+        cold = solve(pb, SQP())
+        for keep in (True, False):
+            warm = solve(pb, SQP(), warm=warm_start(pb, first, shift, keep_memory=keep))
+            assert warm.success and warm.warm_started and not cold.warm_started
+            assert _wrist_gap(warm.states, cold.states) < 1e-4
+            np.testing.assert_allclose(warm.cost, cold.cost, rtol=1e-6)
+    with pytest.raises(InputError, match="not both"):
+        solve(pb, SQP(), x0=cold.states, warm=warm_start(pb, first, 1))
+
+
+# ---- the re-plan API -----------------------------------------------------------------------------------
+def test_replanner_warm_starts_each_plan_and_agrees_with_cold_solves(dyn, reaches):
+    pred = from_dynamics("ja_trajopt", dyn, representation="joint_angles", gamma=0.1)
+    traj = reaches.trajectories[6]
+    goal = goal_of("joint_angles", traj[46])
+    rp = Replanner(pred, task_tol=1e-4)
+    plans = [rp.plan(traj[:t], D, goal, shift=None if t == 30 else 1) for t in range(30, 34)]
+    assert [p.warm_started for p in plans] == [False, True, True, True]
+    assert all(p.solver.stopped_by == "task" for p in plans[1:]) and "replan_s" in plans[1].timings
+    for t, p in zip(range(30, 34), plans, strict=True):
+        cold = solve(pred.problem(traj[t - T : t], D, goal), SQP())
+        assert _wrist_gap(p.states, cold.states) < 1e-3
+    summ = rp.summary()
+    assert summ["cold"]["n"] == 1 and summ["warm"]["n"] == 3 and summ["warm"]["success"] == 1.0
+    assert summ["warm"]["iter_median"] == np.median([p.solver.n_iter for p in plans[1:]])
+    rp.reset()
+    assert not rp.plan(traj[:34], D, goal).warm_started  # nothing to start from after a reset
+    assert not rp.plan(traj[:35], D, goal, shift=None).warm_started  # shift=None: cold on request
+    with pytest.raises(InputError, match="gp_trajopt or ja_trajopt"):
+        Replanner(from_dynamics("ja_multistep", dyn, representation="joint_angles"))
+    slsqp = from_dynamics("ja_trajopt", dyn, representation="joint_angles", solver="slsqp")
+    with pytest.raises(InputError, match="task_tol"):
+        Replanner(slsqp)
+    assert Replanner(slsqp, task_tol=None).options.name == "slsqp"
+
+
+# ---- online ----------------------------------------------------------------------------------------------
+def test_online_ja_trajopt_replans_to_the_goal_as_the_offline_replanner(dyn, reaches):
+    traj = reaches.trajectories[6]
+    goal = goal_of("joint_angles", traj[-1])
+    pred = from_dynamics("ja_multistep", dyn, representation="joint_angles")
+    online = OnlinePredictor(pred, goals=[goal], fps=reaches.fps, every=2, horizon=D, method="ja_trajopt",
+                             threaded=False, goal_likelihood="cost")
+    out = [online.push(q, i / reaches.fps) for i, q in enumerate(traj[:24])]
+    ok = [p for p in out if p is not None and p.ok]
+    assert len(ok) >= 8
+    offline = Replanner(from_dynamics("ja_trajopt", dyn, representation="joint_angles"))
+    for k, p in enumerate(ok):
+        ref = offline.plan(traj[: p.frame + 1], D, goal, shift=None if k == 0 else 2)
+        np.testing.assert_allclose(p.states, ref.states, atol=1e-9)
+        assert p.solver.warm_started == (k > 0) and p.replan_goal == 0 and p.variance.shape == (D,)
+        assert np.linalg.norm(p.joints["wrist"][-1] - goal) <= 1.1e-3  # the goal met to the task tolerance
+        assert "replan" in p.latency_ms and "rollout" not in p.latency_ms
+    online.reset()
+    first = next(p for p in (online.push(q, i / reaches.fps) for i, q in enumerate(traj[:24])) if p and p.ok)
+    assert not first.solver.warm_started  # a reset starts cold
+
+
+def test_online_method_is_checked(dyn):
+    pred = from_dynamics("ja_multistep", dyn, representation="joint_angles")
+    with pytest.raises(InputError, match="goals"):
+        OnlinePredictor(pred, fps=120.0, method="ja_trajopt")
+    with pytest.raises(InputError, match="ja_trajopt"):
+        OnlinePredictor(pred, goals=[[0.4, 0.0, 0.2]], fps=120.0, method="gp_trajopt")
+    with pytest.raises(UnknownNameError):
+        OnlinePredictor(pred, goals=[[0.4, 0.0, 0.2]], fps=120.0, method="trajopt")
+    assert predictors.get("ja_trajopt").name == "ja_trajopt"

@@ -141,7 +141,8 @@ def _lines(s: dict[str, Any], label: str) -> list[str]:
 def _table(s: dict[str, Any], d120: dict[str, Any] | None, args: argparse.Namespace) -> str:
     lines = [f"re-plans every model frame, task_tol {args.task_tol:g} m; {s['n_replans']} re-plans of "
              f"{s['n_windows']} windows at {args.rate:g} Hz",
-             "| solve | time median / p99 (ms) | iterations median / p99 | converged | wrist within 1 mm of strict cold |",
+             "| solve | time median / p99 (ms) | iterations median / p99 | converged | "
+             "wrist within 1 mm of strict cold |",
              "|---|---|---|---|---|", *_lines(s, f"{args.rate:g} Hz, D = {args.horizon}")]
     if d120 is not None and d120.get("n_replans"):
         lines += _lines(d120, "120 Hz, D = 120")

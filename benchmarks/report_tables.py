@@ -245,6 +245,30 @@ def online_latency(r: Callable[[str], dict]) -> Rows:
         [name, f"{s['p50']:.2f}", f"{s['p99']:.2f}", str(s["n"])] for name, s in stages]
 
 
+def replan_latency(r: Callable[[str], dict]) -> Rows:
+    """Warm-started re-planning of the 1 s prediction against cold solves of the same windows."""
+    res = r("replan_latency")
+    rate, D = res["config"]["rate"], res["config"]["horizon"]
+    rows = []
+    for label, s in ((f"{rate:g} Hz, D = {D}", res["summary"]), ("120 Hz, D = 120", res.get("summary_120hz_d120"))):
+        if not s or not s.get("n_replans"):
+            continue
+        for kind, t, it, ok, near in (
+                ("warm re-plan (task tolerance)", "replan_time_s", "replan_iter", "replan_success",
+                 "within_1mm_of_strict_cold"),
+                ("cold (task tolerance)", "cold_task_time_s", "cold_task_iter", None, "cold_task_within_1mm"),
+                ("cold (strict)", "cold_strict_time_s", "cold_strict_iter", "cold_strict_success", None)):
+            if t not in s:
+                continue
+            rows.append([label, kind, str(s["n_replans"] if kind.startswith("warm") else s["n_windows"]),
+                         f"{_ms(s[t]['median'])} / {_ms(s[t]['p99'])}", f"{s[it]['median']:g} / {s[it]['p99']:g}",
+                         percent(s[ok]) if ok else "", percent(s[near]) if near and near in s else ""])
+        rows.append([label, "warm: another local optimum (cost lower / higher)", str(s["other_optimum"]), "", "",
+                     "", f"{s['other_optimum_cost_lower']} / {s['other_optimum_cost_higher']}"])
+    return ["model, horizon", "solve", "solves", "time median / p99 (ms)", "iterations median / p99", "converged",
+            "wrist within 1 mm of the strict cold solve"], rows
+
+
 def online_realtime(r: Callable[[str], dict]) -> Rows:
     res = r("online_latency")
     rows = []
@@ -307,6 +331,7 @@ TABLES: dict[str, Table] = {
     "goal_inference": Table(("goal_inference",), goal_inference),
     "online_latency": Table(("online_latency",), online_latency),
     "online_realtime": Table(("online_latency",), online_realtime),
+    "replan_latency": Table(("replan_latency",), replan_latency),
     "scheduler_workers": Table(("scheduler_workers",), scheduler_workers),
     "fuzz": Table(("fuzz",), fuzz),
 }

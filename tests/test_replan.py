@@ -15,7 +15,7 @@ from humanpred.predictors import Replanner
 from humanpred.predictors.gp import from_dynamics
 from humanpred.representation import goal_of
 from humanpred.trajopt import SLSQP, SQP, SQPMemory, TrajOptProblem, WristGoal, solve
-from humanpred.trajopt.warm import shift_memory, shifted_states, warm_start
+from humanpred.trajopt.warm import last_residuals, shift_memory, shifted_states, warm_start
 
 T, D = 6, 12
 
@@ -68,29 +68,31 @@ def test_an_unconverged_solve_keeps_its_states_and_says_why(dyn, reaches):
 
 
 # ---- the warm start ---------------------------------------------------------------------------------------
-def test_shifted_states_continue_the_observed_past_and_keep_the_old_end(dyn, reaches):
+def test_shifted_states_keep_the_last_solutions_residuals_against_the_new_rollout(dyn, reaches):
     traj = reaches.trajectories[6]
     goal = goal_of("joint_angles", traj[45])
-    prev = solve(_problem(dyn, traj, 30, goal)).states
-    pb = _problem(dyn, traj, 32, goal)
-    np.testing.assert_allclose(shifted_states(_problem(dyn, traj, 30, goal), prev, 0), prev, atol=1e-12)
-    X = shifted_states(pb, prev, 2)
-    n = D - 2
-    free = pb.free
-    # the first kept state moved by the gap between the observed state and what was predicted for it
-    gap = (traj[31] - prev[1])[free]
-    np.testing.assert_allclose(X[0, free], np.clip(prev[2] + np.where(free, traj[31] - prev[1], 0) * (1 - 1 / n),
-                                                   pb.lower, pb.upper)[free], atol=1e-12)
-    assert np.abs(gap).max() > 0
-    np.testing.assert_allclose(X[n - 1], np.clip(prev[D - 1], pb.lower, pb.upper), atol=1e-12)  # the old end
-    np.testing.assert_allclose(X, pb.continue_rollout(X[:n]), atol=0)  # the tail is the GP rollout from there
-    hold = shifted_states(pb, prev, 2, tail="hold")
-    assert np.array_equal(hold[n:], np.repeat(hold[n - 1 : n], 2, axis=0))
-    assert np.array_equal(pb.continue_rollout(np.zeros((0, pb.dim))), pb.initial_states())
+    old = _problem(dyn, traj, 30, goal)
+    prev = solve(old).states
+    np.testing.assert_allclose(shifted_states(old, prev, 0), np.clip(prev, old.lower, old.upper), atol=1e-9)
+    for shift in (2, T + 2):  # within the window, and beyond it
+        pb = _problem(dyn, traj, 30 + shift, goal)
+        X = shifted_states(pb, prev, shift)
+        # the residuals of the kept states, against the windows of the old problem, ...
+        S_old = np.vstack([old.window, prev])
+        E_old = np.array([prev[k] - old.dynamics.predict_next(S_old[None, k : k + T])[0][0] for k in range(D)])
+        np.testing.assert_allclose(last_residuals(pb, prev, shift), E_old[shift:], atol=1e-10)
+        # ... are the new start's against its own windows; the steps beyond are the plain rollout
+        S = np.vstack([pb.window, X])
+        E = np.array([X[k] - pb.dynamics.predict_next(S[None, k : k + T])[0][0] for k in range(D)])
+        inside = np.all((X > pb.lower + 1e-9) & (X < pb.upper - 1e-9), axis=1)
+        n = D - shift
+        np.testing.assert_allclose(E[:n][inside[:n]][:, pb.free], E_old[shift:][inside[:n]][:, pb.free], atol=1e-9)
+        np.testing.assert_allclose(E[n:][inside[n:]][:, pb.free], 0.0, atol=1e-9)
+    assert np.array_equal(pb.rollout_with_residuals(np.zeros((0, pb.dim))), pb.initial_states())
     with pytest.raises(InputError, match="shift"):
         shifted_states(pb, prev, -1)
-    with pytest.raises(UnknownNameError):
-        shifted_states(pb, prev, 1, tail="zero")
+    with pytest.raises(InputError, match="finite"):
+        shifted_states(pb, prev[:, :3], 1)
 
 
 def test_shift_memory_moves_each_vector_by_the_steps_and_drops_what_left(dyn, reaches):
@@ -119,8 +121,11 @@ def test_warm_and_cold_strict_solves_of_the_next_window_agree(dyn, reaches):
     for shift in (1, 3):
         pb = _problem(dyn, traj, 30 + shift, goal)
         cold = solve(pb, SQP())
-        for keep in (True, False):
-            warm = solve(pb, SQP(), warm=warm_start(pb, first, shift, keep_memory=keep))
+        for keep, pairs in ((True, False), (False, False), (True, True)):
+            ws = warm_start(pb, first, shift, keep_memory=keep, keep_pairs=pairs)
+            assert (ws.memory is not None) == keep and (not keep or bool(ws.memory.pairs) == (pairs and bool(
+                first.memory.pairs)))
+            warm = solve(pb, SQP(), warm=ws)
             assert warm.success and warm.warm_started and not cold.warm_started
             assert _wrist_gap(warm.states, cold.states) < 1e-4
             np.testing.assert_allclose(warm.cost, cold.cost, rtol=1e-6)

@@ -191,18 +191,18 @@ class TrajOptProblem:
         coordinates held) before it enters the next window: (D, d). Within the bounds it is the plain
         rollout; where the GP's extrapolation leaves the joint limits (it does at D = 120), clipping each
         state keeps the later windows consistent, so eq. (5) starts small instead of at 1e5."""
-        return self.continue_rollout(np.zeros((0, self.dim)))
+        return self.rollout_with_residuals(np.zeros((0, self.dim)))
 
-    def continue_rollout(self, head: np.ndarray) -> np.ndarray:
-        """States (D, d) that begin with ``head`` (k <= D given first predicted states, (k, d)) and go on by the
-        bounded mean rollout of :meth:`_bounded_rollout` from the windows they end: the start of a re-plan
-        whose first k states come from the last solution (:func:`humanpred.trajopt.warm.shifted_states`)."""
-        head = np.asarray(head, dtype=np.float64)[: self.horizon]
-        S = np.vstack([self.window, head, np.zeros((self.horizon - head.shape[0], self.dim))])
+    def rollout_with_residuals(self, residuals: np.ndarray) -> np.ndarray:
+        """States (D, d) of the bounded rollout of :meth:`_bounded_rollout` with ``residuals`` (k <= D, d) added
+        to the first k means: x_j = clip(m(w_j) + residuals[j]), the rest the plain bounded mean. The start of
+        a re-plan (:func:`humanpred.trajopt.warm.shifted_states`): the last solution's residuals, shifted."""
+        E = np.asarray(residuals, dtype=np.float64)[: self.horizon]
+        S = np.vstack([self.window, np.zeros((self.horizon, self.dim))])
         fixed = ~self.free
-        for k in range(head.shape[0], self.horizon):
+        for k in range(self.horizon):
             mean, _ = self.dynamics.predict_next(S[None, k : k + self.T])
-            x = np.clip(mean[0], self.lower, self.upper)
+            x = np.clip(mean[0] + E[k] if k < E.shape[0] else mean[0], self.lower, self.upper)
             x[fixed] = self.ref[fixed]
             S[self.T + k] = x
         return S[self.T :]

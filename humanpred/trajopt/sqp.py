@@ -294,7 +294,7 @@ def _initial_state(problem: TrajOptProblem, X0: np.ndarray, opts: SQP, clock: Ph
                    problem.horizon)
     hi_y = np.tile((problem.upper[problem.free] - problem.ref[problem.free]) / problem.scale[problem.free],
                    problem.horizon)
-    if memory is None or memory.n_free != problem.n_free or (opts.memory == 0 and memory.pairs):
+    if memory is not None and memory.n_free != problem.n_free:
         memory = None
     vcur = memory.variance_curvature if memory is not None else 0.0
     st = _State(_evaluate(problem, problem.to_scaled(X0).ravel(), clock, True, vcur), lo_y, hi_y, vcur=vcur)

@@ -1,14 +1,18 @@
 """Warm-started re-planning: the start of eq. (5) for a window that follows one already solved.
 
 When the observed window moves on by ``shift`` model steps, the last solution's states s_{t+1..t+D} cover the new
-problem's first D - shift predicted steps; the start is those states, and beyond them the GP's bounded mean
-rollout (eq. 4) from the windows they end (:meth:`TrajOptProblem.continue_rollout`). The new problem carries
-the new past, horizon and goal; the start is not moved onto a changed goal (the SQP's linearised goal does that
-in its first step). Of the SQP's memory (:class:`~humanpred.trajopt.result.SQPMemory`) the secant pairs and the
-active bounds are shifted by the same number of steps (the entries of the steps that left the horizon dropped,
-the new steps' zero), and the merit penalty and the variance curvature's weight are kept: near an unchanged
-goal the Lagrangian's curvature along the overlapping steps is nearly the same, and Powell's damping
-(:func:`humanpred.trajopt.sqp.secant_correction`) keeps a pair that no longer fits from spoiling the model.
+problem's first D - shift predicted steps. The start keeps what the last solution did to the GP rollout rather
+than its states: its residuals e_k = s_k - m(w_k) against the GP mean (eq. 4) of the windows before them, moved
+``shift`` steps earlier, are added to the new problem's bounded mean rollout (eq. 4 from the new window,
+:meth:`TrajOptProblem.rollout_with_residuals`), and the steps beyond the last solution's horizon are the plain
+rollout. Moving the states instead puts the observed state where the last solution predicted it and the next
+window in conflict: a few millimetres there cost more of eq. (5) than the GP rollout from nothing
+(benchmarks/replan_latency.py). The new problem carries the new past, horizon and goal; the start is not moved
+onto a changed goal (the SQP's linearised goal does that in its first step). Of the SQP's memory
+(:class:`~humanpred.trajopt.result.SQPMemory`) the active bounds are shifted by the same number of steps (the
+entries of the steps that left the horizon dropped, the new steps' inactive), and the merit penalty and the
+variance curvature's weight are kept; the secant pairs are not (``keep_pairs=False``): the Lagrangian of a
+moved window is another function, and its old pairs cost re-plans iterations (benchmarks/replan_latency.py).
 
     res = solve(problem, SQP(task_tol=1e-3))                       # a cold solve of one window
     nxt = TrajOptProblem(dynamics, past_4_frames_later, 30, goal=WristGoal(goal))
@@ -17,18 +21,15 @@ goal the Lagrangian's curvature along the overlapping steps is nearly the same, 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from humanpred.errors import InputError, UnknownNameError
+from humanpred.errors import InputError
 from humanpred.trajopt.problem import TrajOptProblem
 from humanpred.trajopt.result import SQPMemory, TrajOptResult
 
-__all__ = ["WarmStart", "warm_start", "shifted_states", "shift_memory", "TAILS"]
-
-#: how the steps beyond the last solution's horizon start: the GP rollout, or the last state held
-TAILS = ("rollout", "hold")
+__all__ = ["WarmStart", "warm_start", "shifted_states", "shift_memory", "last_residuals"]
 
 
 @dataclass(frozen=True)
@@ -46,31 +47,30 @@ def _check_shift(shift: int) -> int:
     return int(shift)
 
 
-def shifted_states(problem: TrajOptProblem, previous: np.ndarray, shift: int, tail: str = "rollout") -> np.ndarray:
-    """The last solution ``previous`` (D', d) shifted by ``shift`` model steps onto ``problem``'s horizon: (D, d).
+def last_residuals(problem: TrajOptProblem, previous: np.ndarray, shift: int) -> np.ndarray:
+    """The residuals e_k = s_k - m(w_k) (D' - shift, d) of the last solution's states previous[shift:] (D', d)
+    against the GP mean of the windows before them, for the solve whose window was ``shift`` steps before
+    ``problem``'s: the new window begins with that window's last T - shift states."""
+    T = problem.T
+    S = np.vstack([problem.window[: max(T - shift, 0)], previous[max(shift - T, 0) :]])  # its states from `shift` on
+    kept = previous[shift:]
+    if kept.shape[0] == 0:
+        return np.zeros((0, problem.dim))
+    idx = np.arange(kept.shape[0])[:, None] + np.arange(T)[None]
+    mean, _ = problem.dynamics.predict_next(S[idx])
+    return kept - mean
 
-    The kept states previous[shift : shift + D] are moved by the gap between the new last observed state and
-    what the last solution predicted for it (previous[shift - 1]), in full at the first kept state and fading
-    linearly to none at the last, so that the start continues the observed past without a jump (a jump is a
-    large first increment, far from anything the GP saw) and keeps the old end (at the goal). The steps beyond
-    are the bounded GP rollout from the window the kept states end (``tail="rollout"``) or the last kept state
-    held (``tail="hold"``).
-    """
+
+def shifted_states(problem: TrajOptProblem, previous: np.ndarray, shift: int) -> np.ndarray:
+    """The start (D, d) of ``problem`` from the last solution ``previous`` (D', d) of the window ``shift`` model
+    steps earlier: the bounded GP rollout from the new window with the last solution's residuals
+    (:func:`last_residuals`) added, moved ``shift`` steps earlier (see the module docstring). ``shift=0`` with the
+    same window gives ``previous`` back (within the bounds)."""
     prev = np.asarray(previous, dtype=np.float64)
     if prev.ndim != 2 or prev.shape[1] != problem.dim or not np.all(np.isfinite(prev)):
         raise InputError(f"the previous solution must be finite (D', {problem.dim}) states, got shape {prev.shape}")
-    if tail not in TAILS:
-        raise UnknownNameError("warm-start tail", tail, TAILS)
     shift = _check_shift(shift)
-    head = prev[shift : shift + problem.horizon].copy()
-    n = head.shape[0]
-    if shift > 0 and n:
-        fade = 1.0 - np.arange(1, n + 1) / n
-        head += fade[:, None] * np.where(problem.free, problem.ref - prev[shift - 1], 0.0)[None]
-    head = np.clip(head, problem.lower, problem.upper)
-    if tail == "hold" and n:
-        return np.vstack([head, np.repeat(head[-1:], problem.horizon - n, axis=0)])
-    return problem.continue_rollout(head)
+    return problem.rollout_with_residuals(last_residuals(problem, prev, shift)[: problem.horizon])
 
 
 def _shift_vector(v: np.ndarray, steps: int, n_free: int, horizon: int) -> np.ndarray:
@@ -98,7 +98,7 @@ def shift_memory(memory: SQPMemory, shift: int, problem: TrajOptProblem) -> SQPM
 
 
 def warm_start(problem: TrajOptProblem, previous: TrajOptResult | np.ndarray, shift: int,
-               keep_memory: bool = True, tail: str = "rollout") -> WarmStart:
+               keep_memory: bool = True, keep_pairs: bool = False) -> WarmStart:
     """The :class:`WarmStart` of ``problem`` from the solve of the window ``shift`` model steps earlier.
 
     Args:
@@ -106,9 +106,11 @@ def warm_start(problem: TrajOptProblem, previous: TrajOptResult | np.ndarray, sh
         previous: that solve's TrajOptResult (states and, from the SQP, its memory), or its states (D', d).
         shift: model steps the window moved (0: the same window again, e.g. with another goal).
         keep_memory: shift and keep the SQP's memory (False: only the states).
-        tail: the steps beyond the last solution's (:func:`shifted_states`).
+        keep_pairs: keep its secant pairs too, shifted (see the module docstring).
     """
     states = previous.states if isinstance(previous, TrajOptResult) else previous
     memory = previous.memory if isinstance(previous, TrajOptResult) and keep_memory else None
-    return WarmStart(shifted_states(problem, states, shift, tail),
+    if memory is not None and not keep_pairs:
+        memory = replace(memory, pairs=())
+    return WarmStart(shifted_states(problem, states, shift),
                      None if memory is None else shift_memory(memory, shift, problem))

@@ -190,3 +190,20 @@ def test_online_method_is_checked(dyn):
     with pytest.raises(UnknownNameError):
         OnlinePredictor(pred, goals=[[0.4, 0.0, 0.2]], fps=120.0, method="trajopt")
     assert predictors.get("ja_trajopt").name == "ja_trajopt"
+
+
+def test_goal_costs_trajopt_warm_starts_each_goal_from_its_last_solve(dyn, reaches):
+    from humanpred.online.goals import GoalCosts
+
+    traj = reaches.trajectories[6]
+    goals = np.vstack([goal_of("joint_angles", traj[44]), goal_of("joint_angles", traj[40]) + [0.0, 0.05, 0.0]])
+    gc = GoalCosts(dyn, "joint_angles", horizon=D, gamma=0.1, method="trajopt")
+    gc(traj[:30], goals)
+    assert not any(r.warm_started for r in gc._warm.values())
+    out = gc(traj[:31], goals, shift=1)
+    assert all(gc._warm[i].warm_started for i in range(2)) and out["success"].all()
+    cold = GoalCosts(dyn, "joint_angles", horizon=D, gamma=0.1, method="trajopt")(traj[:31], goals)
+    np.testing.assert_allclose(out["cost"], cold["cost"], rtol=1e-5)
+    gc.reset()
+    gc(traj[:32], goals, shift=1)
+    assert not any(r.warm_started for r in gc._warm.values())

@@ -176,7 +176,8 @@ class Replanner:
     consecutive windows of one clip): the first plan, and any with ``shift=None``, is solved cold (from the GP
     rollout); each later one starts from the last solution shifted by ``shift`` model steps (its residuals against
     the GP mean on the new window's rollout, the steps beyond the plain rollout) with the SQP's active bounds and
-    merit penalty kept (:func:`humanpred.trajopt.warm.warm_start`), towards the goal of the call. Every plan stops by the SQP's task tolerance ``task_tol`` (None: the strict KKT test).
+    merit penalty kept (:func:`humanpred.trajopt.warm.warm_start`), towards the goal of the call. Every plan stops
+    by the SQP's task tolerance ``task_tol`` (None: the strict KKT test).
 
     Args:
         predictor: a fitted gp_trajopt / ja_trajopt (:class:`GPTrajOpt`, :class:`JointAngleTrajOpt`).

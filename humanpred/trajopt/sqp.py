@@ -70,16 +70,18 @@ REUSE_STEP = 1e-1
 #: in the Hessian, from the first step the merit does not accept in full: without it full steps overshoot;
 #: chosen by benchmarks/trajopt_speed.py (results/trajopt_speed.json, trajopt_speed_relative.json)
 VARIANCE_CURVATURE = 0.1
-#: the longest horizon (steps) that gets :data:`REUSE_STEP` and :data:`VARIANCE_CURVATURE` by default (they help
-#: at D = 30, not at D = 120); chosen by benchmarks/trajopt_speed.py (results/trajopt_speed_d120.json)
-SHORT_HORIZON = 30
+#: the most predicted steps that get :data:`REUSE_STEP` and :data:`VARIANCE_CURVATURE` by default. What they depend
+#: on is the number of steps, not the seconds: they help at D = 30 both at 120 Hz (0.25 s) and at 30 Hz (1 s), and
+#: not at D = 120 (1 s at 120 Hz); chosen by benchmarks/trajopt_speed.py (results/trajopt_speed_d120.json) and
+#: benchmarks/replan_latency.py --settings (results/replan_latency.json: the strict cold solves with and without)
+SHORT_HORIZON_STEPS = 30
 
 
 def short_horizon_defaults(horizon: int) -> tuple[float, float]:
-    """The defaults (reuse_step, variance_curvature) for a horizon of ``horizon`` steps: (:data:`REUSE_STEP`,
-    :data:`VARIANCE_CURVATURE`) up to :data:`SHORT_HORIZON` steps (0.25 s at 120 Hz); (0, 0), a new plain
-    Gauss-Newton model at every iterate, beyond."""
-    if int(horizon) <= SHORT_HORIZON:
+    """The defaults (reuse_step, variance_curvature) for a horizon of ``horizon`` steps, whatever the model's frame
+    rate: (:data:`REUSE_STEP`, :data:`VARIANCE_CURVATURE`) up to :data:`SHORT_HORIZON_STEPS` steps (0.25 s at
+    120 Hz, 1 s at 30 Hz); (0, 0), a new plain Gauss-Newton model at every iterate, beyond."""
+    if int(horizon) <= SHORT_HORIZON_STEPS:
         return REUSE_STEP, VARIANCE_CURVATURE
     return 0.0, 0.0
 

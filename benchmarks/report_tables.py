@@ -257,11 +257,13 @@ def replan_latency(r: Callable[[str], dict]) -> Rows:
                 ("warm re-plan (task tolerance)", "replan_time_s", "replan_iter", "replan_success",
                  "within_1mm_of_strict_cold"),
                 ("cold (task tolerance)", "cold_task_time_s", "cold_task_iter", None, "cold_task_within_1mm"),
-                ("cold (strict)", "cold_strict_time_s", "cold_strict_iter", "cold_strict_success", None)):
+                ("cold (strict)", "cold_strict_time_s", "cold_strict_iter", "cold_strict_success", None),
+                ("cold (strict), a new Gauss-Newton model every iterate", "plain_time_s", "plain_iter", "plain_success",
+                 None)):
             if t not in s:
                 continue
             rows.append([label, kind, str(s["n_replans"] if kind.startswith("warm") else s["n_windows"]),
-                         f"{_ms(s[t]['median'])} / {_ms(s[t]['p99'])}", f"{s[it]['median']:g} / {s[it]['p99']:g}",
+                         f"{_ms(s[t]['median'])} / {_ms(s[t]['p99'])}", f"{s[it]['median']:.0f} / {s[it]['p99']:.0f}",
                          percent(s[ok]) if ok else "", percent(s[near]) if near and near in s else ""])
         rows.append([label, "warm: another local optimum (cost lower / higher)", str(s["other_optimum"]), "", "",
                      "", f"{s['other_optimum_cost_lower']} / {s['other_optimum_cost_higher']}"])

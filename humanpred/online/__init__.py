@@ -1,7 +1,8 @@
 """Online prediction from a live stream of frames, and inference of which goal the person reaches for.
 
 :class:`OnlinePredictor` (:mod:`.predictor`) takes frames one at a time and returns predictions
-(:class:`Prediction`, :mod:`.prediction`), goal inference in a worker (:mod:`.worker`);
+(:class:`Prediction`, :mod:`.prediction`; eq. (5) re-planned at each, :mod:`.replan`), goal inference in a worker
+(:mod:`.worker`);
 :mod:`.goals` holds the goal posterior (Dragan & Srinivasa over eq. 5) and its baselines; :mod:`.endpoint`
 the learned endpoint model (where the wrist will stop), the other goal likelihood; :mod:`.buffer`
 the resampling ring buffer; :mod:`.reach_frame` the reach frame and the warm-started IK; :mod:`.frame_state`

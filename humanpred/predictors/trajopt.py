@@ -166,8 +166,9 @@ class JointAngleTrajOpt(_TrajOptMixin, GPMultistep):
 
 
 #: the re-planner's task tolerance (m for a wrist goal): the SQP stops once a full step moves the predicted wrist
-#: by less than this at every step, far below the 1 s prediction's error (SQP.task_tol); chosen by
-#: benchmarks/replan_latency.py (results/replan_latency.json)
+#: by less than this at every step (SQP.task_tol), far below the 1 s prediction's error (0.2 m on HDM05). A cold
+#: solve stopped so is within 1 mm of the strict one on most windows, and takes about 2/3 of its iterations
+#: (benchmarks/replan_latency.py, results/replan_latency.json)
 REPLAN_TASK_TOL = 1e-3
 
 

@@ -74,7 +74,7 @@ class GPExport:
     Attributes: ``relative`` (the window encoding), ``in_mean``, ``in_scale``, ``out_mean``, ``out_scale`` (d,),
     ``residual_weight`` (calibration's s), ``prior_A`` (d, F) and ``prior_b`` (d,) or None, ``mu`` (F,) the
     training windows' mean (normalised units), ``Zs`` (N, F) the centred training windows times sqrt(w),
-    ``k_offset`` (N,) log a1 - |Zs_i|^2 / 2, ``sqrt_w`` (F,), ``alpha`` (N, d) = C^-1 Y, ``L_inv`` (N, N) the
+    ``Zs_sq`` (N,) |Zs_i|^2, ``sqrt_w`` (F,), ``alpha`` (N, d) = C^-1 Y, ``L_inv`` (N, N) the
     inverse of C's Cholesky factor, ``alpha1``."""
 
     T: int
@@ -89,7 +89,7 @@ class GPExport:
     prior_b: np.ndarray | None
     mu: np.ndarray
     Zs: np.ndarray
-    k_offset: np.ndarray
+    Zs_sq: np.ndarray
     sqrt_w: np.ndarray
     alpha: np.ndarray
     L_inv: np.ndarray
@@ -113,7 +113,7 @@ def export_gp(dyn: GPDynamics) -> GPExport:
         T=T, d=d, relative=dyn.window_encoding == "relative", in_mean=dyn.in_mean_, in_scale=dyn.in_scale_,
         out_mean=dyn.out_mean_, out_scale=dyn.out_scale_, residual_weight=dyn.calibration_.residual_weight,
         prior_A=None if prior is None else prior.A.reshape(d, T * d), prior_b=None if prior is None else prior.b,
-        mu=mu, Zs=Zs, k_offset=np.log(gp.alpha1_) - 0.5 * np.einsum("nf,nf->n", Zs, Zs), sqrt_w=sqrt_w,
+        mu=mu, Zs=Zs, Zs_sq=np.einsum("nf,nf->n", Zs, Zs), sqrt_w=sqrt_w,
         alpha=gp.alpha_, L_inv=solve_triangular(gp.L_, np.eye(len(Xf)), lower=True), alpha1=float(gp.alpha1_))
 
 
@@ -128,7 +128,8 @@ def gp_window_function(ex: GPExport) -> Any:
     rel = w - ca.repmat(last, T, 1) if ex.relative else w
     x = (rel - np.tile(ex.in_mean, T)) / np.tile(ex.in_scale, T)
     z = (x - ex.mu) * ex.sqrt_w
-    k = ca.exp(ca.mtimes(ca.DM(ex.Zs), z) + ex.k_offset - 0.5 * ca.dot(z, z))  # eq. (1), expanded as the GP
+    d2 = ex.Zs_sq + ca.dot(z, z) - 2.0 * ca.mtimes(ca.DM(ex.Zs), z)  # |z_i - z|^2 expanded, as the GP's kernel
+    k = ex.alpha1 * ca.exp(-0.5 * ca.fmax(d2, 0.0))  # eq. (1)
     y = ca.mtimes(ca.DM(ex.alpha.T), k)  # eq. (2), normalised
     mean = ex.out_mean + ex.out_scale * (ex.residual_weight * y)
     if ex.prior_A is not None:
@@ -189,17 +190,19 @@ def parameters(pb: TrajOptProblem) -> np.ndarray:
 
 def check_agreement(pb: TrajOptProblem, peer: PeerNLP, rng: np.random.Generator, n_points: int, tol: float
                     ) -> dict[str, float]:
-    """Cost and gradient (scaled states) of CasADi and ``pb`` at the start and ``n_points`` perturbed points
-    (N(0, 0.3^2) in units of the GP's output SD); AssertionError above relative ``tol``."""
+    """Cost and gradient (scaled states) of CasADi and ``pb`` at ``n_points`` points around the start, perturbed
+    by N(0, 0.3^2) in units of the GP's output SD; AssertionError above relative ``tol`` (cost: |dV| / |V|,
+    gradient: inf-norms). Not at the start itself: the rollout follows the GP mean, so its mean residuals and
+    gradient there are the GP's rounding (an ill-conditioned C: ~1e-7 of the mean), which no two codes share."""
     p = parameters(pb)
     Y0 = pb.to_scaled(pb.initial_states())
     worst = {"cost_rel": 0.0, "grad_rel": 0.0}
-    for i in range(n_points + 1):
-        Y = Y0 + (0.3 * rng.standard_normal(Y0.shape) if i else 0.0)
+    for _ in range(n_points):
+        Y = Y0 + 0.3 * rng.standard_normal(Y0.shape)
         val, G = pb.cost_and_grad(pb.from_scaled(Y))
         g = scaled_gradient(pb, G)
         cv, cg = peer.cost_grad(Y.ravel(), p)
-        worst["cost_rel"] = max(worst["cost_rel"], abs(float(cv) - val) / max(abs(val), 1e-300))
+        worst["cost_rel"] = max(worst["cost_rel"], abs(float(cv) - val) / abs(val))
         worst["grad_rel"] = max(worst["grad_rel"], float(np.abs(np.asarray(cg).ravel() - g).max() / np.abs(g).max()))
     if worst["cost_rel"] > tol or worst["grad_rel"] > tol:
         raise AssertionError(f"CasADi eq. (5) differs from TrajOptProblem: {worst} > {tol:g}")
@@ -344,7 +347,7 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
             "ipopt_options": {"tol": SQP().kkt_rtol, "constr_viol_tol": SQP().constraint_tol,
                               "nlp_scaling_method": "none", "objective_scale": "1 / max(1, ||grad_Y V(X0)||_inf)"},
             "machine": platform.platform(), "cpu_count": os.cpu_count(), "load_average_start": list(os.getloadavg()),
-            "command": "python " + shlex.join(sys.argv)}
+            "command": args.command}
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -365,6 +368,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--quick", action="store_true", help="synthetic reaches, N = 40, D = 10, 2 windows (tests)")
     ap.add_argument("--out", default=os.path.join("benchmarks", "results", "trajopt_peers.json"))
     args = ap.parse_args(argv)
+    args.command = shlex.join(["python", "benchmarks/trajopt_peers.py", *(sys.argv[1:] if argv is None else argv)])
     if args.quick:
         for k, v in ARGS_QUICK.items():
             setattr(args, k, v)

@@ -35,7 +35,9 @@ from humanpred.data.clip import Clip, motion_class_from_name, source_class
 from humanpred.data.clip_files import load_clips
 from humanpred.data.dataset import Dataset
 from humanpred.data.gaps import DEFAULT_MAX_GAP_FRAMES, fill_nan_gaps
+from humanpred.data.loaders.landmark_map import LandmarkMap, parse_landmarks, require_landmarks
 from humanpred.data.loaders.units import Units
+from humanpred.data.rates import format_rate, same_rate
 from humanpred.data.segmentation import Reach, segment_reaches
 from humanpred.errors import InputError, UnknownNameError
 from humanpred.representation import MOCAP_REPRESENTATIONS, Representation, get_representation
@@ -185,6 +187,7 @@ def build_dataset(
         from humanpred.kinematics.model import HumanModel
 
         ik_model = model if model is not None else HumanModel.load()
+    require_landmarks(clips, rep.landmarks, f"the {representation!r} representation needs")
     out = _Collected()
     seg_kw = dict(segmentation or {})
     for clip in clips:
@@ -233,14 +236,16 @@ def _report_skipped(out: _Collected, n_clips: int) -> None:
 
 
 def _common_fps(clips: Sequence[Clip], representation: str) -> float:
-    """The one frame rate of ``clips``; InputError for an unknown representation, no clips or mixed rates."""
+    """The one frame rate of ``clips`` (the first's; rates within 1e-3 relative are one rate); InputError for an
+    unknown representation, no clips or mixed rates."""
     if representation not in MOCAP_REPRESENTATIONS:
         raise UnknownNameError("representation", representation, MOCAP_REPRESENTATIONS)
     if not clips:
         raise InputError("build_dataset needs at least one clip")
-    fps_set = {c.fps for c in clips}
-    if len(fps_set) > 1:
-        raise InputError(f"clips have different frame rates {sorted(fps_set)}; resample or load them separately")
+    other = next((c for c in clips if not same_rate(c.fps, clips[0].fps)), None)
+    if other is not None:
+        raise InputError(f"clip {other.name!r} is at {format_rate(other.fps)} but {clips[0].name!r} is at "
+                         f"{format_rate(clips[0].fps)}; load them separately and resample to one rate (rate=, --rate)")
     return clips[0].fps
 
 
@@ -305,6 +310,8 @@ def load_dataset(
     fps: float | None = None,
     *,
     units: Units = None,
+    landmarks: LandmarkMap = None,
+    up: str | None = None,
     cache: bool = True,
     **build_kwargs,
 ) -> Dataset:
@@ -316,7 +323,8 @@ def load_dataset(
     (all of hdm05_more: minutes) are the slow parts. The key is the source path, its files' names, sizes
     and mtimes, the options, and the text of the code that builds datasets (humanpred/data, kinematics),
     so an edited file or a changed loader rebuilds; ``cache=False`` rebuilds always. ``units`` overrides the
-    files' length unit (:func:`~humanpred.data.clip_files.load_clips`).
+    files' length unit, ``landmarks`` names joints for landmarks, ``up`` gives the up axis
+    (:func:`~humanpred.data.clip_files.load_clips`).
     """
     path = Path(path)
     if path.is_file() and path.suffix.lower() == ".npz":
@@ -331,7 +339,9 @@ def load_dataset(
     if representation not in MOCAP_REPRESENTATIONS:
         raise UnknownNameError("representation", representation, MOCAP_REPRESENTATIONS)
     slow = representation == "joint_angles" or path.is_dir()  # a single clip in wrist/arm loads in a blink
-    cache_file = _cache_path(path, representation, fps, units, build_kwargs) if cache and slow else None
+    landmarks = parse_landmarks(landmarks)
+    key = (units, landmarks, up)
+    cache_file = _cache_path(path, representation, fps, key, build_kwargs) if cache and slow else None
     ds = None
     if cache_file is not None and cache_file.is_file():
         try:
@@ -339,7 +349,8 @@ def load_dataset(
         except Exception:  # noqa: BLE001 - a stale or broken cache is rebuilt
             ds = None
     if ds is None:
-        ds = build_dataset(load_clips(path, fps=fps, units=units), representation, **build_kwargs)
+        ds = build_dataset(load_clips(path, fps=fps, units=units, landmarks=landmarks, up=up), representation,
+                           **build_kwargs)
         if cache_file is not None:
             try:
                 ds.save(cache_file)
@@ -350,7 +361,7 @@ def load_dataset(
     return ds
 
 
-def _cache_path(path: Path, representation: str, fps: float | None, units: Units,
+def _cache_path(path: Path, representation: str, fps: float | None, units: object,
                 build_kwargs: dict[str, Any]) -> Path | None:
     """The cache file of a dataset built from ``path`` with these options (None: not cacheable)."""
     import hashlib

@@ -103,9 +103,9 @@ class Executor:
             raise MissingDependencyError(f"--scheduler needs Dask's distributed scheduler: {DASK_INSTALL}") from None
         if self.scheduler == "local":
             # every socket on 127.0.0.1 (Dask's default dashboard binds every interface); one thread a worker.
-            # The nanny's MALLOC_TRIM_THRESHOLD_ stays unset: it also fixes glibc's mmap threshold at 128 KiB,
-            # which makes every larger array of a solve a fresh mmap (docs/notes/evalrun.md). The workers'
-            # statistical profiler (a thread taking the GIL every 10 ms, for the dashboard) is off.
+            # MALLOC_TRIM_THRESHOLD_ unset: the nanny's 65536 also fixes glibc's mmap threshold at 128 KiB, so
+            # every larger array of a solve would be a fresh mmap (slower SQP, benchmarks/scheduler_workers.py).
+            # The workers' statistical profiler (a thread taking the GIL every 10 ms, for the dashboard) is off.
             with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
                                   "distributed.worker.profile.enabled": False}):
                 self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,

@@ -4,7 +4,9 @@
 :func:`score_predictors` predicts matched test windows with fitted predictors and scores them with the
 paper's metric (:mod:`humanpred.evaluation.metrics`); :func:`evaluate`, :func:`run_experiment` and
 :func:`training_size_sweep` are the train/test experiments of ``humanpred evaluate`` and ``demo``, and
-:mod:`humanpred.evaluation.reproduce` builds the paper's experiments from the same two functions.
+:mod:`humanpred.evaluation.reproduce` builds the paper's experiments and :mod:`humanpred.evaluation.model_score`
+scores a saved model with the same two functions. GP methods get the settings of a GP preset
+(:mod:`humanpred.dynamics.presets`, ``ExperimentConfig.preset``), recorded in the results' ``config``.
 Results follow DESIGN.md: {dataset: {method: {joint: {"per_step_mean", "per_step_sem", "mean"}}},
 "config": {...}}.
 
@@ -30,6 +32,7 @@ from tqdm.auto import tqdm
 from humanpred import predictors
 from humanpred.data.dataset import Dataset
 from humanpred.data.windows import Windows, make_windows, split_indices
+from humanpred.dynamics.presets import HISTORY, HORIZON, GPSettings, resolve_preset, training_windows
 from humanpred.errors import HumanPredError, InputError
 from humanpred.evaluation.metrics import diverged, per_step_distance, summarize
 from humanpred.evaluation.parallel import Executor, active, check_scheduler, current
@@ -47,7 +50,8 @@ class ExperimentConfig:
         horizon: D, predicted steps per window.
         history: T, observed states per window.
         n_test_windows: test windows drawn at random start indices (None: every start index).
-        max_train_windows: GP training windows (the paper's training size).
+        max_train_windows: training windows of the exact GP (the paper's training size; None: the preset's).
+        preset: the GP preset of the GP methods (:mod:`humanpred.dynamics.presets`).
         seed: seed of the window draws and of the split where one is drawn.
         goal: ``"last_step"`` (the true state at the last predicted step, as in the paper's Fig. 5-6) or
             ``"reach_end"`` (the dataset's goal of the trajectory, as in the 1 s study).
@@ -56,10 +60,11 @@ class ExperimentConfig:
         scheduler: None (local processes), ``"local"`` (a Dask LocalCluster) or a Dask scheduler address.
     """
 
-    horizon: int = 30
-    history: int = 10
+    horizon: int = HORIZON
+    history: int = HISTORY
     n_test_windows: int | None = 200
-    max_train_windows: int = 500
+    max_train_windows: int | None = None
+    preset: str = "default"
     seed: int = 0
     goal: str = "last_step"
     method_options: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -124,20 +129,44 @@ def matched_windows(tests: Mapping[str, Dataset], history: int, horizon: int, n:
 
 
 # ---- fitting -----------------------------------------------------------------------------------------
-def fit_methods(train: Dataset, names: Sequence[str], history: int, max_train_windows: int, seed: int,
-                method_options: Mapping[str, Mapping[str, Any]] | None = None, progress: bool = False
-                ) -> dict[str, Predictor]:
-    """Fit methods by name on ``train``. GP methods (``uses_gp``) get ``max_windows`` and ``seed``; methods
+def gp_settings(train: Dataset, history: int, max_train_windows: int | None, preset: str = "default",
+                options: Mapping[str, Any] | None = None) -> GPSettings:
+    """The preset's settings for a GP fitted on ``train``; ``options`` (a method's options) may override any
+    of them (:func:`humanpred.dynamics.presets.resolve_preset`)."""
+    given = {k: v for k, v in (options or {}).items() if k in GPSettings.__dataclass_fields__}
+    given.setdefault("max_windows", max_train_windows)
+    return resolve_preset(preset, train.representation, training_windows(train.trajectories, history), history,
+                          **{k: v for k, v in given.items() if k not in ("preset", "representation", "history")})
+
+
+def _fit_predictor(method: Predictor, train: Dataset) -> None:
+    """Fit ``method`` on ``train``; a GP's calibration holds out the training data's motion classes."""
+    if method.uses_gp:
+        method.dynamics.fit(train.trajectories, groups=train.classes)
+        method.dim_ = method.dynamics.dim_
+    else:
+        method.fit(train.trajectories)
+
+
+def fit_methods(train: Dataset, names: Sequence[str], history: int, max_train_windows: int | None, seed: int,
+                method_options: Mapping[str, Mapping[str, Any]] | None = None, progress: bool = False,
+                preset: str = "default") -> dict[str, Predictor]:
+    """Fit methods by name on ``train``. GP methods (``uses_gp``) get the settings of ``preset`` for ``train``
+    (:func:`gp_settings`: ``max_train_windows`` and a method's options override them) and ``seed``; methods
     whose GP settings are equal (e.g. ja_multistep and ja_trajopt) share one fit. Each predictor gets
-    ``fit_time_s_``: seconds of the fit it uses."""
+    ``fit_time_s_``: seconds of the fit it uses, and a GP method ``gp_settings_``: its :class:`GPSettings`."""
     out: dict[str, Predictor] = {}
     shared: dict[str, Predictor] = {}
     for name in tqdm(list(names), desc="fitting", disable=not progress):
         options: dict[str, Any] = {"representation": train.representation, "history": history}
         cls = predictors.get_class(name)
+        given = dict((method_options or {}).get(name, {}))
+        settings = None
         if cls.uses_gp:
-            options.update(max_windows=max_train_windows, seed=seed)
-        options.update((method_options or {}).get(name, {}))
+            settings = gp_settings(train, history, max_train_windows, preset, given)
+            options.update({k: v for k, v in settings.dynamics_options().items() if k != "history"}, seed=seed)
+            given = {k: v for k, v in given.items() if k not in GPSettings.__dataclass_fields__}
+        options.update(given)
         method = predictors.get(name, **options)
         key = json.dumps(method.dynamics.get_config(), sort_keys=True, default=str) if cls.uses_gp else None
         if key is not None and key in shared:  # one GP fit serves every method with these settings
@@ -146,10 +175,12 @@ def fit_methods(train: Dataset, names: Sequence[str], history: int, max_train_wi
             method.fit_time_s_ = first.fit_time_s_
         else:
             t0 = time.perf_counter()
-            method.fit(train.trajectories)
+            _fit_predictor(method, train)
             method.fit_time_s_ = time.perf_counter() - t0
             if key is not None:
                 shared[key] = method
+        if settings is not None:
+            method.gp_settings_ = settings
         out[name] = method
     return out
 
@@ -262,7 +293,8 @@ def evaluate(
             f"d={test.dim}) data differ in representation"
         )
     rep = test.representation
-    methods = fit_methods(train, methods, cfg.history, cfg.max_train_windows, cfg.seed, cfg.method_options, progress)
+    methods = fit_methods(train, methods, cfg.history, cfg.max_train_windows, cfg.seed, cfg.method_options, progress,
+                          cfg.preset)
     if fitted is not None:
         fitted.update(methods)
     with nullcontext() if active() is not None else Executor(cfg.jobs, cfg.scheduler):
@@ -293,9 +325,11 @@ def run_experiment(
     else:
         train, test, split = data, test_data, {"kind": "given"}
     name = dataset_name or str(data.meta.get("source", data.representation))
+    fitted = {} if fitted is None else fitted
     with Executor(cfg.jobs, scheduler or cfg.scheduler) as ex:
         res = evaluate(train, test, methods, cfg, progress, fitted)
         where = ex.describe()
+    settings = gp_settings_entry(fitted)
     config_entry = cfg.entry()
     config_entry.update(
         fps=data.fps,
@@ -303,12 +337,28 @@ def run_experiment(
         representation=data.representation,
         n_train_trajectories=len(train),
         n_test_trajectories=len(test),
-        training_size=cfg.max_train_windows,
+        training_size=_training_size(cfg.max_train_windows, settings),
         split=split,
         methods=list(methods),
+        gp_settings=settings,
         scheduler=where,
     )
     return {name: res, "config": config_entry}
+
+
+def gp_settings_entry(fitted: Mapping[str, Predictor]) -> dict[str, Any]:
+    """{method: its resolved GP settings (:meth:`GPSettings.to_dict`)} of the fitted GP methods, for a results
+    ``config``."""
+    return {name: m.gp_settings_.to_dict() for name, m in fitted.items() if isinstance(
+        getattr(m, "gp_settings_", None), GPSettings)}
+
+
+def _training_size(max_train_windows: int | None, settings: Mapping[str, Any]) -> int | None:
+    """The GP training windows a results file reports: the given cap, else the first GP method's."""
+    if max_train_windows is not None or not settings:
+        return max_train_windows
+    first = next(iter(settings.values()))
+    return None if first["gp"] == "sparse" else first["max_windows"]
 
 
 def training_size_sweep(
@@ -340,3 +390,4 @@ def training_size_sweep(
     config_entry.update(fps=data.fps, split=split, representation=data.representation, sizes=list(sizes),
                         scheduler=where)
     return {"sizes": [int(s) for s in sizes], "results": out, "config": config_entry}
+

@@ -16,8 +16,8 @@ and acceleration (reach frame):
 The goal likelihood is then ``P(xi | g) = N(g; w_q + A^T phi_q, Sigma)``, and the posterior over K candidates
 ``P(g | xi) proportional to P(g) exp(-c_g / tau)`` with ``c_g = 0.5 (g - mu)^T Sigma^-1 (g - mu)``
 (:meth:`EndpointModel.cost`; tau = 1 is the fitted Gaussian, :func:`humanpred.online.goals.calibrate_tau`
-recalibrates it). It is the alternative to Dragan & Srinivasa's cost-based likelihood that issue 13 asks to
-be compared (benchmarks/goal_inference.py: "endpoint"): that one asks which goal makes the observed motion
+recalibrates it). It is the alternative to Dragan & Srinivasa's cost-based likelihood, compared with it by
+benchmarks/goal_inference.py ("endpoint"): that one asks which goal makes the observed motion
 cheapest under eq. (5); this one asks where the observed motion is heading, with how people slow down learned
 from data. ``humanpred fit`` fits one on reaching data and stores it in the model file.
 """
@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from humanpred._validation import as_float_array, check_finite_vector
 from humanpred.errors import InputError
 
 #: Version of the dictionary written by :meth:`EndpointModel.to_dict` (stored in model files' JSON header).
@@ -97,8 +98,8 @@ class EndpointModel:
                              f"{len(goals)} goals)")
         X, Y = [], []
         for i, (w, g) in enumerate(zip(tracks, goals, strict=True)):
-            w = np.asarray(w, dtype=np.float64)
-            g = np.asarray(g, dtype=np.float64).reshape(-1)
+            w = as_float_array(f"track {i} wrist positions", w, hint="(n, 3) metres")
+            g = check_finite_vector(f"goal {i}", g)
             if w.ndim != 2 or w.shape[1] != 3 or g.size != 3:
                 raise InputError(f"track {i}: wrist positions {w.shape} and goal {g.shape}; expected (n, 3), (3,)")
             if len(w) < self.window:
@@ -109,8 +110,6 @@ class EndpointModel:
         if not X:
             raise InputError(f"no track has the {self.window} frames the endpoint model needs")
         Xa, Ya = np.concatenate(X), np.concatenate(Y)
-        if not (np.all(np.isfinite(Xa)) and np.all(np.isfinite(Ya))):
-            raise InputError("the tracks or goals contain NaN or inf")
         if len(Xa) < MIN_TRAINING_FRAMES:
             raise InputError(f"{len(Xa)} training frames; the endpoint model needs at least {MIN_TRAINING_FRAMES}")
         s = np.sqrt(np.mean(Xa * Xa, axis=0)) + 1e-12  # standardise so that one ridge weight fits v and a
@@ -186,14 +185,15 @@ def fit_on_reaches(data: Any, window: int = 10, ridge: float = 1e-4) -> Endpoint
     return model.fit(tracks, data.goals, data.fps)
 
 
-def resolve_endpoint_model(given: Any, dyn: Any, fps: float, likelihood: str) -> EndpointModel | None:
+def resolve_endpoint_model(given: Any, metadata: Mapping[str, Any], fps: float, likelihood: str
+                           ) -> EndpointModel | None:
     """The endpoint model an OnlinePredictor uses: ``given`` (an EndpointModel or its to_dict()), else the one
-    stored in the dynamics' model file (``extra_[ENDPOINT_KEY]``), else None; checked against the frame rate
+    stored in the model file's metadata (``metadata[ENDPOINT_KEY]``), else None; checked against the frame rate
     (Hz) and the goal likelihood (one of GOAL_LIKELIHOODS)."""
     if likelihood not in GOAL_LIKELIHOODS:
         raise InputError(f"goal_likelihood must be one of {', '.join(GOAL_LIKELIHOODS)}, got {likelihood!r}")
     if given is None:
-        stored = getattr(dyn, "extra_", {}).get(ENDPOINT_KEY)
+        stored = metadata.get(ENDPOINT_KEY)
         given = None if stored is None else EndpointModel.from_dict(stored, f"the model's {ENDPOINT_KEY}")
     elif isinstance(given, Mapping):
         given = EndpointModel.from_dict(given, "endpoint_model")

@@ -317,7 +317,7 @@ def _line(r: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Every (data, horizon) of ``args``; the JSON is written after each horizon (a cut run keeps its rows)."""
     rows: list[dict[str, Any]] = []
-    out = {"config": _config(args), "rows": rows, "markdown": ""}
+    out = {"command": args.command, "config": _config(args), "rows": rows, "markdown": ""}
     for spec in args.data:
         label = dataset_label(resolve_data(spec))
         reaches = load_reaches(resolve_data(spec), args.seed)

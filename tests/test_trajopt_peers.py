@@ -57,7 +57,7 @@ def test_quick_run_reaches_the_sqp_optimum_and_writes_its_rows(peers, tmp_path):
     out = tmp_path / "peers.json"
     result = peers.main(["--quick", "--out", str(out)])
     saved = json.loads(out.read_text())
-    assert saved["config"]["command"] == f"python benchmarks/trajopt_peers.py --quick --out {out}"
+    assert saved["command"] == saved["config"]["command"] == f"python benchmarks/trajopt_peers.py --quick --out {out}"
     assert [r["solver"] for r in saved["rows"]] == ["sqp", "ipopt_exact", "ipopt_lbfgs"]
     assert saved["rows"] == json.loads(json.dumps(result["rows"]))
     for row in saved["rows"]:

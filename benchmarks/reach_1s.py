@@ -148,8 +148,8 @@ def _g(x: float | None) -> str:
 
 
 def _table(res: dict[str, Any]) -> list[str]:
-    lines = ["| method | wrist (m) | wrist SD over clips | elbow (m) | shoulder (m) | trajopt success | time median (s) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| method | wrist (m) | wrist SD over clips | elbow (m) | shoulder (m) | trajopt success "
+             "| time median (s) |", "|---|---|---|---|---|---|---|"]
     for m, e in res.items():
         lines.append(f"| {m} | {e['wrist']['mean']:.3f} | {e['wrist']['sd']:.3f} | {e['elbow']['mean']:.3f} | "
                      f"{e['shoulder']['mean']:.3f} | {e.get('trajopt_success_rate', '')} | "
@@ -218,8 +218,8 @@ def rate_study(rate: float, splits: dict[str, Any], clips: dict[str, Any], wins:
     last = tw.start + cfg.history - 1
     low = {rep: [c if same_rate(fps, rate) or rate > fps else lowpass(c, fps, CUTOFF_FRACTION * rate / 2)
                  for c in clips[rep].trajectories] for rep in ("arm", "joint_angles")}
-    pasts = {rep: np.stack([past_at_rate(low[rep][c], fps, t, cfg.history, rate) for c, t in zip(tw.trajectory, last)])
-             for rep in low}
+    pasts = {rep: np.stack([past_at_rate(low[rep][c], fps, t, cfg.history, rate)
+                            for c, t in zip(tw.trajectory, last, strict=True)]) for rep in low}
     times_in = np.arange(1, tw.future.shape[1] + 1) / fps
     truth = joint_positions("arm", tw.future)
     goals = goal_of("arm", tw.future[:, -1, :])  # the wrist at t0 + horizon, for every method (as the study's)

@@ -124,6 +124,32 @@ def reach_1s(r: Callable[[str], dict]) -> Rows:
     return head, rows
 
 
+
+def reach_1s_rates(r: Callable[[str], dict]) -> Rows:
+    """The 1 s study with models at each rate, side by side: per method wrist / elbow / shoulder (m), converged,
+    median time a prediction; the paper's wrist beside."""
+    res = r("reach_1s_rates")
+    rates = sorted(res["results"], key=float, reverse=True)
+    paper = res["paper"]
+    counts = {k: f"{res['info'][k]['n_windows']} ({res['info'][k]['n_clips']})" for k in rates}
+    rows = [["windows (clips)", *(c for k in rates for c in (counts[k], "", "")), ""]]
+    for method in res["results"][rates[0]]:
+        cells = [method]
+        for k in rates:
+            e = res["results"][k][method]
+            rate = e.get("trajopt_success_rate")
+            cells += [" / ".join(metres(e[j]["mean"]) for j in ("wrist", "elbow", "shoulder")),
+                      "" if rate is None else percent(rate), f"{e['time_s_median']:.3g}"]
+        cells.append(metres(paper[method]["mean"]) if method in paper else "")
+        rows.append(cells)
+    ratio = paper["ja_trajopt"]["mean"] / paper["lin_pred"]["mean"]
+    rows.append(["ja_trajopt / lin_pred (wrist)",
+                 *(c for k in rates for c in (f"{res['info'][k]['ja_trajopt_over_lin_pred_wrist']:.2f}", "", "")),
+                 f"{ratio:.2f}"])
+    head = ["method", *(c for k in rates for c in (f"{k} Hz: wrist / elbow / shoulder (m)", f"{k} Hz: converged",
+                                                     f"{k} Hz: time median (s)")), "the paper: wrist (m)"]
+    return head, rows
+
 # ---- design decisions ----
 
 def representation_choice(r: Callable[[str], dict]) -> Rows:
@@ -186,6 +212,19 @@ def _trajopt_speed(stem: str) -> Callable[[Callable[[str], dict]], Rows]:
                 "iterations (median)", "time median (s)", "time p95 (s)"], rows
     return table
 
+
+def trajopt_peers(r: Callable[[str], dict]) -> Rows:
+    """Eq. (5) by the SQP and by IPOPT (CasADi, exact and limited-memory Hessian) from the same start."""
+    rows = []
+    for e in r("trajopt_peers")["rows"]:
+        build = e["graph_build_s"] + e["solver_build_s"] if e["solver"] != "sqp" else 0.0
+        stops = sorted({s.get("status", "stopping test met" if s["success"] else "not converged") for s in e["solves"]})
+        converged = percent(e["success"]) if e["success"] else "not converged (" + ", ".join(stops) + ")"
+        rows.append([e["data"], e["method"], str(e["N"]), str(e["D"]), e["solver"], str(e["n"]), converged,
+                     f"{e['iter_median']:g}", f"{e['time_median_s']:.3g}", f"{e['time_ratio_to_sqp_median']:.3g}",
+                     f"{e['cost_rel_to_sqp_min']:+.1e} / {e['cost_rel_to_sqp_max']:+.1e}", f"{build:.2f}"])
+    return ["data", "method", "GP windows N", "D", "solver", "windows", "converged", "iterations (median)",
+            "time median (s)", "x SQP (median)", "cost vs SQP (min / max, relative)", "graph + solver build (s)"], rows
 
 def gp_speed(r: Callable[[str], dict]) -> Rows:
     rows = []
@@ -298,9 +337,11 @@ TABLES: dict[str, Table] = {
     "reproduce_synthetic": Table(("reproduce_synthetic",), reproduce_synthetic),
     "reproduce_claims": Table(("reproduce_hdm05", "reproduce_synthetic"), reproduce_claims),
     "reach_1s": Table(("reach_1s_hdm05_grabHighR", "reach_1s_synthetic-reaches", "reproduce_hdm05"), reach_1s),
+    "reach_1s_rates": Table(("reach_1s_rates",), reach_1s_rates),
     "representation_choice": Table(("representation_choice",), representation_choice),
     **{stem: Table((stem,), _generalisation(stem)) for stem in _GEN},
     **{stem: Table((stem,), _trajopt_speed(stem)) for stem in _TRAJOPT},
+    "trajopt_peers": Table(("trajopt_peers",), trajopt_peers),
     "gp_speed": Table(("gp_speed",), gp_speed),
     "gp_rollout": Table(("gp_speed_rollout",), gp_rollout),
     "sparse_gp_speed": Table(("sparse_gp_speed",), sparse_gp_speed),

@@ -85,7 +85,7 @@ class GPExport:
     out_mean: np.ndarray
     out_scale: np.ndarray
     residual_weight: float
-    prior_A: np.ndarray | None
+    prior_A: np.ndarray | None  # noqa: N815 (the prior mean A w + b, as GPDynamics names it)
     prior_b: np.ndarray | None
     mu: np.ndarray
     Zs: np.ndarray
@@ -292,7 +292,8 @@ def run_horizon(args: argparse.Namespace, dyn: GPDynamics, wins: Any, label: str
         rows.append(base | {"solver": name, "solver_build_s": build[name], "n": len(rs),
                             "success": float(np.mean([r["success"] for r in rs])),
                             "iter_median": float(np.median([r["n_iter"] for r in rs])),
-                            "time_median_s": float(np.median(t)), "time_ratio_to_sqp_median": float(np.median(t / sqp_t)),
+                            "time_median_s": float(np.median(t)),
+                            "time_ratio_to_sqp_median": float(np.median(t / sqp_t)),
                             "cost_rel_to_sqp_max": float(max(r["cost_rel_to_sqp"] for r in rs)),
                             "cost_rel_to_sqp_min": float(min(r["cost_rel_to_sqp"] for r in rs)),
                             "state_diff_to_sqp_max": float(max(r.get("max_state_diff_to_sqp", 0.0) for r in rs)),

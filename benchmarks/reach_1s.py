@@ -148,12 +148,13 @@ def _g(x: float | None) -> str:
 
 
 def _table(res: dict[str, Any]) -> list[str]:
-    lines = ["| method | wrist (m) | wrist SD over clips | elbow (m) | shoulder (m) | trajopt success "
-             "| time median (s) |", "|---|---|---|---|---|---|---|"]
+    timed = all("time_s_median" in e for e in res.values())  # the rates' study times each prediction alone
+    lines = ["| method | wrist (m) | wrist SD over clips | elbow (m) | shoulder (m) | trajopt success |"
+             + (" time median (s) |" if timed else ""), "|---|---|---|---|---|---|" + ("---|" if timed else "")]
     for m, e in res.items():
         lines.append(f"| {m} | {e['wrist']['mean']:.3f} | {e['wrist']['sd']:.3f} | {e['elbow']['mean']:.3f} | "
-                     f"{e['shoulder']['mean']:.3f} | {e.get('trajopt_success_rate', '')} | "
-                     f"{_g(e.get('time_s_median'))} |")
+                     f"{e['shoulder']['mean']:.3f} | {e.get('trajopt_success_rate', '')} |"
+                     + (f" {_g(e['time_s_median'])} |" if timed else ""))
     return lines
 
 

@@ -181,9 +181,49 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
             entry["calibrated"] = {k: dyn.calibration_.info.get(k) for k in (
                 "residual_weight", "variance_scale", "ridge_lambda_relative", "n_folds", "residual_ratio",
                 "residual_ratio_worst", "ridge_ratio", "ridge_ratio_worst", "variance_passes", "objective")}
+        if dyn.calibrate and dyn.prior_ is not None:
+            entry["ideas"] = idea_scores(rep, dyn, pasts, truth, out["vel_pred"])
         entry["gp_multistep/vel_pred"] = entry["gp_multistep"] / out["vel_pred"]
         entry["gp_trajopt/lin_pred"] = entry["gp_trajopt"] / out["lin_pred_trajopt_subset"]
         out[mean] = entry
+    return out
+
+
+def idea_scores(rep: str, dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray, vel: float) -> dict[str, Any]:
+    """gp_multistep / vel_pred of the fitted model under other choices of the residual weight s, scored on the
+    fold's test windows (the fit is the same; only the rollout's s changes):
+
+    - ``residual_sweep``: every s of the calibration grid (s = 0 is the linear prior alone);
+    - ``objective_mean`` / ``objective_guarded``: the s the calibration's ``"mean"`` / ``"guarded"`` objective
+      picks from the same held-out training folds (the preset's is ``"worst"``);
+    - ``variance_blend``: per window, the s = 1 rollout and the prior's blended by the GP's own confidence at the
+      observed window, (1 - rho) GP + rho prior with rho = v / alpha1 (latent variance over the prior variance:
+      0 at the data, 1 far from it), a fallback to the prior where the GP is out of its data.
+    """
+    from dataclasses import replace
+
+    from humanpred.dynamics.calibration import RESIDUAL_GRID
+
+    cal, D = dyn.calibration_, truth.shape[1]
+    rollouts = {}
+    for s in RESIDUAL_GRID:
+        dyn.calibration_ = replace(cal, residual_weight=float(s))
+        rollouts[round(float(s), 2)] = dyn.rollout_batch(pasts, D, return_var=False)[0]
+    dyn.calibration_ = cal
+    sweep = {str(s): wrist_error(rep, p, truth) / vel for s, p in rollouts.items()}
+    info = cal.info
+    out: dict[str, Any] = {"residual_sweep": sweep}
+    mean, worst = np.array(info["residual_ratio"]), np.array(info["residual_ratio_worst"])  # over inner folds
+    guarded = np.where(worst <= 1.0, mean, np.inf) if np.any(worst <= 1.0) else worst
+    for objective, k in (("mean", int(np.argmin(mean))), ("guarded", int(np.argmin(guarded)))):
+        s = round(float(RESIDUAL_GRID[k]), 2)
+        out[f"objective_{objective}"] = {"residual_weight": s, "gp_multistep/vel_pred": sweep[str(s)]}
+    gp = dyn.gp_
+    _, v = gp.predict(dyn._encode(dyn._check(pasts)), return_var=True)
+    rho = np.clip(v / gp.alpha1_, 0.0, 1.0)[:, None, None]
+    blend = (1.0 - rho) * rollouts[1.0] + rho * rollouts[0.0]
+    out["variance_blend"] = {"gp_multistep/vel_pred": wrist_error(rep, blend, truth) / vel,
+                             "rho_median": float(np.median(rho)), "rho_p90": float(np.quantile(rho, 0.9))}
     return out
 
 
@@ -262,7 +302,32 @@ def markdown(results: dict[str, Any], means: tuple[str, ...]) -> str:
                      f"{100 * np.mean([r[m]['calibration']['coverage_90'] for r in left]):.0f} %" for m in means]
             lines.append("| **left-out mean** | | | " + " | ".join(cells) + " |")
         lines.append("")
+        lines += _ideas_markdown(rep, block, means)
     return "\n".join(lines)
+
+
+def _ideas_markdown(rep: str, block: dict[str, Any], means: tuple[str, ...]) -> list[str]:
+    """gp_multistep / vel_pred per test under the other residual-weight choices of :func:`idea_scores`."""
+    rows = [(name, r[m]) for name, r in block.items() for m in means if "ideas" in r[m]]
+    if not rows:
+        return []
+    cols = ("preset (worst)", "s = 0", "s = 1", "mean objective", "guarded objective", "variance blend")
+    lines = [f"### {rep}: gp_multistep / vel_pred under other residual weights (same fits)", "",
+             "| test | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
+    table = []
+    for name, e in rows:
+        i = e["ideas"]
+        vals = [e["gp_multistep/vel_pred"], i["residual_sweep"]["0.0"], i["residual_sweep"]["1.0"],
+                i["objective_mean"]["gp_multistep/vel_pred"], i["objective_guarded"]["gp_multistep/vel_pred"],
+                i["variance_blend"]["gp_multistep/vel_pred"]]
+        table.append((name, vals))
+        lines.append(f"| {name} | " + " | ".join(f"{v:.2f}" for v in vals) + " |")
+    left = [v for n, v in table if n.startswith("left out")]
+    if left:
+        arr = np.array(left)
+        lines.append("| **left-out mean** | " + " | ".join(f"{v:.2f}" for v in arr.mean(0)) + " |")
+        lines.append("| **left-out worst** | " + " | ".join(f"{v:.2f}" for v in arr.max(0)) + " |")
+    return [*lines, ""]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -298,6 +363,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         args.n_test, args.n_train, args.n_trajopt, args.n_calib, args.max_iter = 40, 150, 3, 10, 20
     t0 = time.perf_counter()
+    command = "python benchmarks/generalisation.py " + " ".join(sys.argv[1:] if argv is None else argv)
     results: dict[str, Any] = {}
     config = {k: v for k, v in vars(args).items()}
     config.update(T=T_HISTORY, D=HORIZON, window_encoding="relative", cpu_count=os.cpu_count())
@@ -305,8 +371,8 @@ def main(argv: list[str] | None = None) -> int:
     def save(done: bool) -> Path:  # after every fold, so that a stopped run keeps what it measured
         table = markdown(results, means)
         config.update(total_s=time.perf_counter() - t0, load_average=os.getloadavg(), complete=done)
-        return atomic_write_text(args.out, json.dumps({"config": config, "results": results, "markdown": table},
-                                                      indent=1) + "\n")
+        return atomic_write_text(args.out, json.dumps({"command": command, "config": config, "results": results,
+                                                       "markdown": table}, indent=1) + "\n")
 
     classes_by_rep: dict[str, dict[str, Dataset]] = {}
     folds: list[tuple[str, str, list[Part], list[Part]]] = []

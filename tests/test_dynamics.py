@@ -157,14 +157,14 @@ def test_every_protocol_member_is_a_documented_member_of_gp_dynamics():
 
 
 def test_model_files_of_older_format_versions_are_refused(tmp_path):
-    with pytest.raises(ModelFileError, match="format version 1; .*reads version 4 only: refit the model"):
+    with pytest.raises(ModelFileError, match="format version 1; .*reads version 5 only: refit the model"):
         GPDynamics.load(FIXTURE)
     dyn = _fixed("relative").fit(_smooth_trajs())
     with np.load(dyn.save(tmp_path / "new.npz"), allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
     header = json.loads(str(arrays["header"][()]))
     assert header["config"]["window_encoding"] == "relative" and "representation" not in header["config"]
-    for old in (2, 3):
+    for old in (2, 3, 4):
         old_header = np.array(json.dumps(dict(header, format_version=old)))
         np.savez(tmp_path / f"v{old}.npz", **dict(arrays, header=old_header))
         with pytest.raises(ModelFileError, match=f"v{old}.npz: a GPDynamics file of format version {old}; .*refit"):

@@ -66,3 +66,33 @@ def test_settings_build_the_gp_they_record():
     assert recorded["preset"] == "paper" and recorded["overrides"] == ["max_windows", "gp_options"]
     with pytest.raises(AttributeError):
         settings.gp = "sparse"  # frozen
+
+
+def test_max_windows_caps_the_sparse_gp_too_and_the_sparse_search_is_budgeted():
+    from humanpred.dynamics.presets import SPARSE_GP_OPTIONS, estimated_fit_s
+
+    full = resolve_preset("default", "wrist", 50_000)
+    assert full.gp == "sparse" and full.max_windows is None  # all windows
+    assert dict(full.gp_options) == SPARSE_GP_OPTIONS
+    capped = resolve_preset("default", "wrist", 50_000, max_windows=5000)
+    assert capped.gp == "sparse" and capped.max_windows == 5000
+    dyn = capped.build()
+    assert dyn.max_windows == 5000 and dyn.gp_options == SPARSE_GP_OPTIONS
+    given = resolve_preset("default", "wrist", 50_000, gp_options={"max_iter": 200})
+    assert dict(given.gp_options) == {**SPARSE_GP_OPTIONS, "max_iter": 200}
+    assert dict(resolve_preset("paper", "wrist", 50_000, gp="sparse").gp_options) == {}
+    # the estimate grows with the windows, linearly for the sparse GP and as N^3 for the exact GP
+    assert estimated_fit_s(full, 50_000) > estimated_fit_s(full, 10_000) > 0
+    exact = resolve_preset("default", "joint_angles", 10**6)
+    assert estimated_fit_s(exact, 500) == pytest.approx(estimated_fit_s(exact, 1000) / 8)
+
+
+def test_the_sparse_gp_fits_only_max_windows():
+    from humanpred.data import synthetic_reaches
+
+    data = synthetic_reaches(n_reaches=6, seed=0, representation="wrist")
+    n = training_windows(data.trajectories, 10)
+    settings = resolve_preset("default", "wrist", n, gp="sparse", max_windows=60, n_inducing=10, calibrate=False,
+                              gp_options={"max_iter": 2})
+    dyn = settings.build().fit(data.trajectories)
+    assert n > 60 and dyn.n_windows_ == 60 == dyn.training_windows_["n"] and len(dyn.gp_.X_train_) == 60

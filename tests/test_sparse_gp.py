@@ -346,7 +346,7 @@ def test_sparse_refit_gives_the_same_model():
 def test_a_file_of_another_format_version_must_be_refitted(tmp_path, cls):
     X, Y, h, _ = random_problem(19)
     header, arrays = cls(**h).fit(X, Y, optimize=False).state_dict()
-    assert header["format_version"] == 2
+    assert header["format_version"] == cls.FORMAT_VERSION
     atomic_savez(tmp_path / "v1.npz", {"header": np.array(json.dumps(dict(header, format_version=1))), **arrays})
     with pytest.raises(ModelFileError, match="v1.npz.*version 1.*refit"):
         cls.load(tmp_path / "v1.npz")

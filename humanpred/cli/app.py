@@ -128,8 +128,9 @@ def _evaluate_fitted(args: argparse.Namespace, methods: list[str] | None) -> dic
 
     methods = methods or _methods(DEFAULT_METHODS)
     spec, test_spec = cli_sources(args), cli_sources(args, test=True)
-    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed)
-    test = open_dataset(test_spec, args.representation, fps=args.fps, seed=args.seed) if test_spec else None
+    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed, **_reach_options(args))
+    test = (open_dataset(test_spec, args.representation, fps=args.fps, seed=args.seed, **_reach_options(args))
+            if test_spec else None)
     if test is not None:
         _check_rate(f"--test-data {describe_sources(test_spec)}", test.fps, f"--data {describe_sources(spec)}",
                     data.fps)
@@ -166,11 +167,12 @@ def _evaluate_model(args: argparse.Namespace, methods: list[str] | None) -> dict
             raise InputError(f"{flag} {value} differs from the model's {model_value} ({args.model}); drop {flag}")
     test_spec = cli_sources(args, test=True)
     if test_spec is not None:
-        test, split, name = (open_dataset(test_spec, rep, fps=args.fps, seed=args.seed), {"kind": "given"},
-                             describe_sources(test_spec))
+        test, split, name = (open_dataset(test_spec, rep, fps=args.fps, seed=args.seed, **_reach_options(args)),
+                             {"kind": "given"}, describe_sources(test_spec))
     else:
         spec = cli_sources(args)
-        _, test, split = standard_split(open_dataset(spec, rep, fps=args.fps, seed=args.seed), args.seed)
+        _, test, split = standard_split(open_dataset(spec, rep, fps=args.fps, seed=args.seed, **_reach_options(args)),
+                                        args.seed)
         name = describe_sources(spec)
     if dyn.extra_.get("fps"):
         _check_rate(f"the test data {name}", test.fps, f"the model {args.model}", float(dyn.extra_["fps"]))
@@ -187,8 +189,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     """Fit GP dynamics by --preset (and the settings given) on the data and save the model."""
     from humanpred._io import check_outputs
     from humanpred.cli._safety import check_counts, check_enough_windows, check_seed
-    from humanpred.data.sources import open_dataset
-    from humanpred.dynamics.presets import resolve_preset, training_windows
+    from humanpred.dynamics.presets import estimated_fit_s, resolve_preset, training_windows
     from humanpred.online.endpoint import fit_on_reaches
 
     check_seed(args.seed)
@@ -196,7 +197,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
                  n_inducing=args.n_inducing)
     check_outputs({"--out": args.out}, input_paths(args))
     spec = cli_sources(args)
-    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed)
+    data = _open_training_data(args, spec)
     if args.train_only:
         from humanpred.evaluation.runner import standard_split
 
@@ -207,8 +208,12 @@ def cmd_fit(args: argparse.Namespace) -> int:
     settings = resolve_preset(args.preset or "default", data.representation, available, history,
                               **gp_overrides(args))
     dyn = settings.build(args.seed, verbose=not args.quiet)
-    n_windows = available if settings.gp == "sparse" else min(available, settings.max_windows)
+    n_windows = available if settings.max_windows is None else min(available, settings.max_windows)
     check_enough_windows(n_windows, history, data.dim, allow_few=args.allow_few_windows)
+    if not args.quiet:
+        print(f"fitting the {settings.gp} GP on {n_windows} of {available} windows "
+              f"({'calibrated, ' if settings.calibrate else ''}about {estimated_fit_s(settings, n_windows) / 60:.0f} "
+              "min on 2 cores)", flush=True)
     t0 = time.perf_counter()
     dyn.fit(data.trajectories, groups=data.classes)  # groups: the held-out folds of calibration
     fit_s = time.perf_counter() - t0
@@ -220,17 +225,54 @@ def cmd_fit(args: argparse.Namespace) -> int:
         "n_trajectories": len(data),
         "fit_time_s": fit_s,
         "gp_settings": settings.to_dict(),
+        "training_data": {"sources": describe_sources(spec), "n_trajectories": len(data),
+                          "classes": sorted(set(data.classes)), "licence": data.meta.get("licence"),
+                          "windows": dyn.training_windows_},
     }
-    endpoint = fit_on_reaches(data)  # for goal inference by humanpred stream; None unless reaches with goals
+    reaches = _real_reaches(data)
+    endpoint = None if reaches is None else fit_on_reaches(reaches)  # goal inference of humanpred stream
     if endpoint is not None:
         extra["goal_endpoint_model"] = endpoint.to_dict()
     dyn.save(args.out, extra=extra)
     _print_fit(dyn, settings, data, fit_s)
     if endpoint is not None:
         print(f"endpoint model for goal inference (humanpred stream): {endpoint.n_samples_} frames of "
-              f"{len(data)} reaches, residual {endpoint.rms_m_:.3f} m RMS")
+              f"{len(reaches)} reaches, residual {endpoint.rms_m_:.3f} m RMS")
     print(f"wrote {args.out}")
     return 0
+
+
+def _reach_options(args: argparse.Namespace) -> dict:
+    """open_dataset's options from --all-reaches (every reach of a clip, not only the first)."""
+    return {"max_reaches": None} if getattr(args, "all_reaches", False) else {}
+
+
+def _open_training_data(args: argparse.Namespace, spec: object) -> Dataset:
+    """fit's data; a reaching source in which no reach was found points to --clips."""
+    from humanpred.data.sources import open_dataset
+
+    try:
+        return open_dataset(spec, args.representation, fps=args.fps, seed=args.seed, **_reach_options(args))
+    except InputError as exc:
+        if "no reach found" not in str(exc):
+            raise
+        raise InputError(f"{exc}. --data segments its clips into reaches; for whole motions without reaches "
+                         "(walks, squats, camera data) give them with --clips PATH instead") from None
+
+
+def _real_reaches(data: Dataset) -> Dataset | None:
+    """The trajectories of ``data`` that are reaches (from a source segmented into reaches, with their goal),
+    not whole clips; None when there are none (the endpoint model of goal inference is fitted on these)."""
+    sources = data.meta.get("sources")
+    if sources is None:  # one source
+        return data if data.meta.get("reaches", True) else None
+    keep, start = [], 0
+    for src in sources:
+        n = int(src["n_trajectories"])
+        if src.get("reaches", True):
+            keep.extend(range(start, start + n))
+        start += n
+    return data.subset(keep) if keep and start == len(data) else None
 
 
 def _print_fit(dyn: GPDynamics, settings: GPSettings, data: Dataset, fit_s: float) -> None:
@@ -256,6 +298,30 @@ def _print_fit(dyn: GPDynamics, settings: GPSettings, data: Dataset, fit_s: floa
     print("Theta: largest total weight on " + ", ".join(f"{data.state_names[j]} ({rows[:, j].sum():.3g})" for j in top)
           + f"; the newest {'informative ' if dyn.window_encoding == 'relative' else ''}frame holds "
           f"{rows[-1].sum() / rows.sum():.0%} of the total")
+
+
+# ---- models -------------------------------------------------------------------------------------
+def cmd_models(args: argparse.Namespace) -> int:
+    """List the pretrained models: their names load wherever a model file does."""
+    from humanpred.dynamics.pretrained import pretrained_dir, pretrained_models
+
+    known = pretrained_models()
+    if not known:
+        print(f"no pretrained models installed (looked in {pretrained_dir()})")
+        return 0
+    width = max(map(len, known))
+    for name, m in known.items():
+        print(f"{name:<{width}}  {m.summary}")
+    print(f"\n(in {pretrained_dir()}; each has a model card <name>.md; use a name wherever a model file goes: "
+          f"humanpred predict --model {next(iter(known))} ...)")
+    return 0
+
+
+def _add_models(sub: argparse._SubParsersAction) -> None:
+    p = _add(sub, "models", "List the pretrained models (their names work wherever a model file does).",
+             "humanpred models\n  humanpred predict --model hdm05-wrist --data CLIP --at 0.5s --goal-from-data "
+             "--out p.npz")
+    p.set_defaults(func=cmd_models)
 
 
 # ---- parser -------------------------------------------------------------------------------------
@@ -309,8 +375,14 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
                    help="goal of goal-informed methods (default: the true state at the last step)")
     p.add_argument("--json", default=None, help="write results JSON here")
     add_gp_options(p)
+    _add_all_reaches(p)
     add_scheduler_options(p)
     p.set_defaults(func=cmd_evaluate)
+
+
+def _add_all_reaches(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--all-reaches", action="store_true",
+                   help="every reach of a --data clip, not only the first (as `data convert --all-reaches`)")
 
 
 def _add_fit(sub: argparse._SubParsersAction) -> None:
@@ -322,6 +394,7 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
                    help="fit on the training side of the data's standard split (HDM05: actors bd, bk, dg), so "
                    "that its test side stays unseen")
     add_gp_options(p)
+    _add_all_reaches(p)
     p.add_argument("--allow-few-windows", action="store_true",
                    help="fit even on fewer windows than the GP has inputs (T x d); warns instead of refusing")
     p.set_defaults(func=cmd_fit)
@@ -343,7 +416,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"humanpred {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_demo, _add_evaluate, _add_fit, add_predict, add_reproduce, add_view, add_data, add_stream):
+    for add in (_add_demo, _add_evaluate, _add_fit, _add_models, add_predict, add_reproduce, add_view, add_data,
+                add_stream):
         add(sub)
     return parser
 

@@ -12,14 +12,30 @@ def add_gp_options(p: argparse.ArgumentParser) -> None:
     """The GP settings of fit and evaluate: --preset and what overrides it."""
     from humanpred.dynamics.calibration import OBJECTIVES
     from humanpred.dynamics.means import PRIOR_MEANS
-    from humanpred.dynamics.presets import CALIBRATION_OBJECTIVE, MAX_WINDOWS, N_INDUCING, PRESETS, SPARSE_ABOVE
+    from humanpred.dynamics.presets import (
+        CALIBRATION_OBJECTIVE,
+        FIT_S_EXACT_1000,
+        MAX_WINDOWS,
+        N_INDUCING,
+        PRESETS,
+        SPARSE_ABOVE,
+        estimated_fit_s,
+        resolve_preset,
+    )
+
+    sparse = resolve_preset("default", "wrist", 50_000)
+    fit_10k, fit_50k = estimated_fit_s(sparse, 10_000), estimated_fit_s(sparse, 50_000)
 
     p.add_argument("--preset", default=None, choices=PRESETS,
                    help="the GP's settings: 'default' (the default: for wrist and arm data relative windows, the "
                    "linear prior, calibrated, the sparse GP above the --gp threshold) or 'paper' (the paper's GP: "
                    "absolute windows, zero mean, exact GP, no calibration); the options below override it")
     p.add_argument("--max-windows", type=int, default=None,
-                   help=f"GP training windows, a seeded draw (default {MAX_WINDOWS}); the sparse GP takes all")
+                   help=f"training windows of the GP, exact or sparse (a seeded draw; default: {MAX_WINDOWS} for the "
+                   "exact GP, all for the sparse GP). Fit time on 2 cores: the exact GP about "
+                   f"{FIT_S_EXACT_1000:.0f} s at 1000 windows, growing as N^3; the calibrated sparse GP about "
+                   f"{fit_10k / 60:.0f} min at 10,000 and {fit_50k / 60:.0f} min at 50,000 windows, growing linearly "
+                   "(fit prints its estimate; benchmarks/results/build_pretrained.json)")
     p.add_argument("--window-encoding", default="auto", choices=["auto", "absolute", "relative"],
                    help="GP inputs absolute (the paper) or relative to the last state; auto: the preset's "
                    "(default: absolute for the 1-D synthetic data, relative for mocap)")
@@ -27,8 +43,9 @@ def add_gp_options(p: argparse.ArgumentParser) -> None:
                    help="prior mean the GP models the residual of; auto: the preset's (default: linear for the wrist "
                    "and arm representations, zero otherwise)")
     p.add_argument("--gp", default="auto", choices=["auto", "exact", "sparse"],
-                   help="exact or sparse (variational inducing points, on all windows); auto: the preset's (default: "
-                   f"sparse for wrist and arm data when the GP would get more than {SPARSE_ABOVE} windows)")
+                   help="exact or sparse (variational inducing points); auto: the preset's (default: sparse for wrist "
+                   f"and arm data when the GP would get more than {SPARSE_ABOVE} windows: all the data's, or "
+                   "--max-windows when fewer)")
     p.add_argument("--n-inducing", type=int, default=None,
                    help=f"inducing windows of the sparse GP (default {N_INDUCING})")
     p.add_argument("--calibrate", dest="calibrate", action="store_const", const=True, default=None,
@@ -43,7 +60,9 @@ def add_gp_options(p: argparse.ArgumentParser) -> None:
                    "'guarded' the mean among the choices whose worst fold is no worse than constant velocity")
     p.add_argument("--optimizer", default=None, choices=["cg", "lbfgsb"],
                    help="hyperparameter optimiser (default: the GP's own, cg exact, lbfgsb sparse)")
-    p.add_argument("--max-iter", type=int, default=None, help="optimiser iterations (default: the GP's own, 200)")
+    p.add_argument("--max-iter", type=int, default=None,
+                   help="optimiser iterations (default: the preset's, 60 for the default preset's sparse GP, else the "
+                   "GP's own, 200)")
 
 
 def gp_overrides(args: argparse.Namespace) -> dict:

@@ -35,11 +35,13 @@ hyperparameters (and inducing windows), so each costs one posterior solve, not a
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from humanpred.data.windows import make_windows
 from humanpred.dynamics.calibration_value import Calibration, speed_factor, window_accel, window_speed
@@ -232,6 +234,14 @@ def fold_model(model: Any, train: list[np.ndarray], penalty: float | None) -> An
     return m._fit_core(train, penalty, (hyper, inducing))
 
 
+def _progress(model: Any, total: int) -> Any:
+    """A tqdm bar (with its ETA) over the calibration's steps when the model's GP is verbose."""
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc="calibration (fold posteriors, s, c)", unit="step",
+                disable=not model.gp_options.get("verbose"))
+
+
 def calibrate(model: Any, trajs: list[np.ndarray], groups: Sequence[Any] | None) -> None:
     """GPDynamics.fit with ``calibrate``: the ridge penalty, then the fit, then s and c (see the module)."""
     held = group_folds(len(trajs), groups, model.calibration_folds, model.seed)
@@ -246,19 +256,41 @@ def calibrate(model: Any, trajs: list[np.ndarray], groups: Sequence[Any] | None)
                             "objective": model.calibration_objective,
                             "held_out_groups": [sorted({str(groups[i]) for i in h}) for h in held] if groups else None}
     penalty = None
+    clock = [time.perf_counter()]
+
+    def lap() -> float:  # seconds since the last lap
+        clock.append(time.perf_counter())
+        return clock[-1] - clock[-2]
+
     if model.mean == "linear":
         penalty, info_r = choose_ridge(folds, model.history, CALIBRATION_RIDGE_GRID, model.calibration_objective)
         info.update(info_r)
+    times = {"ridge": lap()}
     model._fit_core(trajs, penalty=penalty)
-    models = [fold_model(model, f.train, penalty) for f in folds]
-    s, info_s = choose_residual_weight(models, folds, objective=model.calibration_objective)
-    for m in models:
-        m.calibration_ = replace(m.calibration_, residual_weight=s)
-    windows = make_windows(trajs, model.history, 1, n_windows=None, seed=0).past
-    refs = (max(float(np.median(window_speed(windows))), 1e-12), max(float(np.median(window_accel(windows))), 1e-12))
-    c, p, q, info_c = choose_variance_scale(
-        models, folds, min(30, max(2, model.calibration_windows // 2)), model.seed, refs,
-        SPEED_POWERS if model.history >= 2 else np.zeros(1), SPEED_POWERS if model.history >= 3 else np.zeros(1))
+    times["full_fit"] = lap()
+    with _progress(model, len(folds) + 2) as bar:
+        models = []
+        for f in folds:
+            models.append(fold_model(model, f.train, penalty))
+            bar.update()
+        times["fold_posteriors"] = lap()
+        with threadpool_limits(limits=1):  # small batched rollouts: threaded BLAS only adds overhead here
+            s, info_s = choose_residual_weight(models, folds, objective=model.calibration_objective)
+        times["residual_weight"] = lap()
+        bar.update()
+        for m in models:
+            m.calibration_ = replace(m.calibration_, residual_weight=s)
+        windows = make_windows(trajs, model.history, 1, n_windows=None, seed=0).past
+        refs = (max(float(np.median(window_speed(windows))), 1e-12),
+                max(float(np.median(window_accel(windows))), 1e-12))
+        with threadpool_limits(limits=1):
+            c, p, q, info_c = choose_variance_scale(
+                models, folds, min(30, max(2, model.calibration_windows // 2)), model.seed, refs,
+                SPEED_POWERS if model.history >= 2 else np.zeros(1),
+                SPEED_POWERS if model.history >= 3 else np.zeros(1))
+        times["variance_scale"] = lap()
+        bar.update()
+    info["time_s"] = times
     info.update(info_s, **info_c, residual_weight=s, variance_scale=c, variance_speed_power=p, variance_accel_power=q)
     model.calibration_ = Calibration(residual_weight=s, variance_scale=c, variance_speed_power=p,
                                      variance_speed_ref=refs[0], variance_accel_power=q, variance_accel_ref=refs[1],

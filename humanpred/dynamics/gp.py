@@ -37,7 +37,7 @@ import humanpred.dynamics.calibration as cal
 from humanpred.data.windows import check_trajectories, make_windows
 from humanpred.dynamics.calibration_value import Calibration
 from humanpred.dynamics.encoding import WindowEncoding, check_window_encoding
-from humanpred.dynamics.gp_file import read_dynamics, sparse_gp_class, write_dynamics
+from humanpred.dynamics.gp_file import read_dynamics, sparse_gp_class, windows_record, write_dynamics
 from humanpred.dynamics.gp_next import GPNextState
 from humanpred.dynamics.means import PRIOR_MEANS, AffineMean, fit_prior_mean
 from humanpred.errors import InputError, UnknownNameError
@@ -61,8 +61,9 @@ class GPDynamics(GPNextState):
             data relative rollouts drift, they cannot know the level: benchmarks/representation_choice.py,
             results/representation_choice.json).
         normalize: per-dimension standardisation of GP inputs and outputs.
-        max_windows: exact-GP training windows drawn (seeded, at random start indices); the exact GP costs
-            max_windows^3. The sparse GP and the ``"linear"`` prior mean are fitted on all windows.
+        max_windows: GP training windows drawn (seeded, at random start indices), for either GP; None: every
+            window. The exact GP costs max_windows^3, the sparse GP about linearly in them. The ``"linear"``
+            prior mean is fitted on all windows.
         seed: seed of the window draw.
         optimize: maximise the marginal likelihood (eq. 6) in fit; False keeps ``gp_options``' values.
         gp_options: keyword arguments for the GP (e.g. ``optimizer``, ``max_iter``, ``bounds``).
@@ -90,7 +91,7 @@ class GPDynamics(GPNextState):
         history: int = 10,
         window_encoding: str = "absolute",
         normalize: bool = True,
-        max_windows: int = 1000,
+        max_windows: int | None = 1000,
         seed: int = 0,
         optimize: bool = True,
         gp_options: dict[str, Any] | None = None,
@@ -110,15 +111,15 @@ class GPDynamics(GPNextState):
             raise UnknownNameError("GP kind", str(gp), GP_KINDS)
         if history < 1:
             raise InputError(f"history must be >= 1, got {history}")
-        if max_windows < 2:
-            raise InputError(f"max_windows must be >= 2, got {max_windows}")
+        if max_windows is not None and max_windows < 2:
+            raise InputError(f"max_windows must be >= 2 (or None: all windows), got {max_windows}")
         if n_inducing < 1:
             raise InputError(f"n_inducing must be >= 1, got {n_inducing}")
         cal.check_settings(calibration_folds, calibration_horizon, calibration_windows, calibration_objective)
         self.history = int(history)
         self.window_encoding = window_encoding
         self.normalize = bool(normalize)
-        self.max_windows = int(max_windows)
+        self.max_windows = None if max_windows is None else int(max_windows)
         self.seed = int(seed)
         self.optimize = bool(optimize)
         self.gp_options = dict(gp_options or {})
@@ -132,6 +133,7 @@ class GPDynamics(GPNextState):
         self.prior_: AffineMean | None = None
         self.encoding_: WindowEncoding | None = None
         self.n_windows_: int | None = None
+        self.training_windows_: dict[str, Any] | None = None
         self.extra_: dict[str, Any] = {}
 
     def _new_gp(self) -> Any:
@@ -163,16 +165,17 @@ class GPDynamics(GPNextState):
                   fixed_gp: tuple[dict[str, Any], np.ndarray | None] | None = None) -> GPDynamics:
         """The fit itself: prior (ridge ``penalty`` fixed if given), encoding, GP. ``fixed_gp`` =
         (hyperparameters, inducing windows in relative state units or None) reuses them without optimising."""
-        n_win = None if self.gp == "sparse" else self.max_windows
-        win = make_windows(trajs, self.history, 1, n_windows=n_win, seed=self.seed)
+        win = make_windows(trajs, self.history, 1, n_windows=self.max_windows, seed=self.seed)
         if len(win) < 2:
             raise InputError(
                 f"only {len(win)} training window(s) of {self.history + 1} frames; give longer or more "
                 "trajectories"
             )
         past, nxt = win.past, win.future[:, 0, :]
-        if self.mean == "linear":  # the closed-form prior sees every window, the exact GP a subset
-            full = make_windows(trajs, self.history, 1, n_windows=None, seed=self.seed)
+        self.training_windows_ = windows_record(past, nxt)
+        if self.mean == "linear":  # the closed-form prior sees every window, the GP perhaps a subset
+            full = win if self.max_windows is None else make_windows(trajs, self.history, 1, n_windows=None,
+                                                                     seed=self.seed)
             self.prior_ = fit_prior_mean("linear", full.past, full.future[:, 0, :], penalty)
         else:
             self.prior_ = fit_prior_mean(self.mean, past, nxt)

@@ -1,7 +1,9 @@
 """The model file of a GPDynamics: npz arrays plus a JSON header (no pickle), written atomically.
 
 Header: ``format`` (:data:`DYNAMICS_FORMAT`), ``format_version`` (:data:`DYNAMICS_FORMAT_VERSION`), the
-settings (``config``), ``dim``, ``n_windows``, the GP's own header (``gp``), the prior mean's name and fit
+settings (``config``), ``dim``, ``n_windows``, the GP's training windows (``training_windows``: their count,
+shape and hash, :func:`windows_record`; a sparse GP's file keeps its inducing windows and posterior, not the
+training windows, so the record names what trained it), the GP's own header (``gp``), the prior mean's name and fit
 information (``prior``), the calibration (:meth:`~humanpred.dynamics.calibration_value.Calibration.to_dict`)
 and the caller's metadata (``extra``, e.g. fps and representation). Arrays: the GP's (``gp__*``), the
 normalisation (``in_mean``, ``in_scale``, ``out_mean``, ``out_scale``, (d,) each) and the prior's
@@ -10,6 +12,7 @@ normalisation (``in_mean``, ``in_scale``, ``out_mean``, ``out_scale``, (d,) each
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -21,13 +24,17 @@ from humanpred._io import NPZ_READ_ERRORS, atomic_savez, check_format, read_npz_
 from humanpred.dynamics.calibration_value import Calibration
 from humanpred.dynamics.encoding import WindowEncoding
 from humanpred.dynamics.means import AffineMean
+from humanpred.dynamics.pretrained import resolve_model
 from humanpred.errors import HumanPredError, MissingDependencyError, ModelFileError, NotFittedError
 from humanpred.gp.exact import GP_FORMAT, GP_FORMAT_VERSION, TrajectoryGP
 
-__all__ = ["DYNAMICS_FORMAT", "DYNAMICS_FORMAT_VERSION", "read_dynamics", "sparse_gp_class", "write_dynamics"]
+__all__ = ["DYNAMICS_FORMAT", "DYNAMICS_FORMAT_VERSION", "read_dynamics", "sparse_gp_class", "windows_record",
+           "write_dynamics"]
 
 DYNAMICS_FORMAT = "humanpred.gp_dynamics"
-DYNAMICS_FORMAT_VERSION = 4
+DYNAMICS_FORMAT_VERSION = 5
+#: Decimals the training windows are rounded to before hashing (state units: 1e-9 m or rad).
+HASH_DECIMALS = 9
 M = TypeVar("M")
 
 
@@ -38,6 +45,16 @@ def sparse_gp_class() -> Any:
     except ImportError as exc:
         raise MissingDependencyError(f"gp='sparse' needs humanpred.gp.sparse.SparseTrajectoryGP ({exc})") from exc
     return SparseTrajectoryGP
+
+
+def windows_record(past: np.ndarray, nxt: np.ndarray) -> dict[str, Any]:
+    """The record of a GP's training windows, past (N, T, d) and next states (N, d): ``n``, ``shape`` (T, d)
+    and ``sha256`` of both rounded to :data:`HASH_DECIMALS` decimals (C order, little-endian float64), so the
+    data a model was fitted on can be checked without storing it."""
+    h = hashlib.sha256()
+    for a in (past, nxt):
+        h.update(np.ascontiguousarray(np.round(np.asarray(a, dtype=np.float64), HASH_DECIMALS) + 0.0, dtype="<f8"))
+    return {"n": int(len(past)), "shape": [int(past.shape[1]), int(past.shape[2])], "sha256": h.hexdigest()}
 
 
 def write_dynamics(model: Any, path: str | os.PathLike[str], extra: dict[str, Any] | None = None) -> Path:
@@ -52,6 +69,7 @@ def write_dynamics(model: Any, path: str | os.PathLike[str], extra: dict[str, An
         "config": model.get_config(),
         "dim": model.dim_,
         "n_windows": model.n_windows_,
+        "training_windows": model.training_windows_,
         "gp": gp_json,
         "prior": None if prior is None else {"name": prior.name, "info": prior.info},
         "calibration": model.calibration_.to_dict(),
@@ -101,14 +119,16 @@ def _restore(cls: type[M], header: dict[str, Any], z: Any, path: Path) -> M:
     model.calibration_ = Calibration.from_dict(header["calibration"], str(path))
     model.dim_ = int(header["dim"])
     model.n_windows_ = int(header["n_windows"])
+    model.training_windows_ = header["training_windows"]
     model.extra_ = dict(header["extra"])
     return model
 
 
 def read_dynamics(cls: type[M], path: str | os.PathLike[str]) -> M:
     """Read a file written by :func:`write_dynamics` as a ``cls`` (GPDynamics); ModelFileError naming the file
-    and what to do when it is missing, damaged, of another format version or inconsistent."""
-    path = Path(path)
+    and what to do when it is missing, damaged, of another format version or inconsistent. ``path`` may name a
+    pretrained model (:func:`humanpred.dynamics.pretrained.resolve_model`: an existing file of that name wins)."""
+    path = resolve_model(path)
     header, z = read_npz_header(path, DYNAMICS_FORMAT, DYNAMICS_FORMAT_VERSION)
     try:
         with z:

@@ -5,8 +5,10 @@ returns a frozen :class:`GPSettings`, which builds the :class:`~humanpred.dynami
 recorded in model files (``humanpred fit``) and results files (``humanpred evaluate``, ``reproduce``).
 
 - ``"default"``: for the wrist and arm representations (:data:`BENCHMARKED_REPRESENTATIONS`) relative
-  windows, the linear prior mean, the sparse GP when the GP would get more than :data:`SPARSE_ABOVE` windows,
-  and calibration on held-out motion classes with the ``"worst"`` objective, chosen by
+  windows, the linear prior mean, the sparse GP when the GP would get more than :data:`SPARSE_ABOVE` windows
+  (its hyperparameters searched with :data:`SPARSE_GP_OPTIONS`, so that a fit on tens of thousands of windows
+  takes minutes: benchmarks/build_pretrained.py, benchmarks/results/build_pretrained.json), and calibration on
+  held-out motion classes with the ``"worst"`` objective, chosen by
   benchmarks/generalisation.py (benchmarks/results/generalisation_sparse_wrist_worst.json,
   generalisation_sparse_arm_worst.json); for the 1-D ``state`` data absolute windows and for joint angles
   relative ones (benchmarks/results/representation_choice.json), both with the zero mean, the exact GP and no
@@ -36,7 +38,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BENCHMARKED_REPRESENTATIONS", "CALIBRATION_OBJECTIVE", "GPSettings", "HISTORY", "HORIZON", "MAX_WINDOWS",
-    "N_INDUCING", "PRESETS", "SPARSE_ABOVE", "dynamics_for_data", "resolve_preset", "training_windows",
+    "N_INDUCING", "PRESETS", "SPARSE_ABOVE", "SPARSE_GP_OPTIONS", "dynamics_for_data", "estimated_fit_s",
+    "resolve_preset", "training_windows",
 ]
 
 PRESETS = ("default", "paper")
@@ -44,10 +47,21 @@ PRESETS = ("default", "paper")
 HISTORY = 10
 #: D, predicted steps (the paper's: 0.25 s at 120 Hz).
 HORIZON = 30
-#: Training windows of the exact GP (seeded draw), whose fit costs O(N^3).
+#: Training windows of the exact GP (seeded draw), whose fit costs O(N^3); the sparse GP takes every window
+#: unless ``max_windows`` is given, which caps either GP.
 MAX_WINDOWS = 1000
-#: ``"default"`` fits the sparse GP when the GP would get more windows than this.
+#: ``"default"`` fits the sparse GP when the GP would get more windows than this (all the data's windows, or
+#: ``max_windows`` when given and fewer): above it the exact GP would see only a draw of MAX_WINDOWS of them.
 SPARSE_ABOVE = 1000
+#: The sparse GP's hyperparameter search under ``"default"``: on a seeded subset of ``n_subset`` windows (the
+#: posterior then takes them all), at most ``max_iter`` L-BFGS-B iterations; one bound evaluation costs
+#: O(n_subset M^2) (benchmarks/results/build_pretrained.json).
+SPARSE_GP_OPTIONS = {"n_subset": 2000, "max_iter": 60}
+#: Seconds on 2 cores (benchmarks/results/build_pretrained.json): the exact GP's fit on 1000 windows (it grows as
+#: N^3), the sparse GP's search under SPARSE_GP_OPTIONS, and one posterior pass per window at M = N_INDUCING.
+FIT_S_EXACT_1000 = 60.0
+FIT_S_SPARSE_SEARCH = 60.0
+FIT_S_SPARSE_PER_WINDOW_PASS = 1.8e-4
 #: M, inducing windows of the sparse GP.
 N_INDUCING = 500
 #: The objective of calibration over held-out folds (:mod:`humanpred.dynamics.calibration`).
@@ -70,7 +84,7 @@ class GPSettings:
         window_encoding: ``"absolute"`` or ``"relative"`` (:mod:`humanpred.dynamics.encoding`).
         mean: the prior mean (:data:`humanpred.dynamics.means.PRIOR_MEANS`).
         gp: ``"exact"`` or ``"sparse"``.
-        max_windows: training windows of the exact GP (a seeded draw); the sparse GP fits every window.
+        max_windows: training windows of the GP (a seeded draw); None: every window (the sparse GP's default).
         n_inducing: M, inducing windows of the sparse GP.
         calibrate: calibrate the residual weight and variance on held-out groups of the training data.
         calibration_objective: the objective of that calibration (:data:`humanpred.dynamics.calibration.OBJECTIVES`).
@@ -85,7 +99,7 @@ class GPSettings:
     window_encoding: str
     mean: str
     gp: str
-    max_windows: int
+    max_windows: int | None
     n_inducing: int
     calibrate: bool
     calibration_objective: str
@@ -120,7 +134,7 @@ def _given(value: Any) -> bool:
 
 def _auto_rules(preset: str, representation: str, n_windows: int, history: int, max_windows: int | None
                 ) -> dict[str, Any]:
-    """The preset's choice of every setting (before overrides)."""
+    """The preset's choice of every setting (before overrides); ``max_windows`` is the given cap or None."""
     if preset == "paper":
         return {"window_encoding": "absolute", "mean": "zero", "gp": "exact", "calibrate": False}
     benchmarked = representation in BENCHMARKED_REPRESENTATIONS
@@ -129,6 +143,13 @@ def _auto_rules(preset: str, representation: str, n_windows: int, history: int, 
             "mean": resolve_prior_mean("auto", representation, history),
             "gp": "sparse" if benchmarked and n_gp > SPARSE_ABOVE else "exact",
             "calibrate": benchmarked}
+
+
+def _kind_defaults(preset: str, gp: str) -> dict[str, Any]:
+    """The settings that follow from the GP kind: its window cap and (``"default"``, sparse) its search."""
+    if gp == "sparse":
+        return {"max_windows": None, "gp_options": dict(SPARSE_GP_OPTIONS) if preset == "default" else {}}
+    return {"max_windows": MAX_WINDOWS, "gp_options": {}}
 
 
 def _check(settings: dict[str, Any]) -> None:
@@ -142,7 +163,9 @@ def _check(settings: dict[str, Any]) -> None:
     if settings["calibration_objective"] not in OBJECTIVES:
         raise UnknownNameError("calibration objective", str(settings["calibration_objective"]), OBJECTIVES)
     for name in ("max_windows", "n_inducing"):
-        if int(settings[name]) != settings[name] or settings[name] < 1:
+        if name == "max_windows" and settings[name] is None:
+            continue
+        if isinstance(settings[name], bool) or int(settings[name]) != settings[name] or settings[name] < 1:
             raise InputError(f"{name} must be a positive integer, got {settings[name]!r}")
 
 
@@ -170,13 +193,16 @@ def resolve_preset(preset: str, representation: str, n_windows: int, history: in
         raise InputError(f"history must be a positive integer, got {history!r}")
     given = {k: v for k, v in overrides.items() if _given(v)}
     settings = _auto_rules(preset, representation, int(n_windows), int(history), given.get("max_windows"))
-    settings.update(max_windows=MAX_WINDOWS, n_inducing=N_INDUCING, calibration_objective=CALIBRATION_OBJECTIVE,
-                    gp_options={})
-    settings.update(given)
+    settings.update(n_inducing=N_INDUCING, calibration_objective=CALIBRATION_OBJECTIVE)
+    settings.update({k: v for k, v in given.items() if k != "gp_options"})
+    kind = _kind_defaults(preset, str(settings["gp"]))
+    settings.setdefault("max_windows", kind["max_windows"])
+    settings["gp_options"] = {**kind["gp_options"], **dict(given.get("gp_options") or {})}
     _check(settings)
     return GPSettings(preset=preset, representation=representation, history=int(history),
                       window_encoding=settings["window_encoding"], mean=settings["mean"], gp=settings["gp"],
-                      max_windows=int(settings["max_windows"]), n_inducing=int(settings["n_inducing"]),
+                      max_windows=None if settings["max_windows"] is None else int(settings["max_windows"]),
+                      n_inducing=int(settings["n_inducing"]),
                       calibrate=settings["calibrate"], calibration_objective=settings["calibration_objective"],
                       gp_options=tuple(sorted(dict(settings["gp_options"]).items())),
                       overrides=tuple(k for k in _OVERRIDES if k in given))
@@ -196,3 +222,14 @@ def dynamics_for_data(data: Dataset, preset: str = "default", history: int = HIS
     settings = resolve_preset(preset, data.representation, training_windows(data.trajectories, history), history,
                               **overrides)
     return settings.build(seed), settings
+
+
+def estimated_fit_s(settings: GPSettings, n_windows: int) -> float:
+    """About how long (s, on 2 cores) a fit of ``settings`` on ``n_windows`` windows takes: the search on its
+    subset, then one posterior pass over the windows per calibration fold and the full fit
+    (benchmarks/build_pretrained.py, benchmarks/results/build_pretrained.json)."""
+    n = max(int(n_windows), 1)
+    if settings.gp == "exact":
+        return FIT_S_EXACT_1000 * (min(n, settings.max_windows or n) / 1000.0) ** 3
+    passes = 1 + (6 if settings.calibrate else 0)
+    return FIT_S_SPARSE_SEARCH + FIT_S_SPARSE_PER_WINDOW_PASS * n * passes * (settings.n_inducing / N_INDUCING) ** 2

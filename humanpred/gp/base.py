@@ -9,8 +9,9 @@ beta among them, None = "not set") and ``fit`` writes the learned state, with a 
 gives the same model; a setting changed by hand takes effect at the next fit. The learned hyperparameters
 change only through :meth:`WindowGP.set_log_hyperparameters`, which refactorises.
 
-A model file is npz + a JSON header (no pickle): the settings, the given and the learned hyperparameters, the
-training windows (the factorisation is recomputed on load), ``fit_info_`` and what a subclass adds.
+A model file is npz + a JSON header (no pickle): the settings, the given and the learned hyperparameters,
+``fit_info_`` and the arrays a fitted model is restored from (:meth:`WindowGP._fitted_arrays`: the exact GP's
+training windows, whose factorisation is recomputed on load; the sparse GP's inducing windows and posterior).
 """
 
 from __future__ import annotations
@@ -107,9 +108,10 @@ class WindowGP:
         self._weighted_by_dtype: dict[np.dtype, np.ndarray | None] = {}
         return X, Y
 
-    def _restore(self, X: np.ndarray, Y: np.ndarray, hyper: Hyperparameters, arrays: dict[str, np.ndarray]) -> None:
-        """The fitted state from stored training windows and learned hyperparameters (no search)."""
-        self._set_training_data(X, Y)
+    def _restore(self, hyper: Hyperparameters, arrays: dict[str, np.ndarray]) -> None:
+        """The fitted state from the stored arrays (:meth:`_fitted_arrays`) and learned hyperparameters (no
+        search): here the training windows, refactorised."""
+        self._set_training_data(arrays["X_train"], arrays["Y_train"])
         self._factorize(hyper, warn=True)
 
     # ------------------------------------------------------------------ prediction shared by both GPs
@@ -161,12 +163,13 @@ class WindowGP:
         if self.is_fitted:
             header["learned"], learned = self.hyperparameters_.to_state("theta_")
             header["fit_info"] = self.fit_info_
-            arrays.update(learned, X_train=self.X_train_, Y_train=self.Y_train_, **self._extra_arrays())
+            arrays.update(learned, **self._fitted_arrays())
         return header, arrays
 
-    def _extra_arrays(self) -> dict[str, np.ndarray]:
-        """Arrays a fitted subclass stores besides the training windows (none here)."""
-        return {}
+    def _fitted_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays a fitted model is restored from: here the training windows ``X_train`` (N, T, d) and outputs
+        ``Y_train`` (N, k) (the factorisation is recomputed on load)."""
+        return {"X_train": self.X_train_, "Y_train": self.Y_train_}
 
     @classmethod
     def from_state_dict(cls, header: dict[str, Any], arrays: dict[str, np.ndarray]) -> WindowGP:
@@ -186,7 +189,7 @@ class WindowGP:
             gp = cls(alpha1=given.alpha1, alpha2=given.alpha2, theta=given.theta, beta=given.beta, **settings)
             if header["fitted"]:
                 learned = Hyperparameters.from_state(header["learned"], arrays, "theta_")
-                gp._restore(arrays["X_train"], arrays["Y_train"], learned, arrays)
+                gp._restore(learned, arrays)
                 gp.fit_info_ = dict(header["fit_info"])
         except (KeyError, TypeError, ValueError, AttributeError, InputError) as exc:
             raise ModelFileError(f"{cls.__name__} state is incomplete or inconsistent ({type(exc).__name__}: "

@@ -6,6 +6,11 @@ Fitting maximises the collapsed bound (summed over the columns) instead of eq. (
 Prediction: mean m(x*) = k*m gamma (M, k), latent variance v(x*) = a1 - k*m^T (Kmm^-1 - (Kmm + beta Kmn Knm)^-1)
 k*m (the sparse counterpart of eq. 3). The numerical core is in :mod:`humanpred.gp.sparse_bound`, the choice of
 inducing windows in :mod:`humanpred.gp.inducing`.
+
+A saved model keeps what prediction needs and not its N training windows: the inducing windows (M, T, d), the
+windows' mean (T d,), the predictive weights gamma (M, k) and the upper triangle of R (M, M), R^T R = Cv (the
+variance's stable factor), so its file grows with M, not N. A loaded model predicts as the fitted one did; what
+needs the training windows (the bound, new hyperparameters) needs a refit.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from humanpred.gp.inducing import kmeans_pp
 from humanpred.gp.optimize import fit_report, log_box, maximize, no_search
 
 SPARSE_GP_FORMAT = "humanpred.sparse_trajectory_gp"
-SPARSE_GP_FORMAT_VERSION = 2
+SPARSE_GP_FORMAT_VERSION = 3
 _CACHE_BYTES = 256 * 2**20  # keep the N x M kernel between the bound's two passes up to this size
 
 
@@ -155,7 +160,8 @@ class SparseTrajectoryGP(WindowGP):
         """(bound, gradient w.r.t. the log vector, gradient w.r.t. Z or None, jitter used)."""
         a1, w, beta = split_log_vector(vec)
         cache = [] if eval_gradient and len(X) * len(Z) * 8 <= _CACHE_BYTES else None  # Knm for both passes
-        fac = sb.factorize(X, Y, Z, a1, w, beta, self.jitter, self.max_jitter, self.chunk_size, warn, cache)
+        fac = sb.factorize(X, Y, Z, a1, w, beta, self.jitter, self.max_jitter, self.chunk_size, warn, cache,
+                           variance_factor=False)
         if not eval_gradient:
             return fac.bound, None, None, fac.eps
         g, gZ = sb.bound_gradient(X, Y, Z, a1, w, beta, fac, self.chunk_size, wrt_inducing, cache)
@@ -164,11 +170,19 @@ class SparseTrajectoryGP(WindowGP):
     def _factorize(self, hyper: Hyperparameters, warn: bool) -> None:
         """Posterior on all training windows at ``hyper``: gamma_ (M, k), Cv_ (M, M); then
         ``hyperparameters_ = hyper``."""
+        self._require_training_data("a new posterior")
         a1, w = hyper.alpha1, hyper.ard_weights()
         fac = sb.factorize(self._Xc, self.Y_train_, self._Z, a1, w, hyper.beta, self.jitter, self.max_jitter,
                            self.chunk_size, warn=warn)
-        self.gamma_, self.Cv_, self.bound_, self.jitter_ = fac.gamma, fac.Cv, fac.bound, fac.eps
-        self._G = fac.G  # the variance's stable form (sparse_bound.predictive_variance)
+        # R (upper triangular) with R^T R = G^T G = Cv: the variance's stable factor, half of it stored
+        self._set_posterior(hyper, fac.gamma, np.linalg.qr(fac.G, mode="r"), fac.bound, fac.eps)
+
+    def _set_posterior(self, hyper: Hyperparameters, gamma: np.ndarray, R: np.ndarray, bound: float,
+                       eps: float) -> None:
+        """The fitted state from the posterior: gamma (M, k), R (M, M) upper triangular with R^T R = Cv."""
+        a1, w = hyper.alpha1, hyper.ard_weights()
+        self.gamma_, self.Cv_, self.bound_, self.jitter_ = gamma, R.T @ R, float(bound), float(eps)
+        self._G = R  # the variance's stable form (sparse_bound.predictive_variance)
         self._a1, self._sqrt_w = a1, np.sqrt(w)  # the prediction fast path: scaled windows
         self._w = self._sqrt_w**2
         self._Zs = self._Z * self._sqrt_w
@@ -176,14 +190,40 @@ class SparseTrajectoryGP(WindowGP):
         self._weighted_by_dtype = {}
         self.hyperparameters_ = hyper
 
-    def _restore(self, X: np.ndarray, Y: np.ndarray, hyper: Hyperparameters, arrays: dict[str, np.ndarray]) -> None:
-        self._set_training_data(X, Y)
-        Z = check_inducing(arrays["inducing"], self.window_shape_)
-        self._Z, self.inducing_source_ = Z.reshape(len(Z), -1) - self._mu, "given"
-        self._factorize(hyper, warn=True)
+    def _restore(self, hyper: Hyperparameters, arrays: dict[str, np.ndarray]) -> None:
+        """The fitted state from the stored posterior (see the module docstring): no training windows."""
+        Z = check_inducing(arrays["inducing"], hyper.theta.shape)
+        M, F = len(Z), Z[0].size
+        gamma = np.asarray(arrays["gamma"], dtype=np.float64)
+        mu = np.asarray(arrays["window_mean"], dtype=np.float64)
+        packed = np.asarray(arrays["variance_factor"], dtype=np.float64)
+        scalars = np.asarray(arrays["posterior_scalars"], dtype=np.float64)
+        if gamma.ndim != 2 or len(gamma) != M or mu.shape != (F,) or packed.shape != (M * (M + 1) // 2,) \
+                or scalars.shape != (2,):
+            raise ValueError(f"posterior arrays of shapes gamma {gamma.shape}, window_mean {mu.shape}, "
+                             f"variance_factor {packed.shape}, posterior_scalars {scalars.shape} do not fit "
+                             f"{M} inducing windows of {F} features")
+        if not (np.all(np.isfinite(gamma)) and np.all(np.isfinite(mu)) and np.all(np.isfinite(packed))):
+            raise ValueError("non-finite values (NaN or inf) in the stored posterior")
+        R = np.zeros((M, M))
+        R[np.triu_indices(M)] = packed
+        self.__dict__.pop("hyperparameters_", None)
+        self.X_train_ = self.Y_train_ = self._Xc = None
+        self.window_shape_, self.n_features_in_, self.n_outputs_ = tuple(Z.shape[1:]), F, gamma.shape[1]
+        self._mu = mu
+        self._Z, self.inducing_source_ = Z.reshape(M, -1) - mu, "given"
+        self._set_posterior(hyper, gamma, R, scalars[0], scalars[1])
 
-    def _extra_arrays(self) -> dict[str, np.ndarray]:
-        return {"inducing": self.inducing_}
+    def _fitted_arrays(self) -> dict[str, np.ndarray]:
+        M = len(self._Z)
+        return {"inducing": self.inducing_, "window_mean": self._mu, "gamma": self.gamma_,
+                "variance_factor": self._G[np.triu_indices(M)], "posterior_scalars": np.array([self.bound_,
+                                                                                               self.jitter_])}
+
+    def _require_training_data(self, what: str) -> None:
+        if getattr(self, "_Xc", None) is None or self.Y_train_ is None:
+            raise NotFittedError(f"{what} needs the training windows, which a saved SparseTrajectoryGP does not "
+                                 "keep (its file holds the inducing windows and posterior): fit it again on its data")
 
     def _centres(self) -> np.ndarray:
         return self._Z
@@ -208,6 +248,7 @@ class SparseTrajectoryGP(WindowGP):
         self._require_fit()
         if not eval_gradient:
             return self.bound_
+        self._require_training_data("the bound's gradient")
         val, g, gZ, _ = self._bound_and_grad(self._Xc, self.Y_train_, self._Z, self.log_hyperparameters,
                                              wrt_inducing)
         return (val, g, gZ.reshape(len(self._Z), *self.window_shape_)) if wrt_inducing else (val, g)

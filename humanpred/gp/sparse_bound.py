@@ -45,7 +45,7 @@ class SparseFactor:
     gamma: np.ndarray  # (M, k) predictive weights
     Cv: np.ndarray  # (M, M) Lm^-T (I - B^-1) Lm^-1 (predictive variance: a1 - k*^T Cv k*)
     bound: float  # the collapsed bound summed over the k columns
-    G: np.ndarray  # (M, M) with G^T G = Cv (the variance's stable form, see predictive_variance)
+    G: np.ndarray | None  # (M, M) with G^T G = Cv (the variance's stable form, see predictive_variance)
 
 
 def chunks(n: int, size: int) -> Iterator[slice]:
@@ -64,9 +64,12 @@ def _sandwich(Lm: np.ndarray, E: np.ndarray) -> np.ndarray:
 def factorize(
     X: np.ndarray, Y: np.ndarray, Z: np.ndarray, a1: float, w: np.ndarray, beta: float, jitter: float,
     max_jitter: float, chunk: int = 4096, warn: bool = True, cache: list[np.ndarray] | None = None,
+    variance_factor: bool = True,
 ) -> SparseFactor:
     """Bound and posterior at (a1, w, beta) for centred flattened X (N, F), Y (N, k) and inducing Z (M, F).
     If ``cache`` is a list, the Knm chunks are appended to it (for bound_gradient; N * M * 8 bytes).
+    ``variance_factor=False`` skips G (an M x M eigendecomposition, ``G`` is then None): the bound and its
+    gradient do not need it, only the predictive variance does.
 
     Raises NumericalError when Kmm stays singular with max_jitter."""
     N, k = Y.shape
@@ -108,8 +111,10 @@ def factorize(
     E[np.diag_indices_from(E)] += 1.0  # I - B^-1, eigenvalues in [0, 1)
     E = 0.5 * (E + E.T)
     Cv = _sandwich(Lm, E)
-    lam, V = np.linalg.eigh(E)
-    G = (V * np.sqrt(np.maximum(lam, 0.0))).T @ Li  # G^T G = Lm^-T (I - B^-1) Lm^-1 = Cv
+    G = None
+    if variance_factor:
+        lam, V = np.linalg.eigh(E)
+        G = (V * np.sqrt(np.maximum(lam, 0.0))).T @ Li  # G^T G = Lm^-T (I - B^-1) Lm^-1 = Cv
     yy = float(np.einsum("nk,nk->", Y, Y))
     bound = (-0.5 * N * k * LOG_2PI + 0.5 * N * k * np.log(beta) - k * np.log(np.diag(LB)).sum()
              - 0.5 * (beta * yy - beta**2 * float(np.einsum("mk,mk->", c, c)))  # data fit, log N(y | 0, Sigma)

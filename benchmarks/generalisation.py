@@ -28,6 +28,10 @@ depends only on its classes and the seed, so the results are the same wherever i
 
     python benchmarks/generalisation.py [--quick] [--preset default|paper] [--jobs N] [--scheduler ADDRESS|local]
         [--out benchmarks/results/generalisation.json]
+
+With ``--preset``, each fold's calibrated model is also scored under other residual weights s (the same fit,
+only the rollout's s changes: every s of the grid, the s the ``"mean"`` and ``"guarded"`` objectives pick,
+and a per-window blend with the prior by the GP's own variance), see :func:`idea_scores`.
 """
 
 from __future__ import annotations
@@ -347,6 +351,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples", type=int, default=50, help="sampled rollouts per calibration window")
     ap.add_argument("--max-iter", type=int, default=60, help="CG iterations of the GP fit")
     ap.add_argument("--no-in-distribution", action="store_true")
+    ap.add_argument("--no-all-classes", action="store_true",
+                    help="in distribution, grabHighR only (not also all classes together: a fit on most of the data)")
     ap.add_argument("--calibrate", action="store_true",
                     help="GPDynamics(calibrate=True): residual weight, variance scale and ridge penalty by "
                          "leave-training-classes-out cross-validation (the training classes are the groups)")
@@ -383,7 +389,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.quick:
             left_out = left_out[:2]
         results[rep] = {}
-        folds += [(rep, *f) for f in folds_of(list(classes), left_out, not args.no_in_distribution, not args.quick)]
+        folds += [(rep, *f) for f in folds_of(list(classes), left_out, not args.no_in_distribution,
+                                              not (args.quick or args.no_all_classes))]
     with Executor(args.jobs, args.scheduler) as ex:
         config["scheduler"] = ex.describe()
         for rep, name, out in run_folds(classes_by_rep, folds, args, means, ex):

@@ -11,6 +11,7 @@ import shutil
 import subprocess
 import sys
 import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -115,29 +116,33 @@ def test_the_shipped_file_matches_its_recipe(name, shared_data):
 
 @pytest.mark.slow
 def test_an_installed_wheel_loads_a_model_by_name(tmp_path):
-    """Build the wheel from this tree, install it (no dependencies, no index) beside the test environment's
-    packages, and load a pretrained model by name from the installed copy, not from the source tree."""
+    """Build the wheel from a copy of this tree, install it (unpacked, no dependencies, no index) beside the test
+    environment's packages, and load a pretrained model by name from the installed copy."""
     src = tmp_path / "src"
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv", "build", "dist", "*.egg-info",
-                                                             "__pycache__", "docs", "notebooks", "tests"))
-    py = sys.executable
-    subprocess.run([py, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index", "-q", "-w",
-                    str(tmp_path / "dist"), str(src)], check=True, capture_output=True)
-    wheel = next((tmp_path / "dist").glob("humanpred-*.whl"))
+    for folder in ("humanpred", "models"):
+        shutil.copytree(ROOT / folder, src / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, src / name)
+    out = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
+                          "-q", "-w", str(tmp_path), str(src)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    wheel = next(tmp_path.glob("humanpred-*.whl"))
+    names = zipfile.ZipFile(wheel).namelist()
+    assert {f"humanpred/models/pretrained/{n}.{ext}" for n in NAMES for ext in ("npz", "md", "json")} <= set(names)
     site = tmp_path / "site"
-    subprocess.run([py, "-m", "pip", "install", "--no-deps", "--no-index", "-q", "--target", str(site), str(wheel)],
-                   check=True, capture_output=True)
+    zipfile.ZipFile(wheel).extractall(site)
     code = ("import humanpred, warnings\n"
             "from humanpred.dynamics.gp import GPDynamics\n"
             "from humanpred.dynamics.pretrained import pretrained_dir\n"
             "warnings.simplefilter('ignore')\n"
             "dyn = GPDynamics.load('hdm05-wrist')\n"
             "print(humanpred.__file__, pretrained_dir(), dyn.extra_['representation'])\n")
-    env = {**os.environ, "PYTHONPATH": str(site)}
-    out = subprocess.run([py, "-c", code], cwd=tmp_path, env=env, check=True, capture_output=True, text=True).stdout
-    module, folder, rep = out.split()
-    assert module.startswith(str(site)) and folder.startswith(str(site)) and rep == "wrist", out
-    assert Path(folder) != pretrained_dir()
+    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(site)},
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    module, folder, rep = run.stdout.split()
+    assert Path(module).resolve().is_relative_to(site.resolve()), module
+    assert Path(folder).resolve().is_relative_to(site.resolve()) and rep == "wrist", run.stdout
 
 
 def test_manifests_are_json_with_a_command():

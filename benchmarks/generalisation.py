@@ -372,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
     command = "python benchmarks/generalisation.py " + " ".join(sys.argv[1:] if argv is None else argv)
     results: dict[str, Any] = {}
     config = {k: v for k, v in vars(args).items()}
-    config.update(T=T_HISTORY, D=HORIZON, window_encoding="relative", cpu_count=os.cpu_count())
+    config.update(T=T_HISTORY, D=HORIZON, window_encoding="relative", cpu_count=os.cpu_count(), means=",".join(means))
 
     def save(done: bool) -> Path:  # after every fold, so that a stopped run keeps what it measured
         table = markdown(results, means)

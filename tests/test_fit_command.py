@@ -9,7 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from humanpred.cli.app import _real_reaches, main
+from humanpred.cli.app import main
+from humanpred.cli.training_data import real_reaches
 from humanpred.dynamics.gp import GPDynamics
 from humanpred.errors import InputError, ModelFileError, NotFittedError
 
@@ -31,7 +32,8 @@ def test_a_sparse_model_file_holds_its_posterior_and_a_record_of_its_windows(tmp
     assert header["format_version"] == 5 and header["gp"]["format_version"] == 3
     record = b.training_windows_
     assert record["n"] == b.n_windows_ and record["shape"] == [10, 3] and len(record["sha256"]) == 64
-    assert b.extra_["training_data"]["windows"] == record and "synthetic-reaches" in b.extra_["training_data"]["sources"]
+    trained_on = b.extra_["training_data"]
+    assert trained_on["windows"] == record and "synthetic-reaches" in trained_on["sources"]
     assert b.gp_.X_train_ is None
     with pytest.raises(NotFittedError, match="does not keep"):
         b.gp_.log_marginal_likelihood(eval_gradient=True)
@@ -62,10 +64,10 @@ def test_the_endpoint_model_is_fitted_on_reaches_only():
     clips = synthetic_reaches(n_reaches=3, seed=1, representation="wrist")
     clips.meta["reaches"] = False  # what build_dataset(reaches=False) records for whole clips
     both = concatenate_datasets([reaches, clips], ["reaches", "clips"])
-    kept = _real_reaches(both)
+    kept = real_reaches(both)
     assert len(kept) == 4 and [np.array_equal(a, b) for a, b in zip(kept.trajectories, reaches.trajectories,
                                                                     strict=True)] == [True] * 4
-    assert _real_reaches(clips) is None and len(_real_reaches(reaches)) == 4
+    assert real_reaches(clips) is None and len(real_reaches(reaches)) == 4
 
 
 def test_fit_on_clips_without_reaches_points_to_clips(monkeypatch, capsys):

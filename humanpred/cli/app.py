@@ -1,4 +1,4 @@
-"""The ``humanpred`` command: demo, fit, predict, evaluate, reproduce, view, data.
+"""The ``humanpred`` command: demo, fit, models, predict, evaluate, reproduce, view, data, stream.
 
 Every subcommand has ``--help`` with an example. Errors of humanpred (bad files, bad flags) print one
 line and exit with status 2; anything else is a bug and shows its traceback.
@@ -21,6 +21,7 @@ from humanpred.cli.gp_options import add_gp_options, gp_overrides
 from humanpred.cli.options import add_scheduler_options
 from humanpred.cli.sources import add_source_arguments, input_paths
 from humanpred.cli.sources import sources as cli_sources
+from humanpred.cli.training_data import open_training_data, reach_options, real_reaches
 from humanpred.data.sources import describe_sources
 from humanpred.dynamics.presets import HISTORY, HORIZON
 from humanpred.errors import HumanPredError, InputError
@@ -128,8 +129,8 @@ def _evaluate_fitted(args: argparse.Namespace, methods: list[str] | None) -> dic
 
     methods = methods or _methods(DEFAULT_METHODS)
     spec, test_spec = cli_sources(args), cli_sources(args, test=True)
-    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed, **_reach_options(args))
-    test = (open_dataset(test_spec, args.representation, fps=args.fps, seed=args.seed, **_reach_options(args))
+    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed, **reach_options(args))
+    test = (open_dataset(test_spec, args.representation, fps=args.fps, seed=args.seed, **reach_options(args))
             if test_spec else None)
     if test is not None:
         _check_rate(f"--test-data {describe_sources(test_spec)}", test.fps, f"--data {describe_sources(spec)}",
@@ -167,11 +168,11 @@ def _evaluate_model(args: argparse.Namespace, methods: list[str] | None) -> dict
             raise InputError(f"{flag} {value} differs from the model's {model_value} ({args.model}); drop {flag}")
     test_spec = cli_sources(args, test=True)
     if test_spec is not None:
-        test, split, name = (open_dataset(test_spec, rep, fps=args.fps, seed=args.seed, **_reach_options(args)),
+        test, split, name = (open_dataset(test_spec, rep, fps=args.fps, seed=args.seed, **reach_options(args)),
                              {"kind": "given"}, describe_sources(test_spec))
     else:
         spec = cli_sources(args)
-        _, test, split = standard_split(open_dataset(spec, rep, fps=args.fps, seed=args.seed, **_reach_options(args)),
+        _, test, split = standard_split(open_dataset(spec, rep, fps=args.fps, seed=args.seed, **reach_options(args)),
                                         args.seed)
         name = describe_sources(spec)
     if dyn.extra_.get("fps"):
@@ -197,7 +198,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
                  n_inducing=args.n_inducing)
     check_outputs({"--out": args.out}, input_paths(args))
     spec = cli_sources(args)
-    data = _open_training_data(args, spec)
+    data = open_training_data(args, spec)
     if args.train_only:
         from humanpred.evaluation.runner import standard_split
 
@@ -229,7 +230,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
                           "classes": sorted(set(data.classes)), "licence": data.meta.get("licence"),
                           "windows": dyn.training_windows_},
     }
-    reaches = _real_reaches(data)
+    reaches = real_reaches(data)
     endpoint = None if reaches is None else fit_on_reaches(reaches)  # goal inference of humanpred stream
     if endpoint is not None:
         extra["goal_endpoint_model"] = endpoint.to_dict()
@@ -240,39 +241,6 @@ def cmd_fit(args: argparse.Namespace) -> int:
               f"{len(reaches)} reaches, residual {endpoint.rms_m_:.3f} m RMS")
     print(f"wrote {args.out}")
     return 0
-
-
-def _reach_options(args: argparse.Namespace) -> dict:
-    """open_dataset's options from --all-reaches (every reach of a clip, not only the first)."""
-    return {"max_reaches": None} if getattr(args, "all_reaches", False) else {}
-
-
-def _open_training_data(args: argparse.Namespace, spec: object) -> Dataset:
-    """fit's data; a reaching source in which no reach was found points to --clips."""
-    from humanpred.data.sources import open_dataset
-
-    try:
-        return open_dataset(spec, args.representation, fps=args.fps, seed=args.seed, **_reach_options(args))
-    except InputError as exc:
-        if "no reach found" not in str(exc):
-            raise
-        raise InputError(f"{exc}. --data segments its clips into reaches; for whole motions without reaches "
-                         "(walks, squats, camera data) give them with --clips PATH instead") from None
-
-
-def _real_reaches(data: Dataset) -> Dataset | None:
-    """The trajectories of ``data`` that are reaches (from a source segmented into reaches, with their goal),
-    not whole clips; None when there are none (the endpoint model of goal inference is fitted on these)."""
-    sources = data.meta.get("sources")
-    if sources is None:  # one source
-        return data if data.meta.get("reaches", True) else None
-    keep, start = [], 0
-    for src in sources:
-        n = int(src["n_trajectories"])
-        if src.get("reaches", True):
-            keep.extend(range(start, start + n))
-        start += n
-    return data.subset(keep) if keep and start == len(data) else None
 
 
 def _print_fit(dyn: GPDynamics, settings: GPSettings, data: Dataset, fit_s: float) -> None:
@@ -298,30 +266,6 @@ def _print_fit(dyn: GPDynamics, settings: GPSettings, data: Dataset, fit_s: floa
     print("Theta: largest total weight on " + ", ".join(f"{data.state_names[j]} ({rows[:, j].sum():.3g})" for j in top)
           + f"; the newest {'informative ' if dyn.window_encoding == 'relative' else ''}frame holds "
           f"{rows[-1].sum() / rows.sum():.0%} of the total")
-
-
-# ---- models -------------------------------------------------------------------------------------
-def cmd_models(args: argparse.Namespace) -> int:
-    """List the pretrained models: their names load wherever a model file does."""
-    from humanpred.dynamics.pretrained import pretrained_dir, pretrained_models
-
-    known = pretrained_models()
-    if not known:
-        print(f"no pretrained models installed (looked in {pretrained_dir()})")
-        return 0
-    width = max(map(len, known))
-    for name, m in known.items():
-        print(f"{name:<{width}}  {m.summary}")
-    print(f"\n(in {pretrained_dir()}; each has a model card <name>.md; use a name wherever a model file goes: "
-          f"humanpred predict --model {next(iter(known))} ...)")
-    return 0
-
-
-def _add_models(sub: argparse._SubParsersAction) -> None:
-    p = _add(sub, "models", "List the pretrained models (their names work wherever a model file does).",
-             "humanpred models\n  humanpred predict --model hdm05-wrist --data CLIP --at 0.5s --goal-from-data "
-             "--out p.npz")
-    p.set_defaults(func=cmd_models)
 
 
 # ---- parser -------------------------------------------------------------------------------------
@@ -403,6 +347,7 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The ``humanpred`` parser with every subcommand."""
     from humanpred.cli.data import add_parser as add_data
+    from humanpred.cli.models import add_parser as add_models
     from humanpred.cli.predict import add_parser as add_predict
     from humanpred.cli.reproduce import add_parser as add_reproduce
     from humanpred.cli.stream import add_parser as add_stream
@@ -416,7 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"humanpred {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_demo, _add_evaluate, _add_fit, _add_models, add_predict, add_reproduce, add_view, add_data,
+    for add in (_add_demo, _add_evaluate, _add_fit, add_models, add_predict, add_reproduce, add_view, add_data,
                 add_stream):
         add(sub)
     return parser
@@ -425,13 +370,16 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     import warnings
 
+    from humanpred.dynamics.pretrained import PretrainedModelNotice
+
     parser = build_parser()
     args = parser.parse_args(argv)
     show = warnings.showwarning
 
     def one_line(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001 - warnings' API
         if issubclass(category, UserWarning):  # what humanpred says to the user (units detected, clips skipped)
-            print(f"humanpred {args.command}: warning: {message}", file=sys.stderr)
+            kind = "note" if issubclass(category, PretrainedModelNotice) else "warning"  # which model a name gave
+            print(f"humanpred {args.command}: {kind}: {message}", file=sys.stderr)
         else:
             show(message, category, filename, lineno, file, line)
 

@@ -60,8 +60,8 @@ SPARSE_GP_OPTIONS = {"n_subset": 2000, "max_iter": 60}
 #: Seconds on 2 cores (benchmarks/results/build_pretrained.json): the exact GP's fit on 1000 windows (it grows as
 #: N^3), the sparse GP's search under SPARSE_GP_OPTIONS, and one posterior pass per window at M = N_INDUCING.
 FIT_S_EXACT_1000 = 60.0
-FIT_S_SPARSE_SEARCH = 60.0
-FIT_S_SPARSE_PER_WINDOW_PASS = 1.8e-4
+FIT_S_SPARSE_SEARCH = 55.0
+FIT_S_SPARSE_PER_WINDOW_PASS = 1.3e-4
 #: M, inducing windows of the sparse GP.
 N_INDUCING = 500
 #: The objective of calibration over held-out folds (:mod:`humanpred.dynamics.calibration`).

@@ -76,10 +76,15 @@ def _loco(rep: str) -> dict[str, Any] | None:
 
 def _loco_table(rep: str) -> str:
     res = _loco(rep)
+    if rep not in ("wrist", "arm"):
+        return ("benchmarks/generalisation.py scores the wrist and arm representations only; no leave-one-class-out "
+                "run of this joint-angle recipe exists.")
     if res is None or rep not in res.get("results", {}):
         return ("No leave-one-class-out run of this recipe is recorded yet (benchmarks/generalisation.py "
                 f"--preset default --reps {rep} writes benchmarks/results/generalisation_fit_{rep}.json).")
     block = res["results"][rep]
+    partial = "" if res["config"].get("complete") else (
+        f" The run was stopped after {len(block)} of the nine left-out classes; the rest are not measured.")
     lines = ["| test | vel_pred (m) | gp_multistep / vel_pred | gp_trajopt / lin_pred |", "|---|---:|---:|---:|"]
     left = []
     for name, r in block.items():
@@ -94,7 +99,24 @@ def _loco_table(rep: str) -> str:
     return (f"From `{res.get('command', 'benchmarks/generalisation.py')}` "
             f"(benchmarks/results/generalisation_fit_{rep}.json): each left-out class's test actors (mm, tr), "
             "scored by a model of this recipe fitted on the training actors (bd, bk, dg) of the other classes; "
-            "D = 30 steps (0.25 s), wrist error.\n\n" + "\n".join(lines))
+            f"D = 30 steps (0.25 s), wrist error.{partial}\n\n" + "\n".join(lines))
+
+
+def _calibration_line(name: str) -> str:
+    """What the calibration chose (residual weight s, variance scale c), or that the model is not calibrated."""
+    import warnings
+
+    from humanpred.dynamics.gp import GPDynamics
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dyn = GPDynamics.load(OUT / f"{name}.npz")
+    if not dyn.calibrate:
+        return "Not calibrated (the preset calibrates the wrist and arm representations only)."
+    c = dyn.calibration_
+    return (f"Calibrated on {c.info['n_folds']} folds of held-out classes ({c.info['objective']} objective): GP "
+            f"residual weight s = {c.residual_weight:.2f} in the goal-free rollout (goal-informed prediction uses "
+            f"s = 1), variance scale {c.variance_scale:.3g}.")
 
 
 def card(name: str, manifest: dict[str, Any]) -> str:
@@ -119,7 +141,8 @@ shared data holds, all five actors. Load it by name wherever a model file goes:
 
 ## Settings
 {settings}. Frame rate {manifest['fps']:g} Hz. Fitted in {manifest['fit_time_s']:.0f} s
-({manifest['fit_machine']}).
+({manifest['fit_machine']}; benchmarks/results/build_pretrained.json has the CPU times).
+{_calibration_line(name)}
 
 ## Leave-one-class-out scores of this recipe
 These describe the recipe, not this file: the shipped model saw every class, so no class is unseen by it.

@@ -334,7 +334,8 @@ def _ideas_markdown(rep: str, block: dict[str, Any], means: tuple[str, ...]) -> 
     return [*lines, ""]
 
 
-def main(argv: list[str] | None = None) -> int:
+def parser() -> argparse.ArgumentParser:
+    """The benchmark's options (``main`` parses them; a test builds its namespace from them)."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="two classes, wrist, small sizes (a smoke test)")
     ap.add_argument("--out", default="benchmarks/results/generalisation.json")
@@ -363,7 +364,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="fit each fold's GP by this preset (what `humanpred fit` builds), not the settings above")
     ap.add_argument("--seed", type=int, default=0)
     add_scheduler_options(ap, work="the folds")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     reps = ("wrist",) if args.quick else tuple(args.reps.split(","))
     means = (args.preset,) if args.preset else tuple(args.means.split(","))
     if args.quick:

@@ -3,7 +3,6 @@ Dask LocalCluster are those of this process, timings and the scheduler entry lef
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import json
 import sys
@@ -44,8 +43,8 @@ def test_leave_one_class_out_folds_are_the_same_on_a_two_worker_local_cluster(mo
     classes = {"wrist": _two_classes()}
     folds = [("wrist", *f) for f in gen.folds_of(list(classes["wrist"]), ["other"], True, False)]
     assert [f[1] for f in folds] == ["grabHighR (in distribution)", "left out other"]
-    args = argparse.Namespace(seed=0, n_test=6, n_train=40, n_trajopt=2, n_calib=2, samples=8, max_iter=5, gp="exact",
-                              n_inducing=500, preset=None)
+    args = gen.parser().parse_args(["--n-test", "6", "--n-train", "40", "--n-trajopt", "2", "--n-calib", "2",
+                                    "--samples", "8", "--max-iter", "5"])
     means = ("zero", "linear")
     runs = {}
     for jobs, scheduler in ((1, None), (2, "local")):

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from humanpred._validation import check_finite
-from humanpred.errors import InputError
+from humanpred.errors import InputError, UnknownNameError
 
 
 def _formatter(prog: str) -> argparse.HelpFormatter:
@@ -87,3 +87,17 @@ def steps_or_seconds(flag: str = "--horizon") -> Callable[[str], StepsOrSeconds]
         return value
 
     return parse
+
+
+def trajectory_index(names: list[str], which: str | None) -> int:
+    """The index of ``--trajectory`` (a name or an index; None: 0) among ``names``."""
+    if which is None:
+        return 0
+    if which in names:
+        return names.index(which)
+    try:
+        k = int(which)
+        names[k]
+    except (ValueError, IndexError):
+        raise UnknownNameError("trajectory", which, names) from None
+    return k

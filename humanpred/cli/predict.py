@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from humanpred.cli.common import _add, _parse_vector, steps_or_seconds
+from humanpred.cli.common import _add, _parse_vector, steps_or_seconds, trajectory_index
 from humanpred.data.rates import format_rate
 from humanpred.dynamics.presets import HORIZON
 from humanpred.errors import InputError
@@ -42,22 +42,6 @@ def open_clip_data(spec: str, representation: str, fps: float | None = None, ove
     if data.representation != representation:
         raise InputError(f"{spec} holds {data.representation} data; the model was fitted on {representation}")
     return data
-
-
-def trajectory_index(names: list[str], which: str | None) -> int:
-    """The index of ``--trajectory`` (a name or an index; None: 0) among ``names``."""
-    if which is None:
-        return 0
-    if which in names:
-        return names.index(which)
-    try:
-        k = int(which)
-        names[k]
-    except (ValueError, IndexError):
-        from humanpred.errors import UnknownNameError
-
-        raise UnknownNameError("trajectory", which, names) from None
-    return k
 
 
 #: Fraction of a frame within which a time counts as on that frame (a file's frame time rounded to a few digits:

@@ -19,11 +19,11 @@ from typing import Any
 import numpy as np
 
 from humanpred._validation import check_positive
-from humanpred.cli.common import steps_or_seconds
+from humanpred.cli.common import steps_or_seconds, trajectory_index
 from humanpred.data.loaders.landmark_map import CLI_OPTION
 from humanpred.data.loaders.naming_options import LANDMARKS_HELP, landmarks_option
 from humanpred.dynamics.presets import HORIZON
-from humanpred.errors import InputError, UnknownNameError
+from humanpred.errors import InputError
 from humanpred.online.buffer import DEFAULT_MAX_JUMP_S
 from humanpred.online.plausibility import WORKSPACE_M
 from humanpred.online.server import IDLE_TIMEOUT_S
@@ -128,19 +128,6 @@ def read_goals(path: str) -> np.ndarray:
     return check_goals(rows, f"goals in {f}")
 
 
-def _pick(names: list[str], which: str | None) -> int:
-    if which is None:
-        return 0
-    if which in names:
-        return names.index(which)
-    try:
-        k = int(which)
-        names[k]
-        return k
-    except (ValueError, IndexError):
-        raise UnknownNameError("trajectory", which, names) from None
-
-
 def _source(args: argparse.Namespace, rep: str) -> dict[str, Any]:
     """The frames of --data and what comes with them (reach frame, true goal)."""
     from humanpred.data.sources import BUILTIN, open_dataset
@@ -151,7 +138,7 @@ def _source(args: argparse.Namespace, rep: str) -> dict[str, Any]:
         data = open_dataset(spec, rep, fps=args.fps, seed=args.seed)
         if data.representation != rep:
             raise InputError(f"{spec} holds {data.representation} data; the model was fitted on {rep}")
-        k = _pick(data.names, args.trajectory)
+        k = trajectory_index(data.names, args.trajectory)
         frames = list(state_frames(rep, data.trajectories[k], data.fps))
         return {"frames": resampled_frames(frames, data.fps, args.rate), "reach_frame": (np.zeros(3), np.eye(3)),
                 "goal": None if data.goals is None else data.goals[k], "name": data.names[k],
@@ -159,7 +146,7 @@ def _source(args: argparse.Namespace, rep: str) -> dict[str, Any]:
     from humanpred.data.mocap import load_clips
 
     clips = load_clips(spec, fps=args.fps, landmarks=args.landmarks)
-    k = _pick([c.name for c in clips], args.trajectory)
+    k = trajectory_index([c.name for c in clips], args.trajectory)
     return {"frames": resampled_frames(list(clip_frames(clips[k])), clips[k].fps, args.rate), "reach_frame": None,
             "goal": None, "name": clips[k].name, "fps": args.rate or clips[k].fps}
 

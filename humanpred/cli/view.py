@@ -98,7 +98,8 @@ def _truth_from_source(source: dict, data_spec: str, rep: str, fps: float, past:
                        horizon: int) -> Found | None:
     """The ground truth after the past from the clip ``predict`` recorded in its ``source`` entry, read again as
     ``predict`` read it and resampled to the model's rate; None when the past is not found there."""
-    from humanpred.cli.predict import open_clip_data, trajectory_index
+    from humanpred.cli.common import trajectory_index
+    from humanpred.cli.predict import open_clip_data
     from humanpred.data.resample import resample
 
     data = open_clip_data(data_spec, rep, source.get("fps_given"), bool(source.get("override_fps")))

@@ -63,6 +63,21 @@ def test_replay_writes_summary_json_and_predictions_npz(wrist_model, tmp_path, c
     assert [p["received"] for p in preds] == [p["frame"] for p in preds]  # nothing dropped: one numbering
 
 
+def test_replay_with_gp_trajopt_plans_each_prediction_to_a_goal(wrist_model, tmp_path):
+    model, data = wrist_model
+    js, out = tmp_path / "s.json", tmp_path / "s.jsonl"
+    rc = cli_main(["stream", "--model", str(model), "--data", "synthetic-reaches", "--trajectory", "50",
+                   "--distractors", "2", "--sync-goals", "--method", "gp_trajopt", "--every", "8",
+                   "--json", str(js), "--out", str(out), "--quiet"])
+    assert rc == 0
+    goals = np.array(json.loads(js.read_text())["goals"])
+    preds = [p for p in (decode(x) for x in out.read_bytes().splitlines()) if p["ok"]]
+    assert preds
+    ends = np.array([p["states"][-1] for p in preds])
+    gap = np.linalg.norm(ends[:, None, :] - goals[None, :, :], axis=2).min(axis=1)
+    assert np.all(gap < 1e-4), gap  # eq. (5) ends each plan at a candidate goal; a rollout would not
+
+
 def test_replay_with_the_goal_worker_in_a_process(wrist_model, tmp_path):
     model, data = wrist_model
     js, out = tmp_path / "p.json", tmp_path / "p.jsonl"

@@ -26,6 +26,7 @@ from humanpred.dynamics.presets import HORIZON
 from humanpred.errors import InputError
 from humanpred.online.buffer import DEFAULT_MAX_JUMP_S
 from humanpred.online.plausibility import WORKSPACE_M
+from humanpred.online.replan import METHODS
 from humanpred.online.server import IDLE_TIMEOUT_S
 
 EXAMPLE = """examples:
@@ -79,6 +80,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="the goal-inference worker: auto (default): a forked process, which does not share "
                    "Python's interpreter lock with the frames' IK (Linux), unless another thread runs (e.g. "
                    "--publish's or --serve's), then a thread; or process, or thread")
+    p.add_argument("--method", default="multistep", choices=METHODS,
+                   help="what each prediction is: multistep (default), the GP's goal-free rollout; ja_trajopt "
+                   "(joint-angle model) or gp_trajopt (wrist/arm model), eq. (5) re-planned to the most probable goal, "
+                   "warm-started from the last plan (needs --goals or --distractors)")
     p.add_argument("--realtime", action="store_true", help="replay at the clip's real rate")
     p.add_argument("--serve", action="store_true", help="live meshcat viewer on 127.0.0.1 while streaming")
     p.add_argument("--publish", metavar="HOST:PORT", default=None, help="send each prediction as a JSON line "
@@ -172,7 +177,7 @@ def _predictor(args: argparse.Namespace, dyn: Any, src: dict[str, Any], goals: n
     return OnlinePredictor(dyn, goals=goals, every=args.every, reach_frame=src["reach_frame"], horizon=args.horizon,
                            fps=fps, tau=args.tau or DEFAULT_TAU, threaded=not args.sync_goals,
                            goal_likelihood=args.goal_likelihood, goal_worker=args.goal_worker,
-                           max_jump_s=args.max_jump, workspace_m=args.workspace)
+                           max_jump_s=args.max_jump, workspace_m=args.workspace, method=args.method)
 
 
 def _printer(horizon: int, every: int) -> Any:

@@ -63,7 +63,8 @@ def _left_out(results: Mapping[str, Any], mean: str) -> list[dict[str, Any]]:
 
 def paper_claims(r: Callable[[str], dict]) -> Rows:
     """The paper's claims on HDM05, one line each: in distribution (D = 30), on unseen motions, at 1 s."""
-    repro, unseen, long = r("reproduce_hdm05"), r("generalisation_sparse_wrist_worst"), r("reach_1s_hdm05_grabHighR")
+    repro, unseen, long = r("reproduce_hdm05"), r("generalisation_fit_wrist"), r("reach_1s_hdm05_grabHighR")
+    rates = r("reach_1s_rates")
     rows = []
     for start, what in (("gp_multistep beats", "in distribution, 0.25 s: gp_multistep beats constant velocity"),
                         ("gp_trajopt beats", "in distribution, 0.25 s: gp_trajopt beats the straight line to the goal"),
@@ -71,7 +72,7 @@ def paper_claims(r: Callable[[str], dict]) -> Rows:
         claim, ev = _claim(repro, start)
         rows.append([what, f"{claim['joint']} {metres(ev['a_mean'])} vs {metres(ev['b_mean'])} m",
                      "yes" if ev["holds"] and ev["significant"] else "no"])
-    folds = _left_out(unseen["results"]["wrist"], "linear")
+    folds = _left_out(unseen["results"]["wrist"], "default")
     multi = [f["gp_multistep/vel_pred"] for f in folds]
     opt = [f["gp_trajopt/lin_pred"] for f in folds]
     rows.append([f"unseen motions ({len(folds)} left-out classes): the GP no worse than its baseline",
@@ -84,6 +85,11 @@ def paper_claims(r: Callable[[str], dict]) -> Rows:
                  f"wrist {metres(a)} vs {metres(b)} m "
                  f"(paper {paper['ja_trajopt']['mean']} vs {paper['lin_pred']['mean']})",
                  "yes" if a < b else "no"])
+    at30 = rates["results"]["30"]
+    a, b = at30["ja_trajopt"]["wrist"]["mean"], at30["lin_pred"]["wrist"]["mean"]
+    rows.append(["1 s with a 30 Hz model (30 steps): ja_trajopt beats the straight line to the goal",
+                 f"wrist {metres(a)} vs {metres(b)} m, {at30['ja_trajopt']['wrist']['n_windows']} windows, "
+                 f"median {at30['ja_trajopt']['time_s_median']:.2f} s a solve", "yes" if a < b else "no"])
     return ["claim", "HDM05 here", "holds"], rows
 
 
@@ -394,7 +400,8 @@ _GEN = ("generalisation", "generalisation_sparse_wrist", "generalisation_sparse_
         "generalisation_fit_arm")
 _TRAJOPT = ("trajopt_speed", "trajopt_speed_relative", "trajopt_speed_sparse", "trajopt_speed_d120")
 TABLES: dict[str, Table] = {
-    "paper_claims": Table(("reproduce_hdm05", "generalisation_sparse_wrist_worst", "reach_1s_hdm05_grabHighR"),
+    "paper_claims": Table(("reproduce_hdm05", "generalisation_fit_wrist", "reach_1s_hdm05_grabHighR",
+                           "reach_1s_rates"),
                           paper_claims),
     "demo": Table(("demo",), demo),
     "reproduce_hdm05": Table(("reproduce_hdm05",), reproduce_hdm05),

@@ -99,12 +99,12 @@ def test_the_tables_checked_into_the_readme_equal_their_files():
 
 
 def test_a_readme_table_that_differs_from_its_files_is_caught(results, capsys):
-    _edit(results, "generalisation_sparse_wrist_worst",
-          lambda d: d["results"]["wrist"]["left out squat1Reps"]["linear"].update({"gp_multistep/vel_pred": 1.25}))
+    _edit(results, "generalisation_fit_wrist",
+          lambda d: d["results"]["wrist"]["left out squat1Reps"]["default"].update({"gp_multistep/vel_pred": 1.25}))
     assert report.main(["--check-readme", "--results", str(results)]) == 1
     assert "paper_claims" in capsys.readouterr().out
     fresh = report.readme_tables(report.refresh_readme(README.read_text(), results))["paper_claims"]
-    assert "(worst class 1.25)" in fresh and fresh.count("| no |") == 1
+    assert "(worst class 1.25)" in fresh and "(worst class 1.26)" not in fresh
 
 
 def test_a_missing_or_incomplete_file_is_named(results):

@@ -63,7 +63,8 @@ def _left_out(results: Mapping[str, Any], mean: str) -> list[dict[str, Any]]:
 
 def paper_claims(r: Callable[[str], dict]) -> Rows:
     """The paper's claims on HDM05, one line each: in distribution (D = 30), on unseen motions, at 1 s."""
-    repro, unseen, long = r("reproduce_hdm05"), r("generalisation_sparse_wrist_worst"), r("reach_1s_hdm05_grabHighR")
+    repro, unseen, long = r("reproduce_hdm05"), r("generalisation_fit_wrist"), r("reach_1s_hdm05_grabHighR")
+    rates = r("reach_1s_rates")
     rows = []
     for start, what in (("gp_multistep beats", "in distribution, 0.25 s: gp_multistep beats constant velocity"),
                         ("gp_trajopt beats", "in distribution, 0.25 s: gp_trajopt beats the straight line to the goal"),
@@ -71,7 +72,7 @@ def paper_claims(r: Callable[[str], dict]) -> Rows:
         claim, ev = _claim(repro, start)
         rows.append([what, f"{claim['joint']} {metres(ev['a_mean'])} vs {metres(ev['b_mean'])} m",
                      "yes" if ev["holds"] and ev["significant"] else "no"])
-    folds = _left_out(unseen["results"]["wrist"], "linear")
+    folds = _left_out(unseen["results"]["wrist"], "default")
     multi = [f["gp_multistep/vel_pred"] for f in folds]
     opt = [f["gp_trajopt/lin_pred"] for f in folds]
     rows.append([f"unseen motions ({len(folds)} left-out classes): the GP no worse than its baseline",
@@ -84,6 +85,11 @@ def paper_claims(r: Callable[[str], dict]) -> Rows:
                  f"wrist {metres(a)} vs {metres(b)} m "
                  f"(paper {paper['ja_trajopt']['mean']} vs {paper['lin_pred']['mean']})",
                  "yes" if a < b else "no"])
+    at30 = rates["results"]["30"]
+    a, b = at30["ja_trajopt"]["wrist"]["mean"], at30["lin_pred"]["wrist"]["mean"]
+    rows.append(["1 s with a 30 Hz model (30 steps): ja_trajopt beats the straight line to the goal",
+                 f"wrist {metres(a)} vs {metres(b)} m, {at30['ja_trajopt']['wrist']['n_windows']} windows, "
+                 f"median {at30['ja_trajopt']['time_s_median']:.2f} s a solve", "yes" if a < b else "no"])
     return ["claim", "HDM05 here", "holds"], rows
 
 
@@ -123,6 +129,32 @@ def reach_1s(r: Callable[[str], dict]) -> Rows:
     head = ["data", "method", "wrist (m)", "wrist SD over clips", "elbow (m)", "shoulder (m)", "trajopt converged"]
     return head, rows
 
+
+
+def reach_1s_rates(r: Callable[[str], dict]) -> Rows:
+    """The 1 s study with models at each rate, side by side: per method wrist / elbow / shoulder (m), converged,
+    median time a prediction; the paper's wrist beside."""
+    res = r("reach_1s_rates")
+    rates = sorted(res["results"], key=float, reverse=True)
+    paper = res["paper"]
+    counts = {k: f"{res['info'][k]['n_windows']} ({res['info'][k]['n_clips']})" for k in rates}
+    rows = [["windows (clips)", *(c for k in rates for c in (counts[k], "", "")), ""]]
+    for method in res["results"][rates[0]]:
+        cells = [method]
+        for k in rates:
+            e = res["results"][k][method]
+            rate = e.get("trajopt_success_rate")
+            cells += [" / ".join(metres(e[j]["mean"]) for j in ("wrist", "elbow", "shoulder")),
+                      "" if rate is None else percent(rate), f"{e['time_s_median']:.3g}"]
+        cells.append(metres(paper[method]["mean"]) if method in paper else "")
+        rows.append(cells)
+    ratio = paper["ja_trajopt"]["mean"] / paper["lin_pred"]["mean"]
+    rows.append(["ja_trajopt / lin_pred (wrist)",
+                 *(c for k in rates for c in (f"{res['info'][k]['ja_trajopt_over_lin_pred_wrist']:.2f}", "", "")),
+                 f"{ratio:.2f}"])
+    head = ["method", *(c for k in rates for c in (f"{k} Hz: wrist / elbow / shoulder (m)", f"{k} Hz: converged",
+                                                     f"{k} Hz: time median (s)")), "the paper: wrist (m)"]
+    return head, rows
 
 # ---- design decisions ----
 
@@ -187,6 +219,19 @@ def _trajopt_speed(stem: str) -> Callable[[Callable[[str], dict]], Rows]:
     return table
 
 
+def trajopt_peers(r: Callable[[str], dict]) -> Rows:
+    """Eq. (5) by the SQP and by IPOPT (CasADi, exact and limited-memory Hessian) from the same start."""
+    rows = []
+    for e in r("trajopt_peers")["rows"]:
+        build = e["graph_build_s"] + e["solver_build_s"] if e["solver"] != "sqp" else 0.0
+        stops = sorted({s.get("status", "stopping test met" if s["success"] else "not converged") for s in e["solves"]})
+        converged = percent(e["success"]) if e["success"] else "not converged (" + ", ".join(stops) + ")"
+        rows.append([e["data"], e["method"], str(e["N"]), str(e["D"]), e["solver"], str(e["n"]), converged,
+                     f"{e['iter_median']:g}", f"{e['time_median_s']:.3g}", f"{e['time_ratio_to_sqp_median']:.3g}",
+                     f"{e['cost_rel_to_sqp_min']:+.1e} / {e['cost_rel_to_sqp_max']:+.1e}", f"{build:.2f}"])
+    return ["data", "method", "GP windows N", "D", "solver", "windows", "converged", "iterations (median)",
+            "time median (s)", "x SQP (median)", "cost vs SQP (min / max, relative)", "graph + solver build (s)"], rows
+
 def gp_speed(r: Callable[[str], dict]) -> Rows:
     rows = []
     for e in r("gp_speed")["lml_gradient"]:
@@ -245,6 +290,32 @@ def online_latency(r: Callable[[str], dict]) -> Rows:
         [name, f"{s['p50']:.2f}", f"{s['p99']:.2f}", str(s["n"])] for name, s in stages]
 
 
+def replan_latency(r: Callable[[str], dict]) -> Rows:
+    """Warm-started re-planning of the 1 s prediction against cold solves of the same windows."""
+    res = r("replan_latency")
+    rate, D = res["config"]["rate"], res["config"]["horizon"]
+    rows = []
+    for label, s in ((f"{rate:g} Hz, D = {D}", res["summary"]), ("120 Hz, D = 120", res.get("summary_120hz_d120"))):
+        if not s or not s.get("n_replans"):
+            continue
+        for kind, t, it, ok, near in (
+                ("warm re-plan (task tolerance)", "replan_time_s", "replan_iter", "replan_success",
+                 "within_1mm_of_strict_cold"),
+                ("cold (task tolerance)", "cold_task_time_s", "cold_task_iter", None, "cold_task_within_1mm"),
+                ("cold (strict)", "cold_strict_time_s", "cold_strict_iter", "cold_strict_success", None),
+                ("cold (strict), a new Gauss-Newton model every iterate", "plain_time_s", "plain_iter", "plain_success",
+                 None)):
+            if t not in s:
+                continue
+            rows.append([label, kind, str(s["n_replans"] if kind.startswith("warm") else s["n_windows"]),
+                         f"{_ms(s[t]['median'])} / {_ms(s[t]['p99'])}", f"{s[it]['median']:.0f} / {s[it]['p99']:.0f}",
+                         percent(s[ok]) if ok else "", percent(s[near]) if near and near in s else ""])
+        rows.append([label, "warm: another local optimum (cost lower / higher)", str(s["other_optimum"]), "", "",
+                     "", f"{s['other_optimum_cost_lower']} / {s['other_optimum_cost_higher']}"])
+    return ["model, horizon", "solve", "solves", "time median / p99 (ms)", "iterations median / p99", "converged",
+            "wrist within 1 mm of the strict cold solve"], rows
+
+
 def online_realtime(r: Callable[[str], dict]) -> Rows:
     res = r("online_latency")
     rows = []
@@ -278,6 +349,43 @@ def fuzz(r: Callable[[str], dict]) -> Rows:
     return ["parser", "mutated inputs", "read", "HumanPredError", "other exception", "crash", "hang"], rows
 
 
+def stream_fuzz(r: Callable[[str], dict]) -> Rows:
+    e = r("stream_fuzz")
+    growth = e["rss_growth_mb"]
+    return ["sequences", "seconds", "server exits", "tracebacks", "hangs (of probes)", "RSS growth after 100 (MB)",
+            "target met"], [[f"{e['sequences']:,}", f"{e['seconds']:.0f}", "1" if e["server_exited_early"] else "0",
+                             str(e["tracebacks"]), f"{e['hangs']} of {e['probes']}",
+                             "-" if growth is None else f"{growth:.1f}", "yes" if e["target_met"] else "no"]]
+
+
+def stream_latency(r: Callable[[str], dict]) -> Rows:
+    res = r("stream_latency")
+    rows = []
+    for key, name in (("realtime", "120 Hz (real time)"), ("ten_times", "1200 Hz (10x)")):
+        e = res[key]
+        lag = e["lag_ms"] or {"p50": math.nan, "p99": math.nan}
+        rows.append([name, f"{e['frames']:,}", f"{e['predictions']:,}", percent(e["ok_fraction"]), f"{e['skipped']:,}",
+                     f"{lag['p50']:.1f}", f"{lag['p99']:.1f}", "-"])
+    if "soak" in res:
+        e = res["soak"]
+        rows.append([f"soak, as fast as accepted ({e['frames'] / e['seconds']:.0f} Hz)", f"{e['frames']:,}", "-", "-",
+                     "-", "-", "-", f"{e['rss_growth_mb']:.1f}"])
+    stages = res["server_summary"]["latency_ms"]
+    for stage in ("ik", "rollout", "goal_inference"):
+        if stage in stages:
+            rows.append([f"server stage: {stage}", "-", "-", "-", "-", f"{stages[stage]['p50']:.2f}",
+                         f"{stages[stage]['p99']:.2f}", "-"])
+    return ["frames sent at", "frames", "predictions", "ok", "skipped", "p50 (ms)", "p99 (ms)", "RSS growth (MB)"], rows
+
+
+def stream_resample(r: Callable[[str], dict]) -> Rows:
+    rows = [[f"{e['fps_in']:.0f} -> {e['fps_model']:.0f}", f"{e['lag_frames']:g} ({e['lag_ms']:.0f} ms)",
+             str(e["context_frames"]), f"{e['rms_mm']:.3f}", f"{e['max_mm']:.3f}", f"{e['us_per_push']:.0f}"]
+            for e in r("stream_resample")["rows"]]
+    return ["input -> model (Hz)", "lag, model frames", "context, model frames", "RMS vs offline (mm)",
+            "max (mm)", "CPU per sample (us)"], rows
+
+
 @dataclass(frozen=True)
 class Table:
     """A rendered table: the result files it reads (stems under benchmarks/results/) and how."""
@@ -288,26 +396,34 @@ class Table:
 
 _GEN = ("generalisation", "generalisation_sparse_wrist", "generalisation_sparse_arm",
         "generalisation_sparse_wrist_worst", "generalisation_sparse_wrist_guarded",
-        "generalisation_sparse_arm_worst", "generalisation_sparse_arm_guarded")
+        "generalisation_sparse_arm_worst", "generalisation_sparse_arm_guarded", "generalisation_fit_wrist",
+        "generalisation_fit_arm")
 _TRAJOPT = ("trajopt_speed", "trajopt_speed_relative", "trajopt_speed_sparse", "trajopt_speed_d120")
 TABLES: dict[str, Table] = {
-    "paper_claims": Table(("reproduce_hdm05", "generalisation_sparse_wrist_worst", "reach_1s_hdm05_grabHighR"),
+    "paper_claims": Table(("reproduce_hdm05", "generalisation_fit_wrist", "reach_1s_hdm05_grabHighR",
+                           "reach_1s_rates"),
                           paper_claims),
     "demo": Table(("demo",), demo),
     "reproduce_hdm05": Table(("reproduce_hdm05",), reproduce_hdm05),
     "reproduce_synthetic": Table(("reproduce_synthetic",), reproduce_synthetic),
     "reproduce_claims": Table(("reproduce_hdm05", "reproduce_synthetic"), reproduce_claims),
     "reach_1s": Table(("reach_1s_hdm05_grabHighR", "reach_1s_synthetic-reaches", "reproduce_hdm05"), reach_1s),
+    "reach_1s_rates": Table(("reach_1s_rates",), reach_1s_rates),
     "representation_choice": Table(("representation_choice",), representation_choice),
     **{stem: Table((stem,), _generalisation(stem)) for stem in _GEN},
     **{stem: Table((stem,), _trajopt_speed(stem)) for stem in _TRAJOPT},
+    "trajopt_peers": Table(("trajopt_peers",), trajopt_peers),
     "gp_speed": Table(("gp_speed",), gp_speed),
     "gp_rollout": Table(("gp_speed_rollout",), gp_rollout),
     "sparse_gp_speed": Table(("sparse_gp_speed",), sparse_gp_speed),
     "goal_inference": Table(("goal_inference",), goal_inference),
     "online_latency": Table(("online_latency",), online_latency),
     "online_realtime": Table(("online_latency",), online_realtime),
+    "replan_latency": Table(("replan_latency",), replan_latency),
     "scheduler_workers": Table(("scheduler_workers",), scheduler_workers),
     "fuzz": Table(("fuzz",), fuzz),
+    "stream_fuzz": Table(("stream_fuzz",), stream_fuzz),
+    "stream_latency": Table(("stream_latency",), stream_latency),
+    "stream_resample": Table(("stream_resample",), stream_resample),
 }
 

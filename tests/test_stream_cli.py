@@ -57,6 +57,21 @@ def test_replay_writes_summary_json_and_predictions_npz(wrist_model, tmp_path, c
     assert [p["received"] for p in preds] == [p["frame"] for p in preds]  # nothing dropped: one numbering
 
 
+def test_replay_with_gp_trajopt_plans_each_prediction_to_a_goal(wrist_model, tmp_path):
+    model, data = wrist_model
+    js, out = tmp_path / "s.json", tmp_path / "s.jsonl"
+    rc = cli_main(["stream", "--model", str(model), "--data", "synthetic-reaches", "--trajectory", "50",
+                   "--distractors", "2", "--sync-goals", "--method", "gp_trajopt", "--every", "8",
+                   "--json", str(js), "--out", str(out), "--quiet"])
+    assert rc == 0
+    goals = np.array(json.loads(js.read_text())["goals"])
+    preds = [p for p in (decode(x) for x in out.read_bytes().splitlines()) if p["ok"]]
+    assert preds
+    ends = np.array([p["states"][-1] for p in preds])
+    gap = np.linalg.norm(ends[:, None, :] - goals[None, :, :], axis=2).min(axis=1)
+    assert np.all(gap < 1e-4), gap  # eq. (5) ends each plan at a candidate goal; a rollout would not
+
+
 def test_replay_with_the_goal_worker_in_a_process(wrist_model, tmp_path):
     model, data = wrist_model
     js, out = tmp_path / "p.json", tmp_path / "p.jsonl"
@@ -209,20 +224,22 @@ def test_live_page_shows_goal_spheres_sized_by_probability(wrist_model, tmp_path
 def test_lsl_frames_in_and_predictions_out_on_the_loopback(wrist_model, tmp_path):
     pylsl = pytest.importorskip("pylsl")
     from humanpred.online.lsl import channel_layout
+    from humanpred.online.names import StreamNames
 
     model, data = wrist_model
     name = f"humanpred-test-{time.monotonic_ns()}"
     info = pylsl.StreamInfo(name, "Mocap", 6, data.fps, pylsl.cf_double64, name)
     chans = info.desc().append_child("channels")
-    labels = ["wrist_x", "wrist_y", "wrist_z", "nose_x", "nose_y", "nose_z"]
+    labels = ["RHand_x", "RHand_y", "RHand_z", "nose_x", "nose_y", "nose_z"]  # the mocap app's names
     for lab in labels:
         chans.append_child("channel").append_child_value("label", lab)
-    assert set(channel_layout(labels)) == {"wrist"}
+    assert set(channel_layout(labels, StreamNames("wrist=RHand"))) == {"wrist"}
     outlet = pylsl.StreamOutlet(info)
     js = tmp_path / "lsl.json"
     rc: list[int] = []
-    cmd = ["stream", "--model", str(model), "--lsl", name, "--publish-lsl", name + "-out", "--frame", "identity",
-           "--quiet", "--once", "--idle-timeout", "3", "--json", str(js), "--sync-goals"]
+    cmd = ["stream", "--model", str(model), "--lsl", name, "--landmarks", "wrist=RHand", "--publish-lsl",
+           name + "-out", "--frame", "identity", "--quiet", "--once", "--idle-timeout", "3", "--json", str(js),
+           "--sync-goals"]
     server = threading.Thread(target=lambda: rc.append(cli_main(cmd)))
     server.start()
     found = pylsl.resolve_byprop("name", name + "-out", timeout=30)
@@ -233,6 +250,7 @@ def test_lsl_frames_in_and_predictions_out_on_the_loopback(wrist_model, tmp_path
     assert desc.child("humanpred").child_value("horizon") == "30"
     assert desc.child("channels").child("channel").child_value("label") == "wrist_x_1"
     traj = data.trajectories[50]
+    assert outlet.wait_for_consumers(30)  # the server's inlet is connected: it gets every sample from here
     for f, _ in state_frames("wrist", traj, data.fps):
         outlet.push_sample([*f["wrist"], 0.0, 0.0, 0.0])
         time.sleep(1 / data.fps)

@@ -1,4 +1,4 @@
-"""The ``humanpred`` command: demo, fit, predict, evaluate, reproduce, view, data.
+"""The ``humanpred`` command: demo, fit, models, predict, evaluate, reproduce, view, data, stream.
 
 Every subcommand has ``--help`` with an example. Errors of humanpred (bad files, bad flags) print one
 line and exit with status 2; anything else is a bug and shows its traceback.
@@ -21,6 +21,7 @@ from humanpred.cli.gp_options import add_gp_options, gp_overrides
 from humanpred.cli.options import add_scheduler_options
 from humanpred.cli.sources import add_source_arguments, input_paths
 from humanpred.cli.sources import sources as cli_sources
+from humanpred.cli.training_data import open_training_data, reach_options, real_reaches
 from humanpred.data.sources import describe_sources
 from humanpred.dynamics.presets import HISTORY, HORIZON
 from humanpred.errors import HumanPredError, InputError
@@ -128,8 +129,9 @@ def _evaluate_fitted(args: argparse.Namespace, methods: list[str] | None) -> dic
 
     methods = methods or _methods(DEFAULT_METHODS)
     spec, test_spec = cli_sources(args), cli_sources(args, test=True)
-    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed)
-    test = open_dataset(test_spec, args.representation, fps=args.fps, seed=args.seed) if test_spec else None
+    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed, **reach_options(args))
+    test = (open_dataset(test_spec, args.representation, fps=args.fps, seed=args.seed, **reach_options(args))
+            if test_spec else None)
     if test is not None:
         _check_rate(f"--test-data {describe_sources(test_spec)}", test.fps, f"--data {describe_sources(spec)}",
                     data.fps)
@@ -166,11 +168,12 @@ def _evaluate_model(args: argparse.Namespace, methods: list[str] | None) -> dict
             raise InputError(f"{flag} {value} differs from the model's {model_value} ({args.model}); drop {flag}")
     test_spec = cli_sources(args, test=True)
     if test_spec is not None:
-        test, split, name = (open_dataset(test_spec, rep, fps=args.fps, seed=args.seed), {"kind": "given"},
-                             describe_sources(test_spec))
+        test, split, name = (open_dataset(test_spec, rep, fps=args.fps, seed=args.seed, **reach_options(args)),
+                             {"kind": "given"}, describe_sources(test_spec))
     else:
         spec = cli_sources(args)
-        _, test, split = standard_split(open_dataset(spec, rep, fps=args.fps, seed=args.seed), args.seed)
+        _, test, split = standard_split(open_dataset(spec, rep, fps=args.fps, seed=args.seed, **reach_options(args)),
+                                        args.seed)
         name = describe_sources(spec)
     if dyn.extra_.get("fps"):
         _check_rate(f"the test data {name}", test.fps, f"the model {args.model}", float(dyn.extra_["fps"]))
@@ -187,8 +190,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     """Fit GP dynamics by --preset (and the settings given) on the data and save the model."""
     from humanpred._io import check_outputs
     from humanpred.cli._safety import check_counts, check_enough_windows, check_seed
-    from humanpred.data.sources import open_dataset
-    from humanpred.dynamics.presets import resolve_preset, training_windows
+    from humanpred.dynamics.presets import estimated_fit_s, resolve_preset, training_windows
     from humanpred.online.endpoint import fit_on_reaches
 
     check_seed(args.seed)
@@ -196,7 +198,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
                  n_inducing=args.n_inducing)
     check_outputs({"--out": args.out}, input_paths(args))
     spec = cli_sources(args)
-    data = open_dataset(spec, args.representation, fps=args.fps, seed=args.seed)
+    data = open_training_data(args, spec)
     if args.train_only:
         from humanpred.evaluation.runner import standard_split
 
@@ -207,8 +209,12 @@ def cmd_fit(args: argparse.Namespace) -> int:
     settings = resolve_preset(args.preset or "default", data.representation, available, history,
                               **gp_overrides(args))
     dyn = settings.build(args.seed, verbose=not args.quiet)
-    n_windows = available if settings.gp == "sparse" else min(available, settings.max_windows)
+    n_windows = available if settings.max_windows is None else min(available, settings.max_windows)
     check_enough_windows(n_windows, history, data.dim, allow_few=args.allow_few_windows)
+    if not args.quiet:
+        print(f"fitting the {settings.gp} GP on {n_windows} of {available} windows "
+              f"({'calibrated, ' if settings.calibrate else ''}about {estimated_fit_s(settings, n_windows) / 60:.0f} "
+              "min on 2 cores)", flush=True)
     t0 = time.perf_counter()
     dyn.fit(data.trajectories, groups=data.classes)  # groups: the held-out folds of calibration
     fit_s = time.perf_counter() - t0
@@ -220,15 +226,19 @@ def cmd_fit(args: argparse.Namespace) -> int:
         "n_trajectories": len(data),
         "fit_time_s": fit_s,
         "gp_settings": settings.to_dict(),
+        "training_data": {"sources": describe_sources(spec), "n_trajectories": len(data),
+                          "classes": sorted(set(data.classes)), "licence": data.meta.get("licence"),
+                          "windows": dyn.training_windows_},
     }
-    endpoint = fit_on_reaches(data)  # for goal inference by humanpred stream; None unless reaches with goals
+    reaches = real_reaches(data)
+    endpoint = None if reaches is None else fit_on_reaches(reaches)  # goal inference of humanpred stream
     if endpoint is not None:
         extra["goal_endpoint_model"] = endpoint.to_dict()
     dyn.save(args.out, extra=extra)
     _print_fit(dyn, settings, data, fit_s)
     if endpoint is not None:
         print(f"endpoint model for goal inference (humanpred stream): {endpoint.n_samples_} frames of "
-              f"{len(data)} reaches, residual {endpoint.rms_m_:.3f} m RMS")
+              f"{len(reaches)} reaches, residual {endpoint.rms_m_:.3f} m RMS")
     print(f"wrote {args.out}")
     return 0
 
@@ -309,8 +319,14 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
                    help="goal of goal-informed methods (default: the true state at the last step)")
     p.add_argument("--json", default=None, help="write results JSON here")
     add_gp_options(p)
+    _add_all_reaches(p)
     add_scheduler_options(p)
     p.set_defaults(func=cmd_evaluate)
+
+
+def _add_all_reaches(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--all-reaches", action="store_true",
+                   help="every reach of a --data clip, not only the first (as `data convert --all-reaches`)")
 
 
 def _add_fit(sub: argparse._SubParsersAction) -> None:
@@ -322,6 +338,7 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
                    help="fit on the training side of the data's standard split (HDM05: actors bd, bk, dg), so "
                    "that its test side stays unseen")
     add_gp_options(p)
+    _add_all_reaches(p)
     p.add_argument("--allow-few-windows", action="store_true",
                    help="fit even on fewer windows than the GP has inputs (T x d); warns instead of refusing")
     p.set_defaults(func=cmd_fit)
@@ -330,6 +347,7 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The ``humanpred`` parser with every subcommand."""
     from humanpred.cli.data import add_parser as add_data
+    from humanpred.cli.models import add_parser as add_models
     from humanpred.cli.predict import add_parser as add_predict
     from humanpred.cli.reproduce import add_parser as add_reproduce
     from humanpred.cli.stream import add_parser as add_stream
@@ -343,7 +361,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"humanpred {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_demo, _add_evaluate, _add_fit, add_predict, add_reproduce, add_view, add_data, add_stream):
+    for add in (_add_demo, _add_evaluate, _add_fit, add_models, add_predict, add_reproduce, add_view, add_data,
+                add_stream):
         add(sub)
     return parser
 
@@ -351,13 +370,16 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     import warnings
 
+    from humanpred.dynamics.pretrained import PretrainedModelNotice
+
     parser = build_parser()
     args = parser.parse_args(argv)
     show = warnings.showwarning
 
     def one_line(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001 - warnings' API
         if issubclass(category, UserWarning):  # what humanpred says to the user (units detected, clips skipped)
-            print(f"humanpred {args.command}: warning: {message}", file=sys.stderr)
+            kind = "note" if issubclass(category, PretrainedModelNotice) else "warning"  # which model a name gave
+            print(f"humanpred {args.command}: {kind}: {message}", file=sys.stderr)
         else:
             show(message, category, filename, lineno, file, line)
 

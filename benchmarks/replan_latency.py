@@ -1,7 +1,7 @@
 """Warm-started re-planning of a 1 s prediction (eq. 5, ja_trajopt): time and iterations per re-plan against
 cold solves of the same windows, and whether the warm start reaches the same prediction.
 
-A joint-angle GP (ja_trajopt, N = --train-windows, the predictor's default window encoding) is fitted on the
+A joint-angle GP (ja_trajopt, N = --max-windows, the predictor's default window encoding) is fitted on the
 HDM05 training actors' reaches (bd, bk, dg), resampled to ``--rate`` Hz by ``open_dataset(..., rate=...)``
 (the IK at 120 Hz, then the zero-phase low-pass and spline of :mod:`humanpred.data.resample`); D =
 ``--horizon`` model steps (30 at 30 Hz: 1 s). Along each test reach (actors mm, tr) the prediction is re-planned
@@ -19,8 +19,8 @@ solve's, the warm start found another local optimum of eq. (5), and its cost is 
 ``--d120-windows N`` adds the 120 Hz path: a model fitted at the data's own rate, D = 120 (1 s), N consecutive
 windows of the first test reaches re-planned every 4 frames, cold (strict) and warm.
 
-    python benchmarks/replan_latency.py [--data PATH] [--rate 30] [--train-windows 300] [--horizon 30]
-        [--task-tol 1e-3] [--settings] [--max-windows N] [--d120-windows N] [--quick]
+    python benchmarks/replan_latency.py [--data PATH] [--rate 30] [--max-windows 300] [--horizon 30]
+        [--task-tol 1e-3] [--settings] [--max-test-windows N] [--d120-windows N] [--quick]
         [--out benchmarks/results/replan_latency.json]
 """
 
@@ -157,7 +157,7 @@ def _run(ds: Any, args: argparse.Namespace, D: int, shift: int, max_windows: int
     """Fit ja_trajopt on the training reaches of ``ds`` and re-plan along its test reaches."""
     t0 = time.perf_counter()
     train, test, split = standard_split(ds, 0)
-    pred = get("ja_trajopt", history=HISTORY, max_windows=args.train_windows, seed=0,
+    pred = get("ja_trajopt", history=HISTORY, max_windows=args.max_windows, seed=0,
                gp_options={"max_iter": args.gp_iter})
     pred.fit(train.trajectories)
     fit_s = time.perf_counter() - t0
@@ -180,22 +180,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--data", default=os.path.join(os.environ.get("HUMANPRED_DATA", "../shared/data"),
                                                    "hdm05_reach"))
     ap.add_argument("--rate", type=float, default=30.0, help="the model's frame rate, Hz")
-    ap.add_argument("--train-windows", type=int, default=300)
+    ap.add_argument("--max-windows", type=int, default=300, help="GP training windows N")
     ap.add_argument("--gp-iter", type=int, default=200, help="hyperparameter optimiser iterations")
     ap.add_argument("--horizon", type=int, default=30, help="D, model steps")
     ap.add_argument("--task-tol", type=float, default=1e-3, help="the re-plans' SQP task tolerance, m")
     ap.add_argument("--no-memory", action="store_true", help="re-plans keep only the states, not the SQP memory")
     ap.add_argument("--settings", action="store_true", help="also the strict cold solve with a plain Gauss-Newton "
                     "model every iterate")
-    ap.add_argument("--max-windows", type=int, default=None, help="stop after this many windows")
+    ap.add_argument("--max-test-windows", type=int, default=None, help="stop after this many test windows")
     ap.add_argument("--d120-windows", type=int, default=0, help="windows of the 120 Hz, D = 120 path (0: none)")
     ap.add_argument("--quick", action="store_true", help="a small run for tests: N = 60, 6 windows")
     ap.add_argument("--out", default=os.path.join("benchmarks", "results", "replan_latency.json"))
     args = ap.parse_args(argv)
     if args.quick:
-        args.train_windows, args.gp_iter, args.max_windows = 60, 20, 6
+        args.max_windows, args.gp_iter, args.max_test_windows = 60, 20, 6
     ds = open_dataset(args.data, representation="joint_angles", rate=args.rate)
-    pred, rows, fit_s = _run(ds, args, args.horizon, 1, args.max_windows, args.settings, True, f"{args.rate:g} Hz")
+    pred, rows, fit_s = _run(ds, args, args.horizon, 1, args.max_test_windows, args.settings, True, f"{args.rate:g} Hz")
     s = _summary(rows)
     d120, rows120, fit120_s = None, [], 0.0
     if args.d120_windows:

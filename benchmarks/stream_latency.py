@@ -2,7 +2,7 @@
 one frame client, one publish client, on the same host.
 
 The model users deploy: ``humanpred fit --data synthetic-reaches --representation joint_angles --max-windows
-N`` (``--train-windows``, default 300; or ``--model PATH``), and 5 goals (a reach's end and 4 distractors
+N`` (``--max-windows``, default 300; or ``--model PATH``), and 5 goals (a reach's end and 4 distractors
 0.2-0.4 m away). The client sends the synthetic reaches' landmark frames (the
 joint centres by FK, so that the stream IK runs) at 120 Hz for ``--seconds``, then 10x faster than real time;
 the lag of each prediction is the time from the client's send of its frame to the publish client's receipt
@@ -83,7 +83,7 @@ def _soak(server: RunningServer, frames: list, n: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=60.0)
-    ap.add_argument("--train-windows", type=int, default=300)
+    ap.add_argument("--max-windows", type=int, default=300, help="GP training windows N")
     ap.add_argument("--soak-frames", type=int, default=0)
     ap.add_argument("--model", default=None, help="a joint-angle model file (default: fit one)")
     ap.add_argument("--out", default=str(RESULTS / "stream_latency.json"))
@@ -92,7 +92,7 @@ def main() -> None:
         from humanpred.data.sources import open_dataset
 
         data = open_dataset("synthetic-reaches", "joint_angles")
-        model = Path(args.model) if args.model else fitted_model(Path(tmp), "joint_angles", args.train_windows)
+        model = Path(args.model) if args.model else fitted_model(Path(tmp), "joint_angles", args.max_windows)
         k = len(data.trajectories) - 1
         goals = distractor_goals(np.asarray(data.goals[k]), 4, np.random.default_rng(0))
         np.savetxt(Path(tmp) / "goals.csv", goals, delimiter=",")

@@ -10,7 +10,7 @@ a :class:`PretrainedModelNotice` (a UserWarning: the command line prints it as o
 
 Each pretrained model ``<name>.npz`` has a model card ``<name>.md`` and a manifest ``<name>.json`` (the recipe:
 the data, the preset, the hash of the training windows and the predictions on 10 windows that CI checks;
-models/build_pretrained.py writes all three).
+benchmarks/build_pretrained.py writes all three).
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ def pretrained_models(folder: str | os.PathLike[str] | None = None) -> dict[str,
             manifest = json.loads(manifest_file.read_text()) if manifest_file.is_file() else {}
         except (OSError, ValueError) as exc:
             raise ModelFileError(f"{manifest_file}: unreadable manifest of a pretrained model ({exc}); reinstall "
-                                 "humanpred or rebuild it with models/build_pretrained.py") from None
+                                 "humanpred or rebuild it with benchmarks/build_pretrained.py") from None
         out[path.stem] = PretrainedModel(path.stem, path, path.with_suffix(".md"), manifest)
     return out
 

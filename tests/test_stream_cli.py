@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from test_viewer import CHROMIUM_FLAGS, _chromium, _hue_pixels  # the project's screenshot helpers
+from threadpoolctl import threadpool_limits
 
 from humanpred.cli import main as cli_main
 from humanpred.dynamics.gp import GPDynamics
@@ -51,8 +52,9 @@ def test_replay_writes_summary_json_and_predictions_npz(wrist_model, tmp_path, c
     assert len(last) == 5 and abs(sum(last) - 1) < 1e-9 and int(np.argmax(last)) == 0
     assert sum(p["ok"] for p in preds) == len(preds) - 2 == summary["counts"]["ok"]
     past = data.trajectories[50][preds[-1]["frame"] - 9 : preds[-1]["frame"] + 1]
-    dyn = GPDynamics.load(model)
-    assert np.array_equal(np.array(preds[-1]["states"]), dyn.rollout(past, 30)[0])  # JSON floats round-trip
+    with threadpool_limits(limits=1, user_api="blas"):  # as the command loads and runs it: the same round-off
+        rollout = GPDynamics.load(model).rollout(past, 30)[0]
+    assert np.array_equal(np.array(preds[-1]["states"]), rollout)  # JSON floats round-trip
     assert all(p["lag_s"] >= 0 and p["skipped"] == [] and p["session"] == 1 for p in preds)
     assert [p["received"] for p in preds] == [p["frame"] for p in preds]  # nothing dropped: one numbering
 
@@ -114,11 +116,12 @@ def test_a_client_sends_a_clip_through_listen_and_receives_predictions(wrist_mod
     assert rc == [0]
     msgs = [decode(x) for x in lines]
     assert [m["frame"] for m in msgs] == list(range(3, len(traj), 4))
-    dyn = GPDynamics.load(model)
+    with threadpool_limits(limits=1, user_api="blas"):  # as the command loads and runs it: the same round-off
+        dyn = GPDynamics.load(model)
+        rollouts = {m["frame"]: dyn.rollout(traj[m["frame"] - 9 : m["frame"] + 1], 30)[0] for m in msgs[2:]}
     for m in msgs[2:]:
         assert m["type"] == "prediction" and m["v"] == 1 and m["ok"]
-        past = traj[m["frame"] - 9 : m["frame"] + 1]
-        assert np.array_equal(np.array(m["states"]), dyn.rollout(past, 30)[0])  # JSON floats round-trip exactly
+        assert np.array_equal(np.array(m["states"]), rollouts[m["frame"]])  # JSON floats round-trip exactly
         assert len(m["goal_posterior"]) == 2 and m["posterior_age_s"] >= 0
     assert not msgs[0]["ok"] and "not enough history" in msgs[0]["message"]
     assert np.argmax(msgs[-1]["goal_posterior"]) == 0

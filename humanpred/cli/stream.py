@@ -306,6 +306,16 @@ def _report(sessions: Any, online: Any, name: str, wall: float) -> dict[str, Any
 
 
 def run(args: argparse.Namespace) -> int:
+    """The stream command, with single-threaded BLAS in this process and its forked goal worker: the per-frame
+    products are small, and a threaded BLAS in each of two busy processes on few cores makes their threads wait
+    on each other (benchmarks/stream_latency.py measures the result)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from humanpred.dynamics.gp import GPDynamics
     from humanpred.evaluation.report import save_json
     from humanpred.online.names import StreamNames

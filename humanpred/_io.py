@@ -233,7 +233,7 @@ class OutputBatch:
     beside the target to write instead (``target`` relative to ``folder``, or any path when ``folder`` is
     None). On a clean exit every staged file replaces its target (the old targets are kept aside until all
     renames worked, and put back if one fails); on an exception no target changes. With a ``folder``, the
-    files its previous run wrote (recorded in ``MANIFEST``, or named in ``owned``) that this run did not
+    files an earlier batch wrote there (recorded in ``MANIFEST``, or named in ``owned``) that this batch did not
     rewrite are removed, so
     the folder never mixes two runs; ``batch.stale`` names them for the caller to report.
     """

@@ -70,7 +70,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     test = standard_split(data, args.seed)[1]  # the test side run_experiment scored, for the page
     results["config"]["wall_time_s"] = time.perf_counter() - t0
     table = results_markdown(results)
-    # all outputs replace the previous run's together, or none do (humanpred._io.OutputBatch)
+    # all outputs replace the folder's earlier ones together, or none do (humanpred._io.OutputBatch)
     with OutputBatch(out, owned=DEMO_OUTPUTS) as batch:
         save_json(results, batch.stage("results.json"))
         atomic_write_text(batch.stage("results.md"), table + "\n")

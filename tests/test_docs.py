@@ -68,20 +68,11 @@ def _inventory(site: Path) -> dict[str, str]:
 
 
 def _resolve(dotted: str) -> bool:
-    """Whether ``humanpred.a.b.C.d`` names something in this checkout (a module, then attributes)."""
-    parts = dotted.split(".")
-    for i in range(len(parts), 0, -1):
-        try:
-            obj = importlib.import_module(".".join(parts[:i]))
-        except ImportError:
-            continue
-        try:
-            for p in parts[i:]:
-                obj = getattr(obj, p)
-        except AttributeError:
-            return False
-        return True
-    return False
+    """Whether ``humanpred.a.b.C.d`` names something in this checkout (the docs build's own lookup)."""
+    sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+    import humanpred_xref
+
+    return humanpred_xref.locate(dotted) is not humanpred_xref.MISSING
 
 
 def test_every_public_module_has_a_page_and_an_entry(site):

@@ -20,22 +20,34 @@ _BY_LAST: dict[str, list[str]] = {}  # the last component of a documented name -
 _KEEP: list[Any] = []  # the objects themselves, so that their ids stay theirs
 
 
-def _lookup(dotted: str) -> Any:
-    """The object ``a.b.C.d`` names (the longest importable module, then attributes), or None."""
+#: What :func:`locate` returns for a name that names nothing (None is a value a constant may have).
+MISSING = object()
+
+
+def locate(dotted: str) -> Any:
+    """The object ``a.b.C.d`` names (the longest importable module, then attributes), or :data:`MISSING`; a
+    module that fails to import with another error than ImportError raises it."""
     parts = dotted.split(".")
     for i in range(len(parts), 0, -1):
         try:
             obj = importlib.import_module(".".join(parts[:i]))
         except ImportError:
             continue
-        except Exception:  # noqa: BLE001 - a module that fails to import names nothing here
-            return None
         for p in parts[i:]:
-            obj = getattr(obj, p, None)
-            if obj is None:
-                return None
+            obj = getattr(obj, p, MISSING)
+            if obj is MISSING:
+                return MISSING
         return obj
-    return None
+    return MISSING
+
+
+def _lookup(dotted: str) -> Any:
+    """The object ``dotted`` names, or None (also for a module that fails to import: it names nothing here)."""
+    try:
+        obj = locate(dotted)
+    except Exception:  # noqa: BLE001 - a module that fails to import names nothing here
+        return None
+    return None if obj is MISSING else obj
 
 
 def _key(obj: Any) -> Any:

@@ -360,6 +360,15 @@ def test_vjp_is_the_jacobian_contracted_with_a_prediction_dependent_cotangent(gp
 
 
 @_EVERY_SMALL_GP
+def test_mean_alone_is_predict_nexts_mean(gp, rep, mean):
+    dyn, W = _small_gp(gp, rep, mean)
+    m, _ = dyn.predict_next(W)
+    assert np.abs(m - W[:, -1]).max() > 1e-6  # a prediction, not the last state
+    np.testing.assert_allclose(dyn.predict_next_mean(W), m, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(dyn.predict_next_mean(W[0]), m[:1], rtol=1e-13, atol=1e-15)  # one (T, d) window
+
+
+@_EVERY_SMALL_GP
 def test_mean_jacobian_alone_matches_the_full_gradients(gp, rep, mean):
     dyn, W = _small_gp(gp, rep, mean)
     m, _, dmean, _ = dyn.predict_next_with_gradients(W)

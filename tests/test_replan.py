@@ -59,6 +59,16 @@ def test_task_tolerance_stops_earlier_and_reports_it(dyn, reaches):
         SQP(task_tol=0.0)
 
 
+def test_the_wrist_goals_task_positions_are_the_fk_of_every_state(reaches):
+    X = reaches.trajectories[6][20:32]
+    goal = WristGoal(goal_of("joint_angles", X[-1:])[0])
+    P = goal.task_positions(X)
+    assert P.shape == (12, 3)
+    np.testing.assert_allclose(P, goal_of("joint_angles", X), atol=1e-12)
+    np.testing.assert_allclose(P, [goal.last_residual(x) + goal.target for x in X], atol=1e-12)
+    assert np.linalg.norm(P[-1] - P[0]) > 1e-3  # the wrist moved: positions per state, not one repeated
+
+
 def test_an_unconverged_solve_keeps_its_states_and_says_why(dyn, reaches):
     traj = reaches.trajectories[6]
     pb = _problem(dyn, traj, 30, goal_of("joint_angles", traj[30 + D]))

@@ -86,6 +86,11 @@ class DifferentiableDynamics(Dynamics, Protocol):
         dmean[b, i, t, j] = d mean_i / d window[t, j], and dvar (B, T, d); state units, var normalised."""
         ...
 
+    def predict_next_mean(self, windows: np.ndarray) -> np.ndarray:
+        """windows (B, T, d) -> the next-state mean (B, d) of :meth:`predict_next` alone (no variance): the
+        rollouts that start eq. (5), one window at a time."""
+        ...
+
     def predict_next_mean_jacobian(self, windows: np.ndarray, dtype: type | str = "auto"
                                    ) -> tuple[np.ndarray, np.ndarray]:
         """windows (B, T, d) -> mean (B, d) and dmean (B, d, T, d) of :meth:`predict_next_with_gradients`

@@ -90,6 +90,12 @@ class GPNextState:
         y, v = self.gp_.predict(self._encode(w), return_var=True)
         return self._decode(w, y), v
 
+    def predict_next_mean(self, windows: np.ndarray) -> np.ndarray:
+        """The next-state mean (B, d) of :meth:`predict_next` without the variance (its triangular solve is most
+        of a one-window prediction's cost): windows (B, T, d) or (T, d) in state units."""
+        w = self._check(windows)
+        return self._decode(w, self.gp_.predict(self._encode(w)))
+
     def predict_next_with_gradients(
         self, windows: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

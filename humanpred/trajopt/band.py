@@ -98,10 +98,11 @@ class SymBand:
         """A copy with the rows and columns of the ``fixed`` (n,) bool variables replaced by the identity's."""
         ab = self.ab.copy()
         idx = np.flatnonzero(fixed)
-        ab[:, idx] = 0.0
-        for o in range(1, ab.shape[0]):
-            j = idx - o
-            ab[o, j[j >= 0]] = 0.0
+        ab[:, idx] = 0.0  # column j's entries below the diagonal: rows j + o
+        o = np.arange(1, ab.shape[0])[:, None]
+        j = idx[None, :] - o  # row idx's entries left of the diagonal: ab[o, idx - o]
+        keep = j >= 0
+        ab[np.broadcast_to(o, j.shape)[keep], j[keep]] = 0.0
         ab[0, idx] = 1.0
         return SymBand(ab)
 

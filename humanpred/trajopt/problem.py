@@ -201,7 +201,7 @@ class TrajOptProblem:
         S = np.vstack([self.window, np.zeros((self.horizon, self.dim))])
         fixed = ~self.free
         for k in range(self.horizon):
-            mean, _ = self.dynamics.predict_next(S[None, k : k + self.T])
+            mean = self.dynamics.predict_next_mean(S[None, k : k + self.T])
             x = np.clip(mean[0] + E[k] if k < E.shape[0] else mean[0], self.lower, self.upper)
             x[fixed] = self.ref[fixed]
             S[self.T + k] = x

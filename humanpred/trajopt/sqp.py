@@ -226,6 +226,7 @@ class _State:
     mu: float = 0.0  # the l1 merit's penalty
     nu: float = 0.0  # Levenberg-Marquardt damping
     H0: SymBand | None = None  # the Gauss-Newton model (kept across short steps: REUSE_STEP)
+    model_due: bool = False  # the iterate needs a new model (built when the next step is, not at the last iterate)
     warm: tuple[np.ndarray, np.ndarray] | None = None  # the last QP's active bounds
     pairs: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # secant pairs, oldest first
     n_fallback: int = 0
@@ -313,10 +314,11 @@ def _build_model(problem: TrajOptProblem, st: _State, lam_ls: np.ndarray, opts: 
     """The banded Gauss-Newton model st.H0 at st.pt (unless the last one is kept: st.pt has no blocks), with
     the goal's Lagrangian curvature; returns the secant correction of the pairs (or None)."""
     with clock.phase("qp"):
-        if st.pt.blocks is not None or st.H0 is None:
+        if st.model_due or st.H0 is None:
             if st.pt.blocks is None:
                 st.pt = _with_model(problem, st.pt, clock, st.vcur)
             assert st.pt.blocks is not None
+            st.model_due = False
             H0 = assemble_hessian(problem, st.pt.blocks)
             if opts.goal_curvature:
                 Hc = _goal_curvature(problem, st.pt.X[-1], lam_ls)
@@ -389,8 +391,9 @@ def _line_search(problem: TrajOptProblem, st: _State, sol: QPSolution, H: SymBan
 
 def _accept(problem: TrajOptProblem, st: _State, new: _Point, trial: _Point, sol: QPSolution, alpha: float,
             viol: float, opts: SQP, clock: PhaseClock) -> _Point:
-    """Book-keeping of an accepted step: warm start, secant pair, damping; returns ``new`` with a new
-    Gauss-Newton model unless the last one is kept."""
+    """Book-keeping of an accepted step: warm start, secant pair, damping; returns ``new``, marked for a new
+    Gauss-Newton model (``st.model_due``: built by :func:`_build_model` if the SQP goes on) unless the last one
+    is kept."""
     pt, dy = st.pt, sol.dx
     st.warm = (sol.at_lo, sol.at_hi)
     if opts.memory > 0 and viol <= SECANT_VIOLATION:  # secant pair of grad L, at the QP's multipliers
@@ -403,8 +406,7 @@ def _accept(problem: TrajOptProblem, st: _State, new: _Point, trial: _Point, sol
     if new is not trial and st.vcur != opts.variance_curvature:
         # the model overestimated the decrease: from here on it has the variance curvature
         st.vcur = opts.variance_curvature
-        return _with_model(problem, new, clock, st.vcur)
-    if new is trial and st.nu == 0.0 and viol <= SECANT_VIOLATION and float(np.abs(dy).max(initial=0.0)) <= \
-            opts.reuse_step:
-        return new  # a short full step near the goal with the undamped model: the model barely changes
-    return _with_model(problem, new, clock, st.vcur)
+    # a short full step near the goal with the undamped model keeps the model: it barely changes
+    st.model_due = not (new is trial and st.nu == 0.0 and viol <= SECANT_VIOLATION and
+                        float(np.abs(dy).max(initial=0.0)) <= opts.reuse_step)
+    return new

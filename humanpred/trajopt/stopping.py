@@ -48,6 +48,7 @@ class StopTracker:
     history: list[float]
     noise: float = 0.0  # the gradient's rounding noise, once measured
     task_step: float = float("nan")  # the last full step's largest task movement (nan: none yet)
+    _last: tuple[np.ndarray, np.ndarray] | None = None  # (states, their task positions) of the last new iterate
 
     def record_step(self, problem: TrajOptProblem, X_old: np.ndarray, X_new: np.ndarray, full: bool) -> None:
         """Book-keeping of an accepted step: its task movement when it was a full step (inf otherwise: a
@@ -57,7 +58,10 @@ class StopTracker:
         if not full:
             self.task_step = float("inf")
             return
-        move = task_positions(problem, X_new) - task_positions(problem, X_old)
+        old = self._last[1] if self._last is not None and self._last[0] is X_old else task_positions(problem, X_old)
+        pos = task_positions(problem, X_new)
+        self._last = (X_new, pos)
+        move = pos - old
         self.task_step = float(np.linalg.norm(move.reshape(X_new.shape[0], -1), axis=1).max(initial=0.0))
 
     def check(self, kkt: float, viol: float, it: int, measure_noise: Callable[[], float]) -> Stop | None:

@@ -57,7 +57,7 @@ def last_residuals(problem: TrajOptProblem, previous: np.ndarray, shift: int) ->
     if kept.shape[0] == 0:
         return np.zeros((0, problem.dim))
     idx = np.arange(kept.shape[0])[:, None] + np.arange(T)[None]
-    mean, _ = problem.dynamics.predict_next(S[idx])
+    mean = problem.dynamics.predict_next_mean(S[idx])
     return kept - mean
 
 

@@ -151,6 +151,10 @@ class WristGoal(GoalConstraint):
     def last_jacobian(self, x: np.ndarray) -> np.ndarray:
         return self.model.frame_jacobian(self.frame, x)
 
+    def task_positions(self, X: np.ndarray) -> np.ndarray:
+        """The frame's position (D, 3) at every state of X (D, d), m: one batched FK."""
+        return self.model.frame_positions(np.asarray(X), (self.frame,))[:, 0]
+
     def unreachable(self, last: np.ndarray, margin: float, free: np.ndarray | None = None) -> str | None:
         """Why the target cannot be reached from state ``last``, or None.
 

@@ -15,6 +15,13 @@
    worker thread, a worker process, and with ``goal_worker="auto"`` (the default); how often the posterior is
    refreshed, its age at each prediction, and how many frames were pushed late (the 8.3 ms budget of a frame
    exceeded).
+4. The 1 s prediction (``--no-one-second`` leaves it out): a 30 Hz joint-angle model (fitted on the HDM05
+   grabHighR training actors' reaches, resampled by ``open_dataset(..., rate=30)``, N = ``--max-windows``),
+   ``OnlinePredictor(method="ja_trajopt", horizon=30)`` (D = 30: 1 s) fed the same 120 Hz test clips, a
+   prediction every 4th frame (every model frame), the goal fixed at the clip's object (one goal): the
+   "replan" stage (eq. 5 warm-started from the last plan, SQP task tolerance) and "total", p50 / p99, with the
+   plans' iterations and how many were warm-started and converged, for the approach (up to the frame nearest the
+   object) and after it. benchmarks/replan_latency.py compares re-plans along the reaches with cold solves.
 
     python benchmarks/online_latency.py [--quick]
 """
@@ -25,6 +32,7 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -81,12 +89,47 @@ def realtime(model: Any, endpoint: Any, clip: Any, goals: np.ndarray, worker: st
             "posterior_age_ms": pct(ages) if ages else None, "stages_ms": online.latency_summary()}
 
 
+def one_second(root: Path, clips: list[Any], args: argparse.Namespace) -> dict[str, Any]:
+    """Section 4 of the module docstring: the 1 s ja_trajopt prediction re-planned along the test clips, the plans
+    of the approach (up to the frame where the wrist comes nearest the goal) apart from those after it (the
+    hand leaves the object, the goal stays there: eq. (5) then pulls against the observed motion)."""
+    data = open_dataset(str(root / "hdm05_reach"), "joint_angles", rate=30.0)
+    train, _, _ = standard_split(data)
+    model = predictors.get("ja_multistep", history=10, max_windows=args.max_windows, seed=0,
+                           gp_options={"max_iter": 200})
+    model.fit(train.trajectories)
+    plans: dict[str, list[dict[str, float]]] = {"approach": [], "after": []}
+    for clip in clips:
+        frames = list(clip_frames(clip))
+        wr = np.array([f["wrist"] for f, _ in frames])
+        at = len(wr) // 2 + int(np.argmin(np.linalg.norm(np.diff(wr[len(wr) // 2 :], axis=0), axis=1)))
+        online = OnlinePredictor(model, goals=[wr[at]], goals_in="world", fps=30.0, every=4, threaded=False,
+                                 horizon=30, method="ja_trajopt")
+        for k, (f, t) in enumerate(frames):
+            p = online.push(f, t)
+            if p is not None and p.ok and p.solver is not None and p.latency_ms is not None:
+                plans["approach" if k <= at else "after"].append({
+                    "replan_ms": p.latency_ms["replan"], "total_ms": p.latency_ms["total"],
+                    "n_iter": p.solver.n_iter, "warm": bool(p.solver.warm_started), "ok": bool(p.solver.success)})
+    out: dict[str, Any] = {"model": f"ja_multistep GP, exact, N = {model.dynamics.n_windows_} windows, T = 10, "
+                                    "30 Hz (HDM05 grabHighR training actors)", "model_fps": 30.0, "horizon": 30,
+                           "horizon_s": 1.0, "every": 4}
+    for phase, rows in plans.items():
+        warm = [r for r in rows if r["warm"]]
+        out[phase] = {"plans": len(rows), "warm_started": len(warm),
+                      "converged": float(np.mean([r["ok"] for r in rows])) if rows else float("nan"),
+                      **({"replan_ms": pct([r["replan_ms"] for r in warm]), "total_ms": pct([r["total_ms"] for r in warm]),
+                          "iterations": pct([r["n_iter"] for r in warm])} if warm else {})}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--max-windows", type=int, default=300)
     ap.add_argument("--clips", type=int, default=6, help="HDM05 test clips replayed")
     ap.add_argument("--realtime-s", type=float, default=10.0)
     ap.add_argument("--trajopt-refreshes", type=int, default=3)
+    ap.add_argument("--no-one-second", action="store_true", help="leave out the 1 s (ja_trajopt) rows")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=str(RESULTS / "online_latency.json"))
     args = ap.parse_args()
@@ -102,7 +145,7 @@ def main() -> None:
     amcs = sorted(p for a in ("mm", "tr") for p in (root / "hdm05_reach" / "grabHighR").glob(f"HDM_{a}_*.amc"))
     clips = [load_clips(p)[0] for p in amcs[: args.clips]]
     rng = np.random.default_rng(0)
-    out: dict[str, Any] = {"config": {
+    out: dict[str, Any] = {"command": " ".join(["python", "benchmarks/online_latency.py", *sys.argv[1:]]), "config": {
         "model": f"ja_multistep GP, exact, N = {model.dynamics.n_windows_} windows, T = 10, D = 30",
         "input": "HDM05 grabHighR test clips (mm, tr), 120 Hz, world landmarks", "every": 4, "goals": 5,
         "goal_method": "linearized, H = 30", "clips": [c.name for c in clips],
@@ -188,6 +231,9 @@ def main() -> None:
     # 3. real time, goal inference in the worker: a thread (the default), a forked process, "auto"
     for kind, key in REALTIME_RUNS:
         out[key] = realtime(model, endpoint, clips[0], last_windows[0][1], kind, args.realtime_s)
+    # 4. the 1 s prediction, eq. (5) re-planned at every model frame of a 30 Hz model
+    if not args.no_one_second:
+        out["one_second"] = one_second(root, clips, args)
     print(f"{'stage (replay)':>16} {'p50 ms':>8} {'p99 ms':>8} {'n':>6}")
     for k, v in out["replay_ms"].items():
         print(f"{k:>16} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")
@@ -210,6 +256,15 @@ def main() -> None:
               f"age p50 {(r['posterior_age_ms'] or {}).get('p50', float('nan')):.0f} ms")
         for k, v in r["stages_ms"].items():
             print(f"{tag + ' ' + k:>18} {v['p50']:8.2f} {v['p99']:8.2f} {v['n']:6d}")
+    if "one_second" in out:
+        o = out["one_second"]
+        print(f"1 s (ja_trajopt, {o['model_fps']:g} Hz model, D = {o['horizon']}), warm re-plans:")
+        for phase in ("approach", "after"):
+            v = o[phase]
+            if "replan_ms" in v:
+                print(f"{'1 s ' + phase:>18} replan p50 {v['replan_ms']['p50']:.1f} p99 {v['replan_ms']['p99']:.1f} ms, "
+                      f"iterations p50 {v['iterations']['p50']:.0f} p99 {v['iterations']['p99']:.0f}, "
+                      f"{v['warm_started']} of {v['plans']} plans warm, {100 * v['converged']:.1f} % converged")
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(out, indent=1) + "\n")

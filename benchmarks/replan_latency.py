@@ -57,17 +57,26 @@ def _gap(A: np.ndarray, B: np.ndarray) -> float:
     return float(np.linalg.norm(_wrist(A) - _wrist(B), axis=1).max())
 
 
-def _window(pred: Any, replanner: Replanner, past: np.ndarray, goal: np.ndarray, D: int, shift: int | None,
-            settings: bool, task_cold: bool = True) -> dict[str, Any]:
-    """One re-planned window: the re-plan, the strict (and the task-tolerance) cold solves, their comparison."""
+def _truth_error(X: np.ndarray, future: np.ndarray) -> float:
+    """The mean wrist error (m) of a prediction X (D, 17) against the observed future (<= D, 17) it covers."""
+    k = min(len(X), len(future))
+    return float(np.linalg.norm(_wrist(X[:k]) - _wrist(future[:k]), axis=1).mean()) if k else float("nan")
+
+
+def _window(pred: Any, replanner: Replanner, past: np.ndarray, future: np.ndarray, goal: np.ndarray, D: int,
+            shift: int | None, settings: bool, task_cold: bool = True) -> dict[str, Any]:
+    """One re-planned window: the re-plan, the strict (and the task-tolerance) cold solves, their comparison
+    with each other and with the observed ``future`` of the window."""
     plan = replanner.plan(past, D, goal, shift=shift)
     problem = pred.problem(past[-pred.history:], D, goal)
     cold = solve(problem, SQP())
     row: dict[str, Any] = {
         "warm": plan.warm_started, "n_iter": plan.solver.n_iter, "time_s": plan.solver.time_s,
-        "success": bool(plan.solver.success), "stopped_by": plan.solver.stopped_by,
+        "call_s": plan.timings["predict_s"], "success": bool(plan.solver.success),
+        "stopped_by": plan.solver.stopped_by,
         "cold_n_iter": cold.n_iter, "cold_time_s": cold.time_s, "cold_success": bool(cold.success),
-        "gap_m": _gap(plan.states, cold.states), "cost": plan.solver.cost, "cold_cost": cold.cost}
+        "gap_m": _gap(plan.states, cold.states), "cost": plan.solver.cost, "cold_cost": cold.cost,
+        "error_m": _truth_error(plan.states, future), "cold_error_m": _truth_error(cold.states, future)}
     if task_cold:
         cold_task = solve(problem, replanner.options)
         row.update(cold_task_n_iter=cold_task.n_iter, cold_task_time_s=cold_task.time_s,
@@ -98,6 +107,7 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     other = [r for r in warm if r.get("other_optimum")]
     out = {"n_replans": len(warm), "n_windows": len(rows),
            "replan_time_s": _stats([r["time_s"] for r in warm]), "replan_iter": _stats([r["n_iter"] for r in warm]),
+           "replan_call_s": _stats([r["call_s"] for r in warm]),
            "replan_success": float(np.mean([r["success"] for r in warm])),
            "replan_stopped_by": {k: int(sum(r["stopped_by"] == k for r in warm)) for k in
                                  sorted({r["stopped_by"] for r in warm})},
@@ -110,7 +120,12 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
            "gap_m": _stats([r["gap_m"] for r in warm]),
            "other_optimum": len(other),
            "other_optimum_cost_lower": int(sum(r["polished_cost"] < r["cold_cost"] for r in other)),
-           "other_optimum_cost_higher": int(sum(r["polished_cost"] >= r["cold_cost"] for r in other))}
+           "other_optimum_cost_higher": int(sum(r["polished_cost"] >= r["cold_cost"] for r in other)),
+           "error_m": float(np.nanmean([r["error_m"] for r in warm])),
+           "cold_error_m": float(np.nanmean([r["cold_error_m"] for r in warm])),
+           "other_optimum_error_m": float(np.nanmean([r["error_m"] for r in other])) if other else float("nan"),
+           "other_optimum_cold_error_m": float(np.nanmean([r["cold_error_m"] for r in other])) if other else
+           float("nan")}
     if "cold_task_n_iter" in rows[0]:
         out.update(cold_task_time_s=_stats([r["cold_task_time_s"] for r in rows]),
                    cold_task_iter=_stats([r["cold_task_n_iter"] for r in rows]),
@@ -125,8 +140,9 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def _lines(s: dict[str, Any], label: str) -> list[str]:
     ms = lambda d: f"{1e3 * d['median']:.0f} / {1e3 * d['p99']:.0f}"  # noqa: E731
     it = lambda d: f"{d['median']:.0f} / {d['p99']:.0f}"  # noqa: E731
-    lines = [f"| {label} warm re-plan | {ms(s['replan_time_s'])} | {it(s['replan_iter'])} | "
-             f"{s['replan_success']:.0%} | {s['within_1mm_of_strict_cold']:.1%} |"]
+    lines = [f"| {label} warm re-plan (solver) | {ms(s['replan_time_s'])} | {it(s['replan_iter'])} | "
+             f"{s['replan_success']:.0%} | {s['within_1mm_of_strict_cold']:.1%} |",
+             f"| {label} warm re-plan (whole call: problem, start, solve) | {ms(s['replan_call_s'])} | | | |"]
     if "cold_task_iter" in s:
         lines.append(f"| {label} cold (task_tol) | {ms(s['cold_task_time_s'])} | {it(s['cold_task_iter'])} | | "
                      f"{s['cold_task_within_1mm']:.1%} |")
@@ -149,6 +165,9 @@ def _table(s: dict[str, Any], d120: dict[str, Any] | None, args: argparse.Namesp
     lines.append(f"another local optimum on {s['other_optimum']} of {s['n_replans']} re-plans (cost lower on "
                  f"{s['other_optimum_cost_lower']}, higher on {s['other_optimum_cost_higher']}); largest wrist gap "
                  f"{1e3 * s['gap_m']['max']:.2f} mm")
+    lines.append(f"wrist error against the observed future, re-plans: warm {1e3 * s['error_m']:.1f} mm, strict cold "
+                 f"{1e3 * s['cold_error_m']:.1f} mm; on the other optima: warm {1e3 * s['other_optimum_error_m']:.1f} "
+                 f"mm, cold {1e3 * s['other_optimum_cold_error_m']:.1f} mm")
     return "\n".join(lines)
 
 
@@ -169,7 +188,8 @@ def _run(ds: Any, args: argparse.Namespace, D: int, shift: int, max_windows: int
         for i, t in enumerate(range(HISTORY, traj.shape[0] - shift + 1, shift)):
             if max_windows is not None and len(rows) >= max_windows:
                 break
-            row = _window(pred, replanner, traj[:t], goal, D, None if i == 0 else shift, settings, task_cold)
+            row = _window(pred, replanner, traj[:t], traj[t : t + D], goal, D, None if i == 0 else shift, settings,
+                          task_cold)
             rows.append({"reach": r, "frame": t, **row})
         print(f"{label} reach {r}: {sum(x['reach'] == r for x in rows)} windows", file=sys.stderr, flush=True)
     return pred, rows, fit_s

@@ -286,6 +286,11 @@ def online_latency(r: Callable[[str], dict]) -> Rows:
     stages = [("warm-started IK, a frame", rep["ik"]), ("ja_multistep rollout, D = 30", rep["rollout"]),
               (f"goal posterior refresh, {res['config']['goals']} goals", rep["goal_inference"]),
               ("the same with the full SQP per goal", res["trajopt_refresh_ms"])]
+    one = res.get("one_second", {})
+    for phase, what in (("approach", "on the approach"), ("after", "after the object is reached")):
+        if "replan_ms" in one.get(phase, {}):
+            stages.append((f"1 s eq. (5) warm re-plan {what} (ja_trajopt, 30 Hz model, D = 30)",
+                           one[phase]["replan_ms"]))
     return ["stage", "p50 (ms)", "p99 (ms)", "samples"], [
         [name, f"{s['p50']:.2f}", f"{s['p99']:.2f}", str(s["n"])] for name, s in stages]
 
@@ -301,6 +306,7 @@ def replan_latency(r: Callable[[str], dict]) -> Rows:
         for kind, t, it, ok, near in (
                 ("warm re-plan (task tolerance)", "replan_time_s", "replan_iter", "replan_success",
                  "within_1mm_of_strict_cold"),
+                ("warm re-plan, the whole call (problem, start and solve)", "replan_call_s", None, None, None),
                 ("cold (task tolerance)", "cold_task_time_s", "cold_task_iter", None, "cold_task_within_1mm"),
                 ("cold (strict)", "cold_strict_time_s", "cold_strict_iter", "cold_strict_success", None),
                 ("cold (strict), a new Gauss-Newton model every iterate", "plain_time_s", "plain_iter", "plain_success",
@@ -308,10 +314,16 @@ def replan_latency(r: Callable[[str], dict]) -> Rows:
             if t not in s:
                 continue
             rows.append([label, kind, str(s["n_replans"] if kind.startswith("warm") else s["n_windows"]),
-                         f"{_ms(s[t]['median'])} / {_ms(s[t]['p99'])}", f"{s[it]['median']:.0f} / {s[it]['p99']:.0f}",
+                         f"{_ms(s[t]['median'])} / {_ms(s[t]['p99'])}",
+                         f"{s[it]['median']:.0f} / {s[it]['p99']:.0f}" if it else "",
                          percent(s[ok]) if ok else "", percent(s[near]) if near and near in s else ""])
         rows.append([label, "warm: another local optimum (cost lower / higher)", str(s["other_optimum"]), "", "",
                      "", f"{s['other_optimum_cost_lower']} / {s['other_optimum_cost_higher']}"])
+        if "error_m" in s:
+            rows.append([label, "wrist error against the observed future: warm / strict cold (on the other optima)",
+                         str(s["n_replans"]), "", "", "",
+                         f"{1e3 * s['error_m']:.0f} / {1e3 * s['cold_error_m']:.0f} mm "
+                         f"({1e3 * s['other_optimum_error_m']:.0f} / {1e3 * s['other_optimum_cold_error_m']:.0f})"])
     return ["model, horizon", "solve", "solves", "time median / p99 (ms)", "iterations median / p99", "converged",
             "wrist within 1 mm of the strict cold solve"], rows
 

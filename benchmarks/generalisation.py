@@ -54,6 +54,7 @@ from humanpred.cli.options import add_scheduler_options
 from humanpred.data.dataset import Dataset
 from humanpred.data.windows import make_windows
 from humanpred.dynamics.gp import GPDynamics
+from humanpred.dynamics.means import PRIOR_MEANS
 from humanpred.dynamics.presets import HISTORY, HORIZON, N_INDUCING, PRESETS, resolve_preset, training_windows
 from humanpred.evaluation.parallel import Executor
 from humanpred.representation import goal_of, joint_positions
@@ -127,7 +128,8 @@ def fold_dynamics(rep: str, train: list[np.ndarray], args: argparse.Namespace, m
     """The fold's unfitted GP and the preset settings it came from: with ``--preset`` the preset's for the
     fold's training windows (``mean`` is then the preset's name), else the swept settings (settings None)."""
     if args.preset:
-        settings = resolve_preset(args.preset, rep, training_windows(train, T_HISTORY), T_HISTORY)
+        settings = resolve_preset(args.preset, rep, training_windows(train, T_HISTORY), T_HISTORY,
+                                  mean=args.preset_mean)
         return settings.build(args.seed), settings.to_dict()
     dyn = GPDynamics(history=T_HISTORY, window_encoding="relative", mean=mean, max_windows=args.n_train,
                      seed=args.seed, gp_options={"max_iter": args.max_iter}, gp=args.gp, n_inducing=args.n_inducing,
@@ -186,14 +188,15 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
                 "residual_weight", "variance_scale", "ridge_lambda_relative", "n_folds", "residual_ratio",
                 "residual_ratio_worst", "ridge_ratio", "ridge_ratio_worst", "variance_passes", "objective")}
         if dyn.calibrate and dyn.prior_ is not None:
-            entry["ideas"] = idea_scores(rep, dyn, pasts, truth, out["vel_pred"])
+            entry["ideas"] = idea_scores(rep, dyn, pasts, truth, out["vel_pred"], arrays=args.rollouts_out is not None)
         entry["gp_multistep/vel_pred"] = entry["gp_multistep"] / out["vel_pred"]
         entry["gp_trajopt/lin_pred"] = entry["gp_trajopt"] / out["lin_pred_trajopt_subset"]
         out[mean] = entry
     return out
 
 
-def idea_scores(rep: str, dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray, vel: float) -> dict[str, Any]:
+def idea_scores(rep: str, dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray, vel: float,
+                arrays: bool = False) -> dict[str, Any]:
     """gp_multistep / vel_pred of the fitted model under other choices of the residual weight s, scored on the
     fold's test windows (the fit is the same; only the rollout's s changes):
 
@@ -202,11 +205,16 @@ def idea_scores(rep: str, dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray,
       picks from the same held-out training folds (the preset's is ``"worst"``);
     - ``variance_blend``: per window, the s = 1 rollout and the prior's blended by the GP's own confidence at the
       observed window, (1 - rho) GP + rho prior with rho = v / alpha1 (latent variance over the prior variance:
-      0 at the data, 1 far from it), a fallback to the prior where the GP is out of its data.
+      0 at the data, 1 far from it), a fallback to the prior where the GP is out of its data;
+    - ``variance_blend_cv``: the same blend toward the constant-velocity extrapolation (vel_pred) instead of
+      the prior.
+
+    With ``arrays`` the wrist positions of every rollout, of vel_pred and of the truth, and rho, are added
+    under ``"_arrays"`` (for ``--rollouts-out``; not JSON).
     """
     from dataclasses import replace
 
-    from humanpred.dynamics.calibration import RESIDUAL_GRID
+    from humanpred.dynamics.calibration import RESIDUAL_GRID, velocity_rollout
 
     cal, D = dyn.calibration_, truth.shape[1]
     rollouts = {}
@@ -228,6 +236,14 @@ def idea_scores(rep: str, dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray,
     blend = (1.0 - rho) * rollouts[1.0] + rho * rollouts[0.0]
     out["variance_blend"] = {"gp_multistep/vel_pred": wrist_error(rep, blend, truth) / vel,
                              "rho_median": float(np.median(rho)), "rho_p90": float(np.quantile(rho, 0.9))}
+    cv = velocity_rollout(dyn._check(pasts), D)
+    out["variance_blend_cv"] = {"gp_multistep/vel_pred": wrist_error(rep, (1.0 - rho) * rollouts[1.0] + rho * cv,
+                                                                     truth) / vel}
+    if arrays:
+        wrist = {f"s{s}": joint_positions(rep, p)["wrist"] for s, p in rollouts.items()}
+        out["_arrays"] = {**wrist, "vel_pred": joint_positions(rep, cv)["wrist"],
+                          "truth": joint_positions(rep, truth)["wrist"], "rho": rho[:, 0, 0],
+                          "calibrated_s": np.array(cal.residual_weight)}
     return out
 
 
@@ -315,7 +331,8 @@ def _ideas_markdown(rep: str, block: dict[str, Any], means: tuple[str, ...]) -> 
     rows = [(name, r[m]) for name, r in block.items() for m in means if "ideas" in r[m]]
     if not rows:
         return []
-    cols = ("preset (worst)", "s = 0", "s = 1", "mean objective", "guarded objective", "variance blend")
+    cols = ("preset (worst)", "s = 0", "s = 1", "mean objective", "guarded objective", "variance blend",
+            "variance blend to CV")
     lines = [f"### {rep}: gp_multistep / vel_pred under other residual weights (same fits)", "",
              "| test | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
     table = []
@@ -323,7 +340,8 @@ def _ideas_markdown(rep: str, block: dict[str, Any], means: tuple[str, ...]) -> 
         i = e["ideas"]
         vals = [e["gp_multistep/vel_pred"], i["residual_sweep"]["0.0"], i["residual_sweep"]["1.0"],
                 i["objective_mean"]["gp_multistep/vel_pred"], i["objective_guarded"]["gp_multistep/vel_pred"],
-                i["variance_blend"]["gp_multistep/vel_pred"]]
+                i["variance_blend"]["gp_multistep/vel_pred"],
+                i.get("variance_blend_cv", {}).get("gp_multistep/vel_pred", float("nan"))]
         table.append((name, vals))
         lines.append(f"| {name} | " + " | ".join(f"{v:.2f}" for v in vals) + " |")
     left = [v for n, v in table if n.startswith("left out")]
@@ -362,6 +380,11 @@ def parser() -> argparse.ArgumentParser:
                     help="--calibrate's objective over the held-out folds: mean or worst ratio to vel_pred")
     ap.add_argument("--preset", default=None, choices=PRESETS,
                     help="fit each fold's GP by this preset (what `humanpred fit` builds), not the settings above")
+    ap.add_argument("--preset-mean", default=None, choices=PRIOR_MEANS,
+                    help="with --preset: this prior mean in place of the preset's (the rest of the preset kept)")
+    ap.add_argument("--rollouts-out", default=None,
+                    help="with --preset: also write each left-out fold's wrist rollouts under every residual "
+                         "weight, constant velocity's, the truth and the GP variance to this .npz (diagnostics)")
     ap.add_argument("--seed", type=int, default=0)
     add_scheduler_options(ap, work="the folds")
     return ap
@@ -386,6 +409,7 @@ def main(argv: list[str] | None = None) -> int:
                                                        "markdown": table}, indent=1) + "\n")
 
     classes_by_rep: dict[str, dict[str, Dataset]] = {}
+    dump: dict[str, np.ndarray] = {}
     folds: list[tuple[str, str, list[Part], list[Part]]] = []
     for rep in reps:
         classes = classes_by_rep[rep] = load_classes(rep)
@@ -399,10 +423,16 @@ def main(argv: list[str] | None = None) -> int:
     with Executor(args.jobs, args.scheduler) as ex:
         config["scheduler"] = ex.describe()
         for rep, name, out in run_folds(classes_by_rep, folds, args, means, ex):
+            for m in means:  # the --rollouts-out arrays leave the JSON
+                arrays = out[m].get("ideas", {}).pop("_arrays", None)
+                if arrays is not None:
+                    dump.update({f"{rep}/{name}/{k}": v for k, v in arrays.items()})
             print(f"  {rep}: {name}\n{_fold_lines(out, means)}", flush=True)
             results[rep][name] = out
             save(False)
     path = save(True)
+    if args.rollouts_out and dump:
+        np.savez_compressed(args.rollouts_out, **dump)
     print(markdown(results, means))
     print(f"wrote {path} ({config['total_s']:.0f} s)")
     return 0

@@ -29,6 +29,9 @@ depends only on its classes and the seed, so the results are the same wherever i
     python benchmarks/generalisation.py [--quick] [--preset default|paper] [--jobs N] [--scheduler ADDRESS|local]
         [--out benchmarks/results/generalisation.json]
 
+``--preset-mean``, ``--preset-objective`` and ``--preset-folds`` replace one setting of the preset (the prior
+mean, the calibration objective, the number of calibration folds) and keep the rest.
+
 With ``--preset``, each fold's calibrated model is also scored under other residual weights s (the same fit,
 only the rollout's s changes: every s of the grid, the s the ``"mean"`` and ``"guarded"`` objectives pick,
 and a per-window blend with the prior by the GP's own variance), see :func:`idea_scores`.
@@ -53,6 +56,7 @@ from humanpred._io import atomic_write_text
 from humanpred.cli.options import add_scheduler_options
 from humanpred.data.dataset import Dataset
 from humanpred.data.windows import make_windows
+from humanpred.dynamics.calibration import OBJECTIVES
 from humanpred.dynamics.gp import GPDynamics
 from humanpred.dynamics.means import PRIOR_MEANS
 from humanpred.dynamics.presets import HISTORY, HORIZON, N_INDUCING, PRESETS, resolve_preset, training_windows
@@ -129,7 +133,8 @@ def fold_dynamics(rep: str, train: list[np.ndarray], args: argparse.Namespace, m
     fold's training windows (``mean`` is then the preset's name), else the swept settings (settings None)."""
     if args.preset:
         settings = resolve_preset(args.preset, rep, training_windows(train, T_HISTORY), T_HISTORY,
-                                  mean=args.preset_mean)
+                                  mean=args.preset_mean, calibration_objective=args.preset_objective,
+                                  calibration_folds=args.preset_folds)
         return settings.build(args.seed), settings.to_dict()
     dyn = GPDynamics(history=T_HISTORY, window_encoding="relative", mean=mean, max_windows=args.n_train,
                      seed=args.seed, gp_options={"max_iter": args.max_iter}, gp=args.gp, n_inducing=args.n_inducing,
@@ -188,29 +193,26 @@ def run_fold(rep: str, train: list[np.ndarray], test: list[np.ndarray], args: ar
                 "residual_weight", "variance_scale", "ridge_lambda_relative", "n_folds", "residual_ratio",
                 "residual_ratio_worst", "ridge_ratio", "ridge_ratio_worst", "variance_passes", "objective")}
         if dyn.calibrate and dyn.prior_ is not None:
-            entry["ideas"] = idea_scores(rep, dyn, pasts, truth, out["vel_pred"], arrays=args.rollouts_out is not None)
+            entry["ideas"] = idea_scores(rep, dyn, pasts, truth, out["vel_pred"])
         entry["gp_multistep/vel_pred"] = entry["gp_multistep"] / out["vel_pred"]
         entry["gp_trajopt/lin_pred"] = entry["gp_trajopt"] / out["lin_pred_trajopt_subset"]
         out[mean] = entry
     return out
 
 
-def idea_scores(rep: str, dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray, vel: float,
-                arrays: bool = False) -> dict[str, Any]:
+def idea_scores(rep: str, dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray, vel: float) -> dict[str, Any]:
     """gp_multistep / vel_pred of the fitted model under other choices of the residual weight s, scored on the
     fold's test windows (the fit is the same; only the rollout's s changes):
 
     - ``residual_sweep``: every s of the calibration grid (s = 0 is the linear prior alone);
-    - ``objective_mean`` / ``objective_guarded``: the s the calibration's ``"mean"`` / ``"guarded"`` objective
-      picks from the same held-out training folds (the preset's is ``"worst"``);
+    - ``objective_mean`` / ``objective_guarded`` / ``objective_balanced``: the s the calibration's ``"mean"`` /
+      ``"guarded"`` / ``"balanced"`` objective picks from the same held-out training folds (the ridge penalty of
+      a linear prior stays the fit's);
     - ``variance_blend``: per window, the s = 1 rollout and the prior's blended by the GP's own confidence at the
       observed window, (1 - rho) GP + rho prior with rho = v / alpha1 (latent variance over the prior variance:
       0 at the data, 1 far from it), a fallback to the prior where the GP is out of its data;
     - ``variance_blend_cv``: the same blend toward the constant-velocity extrapolation (vel_pred) instead of
       the prior.
-
-    With ``arrays`` the wrist positions of every rollout, of vel_pred and of the truth, and rho, are added
-    under ``"_arrays"`` (for ``--rollouts-out``; not JSON).
     """
     from dataclasses import replace
 
@@ -227,7 +229,8 @@ def idea_scores(rep: str, dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray,
     out: dict[str, Any] = {"residual_sweep": sweep}
     mean, worst = np.array(info["residual_ratio"]), np.array(info["residual_ratio_worst"])  # over inner folds
     guarded = np.where(worst <= 1.0, mean, np.inf) if np.any(worst <= 1.0) else worst
-    for objective, k in (("mean", int(np.argmin(mean))), ("guarded", int(np.argmin(guarded)))):
+    for objective, k in (("mean", int(np.argmin(mean))), ("guarded", int(np.argmin(guarded))),
+                         ("balanced", int(np.argmin(0.5 * (mean + worst))))):
         s = round(float(RESIDUAL_GRID[k]), 2)
         out[f"objective_{objective}"] = {"residual_weight": s, "gp_multistep/vel_pred": sweep[str(s)]}
     gp = dyn.gp_
@@ -239,11 +242,6 @@ def idea_scores(rep: str, dyn: GPDynamics, pasts: np.ndarray, truth: np.ndarray,
     cv = velocity_rollout(dyn._check(pasts), D)
     out["variance_blend_cv"] = {"gp_multistep/vel_pred": wrist_error(rep, (1.0 - rho) * rollouts[1.0] + rho * cv,
                                                                      truth) / vel}
-    if arrays:
-        wrist = {f"s{s}": joint_positions(rep, p)["wrist"] for s, p in rollouts.items()}
-        out["_arrays"] = {**wrist, "vel_pred": joint_positions(rep, cv)["wrist"],
-                          "truth": joint_positions(rep, truth)["wrist"], "rho": rho[:, 0, 0],
-                          "calibrated_s": np.array(cal.residual_weight)}
     return out
 
 
@@ -331,8 +329,8 @@ def _ideas_markdown(rep: str, block: dict[str, Any], means: tuple[str, ...]) -> 
     rows = [(name, r[m]) for name, r in block.items() for m in means if "ideas" in r[m]]
     if not rows:
         return []
-    cols = ("preset (worst)", "s = 0", "s = 1", "mean objective", "guarded objective", "variance blend",
-            "variance blend to CV")
+    cols = ("preset", "s = 0", "s = 1", "mean objective", "guarded objective", "balanced objective",
+            "variance blend", "variance blend to CV")
     lines = [f"### {rep}: gp_multistep / vel_pred under other residual weights (same fits)", "",
              "| test | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
     table = []
@@ -340,6 +338,7 @@ def _ideas_markdown(rep: str, block: dict[str, Any], means: tuple[str, ...]) -> 
         i = e["ideas"]
         vals = [e["gp_multistep/vel_pred"], i["residual_sweep"]["0.0"], i["residual_sweep"]["1.0"],
                 i["objective_mean"]["gp_multistep/vel_pred"], i["objective_guarded"]["gp_multistep/vel_pred"],
+                i.get("objective_balanced", {}).get("gp_multistep/vel_pred", float("nan")),
                 i["variance_blend"]["gp_multistep/vel_pred"],
                 i.get("variance_blend_cv", {}).get("gp_multistep/vel_pred", float("nan"))]
         table.append((name, vals))
@@ -376,15 +375,17 @@ def parser() -> argparse.ArgumentParser:
                     help="GPDynamics(calibrate=True): residual weight, variance scale and ridge penalty by "
                          "leave-training-classes-out cross-validation (the training classes are the groups)")
     ap.add_argument("--calibration-folds", type=int, default=5, help="folds of --calibrate (classes held out together)")
-    ap.add_argument("--calibration-objective", default="mean", choices=["mean", "worst", "guarded"],
+    ap.add_argument("--calibration-objective", default="mean", choices=OBJECTIVES,
                     help="--calibrate's objective over the held-out folds: mean or worst ratio to vel_pred")
     ap.add_argument("--preset", default=None, choices=PRESETS,
                     help="fit each fold's GP by this preset (what `humanpred fit` builds), not the settings above")
     ap.add_argument("--preset-mean", default=None, choices=PRIOR_MEANS,
                     help="with --preset: this prior mean in place of the preset's (the rest of the preset kept)")
-    ap.add_argument("--rollouts-out", default=None,
-                    help="with --preset: also write each left-out fold's wrist rollouts under every residual "
-                         "weight, constant velocity's, the truth and the GP variance to this .npz (diagnostics)")
+    ap.add_argument("--preset-objective", default=None, choices=OBJECTIVES,
+                    help="with --preset: this calibration objective in place of the preset's")
+    ap.add_argument("--preset-folds", type=int, default=None,
+                    help="with --preset: at most this many calibration folds (whole classes each) in place of the "
+                         "preset's")
     ap.add_argument("--seed", type=int, default=0)
     add_scheduler_options(ap, work="the folds")
     return ap
@@ -409,7 +410,6 @@ def main(argv: list[str] | None = None) -> int:
                                                        "markdown": table}, indent=1) + "\n")
 
     classes_by_rep: dict[str, dict[str, Dataset]] = {}
-    dump: dict[str, np.ndarray] = {}
     folds: list[tuple[str, str, list[Part], list[Part]]] = []
     for rep in reps:
         classes = classes_by_rep[rep] = load_classes(rep)
@@ -423,16 +423,10 @@ def main(argv: list[str] | None = None) -> int:
     with Executor(args.jobs, args.scheduler) as ex:
         config["scheduler"] = ex.describe()
         for rep, name, out in run_folds(classes_by_rep, folds, args, means, ex):
-            for m in means:  # the --rollouts-out arrays leave the JSON
-                arrays = out[m].get("ideas", {}).pop("_arrays", None)
-                if arrays is not None:
-                    dump.update({f"{rep}/{name}/{k}": v for k, v in arrays.items()})
             print(f"  {rep}: {name}\n{_fold_lines(out, means)}", flush=True)
             results[rep][name] = out
             save(False)
     path = save(True)
-    if args.rollouts_out and dump:
-        np.savez_compressed(args.rollouts_out, **dump)
     print(markdown(results, means))
     print(f"wrote {path} ({config['total_s']:.0f} s)")
     return 0

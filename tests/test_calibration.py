@@ -72,6 +72,11 @@ def test_group_folds_keep_groups_whole():
     assert len(cal.group_folds(10, ["x"] * 10, 4, seed=0)) == 4  # one group: trajectories as well
     with pytest.raises(InputError, match="one group per trajectory"):
         cal.group_folds(10, ["a"] * 3, 3, seed=0)
+    # None: every group alone; without groups TRAJECTORY_FOLDS parts
+    alone = cal.group_folds(10, groups, None, seed=0)
+    assert sorted(sorted({groups[i] for i in f}) for f in alone) == [["a"], ["b"], ["c"], ["d"]]
+    assert len(cal.group_folds(10, None, None, seed=0)) == cal.TRAJECTORY_FOLDS
+    GPDynamics(calibrate=True, calibration_folds=None)  # accepted
 
 
 class _Stub:
@@ -219,6 +224,30 @@ def test_the_guarded_objective_takes_the_best_mean_whose_worst_fold_is_at_most_o
     expected = cal.RESIDUAL_GRID[int(np.argmin(np.where(ok, mean, np.inf)))] if ok.any() \
         else cal.RESIDUAL_GRID[int(np.argmin(worst))]
     assert s == expected
+
+
+def test_the_balanced_objective_averages_the_mean_and_the_worst_fold():
+    # mean objective: choice 0 (mean 0.85, worst 1.20); worst: choice 2 (worst 0.97, mean 0.96); balanced: choice 1
+    # ((0.895 + 0.99) / 2 = 0.9425 below (0.85 + 1.2) / 2 = 1.025 and (0.96 + 0.97) / 2 = 0.965)
+    ratios = np.array([[0.50, 0.80, 0.95],
+                       [1.20, 0.99, 0.97]])
+    assert (cal._best(ratios, "mean"), cal._best(ratios, "worst"), cal._best(ratios, "balanced")) == (0, 2, 1)
+    # choice 0 has the better mean (0.90 beside 0.925), but its worst fold costs it: 1.10 beside 0.9375
+    assert cal._best(np.array([[0.5, 0.9], [1.3, 0.95]]), "balanced") == 1
+    assert "balanced" in cal.OBJECTIVES
+    GPDynamics(calibration_objective="balanced")  # accepted
+
+
+def test_the_balanced_objective_keeps_the_worst_fold_for_the_ridge_penalty():
+    trajs = _trajs(9, 90)
+    groups = ["slow"] * 3 + ["mid"] * 3 + ["fast"] * 3
+    dyn = _model("linear", calibrate=True, calibration_folds=3, calibration_horizon=10, calibration_windows=8,
+                 calibration_objective="balanced").fit(trajs, groups=groups)
+    info = dyn.calibration_.info
+    worst = np.array(info["ridge_ratio_worst"])
+    assert info["ridge_lambda_relative"] == cal.CALIBRATION_RIDGE_GRID[int(np.argmin(worst))]
+    balanced = 0.5 * (np.array(info["residual_ratio"]) + np.array(info["residual_ratio_worst"]))
+    assert dyn.calibration_.residual_weight == cal.RESIDUAL_GRID[int(np.argmin(balanced))]
 
 
 def test_the_calibration_ridge_grid_reaches_constant_velocity():

@@ -93,7 +93,7 @@ def test_fit_with_a_sparse_gp_and_a_prior_mean(tmp_path, capsys, sparse_gp_file)
     k = GPDynamics.load(model_k)
     assert isinstance(k.gp_, SparseTrajectoryGP) and k.n_windows_ > 300
     assert k.calibrate and k.calibration_.info["n_folds"] >= 2 and 0 <= k.calibration_.residual_weight <= 1
-    assert k.calibration_.info["objective"] == "worst"
+    assert k.calibration_.info["objective"] == "balanced" and k.calibration_folds is None  # the wrist's (presets)
     # --max-windows caps the GP's windows before the exact/sparse switch: 300 windows take the exact GP
     assert main(["fit", "--data", "synthetic-reaches", "--representation", "wrist", "--no-calibrate", "--max-windows",
                  "300", "--max-iter", "3", "--out", str(tmp_path / "x.npz"), "--quiet"]) == 0
@@ -163,4 +163,4 @@ def test_fit_and_evaluate_build_the_same_gp(tmp_path, sparse_gp_file):
     evaluated = json.loads(js.read_text())["config"]["gp_settings"]["gp_multistep"]
     assert evaluated == fitted.extra_["gp_settings"]
     assert evaluated["gp"] == "sparse" and evaluated["calibrate"] and evaluated["mean"] == "linear"  # the preset
-    assert fitted.gp == "sparse" and fitted.calibrate and fitted.calibration_objective == "worst"
+    assert fitted.gp == "sparse" and fitted.calibrate and fitted.calibration_objective == "balanced"

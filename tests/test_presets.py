@@ -19,8 +19,18 @@ from humanpred.errors import InputError, UnknownNameError
 def test_the_default_rules():
     wrist = resolve_preset("default", "wrist", 5000)
     assert (wrist.window_encoding, wrist.mean, wrist.gp, wrist.calibrate) == ("relative", "linear", "sparse", True)
-    assert wrist.calibration_objective == "worst" and wrist.n_inducing == N_INDUCING and wrist.overrides == ()
-    assert resolve_preset("default", "arm", 5000).gp == "sparse"
+    assert wrist.n_inducing == N_INDUCING and wrist.overrides == ()
+    # the wrist's calibration: every class alone (None), the balanced objective; the arm's: 5 folds, the worst fold
+    assert (wrist.calibration_folds, wrist.calibration_objective) == (None, "balanced")
+    assert wrist.build().calibration_folds is None and wrist.dynamics_options()["calibration_objective"] == "balanced"
+    assert json.loads(json.dumps(wrist.to_dict()))["calibration_folds"] is None
+    arm = resolve_preset("default", "arm", 5000)
+    assert (arm.gp, arm.mean, arm.calibration_folds, arm.calibration_objective) == ("sparse", "linear", 5, "worst")
+    given = resolve_preset("default", "wrist", 5000, calibration_folds=3, calibration_objective="worst")
+    assert (given.calibration_folds, given.calibration_objective) == (3, "worst")
+    assert given.overrides == ("calibration_objective", "calibration_folds")
+    with pytest.raises(InputError, match="calibration_folds must be"):
+        resolve_preset("default", "wrist", 5000, calibration_folds=0)
     assert resolve_preset("default", "wrist", SPARSE_ABOVE).gp == "exact"  # every window fits the exact GP
     state = resolve_preset("default", "state", 10**9)
     assert (state.window_encoding, state.mean, state.gp, state.calibrate) == ("absolute", "zero", "exact", False)

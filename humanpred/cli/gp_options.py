@@ -56,8 +56,9 @@ def add_gp_options(p: argparse.ArgumentParser) -> None:
                    help="do not calibrate (the paper's GP)")
     p.add_argument("--calibration-objective", default=None, choices=list(OBJECTIVES),
                    help="--calibrate's objective over held-out folds, on the ratio of the D = 30 rollout error to "
-                   f"constant velocity (default {CALIBRATION_OBJECTIVE}): 'worst' the worst fold's, 'mean' the mean, "
-                   "'guarded' the mean among the choices whose worst fold is no worse than constant velocity")
+                   f"constant velocity (default {CALIBRATION_OBJECTIVE}; wrist data: balanced): 'worst' the worst "
+                   "fold's, 'mean' the mean, 'guarded' the mean among the choices whose worst fold is no worse than "
+                   "constant velocity, 'balanced' the average of the mean and the worst fold's")
     p.add_argument("--optimizer", default=None, choices=["cg", "lbfgsb"],
                    help="hyperparameter optimiser (default: the GP's own, cg exact, lbfgsb sparse)")
     p.add_argument("--max-iter", type=int, default=None,

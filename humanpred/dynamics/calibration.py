@@ -28,8 +28,10 @@ The errors are the mean Euclidean distance over the D steps in state units, divi
 constant-velocity extrapolation's (so that fast motions do not outweigh slow ones). The objective over folds
 (``objective``) is their mean ratio to vel_pred (``"mean"``), the worst fold's (``"worst"``: the choice
 that is safest for the group the model fits worst, as the target "no unseen class worse than constant
-velocity" asks), or the mean among the choices whose worst fold is no worse than constant velocity
-(``"guarded"``, falling back to ``"worst"`` when none is). Fold models reuse the full fit's GP
+velocity" asks), the mean among the choices whose worst fold is no worse than constant velocity
+(``"guarded"``, falling back to ``"worst"`` when none is), or the average of the mean and the worst fold's
+(``"balanced"``: the residual weight between the two; the ridge penalty, which sets what the rollout reverts to,
+still by the worst fold). Fold models reuse the full fit's GP
 hyperparameters (and inducing windows), so each costs one posterior solve, not a hyperparameter search.
 """
 
@@ -50,7 +52,7 @@ from humanpred.errors import InputError, UnknownNameError
 
 #: Residual weights s tried (prediction = prior + s * GP residual).
 RESIDUAL_GRID = np.linspace(0.0, 1.0, 11)
-OBJECTIVES = ("mean", "worst", "guarded")
+OBJECTIVES = ("mean", "worst", "guarded", "balanced")
 #: The ``"guarded"`` objective's bound on the worst held-out fold's ratio to constant velocity.
 GUARD = 1.0
 #: Relative ridge penalties of the linear prior tried on the held-out folds: the leave-one-out grid
@@ -60,22 +62,28 @@ CALIBRATION_RIDGE_GRID = np.concatenate([RIDGE_GRID, np.logspace(2.5, 6.0, 8)])
 Z90 = 1.6448536269514722  # the standard normal's 95 % quantile: a central 90 % interval is mean +- Z90 std
 N_SAMPLES = 30  # sampled rollouts per held-out window for the variance scale
 SPEED_POWERS = np.array([0.0, 0.5, 1.0, 1.5, 2.0])  # p tried in the speed-dependent variance scale
+#: Folds of ``calibration_folds=None`` when the trajectories have fewer than two groups (parts of them).
+TRAJECTORY_FOLDS = 5
 
 
-def check_settings(folds: int, horizon: int, windows: int, objective: str) -> None:
-    """GPDynamics' calibration settings: InputError / UnknownNameError naming the bad one."""
-    for name, val, low in (("calibration_folds", folds, 2), ("calibration_horizon", horizon, 1),
-                           ("calibration_windows", windows, 2)):
+def check_settings(folds: int | None, horizon: int, windows: int, objective: str) -> None:
+    """GPDynamics' calibration settings (``folds`` None: one fold per group): InputError / UnknownNameError naming
+    the bad one."""
+    checks = [("calibration_horizon", horizon, 1), ("calibration_windows", windows, 2)]
+    if folds is not None:
+        checks.insert(0, ("calibration_folds", folds, 2))
+    for name, val, low in checks:
         if isinstance(val, bool) or int(val) != val or val < low:
             raise InputError(f"{name} must be an integer >= {low}, got {val!r}")
     if objective not in OBJECTIVES:
         raise UnknownNameError("calibration objective", str(objective), OBJECTIVES)
 
 
-def group_folds(n: int, groups: Sequence[Any] | None, n_folds: int, seed: int) -> list[np.ndarray]:
+def group_folds(n: int, groups: Sequence[Any] | None, n_folds: int | None, seed: int) -> list[np.ndarray]:
     """Held-out trajectory indices of each fold: whole groups (at most ``n_folds`` folds, groups dealt out in a
-    seeded order), or, with fewer than 2 groups, a seeded split of the n trajectories into n_folds parts."""
-    if n_folds < 2:
+    seeded order; None: every group its own fold), or, with fewer than 2 groups, a seeded split of the n
+    trajectories into n_folds parts (None: :data:`TRAJECTORY_FOLDS`)."""
+    if n_folds is not None and n_folds < 2:
         raise InputError(f"calibration_folds must be >= 2, got {n_folds}")
     rng = np.random.default_rng(seed)
     if groups is not None:
@@ -84,12 +92,14 @@ def group_folds(n: int, groups: Sequence[Any] | None, n_folds: int, seed: int) -
             raise InputError(f"groups has {len(groups)} entries for {n} trajectories; give one group per trajectory")
         names = sorted({str(g) for g in groups})
         if len(names) >= 2:
+            n_folds = len(names) if n_folds is None else n_folds
             order = rng.permutation(len(names))
             fold_of = {names[j]: i % n_folds for i, j in enumerate(order)}
             labels = np.array([fold_of[str(g)] for g in groups])
             return [np.flatnonzero(labels == k) for k in range(min(n_folds, len(names)))]
     if n < 2:
         raise InputError("calibration needs at least 2 training trajectories")
+    n_folds = TRAJECTORY_FOLDS if n_folds is None else n_folds
     parts = np.array_split(rng.permutation(n), min(n_folds, n))
     return [np.sort(p) for p in parts]
 
@@ -133,13 +143,16 @@ class HeldOut:
 
 def _best(ratios: np.ndarray, objective: str) -> int:
     """(folds, grid) held-out ratios -> the chosen grid index: the lowest mean over the folds (``"mean"``), the
-    lowest worst fold (``"worst"``), or the lowest mean among the choices whose worst fold is at most
-    :data:`GUARD` (``"guarded"``; the ``"worst"`` choice when there is none)."""
+    lowest worst fold (``"worst"``), the lowest mean among the choices whose worst fold is at most
+    :data:`GUARD` (``"guarded"``; the ``"worst"`` choice when there is none), or the lowest average of the mean and
+    the worst fold (``"balanced"``)."""
     if objective not in OBJECTIVES:
         raise InputError(f"calibration objective must be one of {', '.join(OBJECTIVES)}, not {objective!r}")
     mean, worst = ratios.mean(axis=0), ratios.max(axis=0)
     if objective == "mean":
         return int(np.argmin(mean))
+    if objective == "balanced":
+        return int(np.argmin(0.5 * (mean + worst)))
     if objective == "guarded" and np.any(worst <= GUARD):
         return int(np.argmin(np.where(worst <= GUARD, mean, np.inf)))
     return int(np.argmin(worst))
@@ -263,7 +276,8 @@ def calibrate(model: Any, trajs: list[np.ndarray], groups: Sequence[Any] | None)
         return clock[-1] - clock[-2]
 
     if model.mean == "linear":
-        penalty, info_r = choose_ridge(folds, model.history, CALIBRATION_RIDGE_GRID, model.calibration_objective)
+        ridge_objective = "worst" if model.calibration_objective == "balanced" else model.calibration_objective
+        penalty, info_r = choose_ridge(folds, model.history, CALIBRATION_RIDGE_GRID, ridge_objective)
         info.update(info_r)
     times = {"ridge": lap()}
     model._fit_core(trajs, penalty=penalty)

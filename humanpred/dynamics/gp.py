@@ -72,10 +72,11 @@ class GPDynamics(GPNextState):
         n_inducing: M, inducing windows of the sparse GP.
         calibrate: choose the residual weight, the variance scale and (``mean="linear"``) the prior's ridge
             penalty by held-out-group cross-validation (:mod:`humanpred.dynamics.calibration`); False: s = c = 1.
-        calibration_folds: folds of that cross-validation (groups or trajectories held out together).
+        calibration_folds: folds of that cross-validation (groups or trajectories held out together); None:
+            every group its own fold (without groups, 5 parts of the trajectories).
         calibration_objective: ``"mean"`` (mean held-out ratio to constant velocity), ``"worst"`` (the
-            worst held-out fold's) or ``"guarded"`` (the mean, among the choices whose worst fold is <= 1), see
-            :mod:`humanpred.dynamics.calibration`.
+            worst held-out fold's), ``"guarded"`` (the mean, among the choices whose worst fold is <= 1) or
+            ``"balanced"`` (the average of the mean and the worst fold's), see :mod:`humanpred.dynamics.calibration`.
         calibration_horizon: D of its held-out rollouts (steps).
         calibration_windows: held-out windows per fold for the mean (half of them, at most 30, for the variance).
 
@@ -99,7 +100,7 @@ class GPDynamics(GPNextState):
         gp: str = "exact",
         n_inducing: int = 500,
         calibrate: bool = False,
-        calibration_folds: int = 5,
+        calibration_folds: int | None = 5,
         calibration_horizon: int = 30,
         calibration_windows: int = 60,
         calibration_objective: str = "mean",
@@ -124,7 +125,8 @@ class GPDynamics(GPNextState):
         self.optimize = bool(optimize)
         self.gp_options = dict(gp_options or {})
         self.mean, self.gp, self.n_inducing = mean, gp, int(n_inducing)
-        self.calibrate, self.calibration_folds = bool(calibrate), int(calibration_folds)
+        self.calibrate = bool(calibrate)
+        self.calibration_folds = None if calibration_folds is None else int(calibration_folds)
         self.calibration_horizon, self.calibration_windows = int(calibration_horizon), int(calibration_windows)
         self.calibration_objective = calibration_objective
         self.calibration_ = Calibration()

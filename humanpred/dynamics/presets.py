@@ -10,9 +10,10 @@ recorded in model files (``humanpred fit``) and results files (``humanpred evalu
   takes minutes: benchmarks/build_pretrained.py, benchmarks/results/build_pretrained.json), and calibration on
   held-out motion classes with the ``"worst"`` objective, chosen by
   benchmarks/generalisation.py (benchmarks/results/generalisation_sparse_wrist_worst.json,
-  generalisation_sparse_arm_worst.json); for the 1-D ``state`` data absolute windows and for joint angles
-  relative ones (benchmarks/results/representation_choice.json), both with the zero mean, the exact GP and no
-  calibration, which that benchmark does not cover.
+  generalisation_sparse_arm_worst.json), except that the wrist's calibration holds out every class alone and
+  weighs the GP residual by the ``"balanced"`` objective (:data:`WRIST_CALIBRATION`); for the 1-D ``state``
+  data absolute windows and for joint angles relative ones (benchmarks/results/representation_choice.json),
+  both with the zero mean, the exact GP and no calibration, which that benchmark does not cover.
 - ``"paper"``: the GP of Kratzer et al. (2018): absolute windows, zero mean, the exact GP, no calibration
   (what ``GPDynamics()`` builds).
 
@@ -37,9 +38,9 @@ if TYPE_CHECKING:
     from humanpred.dynamics.gp import GPDynamics
 
 __all__ = [
-    "BENCHMARKED_REPRESENTATIONS", "CALIBRATION_OBJECTIVE", "GPSettings", "HISTORY", "HORIZON", "MAX_WINDOWS",
-    "N_INDUCING", "PRESETS", "SPARSE_ABOVE", "SPARSE_GP_OPTIONS", "dynamics_for_data", "estimated_fit_s",
-    "resolve_preset", "training_windows",
+    "BENCHMARKED_REPRESENTATIONS", "CALIBRATION_FOLDS", "CALIBRATION_OBJECTIVE", "GPSettings", "HISTORY", "HORIZON",
+    "MAX_WINDOWS", "N_INDUCING", "PRESETS", "SPARSE_ABOVE", "SPARSE_GP_OPTIONS", "WRIST_CALIBRATION",
+    "dynamics_for_data", "estimated_fit_s", "resolve_preset", "training_windows",
 ]
 
 PRESETS = ("default", "paper")
@@ -67,11 +68,22 @@ FIT_S_SPARSE_PER_WINDOW_PASS = 1.3e-4
 N_INDUCING = 500
 #: The objective of calibration over held-out folds (:mod:`humanpred.dynamics.calibration`).
 CALIBRATION_OBJECTIVE = "worst"
+#: Calibration folds (whole motion classes, dealt out; with one class, parts of its trajectories).
+CALIBRATION_FOLDS = 5
+#: The wrist's calibration under ``"default"``: every motion class its own fold (``calibration_folds=None``;
+#: one class: 5 parts of its trajectories), so that a class the linear prior fits worse than constant velocity
+#: is held out alone and keeps the prior's ridge penalty at constant velocity, and the residual weight by the
+#: ``"balanced"`` objective (the ridge penalty still by the worst fold). Leave one class out, wrist, D = 30,
+#: gp_multistep / vel_pred: mean 0.84, worst class 0.99, against 0.90 / 1.26 with 5 folds and ``"worst"`` and
+#: 0.86 / 0.99 with every class alone and ``"worst"``; grabHighR in distribution 0.35 as with 5 folds
+#: (benchmarks/results/generalisation_fit_wrist.json, generalisation_fit_wrist_linear.json,
+#: generalisation_fit_wrist_linear_folds8.json). The arm keeps 5 folds and ``"worst"``.
+WRIST_CALIBRATION = {"calibration_folds": None, "calibration_objective": "balanced"}
 #: The representations benchmarks/generalisation.py chose the ``"default"`` rules on.
 BENCHMARKED_REPRESENTATIONS = ("wrist", "arm")
 _GP_KINDS = ("exact", "sparse")
 _OVERRIDES = ("window_encoding", "mean", "gp", "max_windows", "n_inducing", "calibrate", "calibration_objective",
-              "gp_options")
+              "calibration_folds", "gp_options")
 
 
 @dataclass(frozen=True)
@@ -89,6 +101,7 @@ class GPSettings:
         n_inducing: M, inducing windows of the sparse GP.
         calibrate: calibrate the residual weight and variance on held-out groups of the training data.
         calibration_objective: the objective of that calibration (:data:`humanpred.dynamics.calibration.OBJECTIVES`).
+        calibration_folds: its held-out folds (at most; whole groups each); None: one per group.
         gp_options: keyword arguments of the GP as (name, value) pairs (``optimizer``, ``max_iter``, ...; absent:
             the GP's own).
         overrides: the names of the settings given explicitly rather than by the preset.
@@ -104,6 +117,7 @@ class GPSettings:
     n_inducing: int
     calibrate: bool
     calibration_objective: str
+    calibration_folds: int | None = CALIBRATION_FOLDS
     gp_options: tuple[tuple[str, Any], ...] = ()
     overrides: tuple[str, ...] = ()
 
@@ -112,6 +126,7 @@ class GPSettings:
         return {"history": self.history, "window_encoding": self.window_encoding, "mean": self.mean,
                 "gp": self.gp, "max_windows": self.max_windows, "n_inducing": self.n_inducing,
                 "calibrate": self.calibrate, "calibration_objective": self.calibration_objective,
+                "calibration_folds": self.calibration_folds,
                 "gp_options": dict(self.gp_options)}
 
     def build(self, seed: int = 0, **gp_options: Any) -> GPDynamics:
@@ -163,8 +178,8 @@ def _check(settings: dict[str, Any]) -> None:
         raise InputError(f"calibrate must be True, False or 'auto', got {settings['calibrate']!r}")
     if settings["calibration_objective"] not in OBJECTIVES:
         raise UnknownNameError("calibration objective", str(settings["calibration_objective"]), OBJECTIVES)
-    for name in ("max_windows", "n_inducing"):
-        if name == "max_windows" and settings[name] is None:
+    for name in ("max_windows", "n_inducing", "calibration_folds"):
+        if name != "n_inducing" and settings[name] is None:
             continue
         if isinstance(settings[name], bool) or int(settings[name]) != settings[name] or settings[name] < 1:
             raise InputError(f"{name} must be a positive integer, got {settings[name]!r}")
@@ -194,7 +209,10 @@ def resolve_preset(preset: str, representation: str, n_windows: int, history: in
         raise InputError(f"history must be a positive integer, got {history!r}")
     given = {k: v for k, v in overrides.items() if _given(v)}
     settings = _auto_rules(preset, representation, int(n_windows), int(history), given.get("max_windows"))
-    settings.update(n_inducing=N_INDUCING, calibration_objective=CALIBRATION_OBJECTIVE)
+    settings.update(n_inducing=N_INDUCING, calibration_objective=CALIBRATION_OBJECTIVE,
+                    calibration_folds=CALIBRATION_FOLDS)
+    if preset == "default" and representation == "wrist":
+        settings.update(WRIST_CALIBRATION)
     settings.update({k: v for k, v in given.items() if k != "gp_options"})
     kind = _kind_defaults(preset, str(settings["gp"]))
     settings.setdefault("max_windows", kind["max_windows"])
@@ -205,6 +223,8 @@ def resolve_preset(preset: str, representation: str, n_windows: int, history: in
                       max_windows=None if settings["max_windows"] is None else int(settings["max_windows"]),
                       n_inducing=int(settings["n_inducing"]),
                       calibrate=settings["calibrate"], calibration_objective=settings["calibration_objective"],
+                      calibration_folds=None if settings["calibration_folds"] is None
+                      else int(settings["calibration_folds"]),
                       gp_options=tuple(sorted(dict(settings["gp_options"]).items())),
                       overrides=tuple(k for k in _OVERRIDES if k in given))
 

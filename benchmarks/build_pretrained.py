@@ -204,11 +204,12 @@ def main(argv: list[str] | None = None) -> int:
     results = json.loads(results_path.read_text()) if results_path.is_file() else {"models": {}}
     for name in args.only.split(","):
         m = build(name, RECIPES[name], args.cards_only)
-        rows.append(f"| {name} | {m['representation']} | {m['n_windows']} | {m['fit_time_s']:.0f} | "
-                    f"{m.get('build_cpu_s', float('nan')):.0f} | {m['size_bytes'] / 2**20:.2f} |")
         results["models"][name] = {k: m.get(k) for k in (
             "representation", "n_windows", "fit_time_s", "build_wall_s", "build_cpu_s", "gp_fit_info",
             "calibration_time_s", "fit_machine", "size_bytes", "fit_argv")}
+    for name, m in results["models"].items():  # every model recorded, those built now and before
+        rows.append(f"| {name} | {m['representation']} | {m['n_windows']} | {m['fit_time_s']:.0f} | "
+                    f"{m.get('build_cpu_s') or float('nan'):.0f} | {m['size_bytes'] / 2**20:.2f} |")
     results.update(command="python benchmarks/build_pretrained.py" + (f" --only {args.only}" if argv or
                                                                        len(sys.argv) > 1 else ""),
                    cpu_count=os.cpu_count(), target_s=300.0, table="\n".join(rows))

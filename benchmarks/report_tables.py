@@ -397,7 +397,8 @@ class Table:
 _GEN = ("generalisation", "generalisation_sparse_wrist", "generalisation_sparse_arm",
         "generalisation_sparse_wrist_worst", "generalisation_sparse_wrist_guarded",
         "generalisation_sparse_arm_worst", "generalisation_sparse_arm_guarded", "generalisation_fit_wrist",
-        "generalisation_fit_arm")
+        "generalisation_fit_arm", "generalisation_fit_wrist_linear", "generalisation_fit_wrist_linear_folds8",
+        "generalisation_fit_wrist_cv")
 _TRAJOPT = ("trajopt_speed", "trajopt_speed_relative", "trajopt_speed_sparse", "trajopt_speed_d120")
 TABLES: dict[str, Table] = {
     "paper_claims": Table(("reproduce_hdm05", "generalisation_fit_wrist", "reach_1s_hdm05_grabHighR",

@@ -26,6 +26,7 @@ def test_the_default_rules():
     assert json.loads(json.dumps(wrist.to_dict()))["calibration_folds"] is None
     arm = resolve_preset("default", "arm", 5000)
     assert (arm.gp, arm.mean, arm.calibration_folds, arm.calibration_objective) == ("sparse", "linear", 5, "worst")
+    assert "calibration_folds" not in arm.to_dict()  # the default number is left out of the record
     given = resolve_preset("default", "wrist", 5000, calibration_folds=3, calibration_objective="worst")
     assert (given.calibration_folds, given.calibration_objective) == (3, "worst")
     assert given.overrides == ("calibration_objective", "calibration_folds")

@@ -138,8 +138,11 @@ class GPSettings:
         return GPDynamics(seed=seed, **options)
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-serialisable copy (for the ``config`` of results and the header of model files)."""
+        """A JSON-serialisable copy (for the ``config`` of results and the header of model files);
+        ``calibration_folds`` only where it is not :data:`CALIBRATION_FOLDS` (a record without it means that)."""
         out = {f.name: getattr(self, f.name) for f in fields(self)}
+        if out["calibration_folds"] == CALIBRATION_FOLDS:
+            del out["calibration_folds"]
         out["gp_options"], out["overrides"] = dict(self.gp_options), list(self.overrides)
         return out
 

@@ -96,6 +96,13 @@ def test_max_windows_caps_the_sparse_gp_too_and_the_sparse_search_is_budgeted():
     assert estimated_fit_s(full, 50_000) > estimated_fit_s(full, 10_000) > 0
     exact = resolve_preset("default", "joint_angles", 10**6)
     assert estimated_fit_s(exact, 500) == pytest.approx(estimated_fit_s(exact, 1000) / 8)
+    # one posterior pass per calibration fold: the wrist's folds are its classes, the arm's at most 5
+    wrist, arm = full, resolve_preset("default", "arm", 50_000)
+    assert wrist.calibration_folds is None and arm.calibration_folds == 5
+    assert estimated_fit_s(wrist, 50_000, 9) > estimated_fit_s(wrist, 50_000, 3)
+    assert estimated_fit_s(wrist, 50_000, 1) == estimated_fit_s(wrist, 50_000, 5)  # one class: 5 parts of it
+    assert estimated_fit_s(arm, 50_000, 9) == estimated_fit_s(arm, 50_000, 5) > estimated_fit_s(arm, 50_000, 3)
+    assert estimated_fit_s(wrist, 50_000, 0) == estimated_fit_s(arm, 50_000, 0)  # no classes: 5 parts each
 
 
 def test_the_sparse_gp_fits_only_max_windows():

@@ -87,6 +87,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _minutes(seconds: float) -> str:
+    """A fit's estimated duration for its progress line: "40 s", "3 min"."""
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min"
+
+
 def _history(args: argparse.Namespace) -> int:
     """--history, or the presets' T."""
     return HISTORY if args.history is None else args.history
@@ -213,8 +218,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     check_enough_windows(n_windows, history, data.dim, allow_few=args.allow_few_windows)
     if not args.quiet:
         print(f"fitting the {settings.gp} GP on {n_windows} of {available} windows "
-              f"({'calibrated, ' if settings.calibrate else ''}about {estimated_fit_s(settings, n_windows) / 60:.0f} "
-              "min on 2 cores)", flush=True)
+              f"({'calibrated, ' if settings.calibrate else ''}about {_minutes(estimated_fit_s(settings, n_windows, len(set(data.classes))))} on "
+              "2 cores)", flush=True)
     t0 = time.perf_counter()
     dyn.fit(data.trajectories, groups=data.classes)  # groups: the held-out folds of calibration
     fit_s = time.perf_counter() - t0

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from humanpred.dynamics.calibration import OBJECTIVES
+from humanpred.dynamics.calibration import OBJECTIVES, TRAJECTORY_FOLDS
 from humanpred.dynamics.encoding import check_window_encoding, resolve_window_encoding
 from humanpred.dynamics.means import PRIOR_MEANS, resolve_prior_mean
 from humanpred.errors import InputError, UnknownNameError
@@ -248,12 +248,16 @@ def dynamics_for_data(data: Dataset, preset: str = "default", history: int = HIS
     return settings.build(seed), settings
 
 
-def estimated_fit_s(settings: GPSettings, n_windows: int) -> float:
-    """About how long (s, on 2 cores) a fit of ``settings`` on ``n_windows`` windows takes: the search on its
-    subset, then one posterior pass over the windows per calibration fold and the full fit
-    (benchmarks/build_pretrained.py, benchmarks/results/build_pretrained.json)."""
+def estimated_fit_s(settings: GPSettings, n_windows: int, n_groups: int = 0) -> float:
+    """About how long (s, on 2 cores) a fit of ``settings`` on ``n_windows`` windows of ``n_groups`` motion
+    classes (0: unknown) takes: the search on its subset, then one posterior pass over the windows for the full
+    fit, one per calibration fold and one for the variance scale (benchmarks/build_pretrained.py,
+    benchmarks/results/build_pretrained.json)."""
     n = max(int(n_windows), 1)
     if settings.gp == "exact":
         return FIT_S_EXACT_1000 * (min(n, settings.max_windows or n) / 1000.0) ** 3
-    passes = 1 + (6 if settings.calibrate else 0)
+    folds = settings.calibration_folds or (n_groups if n_groups >= 2 else TRAJECTORY_FOLDS)
+    if settings.calibration_folds and n_groups >= 2:
+        folds = min(folds, n_groups)
+    passes = 1 + (folds + 1 if settings.calibrate else 0)
     return FIT_S_SPARSE_SEARCH + FIT_S_SPARSE_PER_WINDOW_PASS * n * passes * (settings.n_inducing / N_INDUCING) ** 2

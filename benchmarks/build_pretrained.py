@@ -35,6 +35,7 @@ from humanpred._io import atomic_write_text
 from humanpred.data.windows import make_windows
 
 ROOT = Path(__file__).resolve().parents[1]
+QUIET_LOAD = 1.5  # a 1-minute load average below this before a fit: nothing else was running on the 2 cores
 OUT = ROOT / "models" / "pretrained"
 RESULTS = ROOT / "benchmarks" / "results"
 DATA = Path(os.environ.get("HUMANPRED_DATA", ROOT / ".." / "shared" / "data"))
@@ -167,6 +168,11 @@ def build(name: str, rep: str, cards_only: bool) -> dict[str, Any]:
         manifest = json.loads(manifest_path.read_text())
     else:
         argv = fit_argv(rep, out)
+        for _ in range(120):  # the last fit's own load decays first (at most 2 minutes)
+            if os.getloadavg()[0] < QUIET_LOAD:
+                break
+            time.sleep(1.0)
+        load = os.getloadavg()[0]  # before the fit: the fit's own threads raise it to ~2 on 2 cores
         t0, c0 = time.perf_counter(), time.process_time()
         code = cli_main([os.path.expandvars(a).replace("$HUMANPRED_DATA", str(DATA)) for a in argv] + ["--quiet"])
         if code != 0:
@@ -183,7 +189,8 @@ def build(name: str, rep: str, cards_only: bool) -> dict[str, Any]:
             "gp_fit_info": {k: dyn.gp_.fit_info_[k] for k in ("n_iter", "time_prepare_s", "time_optimize_s",
                                                              "time_posterior_s", "time_s")},
             "calibration_time_s": dyn.calibration_.info.get("time_s"),
-            "fit_machine": f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end (not quiet)",
+            "fit_machine": f"{os.cpu_count()} cores, load average {load:.1f} before the fit"
+                           f"{' (quiet)' if load < QUIET_LOAD else ' (not quiet: other work was running)'}",
             "size_bytes": out.stat().st_size, "check_windows": {"n": N_CHECK, "seed": CHECK_SEED, "steps": CHECK_STEPS},
             "check_predictions": check_predictions(dyn, check_windows(data, dyn.history)),
         }

@@ -18,7 +18,8 @@
 4. The 1 s prediction (``--no-one-second`` leaves it out): a 30 Hz joint-angle model (fitted on the HDM05
    grabHighR training actors' reaches, resampled by ``open_dataset(..., rate=30)``, N = ``--max-windows``),
    ``OnlinePredictor(method="ja_trajopt", horizon=30)`` (D = 30: 1 s) fed the same 120 Hz test clips, a
-   prediction every 4th frame (every model frame), the goal fixed at the clip's object (one goal): the
+   prediction every 4th frame (every model frame), the goal fixed at the clip's object (one goal: where the
+   wrist comes farthest from its start): the
    "replan" stage (eq. 5 warm-started from the last plan, SQP task tolerance) and "total", p50 / p99, with the
    plans' iterations and how many were warm-started and converged, for the approach (up to the frame nearest the
    object) and after it. benchmarks/replan_latency.py compares re-plans along the reaches with cold solves.
@@ -90,9 +91,10 @@ def realtime(model: Any, endpoint: Any, clip: Any, goals: np.ndarray, worker: st
 
 
 def one_second(root: Path, clips: list[Any], args: argparse.Namespace) -> dict[str, Any]:
-    """Section 4 of the module docstring: the 1 s ja_trajopt prediction re-planned along the test clips, the plans
-    of the approach (up to the frame where the wrist comes nearest the goal) apart from those after it (the
-    hand leaves the object, the goal stays there: eq. (5) then pulls against the observed motion)."""
+    """Section 4 of the module docstring: the 1 s ja_trajopt prediction re-planned along the test clips towards the
+    object (where the wrist comes farthest from its start: each clip reaches up, grabs and returns), the plans of
+    the approach (up to that frame) apart from those after it (the hand leaves the object, the goal stays there:
+    eq. (5) then pulls against the observed motion)."""
     data = open_dataset(str(root / "hdm05_reach"), "joint_angles", rate=30.0)
     train, _, _ = standard_split(data)
     model = predictors.get("ja_multistep", history=10, max_windows=args.max_windows, seed=0,
@@ -102,7 +104,7 @@ def one_second(root: Path, clips: list[Any], args: argparse.Namespace) -> dict[s
     for clip in clips:
         frames = list(clip_frames(clip))
         wr = np.array([f["wrist"] for f, _ in frames])
-        at = len(wr) // 2 + int(np.argmin(np.linalg.norm(np.diff(wr[len(wr) // 2 :], axis=0), axis=1)))
+        at = int(np.argmax(np.linalg.norm(wr - wr[0], axis=1)))  # the object: the wrist farthest from its start
         online = OnlinePredictor(model, goals=[wr[at]], goals_in="world", fps=30.0, every=4, threaded=False,
                                  horizon=30, method="ja_trajopt")
         for k, (f, t) in enumerate(frames):
@@ -118,7 +120,8 @@ def one_second(root: Path, clips: list[Any], args: argparse.Namespace) -> dict[s
         warm = [r for r in rows if r["warm"]]
         out[phase] = {"plans": len(rows), "warm_started": len(warm),
                       "converged": float(np.mean([r["ok"] for r in rows])) if rows else float("nan"),
-                      **({"replan_ms": pct([r["replan_ms"] for r in warm]), "total_ms": pct([r["total_ms"] for r in warm]),
+                      **({"replan_ms": pct([r["replan_ms"] for r in warm]),
+                          "total_ms": pct([r["total_ms"] for r in warm]),
                           "iterations": pct([r["n_iter"] for r in warm])} if warm else {})}
     return out
 
@@ -262,7 +265,8 @@ def main() -> None:
         for phase in ("approach", "after"):
             v = o[phase]
             if "replan_ms" in v:
-                print(f"{'1 s ' + phase:>18} replan p50 {v['replan_ms']['p50']:.1f} p99 {v['replan_ms']['p99']:.1f} ms, "
+                r = v["replan_ms"]
+                print(f"{'1 s ' + phase:>18} replan p50 {r['p50']:.1f} p99 {r['p99']:.1f} ms, "
                       f"iterations p50 {v['iterations']['p50']:.0f} p99 {v['iterations']['p99']:.0f}, "
                       f"{v['warm_started']} of {v['plans']} plans warm, {100 * v['converged']:.1f} % converged")
     path = Path(args.out)

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from humanpred import __version__
-from humanpred.cli.common import _add, _formatter, _methods
+from humanpred.cli.common import _add, _formatter, _methods, duration_text
 from humanpred.cli.gp_options import add_gp_options, gp_overrides
 from humanpred.cli.options import add_scheduler_options
 from humanpred.cli.sources import add_source_arguments, input_paths
@@ -85,11 +85,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if batch.stale:
         print(f"removed {', '.join(map(str, batch.stale))}: left by an earlier run, not written by this one")
     return 0
-
-
-def _minutes(seconds: float) -> str:
-    """A fit's estimated duration for its progress line: "40 s", "3 min"."""
-    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min"
 
 
 def _history(args: argparse.Namespace) -> int:
@@ -217,9 +212,9 @@ def cmd_fit(args: argparse.Namespace) -> int:
     n_windows = available if settings.max_windows is None else min(available, settings.max_windows)
     check_enough_windows(n_windows, history, data.dim, allow_few=args.allow_few_windows)
     if not args.quiet:
+        eta = duration_text(estimated_fit_s(settings, n_windows, len(set(data.classes))))
         print(f"fitting the {settings.gp} GP on {n_windows} of {available} windows "
-              f"({'calibrated, ' if settings.calibrate else ''}about {_minutes(estimated_fit_s(settings, n_windows, len(set(data.classes))))} on "
-              "2 cores)", flush=True)
+              f"({'calibrated, ' if settings.calibrate else ''}about {eta} on 2 cores)", flush=True)
     t0 = time.perf_counter()
     dyn.fit(data.trajectories, groups=data.classes)  # groups: the held-out folds of calibration
     fit_s = time.perf_counter() - t0

@@ -101,3 +101,8 @@ def trajectory_index(names: list[str], which: str | None) -> int:
     except (ValueError, IndexError):
         raise UnknownNameError("trajectory", which, names) from None
     return k
+
+
+def duration_text(seconds: float) -> str:
+    """An estimated duration for a help text or a progress line: "40 s", "3 min"."""
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min"

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from humanpred.cli.common import duration_text
+
 __all__ = ["add_gp_options", "gp_overrides"]
 
 
@@ -24,7 +26,7 @@ def add_gp_options(p: argparse.ArgumentParser) -> None:
     )
 
     sparse = resolve_preset("default", "wrist", 50_000)
-    fit_10k, fit_50k = estimated_fit_s(sparse, 10_000), estimated_fit_s(sparse, 50_000)
+    fit_10k, fit_50k = estimated_fit_s(sparse, 10_000, 5), estimated_fit_s(sparse, 50_000, 5)
 
     p.add_argument("--preset", default=None, choices=PRESETS,
                    help="the GP's settings: 'default' (the default: for wrist and arm data relative windows, the "
@@ -34,7 +36,8 @@ def add_gp_options(p: argparse.ArgumentParser) -> None:
                    help=f"training windows of the GP, exact or sparse (a seeded draw; default: {MAX_WINDOWS} for the "
                    "exact GP, all for the sparse GP). Fit time on 2 cores: the exact GP about "
                    f"{FIT_S_EXACT_1000:.0f} s at 1000 windows, growing as N^3; the calibrated sparse GP about "
-                   f"{fit_10k / 60:.0f} min at 10,000 and {fit_50k / 60:.0f} min at 50,000 windows, growing linearly "
+                   f"{duration_text(fit_10k)} at 10,000 and {duration_text(fit_50k)} at 50,000 windows of 5 classes, "
+                   "growing linearly and with the classes "
                    "(fit prints its estimate; benchmarks/results/build_pretrained.json)")
     p.add_argument("--window-encoding", default="auto", choices=["auto", "absolute", "relative"],
                    help="GP inputs absolute (the paper) or relative to the last state; auto: the preset's "

@@ -58,12 +58,13 @@ SPARSE_ABOVE = 1000
 #: posterior then takes them all), at most ``max_iter`` L-BFGS-B iterations; one bound evaluation costs
 #: O(n_subset M^2) (benchmarks/results/build_pretrained.json).
 SPARSE_GP_OPTIONS = {"n_subset": 2000, "max_iter": 60}
-#: Seconds on 2 cores (benchmarks/results/build_pretrained.json, CPU time): the exact GP's fit on 1000 windows
-#: (it grows as N^3), the sparse GP's search under SPARSE_GP_OPTIONS, and one posterior pass per window at M =
-#: N_INDUCING.
+#: Seconds on 2 cores (benchmarks/results/build_pretrained.json): the exact GP's fit on 1000 windows (it grows as
+#: N^3; the joint-angle model's CPU time on a shared machine), the sparse GP's search under SPARSE_GP_OPTIONS and
+#: one posterior pass per window at M = N_INDUCING (from the wrist's and the arm's quiet wall times: 11 and 7
+#: passes over 46,879 windows in 47 s and 41 s).
 FIT_S_EXACT_1000 = 400.0
-FIT_S_SPARSE_SEARCH = 55.0
-FIT_S_SPARSE_PER_WINDOW_PASS = 1.3e-4
+FIT_S_SPARSE_SEARCH = 30.0
+FIT_S_SPARSE_PER_WINDOW_PASS = 3.2e-5
 #: M, inducing windows of the sparse GP.
 N_INDUCING = 500
 #: The objective of calibration over held-out folds (:mod:`humanpred.dynamics.calibration`).

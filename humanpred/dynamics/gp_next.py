@@ -91,8 +91,8 @@ class GPNextState:
         return self._decode(w, y), v
 
     def predict_next_mean(self, windows: np.ndarray) -> np.ndarray:
-        """The next-state mean (B, d) of :meth:`predict_next` without the variance (its triangular solve is most
-        of a one-window prediction's cost): windows (B, T, d) or (T, d) in state units."""
+        """The next-state mean (B, d) of :meth:`predict_next` without the variance (and its triangular solve):
+        windows (B, T, d) or (T, d) in state units."""
         w = self._check(windows)
         return self._decode(w, self.gp_.predict(self._encode(w)))
 

@@ -311,7 +311,7 @@ def _initial_state(problem: TrajOptProblem, X0: np.ndarray, opts: SQP, clock: Ph
 
 def _build_model(problem: TrajOptProblem, st: _State, lam_ls: np.ndarray, opts: SQP, clock: PhaseClock
                  ) -> LowRank | None:
-    """The banded Gauss-Newton model st.H0 at st.pt (unless the last one is kept: st.pt has no blocks), with
+    """The banded Gauss-Newton model st.H0 at st.pt (unless the last one is kept: ``st.model_due`` False), with
     the goal's Lagrangian curvature; returns the secant correction of the pairs (or None)."""
     with clock.phase("qp"):
         if st.model_due or st.H0 is None:

@@ -40,6 +40,7 @@ from humanpred._io import atomic_write_text
 from humanpred.data import open_dataset
 from humanpred.evaluation.runner import standard_split
 from humanpred.predictors import Replanner, get
+from humanpred.predictors.trajopt import REPLAN_REUSE_STEP
 from humanpred.representation import default_model, goal_of
 from humanpred.trajopt import SQP, solve
 
@@ -64,10 +65,12 @@ def _truth_error(X: np.ndarray, future: np.ndarray) -> float:
 
 
 def _window(pred: Any, replanner: Replanner, past: np.ndarray, future: np.ndarray, goal: np.ndarray, D: int,
-            shift: int | None, settings: bool, task_cold: bool = True) -> dict[str, Any]:
-    """One re-planned window: the re-plan, the strict (and the task-tolerance) cold solves, their comparison
-    with each other and with the observed ``future`` of the window."""
+            shift: int | None, settings: bool, task_cold: bool = True, beside: Replanner | None = None
+            ) -> dict[str, Any]:
+    """One re-planned window: the re-plan (and ``beside``'s, another re-planner along the same windows), the strict
+    (and the task-tolerance) cold solves, their comparison with each other and with the observed ``future``."""
     plan = replanner.plan(past, D, goal, shift=shift)
+    other = beside.plan(past, D, goal, shift=shift) if beside is not None else None
     problem = pred.problem(past[-pred.history:], D, goal)
     cold = solve(problem, SQP())
     row: dict[str, Any] = {
@@ -77,6 +80,9 @@ def _window(pred: Any, replanner: Replanner, past: np.ndarray, future: np.ndarra
         "cold_n_iter": cold.n_iter, "cold_time_s": cold.time_s, "cold_success": bool(cold.success),
         "gap_m": _gap(plan.states, cold.states), "cost": plan.solver.cost, "cold_cost": cold.cost,
         "error_m": _truth_error(plan.states, future), "cold_error_m": _truth_error(cold.states, future)}
+    if other is not None:
+        row.update(beside_time_s=other.solver.time_s, beside_call_s=other.timings["predict_s"],
+                   beside_n_iter=other.solver.n_iter, beside_gap_m=_gap(other.states, cold.states))
     if task_cold:
         cold_task = solve(problem, replanner.options)
         row.update(cold_task_n_iter=cold_task.n_iter, cold_task_time_s=cold_task.time_s,
@@ -130,6 +136,13 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         out.update(cold_task_time_s=_stats([r["cold_task_time_s"] for r in rows]),
                    cold_task_iter=_stats([r["cold_task_n_iter"] for r in rows]),
                    cold_task_within_1mm=float(np.mean([r["cold_task_gap_m"] <= AGREE_M for r in rows])))
+    if "beside_n_iter" in rows[0]:
+        out["beside"] = {"replan_time_s": _stats([r["beside_time_s"] for r in warm]),
+                         "replan_call_s": _stats([r["beside_call_s"] for r in warm]),
+                         "replan_iter": _stats([r["beside_n_iter"] for r in warm]),
+                         "within_1mm_of_strict_cold": float(np.mean([r["beside_gap_m"] <= AGREE_M for r in warm])),
+                         "time_ratio_to_replan_median": float(np.median([r["beside_time_s"] / r["time_s"]
+                                                                         for r in warm]))}
     if "plain_n_iter" in rows[0]:
         out.update(plain_time_s=_stats([r["plain_time_s"] for r in rows]),
                    plain_iter=_stats([r["plain_n_iter"] for r in rows]),
@@ -160,6 +173,12 @@ def _table(s: dict[str, Any], d120: dict[str, Any] | None, args: argparse.Namesp
              "| solve | time median / p99 (ms) | iterations median / p99 | converged | "
              "wrist within 1 mm of strict cold |",
              "|---|---|---|---|---|", *_lines(s, f"{args.rate:g} Hz, D = {args.horizon}")]
+    if "beside" in s:
+        b = s["beside"]
+        lines.append(f"| {args.rate:g} Hz, D = {args.horizon} warm re-plan, reuse_step {args.beside_reuse_step:g} "
+                     f"(the same windows, beside) | {1e3 * b['replan_time_s']['median']:.0f} / "
+                     f"{1e3 * b['replan_time_s']['p99']:.0f} | {b['replan_iter']['median']:.0f} / "
+                     f"{b['replan_iter']['p99']:.0f} | | {b['within_1mm_of_strict_cold']:.1%} |")
     if d120 is not None and d120.get("n_replans"):
         lines += _lines(d120, "120 Hz, D = 120")
     lines.append(f"another local optimum on {s['other_optimum']} of {s['n_replans']} re-plans (cost lower on "
@@ -180,16 +199,24 @@ def _run(ds: Any, args: argparse.Namespace, D: int, shift: int, max_windows: int
                gp_options={"max_iter": args.gp_iter})
     pred.fit(train.trajectories)
     fit_s = time.perf_counter() - t0
-    replanner = Replanner(pred, task_tol=args.task_tol, keep_memory=not args.no_memory)
+    def replanner_with(step: float | None) -> Replanner:  # nan: the SQP's horizon default
+        reuse = REPLAN_REUSE_STEP if step is None else None if np.isnan(step) else step
+        return Replanner(pred, task_tol=args.task_tol, keep_memory=not args.no_memory, reuse_step=reuse)
+
+    replanner = replanner_with(args.reuse_step)
+    beside = replanner_with(args.beside_reuse_step) if args.beside_reuse_step is not None and D == args.horizon \
+        else None
     rows: list[dict[str, Any]] = []
     for r, traj in enumerate(test.trajectories):
         goal = _wrist(traj[-1:])[0]
         replanner.reset()
+        if beside is not None:
+            beside.reset()
         for i, t in enumerate(range(HISTORY, traj.shape[0] - shift + 1, shift)):
             if max_windows is not None and len(rows) >= max_windows:
                 break
             row = _window(pred, replanner, traj[:t], traj[t : t + D], goal, D, None if i == 0 else shift, settings,
-                          task_cold)
+                          task_cold, beside)
             rows.append({"reach": r, "frame": t, **row})
         print(f"{label} reach {r}: {sum(x['reach'] == r for x in rows)} windows", file=sys.stderr, flush=True)
     return pred, rows, fit_s
@@ -205,6 +232,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--horizon", type=int, default=30, help="D, model steps")
     ap.add_argument("--task-tol", type=float, default=1e-3, help="the re-plans' SQP task tolerance, m")
     ap.add_argument("--no-memory", action="store_true", help="re-plans keep only the states, not the SQP memory")
+    ap.add_argument("--reuse-step", type=float, default=None, help="the re-plans' SQP reuse_step (default: "
+                    "Replanner's, REPLAN_REUSE_STEP; nan: the SQP's horizon default)")
+    ap.add_argument("--beside-reuse-step", type=float, default=None, help="also re-plan the same windows with this "
+                    "reuse_step, side by side (nan: the SQP's horizon default)")
     ap.add_argument("--settings", action="store_true", help="also the strict cold solve with a plain Gauss-Newton "
                     "model every iterate")
     ap.add_argument("--max-test-windows", type=int, default=None, help="stop after this many test windows")

@@ -169,6 +169,27 @@ def test_replanner_warm_starts_each_plan_and_agrees_with_cold_solves(dyn, reache
     assert Replanner(slsqp, task_tol=None).options.name == "slsqp"
 
 
+def test_warm_plans_keep_their_gauss_newton_model_and_cold_ones_do_not(dyn, reaches):
+    pred = from_dynamics("ja_trajopt", dyn, representation="joint_angles", gamma=0.1)
+    traj = reaches.trajectories[6]
+    goal = goal_of("joint_angles", traj[46])
+    kept, fresh = Replanner(pred, task_tol=None), Replanner(pred, task_tol=None, reuse_step=0.0)  # the end game too
+    assert kept.warm_options.reuse_step == np.inf and kept.options.reuse_step is None  # cold: the horizon default
+    assert fresh.warm_options.reuse_step == 0.0 and Replanner(pred, reuse_step=None).warm_options.reuse_step is None
+    models = {"kept": 0, "fresh": 0}
+    for name, rp in (("kept", kept), ("fresh", fresh)):
+        for t in range(30, 35):
+            p = rp.plan(traj[:t], D, goal, shift=None if t == 30 else 1)
+            if t > 30:
+                cold = solve(pred.problem(traj[t - T : t], D, goal), SQP())
+                assert p.solver.success and _wrist_gap(p.states, cold.states) < 1e-3
+                models[name] += p.solver.n_models
+    assert models["kept"] < models["fresh"]  # fewer Gauss-Newton models, the same predictions
+    assert SQP(reuse_step=np.inf).reuse_step == np.inf
+    with pytest.raises(InputError, match="reuse_step"):
+        SQP(reuse_step=-1.0)
+
+
 # ---- online ----------------------------------------------------------------------------------------------
 def test_online_ja_trajopt_replans_to_the_goal_as_the_offline_replanner(dyn, reaches):
     traj = reaches.trajectories[6]

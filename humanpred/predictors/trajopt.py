@@ -170,6 +170,12 @@ class JointAngleTrajOpt(_TrajOptMixin, GPMultistep):
 #: solve stopped so is within 1 mm of the strict one on most windows, and takes about 2/3 of its iterations
 #: (benchmarks/replan_latency.py, results/replan_latency.json)
 REPLAN_TASK_TOL = 1e-3
+#: the re-planner's SQP ``reuse_step`` (scaled units): a re-plan's Gauss-Newton model is rebuilt only after a step
+#: longer than this, or one the merit did not take in full; between, the secant pairs carry the change. Warm
+#: starts begin near the optimum, where the model barely changes: no limit (None: the SQP's horizon default,
+#: :func:`humanpred.trajopt.sqp.short_horizon_defaults`; benchmarks/replan_latency.py --reuse-step,
+#: results/replan_latency_reuse.json against results/replan_latency.json)
+REPLAN_REUSE_STEP: float | None = float("inf")
 
 
 class Replanner:
@@ -185,22 +191,26 @@ class Replanner:
         task_tol: the SQP's ``task_tol`` for every plan (m for a wrist goal, state units otherwise); with an
             SLSQP predictor it must be None (SLSQP has its own test).
         keep_memory: keep the SQP's secant pairs, active bounds and merit penalty across re-plans.
+        reuse_step: the SQP's ``reuse_step`` for the warm-started plans (:data:`REPLAN_REUSE_STEP`; None: the
+            predictor's own); cold plans keep the predictor's.
 
     ``stats`` lists, for "cold" and "warm" plans apart, each solve's {"n_iter", "time_s", "success"};
     :meth:`summary` gives their medians and p99.
     """
 
     def __init__(self, predictor: _TrajOptMixin, task_tol: float | None = REPLAN_TASK_TOL,
-                 keep_memory: bool = True) -> None:
+                 keep_memory: bool = True, reuse_step: float | None = REPLAN_REUSE_STEP) -> None:
         if not isinstance(predictor, _TrajOptMixin):
             raise InputError(f"a Replanner needs a gp_trajopt or ja_trajopt predictor, got {predictor!r}")
         solver = predictor.solver
         if isinstance(solver, SQP):
             self.options: SolverOptions = replace(solver, task_tol=task_tol)
+            self.warm_options: SolverOptions = self.options if reuse_step is None else replace(
+                self.options, reuse_step=float(reuse_step))
         elif task_tol is not None:
             raise InputError("task_tol is an SQP option; give task_tol=None for an SLSQP predictor")
         else:
-            self.options = solver
+            self.options = self.warm_options = solver
         self.predictor, self.keep_memory = predictor, bool(keep_memory)
         self._last: TrajOptResult | None = None
         self.stats: dict[str, list[dict[str, Any]]] = {"cold": [], "warm": []}
@@ -222,7 +232,7 @@ class Replanner:
         warm = None
         if shift is not None and self._last is not None:
             warm = warm_start(problem, self._last, shift, keep_memory=self.keep_memory)
-        result = solved_prediction(problem, self.options, warm)
+        result = solved_prediction(problem, self.options if warm is None else self.warm_options, warm)
         res = result.solver
         self._last = res
         self.stats["warm" if warm is not None else "cold"].append(

@@ -49,8 +49,8 @@ class SQP:
         memory: secant pairs of the last accepted steps that correct the Gauss-Newton model (0: plain
             Gauss-Newton; :func:`humanpred.trajopt.sqp.secant_correction`).
         reuse_step: keep the Gauss-Newton model across full steps no longer than this near the goal (scaled
-            units, inf-norm; 0: a new model at every iterate). None: :func:`short_horizon_defaults` of the
-            horizon.
+            units, inf-norm; 0: a new model at every iterate; inf: across every full step near the goal). None:
+            :func:`short_horizon_defaults` of the horizon.
         variance_curvature: weight of the variance term's PSD curvature model in the Hessian (dimensionless;
             0: plain Gauss-Newton). None: :func:`short_horizon_defaults` of the horizon.
         goal_curvature: add the PSD part of a nonlinear goal's Lagrangian curvature (the wrist goal's FK).
@@ -79,7 +79,8 @@ class SQP:
         if self.qp not in QP_SOLVERS:
             raise UnknownNameError("SQP qp", self.qp, QP_SOLVERS)
         _integer("SQP memory", self.memory, 0)
-        _nonnegative("SQP reuse_step", self.reuse_step, allow_none=True)
+        if self.reuse_step != math.inf:  # inf: keep the model through every full step near the goal
+            _nonnegative("SQP reuse_step", self.reuse_step, allow_none=True)
         _nonnegative("SQP variance_curvature", self.variance_curvature, allow_none=True)
         if not isinstance(self.goal_curvature, bool):
             raise InputError(f"SQP goal_curvature must be True or False, got {self.goal_curvature!r}")

@@ -10,17 +10,24 @@ position, the object), by :class:`humanpred.predictors.trajopt.Replanner` (SQP t
 the first window of a reach cold, each later one warm-started from the last solution. Each re-planned window is
 also solved cold with the strict test (SQP(): KKT and constraint tolerances 1e-6) and cold with the task
 tolerance. Reported: median and p99 re-plan time and iterations, the cold solves' times and iterations, and the
-fraction of re-plans whose wrist is within 1 mm of the strict cold solve's at every step. A re-plan that is not
+fraction of re-plans whose wrist is within 1 mm of the strict cold solve's at every step, the whole re-plan call's
+time (problem, warm start and solve) beside the solver's, and each prediction's mean wrist error against the
+observed future it covers. A re-plan that is not
 is polished by a strict solve from its own states: if the polished wrist is still more than 1 mm from the cold
 solve's, the warm start found another local optimum of eq. (5), and its cost is compared with the cold one's.
 ``--settings`` adds the strict cold solve with a plain Gauss-Newton model at every iterate
 (SQP(reuse_step=0, variance_curvature=0)), against the defaults of :func:`humanpred.trajopt.sqp.short_horizon_defaults`.
 
+``--reuse-step`` sets the re-plans' SQP ``reuse_step`` (default :data:`humanpred.predictors.trajopt.REPLAN_REUSE_STEP`);
+``--beside-reuse-step`` re-plans the same windows with another one in the same run (a ratio on one machine
+state; nan: the SQP's horizon default).
+
 ``--d120-windows N`` adds the 120 Hz path: a model fitted at the data's own rate, D = 120 (1 s), N consecutive
 windows of the first test reaches re-planned every 4 frames, cold (strict) and warm.
 
     python benchmarks/replan_latency.py [--data PATH] [--rate 30] [--max-windows 300] [--horizon 30]
-        [--task-tol 1e-3] [--settings] [--max-test-windows N] [--d120-windows N] [--quick]
+        [--task-tol 1e-3] [--reuse-step X] [--beside-reuse-step X] [--settings] [--max-test-windows N]
+        [--d120-windows N] [--quick]
         [--out benchmarks/results/replan_latency.json]
 """
 

@@ -169,6 +169,33 @@ def test_replanner_warm_starts_each_plan_and_agrees_with_cold_solves(dyn, reache
     assert Replanner(slsqp, task_tol=None).options.name == "slsqp"
 
 
+def test_solve_runs_blas_single_threaded_and_restores_it(dyn, reaches, monkeypatch):
+    import importlib
+
+    from threadpoolctl import threadpool_info
+
+    solve_module = importlib.import_module("humanpred.trajopt.solve")  # the module, not the function
+
+    def blas_threads() -> list[int]:
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    seen: list[list[int]] = []
+    vjp = dyn.predict_next_vjp
+
+    def watched(*args, **kwargs):
+        seen.append(blas_threads())
+        return vjp(*args, **kwargs)
+
+    monkeypatch.setattr(dyn, "predict_next_vjp", watched)
+    traj = reaches.trajectories[6]
+    before = blas_threads()
+    for t in (30, 31):
+        solve(_problem(dyn, traj, t, goal_of("joint_angles", traj[46])), SQP(task_tol=1e-3))
+    assert seen and all(n == [1] * len(before) for n in seen)  # inside: one thread per BLAS library
+    assert blas_threads() == before  # restored after each solve
+    assert solve_module._blas.cache_info().currsize == 1  # the libraries inspected once, not at every solve
+
+
 def test_warm_plans_keep_their_gauss_newton_model_and_cold_ones_do_not(dyn, reaches):
     pred = from_dynamics("ja_trajopt", dyn, representation="joint_angles", gamma=0.1)
     traj = reaches.trajectories[6]

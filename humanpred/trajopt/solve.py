@@ -14,9 +14,10 @@ solvers (or from several starts) and the results compared.
 from __future__ import annotations
 
 import time
+from functools import lru_cache
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from humanpred.errors import InputError
 from humanpred.kinematics.tracking import track_positions
@@ -30,6 +31,13 @@ from humanpred.trajopt.terms.goals import StateGoal
 from humanpred.trajopt.warm import WarmStart
 
 __all__ = ["solve", "blend_to_goal", "SOLVERS"]
+
+
+@lru_cache(maxsize=1)
+def _blas() -> ThreadpoolController:
+    """The BLAS libraries of this process, inspected once (``threadpool_limits`` inspects them at every call: a
+    scan of the loaded libraries, milliseconds, at every re-plan)."""
+    return ThreadpoolController()
 
 
 def solve(problem: TrajOptProblem, solver: str | SolverOptions = "sqp", x0: np.ndarray | None = None,
@@ -57,7 +65,7 @@ def solve(problem: TrajOptProblem, solver: str | SolverOptions = "sqp", x0: np.n
         if not isinstance(warm, WarmStart):
             raise InputError(f"warm must be a WarmStart (humanpred.trajopt.warm.warm_start), got {warm!r}")
         x0 = warm.states
-    with threadpool_limits(limits=1, user_api="blas"):
+    with _blas().limit(limits=1, user_api="blas"):
         t_start = time.perf_counter()
         clock = PhaseClock()
         X0 = _start(problem, x0)

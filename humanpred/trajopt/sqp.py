@@ -95,7 +95,6 @@ class _Point:
     f: float
     g: np.ndarray  # (n,)
     var: np.ndarray  # (D,) the GP variances of the D windows
-    blocks: list[CurvatureBlocks | CoordinateBlocks] | None  # None: no Gauss-Newton model here (REUSE_STEP)
     c_eq: np.ndarray
     A: np.ndarray  # (m, n)
     c_in: np.ndarray
@@ -161,23 +160,15 @@ def secant_correction(H: np.ndarray | SymBand, pairs: list[tuple[np.ndarray, np.
     return LowRank(np.column_stack(cols), np.asarray(coef)) if cols else None
 
 
-def _evaluate(problem: TrajOptProblem, Y: np.ndarray, clock: PhaseClock, curvature: bool = True,
-              variance_curvature: float = VARIANCE_CURVATURE) -> _Point:
-    """The iterate at Y: cost, gradient (the GP mean's vector-Jacobian product) and constraints, and with
-    ``curvature`` the Gauss-Newton blocks (:func:`_with_model`)."""
+def _evaluate(problem: TrajOptProblem, Y: np.ndarray, clock: PhaseClock) -> _Point:
+    """The iterate at Y: cost, gradient (the GP mean's vector-Jacobian product) and constraints; its
+    Gauss-Newton model is built by :func:`_build_model` when a step starts there."""
     X = problem.from_scaled(Y)
     f, G, var = problem.cost_grad_variance(X, clock)
     eq, ineq = problem.equalities(), problem.inequalities()
-    pt = _Point(Y, X, f, scaled_gradient(problem, G), var, None,
-                problem.residuals(X, eq, clock), scaled_jacobian(problem, problem.jacobians(X, eq, clock)),
-                problem.residuals(X, ineq, clock), scaled_jacobian(problem, problem.jacobians(X, ineq, clock)))
-    return _with_model(problem, pt, clock, variance_curvature) if curvature else pt
-
-
-def _with_model(problem: TrajOptProblem, pt: _Point, clock: PhaseClock, variance_curvature: float) -> _Point:
-    """pt with the Gauss-Newton blocks (:meth:`TrajOptProblem.curvature_blocks`: the GP mean's Jacobian, in a
-    float32 product where the GP's weights allow it); its cost, gradient and constraints are kept."""
-    return replace(pt, blocks=problem.curvature_blocks(pt.X, pt.var, clock, variance_curvature))
+    return _Point(Y, X, f, scaled_gradient(problem, G), var,
+                  problem.residuals(X, eq, clock), scaled_jacobian(problem, problem.jacobians(X, eq, clock)),
+                  problem.residuals(X, ineq, clock), scaled_jacobian(problem, problem.jacobians(X, ineq, clock)))
 
 
 def _merit_value(problem: TrajOptProblem, Y: np.ndarray, mu: float, clock: PhaseClock) -> tuple[float, float]:
@@ -193,7 +184,7 @@ def gradient_noise(problem: TrajOptProblem, pt: _Point, clock: PhaseClock, delta
     ``delta`` (scaled units), whose true effect (~ H delta) is negligible; large for an ill-conditioned GP
     (e.g. alpha1 ~ 1e4, beta ~ 1e8 after the hyperparameter fit)."""
     rng = np.random.default_rng(0)
-    return max(float(np.abs(_evaluate(problem, pt.Y + delta * rng.standard_normal(pt.Y.size), clock, False).g
+    return max(float(np.abs(_evaluate(problem, pt.Y + delta * rng.standard_normal(pt.Y.size), clock).g
                             - pt.g).max()) for _ in range(2))
 
 
@@ -300,7 +291,7 @@ def _initial_state(problem: TrajOptProblem, X0: np.ndarray, opts: SQP, clock: Ph
     if memory is not None and memory.n_free != problem.n_free:
         memory = None
     vcur = memory.variance_curvature if memory is not None else 0.0
-    st = _State(_evaluate(problem, problem.to_scaled(X0).ravel(), clock, True, vcur), lo_y, hi_y, vcur=vcur)
+    st = _State(_evaluate(problem, problem.to_scaled(X0).ravel(), clock), lo_y, hi_y, vcur=vcur)
     if memory is not None:
         st.pairs = list(memory.pairs)[-opts.memory:] if opts.memory else []
         st.mu = memory.mu
@@ -311,15 +302,17 @@ def _initial_state(problem: TrajOptProblem, X0: np.ndarray, opts: SQP, clock: Ph
 
 def _build_model(problem: TrajOptProblem, st: _State, lam_ls: np.ndarray, opts: SQP, clock: PhaseClock
                  ) -> LowRank | None:
-    """The banded Gauss-Newton model st.H0 at st.pt (unless the last one is kept: ``st.model_due`` False), with
-    the goal's Lagrangian curvature; returns the secant correction of the pairs (or None)."""
+    """The banded Gauss-Newton model st.H0 at st.pt (unless the last one is kept: ``st.model_due`` False), from
+    the curvature blocks there (:meth:`TrajOptProblem.curvature_blocks`: the GP mean's Jacobian, in a float32
+    product where the GP's weights allow it), with the goal's Lagrangian curvature; returns the secant correction
+    of the pairs (or None)."""
+    blocks = None
+    if st.model_due or st.H0 is None:  # the blocks outside the "qp" phase: their GP work is timed as "gp"
+        st.model_due = False
+        blocks = problem.curvature_blocks(st.pt.X, st.pt.var, clock, st.vcur)
     with clock.phase("qp"):
-        if st.model_due or st.H0 is None:
-            if st.pt.blocks is None:
-                st.pt = _with_model(problem, st.pt, clock, st.vcur)
-            assert st.pt.blocks is not None
-            st.model_due = False
-            H0 = assemble_hessian(problem, st.pt.blocks)
+        if blocks is not None:
+            H0 = assemble_hessian(problem, blocks)
             if opts.goal_curvature:
                 Hc = _goal_curvature(problem, st.pt.X[-1], lam_ls)
                 if Hc is not None:
@@ -368,7 +361,7 @@ def _line_search(problem: TrajOptProblem, st: _State, sol: QPSolution, H: SymBan
     phi0 = pt.f + mu * infeas
     dphi = float(pt.g @ dy) - mu * theta * infeas
     slack = NOISE * max(1.0, abs(phi0)) if -dphi <= NOISE * max(1.0, abs(phi0)) else 0.0
-    trial = _evaluate(problem, np.clip(pt.Y + dy, st.lo_y, st.hi_y), clock, False)
+    trial = _evaluate(problem, np.clip(pt.Y + dy, st.lo_y, st.hi_y), clock)
     new: _Point | None = None
     if trial.f + mu * trial.infeasibility() <= phi0 + ARMIJO * dphi + slack:
         new = trial
@@ -380,12 +373,12 @@ def _line_search(problem: TrajOptProblem, st: _State, sol: QPSolution, H: SymBan
         if soc.ok:
             Ys = np.clip(pt.Y + dy + soc.dx, st.lo_y, st.hi_y)
             if _merit_value(problem, Ys, mu, clock)[0] <= phi0 + ARMIJO * dphi:
-                new = _evaluate(problem, Ys, clock, False)
+                new = _evaluate(problem, Ys, clock)
     alpha = 1.0
     while new is None and alpha > 1.0 / 16:
         alpha *= 0.5
         if _merit_value(problem, pt.Y + alpha * dy, mu, clock)[0] <= phi0 + ARMIJO * alpha * dphi:
-            new = _evaluate(problem, pt.Y + alpha * dy, clock, False)
+            new = _evaluate(problem, pt.Y + alpha * dy, clock)
     return new, trial, alpha
 
 

@@ -56,6 +56,7 @@ from humanpred.trajopt import (
     state_goal,
     warm_start,
 )
+from humanpred.trajopt.terms.dynamics import windows_of
 
 METHODS = ("linearized", "trajopt")
 #: Default temperature, calibrated on the training reaches of the synthetic-reaches data (joint angles,
@@ -153,8 +154,7 @@ def observed_cost(dynamics: Any, states: np.ndarray, gamma: float = DEFAULT_GAMM
     s = np.asarray(states, float)
     if len(s) <= T:
         return 0.0
-    idx = np.arange(len(s) - T)[:, None] + np.arange(T)[None]
-    mean, var = dynamics.predict_next(s[idx])
+    mean, var = dynamics.predict_next(windows_of(s, T))
     r = (s[T:] - mean) / np.asarray(dynamics.out_scale_)
     return float(np.sum(r * r) + gamma * var.sum())
 
@@ -226,7 +226,7 @@ class GoalCosts:
         u = prob.scale
         X0 = prob.initial_states()  # the rollout (eq. 4), fixed coordinates held
         S = np.vstack([prob.window, X0])
-        W = S[np.arange(H)[:, None] + np.arange(T)[None]]  # (H, T, d)
+        W = windows_of(S, T)  # (H, T, d)
         mean, var, dmean, dvar = dyn.predict_next_with_gradients(W)
         r0 = ((X0 - mean) / u).ravel()  # ~0: the rollout follows the mean
         # A: d r / d y, y = (X - X0)[:, free] / u[free] (scaled), rows (k, i), columns (j, f)

@@ -15,6 +15,7 @@ from humanpred.online.prediction import Prediction
 from humanpred.predictors.base import PredictionResult
 from humanpred.predictors.gp import from_dynamics
 from humanpred.predictors.trajopt import REPLAN_TASK_TOL, Replanner
+from humanpred.trajopt.terms.dynamics import windows_of
 
 __all__ = ["METHODS", "TRAJOPT_METHODS", "OnlineReplanner", "check_method"]
 
@@ -91,8 +92,5 @@ class OnlineReplanner:
 
     def variance(self, window: np.ndarray, states: np.ndarray) -> np.ndarray:
         """The GP's predictive variance (D,) of each planned state given the window before it (eq. 3)."""
-        T = window.shape[0]
-        S = np.vstack([window, states])
-        idx = np.arange(states.shape[0])[:, None] + np.arange(T)[None]
-        _, var = self.dynamics.predict_next(S[idx])
+        _, var = self.dynamics.predict_next(windows_of(np.vstack([window, states]), window.shape[0]))
         return np.asarray(var, dtype=np.float64).reshape(states.shape[0], -1).mean(axis=1)

@@ -28,6 +28,7 @@ import numpy as np
 from humanpred.errors import InputError
 from humanpred.trajopt.problem import TrajOptProblem
 from humanpred.trajopt.result import SQPMemory, TrajOptResult
+from humanpred.trajopt.terms.dynamics import windows_of
 
 __all__ = ["WarmStart", "warm_start", "shifted_states", "shift_memory", "last_residuals"]
 
@@ -56,8 +57,7 @@ def last_residuals(problem: TrajOptProblem, previous: np.ndarray, shift: int) ->
     kept = previous[shift:]
     if kept.shape[0] == 0:
         return np.zeros((0, problem.dim))
-    idx = np.arange(kept.shape[0])[:, None] + np.arange(T)[None]
-    mean = problem.dynamics.predict_next_mean(S[idx])
+    mean = problem.dynamics.predict_next_mean(windows_of(S, T))  # the windows before kept[0], kept[1], ...
     return kept - mean
 
 

@@ -79,6 +79,15 @@ def check_settings(folds: int | None, horizon: int, windows: int, objective: str
         raise UnknownNameError("calibration objective", str(objective), OBJECTIVES)
 
 
+def fold_count(n_folds: int | None, n_groups: int) -> int:
+    """The folds :func:`group_folds` deals for ``n_groups`` distinct groups: at most ``n_folds`` whole groups each
+    (None: one per group); with fewer than 2 groups, ``n_folds`` parts of the trajectories (None:
+    :data:`TRAJECTORY_FOLDS`; fewer when there are fewer trajectories)."""
+    if n_groups >= 2:
+        return n_groups if n_folds is None else min(n_folds, n_groups)
+    return TRAJECTORY_FOLDS if n_folds is None else n_folds
+
+
 def group_folds(n: int, groups: Sequence[Any] | None, n_folds: int | None, seed: int) -> list[np.ndarray]:
     """Held-out trajectory indices of each fold: whole groups (at most ``n_folds`` folds, groups dealt out in a
     seeded order; None: every group its own fold), or, with fewer than 2 groups, a seeded split of the n
@@ -92,15 +101,14 @@ def group_folds(n: int, groups: Sequence[Any] | None, n_folds: int | None, seed:
             raise InputError(f"groups has {len(groups)} entries for {n} trajectories; give one group per trajectory")
         names = sorted({str(g) for g in groups})
         if len(names) >= 2:
-            n_folds = len(names) if n_folds is None else n_folds
+            k = fold_count(n_folds, len(names))
             order = rng.permutation(len(names))
-            fold_of = {names[j]: i % n_folds for i, j in enumerate(order)}
+            fold_of = {names[j]: i % k for i, j in enumerate(order)}
             labels = np.array([fold_of[str(g)] for g in groups])
-            return [np.flatnonzero(labels == k) for k in range(min(n_folds, len(names)))]
+            return [np.flatnonzero(labels == f) for f in range(k)]
     if n < 2:
         raise InputError("calibration needs at least 2 training trajectories")
-    n_folds = TRAJECTORY_FOLDS if n_folds is None else n_folds
-    parts = np.array_split(rng.permutation(n), min(n_folds, n))
+    parts = np.array_split(rng.permutation(n), min(fold_count(n_folds, 0), n))
     return [np.sort(p) for p in parts]
 
 

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from humanpred.dynamics.calibration import OBJECTIVES, TRAJECTORY_FOLDS
+from humanpred.dynamics.calibration import OBJECTIVES, fold_count
 from humanpred.dynamics.encoding import check_window_encoding, resolve_window_encoding
 from humanpred.dynamics.means import PRIOR_MEANS, resolve_prior_mean
 from humanpred.errors import InputError, UnknownNameError
@@ -257,8 +257,5 @@ def estimated_fit_s(settings: GPSettings, n_windows: int, n_groups: int = 0) -> 
     n = max(int(n_windows), 1)
     if settings.gp == "exact":
         return FIT_S_EXACT_1000 * (min(n, settings.max_windows or n) / 1000.0) ** 3
-    folds = settings.calibration_folds or (n_groups if n_groups >= 2 else TRAJECTORY_FOLDS)
-    if settings.calibration_folds and n_groups >= 2:
-        folds = min(folds, n_groups)
-    passes = 1 + (folds + 1 if settings.calibrate else 0)
+    passes = 1 + (fold_count(settings.calibration_folds, n_groups) + 1 if settings.calibrate else 0)
     return FIT_S_SPARSE_SEARCH + FIT_S_SPARSE_PER_WINDOW_PASS * n * passes * (settings.n_inducing / N_INDUCING) ** 2

@@ -21,6 +21,8 @@ def add_gp_options(p: argparse.ArgumentParser) -> None:
         N_INDUCING,
         PRESETS,
         SPARSE_ABOVE,
+        SPARSE_GP_OPTIONS,
+        WRIST_CALIBRATION,
         estimated_fit_s,
         resolve_preset,
     )
@@ -59,14 +61,15 @@ def add_gp_options(p: argparse.ArgumentParser) -> None:
                    help="do not calibrate (the paper's GP)")
     p.add_argument("--calibration-objective", default=None, choices=list(OBJECTIVES),
                    help="--calibrate's objective over held-out folds, on the ratio of the D = 30 rollout error to "
-                   f"constant velocity (default {CALIBRATION_OBJECTIVE}; wrist data: balanced): 'worst' the worst "
+                   f"constant velocity (default {CALIBRATION_OBJECTIVE}; wrist data: "
+                   f"{WRIST_CALIBRATION['calibration_objective']}): 'worst' the worst "
                    "fold's, 'mean' the mean, 'guarded' the mean among the choices whose worst fold is no worse than "
                    "constant velocity, 'balanced' the average of the mean and the worst fold's")
     p.add_argument("--optimizer", default=None, choices=["cg", "lbfgsb"],
                    help="hyperparameter optimiser (default: the GP's own, cg exact, lbfgsb sparse)")
     p.add_argument("--max-iter", type=int, default=None,
-                   help="optimiser iterations (default: the preset's, 60 for the default preset's sparse GP, else the "
-                   "GP's own, 200)")
+                   help=f"optimiser iterations (default: the preset's, {SPARSE_GP_OPTIONS['max_iter']} for the default "
+                   "preset's sparse GP, else the GP's own, 200)")
 
 
 def gp_overrides(args: argparse.Namespace) -> dict:

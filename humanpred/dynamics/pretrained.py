@@ -66,11 +66,16 @@ class PretrainedModel:
                 f"of {m.get('data', '?')}, {size_mb:.1f} MB")
 
 
+def _model_files(folder: str | os.PathLike[str] | None = None) -> dict[str, Path]:
+    """{name: file} of the models in ``folder`` (default :func:`pretrained_dir`), without reading their manifests."""
+    root = Path(folder) if folder is not None else pretrained_dir()
+    return {path.stem: path for path in sorted(root.glob("*.npz"))} if root.is_dir() else {}
+
+
 def pretrained_models(folder: str | os.PathLike[str] | None = None) -> dict[str, PretrainedModel]:
     """{name: PretrainedModel} of the models in ``folder`` (default :func:`pretrained_dir`), by name."""
-    root = Path(folder) if folder is not None else pretrained_dir()
     out: dict[str, PretrainedModel] = {}
-    for path in sorted(root.glob("*.npz")) if root.is_dir() else []:
+    for path in _model_files(folder).values():
         manifest_file = path.with_suffix(".json")
         try:
             manifest = json.loads(manifest_file.read_text()) if manifest_file.is_file() else {}
@@ -85,7 +90,7 @@ def resolve_model(model: str | os.PathLike[str]) -> Path:
     """The model file that ``model`` names: an existing file of that name, else the pretrained model of that
     name (ModelFileError when neither: the message lists the pretrained names)."""
     path = Path(model)
-    known = pretrained_models()
+    known = _model_files()  # the names only: every model load comes here, the manifests are not needed
     name = str(model)
     if path.is_file():
         if name in known:
@@ -93,9 +98,10 @@ def resolve_model(model: str | os.PathLike[str]) -> Path:
                           "the file to use the pretrained one)", PretrainedModelNotice, stacklevel=2)
         return path
     if name in known:
-        warnings.warn(f"{name}: using the pretrained model {known[name].path} (its card: {known[name].card.name})",
-                      PretrainedModelNotice, stacklevel=2)
-        return known[name].path
+        card = known[name].with_suffix(".md").name
+        warnings.warn(f"{name}: using the pretrained model {known[name]} (its card: {card})", PretrainedModelNotice,
+                      stacklevel=2)
+        return known[name]
     names = ", ".join(known) or "none installed"
     raise ModelFileError(f"{model}: no such file, and no pretrained model of that name (pretrained: {names}; "
                          "`humanpred models` lists them); give a file written by `humanpred fit`")

@@ -22,12 +22,17 @@ solve's, the warm start found another local optimum of eq. (5), and its cost is 
 ``--beside-reuse-step`` re-plans the same windows with another one in the same run (a ratio on one machine
 state; nan: the SQP's horizon default).
 
+``--agreement`` says where the re-plans' disagreement with the strict cold solve comes from: each re-planned window
+is also warm-started from the strict cold solution of the window before and solved strictly (eq. (5)'s own basins
+between consecutive windows) and with the task tolerance (its share), and a chain of strict re-plans, each from its
+own last solution, runs beside (the basin a chain keeps).
+
 ``--d120-windows N`` adds the 120 Hz path: a model fitted at the data's own rate, D = 120 (1 s), N consecutive
 windows of the first test reaches re-planned every 4 frames, cold (strict) and warm.
 
     python benchmarks/replan_latency.py [--data PATH] [--rate 30] [--max-windows 300] [--horizon 30]
         [--task-tol 1e-3] [--reuse-step X] [--beside-reuse-step X] [--settings] [--max-test-windows N]
-        [--d120-windows N] [--quick]
+        [--agreement] [--d120-windows N] [--quick]
         [--out benchmarks/results/replan_latency.json]
 """
 
@@ -50,6 +55,7 @@ from humanpred.predictors import Replanner, get
 from humanpred.predictors.trajopt import REPLAN_REUSE_STEP
 from humanpred.representation import default_model, goal_of
 from humanpred.trajopt import SQP, solve
+from humanpred.trajopt.warm import warm_start
 
 HISTORY = 10  # T, the predictor's default window (0.33 s at 30 Hz)
 AGREE_M = 1e-3  # the wrist agreement asked of a re-plan against the strict cold solve, m
@@ -71,11 +77,35 @@ def _truth_error(X: np.ndarray, future: np.ndarray) -> float:
     return float(np.linalg.norm(_wrist(X[:k]) - _wrist(future[:k]), axis=1).mean()) if k else float("nan")
 
 
+def _agreement(problem: Any, cold: Any, anchor: dict[str, Any], shift: int | None, options: Any) -> dict[str, Any]:
+    """Where a re-plan's disagreement with the strict cold solve comes from, on one window: re-plans warm-started
+    from the *strict cold* solution of the window before (``anchor["cold"]``), strict and with the re-plans' task
+    tolerance (``options``): eq. (5)'s own basins between consecutive windows, and the task tolerance's share; and
+    a chain of strict re-plans (``anchor["chain"]``, its own last solution): the basin a chain keeps. ``anchor``
+    is updated for the next window."""
+    row: dict[str, Any] = {}
+    if shift is not None and anchor.get("cold") is not None:
+        start = warm_start(problem, anchor["cold"], shift, keep_memory=False)
+        strict = solve(problem, SQP(), warm=start)
+        task = solve(problem, options, warm=start)
+        chain = solve(problem, SQP(), warm=warm_start(problem, anchor["chain"], shift))
+        row.update(anchored_strict_gap_m=_gap(strict.states, cold.states),
+                   anchored_strict_cost_lower=bool(strict.cost < cold.cost), anchored_strict_n_iter=strict.n_iter,
+                   anchored_task_gap_m=_gap(task.states, cold.states), anchored_task_n_iter=task.n_iter,
+                   chain_strict_gap_m=_gap(chain.states, cold.states), chain_strict_n_iter=chain.n_iter)
+        anchor["chain"] = chain
+    else:
+        anchor["chain"] = cold
+    anchor["cold"] = cold
+    return row
+
+
 def _window(pred: Any, replanner: Replanner, past: np.ndarray, future: np.ndarray, goal: np.ndarray, D: int,
-            shift: int | None, settings: bool, task_cold: bool = True, beside: Replanner | None = None
-            ) -> dict[str, Any]:
+            shift: int | None, settings: bool, task_cold: bool = True, beside: Replanner | None = None,
+            anchor: dict[str, Any] | None = None) -> dict[str, Any]:
     """One re-planned window: the re-plan (and ``beside``'s, another re-planner along the same windows), the strict
-    (and the task-tolerance) cold solves, their comparison with each other and with the observed ``future``."""
+    (and the task-tolerance) cold solves, their comparison with each other and with the observed ``future``;
+    with ``anchor``, the re-plans of :func:`_agreement`."""
     plan = replanner.plan(past, D, goal, shift=shift)
     other = beside.plan(past, D, goal, shift=shift) if beside is not None else None
     problem = pred.problem(past[-pred.history:], D, goal)
@@ -101,6 +131,8 @@ def _window(pred: Any, replanner: Replanner, past: np.ndarray, future: np.ndarra
     if settings:
         plain = solve(problem, SQP(reuse_step=0.0, variance_curvature=0.0))
         row.update(plain_n_iter=plain.n_iter, plain_time_s=plain.time_s, plain_success=bool(plain.success))
+    if anchor is not None:
+        row.update(_agreement(problem, cold, anchor, shift, replanner.warm_options))
     return row
 
 
@@ -150,6 +182,20 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
                          "within_1mm_of_strict_cold": float(np.mean([r["beside_gap_m"] <= AGREE_M for r in warm])),
                          "time_ratio_to_replan_median": float(np.median([r["beside_time_s"] / r["time_s"]
                                                                          for r in warm]))}
+    anchored = [r for r in warm if "anchored_strict_gap_m" in r]
+    if anchored:
+        within = lambda key: float(np.mean([r[key] <= AGREE_M for r in anchored]))  # noqa: E731
+        apart = [r for r in anchored if r["anchored_strict_gap_m"] > AGREE_M]
+        out["agreement"] = {
+            "n": len(anchored), "replan_within_1mm": within("gap_m"),
+            "anchored_strict_within_1mm": within("anchored_strict_gap_m"),
+            "anchored_strict_other_cost_lower": int(sum(r["anchored_strict_cost_lower"] for r in apart)),
+            "anchored_strict_other_cost_higher": int(sum(not r["anchored_strict_cost_lower"] for r in apart)),
+            "anchored_task_within_1mm": within("anchored_task_gap_m"),
+            "chain_strict_within_1mm": within("chain_strict_gap_m"),
+            "anchored_strict_iter": _stats([r["anchored_strict_n_iter"] for r in anchored]),
+            "anchored_task_iter": _stats([r["anchored_task_n_iter"] for r in anchored]),
+            "chain_strict_iter": _stats([r["chain_strict_n_iter"] for r in anchored])}
     if "plain_n_iter" in rows[0]:
         out.update(plain_time_s=_stats([r["plain_time_s"] for r in rows]),
                    plain_iter=_stats([r["plain_n_iter"] for r in rows]),
@@ -191,6 +237,22 @@ def _table(s: dict[str, Any], d120: dict[str, Any] | None, args: argparse.Namesp
     lines.append(f"another local optimum on {s['other_optimum']} of {s['n_replans']} re-plans (cost lower on "
                  f"{s['other_optimum_cost_lower']}, higher on {s['other_optimum_cost_higher']}); largest wrist gap "
                  f"{1e3 * s['gap_m']['max']:.2f} mm")
+    if "agreement" in s:
+        a = s["agreement"]
+        lines += ["", f"where the re-plans' disagreement with the strict cold solve comes from ({a['n']} re-plans; "
+                  "wrist within 1 mm of the strict cold solve of the same window):",
+                  "| warm start from | stopping test | within 1 mm | iterations median / p99 |", "|---|---|---|---|",
+                  f"| the strict cold solution of the window before | strict | {a['anchored_strict_within_1mm']:.1%} "
+                  f"(other optima: cost lower on {a['anchored_strict_other_cost_lower']}, higher on "
+                  f"{a['anchored_strict_other_cost_higher']}) | {a['anchored_strict_iter']['median']:.0f} / "
+                  f"{a['anchored_strict_iter']['p99']:.0f} |",
+                  f"| the strict cold solution of the window before | task_tol {args.task_tol:g} m | "
+                  f"{a['anchored_task_within_1mm']:.1%} | {a['anchored_task_iter']['median']:.0f} / "
+                  f"{a['anchored_task_iter']['p99']:.0f} |",
+                  f"| its own last solution (a chain of strict re-plans) | strict | {a['chain_strict_within_1mm']:.1%} | "
+                  f"{a['chain_strict_iter']['median']:.0f} / {a['chain_strict_iter']['p99']:.0f} |",
+                  f"| its own last solution (the re-plans above) | task_tol {args.task_tol:g} m | "
+                  f"{a['replan_within_1mm']:.1%} | |", ""]
     lines.append(f"wrist error against the observed future, re-plans: warm {1e3 * s['error_m']:.1f} mm, strict cold "
                  f"{1e3 * s['cold_error_m']:.1f} mm; on the other optima: warm {1e3 * s['other_optimum_error_m']:.1f} "
                  f"mm, cold {1e3 * s['other_optimum_cold_error_m']:.1f} mm")
@@ -198,7 +260,7 @@ def _table(s: dict[str, Any], d120: dict[str, Any] | None, args: argparse.Namesp
 
 
 def _run(ds: Any, args: argparse.Namespace, D: int, shift: int, max_windows: int | None, settings: bool,
-         task_cold: bool, label: str) -> tuple[Any, list[dict[str, Any]], float]:
+         task_cold: bool, label: str, agreement: bool = False) -> tuple[Any, list[dict[str, Any]], float]:
     """Fit ja_trajopt on the training reaches of ``ds`` and re-plan along its test reaches."""
     t0 = time.perf_counter()
     train, test, split = standard_split(ds, 0)
@@ -219,11 +281,12 @@ def _run(ds: Any, args: argparse.Namespace, D: int, shift: int, max_windows: int
         replanner.reset()
         if beside is not None:
             beside.reset()
+        anchor: dict[str, Any] | None = {} if agreement else None
         for i, t in enumerate(range(HISTORY, traj.shape[0] - shift + 1, shift)):
             if max_windows is not None and len(rows) >= max_windows:
                 break
             row = _window(pred, replanner, traj[:t], traj[t : t + D], goal, D, None if i == 0 else shift, settings,
-                          task_cold, beside)
+                          task_cold, beside, anchor)
             rows.append({"reach": r, "frame": t, **row})
         print(f"{label} reach {r}: {sum(x['reach'] == r for x in rows)} windows", file=sys.stderr, flush=True)
     return pred, rows, fit_s
@@ -245,6 +308,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     "reuse_step, side by side (nan: the SQP's horizon default)")
     ap.add_argument("--settings", action="store_true", help="also the strict cold solve with a plain Gauss-Newton "
                     "model every iterate")
+    ap.add_argument("--agreement", action="store_true", help="also re-plan each window from the strict cold "
+                    "solution of the window before (strict, and with --task-tol) and along a chain of strict "
+                    "re-plans: where the disagreement with the strict cold solve comes from")
     ap.add_argument("--max-test-windows", type=int, default=None, help="stop after this many test windows")
     ap.add_argument("--d120-windows", type=int, default=0, help="windows of the 120 Hz, D = 120 path (0: none)")
     ap.add_argument("--quick", action="store_true", help="a small run for tests: N = 60, 6 windows")
@@ -253,7 +319,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.quick:
         args.max_windows, args.gp_iter, args.max_test_windows = 60, 20, 6
     ds = open_dataset(args.data, representation="joint_angles", rate=args.rate)
-    pred, rows, fit_s = _run(ds, args, args.horizon, 1, args.max_test_windows, args.settings, True, f"{args.rate:g} Hz")
+    pred, rows, fit_s = _run(ds, args, args.horizon, 1, args.max_test_windows, args.settings, True, f"{args.rate:g} Hz",
+                           args.agreement)
     s = _summary(rows)
     d120, rows120, fit120_s = None, [], 0.0
     if args.d120_windows:

@@ -328,6 +328,25 @@ def replan_latency(r: Callable[[str], dict]) -> Rows:
             "wrist within 1 mm of the strict cold solve"], rows
 
 
+def replan_agreement(r: Callable[[str], dict]) -> Rows:
+    """Where the re-plans' disagreement with the strict cold solve comes from (replan_latency.py --agreement)."""
+    res = r("replan_agreement")
+    a, tol = res["summary"]["agreement"], f"task tolerance {res['config']['task_tol'] * 1e3:g} mm"
+    it = lambda d: f"{d['median']:.0f} / {d['p99']:.0f}"  # noqa: E731
+    return ["warm start from", "stopping test", "re-plans", "wrist within 1 mm of the strict cold solve",
+            "iterations median / p99"], [
+        ["the strict cold solution of the window before", "strict", str(a["n"]),
+         f"{percent(a['anchored_strict_within_1mm'])} (the others: cost lower on "
+         f"{a['anchored_strict_other_cost_lower']}, higher on {a['anchored_strict_other_cost_higher']})",
+         it(a["anchored_strict_iter"])],
+        ["the strict cold solution of the window before", tol, str(a["n"]), percent(a["anchored_task_within_1mm"]),
+         it(a["anchored_task_iter"])],
+        ["its own last solution: a chain of strict re-plans", "strict", str(a["n"]),
+         percent(a["chain_strict_within_1mm"]), it(a["chain_strict_iter"])],
+        ["its own last solution: the re-planner", tol, str(a["n"]), percent(a["replan_within_1mm"]),
+         it(res["summary"]["replan_iter"])]]
+
+
 def online_realtime(r: Callable[[str], dict]) -> Rows:
     res = r("online_latency")
     rows = []
@@ -433,6 +452,7 @@ TABLES: dict[str, Table] = {
     "online_latency": Table(("online_latency",), online_latency),
     "online_realtime": Table(("online_latency",), online_realtime),
     "replan_latency": Table(("replan_latency",), replan_latency),
+    "replan_agreement": Table(("replan_agreement",), replan_agreement),
     "scheduler_workers": Table(("scheduler_workers",), scheduler_workers),
     "fuzz": Table(("fuzz",), fuzz),
     "stream_fuzz": Table(("stream_fuzz",), stream_fuzz),

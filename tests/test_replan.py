@@ -265,3 +265,28 @@ def test_goal_costs_trajopt_warm_starts_each_goal_from_its_last_solve(dyn, reach
     gc.reset()
     gc(traj[:32], goals, shift=1)
     assert not any(r.warm_started for r in gc._warm.values())
+
+
+def test_replan_benchmark_splits_the_disagreement_by_start_and_stopping_test(hdm05_dir, tmp_path, monkeypatch):
+    import importlib
+    import json
+    import sys
+    from pathlib import Path
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    monkeypatch.delitem(sys.modules, "replan_latency", raising=False)
+    bench = importlib.import_module("replan_latency")
+    out = tmp_path / "agreement.json"
+    res = bench.main(["--quick", "--agreement", "--data", str(hdm05_dir), "--out", str(out)])
+    saved = json.loads(out.read_text())
+    rows = [r for r in saved["windows"] if r["warm"]]
+    a = saved["summary"]["agreement"]
+    assert a["n"] == len(rows) == res["summary"]["n_replans"] > 0
+    for key in ("anchored_strict", "anchored_task", "chain_strict"):
+        assert a[f"{key}_within_1mm"] == pytest.approx(np.mean([r[f"{key}_gap_m"] <= 1e-3 for r in rows]))
+    assert a["replan_within_1mm"] == pytest.approx(saved["summary"]["within_1mm_of_strict_cold"])
+    apart = [r for r in rows if r["anchored_strict_gap_m"] > 1e-3]
+    assert a["anchored_strict_other_cost_lower"] + a["anchored_strict_other_cost_higher"] == len(apart)
+    first = next(r for r in saved["windows"] if not r["warm"])
+    assert "anchored_strict_gap_m" not in first  # a reach's first window has no window before it
+    assert "where the re-plans' disagreement" in saved["markdown"]

@@ -182,6 +182,44 @@ def test_banded_qp_with_a_low_rank_term_matches_the_dense_qp():
     assert np.abs(mu[~(a.at_lo | a.at_hi)]).max() < 1e-8
 
 
+@pytest.mark.parametrize("with_low_rank", [False, True])
+def test_fixed_variables_as_schur_rows_equal_the_fixed_band_and_factorise_once(with_low_rank):
+    # the equality subproblem with fixed variables taken as rows of the Schur complement (one factorisation of H)
+    # equals the one with their rows and columns of H replaced by the identity's (a factorisation per working set)
+    from humanpred.trajopt import qp as qp_module
+    from humanpred.trajopt.band import SymBand
+
+    rng = np.random.default_rng(3)
+    H, u, g, A, b, lo, hi = _random_band_qp(rng)
+    low = secant_correction(H, [(rng.normal(size=g.size), H @ rng.normal(size=g.size))]) if with_low_rank else None
+    band = SymBand.from_dense(H, u)
+    for k in (0, 1, 4, 12):
+        W = np.zeros(g.size, bool)
+        W[rng.choice(g.size, k, replace=False)] = True
+        vW = np.where(W, rng.uniform(-0.3, 0.3, g.size), 0.0)
+        x, lam = qp_module._eqp(band, g, A, b, W, vW, low)
+        x_ref, lam_ref = qp_module._eqp_fixed(SymBand.from_dense(H, u), g, A, b, W, vW, low)
+        np.testing.assert_allclose(x, x_ref, atol=1e-9)
+        np.testing.assert_allclose(lam, lam_ref, atol=1e-9)
+        np.testing.assert_allclose(A @ x, b, atol=1e-10)
+        np.testing.assert_array_equal(x[W], vW[W])
+    assert list(band._factors) == [None]  # every working set used the one factorisation of H
+
+
+def test_banded_qp_beyond_the_range_space_limit_solves_the_same_qp(monkeypatch):
+    from humanpred.trajopt import qp as qp_module
+
+    rng = np.random.default_rng(0)
+    H, u, g, A, b, lo, hi = _random_band_qp(rng)
+    a = solve_banded_qp(H, u, g, A, b, lo, hi)
+    monkeypatch.setattr(qp_module, "RANGE_SPACE_MAX", 0)  # every working set by the fixed band
+    f = solve_banded_qp(H, u, g, A, b, lo, hi)
+    assert a.ok and f.ok and int(a.at_lo.sum() + a.at_hi.sum()) >= 5
+    np.testing.assert_allclose(a.dx, f.dx, atol=1e-9)
+    np.testing.assert_array_equal(a.at_lo, f.at_lo)
+    np.testing.assert_array_equal(a.at_hi, f.at_hi)
+
+
 def test_secant_correction_meets_the_newest_secant_condition():
     rng = np.random.default_rng(2)
     H = np.diag(rng.uniform(1.0, 3.0, 12))

@@ -7,7 +7,8 @@ window k couples the T + 1 states it touches, bandwidth (T + 1) d); A (m, n) hol
 
 :func:`solve_banded_qp` (no C): a banded Cholesky of H (scipy.linalg.cholesky_banded, O(n u^2) for
 bandwidth u), the goal rows by the Schur complement A H^-1 A^T (m x m), and the bounds by the primal
-active-set method: variables in the working set are fixed on their bound (their rows and columns of H
+active-set method: variables in the working set are fixed on their bound (as more rows of the Schur
+complement, so that one factorisation of H serves every working set; with many, their rows and columns of H
 replaced by the identity's, which keeps the band); a step that would leave the box stops at the first bound
 (which joins the set); at the subproblem's minimiser the bound whose multiplier has the most wrong sign
 leaves it. The start is a point of the box that meets the goal rows, found on the few variables the goal
@@ -59,11 +60,62 @@ class LowRank:
         return (self.U * self.c) @ self.U.T
 
 
+#: the most fixed variables an equality subproblem takes as rows of its Schur complement (one factorisation of H
+#: for every working set); beyond, their rows and columns of H are replaced by the identity's and H is factorised
+#: again (:func:`_eqp_fixed`)
+RANGE_SPACE_MAX = 32
+
+
 def _eqp(H: SymBand, g: np.ndarray, A: np.ndarray, b: np.ndarray, W: np.ndarray,
          vW: np.ndarray, low_rank: LowRank | None = None) -> tuple[np.ndarray, np.ndarray] | str:
-    """min 0.5 x^T M x + g^T x s.t. A x = b, x[W] = vW[W], M = H + U C U^T (``low_rank``, else H): banded
-    Cholesky of H, the low-rank part by the Woodbury identity, the rows of A by Schur complement.
-    Returns (x, lam) or why it failed."""
+    """min 0.5 x^T M x + g^T x s.t. A x = b, x[W] = vW[W], M = H + U C U^T (``low_rank``, else H), returning
+    (x, lam) or why it failed. Up to :data:`RANGE_SPACE_MAX` fixed variables, their rows e_i^T x = vW_i join A
+    in the Schur complement, so that every working set of the active-set loop uses the one banded Cholesky of
+    H (kept by the SymBand): the solve then costs a triangular solve with 1 + m + |W| (+ rank) columns, not a
+    factorisation. Otherwise, or if that complement is singular, :func:`_eqp_fixed`."""
+    idx = np.flatnonzero(W)
+    if idx.size > RANGE_SPACE_MAX:
+        return _eqp_fixed(H, g, A, b, W, vW, low_rank)
+    m, n, k = A.shape[0], g.size, idx.size
+    try:
+        cb = H.cholesky()
+    except LinAlgError:
+        return _eqp_fixed(H, g, A, b, W, vW, low_rank)
+    E = np.zeros((n, k))
+    E[idx, np.arange(k)] = 1.0
+    cols = [-g[:, None], A.T, E]
+    if low_rank is not None:
+        cols.append(low_rank.U)
+    Z = cho_solve_banded((cb, True), np.column_stack(cols))
+    if low_rank is not None:  # (B + U C U^T)^-1 z = B^-1 z - B^-1 U (C^-1 + U^T B^-1 U)^-1 U^T B^-1 z
+        r = low_rank.U.shape[1]
+        BiU = Z[:, -r:]
+        try:
+            Z = Z[:, :-r] - BiU @ np.linalg.solve(np.diag(1.0 / low_rank.c) + low_rank.U.T @ BiU,
+                                                 low_rank.U.T @ Z[:, :-r])
+        except np.linalg.LinAlgError:
+            return "singular low-rank correction"
+    x0, MiC = Z[:, 0], Z[:, 1:]  # -M^-1 g, M^-1 [A; E]^T
+    if m + k:
+        S = np.vstack([A @ MiC, MiC[idx]])  # the Schur complement [A; E] M^-1 [A; E]^T
+        try:
+            nu = np.linalg.solve(S, np.concatenate([A @ x0 - b, x0[idx] - vW[idx]]))
+        except np.linalg.LinAlgError:
+            return _eqp_fixed(H, g, A, b, W, vW, low_rank)
+        if not np.all(np.isfinite(nu)):
+            return _eqp_fixed(H, g, A, b, W, vW, low_rank)
+        x = x0 - MiC @ nu
+    else:
+        x, nu = x0, np.zeros(0)
+    x[idx] = vW[idx]
+    return x, nu[:m]
+
+
+def _eqp_fixed(H: SymBand, g: np.ndarray, A: np.ndarray, b: np.ndarray, W: np.ndarray,
+               vW: np.ndarray, low_rank: LowRank | None = None) -> tuple[np.ndarray, np.ndarray] | str:
+    """:func:`_eqp` with the fixed variables' rows and columns of H replaced by the identity's
+    (:meth:`SymBand.fixed`: a banded Cholesky for each working set), the low-rank part by the Woodbury identity,
+    the rows of A by Schur complement."""
     m = A.shape[0]
     rhs = -g - (H.matvec(np.where(W, vW, 0.0)) if W.any() else 0.0)
     if low_rank is not None and W.any():

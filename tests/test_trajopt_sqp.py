@@ -206,6 +206,28 @@ def test_fixed_variables_as_schur_rows_equal_the_fixed_band_and_factorise_once(w
     assert list(band._factors) == [None]  # every working set used the one factorisation of H
 
 
+def test_feasible_start_meets_the_rows_inside_the_box_on_the_columns_they_touch():
+    from humanpred.trajopt.qp import _feasible_start
+
+    rng = np.random.default_rng(4)
+    n, m = 40, 3
+    A = np.zeros((m, n))
+    A[:, -6:] = rng.normal(size=(m, 6))
+    lo, hi = -np.full(n, 0.3), np.full(n, 0.3)
+    corners = [np.concatenate([np.zeros(n - 6), 0.3 * np.sign(rng.normal(size=6))]) for _ in range(20)]
+    far = next(A @ z for z in corners if np.abs(np.linalg.pinv(A) @ (A @ z)).max() > 0.3)  # reachable
+    for b, inside in ((0.01 * rng.normal(size=m), True), (far, False)):  # the short point inside the box, outside
+        short = np.linalg.pinv(A) @ b
+        assert bool(np.all(np.abs(short) < 0.3)) is inside
+        x = _feasible_start(A, b, lo, hi, 1e-10)
+        assert x is not None
+        np.testing.assert_allclose(A @ x, b, atol=1e-9)
+        assert np.all(x >= lo) and np.all(x <= hi) and not x[:-6].any()
+        if inside:
+            np.testing.assert_allclose(x, short, atol=1e-9)  # the minimum-norm point
+    assert _feasible_start(A, 50.0 * np.ones(m), lo, hi, 1e-10) is None  # out of reach within the bounds
+
+
 def test_banded_qp_beyond_the_range_space_limit_solves_the_same_qp(monkeypatch):
     from humanpred.trajopt import qp as qp_module
 

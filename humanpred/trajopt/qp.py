@@ -155,7 +155,8 @@ def _eqp_fixed(H: SymBand, g: np.ndarray, A: np.ndarray, b: np.ndarray, W: np.nd
 
 def _feasible_start(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float) -> np.ndarray | None:
     """A point in the box with A x = b, moving only the columns A touches (the last state for a goal), or
-    None when there is none (the linearised goal is out of reach within the bounds)."""
+    None when there is none (the linearised goal is out of reach within the bounds): the damped least-squares
+    point when it is inside the box, else scipy's bounded least squares."""
     from scipy.optimize import lsq_linear
 
     x = np.zeros(lo.size)
@@ -163,7 +164,16 @@ def _feasible_start(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray
         return x
     cols = np.flatnonzero(np.any(A != 0.0, axis=0))
     k = cols.size
-    M = np.vstack([A[:, cols], 1e-6 * np.eye(k)])  # the small second block picks a short step
+    Ac = A[:, cols]
+    try:  # the damped least-squares point below without bounds: taken when it lies inside them
+        xc = Ac.T @ np.linalg.solve(Ac @ Ac.T + 1e-12 * np.eye(A.shape[0]), b)
+    except np.linalg.LinAlgError:
+        xc = None
+    if xc is not None and np.all(np.isfinite(xc)) and np.all(xc > lo[cols]) and np.all(xc < hi[cols]) and \
+            np.abs(Ac @ xc - b).max(initial=0.0) <= tol * (1.0 + np.abs(b).max(initial=0.0)):
+        x[cols] = xc
+        return x
+    M = np.vstack([Ac, 1e-6 * np.eye(k)])  # the small second block picks a short step
     r = lsq_linear(M, np.concatenate([b, np.zeros(k)]), bounds=(lo[cols], hi[cols]), method="bvls", tol=1e-14)
     x[cols] = np.clip(r.x, lo[cols], hi[cols])
     if np.abs(A @ x - b).max(initial=0.0) > tol * (1.0 + np.abs(b).max(initial=0.0)):

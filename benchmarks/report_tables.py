@@ -330,7 +330,7 @@ def replan_latency(r: Callable[[str], dict]) -> Rows:
 
 def replan_agreement(r: Callable[[str], dict]) -> Rows:
     """Where the re-plans' disagreement with the strict cold solve comes from (replan_latency.py --agreement)."""
-    res = r("replan_agreement")
+    res = r("replan_latency")
     a, tol = res["summary"]["agreement"], f"task tolerance {res['config']['task_tol'] * 1e3:g} mm"
     it = lambda d: f"{d['median']:.0f} / {d['p99']:.0f}"  # noqa: E731
     return ["warm start from", "stopping test", "re-plans", "wrist within 1 mm of the strict cold solve",
@@ -452,7 +452,7 @@ TABLES: dict[str, Table] = {
     "online_latency": Table(("online_latency",), online_latency),
     "online_realtime": Table(("online_latency",), online_realtime),
     "replan_latency": Table(("replan_latency",), replan_latency),
-    "replan_agreement": Table(("replan_agreement",), replan_agreement),
+    "replan_agreement": Table(("replan_latency",), replan_agreement),
     "scheduler_workers": Table(("scheduler_workers",), scheduler_workers),
     "fuzz": Table(("fuzz",), fuzz),
     "stream_fuzz": Table(("stream_fuzz",), stream_fuzz),

@@ -174,7 +174,7 @@ REPLAN_TASK_TOL = 1e-3
 #: longer than this, or one the merit did not take in full; between, the secant pairs carry the change. Warm
 #: starts begin near the optimum, where the model barely changes: no limit (None: the SQP's horizon default,
 #: :func:`humanpred.trajopt.sqp.short_horizon_defaults`). Side by side on 151 re-plans of HDM05 reaches the
-#: re-plans took 0.82 of the horizon default's time (per-window median), with 51.0 % against 53.6 % within 1 mm of
+#: re-plans took 0.82 of the horizon default's time (per-window median), with 51.0 % against 53.0 % within 1 mm of
 #: the strict cold solve (benchmarks/replan_latency.py --beside-reuse-step nan: results/replan_latency.json,
 #: replan_latency_reuse.json)
 REPLAN_REUSE_STEP: float | None = float("inf")

@@ -249,8 +249,9 @@ def _table(s: dict[str, Any], d120: dict[str, Any] | None, args: argparse.Namesp
                   f"| the strict cold solution of the window before | task_tol {args.task_tol:g} m | "
                   f"{a['anchored_task_within_1mm']:.1%} | {a['anchored_task_iter']['median']:.0f} / "
                   f"{a['anchored_task_iter']['p99']:.0f} |",
-                  f"| its own last solution (a chain of strict re-plans) | strict | {a['chain_strict_within_1mm']:.1%} | "
-                  f"{a['chain_strict_iter']['median']:.0f} / {a['chain_strict_iter']['p99']:.0f} |",
+                  f"| its own last solution (a chain of strict re-plans) | strict | "
+                  f"{a['chain_strict_within_1mm']:.1%} | {a['chain_strict_iter']['median']:.0f} / "
+                  f"{a['chain_strict_iter']['p99']:.0f} |",
                   f"| its own last solution (the re-plans above) | task_tol {args.task_tol:g} m | "
                   f"{a['replan_within_1mm']:.1%} | |", ""]
     lines.append(f"wrist error against the observed future, re-plans: warm {1e3 * s['error_m']:.1f} mm, strict cold "

@@ -66,6 +66,20 @@ class LowRank:
 RANGE_SPACE_MAX = 32
 
 
+def _solve_with_low_rank(cb: np.ndarray, cols: list[np.ndarray], low_rank: LowRank | None) -> np.ndarray | str:
+    """M^-1 [cols] for M = B + U diag(c) U^T (``low_rank``; None: M = B), B given by its lower banded Cholesky
+    factor ``cb``: one banded solve for the columns and U, then the Woodbury identity; or why it failed."""
+    if low_rank is None:
+        return cho_solve_banded((cb, True), np.column_stack(cols))
+    U, c, r = low_rank.U, low_rank.c, low_rank.U.shape[1]
+    Z = cho_solve_banded((cb, True), np.column_stack([*cols, U]))
+    BiU, Z = Z[:, -r:], Z[:, :-r]  # (B + U C U^T)^-1 z = B^-1 z - B^-1 U (C^-1 + U^T B^-1 U)^-1 U^T B^-1 z
+    try:
+        return Z - BiU @ np.linalg.solve(np.diag(1.0 / c) + U.T @ BiU, U.T @ Z)
+    except np.linalg.LinAlgError:
+        return "singular low-rank correction"
+
+
 def _eqp(H: SymBand, g: np.ndarray, A: np.ndarray, b: np.ndarray, W: np.ndarray,
          vW: np.ndarray, low_rank: LowRank | None = None) -> tuple[np.ndarray, np.ndarray] | str:
     """min 0.5 x^T M x + g^T x s.t. A x = b, x[W] = vW[W], M = H + U C U^T (``low_rank``, else H), returning
@@ -83,18 +97,9 @@ def _eqp(H: SymBand, g: np.ndarray, A: np.ndarray, b: np.ndarray, W: np.ndarray,
         return _eqp_fixed(H, g, A, b, W, vW, low_rank)
     E = np.zeros((n, k))
     E[idx, np.arange(k)] = 1.0
-    cols = [-g[:, None], A.T, E]
-    if low_rank is not None:
-        cols.append(low_rank.U)
-    Z = cho_solve_banded((cb, True), np.column_stack(cols))
-    if low_rank is not None:  # (B + U C U^T)^-1 z = B^-1 z - B^-1 U (C^-1 + U^T B^-1 U)^-1 U^T B^-1 z
-        r = low_rank.U.shape[1]
-        BiU = Z[:, -r:]
-        try:
-            Z = Z[:, :-r] - BiU @ np.linalg.solve(np.diag(1.0 / low_rank.c) + low_rank.U.T @ BiU,
-                                                 low_rank.U.T @ Z[:, :-r])
-        except np.linalg.LinAlgError:
-            return "singular low-rank correction"
+    Z = _solve_with_low_rank(cb, [-g[:, None], A.T, E], low_rank)
+    if isinstance(Z, str):
+        return Z
     x0, MiC = Z[:, 0], Z[:, 1:]  # -M^-1 g, M^-1 [A; E]^T
     if m + k:
         S = np.vstack([A @ MiC, MiC[idx]])  # the Schur complement [A; E] M^-1 [A; E]^T
@@ -128,19 +133,14 @@ def _eqp_fixed(H: SymBand, g: np.ndarray, A: np.ndarray, b: np.ndarray, W: np.nd
         cb = H.cholesky(W)
     except LinAlgError as err:
         return f"banded Cholesky failed: {err}"
-    cols = [rhs[:, None], Am.T]
+    fixed_low_rank = None
     if low_rank is not None:
         Uw = low_rank.U.copy()
         Uw[W] = 0.0  # fixed rows and columns of M are the identity's, as in SymBand.fixed
-        cols.append(Uw)
-    Z = cho_solve_banded((cb, True), np.column_stack(cols))
-    if low_rank is not None:  # (B + U C U^T)^-1 z = B^-1 z - B^-1 U (C^-1 + U^T B^-1 U)^-1 U^T B^-1 z
-        r = Uw.shape[1]
-        BiU = Z[:, -r:]
-        try:
-            Z = Z[:, :-r] - BiU @ np.linalg.solve(np.diag(1.0 / low_rank.c) + Uw.T @ BiU, Uw.T @ Z[:, :-r])
-        except np.linalg.LinAlgError:
-            return "singular low-rank correction"
+        fixed_low_rank = LowRank(Uw, low_rank.c)
+    Z = _solve_with_low_rank(cb, [rhs[:, None], Am.T], fixed_low_rank)
+    if isinstance(Z, str):
+        return Z
     x0, HiAt = Z[:, 0], Z[:, 1:]
     lam = np.zeros(m)
     if m:

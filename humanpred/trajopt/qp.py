@@ -165,23 +165,24 @@ def _feasible_start(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray
     cols = np.flatnonzero(np.any(A != 0.0, axis=0))
     k = cols.size
     Ac = A[:, cols]
+    feas_tol = tol * (1.0 + np.abs(b).max(initial=0.0))  # on the rows' residual |A x - b|
     try:  # the damped least-squares point below without bounds: taken when it lies inside them
         xc = Ac.T @ np.linalg.solve(Ac @ Ac.T + 1e-12 * np.eye(A.shape[0]), b)
     except np.linalg.LinAlgError:
         xc = None
     if xc is not None and np.all(np.isfinite(xc)) and np.all(xc > lo[cols]) and np.all(xc < hi[cols]) and \
-            np.abs(Ac @ xc - b).max(initial=0.0) <= tol * (1.0 + np.abs(b).max(initial=0.0)):
+            np.abs(Ac @ xc - b).max(initial=0.0) <= feas_tol:
         x[cols] = xc
         return x
     M = np.vstack([Ac, 1e-6 * np.eye(k)])  # the small second block picks a short step
     r = lsq_linear(M, np.concatenate([b, np.zeros(k)]), bounds=(lo[cols], hi[cols]), method="bvls", tol=1e-14)
     x[cols] = np.clip(r.x, lo[cols], hi[cols])
-    if np.abs(A @ x - b).max(initial=0.0) > tol * (1.0 + np.abs(b).max(initial=0.0)):
+    if np.abs(A @ x - b).max(initial=0.0) > feas_tol:
         # the damping leaves a residual of order 1e-12 |x|: polish on the columns off their bounds
         free = cols[(x[cols] > lo[cols]) & (x[cols] < hi[cols])]
         if free.size:
             x[free] += np.linalg.lstsq(A[:, free], b - A @ x, rcond=None)[0]
-        if np.abs(A @ x - b).max(initial=0.0) > 1e3 * tol * (1.0 + np.abs(b).max(initial=0.0)) or \
+        if np.abs(A @ x - b).max(initial=0.0) > 1e3 * feas_tol or \
                 np.any(x < lo - tol) or np.any(x > hi + tol):
             return None
     return x
